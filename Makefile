@@ -1,0 +1,51 @@
+# sitcom-gym: `make run` (demo / evaluation) and `make test` (test suite) on a fresh clone.
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+PIP := $(PY) -m pip
+# The WidowX model is loaded from a local MuJoCo Menagerie copy when one sits beside the repo.
+ifeq ($(origin MENAGERIE_ROOT), undefined)
+  ifneq ($(wildcard ../shared/menagerie/trossen_wx250s),)
+    export MENAGERIE_ROOT := $(abspath ../shared/menagerie)
+  endif
+endif
+export RL_LOGGING_LEVEL ?= WARNING
+PYTEST_ARGS ?=
+
+.PHONY: run test install install-test sysdeps bench clean
+
+$(VENV)/bin/python:
+	$(PYTHON) -m venv $(VENV)
+	$(PIP) install --upgrade pip setuptools wheel
+
+# Headless rendering needs EGL (Mesa) or OSMesa; install the Debian packages when missing.
+sysdeps:
+	@if ! ldconfig -p | grep -q 'libEGL.so.1' || ! ls /usr/lib/*/dri/swrast_dri.so >/dev/null 2>&1; then \
+	  echo "installing headless GL libraries (EGL/Mesa, OSMesa)"; \
+	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+	  $$SUDO apt-get update -qq && $$SUDO apt-get install -y -qq libegl1 libegl-mesa0 libgl1-mesa-dri libgl1 libosmesa6; \
+	fi
+
+$(VENV)/.installed: setup.cfg pyproject.toml | $(VENV)/bin/python
+	$(PIP) install -e .
+	touch $@
+
+$(VENV)/.installed-test: setup.cfg pyproject.toml | $(VENV)/bin/python
+	$(PIP) install -e '.[test]'
+	touch $@ $(VENV)/.installed
+
+install: sysdeps $(VENV)/.installed
+install-test: sysdeps $(VENV)/.installed-test
+
+run: install
+	$(PY) -m sitcom_gym.demo --out outputs/demo
+
+test: install-test
+	$(PY) -m pytest -q $(PYTEST_ARGS)
+
+bench: install
+	$(PY) benchmarks/env_speed.py
+
+clean:
+	rm -rf outputs build *.egg-info .pytest_cache
