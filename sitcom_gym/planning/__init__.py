@@ -1,0 +1,1 @@
+"""sitcom_gym.planning"""
