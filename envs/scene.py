@@ -105,8 +105,8 @@ def free_body(world: mujoco.MjsBody, name: str, mass: float, geoms: list[dict]) 
     body.add_freejoint(name=f"{name}_joint")
     weights = [g.pop("weight", 1.0) for g in geoms]
     for i, (geom, weight) in enumerate(zip(geoms, weights)):
-        body.add_geom(name=f"{name}_geom{i}", mass=mass * weight / sum(weights), condim=4,
-                      friction=[1.2, 0.01, 0.0002], **geom)
+        body.add_geom(name=f"{name}_geom{i}", mass=mass * weight / sum(weights), condim=6,
+                      friction=[1.2, 0.01, 0.002], **geom)
     return body
 
 

@@ -17,7 +17,7 @@ class PutCarrotOnPlate(Task):
     target_top = 0.012
     require_isolated = True
     xy_target_distance = False
-    grasp_height = 0.012
+    grasp_height = 0.0
     place_height = 0.035
 
     def build(self, world):

@@ -20,7 +20,7 @@ class PutEggplantInBasket(Task):
     target_top = 0.006
     max_gap = 0.06
     on_target_bonus = 8.0
-    grasp_height = 0.008
+    grasp_height = 0.0
     place_height = 0.065
     max_episode_steps = 120
 

@@ -15,7 +15,7 @@ class PutSpoonOnTowel(Task):
     source, target = "spoon", "towel"
     target_half_extent = (0.07, 0.07)
     target_top = 0.004
-    grasp_height = 0.01
+    grasp_height = 0.0
     place_height = 0.03
 
     def build(self, world):

@@ -18,7 +18,7 @@ class StackGreenOnYellow(Task):
     target_top = HALF
     require_isolated = True
     grasp_bonus = 3.0
-    grasp_height = 0.002
+    grasp_height = 0.0
     place_height = HALF * 2 + 0.006
 
     def build(self, world):
