@@ -1,0 +1,64 @@
+"""The one policy interface every planner uses.
+
+A policy proposes actions for observations of the WidowX envs (dicts with ``image``,
+``instruction`` and ``state``). Planners call ``sample`` once per rollout step with all
+candidates stacked in one batch, so a policy should vectorise over the batch.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, Sequence, runtime_checkable
+
+import numpy as np
+
+
+@runtime_checkable
+class Policy(Protocol):
+    """What SITCOM needs from a policy.
+
+    ``act`` is greedy (one observation -> one action); ``sample`` draws one action per
+    observation of a batch at a temperature (the planner's candidates); ``reset`` clears
+    any per-episode state.
+    """
+
+    def act(self, obs: dict) -> np.ndarray: ...
+
+    def sample(self, obs_batch: dict, temperature: float = 1.0) -> np.ndarray: ...
+
+    def reset(self) -> None: ...
+
+
+def stack_observations(observations: Sequence[dict]) -> dict:
+    """Stacks single observations into a batch: arrays gain a leading axis, texts become a list."""
+    if not observations:
+        raise ValueError("stack_observations needs at least one observation.")
+    batch = {}
+    for key in observations[0]:
+        values = [o[key] for o in observations]
+        batch[key] = list(values) if isinstance(values[0], str) else np.stack([np.asarray(v) for v in values])
+    return batch
+
+
+def batch_size(obs_batch: dict) -> int:
+    """Number of observations in a batch (from its first array entry)."""
+    for value in obs_batch.values():
+        if not isinstance(value, (str, list)):
+            return int(np.asarray(value).shape[0])
+    for value in obs_batch.values():
+        if isinstance(value, list):
+            return len(value)
+    raise ValueError(f"Cannot tell the batch size of an observation batch with keys {sorted(obs_batch)}.")
+
+
+def check_actions(actions, expected_shape: tuple, policy_name: str) -> np.ndarray:
+    """Validates a policy's output on the way out: shape and finiteness, naming the policy.
+
+    Raises:
+        ValueError: wrong shape or a NaN/inf entry.
+    """
+    arr = np.asarray(actions, dtype=np.float32)
+    if arr.shape != tuple(expected_shape):
+        raise ValueError(f"Policy {policy_name} returned actions of shape {arr.shape}, expected {tuple(expected_shape)}.")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"Policy {policy_name} returned non-finite actions: {arr.tolist()}.")
+    return arr

@@ -1,0 +1,233 @@
+"""Pieces every trainer shares: config (dataclass + YAML + CLI), seeding, atomic
+checkpoints that resume, a JSON-lines metrics log, and progress bars.
+
+A trainer reads top to bottom (CleanRL style)::
+
+    cfg = parse_config(MyConfig)          # defaults < --config file.yaml < --field value
+    seed_everything(cfg.seed)
+    state = load_checkpoint(path) if resuming else None
+    ...
+    save_checkpoint(path, {...})          # temp file + rename: never half-written
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import random
+import typing
+from pathlib import Path
+from typing import Any, Sequence, TypeVar
+
+import numpy as np
+import yaml
+
+C = TypeVar("C")
+
+
+# ---------------------------------------------------------------------- config
+def _field_type(cls, field: dataclasses.Field):
+    hints = typing.get_type_hints(cls)
+    return hints.get(field.name, str)
+
+
+def _coerce(value: Any, kind, name: str):
+    """Casts a YAML/CLI value to a dataclass field's type, naming the field on failure."""
+    origin = typing.get_origin(kind)
+    args = [a for a in typing.get_args(kind) if a is not type(None)]
+    if value is None:
+        return None
+    if origin is typing.Union and args:
+        kind, origin = args[0], typing.get_origin(args[0])
+    try:
+        if kind is bool:
+            if isinstance(value, str):
+                if value.lower() in ("1", "true", "yes", "on"):
+                    return True
+                if value.lower() in ("0", "false", "no", "off"):
+                    return False
+                raise ValueError(value)
+            if isinstance(value, (bool, int)) and value in (0, 1):
+                return bool(value)
+            raise ValueError(value)
+        if origin in (list, tuple):
+            if isinstance(value, str):
+                value = [v for v in value.split(",") if v]
+            if not isinstance(value, (list, tuple)):
+                raise ValueError(value)
+            inner = typing.get_args(kind)[0] if typing.get_args(kind) else str
+            items = [_coerce(v, inner, name) for v in value]
+            return tuple(items) if origin is tuple else items
+        if kind in (int, float, str):
+            if kind is int and isinstance(value, float) and not value.is_integer():
+                raise ValueError(value)
+            if kind in (int, float) and isinstance(value, bool):
+                raise ValueError(value)
+            return kind(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"Config field {name!r} expects {getattr(kind, '__name__', kind)}, got {value!r}.") from None
+    return value
+
+
+def load_yaml(path: str | os.PathLike) -> dict:
+    """Reads a YAML mapping with errors that name the file.
+
+    Raises:
+        FileNotFoundError: no such file.
+        ValueError: malformed YAML or not a mapping.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"Config file {path} does not exist.")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as err:
+        raise ValueError(f"Config file {path} is not valid YAML: {err}") from err
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ValueError(f"Config file {path} must hold a mapping of field: value, got {type(data).__name__}.")
+    return data
+
+
+def make_config(cls: type[C], values: dict) -> C:
+    """Builds config dataclass ``cls`` from a dict, rejecting unknown keys and bad types."""
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(values) - set(fields))
+    if unknown:
+        raise ValueError(f"Unknown config key(s) {unknown} for {cls.__name__}; valid keys: {sorted(fields)}.")
+    kwargs = {k: _coerce(v, _field_type(cls, fields[k]), k) for k, v in values.items()}
+    cfg = cls(**kwargs)
+    validate = getattr(cfg, "validate", None)
+    if callable(validate):
+        validate()
+    return cfg
+
+
+def parse_config(cls: type[C], argv: Sequence[str] | None = None, description: str | None = None) -> C:
+    """Defaults of ``cls``, overridden by ``--config file.yaml``, overridden by ``--<field> value``.
+
+    ``--help`` lists every field with its default and the first line of its doc comment.
+    """
+    parser = argparse.ArgumentParser(description=description or (cls.__doc__ or "").strip().splitlines()[0])
+    parser.add_argument("--config", help="YAML file of field: value overrides")
+    for f in dataclasses.fields(cls):
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore
+        parser.add_argument(f"--{f.name.replace('_', '-')}", dest=f.name, default=None,
+                            help=f"{f.metadata.get('help', '')} (default: {default!r})")
+    args = vars(parser.parse_args(argv))
+    values = load_yaml(args.pop("config")) if args.get("config") else {}
+    values.update({k: v for k, v in args.items() if v is not None})
+    return make_config(cls, values)
+
+
+def config_dict(cfg) -> dict:
+    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(cfg).items()}
+
+
+# ---------------------------------------------------------------------- seeding
+def seed_everything(seed: int, deterministic_torch: bool = True) -> None:
+    """Seeds Python, NumPy and torch (when installed) for a reproducible run."""
+    random.seed(seed)
+    np.random.seed(seed % 2**32)
+    try:
+        import torch
+    except ImportError:
+        return
+    torch.manual_seed(seed)
+    if deterministic_torch:
+        torch.use_deterministic_algorithms(True, warn_only=True)
+
+
+# ---------------------------------------------------------------------- checkpoints
+def atomic_write_bytes(path: str | os.PathLike, payload: bytes) -> Path:
+    """Writes bytes to ``path`` via a temporary file, fsync and rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write(payload)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def save_checkpoint(path: str | os.PathLike, state: dict) -> Path:
+    """Saves a dict of tensors/numbers with ``torch.save``, atomically."""
+    import io
+
+    import torch
+
+    buffer = io.BytesIO()
+    torch.save(state, buffer)
+    return atomic_write_bytes(path, buffer.getvalue())
+
+
+def load_checkpoint(path: str | os.PathLike, expected_kind: str | None = None) -> dict:
+    """Loads a checkpoint written by :func:`save_checkpoint`.
+
+    Args:
+        expected_kind: when given, the checkpoint's ``"kind"`` entry must match it.
+
+    Raises:
+        FileNotFoundError: no such file.
+        ValueError: truncated/corrupted file, or a checkpoint of another kind.
+    """
+    import torch
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"No checkpoint at {path}.")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as err:  # torch raises several types for truncated or foreign files
+        raise ValueError(f"Checkpoint {path} is truncated or corrupted ({type(err).__name__}: {err}).") from err
+    if not isinstance(state, dict):
+        raise ValueError(f"Checkpoint {path} does not hold a dict (got {type(state).__name__}).")
+    if expected_kind is not None and state.get("kind") != expected_kind:
+        raise ValueError(f"Checkpoint {path} is a {state.get('kind')!r} checkpoint, expected {expected_kind!r}.")
+    return state
+
+
+# ---------------------------------------------------------------------- metrics and progress
+class MetricsLog:
+    """Append-only JSON-lines log. On resume, lines past the checkpoint's step are dropped."""
+
+    def __init__(self, path: str | os.PathLike, resume_step: int | None = None):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        if resume_step is None:
+            self.path.write_text("")
+        elif self.path.exists():
+            kept = [line for line in self.path.read_text().splitlines()
+                    if line.strip() and _json_or_none(line) and _json_or_none(line).get("step", 0) <= resume_step]
+            atomic_write_bytes(self.path, ("\n".join(kept) + ("\n" if kept else "")).encode())
+
+    def log(self, **values) -> None:
+        with open(self.path, "a") as fh:
+            fh.write(json.dumps(values, default=float) + "\n")
+            fh.flush()
+
+    def read(self) -> list[dict]:
+        return [json.loads(line) for line in self.path.read_text().splitlines() if line.strip()]
+
+
+def _json_or_none(line: str):
+    try:
+        return json.loads(line)
+    except json.JSONDecodeError:
+        return None  # a line cut short by a kill is dropped
+
+
+def progress(iterable=None, **kwargs):
+    """A tqdm progress bar (to stderr), disabled when SITCOM_NO_PROGRESS is set."""
+    from tqdm.auto import tqdm
+
+    return tqdm(iterable, disable=bool(os.environ.get("SITCOM_NO_PROGRESS")), dynamic_ncols=True, **kwargs)
