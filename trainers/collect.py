@@ -1,0 +1,146 @@
+"""Collect episodes of a policy on WidowX tasks into an HDF5 (robomimic layout) dataset.
+
+Runs the scripted expert (optionally noisy) or any loadable policy on chosen tasks,
+one visual domain and a deterministic seed schedule. Episodes pass SimplerEnv's
+success filter (source on target at the final step); failures are dropped, or kept and
+tagged (``meta["success"] = False``) for the dynamics model. Each episode is written
+atomically; an attempts log makes an interrupted run resume where it stopped and give
+the same dataset as an uninterrupted one.
+
+Example::
+
+    python -m sitcom_gym.trainers.collect --out outputs/data/sim_expert --domain sim \
+        --episodes-per-task 25 --seed 0
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+
+from sitcom_gym.trainers.common import config_dict, load_yaml, parse_config, progress
+
+ALL_TASKS = ("put_carrot_on_plate", "put_spoon_on_towel", "stack_green_on_yellow", "put_eggplant_in_basket")
+
+
+@dataclasses.dataclass
+class CollectConfig:
+    """Collect WidowX episodes into a dataset folder."""
+
+    out: str = "outputs/data/sim_expert"
+    tasks: tuple[str, ...] = ALL_TASKS
+    domain: str = "sim"
+    policy: str = "expert"  # "expert", or a name/path accepted by sitcom_gym.policies.load_policy
+    noise: float = 0.0  # expert action noise (fraction of the action bound)
+    temperature: float = 0.0  # sampling temperature of a learned policy (0 = greedy)
+    episodes_per_task: int = 25
+    max_attempts_per_task: int = 100
+    keep_failures: bool = False
+    seed: int = 0  # episodes of task k use seeds seed + k * 10000 + i
+    image_size: int = 64
+
+    def validate(self):
+        from sitcom_gym.envs.task import task_names
+
+        bad = [t for t in self.tasks if t not in task_names()]
+        if bad:
+            raise ValueError(f"Unknown task(s) {bad}; choose from {task_names()}.")
+        if self.episodes_per_task < 1 or self.max_attempts_per_task < self.episodes_per_task:
+            raise ValueError(f"Need 1 <= episodes_per_task ({self.episodes_per_task}) <= max_attempts_per_task "
+                             f"({self.max_attempts_per_task}).")
+        if not np.isfinite(self.noise) or self.noise < 0:
+            raise ValueError(f"noise must be >= 0, got {self.noise}.")
+
+
+def episode_file(out: Path, task: str, seed: int) -> Path:
+    return out / f"episode_{task}_{seed:06d}.hdf5"
+
+
+def read_attempts(log: Path) -> dict[tuple[str, int], dict]:
+    """(task, seed) -> attempt record; a line cut short by a kill is ignored (redone)."""
+    attempts = {}
+    if log.exists():
+        for line in log.read_text().splitlines():
+            try:
+                rec = json.loads(line)
+                attempts[(rec["task"], rec["seed"])] = rec
+            except (json.JSONDecodeError, KeyError):
+                continue
+    return attempts
+
+
+def make_actor(cfg: CollectConfig, env, seed: int):
+    """The acting callable and its reset for one episode."""
+    if cfg.policy == "expert":
+        from sitcom_gym.envs.expert import ScriptedExpert
+
+        expert = ScriptedExpert(env, noise=cfg.noise, seed=seed)
+        return expert.act, expert.reset
+    from sitcom_gym.policies import load_policy
+
+    policy = load_policy(cfg.policy)
+    if cfg.temperature > 0:
+        from sitcom_gym.policies.protocol import stack_observations
+
+        return (lambda obs: policy.sample(stack_observations([obs]), cfg.temperature)[0]), policy.reset
+    return policy.act, policy.reset
+
+
+def collect(cfg: CollectConfig) -> dict:
+    """Runs the collection described by ``cfg``; returns kept/attempted counts per task."""
+    import gymnasium as gym
+
+    import sitcom_gym
+    from sitcom_gym.data.episodes import write_episode
+    from sitcom_gym.data.record import record_episode
+
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "collect_config.json").write_text(json.dumps(config_dict(cfg), indent=1))
+    log = out / "attempts.jsonl"
+    attempts = read_attempts(log)
+    ids = {task: sitcom_gym.widowx_id(suffix) for suffix, (task, _) in sitcom_gym.WIDOWX_TASKS.items()}
+    summary = {}
+    for k, task in enumerate(cfg.tasks):
+        env = gym.make(ids[task], domain=cfg.domain, image_size=cfg.image_size)
+        seeds = [cfg.seed + k * 10000 + i for i in range(cfg.max_attempts_per_task)]
+        kept = sum(1 for s in seeds if (task, s) in attempts and attempts[(task, s)]["kept"])
+        bar = progress(total=cfg.episodes_per_task, initial=kept, desc=f"{task} ({cfg.domain})")
+        for seed in seeds:
+            if kept >= cfg.episodes_per_task:
+                break
+            if (task, seed) in attempts:
+                continue
+            act, reset = make_actor(cfg, env, seed)
+            meta = {"task": task, "domain": cfg.domain, "policy": cfg.policy, "noise": cfg.noise,
+                    "image_size": cfg.image_size, "env_id": ids[task]}
+            episode = record_episode(env, act, seed, meta=meta, reset=reset)
+            keep = episode.success or cfg.keep_failures
+            if keep:
+                write_episode(episode_file(out, task, seed), episode)
+                kept += 1
+                bar.update(1)
+            rec = {"task": task, "seed": seed, "success": episode.success, "kept": keep}
+            with open(log, "a") as fh:  # after the episode file: a kill in between only redoes it
+                fh.write(json.dumps(rec) + "\n")
+            attempts[(task, seed)] = rec
+        bar.close()
+        env.close()
+        tried = [r for (t, _), r in attempts.items() if t == task]
+        summary[task] = {"kept": kept, "attempted": len(tried), "successes": sum(r["success"] for r in tried)}
+    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    return summary
+
+
+def main(argv=None):
+    cfg = parse_config(CollectConfig, argv)
+    summary = collect(cfg)
+    for task, s in summary.items():
+        print(f"{task:28s} kept {s['kept']:4d}  successes {s['successes']}/{s['attempted']}")
+
+
+if __name__ == "__main__":
+    main()
