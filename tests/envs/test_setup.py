@@ -1,0 +1,52 @@
+"""Installation layout, headless GL selection and the Menagerie model lookup."""
+
+import os
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_wheel_keeps_envs_and_trainers_inside_the_namespace(tmp_path):
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
+                    "-w", str(tmp_path), str(ROOT)], check=True)
+    (wheel,) = tmp_path.glob("sitcom_gym-*.whl")
+    names = zipfile.ZipFile(wheel).namelist()
+    tops = {n.split("/")[0] for n in names}
+    assert "envs" not in tops and "trainers" not in tops, tops
+    assert "sitcom_gym/envs/base.py" in names and "sitcom_gym/envs/tasks/put_carrot_on_plate.py" in names
+    assert "sitcom_gym/trainers/common.py" in names
+
+
+def test_import_is_light():
+    code = "import sys, sitcom_gym; print(sorted(m for m in ('torch', 'mujoco', 'torchrl') if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
+
+
+def test_gl_backend_is_chosen_when_unset():
+    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+    code = "import os, sitcom_gym.envs; print(os.environ['MUJOCO_GL'])"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env).stdout
+    assert out.strip() in ("egl", "osmesa")
+
+
+def test_gl_error_says_how_to_fix(monkeypatch):
+    from sitcom_gym.envs import gl
+
+    monkeypatch.delenv("MUJOCO_GL", raising=False)
+    monkeypatch.setattr(gl, "_loadable", lambda backend: False)
+    with pytest.raises(RuntimeError, match="libegl1"):
+        gl.select_backend()
+
+
+def test_missing_menagerie_model_says_how_to_fix(monkeypatch, tmp_path):
+    from sitcom_gym.envs.robot import load_arm_spec
+
+    monkeypatch.setenv("MENAGERIE_ROOT", str(tmp_path))
+    with pytest.raises(FileNotFoundError, match="MENAGERIE_ROOT"):
+        load_arm_spec()
