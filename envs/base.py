@@ -104,6 +104,7 @@ class WidowXEnv(gym.Env):
             "state": spaces.Box(-np.inf, np.inf, (7,), dtype=np.float32),
         })
         self._episode: dict = {}
+        self._stale = False
 
     # ------------------------------------------------------------------ geometry queries
     def _index_bodies(self):
@@ -147,12 +148,13 @@ class WidowXEnv(gym.Env):
         return self.data.site_xpos[site].copy(), self.data.site_xmat[site].reshape(3, 3).copy()
 
     def _measure(self) -> Measurements:
+        self._sync()
         d = self.data
         src, tgt = d.xpos[self._source_id].copy(), d.xpos[self._target_id].copy()
         offset = d.xmat[self._target_id].reshape(3, 3).T @ (src - tgt)
         touching = self._contacts_of(self._source_id)
-        displacement = {i: float(np.linalg.norm(d.qpos[a:a + 2] - self._episode["initial_xy"][str(i)]))
-                        for i, a in self._free_qpos.items()}
+        displacement = {i: float(np.linalg.norm(d.qpos[a:a + 2] - xy0))
+                        for (i, a), xy0 in zip(self._free_qpos.items(), self._episode["initial_xy"])}
         others = [v for i, v in displacement.items() if i != self._source_id]
         return Measurements(
             ee_pos=self._ee_pose()[0], source_pos=src, target_pos=tgt, source_offset_in_target=offset,
@@ -197,10 +199,10 @@ class WidowXEnv(gym.Env):
 
         pos, mat = self._ee_pose()
         self._episode = {
-            "step": 0, "target_pos": pos, "target_mat": mat, "gripper": 1.0, "grasp_streak": 0,
+            "step": 0, "target_pos": _frozen(pos), "target_mat": _frozen(mat), "gripper": 1.0, "grasp_streak": 0,
             "ever_grasped": False,
-            "initial_xy": {str(i): d.qpos[a:a + 2].copy() for i, a in self._free_qpos.items()},
-            "camera": (m.cam_pos[self._camera_id].copy(), m.cam_quat[self._camera_id].copy()),
+            "initial_xy": _frozen([d.qpos[a:a + 2] for a in self._free_qpos.values()]),
+            "camera": (_frozen(m.cam_pos[self._camera_id]), _frozen(m.cam_quat[self._camera_id])),
         }
         obs = self._observation()
         return obs, self._info(self._measure())
@@ -210,8 +212,8 @@ class WidowXEnv(gym.Env):
         ep = self._episode
         if not ep:
             raise RuntimeError("Call reset() before step().")
-        ep["target_pos"] = np.clip(ep["target_pos"] + action[:3], WORKSPACE_LOW, WORKSPACE_HIGH)
-        ep["target_mat"] = robot.euler_to_mat(action[3:6]) @ ep["target_mat"]
+        ep["target_pos"] = _frozen(np.clip(ep["target_pos"] + action[:3], WORKSPACE_LOW, WORKSPACE_HIGH))
+        ep["target_mat"] = _frozen(robot.euler_to_mat(action[3:6]) @ ep["target_mat"])
         ep["gripper"] = float(action[6])
         arm_q = self.kinematics.solve(self.data.qpos[self.kinematics.qpos_adr], ep["target_pos"], ep["target_mat"])
         self.data.ctrl[self._arm_actuators] = arm_q
@@ -220,6 +222,7 @@ class WidowXEnv(gym.Env):
             mujoco.mj_step(self.model, self.data)
         # Derived quantities (positions, contacts) for the new state, exactly as after a restore.
         mujoco.mj_forward(self.model, self.data)
+        self._stale = False
         ep["step"] += 1
 
         m = self._measure()
@@ -243,8 +246,9 @@ class WidowXEnv(gym.Env):
         """Snapshot of the full simulation (MuJoCo state, task counters, RNG); microseconds."""
         physics = np.empty(self._state_size)
         mujoco.mj_getState(self.model, self.data, physics, _STATE_SPEC)
-        return SimState(physics, _copy_episode(self._episode), _copy_rng(self.np_random.bit_generator.state),
-                        self._signature)
+        # Episode entries are immutable (read-only arrays, ints, floats), so a shallow copy is a snapshot;
+        # the bit generator's state getter already returns a fresh dict.
+        return SimState(physics, dict(self._episode), self.np_random.bit_generator.state, self._signature)
 
     def set_sim_state(self, state: SimState) -> None:
         """Restores a snapshot from :meth:`get_sim_state`; continuing is then bit-identical.
@@ -258,15 +262,30 @@ class WidowXEnv(gym.Env):
         if state.model_signature != self._signature:
             raise ValueError(f"SimState from {state.model_signature} cannot be restored into {self._signature}.")
         mujoco.mj_setState(self.model, self.data, state.physics, _STATE_SPEC)
-        self._episode = _copy_episode(state.episode)
-        self.np_random.bit_generator.state = _copy_rng(state.rng)
+        self._episode = dict(state.episode)
+        self.np_random.bit_generator.state = state.rng
         if self._episode:
             self.model.cam_pos[self._camera_id], self.model.cam_quat[self._camera_id] = self._episode["camera"]
-        mujoco.mj_forward(self.model, self.data)
+        # Positions and contacts are recomputed lazily: a planner that restores and steps at once
+        # never pays for them, and mj_step recomputes them from the state anyway.
+        self._stale = True
+
+    def _sync(self) -> None:
+        """Recomputes derived quantities (poses, contacts) after a restore."""
+        if self._stale:
+            mujoco.mj_forward(self.model, self.data)
+            self._stale = False
 
     def observation(self) -> dict:
         """The observation of the current state (e.g. after :meth:`set_sim_state`)."""
         return self._observation()
+
+    def object_poses(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """Privileged (position, rotation matrix) of the source and target objects."""
+        self._sync()
+        d = self.data
+        return {key: (d.xpos[i].copy(), d.xmat[i].reshape(3, 3).copy())
+                for key, i in (("source", self._source_id), ("target", self._target_id))}
 
     def controller_target(self) -> tuple[np.ndarray, np.ndarray, float]:
         """The held end-effector target (position, rotation matrix) and gripper command."""
@@ -317,6 +336,7 @@ class WidowXEnv(gym.Env):
         return self._renderer.render().copy()
 
     def _observation(self) -> dict:
+        self._sync()
         pos, mat = self._ee_pose()
         opening = (self.data.qpos[self._finger_qpos] - robot.FINGER_CLOSED) / (robot.FINGER_OPEN - robot.FINGER_CLOSED)
         # Orientation relative to the gripper-down ready pose, so it is free of gimbal lock there.
@@ -343,21 +363,8 @@ class WidowXEnv(gym.Env):
         }
 
 
-def _copy_episode(ep: dict) -> dict:
-    out = {}
-    for k, v in ep.items():
-        if isinstance(v, np.ndarray):
-            out[k] = v.copy()
-        elif isinstance(v, dict):
-            out[k] = {kk: vv.copy() for kk, vv in v.items()}
-        elif isinstance(v, tuple):
-            out[k] = tuple(x.copy() for x in v)
-        else:
-            out[k] = v
-    return out
-
-
-def _copy_rng(state: dict) -> dict:
-    import copy
-
-    return copy.deepcopy(state)
+def _frozen(arr) -> np.ndarray:
+    """A read-only copy: episode entries are replaced, never mutated, so snapshots can share them."""
+    arr = np.array(arr, dtype=float)
+    arr.setflags(write=False)
+    return arr

@@ -44,11 +44,11 @@ class ScriptedExpert:
     def act(self, obs=None) -> np.ndarray:
         """Next action; ``obs`` is unused (the expert reads privileged state)."""
         env, task = self.env, self.task
-        src = env.data.xpos[env._source_id].copy()
-        tgt = env.data.xpos[env._target_id].copy()
+        poses = env.object_poses()
+        (src, src_mat), (tgt, _) = poses["source"], poses["target"]
         target_pos, target_mat, _ = env.controller_target()
         if self.grasp_yaw is None:
-            self.grasp_yaw = self._grasp_yaw()
+            self.grasp_yaw = self._grasp_yaw(src_mat)
         grasp_z = src[2] + task.grasp_height
         place_z = tgt[2] + task.target_top + task.place_height
         name = PHASES[min(self.phase, len(PHASES) - 1)]
@@ -76,8 +76,8 @@ class ScriptedExpert:
             action[:6] += self.rng.normal(0, self.noise, 6) * ACTION_HIGH[:6]
         return np.clip(action, ACTION_LOW, ACTION_HIGH).astype(np.float32)
 
-    def _grasp_yaw(self) -> float:
+    @staticmethod
+    def _grasp_yaw(mat) -> float:
         """Yaw that closes the fingers across the source's long (x) axis, within +-pi/2."""
-        mat = self.env.data.xmat[self.env._source_id].reshape(3, 3)
         yaw = np.arctan2(mat[1, 0], mat[0, 0])
         return float((yaw + np.pi / 2) % np.pi - np.pi / 2)

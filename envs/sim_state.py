@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 from typing import Any
 
@@ -17,7 +16,8 @@ class SimState:
         physics: MuJoCo integration state (``mj_getState`` with ``mjSTATE_INTEGRATION``:
             time, qpos, qvel, act, warm start, ctrl, mocap poses, ...).
         episode: the task-side Python state that MuJoCo does not hold (controller target,
-            grasp counters, step count, initial object positions, camera pose).
+            grasp counters, step count, initial object positions, camera pose). Its entries
+            are immutable (read-only arrays, numbers), so snapshots may share them.
         rng: ``np_random.bit_generator.state`` of the env.
         model_signature: identifies the compiled scene, so a state is never restored
             into an env with a different task or domain.
@@ -27,10 +27,6 @@ class SimState:
     episode: dict[str, Any]
     rng: dict[str, Any]
     model_signature: tuple
-
-    def copy(self) -> "SimState":
-        return SimState(self.physics.copy(), copy.deepcopy(self.episode), copy.deepcopy(self.rng),
-                        self.model_signature)
 
     def equals(self, other: "SimState") -> bool:
         """Bit-exact comparison of two snapshots (physics, episode state and RNG)."""

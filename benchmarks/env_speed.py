@@ -1,0 +1,72 @@
+"""Speed of the WidowX task envs on this machine: rendering, control steps, state snapshots.
+
+Prints, per task and image size: renders/s, control steps/s (IK + 100 physics steps +
+one render), and the cost of a sim-state save+restore, also as a fraction of a control
+step. Targets on 2 CPU cores: >= 60 control steps/s at 128 px; save+restore < 1% of a step.
+
+    python benchmarks/env_speed.py [--steps 200] [--sizes 64 128]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+
+def measure(task: str, size: int, steps: int) -> dict:
+    from sitcom_gym.envs import WidowXEnv
+
+    env = WidowXEnv(task, image_size=size)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(env.action_space.low, env.action_space.high, (steps, 7)).astype(np.float32) * 0.3
+
+    t = time.perf_counter()
+    for _ in range(steps):
+        env.render()
+    renders = steps / (time.perf_counter() - t)
+
+    t = time.perf_counter()
+    for a in actions:
+        env.step(a)
+    step_s = (time.perf_counter() - t) / steps
+
+    reps = 2000
+    t = time.perf_counter()
+    for _ in range(reps):
+        env.set_sim_state(env.get_sim_state())
+    snap_s = (time.perf_counter() - t) / reps
+    env.close()
+    return {"renders_per_s": renders, "steps_per_s": 1 / step_s, "snapshot_us": snap_s * 1e6,
+            "snapshot_frac": snap_s / step_s}
+
+
+def main(argv=None):
+    from sitcom_gym.envs.task import task_names
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=200)
+    parser.add_argument("--sizes", type=int, nargs="+", default=[64, 128])
+    args = parser.parse_args(argv)
+    print(f"{'task':26s} {'px':>4s} {'renders/s':>10s} {'steps/s':>8s} {'save+restore':>13s} {'of a step':>10s}")
+    worst = {}
+    for task in task_names():
+        for size in args.sizes:
+            r = measure(task, size, args.steps)
+            print(f"{task:26s} {size:4d} {r['renders_per_s']:10.1f} {r['steps_per_s']:8.1f} "
+                  f"{r['snapshot_us']:11.1f}us {100 * r['snapshot_frac']:9.3f}%")
+            w = worst.setdefault(size, {"steps_per_s": np.inf, "snapshot_frac": 0.0})
+            w["steps_per_s"] = min(w["steps_per_s"], r["steps_per_s"])
+            w["snapshot_frac"] = max(w["snapshot_frac"], r["snapshot_frac"])
+    for size, w in worst.items():
+        print(f"worst at {size}px: {w['steps_per_s']:.1f} control steps/s, "
+              f"save+restore {100 * w['snapshot_frac']:.3f}% of a step")
+    if 128 in worst:
+        ok = worst[128]["steps_per_s"] >= 60 and worst[128]["snapshot_frac"] < 0.01
+        print(f"targets (>= 60 steps/s at 128px, save+restore < 1%): {'met' if ok else 'MISSED'}")
+
+
+if __name__ == "__main__":
+    main()
