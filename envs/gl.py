@@ -33,12 +33,37 @@ def _loadable(backend: str) -> bool:
     return False
 
 
+def preload_triton() -> None:
+    """Loads Triton's native library (if installed) before Mesa creates a GL context.
+
+    Mesa's llvmpipe and Triton each bring their own LLVM; when Mesa's loads first,
+    a later ``import triton`` (pulled in by ``torch._dynamo``, e.g. when building any
+    torch optimizer) segfaults. Loaded in the other order both work. Measured with
+    torch 2.14.1 and Debian's Mesa EGL.
+    """
+    import importlib.util
+
+    try:
+        spec = importlib.util.find_spec("triton")
+    except (ImportError, ValueError):
+        return
+    if spec is None or spec.origin is None:
+        return
+    lib = os.path.join(os.path.dirname(spec.origin), "_C", "libtriton.so")
+    if os.path.isfile(lib):
+        try:
+            ctypes.CDLL(lib)
+        except OSError:
+            pass
+
+
 def select_backend() -> str:
     """Sets ``MUJOCO_GL`` (egl, then osmesa) when unset and returns the backend in use.
 
     Raises:
         RuntimeError: neither EGL nor OSMesa can be loaded and ``MUJOCO_GL`` is unset.
     """
+    preload_triton()
     chosen = os.environ.get("MUJOCO_GL")
     if chosen:
         return chosen

@@ -10,4 +10,13 @@ __version__ = "0.1.0"
 
 register_envs()
 
-__all__ = ["WIDOWX_TASKS", "register_envs", "widowx_id", "__version__"]
+__all__ = ["SITCOM", "WIDOWX_TASKS", "register_envs", "widowx_id", "__version__"]
+
+
+def __getattr__(name):
+    # Lazy: the wrapper pulls in the planners (and through them torch) only when used.
+    if name == "SITCOM":
+        from .wrapper import SITCOM
+
+        return SITCOM
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,0 +1,115 @@
+"""Rewards ``r(I_0, I_l, T)`` that score the final states of candidate rollouts.
+
+- :class:`TaskReward`: the task's dense reward from privileged simulator state (the
+  env's own ``reward_terms``: gripper-object gap before the grasp, grasp bonus,
+  object-target distance, consecutive grasp, on-target bonus). EnvSim uses it directly.
+- :class:`OracleReward`: for imagined (world-model) rollouts, replays each candidate's
+  action sequence from the saved real state in the simulator and scores it there with
+  :class:`TaskReward`. This is how the SITCOM paper reports its world-model numbers.
+- :class:`LearnedReward`: an image + instruction reward model (``trainers/reward_model.py``),
+  so planning needs no simulator at all, as on a real robot.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .base import Reward, Rollouts
+
+DEFAULT_REWARD_MODEL = Path(__file__).resolve().parent.parent / "checkpoints" / "reward_model.pt"
+
+
+def task_reward_of(info: dict) -> float:
+    """The task reward of one env step's ``info`` (sum of the task's ``reward_terms``)."""
+    try:
+        terms = info["reward_terms"]
+    except (KeyError, TypeError):
+        raise ValueError(f"TaskReward needs a WidowX env info with 'reward_terms', got {info!r:.200}.") from None
+    return float(sum(terms.values()))
+
+
+class TaskReward:
+    """Privileged task reward of each rollout's final simulator state."""
+
+    def score(self, rollouts: Rollouts) -> np.ndarray:
+        if rollouts.final_infos is None:
+            raise ValueError("TaskReward needs simulator rollouts (final_infos); imagined rollouts have none — "
+                             "use OracleReward (replays the actions in the simulator) or LearnedReward.")
+        return np.array([task_reward_of(info) for info in rollouts.final_infos])
+
+
+class OracleReward:
+    """Scores imagined rollouts by replaying their actions in the real simulator.
+
+    The real env's snapshot is restored afterwards. Candidates are stepped in lockstep
+    (one restore/step/snapshot per candidate per step), without rendering the policy's
+    view: replay needs no policy.
+    """
+
+    def score(self, rollouts: Rollouts) -> np.ndarray:
+        from .envsim import require_sim_state, step_from_states
+
+        env = rollouts.real_env
+        if env is None:
+            raise ValueError("OracleReward needs the real env in the rollouts (real_env=None).")
+        env = env.unwrapped
+        require_sim_state(env)
+        start = rollouts.start_state if rollouts.start_state is not None else env.get_sim_state()
+        n, horizon = rollouts.actions.shape[:2]
+        states, infos, done = [start] * n, [None] * n, np.zeros(n, bool)
+        try:
+            for t in range(horizon):
+                live = np.flatnonzero(~done)
+                if not len(live):
+                    break
+                for i, (state, _, _, terminated, info) in zip(
+                        live, step_from_states(env, [states[i] for i in live], rollouts.actions[live, t])):
+                    states[i], infos[i], done[i] = state, info, terminated
+        finally:
+            env.set_sim_state(start)
+        return np.array([task_reward_of(info) for info in infos])
+
+
+class LearnedReward:
+    """Scores rollouts' final frames with a trained image + instruction reward model.
+
+    Args:
+        checkpoint: path of a ``reward_model`` checkpoint (default: the shipped one).
+        device: torch device.
+    """
+
+    def __init__(self, checkpoint: str | Path | None = None, device: str = "cpu"):
+        from .reward_model import load_reward_model
+
+        self.checkpoint = Path(checkpoint) if checkpoint is not None else DEFAULT_REWARD_MODEL
+        self.model = load_reward_model(self.checkpoint, device=device)
+        self.image_size = self.model.image_size
+
+    def score(self, rollouts: Rollouts) -> np.ndarray:
+        if rollouts.final_obs is None or "image" not in rollouts.final_obs:
+            raise ValueError("LearnedReward needs the rollouts' final frames (final_obs['image']).")
+        images = np.asarray(rollouts.final_obs["image"])
+        instructions = rollouts.final_obs.get("instruction") or [rollouts.initial_obs["instruction"]] * len(images)
+        return self.model.predict(images, instructions)
+
+
+REWARDS = {"task": TaskReward, "oracle": OracleReward, "learned": LearnedReward}
+
+
+def make_reward(reward) -> Reward:
+    """A reward object from a name (``"task"``, ``"oracle"``, ``"learned"``) or an object with ``score``.
+
+    Raises:
+        ValueError: unknown name.
+        TypeError: an object without a ``score(rollouts)`` method.
+    """
+    if isinstance(reward, str):
+        if reward not in REWARDS:
+            raise ValueError(f"Unknown reward {reward!r}; choose one of {sorted(REWARDS)} or pass an object "
+                             f"with score(rollouts).")
+        return REWARDS[reward]()
+    if not callable(getattr(reward, "score", None)):
+        raise TypeError(f"reward must be a name or an object with score(rollouts), got {type(reward).__name__}.")
+    return reward

@@ -1,0 +1,223 @@
+"""SITCOM as a Gymnasium wrapper: every ``step`` plans with rollouts before it acts.
+
+Algorithm 1 of the SITCOM paper around any WidowX env and any policy::
+
+    env = SITCOM(gym.make("WidowX-PutCarrotOnPlate-v0", image_size=64), policy)
+    obs, info = env.reset(seed=0)
+    obs, reward, terminated, truncated, info = env.step(None)   # or env.step(my_action)
+
+One ``step`` samples ``n`` first actions (the caller's action is one of them), rolls each
+candidate out ``horizon`` steps with the policy acting greedily, scores the final states,
+and executes the best sequence in the real env: all of it (``execute="plan"``) or its
+first ``k`` actions (``execute=k``; the next ``step`` replans).
+"""
+
+from __future__ import annotations
+
+import time
+
+import gymnasium as gym
+import numpy as np
+
+PLANNERS = ("envsim", "world_model")
+
+
+class SITCOM(gym.Wrapper):
+    """Plans every step with policy-guided rollouts and executes the best action sequence.
+
+    Args:
+        env: a WidowX env (wrapped or not). ``"envsim"`` needs ``get_sim_state``/``set_sim_state``.
+        policy: a :class:`~sitcom_gym.policies.protocol.Policy`; a shipped VLA name (``"sft"``,
+            ``"base"``) or checkpoint path (``load_policy``); a Stable-Baselines3 model
+            (``SB3Policy``; fed ``obs["state"]`` when its observation space is the state's);
+            or a callable ``obs -> action`` (``CallablePolicy``, candidates drawn with
+            Gaussian noise of 10% of the action bounds times ``temperature``).
+        planner: ``"envsim"`` (simulator snapshots), ``"world_model"`` (batched
+            ``WorldModelEnv`` rollouts) or an object with ``plan(...)``
+            (:class:`~sitcom_gym.planning.base.Planner`).
+        num_candidates: ``n``, the number of first actions (>= 1).
+        horizon: ``l``, the rollout length in control steps (>= 1).
+        temperature: sampling temperature of the first actions (the paper samples "with
+            high temperature"); rollouts after the first action are greedy.
+        reward: ``"task"`` | ``"oracle"`` | ``"learned"`` | an object with ``score(rollouts)``;
+            default: ``"task"`` for EnvSim, ``"oracle"`` for the world model. Ignored when
+            ``planner`` is an object (it carries its own reward).
+        execute: ``"plan"`` (run the whole chosen sequence) or an int ``k`` >= 1 (run its
+            first ``k`` actions, then the next ``step`` replans).
+        return_rollouts: put every candidate's rolled-out frames in ``info["rollouts"]``.
+        world_model: world-model checkpoint path or name for ``planner="world_model"``
+            (default: the shipped one).
+        workers: worker processes for EnvSim simulator steps (0: in-process).
+        seed: seed of the first-action sampling (policies that draw from their own RNG
+            are seeded through ``reset``).
+
+    ``step(action)`` returns the last real observation, the summed real reward, the real
+    ``terminated``/``truncated``, and ``info`` with the last real step's info (success
+    flags) plus ``executed_actions`` (k, 7), ``candidate_actions`` (n, l, 7),
+    ``candidate_scores`` (n,), ``chosen_index``, ``planning_time`` and ``execution_time``
+    in seconds (and ``rollouts`` (n, l + 1, H, W, 3) uint8 when asked).
+    """
+
+    def __init__(self, env: gym.Env, policy, planner="envsim", num_candidates: int = 5, horizon: int = 10,
+                 temperature: float = 1.0, reward=None, execute="plan", return_rollouts: bool = False,
+                 world_model=None, workers: int = 0, seed: int | None = None):
+        super().__init__(env)
+        self.num_candidates = _positive_int("num_candidates", num_candidates)
+        self.horizon = _positive_int("horizon", horizon)
+        if isinstance(temperature, bool) or not isinstance(temperature, (int, float, np.number)) \
+                or not np.isfinite(temperature) or temperature < 0:
+            raise ValueError(f"temperature must be a finite number >= 0, got {temperature!r}.")
+        self.temperature = float(temperature)
+        if execute == "plan":
+            self.execute = None
+        elif isinstance(execute, (int, np.integer)) and not isinstance(execute, bool) and execute >= 1:
+            self.execute = int(execute)
+        else:
+            raise ValueError(f"execute must be 'plan' or an int >= 1, got {execute!r}.")
+        self.return_rollouts = bool(return_rollouts)
+        self.policy = _as_policy(policy, env)
+        self._action_dim = int(np.prod(env.action_space.shape))
+        _check_policy_actions(self.policy, env, self._action_dim)
+        self.planner = _make_planner(planner, env, reward, world_model, workers)
+        self._rng = np.random.default_rng(seed)
+        self._obs = None
+
+    # ------------------------------------------------------------------ gym API
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        self.policy.reset()
+        self._obs = obs
+        return obs, info
+
+    def step(self, action=None):
+        if self._obs is None:
+            raise RuntimeError("Call reset() before step().")
+        first_actions = self._first_actions(self._obs, action)
+        horizon = min(self.horizon, self._remaining_steps())
+
+        t0 = time.perf_counter()
+        plan = self.planner.plan(self.env.unwrapped, self._obs, first_actions, self.policy, horizon,
+                                 return_rollouts=self.return_rollouts)
+        planning_time = time.perf_counter() - t0
+
+        chosen = plan.best_index
+        sequence = plan.actions[chosen][: self.execute or horizon]
+        total_reward, executed = 0.0, []
+        t0 = time.perf_counter()
+        for a in sequence:
+            obs, reward, terminated, truncated, info = self.env.step(a)
+            total_reward += float(reward)
+            executed.append(a)
+            if terminated or truncated:
+                break
+        self._obs = obs
+        info = dict(info, executed_actions=np.stack(executed), candidate_actions=plan.actions,
+                    candidate_scores=plan.scores, chosen_index=chosen, planning_time=planning_time,
+                    execution_time=time.perf_counter() - t0, planner_info=plan.info)
+        if self.return_rollouts:
+            info["rollouts"] = plan.frames
+        return obs, total_reward, terminated, truncated, info
+
+    def close(self):
+        close = getattr(self.planner, "close", None)
+        if callable(close):
+            close()
+        super().close()
+
+    # ------------------------------------------------------------------ helpers
+    def _first_actions(self, obs: dict, action) -> np.ndarray:
+        """The caller's action (if any) plus policy samples at ``temperature``: (n, 7)."""
+        from sitcom_gym.planning.base import replicate_observation
+        from sitcom_gym.policies.protocol import check_actions
+
+        proposals = []
+        if action is not None:
+            own = np.asarray(action, dtype=np.float32)
+            if own.shape != (self._action_dim,) or not np.all(np.isfinite(own)):
+                raise ValueError(f"step(action) needs a finite action of shape ({self._action_dim},) or None, "
+                                 f"got {np.asarray(action).tolist()!r}.")
+            proposals.append(np.clip(own, self.action_space.low, self.action_space.high)[None])
+        k = self.num_candidates - len(proposals)
+        if k > 0:
+            sampled = self.policy.sample(replicate_observation(obs, k), temperature=self.temperature)
+            proposals.append(check_actions(sampled, (k, self._action_dim), type(self.policy).__name__))
+        return np.concatenate(proposals).astype(np.float32)
+
+    def _remaining_steps(self) -> int:
+        """Control steps left before the real env's TimeLimit truncates (large if none)."""
+        env = self.env
+        while isinstance(env, gym.Wrapper):
+            if isinstance(env, gym.wrappers.TimeLimit):
+                return max(1, env._max_episode_steps - env._elapsed_steps)
+            env = env.env
+        return self.horizon
+
+
+def _positive_int(name: str, value) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name} must be an int >= 1, got {value!r}.")
+    return int(value)
+
+
+def _as_policy(policy, env):
+    """A protocol policy from a Policy, a shipped name/checkpoint path, an SB3 model or a callable."""
+    from sitcom_gym.policies import adapters
+    from sitcom_gym.policies.protocol import Policy
+
+    if isinstance(policy, Policy):
+        return policy
+    if isinstance(policy, str):
+        return adapters.load_policy(policy)
+    space = env.action_space
+    if callable(getattr(policy, "predict", None)):  # Stable-Baselines3 model
+        model_space = getattr(policy, "observation_space", None)
+        takes_state = (isinstance(model_space, gym.spaces.Box) and isinstance(env.observation_space, gym.spaces.Dict)
+                       and "state" in env.observation_space.spaces
+                       and model_space.shape == env.observation_space["state"].shape)
+        return adapters.SB3Policy(policy, obs_transform=(lambda o: o["state"]) if takes_state else None)
+    if callable(policy):
+        # Candidates of a deterministic function differ only by this noise (10% of the bounds).
+        noise = 0.1 * np.asarray(space.high, np.float32)
+        noise[-1] = 0.0
+        return adapters.CallablePolicy(policy, noise_std=noise, action_low=space.low, action_high=space.high)
+    raise TypeError(f"policy must be a Policy (act/sample/reset), a policy name such as 'sft', a Stable-Baselines3 "
+                    f"model or a callable obs -> action; got {type(policy).__name__}.")
+
+
+def _check_policy_actions(policy, env, action_dim: int) -> None:
+    """Raises ValueError when the policy's actions cannot be the env's actions."""
+    declared = getattr(policy, "action_space", None)
+    shape = getattr(declared, "shape", None) or getattr(policy, "action_shape", None)
+    if shape is not None:
+        if tuple(shape) != tuple(env.action_space.shape):
+            raise ValueError(f"Policy {type(policy).__name__} produces actions of shape {tuple(shape)}, "
+                             f"but the env expects {tuple(env.action_space.shape)}.")
+        return
+    # No declared shape: probe with one sample observation. Policies that need a reset
+    # env to act (e.g. privileged experts) are checked on their first real step instead.
+    from sitcom_gym.planning.base import replicate_observation
+
+    try:
+        probe = np.asarray(policy.sample(replicate_observation(env.observation_space.sample(), 1), temperature=0.0))
+    except Exception:
+        return
+    if probe.shape != (1, action_dim):
+        raise ValueError(f"Policy {type(policy).__name__} returned actions of shape {probe.shape[1:]} for one "
+                         f"observation, but the env expects ({action_dim},).")
+
+
+def _make_planner(planner, env, reward, world_model, workers):
+    from sitcom_gym.planning.base import Planner
+
+    if isinstance(planner, Planner):
+        return planner
+    if planner == "envsim":
+        from sitcom_gym.planning.envsim import EnvSimPlanner, require_sim_state
+
+        require_sim_state(env)
+        return EnvSimPlanner(reward=reward or "task", workers=workers)
+    if planner == "world_model":
+        from sitcom_gym.planning.imagined import WorldModelPlanner
+
+        return WorldModelPlanner.for_env(env, world_model=world_model, reward=reward or "oracle")
+    raise ValueError(f"planner must be one of {PLANNERS} or an object with plan(...), got {planner!r}.")

@@ -1,0 +1,204 @@
+"""The SITCOM wrapper: planning semantics, execution, adapters and constructor errors."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import sitcom_gym
+from sitcom_gym.planning.base import PlanResult
+from sitcom_gym.planning.envsim import EnvSimPlanner
+
+from planning.conftest import ReachPolicy
+
+
+def make_env(**kwargs):
+    return gym.make("WidowX-PutCarrotOnPlate-v0", image_size=64, **kwargs)
+
+
+class RecordingPlanner(EnvSimPlanner):
+    """EnvSim that remembers what it was asked and checks the real env is untouched."""
+
+    def __init__(self):
+        super().__init__()
+        self.calls = []
+
+    def plan(self, real_env, obs, first_actions, policy, horizon, return_rollouts=False):
+        before = real_env.get_sim_state()
+        result = super().plan(real_env, obs, first_actions, policy, horizon, return_rollouts)
+        self.calls.append({"first_actions": first_actions.copy(), "horizon": horizon,
+                           "unchanged": real_env.get_sim_state().equals(before), "result": result})
+        return result
+
+
+@pytest.fixture(scope="module")
+def env():
+    e = make_env()
+    yield e
+    e.close()
+
+
+def test_lazy_export_and_cheap_import():
+    import subprocess
+    import sys
+
+    code = "import sys, sitcom_gym; assert 'torch' not in sys.modules and 'mujoco' not in sys.modules; print('ok')"
+    assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True).stdout.strip() == "ok"
+    from sitcom_gym.wrapper import SITCOM
+
+    assert sitcom_gym.SITCOM is SITCOM
+
+
+def test_step_plans_and_executes_argmax(env):
+    planner = RecordingPlanner()
+    wrapped = sitcom_gym.SITCOM(env, ReachPolicy(), planner=planner, num_candidates=4, horizon=3)
+    wrapped.reset(seed=0)
+    start = env.unwrapped.get_sim_state()
+    own = np.array([0.02, 0.0, -0.01, 0, 0, 0, 1], np.float32)
+    obs, reward, terminated, truncated, info = wrapped.step(own)
+    call = planner.calls[-1]
+    assert call["unchanged"]  # planning left the real simulator bit-identical
+    np.testing.assert_array_equal(call["first_actions"][0], own)  # the caller's action is a candidate
+    assert call["first_actions"].shape == (4, 7) and len(np.unique(call["first_actions"], axis=0)) == 4
+    scores = info["candidate_scores"]
+    assert scores.shape == (4,) and info["chosen_index"] == int(np.argmax(scores))
+    np.testing.assert_array_equal(info["executed_actions"], info["candidate_actions"][info["chosen_index"]])
+    assert info["executed_actions"].shape == (3, 7)
+    assert info["planning_time"] > 0 and info["execution_time"] > 0
+    for flag in ("is_success", "is_grasped", "partial_success"):
+        assert flag in info
+    # the real env ran the chosen sequence: replaying it from the start reproduces obs and reward
+    env.unwrapped.set_sim_state(start)
+    total = 0.0
+    for a in info["executed_actions"]:
+        o, r, *_ = env.unwrapped.step(a)
+        total += r
+    np.testing.assert_array_equal(o["image"], obs["image"])
+    assert total == pytest.approx(reward, abs=1e-12)
+    assert reward != 0 and not terminated and not truncated
+
+
+def test_n1_temperature0_executes_what_the_policy_would(env):
+    policy = ReachPolicy()
+    wrapped = sitcom_gym.SITCOM(env, policy, num_candidates=1, horizon=4, temperature=0.0)
+    wrapped.reset(seed=3)
+    start = env.unwrapped.get_sim_state()
+    _, _, _, _, info = wrapped.step(None)
+    env.unwrapped.set_sim_state(start)
+    o = env.unwrapped.observation()
+    for executed in info["executed_actions"]:
+        expected = policy.act(o)
+        np.testing.assert_array_equal(executed, expected)
+        o, *_ = env.unwrapped.step(expected)
+    assert len(info["executed_actions"]) == 4
+
+
+def test_execute_k_replans_after_k_steps(env):
+    planner = RecordingPlanner()
+    wrapped = sitcom_gym.SITCOM(env, ReachPolicy(), planner=planner, num_candidates=3, horizon=5, execute=2)
+    wrapped.reset(seed=1)
+    _, _, _, _, info1 = wrapped.step(None)
+    assert len(info1["executed_actions"]) == 2
+    np.testing.assert_array_equal(info1["executed_actions"], info1["candidate_actions"][info1["chosen_index"], :2])
+    assert env._elapsed_steps == 2
+    _, _, _, _, info2 = wrapped.step(None)
+    assert len(planner.calls) == 2 and env._elapsed_steps == 4
+    assert info2["candidate_actions"].shape == (3, 5, 7)
+
+
+def test_stops_when_the_real_episode_ends():
+    e = gym.make("WidowX-PutCarrotOnPlate-v0", image_size=64, max_episode_steps=5)
+    wrapped = sitcom_gym.SITCOM(e, ReachPolicy(), num_candidates=2, horizon=3)
+    wrapped.reset(seed=0)
+    _, _, _, truncated, info = wrapped.step(None)
+    assert not truncated and len(info["executed_actions"]) == 3
+    _, _, _, truncated, info = wrapped.step(None)  # only 2 steps left: planned and executed 2
+    assert truncated and len(info["executed_actions"]) == 2 and info["candidate_actions"].shape[1] == 2
+    e.close()
+
+
+def test_return_rollouts(env):
+    wrapped = sitcom_gym.SITCOM(env, ReachPolicy(), num_candidates=2, horizon=2, return_rollouts=True)
+    obs, _ = wrapped.reset(seed=0)
+    _, _, _, _, info = wrapped.step(None)
+    assert info["rollouts"].shape == (2, 3, 64, 64, 3) and info["rollouts"].dtype == np.uint8
+    np.testing.assert_array_equal(info["rollouts"][:, 0], np.stack([obs["image"]] * 2))
+    wrapped_plain = sitcom_gym.SITCOM(env, ReachPolicy(), num_candidates=2, horizon=2)
+    wrapped_plain.reset(seed=0)
+    assert "rollouts" not in wrapped_plain.step(None)[4]
+
+
+def test_wraps_a_callable(env):
+    calls = []
+
+    def fn(obs):
+        calls.append(1)
+        return np.array([0.01, 0, 0, 0, 0, 0, 1], np.float32)
+
+    wrapped = sitcom_gym.SITCOM(env, fn, num_candidates=3, horizon=2)
+    wrapped.reset(seed=0)
+    _, _, _, _, info = wrapped.step(None)
+    first = info["candidate_actions"][:, 0]
+    assert len(np.unique(first, axis=0)) == 3  # noise makes the candidates differ
+    assert np.all(first >= env.action_space.low) and np.all(first <= env.action_space.high)
+
+
+def test_wraps_an_sb3_model_trained_on_state():
+    from stable_baselines3 import PPO
+
+    train_env = gym.wrappers.TransformObservation(
+        make_env(max_episode_steps=32), lambda o: o["state"], gym.spaces.Box(-np.inf, np.inf, (7,), np.float32))
+    model = PPO("MlpPolicy", train_env, n_steps=64, batch_size=32, n_epochs=1, seed=0, device="cpu")
+    model.learn(total_timesteps=128)
+    assert model.num_timesteps >= 128
+    e = make_env()
+    wrapped = sitcom_gym.SITCOM(e, model, num_candidates=3, horizon=2)
+    wrapped.reset(seed=0)
+    _, reward, _, _, info = wrapped.step(None)
+    assert info["candidate_actions"].shape == (3, 2, 7) and np.isfinite(reward)
+    # greedy rollout steps are the model's deterministic actions on the rolled-out state
+    assert len(np.unique(info["candidate_actions"][:, 0], axis=0)) == 3
+    e.close()
+    train_env.close()
+
+
+def test_constructor_errors(env):
+    policy = ReachPolicy()
+    with pytest.raises(ValueError, match="num_candidates"):
+        sitcom_gym.SITCOM(env, policy, num_candidates=0)
+    with pytest.raises(ValueError, match="horizon"):
+        sitcom_gym.SITCOM(env, policy, horizon=0)
+    with pytest.raises(ValueError, match="temperature"):
+        sitcom_gym.SITCOM(env, policy, temperature=float("nan"))
+    with pytest.raises(ValueError, match="execute"):
+        sitcom_gym.SITCOM(env, policy, execute=0)
+    with pytest.raises(ValueError, match="planner"):
+        sitcom_gym.SITCOM(env, policy, planner="magic")
+    with pytest.raises(TypeError, match="get_sim_state"):
+        pendulum = gym.make("Pendulum-v1")
+        sitcom_gym.SITCOM(pendulum, lambda o: np.zeros(1, np.float32), planner="envsim")
+    with pytest.raises(TypeError, match="policy"):
+        sitcom_gym.SITCOM(env, 42)
+
+    class SixDof(ReachPolicy):
+        def sample(self, obs_batch, temperature=1.0):
+            return super().sample(obs_batch, temperature)[:, :6]
+
+    with pytest.raises(ValueError, match=r"shape \(6,\)"):
+        sitcom_gym.SITCOM(env, SixDof())
+
+    class Declared(ReachPolicy):
+        action_shape = (4,)
+
+    with pytest.raises(ValueError, match=r"\(4,\)"):
+        sitcom_gym.SITCOM(env, Declared())
+
+
+def test_step_errors(env):
+    wrapped = sitcom_gym.SITCOM(make_env(), ReachPolicy(), num_candidates=2, horizon=2)
+    with pytest.raises(RuntimeError, match="reset"):
+        wrapped.step(None)
+    wrapped.reset(seed=0)
+    with pytest.raises(ValueError, match="action"):
+        wrapped.step(np.zeros(3))
+    with pytest.raises(ValueError, match="action"):
+        wrapped.step(np.full(7, np.nan))
