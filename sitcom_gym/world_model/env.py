@@ -1,0 +1,158 @@
+"""``WorldModelEnv``: the learned dynamics model as a TorchRL environment.
+
+A thin :class:`torchrl.envs.EnvBase` around :class:`PatchDynamicsModel`:
+
+* keys: ``"pixels"`` (H, W, 3) uint8, ``"state"`` (7,) float32, ``"action"`` (7,)
+  bounded as the real task env's action space, ``("next", "reward")`` (..., 1), and
+  ``"instruction"`` (non-tensor string) carried along unchanged;
+* the env is built with ``batch_size=[]`` (specs without batch dims) and is fed
+  tensordicts of any leading shape ``[B]`` or ``[B, C]``. TorchRL's ``CEMPlanner``
+  expands the tensordict to ``[B, candidates]``, which fails on an env whose
+  ``batch_size`` is non-empty, so the batch lives in the data, not the env;
+* :meth:`reset_from_observation` starts ``n`` entries from one real observation
+  (SITCOM's n candidates);
+* every step of every entry runs as **one** batched forward pass of the model;
+* reward: zeros, or ``reward_fn(pixels, state, action) -> (N,)`` / ``(N, 1)`` — a task
+  or learned reward (the SITCOM planner may instead score final states itself).
+  The world model never ends an episode (done/terminated are always False).
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Bounded, Composite, NonTensor, Unbounded
+from torchrl.envs import EnvBase
+
+from sitcom_gym.world_model.dynamics import ACTION_DIM, STATE_DIM, PatchDynamicsModel
+
+RewardFn = Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
+
+
+class WorldModelEnv(EnvBase):
+    """TorchRL env whose transitions are imagined by a learned dynamics model.
+
+    Args:
+        model: the dynamics model (put in eval mode; gradients are not tracked).
+        action_low, action_high: action bounds (7,), e.g. the real env's
+            ``action_space.low/high``; defaults to ``sitcom_gym.envs.base`` bounds.
+        reward_fn: optional reward on the *next* state; ``None`` gives zero reward.
+        instruction: default language instruction carried in the tensordict.
+    """
+
+    def __new__(cls, *args, **kwargs):
+        # Not batch-locked (as torchrl's ModelBasedEnvBase): tensordicts of any batch shape step.
+        return super().__new__(cls, *args, _inplace_update=False, _batch_locked=False, **kwargs)
+
+    def __init__(self, model: PatchDynamicsModel, action_low=None, action_high=None,
+                 reward_fn: RewardFn | None = None, instruction: str = ""):
+        super().__init__(device="cpu", batch_size=torch.Size([]))
+        self.model = model.eval()
+        self.reward_fn = reward_fn
+        self.instruction = instruction
+        if action_low is None or action_high is None:
+            from sitcom_gym.envs.base import ACTION_HIGH, ACTION_LOW
+
+            action_low, action_high = ACTION_LOW, ACTION_HIGH
+        low = torch.as_tensor(np.asarray(action_low, np.float32))
+        high = torch.as_tensor(np.asarray(action_high, np.float32))
+        if low.shape != (ACTION_DIM,) or high.shape != (ACTION_DIM,):
+            raise ValueError(f"Action bounds must have shape ({ACTION_DIM},), got {tuple(low.shape)}, {tuple(high.shape)}.")
+        s = model.image_size
+        self.observation_spec = Composite(
+            pixels=Bounded(0, 255, (s, s, 3), dtype=torch.uint8),
+            state=Unbounded((STATE_DIM,), dtype=torch.float32),
+            instruction=NonTensor(shape=(), example_data=""),
+        )
+        self.action_spec = Bounded(low, high, (ACTION_DIM,), dtype=torch.float32)
+        self.reward_spec = Unbounded((1,), dtype=torch.float32)
+
+    @classmethod
+    def from_gym_env(cls, model: PatchDynamicsModel, env, reward_fn: RewardFn | None = None) -> "WorldModelEnv":
+        """Copies the action bounds of a real (gymnasium) task env and checks its frame size."""
+        space = env.action_space
+        img_shape = env.observation_space["image"].shape
+        if tuple(img_shape) != (model.image_size, model.image_size, 3):
+            raise ValueError(f"The env renders {img_shape} frames but the model takes "
+                             f"({model.image_size}, {model.image_size}, 3).")
+        return cls(model, space.low, space.high, reward_fn)
+
+    # ------------------------------------------------------------------ public helpers
+    def reset_from_observation(self, obs: dict, n: int) -> TensorDictBase:
+        """Resets ``n`` entries to one real observation (dict with ``image``, ``state``, ``instruction``).
+
+        Returns:
+            A tensordict of batch size ``[n]`` to pass to ``rollout(..., tensordict=td,
+            auto_reset=False)`` or to a torchrl planner.
+        """
+        if n < 1:
+            raise ValueError(f"n must be >= 1, got {n}.")
+        image = torch.as_tensor(np.asarray(obs["image"]))
+        state = torch.as_tensor(np.asarray(obs["state"], np.float32))
+        self._check_frames(image.unsqueeze(0))
+        td = TensorDict({"pixels": image.expand(n, *image.shape).clone(),
+                         "state": state.expand(n, *state.shape).clone()}, batch_size=[n])
+        td.set_non_tensor("instruction", str(obs.get("instruction", self.instruction)))
+        # EnvBase.reset insists on tensordict.batch_size == env.batch_size ([]); the batch lives
+        # in the data here, so the reset tensordict is built directly (rollout accepts it).
+        return self._reset(td)
+
+    # ------------------------------------------------------------------ EnvBase
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        batch = tensordict.batch_size if tensordict is not None else torch.Size([])
+        s = self.model.image_size
+        if tensordict is not None and "pixels" in tensordict.keys():
+            pixels = tensordict.get("pixels")
+            self._check_frames(pixels.reshape(-1, *pixels.shape[len(batch):]))
+            state = tensordict.get("state") if "state" in tensordict.keys() else \
+                self.model.state_mean.expand(*batch, STATE_DIM).clone()
+        else:  # no start frame given: a blank frame at the mean proprio state
+            pixels = torch.zeros(*batch, s, s, 3, dtype=torch.uint8)
+            state = self.model.state_mean.expand(*batch, STATE_DIM).clone()
+        instruction = self.instruction
+        if tensordict is not None and "instruction" in tensordict.keys():
+            instruction = tensordict.get("instruction")
+        out = TensorDict({"pixels": pixels.clone(), "state": state.to(torch.float32).clone(),
+                          "done": torch.zeros(*batch, 1, dtype=torch.bool),
+                          "terminated": torch.zeros(*batch, 1, dtype=torch.bool)}, batch_size=batch)
+        out.set_non_tensor("instruction", instruction)
+        return out
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        batch = tensordict.batch_size
+        pixels, state, action = tensordict.get("pixels"), tensordict.get("state"), tensordict.get("action")
+        lead = pixels.shape[:-3]
+        if action.shape != (*lead, ACTION_DIM):
+            raise ValueError(f"Action batch {tuple(action.shape)} does not match the env's batch "
+                             f"{tuple(lead)} (expected {(*lead, ACTION_DIM)}).")
+        flat_pixels = pixels.reshape(-1, *pixels.shape[-3:])
+        frames = self._check_frames(flat_pixels)
+        with torch.no_grad():  # one batched forward pass for all entries
+            next_frames, next_state = self.model._step(frames, state.reshape(-1, STATE_DIM).float(),
+                                                       action.reshape(-1, ACTION_DIM).float())
+            next_pixels = next_frames.mul(255).round().to(torch.uint8).permute(0, 2, 3, 1)
+            if self.reward_fn is None:
+                reward = torch.zeros(next_pixels.shape[0], 1)
+            else:
+                reward = torch.as_tensor(self.reward_fn(next_pixels, next_state, action.reshape(-1, ACTION_DIM)),
+                                         dtype=torch.float32).reshape(-1, 1)
+        out = TensorDict({
+            "pixels": next_pixels.reshape(pixels.shape),
+            "state": next_state.reshape(*lead, STATE_DIM),
+            "reward": reward.reshape(*lead, 1),
+            "done": torch.zeros(*lead, 1, dtype=torch.bool),
+            "terminated": torch.zeros(*lead, 1, dtype=torch.bool),
+        }, batch_size=batch)
+        if "instruction" in tensordict.keys():
+            out.set_non_tensor("instruction", tensordict.get("instruction"))
+        return out
+
+    def _set_seed(self, seed: int | None) -> None:
+        return None  # the model is deterministic: nothing to seed
+
+    def _check_frames(self, pixels: torch.Tensor) -> torch.Tensor:
+        """(N, H, W, 3) uint8 -> float (N, 3, H, W), rejecting wrong sizes and dtypes."""
+        return self.model.frames_to_tensor(pixels)

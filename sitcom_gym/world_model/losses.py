@@ -1,0 +1,112 @@
+"""Training loss of the dynamics model: L1 on pixels + a perceptual (LPIPS) term + L1 on state.
+
+The paper trains with L1 + LPIPS. The official ``lpips`` package downloads its AlexNet
+backbone at first use, which fails offline; ``stlpips-pytorch`` ships complete
+shift-tolerant LPIPS weights and loads offline, so it is the perceptual loss used here.
+If it cannot be imported and its weight is non-zero, :func:`make_perceptual_loss`
+raises: the loss is never swapped or dropped silently. The name of the perceptual
+loss in use is :attr:`DynamicsLoss.perceptual_name` (trainers log it).
+
+LPIPS costs more than the dynamics model itself on the CPU, so it is budgeted: it is
+evaluated on at most ``perceptual_batch`` samples of a batch, every
+``perceptual_every``-th call (its weight is scaled so its average contribution equals
+``perceptual_weight``).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+PERCEPTUAL_LOSSES = ("stlpips_alex_shift_tolerant", "none")
+
+
+class PerceptualLossUnavailable(RuntimeError):
+    """The requested perceptual loss cannot be built (package missing or broken)."""
+
+
+def make_perceptual_loss(name: str = "stlpips_alex_shift_tolerant") -> nn.Module | None:
+    """Builds a frozen perceptual distance ``f(x, y) -> (B,)`` on images in [-1, 1].
+
+    Args:
+        name: one of :data:`PERCEPTUAL_LOSSES`; ``"none"`` returns None.
+
+    Raises:
+        ValueError: unknown name.
+        PerceptualLossUnavailable: ``stlpips-pytorch`` (or its undeclared dependencies
+            IPython and torchsummary) is not installed.
+    """
+    if name not in PERCEPTUAL_LOSSES:
+        raise ValueError(f"Unknown perceptual loss {name!r}; choose one of {PERCEPTUAL_LOSSES}.")
+    if name == "none":
+        return None
+    try:
+        from stlpips_pytorch import stlpips
+    except ImportError as err:
+        raise PerceptualLossUnavailable(
+            f"Perceptual loss {name!r} needs the 'stlpips-pytorch' package (and IPython, torchsummary), "
+            f"which could not be imported ({err}). Install them (`pip install stlpips-pytorch ipython "
+            f"torchsummary`) or set perceptual_weight to 0 to train with L1 only.") from err
+    import contextlib
+    import io
+
+    with contextlib.redirect_stdout(io.StringIO()):  # it prints a banner while loading
+        net = stlpips.LPIPS(net="alex", variant="shift_tolerant", verbose=False)
+    net.requires_grad_(False)  # it leaves its weights trainable
+    return net.eval()
+
+
+class DynamicsLoss(nn.Module):
+    """``l1_weight * L1(frames) + perceptual_weight * LPIPS(frames) + state_weight * L1(state)``.
+
+    Args:
+        l1_weight, perceptual_weight, state_weight: loss weights.
+        perceptual: name of the perceptual loss (see :func:`make_perceptual_loss`); a zero
+            weight never builds it.
+        perceptual_batch: at most this many samples per call go through LPIPS.
+        perceptual_every: LPIPS runs on every k-th call only (weight scaled by k).
+    """
+
+    def __init__(self, l1_weight: float = 1.0, perceptual_weight: float = 0.2, state_weight: float = 1.0,
+                 perceptual: str = "stlpips_alex_shift_tolerant", perceptual_batch: int = 4,
+                 perceptual_every: int = 4):
+        super().__init__()
+        for key, value in (("l1_weight", l1_weight), ("perceptual_weight", perceptual_weight),
+                           ("state_weight", state_weight)):
+            if value < 0:
+                raise ValueError(f"{key} must be >= 0, got {value}.")
+        if perceptual_batch < 1 or perceptual_every < 1:
+            raise ValueError(f"perceptual_batch and perceptual_every must be >= 1, got "
+                             f"{perceptual_batch}, {perceptual_every}.")
+        self.l1_weight, self.perceptual_weight, self.state_weight = l1_weight, perceptual_weight, state_weight
+        self.perceptual_batch, self.perceptual_every = perceptual_batch, perceptual_every
+        self.perceptual_net = make_perceptual_loss(perceptual) if perceptual_weight > 0 else None
+        self.perceptual_name = perceptual if self.perceptual_net is not None else "none"
+        self._calls = 0
+
+    def forward(self, pred_frames, true_frames, pred_state, true_state, state_std=None) -> tuple[torch.Tensor, dict]:
+        """Loss over frames ``(..., 3, H, W)`` in [0, 1] and states ``(..., 7)``.
+
+        Args:
+            state_std: optional (7,) scale; state errors are divided by it so all dims count.
+
+        Returns:
+            ``(loss, terms)`` where ``terms`` holds floats for logging.
+        """
+        l1 = (pred_frames - true_frames).abs().mean()
+        diff = pred_state - true_state
+        if state_std is not None:
+            diff = diff / state_std
+        state_l1 = diff.abs().mean()
+        loss = self.l1_weight * l1 + self.state_weight * state_l1
+        terms = {"l1": l1.item(), "state_l1": state_l1.item()}
+        if self.perceptual_net is not None and self._calls % self.perceptual_every == 0:
+            p = pred_frames.reshape(-1, *pred_frames.shape[-3:])
+            t = true_frames.reshape(-1, *true_frames.shape[-3:])
+            idx = torch.linspace(0, p.shape[0] - 1, min(self.perceptual_batch, p.shape[0])).long()
+            lp = self.perceptual_net(p[idx] * 2 - 1, t[idx] * 2 - 1).mean()
+            loss = loss + self.perceptual_weight * self.perceptual_every * lp
+            terms["lpips"] = lp.item()
+        self._calls += 1
+        terms["loss"] = loss.item()
+        return loss, terms

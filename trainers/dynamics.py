@@ -1,0 +1,197 @@
+"""Train the patch-transformer dynamics model (world model).
+
+Three uses of one trainer, chosen by config (see ``configs/dynamics_*.yaml``):
+
+* **pretraining** on bridge-domain episodes (stand-in for BridgeV2), from scratch;
+* **fine-tuning** on in-domain sim episodes, successes *and* failures, from the base
+  checkpoint (``init_checkpoint``);
+* **DAgger-style multi-step training**: ``l_train`` > 1 unrolls the model on its own
+  predictions for ``l_train`` steps with a loss at every step (``l_train = 1`` is
+  plain one-step teacher forcing).
+
+Usage::
+
+    python -m sitcom_gym.trainers.dynamics --config configs/dynamics_pretrain.yaml
+    python -m sitcom_gym.trainers.dynamics --help
+
+The run folder gets ``checkpoint.pt`` (weights + optimizer + step, written atomically
+every ``checkpoint_every`` steps; a rerun with the same ``out_dir`` resumes from it),
+``model.pt`` (weights only, the file to ship) and ``metrics.jsonl``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from sitcom_gym.trainers.common import (
+    MetricsLog, config_dict, load_checkpoint, parse_config, progress, save_checkpoint, seed_everything)
+
+TRAIN_KIND = "sitcom_dynamics_train"
+
+
+@dataclasses.dataclass
+class DynamicsTrainConfig:
+    """Train the world model (f_dyn) on episode folders."""
+
+    data_dirs: tuple[str, ...] = ("outputs/data/bridge_expert",)
+    out_dir: str = "outputs/runs/dynamics_pretrain"
+    init_checkpoint: str = ""  # fine-tune from these weights (empty: from scratch)
+    holdout_every: int = 10  # every k-th episode file is held out for evaluation
+    max_episodes: int = 0  # per folder, 0 = all (tiny runs in tests)
+    seed: int = 0
+    num_threads: int = 1  # the machine is shared: 1-2 threads
+    # optimisation
+    steps: int = 4000
+    max_minutes: float = 0.0  # stop (and save) after this wall time; 0 = no limit
+    batch_size: int = 32
+    lr: float = 1e-3
+    weight_decay: float = 0.01
+    warmup_steps: int = 100
+    grad_clip: float = 1.0
+    l_train: int = 1  # unroll length on own predictions (DAgger); 1 = one-step training
+    # loss
+    l1_weight: float = 1.0
+    perceptual: str = "stlpips_alex_shift_tolerant"
+    perceptual_weight: float = 0.2
+    perceptual_batch: int = 4
+    perceptual_every: int = 4
+    state_weight: float = 1.0
+    # model (ignored when init_checkpoint is given: its architecture is used)
+    image_size: int = 64
+    patch_size: int = 8
+    dim: int = 96
+    heads: int = 4
+    encoder_layers: int = 2
+    decoder_layers: int = 2
+    mlp_ratio: int = 2
+    # bookkeeping
+    checkpoint_every: int = 250
+    log_every: int = 25
+
+    def validate(self) -> None:
+        if self.l_train < 1:
+            raise ValueError(f"l_train must be >= 1, got {self.l_train}.")
+        if self.steps < 1 or self.batch_size < 1:
+            raise ValueError(f"steps and batch_size must be >= 1, got {self.steps}, {self.batch_size}.")
+        if self.lr <= 0:
+            raise ValueError(f"lr must be > 0, got {self.lr}.")
+
+
+def lr_at(step: int, cfg: DynamicsTrainConfig) -> float:
+    """Linear warmup then cosine decay to 10% of ``cfg.lr``."""
+    if step < cfg.warmup_steps:
+        return cfg.lr * (step + 1) / cfg.warmup_steps
+    progress_frac = (step - cfg.warmup_steps) / max(1, cfg.steps - cfg.warmup_steps)
+    return cfg.lr * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * min(1.0, progress_frac))))
+
+
+def train(cfg: DynamicsTrainConfig) -> dict:
+    """Runs (or resumes) one training run; returns a summary dict."""
+    import torch
+
+    from sitcom_gym.world_model.data import dataset_files, load_episodes
+    from sitcom_gym.world_model.dynamics import DynamicsConfig, PatchDynamicsModel, unroll
+    from sitcom_gym.world_model.losses import DynamicsLoss
+
+    torch.set_num_threads(cfg.num_threads)
+    seed_everything(cfg.seed)
+    out_dir = Path(cfg.out_dir)
+    ckpt_path = out_dir / "checkpoint.pt"
+
+    # ---- model: from scratch, from a base checkpoint, or resumed
+    if cfg.init_checkpoint:
+        model = PatchDynamicsModel.from_checkpoint(cfg.init_checkpoint, image_size=cfg.image_size).train()
+    else:
+        model = PatchDynamicsModel(DynamicsConfig(cfg.image_size, cfg.patch_size, cfg.dim, cfg.heads,
+                                                  cfg.encoder_layers, cfg.decoder_layers, cfg.mlp_ratio)).train()
+    loss_fn = DynamicsLoss(cfg.l1_weight, cfg.perceptual_weight, cfg.state_weight, cfg.perceptual,
+                           cfg.perceptual_batch, cfg.perceptual_every)
+
+    # ---- data (the frame size is checked against the model's)
+    files = dataset_files(cfg.data_dirs, cfg.holdout_every, "train", cfg.max_episodes)
+    data = load_episodes(files, image_size=model.image_size, min_steps=cfg.l_train)
+    if not cfg.init_checkpoint:
+        model.set_state_stats(np.concatenate(data.states))
+    windows = data.windows(cfg.l_train)
+
+    optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    start_step, elapsed_before = 0, 0.0
+    if ckpt_path.exists():
+        state = load_checkpoint(ckpt_path, expected_kind=TRAIN_KIND)
+        saved = {k: v for k, v in state["train_config"].items() if k not in ("steps", "max_minutes")}
+        now = {k: v for k, v in config_dict(cfg).items() if k not in ("steps", "max_minutes")}
+        if saved != now:
+            diff = sorted(k for k in now if saved.get(k) != now[k])
+            raise ValueError(f"{ckpt_path} was written by a run with a different config (fields {diff}); "
+                             f"use another out_dir or delete it.")
+        model.load_state_dict(state["model"]["model"])
+        optimizer.load_state_dict(state["optimizer"])
+        torch.set_rng_state(state["torch_rng"])
+        start_step, elapsed_before = int(state["step"]), float(state["elapsed_s"])
+    rng = np.random.default_rng([cfg.seed, start_step])
+    log = MetricsLog(out_dir / "metrics.jsonl", resume_step=start_step if start_step else None)
+    if not start_step:
+        log.log(step=0, event="start", perceptual_loss=loss_fn.perceptual_name, episodes=len(data),
+                transitions=data.num_transitions, windows=len(windows), parameters=model.num_parameters(),
+                config=config_dict(cfg))
+
+    def save(step: int, elapsed: float) -> None:
+        save_checkpoint(ckpt_path, {"kind": TRAIN_KIND, "step": step, "elapsed_s": elapsed,
+                                    "train_config": config_dict(cfg), "model": model.checkpoint_state(),
+                                    "optimizer": optimizer.state_dict(), "torch_rng": torch.get_rng_state()})
+
+    # ---- train
+    t0 = time.perf_counter()
+    done, terms, window_terms = start_step, {}, {}
+    bar = progress(range(start_step, cfg.steps), initial=start_step, total=cfg.steps, desc="dynamics")
+    for step in bar:
+        for group in optimizer.param_groups:
+            group["lr"] = lr_at(step, cfg)
+        pairs = windows[rng.integers(0, len(windows), cfg.batch_size)]
+        imgs, states, actions = data.gather(pairs, cfg.l_train)
+        frames = torch.from_numpy(imgs).permute(0, 1, 4, 2, 3).float().div_(255.0)  # (B, L+1, 3, H, W)
+        states_t, actions_t = torch.from_numpy(states), torch.from_numpy(actions)
+        pred_frames, pred_states = unroll(model, frames[:, 0], states_t[:, 0], actions_t)
+        loss, terms = loss_fn(pred_frames, frames[:, 1:], pred_states, states_t[:, 1:], model.state_std)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
+        optimizer.step()
+        done = step + 1
+        elapsed = elapsed_before + time.perf_counter() - t0
+        for key, value in terms.items():  # mean of each term since the last log line
+            window_terms.setdefault(key, []).append(value)
+        if done % cfg.log_every == 0 or done == cfg.steps:
+            means = {k: float(np.mean(v)) for k, v in window_terms.items()}
+            log.log(step=done, lr=lr_at(step, cfg), elapsed_s=elapsed, **means)
+            bar.set_postfix(loss=f"{means['loss']:.4f}", l1=f"{means['l1']:.4f}")
+            window_terms = {}
+        if done % cfg.checkpoint_every == 0:
+            save(done, elapsed)
+        if cfg.max_minutes and elapsed > cfg.max_minutes * 60:
+            break
+    elapsed = elapsed_before + time.perf_counter() - t0
+    save(done, elapsed)
+    save_checkpoint(out_dir / "model.pt", model.checkpoint_state(
+        trained_steps=done, train_seconds=elapsed, perceptual_loss=loss_fn.perceptual_name,
+        l_train=cfg.l_train, data_dirs=list(cfg.data_dirs), init_checkpoint=cfg.init_checkpoint))
+    summary = {"steps": done, "train_seconds": elapsed, "perceptual_loss": loss_fn.perceptual_name,
+               "final_loss": terms.get("loss")}
+    log.log(step=done, event="end", **summary)
+    return summary
+
+
+def main(argv=None) -> None:
+    cfg = parse_config(DynamicsTrainConfig, argv)
+    summary = train(cfg)
+    print(f"dynamics: {summary['steps']} steps in {summary['train_seconds'] / 60:.1f} min "
+          f"(perceptual loss: {summary['perceptual_loss']}) -> {Path(cfg.out_dir) / 'model.pt'}")
+
+
+if __name__ == "__main__":
+    main()
