@@ -1,6 +1,6 @@
 """Speed of the WidowX task envs on this machine: rendering, control steps, state snapshots.
 
-Prints, per task and image size: renders/s, control steps/s (IK + 100 physics steps +
+Prints, per task and image size (best of 5 timed chunks each): renders/s, control steps/s (IK + 100 physics steps +
 one render), and the cost of a sim-state save+restore, also as a fraction of a control
 step. Targets on 2 CPU cores: >= 60 control steps/s at 128 px; save+restore < 1% of a step.
 
@@ -23,21 +23,20 @@ def measure(task: str, size: int, steps: int) -> dict:
     rng = np.random.default_rng(0)
     actions = rng.uniform(env.action_space.low, env.action_space.high, (steps, 7)).astype(np.float32) * 0.3
 
-    t = time.perf_counter()
-    for _ in range(steps):
-        env.render()
-    renders = steps / (time.perf_counter() - t)
+    # Best of 5 chunks (timeit's convention): the machine is shared, and the minimum is the
+    # figure least inflated by other processes.
+    def best(fn, reps):
+        times = []
+        for _ in range(5):
+            t = time.perf_counter()
+            for i in range(reps):
+                fn(i)
+            times.append((time.perf_counter() - t) / reps)
+        return min(times)
 
-    t = time.perf_counter()
-    for a in actions:
-        env.step(a)
-    step_s = (time.perf_counter() - t) / steps
-
-    reps = 2000
-    t = time.perf_counter()
-    for _ in range(reps):
-        env.set_sim_state(env.get_sim_state())
-    snap_s = (time.perf_counter() - t) / reps
+    renders = 1 / best(lambda i: env.render(), steps // 5)
+    step_s = best(lambda i: env.step(actions[i]), steps // 5)
+    snap_s = best(lambda i: env.set_sim_state(env.get_sim_state()), 400)
     env.close()
     return {"renders_per_s": renders, "steps_per_s": 1 / step_s, "snapshot_us": snap_s * 1e6,
             "snapshot_frac": snap_s / step_s}

@@ -66,14 +66,15 @@ class WidowXEnv(gym.Env):
         domain: ``"sim"`` (evaluation look) or ``"bridge"`` (BridgeV2 stand-in look).
         image_size: int or (height, width) of the camera image, default 128.
         terminate_on_success: end the episode as soon as the source is on target.
-        shadows: render shadows (much slower on CPUs).
+        shadows: render shadows (about 10x slower on CPUs).
+        antialias: 4x multisample anti-aliasing (about 2.5x slower on CPUs).
         render_mode: only ``"rgb_array"`` (the camera image).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": CONTROL_HZ}
 
     def __init__(self, task: str, domain: str = "sim", image_size=128, terminate_on_success: bool = False,
-                 shadows: bool = False, render_mode: str | None = "rgb_array"):
+                 shadows: bool = False, antialias: bool = False, render_mode: str | None = "rgb_array"):
         self.task = load_task(task)
         self.domain = get_domain(domain)
         self.image_size = _image_size(image_size)
@@ -82,7 +83,7 @@ class WidowXEnv(gym.Env):
         self.render_mode = render_mode
         self.terminate_on_success = bool(terminate_on_success)
 
-        spec = new_scene(self.domain, self.image_size, shadows=shadows)
+        spec = new_scene(self.domain, self.image_size, shadows=bool(shadows), antialias=bool(antialias))
         self.task.build(spec.worldbody)
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
@@ -122,15 +123,12 @@ class WidowXEnv(gym.Env):
 
     def _contacts_of(self, body_id: int) -> set[int]:
         """Bodies in contact with ``body_id``."""
-        touching = set()
+        n = self.data.ncon
+        if n == 0:
+            return set()
         body_of = self.model.geom_bodyid
-        for c in self.data.contact[: self.data.ncon]:
-            b1, b2 = body_of[c.geom1], body_of[c.geom2]
-            if b1 == body_id:
-                touching.add(int(b2))
-            elif b2 == body_id:
-                touching.add(int(b1))
-        return touching
+        b1, b2 = body_of[self.data.contact.geom1[:n]], body_of[self.data.contact.geom2[:n]]
+        return set(b2[b1 == body_id].tolist()) | set(b1[b2 == body_id].tolist())
 
     def _lowest_point(self, body_id: int) -> float:
         """Lowest z over a body's geoms (bounding boxes rotated into the world frame)."""

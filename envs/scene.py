@@ -66,12 +66,18 @@ def get_domain(name: str) -> Domain:
     return DOMAINS[name]
 
 
-def new_scene(domain: Domain, image_size: tuple[int, int], shadows: bool = False) -> mujoco.MjSpec:
-    """Arm on a table with lights and the Bridge-like camera; tasks add their objects after."""
+def new_scene(domain: Domain, image_size: tuple[int, int], shadows: bool = False,
+              antialias: bool = False) -> mujoco.MjSpec:
+    """Arm on a table with lights and the Bridge-like camera; tasks add their objects after.
+
+    Shadows and multisample anti-aliasing are off by default: on a CPU (Mesa llvmpipe)
+    they cost 10x and 2.5x in rendering speed respectively.
+    """
     spec = load_arm_spec()
     spec.modelname = f"widowx_tabletop_{domain.name}"
     spec.option.timestep = 0.002  # 500 Hz physics
     spec.visual.quality.shadowsize = 4096 if shadows else 0
+    spec.visual.quality.offsamples = 4 if antialias else 0
     spec.visual.global_.offheight = max(image_size[0], 64)
     spec.visual.global_.offwidth = max(image_size[1], 64)
     spec.visual.headlight.ambient = list(domain.ambient)
