@@ -224,6 +224,8 @@ class WidowXEnv(gym.Env):
         ep["step"] += 1
 
         m = self._measure()
+        ep["grasp_streak"] = ep["grasp_streak"] + 1 if m.is_grasped else 0
+        ep["ever_grasped"] = ep["ever_grasped"] or m.is_grasped
         info = self._info(m)
         reward = float(sum(info["reward_terms"].values()))
         terminated = bool(self.terminate_on_success and info["is_success"])
@@ -343,9 +345,6 @@ class WidowXEnv(gym.Env):
 
     def _info(self, m: Measurements) -> dict:
         ep = self._episode
-        if ep["step"] > 0:  # counters advance on control steps only
-            ep["grasp_streak"] = ep["grasp_streak"] + 1 if m.is_grasped else 0
-            ep["ever_grasped"] = ep["ever_grasped"] or m.is_grasped
         consecutive = ep["grasp_streak"] >= CONSECUTIVE_GRASP_STEPS
         on_target = self.task.is_on_target(m)
         return {
