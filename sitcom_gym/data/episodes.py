@@ -66,7 +66,8 @@ def write_episode(path: str | os.PathLike, episode: Episode) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + f".tmp{os.getpid()}")
     try:
-        with h5py.File(tmp, "w") as f:
+        # libver="latest" checksums the metadata; fletcher32 (below) checksums every dataset.
+        with h5py.File(tmp, "w", libver="latest") as f:
             _write_demo(f.create_group("data"), "demo_0", episode)
             f["data"].attrs["total"] = len(episode)
             f["data"].attrs["env_args"] = json.dumps(episode.meta)
@@ -84,20 +85,21 @@ def _write_demo(data: h5py.Group, name: str, ep: Episode) -> None:
     g.attrs["num_samples"] = len(ep)
     g.attrs["instruction"] = ep.instruction
     g.attrs["meta"] = json.dumps(ep.meta)
-    img = dict(compression="gzip", compression_opts=4, chunks=(1, *ep.images.shape[1:]))
+    img = dict(compression="gzip", compression_opts=4, chunks=(1, *ep.images.shape[1:]), fletcher32=True)
+    checked = dict(fletcher32=True)  # a flipped bit fails the read instead of changing a value
     for key, sl in (("obs", slice(0, -1)), ("next_obs", slice(1, None))):
         g.create_dataset(f"{key}/image", data=ep.images[sl], **img)
-        g.create_dataset(f"{key}/state", data=ep.states[sl].astype(np.float32))
-    g.create_dataset("actions", data=ep.actions.astype(np.float32))
-    g.create_dataset("rewards", data=ep.rewards.astype(np.float32))
+        g.create_dataset(f"{key}/state", data=ep.states[sl].astype(np.float32), **checked)
+    g.create_dataset("actions", data=ep.actions.astype(np.float32), **checked)
+    g.create_dataset("rewards", data=ep.rewards.astype(np.float32), **checked)
     dones = np.zeros(len(ep), dtype=np.uint8)
     if len(ep):
         dones[-1] = 1
-    g.create_dataset("dones", data=dones)
+    g.create_dataset("dones", data=dones, **checked)
     for k, v in ep.reward_terms.items():
-        g.create_dataset(f"reward_terms/{k}", data=np.asarray(v, dtype=np.float32))
+        g.create_dataset(f"reward_terms/{k}", data=np.asarray(v, dtype=np.float32), **checked)
     for k, v in ep.flags.items():
-        g.create_dataset(f"flags/{k}", data=np.asarray(v, dtype=bool))
+        g.create_dataset(f"flags/{k}", data=np.asarray(v, dtype=bool), **checked)
 
 
 def read_episode(path: str | os.PathLike, demo: str = "demo_0") -> Episode:
@@ -121,7 +123,7 @@ def read_episode(path: str | os.PathLike, demo: str = "demo_0") -> Episode:
                 flags={k: v[:] for k, v in g["flags"].items()},
                 instruction=str(g.attrs["instruction"]), meta=json.loads(g.attrs["meta"]),
             )
-    except (OSError, KeyError, ValueError, json.JSONDecodeError) as err:
+    except Exception as err:  # h5py raises OSError, KeyError, RuntimeError, TypeError... on damaged files
         raise ValueError(f"Episode file {path} is corrupted or not a sitcom-gym episode ({err}).") from err
     episode.validate()
     return episode
@@ -140,7 +142,7 @@ def merge_episodes(folder: str | os.PathLike, out_path: str | os.PathLike) -> Pa
     out_path = Path(out_path)
     tmp = out_path.with_name(out_path.name + f".tmp{os.getpid()}")
     try:
-        with h5py.File(tmp, "w") as f:
+        with h5py.File(tmp, "w", libver="latest") as f:
             data, total = f.create_group("data"), 0
             for i, p in enumerate(list_episodes(folder)):
                 ep = read_episode(p)
