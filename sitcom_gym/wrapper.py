@@ -19,7 +19,7 @@ import time
 import gymnasium as gym
 import numpy as np
 
-PLANNERS = ("envsim", "world_model")
+PLANNERS = ("envsim", "world_model", "cem", "mppi")
 
 
 class SITCOM(gym.Wrapper):
@@ -33,7 +33,9 @@ class SITCOM(gym.Wrapper):
             or a callable ``obs -> action`` (``CallablePolicy``, candidates drawn with
             Gaussian noise of 10% of the action bounds times ``temperature``).
         planner: ``"envsim"`` (simulator snapshots), ``"world_model"`` (batched
-            ``WorldModelEnv`` rollouts) or an object with ``plan(...)``
+            ``WorldModelEnv`` rollouts), ``"cem"``/``"mppi"`` (torchrl's planners on the
+            ``WorldModelEnv`` with the learned reward; they ignore the policy and plan one
+            action per step) or an object with ``plan(...)``
             (:class:`~sitcom_gym.planning.base.Planner`).
         num_candidates: ``n``, the number of first actions (>= 1).
         horizon: ``l``, the rollout length in control steps (>= 1).
@@ -92,7 +94,10 @@ class SITCOM(gym.Wrapper):
     def step(self, action=None):
         if self._obs is None:
             raise RuntimeError("Call reset() before step().")
-        first_actions = self._first_actions(self._obs, action)
+        if getattr(self.planner, "needs_first_actions", True):
+            first_actions = self._first_actions(self._obs, action)
+        else:  # e.g. CEM/MPPI: they sample their own actions
+            first_actions = self._first_actions(self._obs, action, count=1 if action is None else 0)
         horizon = min(self.horizon, self._remaining_steps())
 
         t0 = time.perf_counter()
@@ -125,8 +130,8 @@ class SITCOM(gym.Wrapper):
         super().close()
 
     # ------------------------------------------------------------------ helpers
-    def _first_actions(self, obs: dict, action) -> np.ndarray:
-        """The caller's action (if any) plus policy samples at ``temperature``: (n, 7)."""
+    def _first_actions(self, obs: dict, action, count: int | None = None) -> np.ndarray:
+        """The caller's action (if any) plus ``count`` (default: the rest of ``n``) policy samples."""
         from sitcom_gym.planning.base import replicate_observation
         from sitcom_gym.policies.protocol import check_actions
 
@@ -137,7 +142,7 @@ class SITCOM(gym.Wrapper):
                 raise ValueError(f"step(action) needs a finite action of shape ({self._action_dim},) or None, "
                                  f"got {np.asarray(action).tolist()!r}.")
             proposals.append(np.clip(own, self.action_space.low, self.action_space.high)[None])
-        k = self.num_candidates - len(proposals)
+        k = self.num_candidates - len(proposals) if count is None else count
         if k > 0:
             sampled = self.policy.sample(replicate_observation(obs, k), temperature=self.temperature)
             proposals.append(check_actions(sampled, (k, self._action_dim), type(self.policy).__name__))
@@ -220,4 +225,8 @@ def _make_planner(planner, env, reward, world_model, workers):
         from sitcom_gym.planning.imagined import WorldModelPlanner
 
         return WorldModelPlanner.for_env(env, world_model=world_model, reward=reward or "oracle")
+    if planner in ("cem", "mppi"):
+        from sitcom_gym.planning.imagined import TorchRLPlanner
+
+        return TorchRLPlanner.for_env(env, world_model=world_model, method=planner)
     raise ValueError(f"planner must be one of {PLANNERS} or an object with plan(...), got {planner!r}.")

@@ -1,0 +1,14 @@
+# Learned reward model shipped as sitcom_gym/checkpoints/reward_model.pt
+# python -m sitcom_gym.trainers.reward_model --config configs/reward_model.yaml
+data: [outputs/data/sim_mixed, outputs/data/sim_expert]
+run_dir: outputs/runs/reward_model
+export_path: sitcom_gym/checkpoints/reward_model.pt
+steps: 1500
+batch_size: 64
+lr: 0.001
+blur_prob: 0.5
+eval_every: 500
+checkpoint_every: 250
+seed: 0
+threads: 2
+channels: 16

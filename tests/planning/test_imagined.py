@@ -1,0 +1,100 @@
+"""World-model planning on a tiny (untrained) dynamics model: batching, scoring, errors."""
+
+import numpy as np
+import pytest
+import torch
+
+from sitcom_gym.planning.base import Rollouts, replicate_observation
+from sitcom_gym.planning.imagined import TorchRLPlanner, WorldModelPlanner, make_world_model_env
+from sitcom_gym.planning.rewards import OracleReward
+
+
+@pytest.fixture(scope="module")
+def tiny_model():
+    from sitcom_gym.world_model.dynamics import DynamicsConfig, PatchDynamicsModel
+
+    torch.manual_seed(0)
+    model = PatchDynamicsModel(DynamicsConfig(image_size=64, patch_size=16, dim=32, heads=2, encoder_layers=1,
+                                              decoder_layers=1))
+    for head in (model.patch_head, model.state_head):  # move away from the identity init
+        torch.nn.init.normal_(head.weight, std=0.01)
+    return model.eval()
+
+
+class CountingModel(torch.nn.Module):
+    def __init__(self, model):
+        super().__init__()
+        self.inner, self.batches = model, []
+
+    def __getattr__(self, name):
+        try:
+            return super().__getattr__(name)
+        except AttributeError:
+            return getattr(self.inner, name)
+
+    def _step(self, frames, state, action, clamp=True):
+        self.batches.append(frames.shape[0])
+        return self.inner._step(frames, state, action, clamp)
+
+
+def test_world_model_plan_is_batched_and_oracle_scored(carrot_env, policy, tiny_model):
+    obs, _ = carrot_env.reset(seed=0)
+    env = carrot_env.unwrapped
+    before = env.get_sim_state()
+    wm_env = make_world_model_env(carrot_env, tiny_model)
+    counting = CountingModel(tiny_model)
+    wm_env.model = counting
+    planner = WorldModelPlanner(wm_env, reward="oracle")
+    first = policy.sample(replicate_observation(obs, 5), 1.0)
+    policy.calls = 0
+    result = planner.plan(env, obs, first, policy, horizon=4, return_rollouts=True)
+    assert counting.batches == [5, 5, 5, 5]  # horizon batched passes, not n x horizon
+    assert policy.calls == 3
+    assert result.actions.shape == (5, 4, 7) and result.frames.shape == (5, 5, 64, 64, 3)
+    np.testing.assert_array_equal(result.actions[:, 0], first)
+    assert env.get_sim_state().equals(before)  # oracle replay restored the real state
+    # oracle scores = replaying the imagined plans in the simulator
+    expected = OracleReward().score(Rollouts(initial_obs=obs, actions=result.actions, real_env=env,
+                                             start_state=before))
+    np.testing.assert_array_equal(result.scores, expected)
+
+
+def test_wrapper_world_model_planner(carrot_env, policy, tiny_model):
+    import sitcom_gym
+
+    wrapped = sitcom_gym.SITCOM(carrot_env, policy, planner="world_model", world_model=make_world_model_env(
+        carrot_env, tiny_model), num_candidates=3, horizon=2)
+    wrapped.reset(seed=0)
+    _, _, _, _, info = wrapped.step(None)
+    assert info["chosen_index"] == int(np.argmax(info["candidate_scores"]))
+    assert info["executed_actions"].shape == (2, 7)
+
+
+def test_frame_size_mismatch_is_rejected(tiny_model):
+    import gymnasium as gym
+
+    import sitcom_gym
+
+    env = gym.make("WidowX-PutCarrotOnPlate-v0", image_size=32)
+    with pytest.raises(ValueError, match="64"):
+        sitcom_gym.SITCOM(env, lambda o: np.zeros(7, np.float32), planner="world_model", world_model=tiny_model)
+    env.close()
+
+
+@pytest.mark.parametrize("method", ["cem", "mppi"])
+def test_torchrl_planners_on_the_world_model(carrot_env, tiny_model, method):
+    obs, _ = carrot_env.reset(seed=0)
+
+    def reward_fn(pixels, state, action):  # toy reward: move the end effector up
+        return state[:, 2:3]
+
+    wm_env = make_world_model_env(carrot_env, tiny_model, reward_fn=reward_fn)
+    planner = TorchRLPlanner(wm_env, method=method, optim_steps=2, num_candidates=8, top_k=2)
+    result = planner.plan(carrot_env.unwrapped, obs, None, None, horizon=3)
+    assert result.actions.shape == (1, 1, 7)
+    low, high = carrot_env.action_space.low, carrot_env.action_space.high
+    assert np.all(result.actions >= low - 1e-6) and np.all(result.actions <= high + 1e-6)
+    with pytest.raises(ValueError, match="reward_fn"):
+        TorchRLPlanner(make_world_model_env(carrot_env, tiny_model), method=method)
+    with pytest.raises(ValueError, match="method"):
+        TorchRLPlanner(wm_env, method="random")

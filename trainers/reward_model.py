@@ -1,0 +1,204 @@
+"""Train the learned reward model: frame + instruction -> the privileged task reward.
+
+    python -m sitcom_gym.trainers.reward_model --config configs/reward_model.yaml
+
+Reads top to bottom: config -> seeding -> data (every post-action frame of the episode
+folders, labelled by the simulator's task reward; episodes split into train/validation)
+-> model -> resume -> train loop (Huber loss on normalised rewards, periodic validation,
+atomic checkpoints, metrics log) -> export. A killed run resumes from
+``run_dir/checkpoint.pt``; batches are drawn from ``seed + step`` so a resumed run sees
+the same batches. Frames are blurred at random so imagined (world-model) frames, which
+are smoother than rendered ones, stay in distribution.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from sitcom_gym.trainers.common import (MetricsLog, atomic_write_bytes, config_dict, load_checkpoint, parse_config, progress,
+                                        save_checkpoint, seed_everything)
+
+RUN_KIND = "reward_model_run"
+
+
+@dataclasses.dataclass
+class RewardTrainConfig:
+    """Train the image + instruction reward model on simulator-labelled frames of collected episodes."""
+
+    data: tuple[str, ...] = dataclasses.field(default=("outputs/data/sim_mixed", "outputs/data/sim_expert"),
+                                              metadata={"help": "episode folders (comma-separated)"})
+    run_dir: str = dataclasses.field(default="outputs/runs/reward_model", metadata={"help": "checkpoints and metrics"})
+    export_path: str = dataclasses.field(default="", metadata={"help": "copy the final model checkpoint here"})
+    max_seed: int = dataclasses.field(default=99_999, metadata={"help": "ignore episodes with a seed above this"})
+    val_every_nth_episode: int = dataclasses.field(default=10, metadata={"help": "every n-th episode is validation"})
+    steps: int = 1500
+    batch_size: int = 64
+    lr: float = 1e-3
+    weight_decay: float = 1e-4
+    blur_prob: float = dataclasses.field(default=0.5, metadata={"help": "probability of a random Gaussian blur"})
+    channels: int = 16
+    hidden: int = 256
+    eval_every: int = 500
+    checkpoint_every: int = 250
+    log_every: int = 50
+    seed: int = 0
+    threads: int = 2
+    resume: bool = True
+
+    def validate(self) -> None:
+        if not self.data:
+            raise ValueError("RewardTrainConfig.data needs at least one episode folder.")
+        for name in ("steps", "batch_size", "threads", "val_every_nth_episode", "eval_every", "checkpoint_every"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"RewardTrainConfig.{name} must be >= 1, got {getattr(self, name)}.")
+        if not (self.lr > 0 and math.isfinite(self.lr)):
+            raise ValueError(f"RewardTrainConfig.lr must be > 0, got {self.lr}.")
+        if not 0 <= self.blur_prob <= 1:
+            raise ValueError(f"RewardTrainConfig.blur_prob must be in [0, 1], got {self.blur_prob}.")
+
+
+@dataclasses.dataclass
+class LabelledFrames:
+    images: np.ndarray  # (N, H, W, 3) uint8, the frame after each action
+    rewards: np.ndarray  # (N,) float32, the task reward of that frame's state
+    instructions: list[str]
+    episode: np.ndarray  # (N,) episode index of each frame
+
+
+def load_labelled_frames(folders, max_seed: int, val_every: int) -> tuple[LabelledFrames, LabelledFrames]:
+    """Post-action frames and their task rewards, split by episode into (train, validation).
+
+    Raises:
+        FileNotFoundError: a folder is missing. ValueError: no episodes or mixed image sizes.
+    """
+    from sitcom_gym.data.episodes import list_episodes, read_episode
+
+    splits = {True: ([], [], [], []), False: ([], [], [], [])}
+    count = 0
+    for folder in folders:
+        if not Path(folder).is_dir():
+            raise FileNotFoundError(f"Episode folder {folder} does not exist.")
+        for path in list_episodes(folder):
+            ep = read_episode(path)
+            if int(ep.meta.get("seed", 0)) > max_seed or len(ep) == 0:
+                continue
+            images, rewards, texts, index = splits[count % val_every == val_every - 1]
+            if images and ep.images.shape[1:] != images[0].shape[1:]:
+                raise ValueError(f"Episode {path} has {ep.images.shape[1:]} images, others {images[0].shape[1:]}.")
+            images.append(ep.images[1:])
+            rewards.append(ep.rewards.astype(np.float32))
+            texts += [ep.instruction] * len(ep)
+            index.append(np.full(len(ep), count))
+            count += 1
+    if not splits[False][0] or not splits[True][0]:
+        raise ValueError(f"Need episodes for both training and validation in {list(folders)} (found {count}).")
+    return tuple(LabelledFrames(np.concatenate(i), np.concatenate(r), t, np.concatenate(e))
+                 for i, r, t, e in (splits[False], splits[True]))
+
+
+def augment(frames, blur_prob: float, rng: np.random.Generator):
+    """Random Gaussian blur (sigma 0.3-1.2 px) on a fraction of a float (B, 3, H, W) batch."""
+    import torchvision.transforms.functional as TF
+
+    mask = rng.random(len(frames)) < blur_prob
+    if mask.any():
+        sigma = float(rng.uniform(0.3, 1.2))
+        frames = frames.clone()
+        frames[mask] = TF.gaussian_blur(frames[mask], kernel_size=5, sigma=sigma)
+    return frames
+
+
+def evaluate(model, data: LabelledFrames, rng_seed: int = 0, max_pairs: int = 4000) -> dict:
+    """Validation error, and how often the model orders two frames of one episode like the task reward."""
+    pred = np.concatenate([model.predict(data.images[i:i + 512], data.instructions[i:i + 512])
+                           for i in range(0, len(data.images), 512)])
+    rng = np.random.default_rng(rng_seed)
+    a = rng.integers(0, len(pred), max_pairs * 4)
+    b = np.clip(a + rng.integers(-20, 21, len(a)), 0, len(pred) - 1)
+    keep = (data.episode[a] == data.episode[b]) & (np.abs(data.rewards[a] - data.rewards[b]) > 0.05)
+    a, b = a[keep][:max_pairs], b[keep][:max_pairs]
+    order = np.mean(np.sign(pred[a] - pred[b]) == np.sign(data.rewards[a] - data.rewards[b])) if len(a) else float("nan")
+    return {"val_mae": float(np.mean(np.abs(pred - data.rewards))), "val_pair_order_accuracy": float(order),
+            "val_pairs": int(len(a))}
+
+
+def main(argv=None) -> dict:
+    cfg = parse_config(RewardTrainConfig, argv)
+    import torch
+
+    from sitcom_gym.planning.reward_model import RewardModel, RewardModelConfig, hash_words
+
+    seed_everything(cfg.seed)
+    torch.set_num_threads(cfg.threads)
+    run_dir = Path(cfg.run_dir)
+    ckpt_path = run_dir / "checkpoint.pt"
+
+    train, val = load_labelled_frames(cfg.data, cfg.max_seed, cfg.val_every_nth_episode)
+    print(f"reward model: {len(train.images)} train / {len(val.images)} val frames", file=sys.stderr)
+
+    model = RewardModel(RewardModelConfig(image_size=train.images.shape[1], channels=cfg.channels, hidden=cfg.hidden))
+    model.reward_mean.fill_(float(train.rewards.mean()))
+    model.reward_std.fill_(float(train.rewards.std() + 1e-6))
+    optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    schedule = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda s: 0.5 * (1 + math.cos(math.pi * min(s / cfg.steps, 1))))
+    step = 0
+    if cfg.resume and ckpt_path.is_file():
+        state = load_checkpoint(ckpt_path, expected_kind=RUN_KIND)
+        if state["config"]["data"] != list(cfg.data) or state["config"]["channels"] != cfg.channels:
+            raise ValueError(f"{ckpt_path} belongs to a run on other data/architecture; use another run_dir.")
+        model.load_state_dict(state["model"])
+        optimizer.load_state_dict(state["optimizer"])
+        schedule.load_state_dict(state["schedule"])
+        step = int(state["step"])
+        print(f"resumed from {ckpt_path} at step {step}", file=sys.stderr)
+    log = MetricsLog(run_dir / "metrics.jsonl", resume_step=step if step else None)
+
+    def save(at_step: int):
+        save_checkpoint(ckpt_path, {"kind": RUN_KIND, "step": at_step, "config": config_dict(cfg),
+                                    "model": model.state_dict(), "optimizer": optimizer.state_dict(),
+                                    "schedule": schedule.state_dict()})
+
+    metrics = {}
+    bar = progress(total=cfg.steps, initial=step, desc="reward model")
+    model.train()
+    while step < cfg.steps:
+        rng = np.random.default_rng(cfg.seed * 1_000_003 + step)
+        idx = rng.integers(0, len(train.images), cfg.batch_size)
+        frames = augment(model.frames_to_tensor(train.images[idx]), cfg.blur_prob, rng)
+        ids, offsets = hash_words([train.instructions[i] for i in idx], model.config.text_buckets)
+        target = (torch.as_tensor(train.rewards[idx]) - model.reward_mean) / model.reward_std
+        loss = torch.nn.functional.smooth_l1_loss(model(frames, ids, offsets), target)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        schedule.step()
+        step += 1
+        bar.update(1)
+        if step % cfg.log_every == 0:
+            log.log(step=step, loss=float(loss), lr=schedule.get_last_lr()[0])
+            bar.set_postfix(loss=f"{float(loss):.4f}")
+        if step % cfg.eval_every == 0 or step == cfg.steps:
+            metrics = evaluate(model, val)
+            log.log(step=step, **metrics)
+            model.train()
+        if step % cfg.checkpoint_every == 0 or step == cfg.steps:
+            save(step)
+    bar.close()
+    if not metrics:
+        metrics = evaluate(model, val)
+    final = run_dir / "reward_model.pt"
+    save_checkpoint(final, model.checkpoint_state(train_config=config_dict(cfg), metrics=metrics,
+                                                  train_frames=len(train.images), val_frames=len(val.images)))
+    if cfg.export_path:
+        atomic_write_bytes(cfg.export_path, final.read_bytes())
+    print(f"reward model: {metrics}", file=sys.stderr)
+    return metrics
+
+
+if __name__ == "__main__":
+    main()
