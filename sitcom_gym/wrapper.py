@@ -230,3 +230,28 @@ def _make_planner(planner, env, reward, world_model, workers):
 
         return TorchRLPlanner.for_env(env, world_model=world_model, method=planner)
     raise ValueError(f"planner must be one of {PLANNERS} or an object with plan(...), got {planner!r}.")
+
+
+def make_sitcom_env(task: str, policy="sft", planner="envsim", num_candidates: int = 5, horizon: int = 10,
+                    image_size=64, domain: str = "sim", task_max_steps: int | None = None,
+                    terminate_on_success: bool = False, **sitcom_kwargs) -> SITCOM:
+    """Entry point of ``SITCOM-<Name>-v0``: ``WidowX-<task>-v0`` (64 px) wrapped in :class:`SITCOM`.
+
+    Every :class:`SITCOM` argument can be overridden through ``gym.make``, e.g.
+    ``gym.make("SITCOM-PutCarrot-v0", planner="world_model", num_candidates=10)``.
+
+    Args:
+        task: WidowX id suffix (``"PutCarrotOnPlate"``, ...; see ``sitcom_gym.WIDOWX_TASKS``).
+        policy: the proposing policy (default: the shipped SFT VLA).
+        image_size, domain, terminate_on_success: passed to the task env.
+        task_max_steps: real control steps per episode (default: the task's). ``gym.make``'s
+            own ``max_episode_steps`` would instead count SITCOM steps (planning decisions).
+    """
+    from sitcom_gym.registration import WIDOWX_TASKS, widowx_id
+
+    if task not in WIDOWX_TASKS:
+        raise ValueError(f"Unknown WidowX task {task!r}; choose one of {sorted(WIDOWX_TASKS)}.")
+    extra = {} if task_max_steps is None else {"max_episode_steps": task_max_steps}
+    inner = gym.make(widowx_id(task), image_size=image_size, domain=domain,
+                     terminate_on_success=terminate_on_success, **extra)
+    return SITCOM(inner, policy, planner=planner, num_candidates=num_candidates, horizon=horizon, **sitcom_kwargs)
