@@ -24,6 +24,8 @@ from typing import Any, Sequence, TypeVar
 import numpy as np
 import yaml
 
+from sitcom_gym.integrity import verify_torch_archive
+
 C = TypeVar("C")
 
 
@@ -185,6 +187,7 @@ def load_checkpoint(path: str | os.PathLike, expected_kind: str | None = None) -
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"No checkpoint at {path}.")
+    verify_torch_archive(path)  # torch.load skips the archive's CRCs: a flipped bit would load silently
     try:
         state = torch.load(path, map_location="cpu", weights_only=False)
     except Exception as err:  # torch raises several types for truncated or foreign files

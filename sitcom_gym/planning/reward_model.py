@@ -16,6 +16,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from sitcom_gym.integrity import verify_torch_archive
+
 CHECKPOINT_KIND = "sitcom_reward_model"
 
 
@@ -110,6 +112,7 @@ def load_reward_model(path: str | Path, device: str = "cpu") -> RewardModel:
     if not path.is_file():
         raise FileNotFoundError(f"No reward-model checkpoint at {path} (train one with "
                                 f"python -m sitcom_gym.trainers.reward_model).")
+    verify_torch_archive(path)  # torch.load skips the archive's CRCs: a flipped bit would load silently
     try:
         state = torch.load(path, map_location=device, weights_only=False)
     except Exception as err:

@@ -24,6 +24,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from sitcom_gym.integrity import verify_torch_archive
+
 CHECKPOINT_KIND = "sitcom_dynamics"
 STATE_DIM = 7
 ACTION_DIM = 7
@@ -266,6 +268,7 @@ def _load_file(path: Path) -> dict:
     # Mirrors trainers.common.load_checkpoint; world_model sits below trainers and must not import them.
     if not path.is_file():
         raise FileNotFoundError(f"No dynamics checkpoint at {path}.")
+    verify_torch_archive(path)  # torch.load skips the archive's CRCs: a flipped bit would load silently
     try:
         state = torch.load(path, map_location="cpu", weights_only=False)
     except Exception as err:  # torch raises several types for truncated or foreign files
