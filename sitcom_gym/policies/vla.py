@@ -1,0 +1,275 @@
+"""The project's compact vision-language-action model (a stand-in for OpenVLA on 2 CPU cores).
+
+Inputs: the camera image (ViT-style 8x8 patches), the instruction (a word vocabulary
+built from the training instructions) and, optionally, the proprioceptive state. One
+transformer encoder reads ``[image patches, words, state, 7 action queries]``; each action
+query is read out as logits over 256 bins of its action dimension (OpenVLA's action
+tokens, decoded in parallel as in OpenVLA-OFT rather than autoregressively, so one
+forward pass gives the whole action). Greedy decoding takes the argmax bin; sampling
+draws each token from ``softmax(logits / temperature)``.
+
+:class:`VLAPolicy` wraps the network with its tokenizers and statistics and implements
+the :class:`~sitcom_gym.policies.protocol.Policy` protocol, vectorised over the batch.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from .protocol import batch_size, check_actions
+from .tokenizer import ACTION_DIM, ActionTokenizer, WordTokenizer
+
+CHECKPOINT_KIND = "sitcom_vla"
+FORMAT_VERSION = 1
+STATE_DIM = 7
+
+
+@dataclasses.dataclass
+class VLAConfig:
+    """Architecture of the compact VLA (saved in, and checked against, every checkpoint)."""
+
+    image_size: int = 64
+    patch_size: int = 8
+    d_model: int = 128
+    depth: int = 4
+    heads: int = 4
+    mlp_ratio: int = 4
+    vocab_size: int = 32
+    max_words: int = 16
+    use_state: bool = True
+    num_bins: int = 256
+    dropout: float = 0.0
+
+    def validate(self) -> None:
+        if self.image_size % self.patch_size:
+            raise ValueError(f"image_size {self.image_size} must be a multiple of patch_size {self.patch_size}.")
+        if self.d_model % self.heads:
+            raise ValueError(f"d_model {self.d_model} must be a multiple of heads {self.heads}.")
+        for name in ("image_size", "patch_size", "d_model", "depth", "heads", "mlp_ratio", "vocab_size",
+                     "max_words", "num_bins"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"VLAConfig.{name} must be >= 1, got {getattr(self, name)}.")
+
+
+class CompactVLA(nn.Module):
+    """The network: tokens in, (B, 7, num_bins) action-token logits out."""
+
+    def __init__(self, config: VLAConfig):
+        super().__init__()
+        config.validate()
+        self.config = config
+        d = config.d_model
+        num_patches = (config.image_size // config.patch_size) ** 2
+        self.patch_embed = nn.Conv2d(3, d, kernel_size=config.patch_size, stride=config.patch_size)
+        self.patch_pos = nn.Parameter(torch.randn(1, num_patches, d) * 0.02)
+        self.word_embed = nn.Embedding(config.vocab_size, d, padding_idx=0)
+        self.word_pos = nn.Parameter(torch.randn(1, config.max_words, d) * 0.02)
+        self.state_embed = nn.Sequential(nn.Linear(STATE_DIM, d), nn.GELU(), nn.Linear(d, d)) if config.use_state else None
+        self.action_queries = nn.Parameter(torch.randn(1, ACTION_DIM, d) * 0.02)
+        layer = nn.TransformerEncoderLayer(d, config.heads, d * config.mlp_ratio, config.dropout,
+                                           activation="gelu", batch_first=True, norm_first=True)
+        self.encoder = nn.TransformerEncoder(layer, config.depth, enable_nested_tensor=False)
+        self.norm = nn.LayerNorm(d)
+        self.head = nn.Linear(d, config.num_bins)
+
+    def forward(self, images: torch.Tensor, words: torch.Tensor, state: torch.Tensor | None = None) -> torch.Tensor:
+        """Action-token logits.
+
+        Args:
+            images: (B, 3, H, W) float in [0, 1].
+            words: (B, max_words) int64 word ids, 0 = padding.
+            state: (B, 7) normalised proprio state (used when ``config.use_state``).
+        """
+        b = images.shape[0]
+        patches = self.patch_embed(images - 0.5).flatten(2).transpose(1, 2) + self.patch_pos
+        text = self.word_embed(words) + self.word_pos[:, : words.shape[1]]
+        parts, pad = [patches, text], [torch.zeros(b, patches.shape[1], dtype=torch.bool), words == 0]
+        if self.state_embed is not None:
+            parts.append(self.state_embed(state).unsqueeze(1))
+            pad.append(torch.zeros(b, 1, dtype=torch.bool))
+        parts.append(self.action_queries.expand(b, -1, -1))
+        pad.append(torch.zeros(b, ACTION_DIM, dtype=torch.bool))
+        hidden = self.encoder(torch.cat(parts, 1), src_key_padding_mask=torch.cat(pad, 1))
+        return self.head(self.norm(hidden[:, -ACTION_DIM:]))
+
+
+class VLAPolicy:
+    """The compact VLA as a :class:`~sitcom_gym.policies.protocol.Policy`.
+
+    Args:
+        model: the network.
+        action_tokenizer: action bins and their normalisation statistics.
+        word_tokenizer: the instruction vocabulary.
+        state_mean, state_std: proprio-state normalisation (7 values each).
+        seed: seed of the sampling generator (``None``: nondeterministic).
+        name: how errors and reports refer to this policy.
+    """
+
+    def __init__(self, model: CompactVLA, action_tokenizer: ActionTokenizer, word_tokenizer: WordTokenizer,
+                 state_mean=None, state_std=None, seed: int | None = None, name: str = "compact-vla"):
+        if len(word_tokenizer) > model.config.vocab_size:
+            raise ValueError(f"Vocabulary of {len(word_tokenizer)} words exceeds the model's vocab_size "
+                             f"{model.config.vocab_size}.")
+        if action_tokenizer.num_bins != model.config.num_bins:
+            raise ValueError(f"Action tokenizer has {action_tokenizer.num_bins} bins, model {model.config.num_bins}.")
+        self.model = model.eval()
+        self.action_tokenizer = action_tokenizer
+        self.word_tokenizer = word_tokenizer
+        self.state_mean = np.zeros(STATE_DIM, np.float32) if state_mean is None else np.asarray(state_mean, np.float32)
+        self.state_std = np.ones(STATE_DIM, np.float32) if state_std is None else np.asarray(state_std, np.float32)
+        self.name = name
+        self.generator = torch.Generator()
+        self.seed(seed)
+
+    # ------------------------------------------------------------------ Policy protocol
+    def act(self, obs: dict) -> np.ndarray:
+        """Greedy action (7,) for one observation."""
+        return self.predict(obs, deterministic=True)[0][0]
+
+    def sample(self, obs_batch: dict, temperature: float = 1.0) -> np.ndarray:
+        """One action per observation of a batch, (B, 7); temperature 0 is greedy."""
+        if not (np.isfinite(temperature) and temperature >= 0):
+            raise ValueError(f"temperature must be a finite number >= 0, got {temperature!r}.")
+        return self._actions(obs_batch, float(temperature))
+
+    def reset(self) -> None:
+        """The VLA is stateless between steps."""
+
+    def seed(self, seed: int | None) -> None:
+        """Reseeds the sampling generator."""
+        if seed is None:
+            self.generator.seed()
+        else:
+            self.generator.manual_seed(int(seed))
+
+    def predict(self, observation: dict, deterministic: bool = True):
+        """SB3-style: a single observation (image (H, W, 3)) or a batch (image (B, H, W, 3)).
+
+        Returns:
+            ``(actions, None)``: actions (1, 7) for a single observation, (B, 7) for a batch.
+        """
+        image = np.asarray(observation["image"]) if isinstance(observation, dict) and "image" in observation else None
+        if image is None:
+            raise ValueError(f"{self.name}: an observation must be a dict with an 'image' entry.")
+        single = image.ndim == 3
+        batch = {k: ([v] if single and k == "instruction" else (np.asarray(v)[None] if single else v))
+                 for k, v in observation.items()}
+        return self._actions(batch, 0.0 if deterministic else 1.0), None
+
+    # ------------------------------------------------------------------ tensors
+    def encode_observations(self, obs_batch: dict) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+        """Observation batch -> model inputs (images, words, state), validating sizes."""
+        cfg = self.model.config
+        n = batch_size(obs_batch)
+        images = np.asarray(obs_batch["image"])
+        expected = (n, cfg.image_size, cfg.image_size, 3)
+        if images.shape != expected:
+            raise ValueError(f"{self.name} was trained on {cfg.image_size}x{cfg.image_size} images and expects a batch "
+                             f"of shape {expected}, got {images.shape}; build the env with image_size={cfg.image_size}.")
+        if images.dtype != np.uint8:
+            raise TypeError(f"{self.name} expects uint8 images, got {images.dtype}.")
+        instructions = obs_batch.get("instruction")
+        if isinstance(instructions, str):
+            instructions = [instructions] * n
+        if instructions is None or len(instructions) != n:
+            raise ValueError(f"{self.name} needs one instruction per observation ({n}), got {instructions!r}.")
+        image_t = torch.from_numpy(np.ascontiguousarray(images)).permute(0, 3, 1, 2).float().div_(255.0)
+        words = torch.from_numpy(self.word_tokenizer.encode(list(instructions)))
+        state = None
+        if cfg.use_state:
+            if "state" not in obs_batch:
+                raise ValueError(f"{self.name} uses the proprio state but the observation has no 'state'.")
+            raw = np.asarray(obs_batch["state"], dtype=np.float32)
+            if raw.shape != (n, STATE_DIM):
+                raise ValueError(f"{self.name} expects states of shape {(n, STATE_DIM)}, got {raw.shape}.")
+            state = torch.from_numpy((raw - self.state_mean) / self.state_std)
+        return image_t, words, state
+
+    def _actions(self, obs_batch: dict, temperature: float) -> np.ndarray:
+        images, words, state = self.encode_observations(obs_batch)
+        with torch.inference_mode():
+            logits = self.model(images, words, state)
+            if temperature == 0:
+                tokens = logits.argmax(-1)
+            else:
+                probs = torch.softmax(logits / temperature, -1).reshape(-1, logits.shape[-1])
+                tokens = torch.multinomial(probs, 1, generator=self.generator).reshape(logits.shape[:-1])
+        actions = self.action_tokenizer.decode(tokens.numpy())
+        return check_actions(actions, (images.shape[0], ACTION_DIM), self.name)
+
+    # ------------------------------------------------------------------ checkpoints
+    def state_dict(self, meta: dict | None = None) -> dict:
+        """Everything needed to rebuild the policy (weights, config, tokenizers, statistics)."""
+        return {
+            "kind": CHECKPOINT_KIND, "format_version": FORMAT_VERSION,
+            "config": dataclasses.asdict(self.model.config),
+            "model": {k: v.detach().clone() for k, v in self.model.state_dict().items()},
+            "action_tokenizer": self.action_tokenizer.state_dict(),
+            "word_tokenizer": self.word_tokenizer.state_dict(),
+            "state_mean": self.state_mean.tolist(), "state_std": self.state_std.tolist(),
+            "meta": dict(meta or {}),
+        }
+
+    def save(self, path: str | os.PathLike, meta: dict | None = None) -> Path:
+        """Writes the policy checkpoint atomically."""
+        from sitcom_gym.trainers.common import save_checkpoint
+
+        return save_checkpoint(path, self.state_dict(meta))
+
+    @classmethod
+    def from_state_dict(cls, state: dict, source: str = "checkpoint", seed: int | None = None) -> "VLAPolicy":
+        """Rebuilds a policy, with errors that say how a checkpoint does not match this code.
+
+        Raises:
+            ValueError: wrong kind or format version, unknown config keys, or weights that do
+                not fit the architecture the config describes.
+        """
+        from sitcom_gym.trainers.common import make_config
+
+        if state.get("kind") != CHECKPOINT_KIND:
+            raise ValueError(f"{source} is a {state.get('kind')!r} checkpoint, expected {CHECKPOINT_KIND!r}.")
+        if state.get("format_version") != FORMAT_VERSION:
+            raise ValueError(f"{source} has VLA format version {state.get('format_version')!r}; this code reads "
+                             f"version {FORMAT_VERSION}.")
+        missing = [k for k in ("config", "model", "action_tokenizer", "word_tokenizer") if k not in state]
+        if missing:
+            raise ValueError(f"{source} lacks the entries {missing}.")
+        try:
+            config = make_config(VLAConfig, state["config"])
+        except (ValueError, TypeError) as err:
+            raise ValueError(f"{source} has a config that does not match this code's VLAConfig: {err}") from err
+        model = CompactVLA(config)
+        try:
+            model.load_state_dict(state["model"], strict=True)
+        except RuntimeError as err:
+            first = str(err).strip().splitlines()
+            raise ValueError(f"{source} weights do not match the architecture of its config {config}: "
+                             f"{' '.join(first[:3])}") from err
+        return cls(model, ActionTokenizer.from_state_dict(state["action_tokenizer"]),
+                   WordTokenizer.from_state_dict(state["word_tokenizer"]),
+                   state.get("state_mean"), state.get("state_std"), seed=seed,
+                   name=str(state.get("meta", {}).get("name", "compact-vla")))
+
+    @classmethod
+    def load(cls, path: str | os.PathLike, seed: int | None = None) -> "VLAPolicy":
+        """Loads a checkpoint written by :meth:`save` (or a trainer's run checkpoint).
+
+        Raises:
+            FileNotFoundError: no such file.
+            ValueError: corrupted, of another kind, or not matching this code.
+        """
+        from sitcom_gym.trainers.common import load_checkpoint
+
+        state = load_checkpoint(path)
+        if state.get("kind") != CHECKPOINT_KIND and isinstance(state.get("policy"), dict):
+            state = state["policy"]  # a trainer run checkpoint embeds the policy
+        return cls.from_state_dict(state, source=f"Checkpoint {path}", seed=seed)
+
+    def num_parameters(self) -> int:
+        return sum(p.numel() for p in self.model.parameters())

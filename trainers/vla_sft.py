@@ -1,0 +1,350 @@
+"""Supervised fine-tuning of the compact VLA: cross-entropy over the 7 discretised action tokens.
+
+The paper's two baselines, one config each::
+
+    python -m sitcom_gym.trainers.vla_sft --config configs/vla_base.yaml   # bridge-domain demos only
+    python -m sitcom_gym.trainers.vla_sft --config configs/vla_sft.yaml    # base fine-tuned on 100 sim demos
+
+Reads top to bottom: config -> seeding -> data (episodes -> frames, tokenizers, statistics)
+-> model (fresh or ``init_from``) -> resume -> train loop (periodic env evaluation, atomic
+checkpoints, metrics log) -> export of the policy checkpoint. A killed run resumes from
+``run_dir/checkpoint.pt``; batches are drawn from ``seed + step`` so a resumed run sees
+the same batches as an uninterrupted one. ``--evaluate-checkpoint X`` only evaluates.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from sitcom_gym.trainers.common import (MetricsLog, config_dict, load_checkpoint, parse_config, progress,
+                                        save_checkpoint, seed_everything)
+
+ALL_TASKS = ("put_carrot_on_plate", "put_spoon_on_towel", "stack_green_on_yellow", "put_eggplant_in_basket")
+RUN_KIND = "vla_sft_run"
+# Fields a resumed run may change; any other difference means a different run.
+RESUMABLE_CHANGES = {"steps", "eval_every", "eval_episodes_per_task", "eval_tasks", "checkpoint_every",
+                     "log_every", "threads", "resume", "export_path", "evaluate_checkpoint", "final_eval_episodes"}
+
+
+@dataclasses.dataclass
+class VLASFTConfig:
+    """Train (or fine-tune) the compact VLA on episode folders with cross-entropy over action tokens."""
+
+    data: tuple[str, ...] = dataclasses.field(default=("outputs/data/bridge_expert",),
+                                              metadata={"help": "episode folders (comma-separated)"})
+    run_dir: str = dataclasses.field(default="outputs/runs/vla_base", metadata={"help": "checkpoints and metrics"})
+    export_path: str = dataclasses.field(default="", metadata={"help": "copy the final policy checkpoint here"})
+    init_from: str = dataclasses.field(default="", metadata={"help": "policy checkpoint to fine-tune (SFT)"})
+    refit_action_stats: bool = dataclasses.field(default=True, metadata={
+        "help": "with init_from: recompute the action 1st/99th percentiles on this data (OpenVLA per-dataset stats)"})
+    episodes_per_task: int = dataclasses.field(default=0, metadata={"help": "use at most this many episodes per task (0: all)"})
+    max_seed: int = dataclasses.field(default=99_999, metadata={"help": "ignore episodes with a seed above this (eval seeds)"})
+    steps: int = dataclasses.field(default=3000, metadata={"help": "optimizer steps"})
+    batch_size: int = 32
+    lr: float = 3e-4
+    weight_decay: float = 0.01
+    warmup_steps: int = 100
+    grad_clip: float = 1.0
+    shift_augment: int = dataclasses.field(default=4, metadata={"help": "random-shift augmentation in pixels"})
+    patch_size: int = 8
+    d_model: int = 128
+    depth: int = 4
+    heads: int = 4
+    use_state: bool = True
+    dropout: float = 0.0
+    eval_every: int = dataclasses.field(default=1000, metadata={"help": "evaluate in the env every N steps (0: never)"})
+    eval_episodes_per_task: int = 2
+    eval_tasks: tuple[str, ...] = ALL_TASKS
+    eval_domain: str = "sim"
+    eval_seed: int = dataclasses.field(default=100_000, metadata={"help": "first evaluation seed (>= 100000)"})
+    final_eval_episodes: int = dataclasses.field(default=0, metadata={"help": "episodes per task of a final evaluation"})
+    checkpoint_every: int = 250
+    log_every: int = 50
+    seed: int = 0
+    threads: int = 2
+    resume: bool = True
+    evaluate_checkpoint: str = dataclasses.field(default="", metadata={
+        "help": "only evaluate this policy checkpoint (or 'base'/'sft') for final_eval_episodes per task"})
+
+    def validate(self) -> None:
+        if not self.data and not self.evaluate_checkpoint:
+            raise ValueError("VLASFTConfig.data needs at least one episode folder.")
+        for name in ("steps", "batch_size", "threads"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"VLASFTConfig.{name} must be >= 1, got {getattr(self, name)}.")
+        if self.lr <= 0 or not math.isfinite(self.lr):
+            raise ValueError(f"VLASFTConfig.lr must be > 0, got {self.lr}.")
+        unknown = sorted(set(self.eval_tasks) - set(ALL_TASKS))
+        if unknown:
+            raise ValueError(f"Unknown eval task(s) {unknown}; choose from {list(ALL_TASKS)}.")
+        if self.eval_seed < 100_000:
+            raise ValueError(f"eval_seed must be >= 100000 (training data uses seeds < 100000), got {self.eval_seed}.")
+
+
+# ---------------------------------------------------------------------- data
+@dataclasses.dataclass
+class Frames:
+    """Every (observation, action) pair of a dataset, in memory."""
+
+    images: np.ndarray  # (N, H, W, 3) uint8
+    states: np.ndarray  # (N, 7) float32
+    actions: np.ndarray  # (N, 7) float32
+    instructions: list[str]  # one per frame
+    num_episodes: int
+
+
+def load_frames(folders, episodes_per_task: int = 0, max_seed: int = 99_999) -> Frames:
+    """Reads episode folders into frames (the observation before each action).
+
+    Raises:
+        FileNotFoundError: a folder is missing.
+        ValueError: no episodes, or episodes of different image sizes.
+    """
+    from sitcom_gym.data.episodes import list_episodes, read_episode
+
+    images, states, actions, instructions, per_task = [], [], [], [], {}
+    for folder in folders:
+        for path in list_episodes(folder):
+            ep = read_episode(path)
+            task = ep.meta.get("task", ep.instruction)
+            if int(ep.meta.get("seed", 0)) > max_seed:
+                continue
+            if episodes_per_task and per_task.get(task, 0) >= episodes_per_task:
+                continue
+            per_task[task] = per_task.get(task, 0) + 1
+            if images and ep.images.shape[1:] != images[0].shape[1:]:
+                raise ValueError(f"Episode {path} has {ep.images.shape[1:]} images, others {images[0].shape[1:]}.")
+            images.append(ep.images[:-1])
+            states.append(ep.states[:-1])
+            actions.append(ep.actions)
+            instructions += [ep.instruction] * len(ep)
+    if not images:
+        raise ValueError(f"No episodes found in {list(folders)}.")
+    return Frames(np.concatenate(images), np.concatenate(states).astype(np.float32),
+                  np.concatenate(actions).astype(np.float32), instructions, sum(per_task.values()))
+
+
+def random_shift(images, pad: int, rng: np.random.Generator):
+    """DrQ-style augmentation: replicate-pad by ``pad`` pixels and crop back at a random offset."""
+    import torch
+
+    if pad <= 0:
+        return images
+    b, _, h, w = images.shape
+    padded = torch.nn.functional.pad(images, (pad, pad, pad, pad), mode="replicate")
+    dx, dy = rng.integers(0, 2 * pad + 1, size=(2, b))
+    return torch.stack([padded[i, :, dy[i]:dy[i] + h, dx[i]:dx[i] + w] for i in range(b)])
+
+
+# ---------------------------------------------------------------------- evaluation
+def evaluate_policy(policy, tasks=ALL_TASKS, episodes_per_task: int = 24, domain: str = "sim",
+                    first_seed: int = 100_000, show_progress: bool = True) -> dict:
+    """Greedy rollouts in the WidowX envs; success is read at the final step (SimplerEnv).
+
+    Returns:
+        ``{task: {"success": rate, "partial_success": rate, "episodes": n}}`` plus ``"mean"``.
+    """
+    from sitcom_gym import WIDOWX_TASKS
+    from sitcom_gym.envs import WidowXEnv
+
+    max_steps = {module: steps for module, steps in WIDOWX_TASKS.values()}
+    size = policy.model.config.image_size if hasattr(policy, "model") else 64
+    results = {}
+    bar = progress(total=len(tasks) * episodes_per_task, desc="eval", leave=False) if show_progress else None
+    for task in tasks:
+        env = WidowXEnv(task, domain=domain, image_size=size)
+        success = partial = 0
+        for i in range(episodes_per_task):
+            obs, _ = env.reset(seed=first_seed + i)
+            policy.reset()
+            info = {}
+            for _ in range(max_steps[task]):
+                obs, _, terminated, truncated, info = env.step(policy.act(obs))
+                if terminated or truncated:
+                    break
+            success += bool(info.get("is_success", False))
+            partial += bool(info.get("partial_success", False))
+            if bar is not None:
+                bar.update(1)
+        env.close()
+        results[task] = {"success": success / max(episodes_per_task, 1),
+                         "partial_success": partial / max(episodes_per_task, 1), "episodes": episodes_per_task}
+    if bar is not None:
+        bar.close()
+    results["mean"] = {k: float(np.mean([results[t][k] for t in tasks])) for k in ("success", "partial_success")}
+    return results
+
+
+# ---------------------------------------------------------------------- model
+def build_policy(cfg: VLASFTConfig, frames: Frames):
+    """A fresh policy sized by ``cfg``, or ``cfg.init_from`` with (optionally) refitted action stats."""
+    from sitcom_gym.policies.tokenizer import ActionTokenizer, WordTokenizer
+    from sitcom_gym.policies.vla import CompactVLA, VLAConfig, VLAPolicy
+
+    if cfg.init_from:
+        from sitcom_gym.policies.adapters import load_policy
+
+        policy = load_policy(cfg.init_from)
+        if frames.images.shape[1] != policy.model.config.image_size:
+            raise ValueError(f"init_from {cfg.init_from} was trained on {policy.model.config.image_size} px images; "
+                             f"the data has {frames.images.shape[1]} px.")
+        if cfg.refit_action_stats:
+            policy.action_tokenizer = ActionTokenizer.fit(frames.actions, policy.action_tokenizer.num_bins)
+        return policy
+    if frames.images.shape[1] != frames.images.shape[2]:
+        raise ValueError(f"The VLA takes square images, the data has {frames.images.shape[1:3]}.")
+    words = WordTokenizer.build(sorted(set(frames.instructions)))
+    config = VLAConfig(image_size=int(frames.images.shape[1]), patch_size=cfg.patch_size, d_model=cfg.d_model,
+                       depth=cfg.depth, heads=cfg.heads, vocab_size=max(len(words), 2), max_words=words.max_length,
+                       use_state=cfg.use_state, dropout=cfg.dropout)
+    return VLAPolicy(CompactVLA(config), ActionTokenizer.fit(frames.actions), words,
+                     state_mean=frames.states.mean(0), state_std=frames.states.std(0) + 1e-3, name="compact-vla")
+
+
+def learning_rate(cfg: VLASFTConfig, step: int) -> float:
+    """Linear warm-up, then cosine decay to 10% of ``lr``."""
+    if step < cfg.warmup_steps:
+        return cfg.lr * (step + 1) / cfg.warmup_steps
+    progress_frac = (step - cfg.warmup_steps) / max(cfg.steps - cfg.warmup_steps, 1)
+    return cfg.lr * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * min(progress_frac, 1.0))))
+
+
+def _check_resumable(saved: dict, cfg: VLASFTConfig, path: Path) -> None:
+    now = config_dict(cfg)
+    changed = sorted(k for k in now if k not in RESUMABLE_CHANGES and saved.get(k) != now[k])
+    if changed:
+        raise ValueError(f"Run checkpoint {path} was written with a different config ({changed}: "
+                         f"{[saved.get(k) for k in changed]} -> {[now[k] for k in changed]}); "
+                         f"use another run_dir or --resume false.")
+
+
+# ---------------------------------------------------------------------- main
+def train(cfg: VLASFTConfig) -> dict:
+    """Runs the training described by ``cfg``; returns a summary (losses, time, evaluation)."""
+    import torch
+
+    torch.set_num_threads(cfg.threads)
+    seed_everything(cfg.seed)
+    run_dir = Path(cfg.run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    ckpt_path = run_dir / "checkpoint.pt"
+
+    frames = load_frames(cfg.data, cfg.episodes_per_task, cfg.max_seed)
+    policy = build_policy(cfg, frames)
+    model = policy.model
+    optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+
+    start_step, train_seconds = 0, 0.0
+    if cfg.resume and ckpt_path.exists():
+        saved = load_checkpoint(ckpt_path, expected_kind=RUN_KIND)
+        _check_resumable(saved["config"], cfg, ckpt_path)
+        from sitcom_gym.policies.vla import VLAPolicy
+
+        policy = VLAPolicy.from_state_dict(saved["policy"], source=f"Run checkpoint {ckpt_path}")
+        model = policy.model
+        optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+        optimizer.load_state_dict(saved["optimizer"])
+        start_step, train_seconds = int(saved["step"]), float(saved["train_seconds"])
+    metrics = MetricsLog(run_dir / "metrics.jsonl", resume_step=start_step if start_step else None)
+    (run_dir / "config.json").write_text(json.dumps(config_dict(cfg), indent=1))
+
+    # Model inputs for the whole dataset (tokenised once; images stay uint8 until batched).
+    words_all = torch.from_numpy(policy.word_tokenizer.encode(frames.instructions))
+    states_all = torch.from_numpy((frames.states - policy.state_mean) / policy.state_std)
+    targets_all = torch.from_numpy(policy.action_tokenizer.encode(frames.actions))
+    images_all = torch.from_numpy(frames.images)
+
+    def save(step: int) -> None:
+        save_checkpoint(ckpt_path, {"kind": RUN_KIND, "config": config_dict(cfg), "step": step,
+                                    "train_seconds": train_seconds, "policy": policy.state_dict(meta=_meta(step)),
+                                    "optimizer": optimizer.state_dict()})
+
+    def _meta(step: int) -> dict:
+        return {"name": "compact-vla", "trainer": "vla_sft", "config": config_dict(cfg), "step": step,
+                "train_seconds": round(train_seconds, 1), "frames": len(frames.actions),
+                "episodes": frames.num_episodes}
+
+    losses = []
+    bar = progress(range(start_step, cfg.steps), desc=f"vla_sft {run_dir.name}", initial=start_step, total=cfg.steps)
+    for step in bar:
+        tick = time.perf_counter()
+        model.train()
+        rng = np.random.default_rng([cfg.seed, step])
+        torch.manual_seed(cfg.seed * 1_000_003 + step)
+        idx = torch.from_numpy(rng.integers(0, len(targets_all), size=cfg.batch_size))
+        images = random_shift(images_all[idx].permute(0, 3, 1, 2).float().div_(255.0), cfg.shift_augment, rng)
+        logits = model(images, words_all[idx], states_all[idx] if model.config.use_state else None)
+        loss = torch.nn.functional.cross_entropy(logits.reshape(-1, logits.shape[-1]), targets_all[idx].reshape(-1))
+        for group in optimizer.param_groups:
+            group["lr"] = learning_rate(cfg, step)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
+        optimizer.step()
+        model.eval()
+        train_seconds += time.perf_counter() - tick
+        losses.append(loss.item())
+
+        done = step + 1
+        if done % cfg.log_every == 0 or done == cfg.steps:
+            accuracy = float((logits.argmax(-1) == targets_all[idx]).float().mean())
+            metrics.log(step=done, loss=float(np.mean(losses[-cfg.log_every:])), token_accuracy=accuracy,
+                        lr=learning_rate(cfg, step), train_seconds=round(train_seconds, 2))
+            bar.set_postfix(loss=f"{np.mean(losses[-cfg.log_every:]):.3f}")
+        if cfg.eval_every and (done % cfg.eval_every == 0 or done == cfg.steps) and cfg.eval_episodes_per_task:
+            result = evaluate_policy(policy, cfg.eval_tasks, cfg.eval_episodes_per_task, cfg.eval_domain,
+                                     cfg.eval_seed, show_progress=False)
+            metrics.log(step=done, eval_success=result["mean"]["success"],
+                        eval_partial_success=result["mean"]["partial_success"],
+                        **{f"eval_success/{t}": result[t]["success"] for t in cfg.eval_tasks})
+        if done % cfg.checkpoint_every == 0 or done == cfg.steps:
+            save(done)
+    bar.close()
+
+    policy_path = policy.save(run_dir / "policy.pt", meta=_meta(cfg.steps))
+    if cfg.export_path:
+        Path(cfg.export_path).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(policy_path, cfg.export_path)
+    summary = {"steps": cfg.steps, "train_seconds": round(train_seconds, 1), "frames": len(frames.actions),
+               "episodes": frames.num_episodes, "parameters": policy.num_parameters(),
+               "final_loss": float(np.mean(losses[-cfg.log_every:])) if losses else None,
+               "first_loss": losses[0] if losses and start_step == 0 else None}
+    if cfg.final_eval_episodes:
+        summary["evaluation"] = evaluate_policy(policy, cfg.eval_tasks, cfg.final_eval_episodes, cfg.eval_domain,
+                                                cfg.eval_seed)
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=1))
+    return summary
+
+
+def evaluate_only(cfg: VLASFTConfig) -> dict:
+    import torch
+
+    from sitcom_gym.policies.adapters import load_policy
+
+    torch.set_num_threads(cfg.threads)
+    policy = load_policy(cfg.evaluate_checkpoint)
+    episodes = cfg.final_eval_episodes or 24
+    tick = time.perf_counter()
+    result = evaluate_policy(policy, cfg.eval_tasks, episodes, cfg.eval_domain, cfg.eval_seed)
+    result["eval_seconds"] = round(time.perf_counter() - tick, 1)
+    result["checkpoint"] = cfg.evaluate_checkpoint
+    return result
+
+
+def main(argv=None) -> None:
+    cfg = parse_config(VLASFTConfig, argv)
+    result = evaluate_only(cfg) if cfg.evaluate_checkpoint else train(cfg)
+    json.dump(result, sys.stdout, indent=1)
+    print()
+
+
+if __name__ == "__main__":
+    main()
