@@ -35,10 +35,23 @@ _STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 
 
 def _image_size(value) -> tuple[int, int]:
-    size = (value, value) if isinstance(value, (int, np.integer)) else tuple(value)
-    if len(size) != 2 or not all(isinstance(v, (int, np.integer)) and 16 <= v <= 1024 for v in size):
+    if isinstance(value, (int, np.integer)):
+        size = (value, value)
+    elif isinstance(value, (tuple, list, np.ndarray)):
+        size = tuple(value)
+    else:  # floats, None, strings, bytes (whose items would be ints)
+        size = ()
+    if len(size) != 2 or not all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) and 16 <= v <= 1024
+                                 for v in size):
         raise ValueError(f"image_size must be an int or (height, width) of ints in [16, 1024], got {value!r}.")
     return int(size[0]), int(size[1])
+
+
+def _flag(name: str, value) -> bool:
+    """A boolean argument; strings such as "no" are refused rather than read as True."""
+    if isinstance(value, (bool, np.bool_)) or (isinstance(value, (int, np.integer)) and value in (0, 1)):
+        return bool(value)
+    raise TypeError(f"{name} must be a bool, got {value!r}.")
 
 
 class WidowXEnv(gym.Env):
@@ -81,9 +94,10 @@ class WidowXEnv(gym.Env):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be 'rgb_array' or None, got {render_mode!r}.")
         self.render_mode = render_mode
-        self.terminate_on_success = bool(terminate_on_success)
+        self.terminate_on_success = _flag("terminate_on_success", terminate_on_success)
 
-        spec = new_scene(self.domain, self.image_size, shadows=bool(shadows), antialias=bool(antialias))
+        spec = new_scene(self.domain, self.image_size, shadows=_flag("shadows", shadows),
+                         antialias=_flag("antialias", antialias))
         self.task.build(spec.worldbody)
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
