@@ -17,6 +17,7 @@ import dataclasses
 import json
 import os
 import random
+import reprlib
 import typing
 from pathlib import Path
 from typing import Any, Sequence, TypeVar
@@ -63,13 +64,16 @@ def _coerce(value: Any, kind, name: str):
             items = [_coerce(v, inner, name) for v in value]
             return tuple(items) if origin is tuple else items
         if kind in (int, float, str):
+            if isinstance(value, (list, tuple, dict)):  # str([1, 2]) would pass as a string
+                raise ValueError(value)
             if kind is int and isinstance(value, float) and not value.is_integer():
                 raise ValueError(value)
             if kind in (int, float) and isinstance(value, bool):
                 raise ValueError(value)
             return kind(value)
     except (TypeError, ValueError):
-        raise ValueError(f"Config field {name!r} expects {getattr(kind, '__name__', kind)}, got {value!r}.") from None
+        raise ValueError(f"Config field {name!r} expects {getattr(kind, '__name__', kind)}, "
+                         f"got {reprlib.repr(value)}.") from None
     return value
 
 
@@ -84,9 +88,15 @@ def load_yaml(path: str | os.PathLike) -> dict:
     if not path.is_file():
         raise FileNotFoundError(f"Config file {path} does not exist.")
     try:
-        data = yaml.safe_load(path.read_text())
+        text = path.read_text()
+        # Aliases (*name) can expand a few lines into billions of entries ("billion laughs").
+        if any(isinstance(event, yaml.AliasEvent) for event in yaml.parse(text, Loader=yaml.SafeLoader)):
+            raise ValueError(f"Config file {path} uses YAML aliases (*name); write the values out instead.")
+        data = yaml.safe_load(text)
     except yaml.YAMLError as err:
         raise ValueError(f"Config file {path} is not valid YAML: {err}") from err
+    except UnicodeDecodeError as err:
+        raise ValueError(f"Config file {path} is not UTF-8 text: {err}") from err
     if data is None:
         return {}
     if not isinstance(data, dict):
