@@ -1,0 +1,293 @@
+"""What an evaluation can run: one table of methods, each a small factory.
+
+A method turns an :class:`EpisodeSpec` and a fresh env into an :class:`Agent`: the env to
+step and either a greedy ``act(obs)`` or ``None`` when the env plans by itself (the SITCOM
+wrapper's ``step(None)``). Besides the names in :data:`METHODS`, a method can be
+
+- ``import:package.module:factory`` — ``factory(env)`` returns a policy (an object with
+  ``act``, or a function ``obs -> action``), run greedily;
+- a compact-VLA checkpoint path (``*.pt``), run greedily.
+
+The proposal policy of the SITCOM methods (``spec.policy``) is resolved the same way, plus
+the shipped names ``base``/``sft`` and ``random``.
+
+Everything an episode does is a function of its spec: env reset, policy sampling and the
+wrapper's first-action draws are all seeded with ``spec.seed``, so an episode gives the
+same result in any process (serially or on Ray).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import importlib
+import re
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from sitcom_gym.registration import WIDOWX_TASKS
+
+EVAL_SEED_START = 100_000  # training data uses seeds below this (trainers/collect.py)
+DOMAINS = ("sim", "bridge")
+
+
+@dataclasses.dataclass(frozen=True)
+class EpisodeSpec:
+    """Everything one evaluation episode depends on (it travels to Ray workers as a dict).
+
+    Planning fields (``policy``, ``num_candidates``, ``horizon``, ``temperature``,
+    ``execute``, ``world_model``) are ``None`` for methods that do not plan.
+    """
+
+    task: str  # Gymnasium id suffix, e.g. "PutCarrotOnPlate"
+    method: str
+    seed: int
+    domain: str = "sim"
+    image_size: int = 64
+    policy: str | None = None
+    num_candidates: int | None = None
+    horizon: int | None = None
+    temperature: float | None = None
+    execute: str | None = None  # "plan" or a number of actions, as text
+    world_model: str | None = None
+    torch_threads: int = 1
+    video: bool = False
+    video_decisions: tuple = (0,)  # decisions whose candidate rollouts go in the video
+
+    @property
+    def plans(self) -> bool:
+        return method_plans(self.method)
+
+    def cell(self) -> dict:
+        """The fields that define a table cell (everything but the seed and video options)."""
+        return {k: getattr(self, k) for k in ("task", "method", "domain", "image_size", "policy", "num_candidates",
+                                              "horizon", "temperature", "execute", "world_model")}
+
+    def cell_slug(self) -> str:
+        """A file-system-safe name of the cell without the task (unique per cell)."""
+        parts = [self.method]
+        if self.plans:
+            parts += [f"p-{self.policy}", f"n{self.num_candidates}", f"l{self.horizon}",
+                      f"t{self.temperature:g}", f"x{self.execute}"]
+            if self.world_model:
+                parts.append(f"wm-{self.world_model}")
+        if self.domain != "sim":
+            parts.append(self.domain)
+        if self.image_size != 64:
+            parts.append(f"px{self.image_size}")
+        slug = re.sub(r"[^A-Za-z0-9._-]+", "_", "__".join(parts))
+        if len(slug) > 100 or slug != "__".join(parts):
+            digest = hashlib.sha1("__".join(parts).encode()).hexdigest()[:8]
+            slug = f"{slug[:90]}-{digest}"
+        return slug
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["video_decisions"] = list(self.video_decisions)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "EpisodeSpec":
+        d = dict(d)
+        d["video_decisions"] = tuple(d.get("video_decisions", (0,)))
+        return cls(**d)
+
+
+@dataclasses.dataclass
+class Agent:
+    """What the runner steps: ``env`` and a greedy ``act`` (``None``: ``env.step(None)`` plans)."""
+
+    env: object
+    act: Callable[[dict], np.ndarray] | None
+    reset: Callable[[], None] | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class Method:
+    build: Callable[[EpisodeSpec, object], Agent]
+    plans: bool
+    help: str
+
+
+# ---------------------------------------------------------------------- policies
+class RandomPolicy:
+    """Uniform random actions within the env's bounds (a lower bound; seeded)."""
+
+    def __init__(self, low, high, seed: int | None = None):
+        self.low, self.high = np.asarray(low, np.float32), np.asarray(high, np.float32)
+        self.rng = np.random.default_rng(seed)
+
+    def act(self, obs: dict) -> np.ndarray:
+        return self.rng.uniform(self.low, self.high).astype(np.float32)
+
+    def sample(self, obs_batch: dict, temperature: float = 1.0) -> np.ndarray:
+        from sitcom_gym.policies.protocol import batch_size
+
+        return self.rng.uniform(self.low, self.high, (batch_size(obs_batch), len(self.low))).astype(np.float32)
+
+    def reset(self) -> None:
+        """Stateless."""
+
+
+_VLA_CACHE: dict[str, object] = {}  # one loaded network per checkpoint and process
+
+
+def _vla(name_or_path: str, seed: int):
+    """A shipped/checkpoint VLA, loaded once per process and reseeded for every episode."""
+    from sitcom_gym.policies.adapters import load_policy
+
+    key = str(name_or_path)
+    if key not in _VLA_CACHE:
+        _VLA_CACHE[key] = load_policy(key)
+    policy = _VLA_CACHE[key]
+    policy.seed(seed)
+    policy.reset()
+    return policy
+
+
+def _import_object(ref: str):
+    """``import:package.module:attr`` -> the attribute."""
+    body = ref[len("import:"):]
+    module_name, sep, attr = body.partition(":")
+    if not sep or not module_name or not attr:
+        raise ValueError(f"Import reference {ref!r} must look like 'import:package.module:factory'.")
+    try:
+        obj = importlib.import_module(module_name)
+    except ImportError as err:
+        raise ValueError(f"Cannot import module {module_name!r} of {ref!r}: {err}") from err
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            raise ValueError(f"Module {module_name!r} has no attribute {attr!r} (from {ref!r}).")
+        obj = getattr(obj, part)
+    if not callable(obj):
+        raise TypeError(f"{ref!r} must name a factory callable(env) -> policy, got {type(obj).__name__}.")
+    return obj
+
+
+def is_checkpoint_path(name: str) -> bool:
+    return name.endswith(".pt") or Path(name).is_file()
+
+
+def resolve_policy(name: str, env, seed: int):
+    """A Policy (act/sample/reset) for ``name``, seeded with ``seed``.
+
+    Args:
+        name: ``"base"``, ``"sft"``, ``"random"``, ``import:module:factory`` or a checkpoint path.
+        env: the episode's env (bounds; passed to import factories).
+        seed: the episode seed.
+
+    Raises:
+        ValueError: an unknown name or a bad import reference.
+        FileNotFoundError: a checkpoint path that does not exist.
+    """
+    from sitcom_gym.policies.adapters import SHIPPED, CallablePolicy
+
+    space = env.action_space
+    if name == "random":
+        return RandomPolicy(space.low, space.high, seed=seed)
+    if name in SHIPPED:
+        return _vla(name, seed)
+    if name.startswith("import:"):
+        made = _import_object(name)(env)
+        if all(callable(getattr(made, m, None)) for m in ("act", "sample", "reset")):
+            if callable(getattr(made, "seed", None)):
+                made.seed(seed)
+            return made
+        fn = made.act if callable(getattr(made, "act", None)) else made
+        if not callable(fn):
+            raise TypeError(f"{name!r} returned {type(made).__name__}; expected a policy or a function obs -> action.")
+        # Same candidate noise the SITCOM wrapper gives callables (10% of the bounds), but seeded.
+        noise = 0.1 * np.asarray(space.high, np.float32)
+        noise[-1] = 0.0
+        reset = getattr(made, "reset", None)
+        return CallablePolicy(fn, noise_std=noise, action_low=space.low, action_high=space.high,
+                              reset_fn=reset if callable(reset) else None, seed=seed, name=name)
+    if is_checkpoint_path(name):
+        if not Path(name).is_file():
+            raise FileNotFoundError(f"No policy checkpoint at {name}.")
+        return _vla(str(Path(name).resolve()), seed)
+    raise ValueError(f"Unknown policy {name!r}; use one of {sorted(SHIPPED) + ['random']}, "
+                     f"'import:module:factory' or a checkpoint path.")
+
+
+# ---------------------------------------------------------------------- methods
+def _greedy(policy_name: str):
+    def build(spec: EpisodeSpec, env) -> Agent:
+        policy = resolve_policy(policy_name, env, spec.seed)
+        return Agent(env=env, act=policy.act, reset=policy.reset)
+
+    return build
+
+
+def _expert(spec: EpisodeSpec, env) -> Agent:
+    from sitcom_gym.envs.expert import ScriptedExpert
+
+    expert = ScriptedExpert(env, seed=spec.seed)
+    return Agent(env=env, act=expert.act, reset=expert.reset)
+
+
+def _sitcom(planner: str, reward: str):
+    def build(spec: EpisodeSpec, env) -> Agent:
+        from sitcom_gym.wrapper import SITCOM
+
+        policy = resolve_policy(spec.policy, env, spec.seed)
+        execute = "plan" if spec.execute == "plan" else int(spec.execute)
+        wrapped = SITCOM(env, policy, planner=planner, num_candidates=spec.num_candidates, horizon=spec.horizon,
+                         temperature=spec.temperature, reward=reward, execute=execute,
+                         world_model=spec.world_model or None, seed=spec.seed)
+        return Agent(env=wrapped, act=None)
+
+    return build
+
+
+METHODS: dict[str, Method] = {
+    "expert": Method(_expert, False, "scripted expert from privileged state (upper reference)"),
+    "random": Method(_greedy("random"), False, "uniform random actions (lower reference)"),
+    "base": Method(_greedy("base"), False, "base compact VLA, greedy"),
+    "sft": Method(_greedy("sft"), False, "SFT compact VLA, greedy"),
+    "sitcom-envsim": Method(_sitcom("envsim", "task"), True, "SITCOM, rollouts in simulator copies, task reward"),
+    "sitcom-wm": Method(_sitcom("world_model", "oracle"), True,
+                        "SITCOM, rollouts in the world model, oracle reward (replayed in the simulator)"),
+    "sitcom-wm-learned": Method(_sitcom("world_model", "learned"), True,
+                                "SITCOM, rollouts in the world model, learned image reward"),
+}
+
+
+def method_plans(method: str) -> bool:
+    return method in METHODS and METHODS[method].plans
+
+
+def check_method(method: str) -> str:
+    """Validates a method name, import reference or checkpoint path; returns it."""
+    if method in METHODS:
+        return method
+    if method.startswith("import:"):
+        _import_object(method)
+        return method
+    if is_checkpoint_path(method):
+        if not Path(method).is_file():
+            raise FileNotFoundError(f"No policy checkpoint at {method} (method {method!r}).")
+        return method
+    raise ValueError(f"Unknown method {method!r}; use one of {sorted(METHODS)}, 'import:module:factory' "
+                     f"or a checkpoint path.")
+
+
+def build_agent(spec: EpisodeSpec, env) -> Agent:
+    """The agent of ``spec.method`` on ``env``."""
+    if spec.method in METHODS:
+        return METHODS[spec.method].build(spec, env)
+    return _greedy(spec.method)(spec, env)
+
+
+def task_suffix(name: str) -> str:
+    """Normalises a task given as id suffix, Gymnasium id or task module name to the id suffix.
+
+    Raises:
+        ValueError: an unknown task.
+    """
+    for suffix, (module, _) in WIDOWX_TASKS.items():
+        if name in (suffix, module, f"WidowX-{suffix}-v0"):
+            return suffix
+    raise ValueError(f"Unknown task {name!r}; use one of {sorted(WIDOWX_TASKS)} (or their ids / module names).")

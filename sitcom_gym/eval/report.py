@@ -1,0 +1,214 @@
+"""Aggregating episode results into tables (terminal, CSV, JSON, Markdown) and sweep plots (PNG).
+
+A *row* is one method configuration (method, proposal policy, n, horizon, temperature,
+execute mode, ...) with per-task and average success rate, partial success rate, time per
+real action and planning time per decision. The average is the mean over tasks of the
+per-task rates (SimplerEnv's convention; equal to the pooled rate when every task has the
+same number of episodes).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+ROW_FIELDS = ("method", "policy", "num_candidates", "horizon", "temperature", "execute", "world_model", "domain",
+              "image_size")
+
+
+def row_label(key: dict) -> str:
+    """A short human label of a row, e.g. ``sitcom-envsim n=5 l=10``."""
+    label = key["method"]
+    if key.get("num_candidates") is not None:
+        label += f" n={key['num_candidates']} l={key['horizon']}"
+        if key.get("policy") not in (None, "sft"):
+            label += f" [{key['policy']}]"
+        if key.get("temperature") not in (None, 1.0):
+            label += f" T={key['temperature']:g}"
+        if key.get("execute") not in (None, "plan"):
+            label += f" k={key['execute']}"
+    if key.get("domain", "sim") != "sim":
+        label += f" ({key['domain']})"
+    return label
+
+
+def _mean(values):
+    values = [v for v in values if v is not None]
+    return float(np.mean(values)) if values else None
+
+
+def _stats(results: list[dict]) -> dict:
+    return {
+        "episodes": len(results),
+        "success": _mean([float(r["success"]) for r in results]),
+        "partial_success": _mean([float(r["partial_success"]) for r in results]),
+        "time_per_action_s": _mean([r["timing"]["per_action_s"] for r in results]),
+        "time_per_decision_s": _mean([r["timing"]["per_decision_s"] for r in results]),
+        "planning_per_decision_s": _mean([r["timing"]["planning_per_decision_s"] for r in results]),
+    }
+
+
+def aggregate(results: list[dict], tasks: list[str] | None = None) -> list[dict]:
+    """Groups episode results into rows (in first-seen order) with per-task and average stats."""
+    groups: dict[tuple, dict] = {}
+    for r in results:
+        spec = r["spec"]
+        key = tuple(spec[f] for f in ROW_FIELDS)
+        groups.setdefault(key, {}).setdefault(spec["task"], []).append(r)
+    rows = []
+    for key, by_task in groups.items():
+        key_dict = dict(zip(ROW_FIELDS, key))
+        order = [t for t in (tasks or sorted(by_task)) if t in by_task]
+        per_task = {t: _stats(by_task[t]) for t in order}
+        average = {
+            "episodes": sum(s["episodes"] for s in per_task.values()),
+            **{m: _mean([s[m] for s in per_task.values()])
+               for m in ("success", "partial_success", "time_per_action_s", "time_per_decision_s",
+                         "planning_per_decision_s")},
+        }
+        rows.append({**key_dict, "label": row_label(key_dict), "tasks": per_task, "average": average})
+    return rows
+
+
+def _pct(x) -> str:
+    return "-" if x is None else f"{100 * x:.1f}"
+
+
+def _secs(x) -> str:
+    return "-" if x is None else (f"{x:.3f}" if x < 10 else f"{x:.1f}")
+
+
+def table_rows(rows: list[dict], tasks: list[str]) -> tuple[list[str], list[list[str]]]:
+    """Header and cells of the summary table: success % (partial %) per task and on average."""
+    header = ["method", *tasks, "average", "s/action", "plan s/decision", "episodes"]
+    cells = []
+    for row in rows:
+        line = [row["label"]]
+        for t in tasks:
+            s = row["tasks"].get(t)
+            line.append("-" if s is None else f"{_pct(s['success'])} ({_pct(s['partial_success'])})")
+        a = row["average"]
+        line += [f"{_pct(a['success'])} ({_pct(a['partial_success'])})", _secs(a["time_per_action_s"]),
+                 _secs(a["planning_per_decision_s"]), str(a["episodes"])]
+        cells.append(line)
+    return header, cells
+
+
+def format_table(rows: list[dict], tasks: list[str]) -> str:
+    """The summary as a fixed-width text table (success % with partial success % in brackets)."""
+    header, cells = table_rows(rows, tasks)
+    widths = [max(len(r[i]) for r in [header, *cells]) for i in range(len(header))]
+    fmt = lambda r: "  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths)))
+    lines = [fmt(header), "  ".join("-" * w for w in widths), *map(fmt, cells)]
+    return "\n".join(lines) + "\n\nsuccess % (partial success %); times are wall-clock seconds\n"
+
+
+def format_markdown(rows: list[dict], tasks: list[str]) -> str:
+    """The summary as a Markdown table."""
+    header, cells = table_rows(rows, tasks)
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join(["---"] + ["---:"] * (len(header) - 1)) + "|"]
+    lines += ["| " + " | ".join(c) + " |" for c in cells]
+    return "\n".join(lines) + "\n\nSuccess % (partial success %); times are wall-clock seconds.\n"
+
+
+def csv_text(rows: list[dict]) -> str:
+    """One CSV line per row and task (plus ``average``)."""
+    buffer = io.StringIO()
+    fields = ["label", *ROW_FIELDS, "task", "episodes", "success", "partial_success", "time_per_action_s",
+              "time_per_decision_s", "planning_per_decision_s"]
+    writer = csv.DictWriter(buffer, fieldnames=fields, lineterminator="\n")
+    writer.writeheader()
+    for row in rows:
+        for task, stats in [*row["tasks"].items(), ("average", row["average"])]:
+            writer.writerow({"label": row["label"], **{f: row[f] for f in ROW_FIELDS}, "task": task, **stats})
+    return buffer.getvalue()
+
+
+def write_reports(out: str | os.PathLike, rows: list[dict], results: list[dict], tasks: list[str],
+                  config: dict | None = None, plots: bool = True) -> dict[str, Path]:
+    """Writes ``table.txt``, ``results.csv``, ``results.md``, ``results.json`` (and plots) into ``out``."""
+    from .runner import _atomic_write
+
+    out = Path(out)
+    paths = {"table": out / "table.txt", "csv": out / "results.csv", "markdown": out / "results.md",
+             "json": out / "results.json"}
+    _atomic_write(paths["table"], format_table(rows, tasks).encode())
+    _atomic_write(paths["csv"], csv_text(rows).encode())
+    _atomic_write(paths["markdown"], format_markdown(rows, tasks).encode())
+    payload = {"config": config, "tasks": tasks, "rows": rows, "episodes": results}
+    _atomic_write(paths["json"], json.dumps(payload, indent=1, default=float).encode())
+    if plots:
+        paths.update(plot_sweeps(rows, out / "plots"))
+    return paths
+
+
+# ---------------------------------------------------------------------- plots
+def _series(rows: list[dict], x_field: str) -> dict[str, list[tuple]]:
+    """Planning rows grouped by everything but ``x_field``: label -> sorted [(x, row), ...]."""
+    groups: dict[tuple, list] = {}
+    for row in rows:
+        if row["num_candidates"] is not None:
+            groups.setdefault(tuple(row[f] for f in ROW_FIELDS if f != x_field), []).append((row[x_field], row))
+    series = {}
+    token = "n=*" if x_field == "num_candidates" else "l=*"  # the swept value leaves the label
+    for points in groups.values():
+        if len({x for x, _ in points}) > 1:
+            label = " ".join(row_label({**points[0][1], x_field: "*"}).replace(token, "").split())
+            while label in series:
+                label += "'"
+            series[label] = sorted(points, key=lambda p: p[0])
+    return series
+
+
+def plot_sweeps(rows: list[dict], folder: str | os.PathLike) -> dict[str, Path]:
+    """PNG plots for any sweep in ``rows``: success vs n, planning time vs n, success vs horizon.
+
+    A plot is made only when some planning method was run at more than one value; greedy
+    methods in the same rows appear as dashed horizontal lines.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    folder = Path(folder)
+    by_n, by_l = _series(rows, "num_candidates"), _series(rows, "horizon")
+    baselines = [r for r in rows if r["num_candidates"] is None]
+    made = {}
+    specs = [("success_vs_n", by_n, "number of candidates n", "success", True),
+             ("planning_time_vs_n", by_n, "number of candidates n", "planning_per_decision_s", False),
+             ("success_vs_horizon", by_l, "horizon l", "success", True)]
+    for name, series, xlabel, metric, with_baselines in specs:
+        if not series:
+            continue
+        fig, ax = plt.subplots(figsize=(5, 3.5), dpi=120)
+        for label, points in series.items():
+            xs = [x for x, _ in points]
+            ys = [r["average"][metric] for _, r in points]
+            ys = [100 * y for y in ys] if metric == "success" else ys
+            ax.plot(xs, ys, marker="o", label=label)
+        if with_baselines:
+            for r in baselines:
+                ax.axhline(100 * r["average"]["success"], ls="--", lw=1, color="grey")
+                ax.annotate(r["label"], (ax.get_xlim()[0], 100 * r["average"]["success"]), fontsize=7,
+                            color="grey", va="bottom")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("average success (%)" if metric == "success" else "planning time per decision (s)")
+        if metric == "success":
+            ax.set_ylim(-3, 103)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        folder.mkdir(parents=True, exist_ok=True)
+        path = folder / f"{name}.png"
+        tmp = folder / f".{name}.tmp{os.getpid()}.png"
+        fig.savefig(tmp)
+        plt.close(fig)
+        os.replace(tmp, path)
+        made[name] = path
+    return made

@@ -1,0 +1,295 @@
+"""Running evaluation episodes: one episode per spec, serially or as Ray tasks, resumable.
+
+Each finished episode is stored as one small JSON file
+``<out>/episodes/<task>/<cell>/seed_<seed>.json`` (written to a temporary name and
+renamed), after its videos. A restarted run skips every spec whose file exists and holds
+the same spec, so an interruption loses at most the episodes in flight and never leaves
+a half-written result. Workers return results and video bytes; only the driver writes,
+so a Ray cluster needs no shared file system.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+from .methods import EpisodeSpec, build_agent
+
+RESULT_VERSION = 1
+
+
+class RealStepRecorder(gym.Wrapper):
+    """Remembers every real step (frame, reward, info): the SITCOM wrapper runs several per ``step``."""
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self.frames, self.rewards, self.infos, self.actions = [obs["image"]], [], [], []
+        return obs, info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self.frames.append(obs["image"])
+        self.rewards.append(float(reward))
+        self.infos.append(info)
+        self.actions.append(np.asarray(action, np.float32))
+        return obs, reward, terminated, truncated, info
+
+
+def _set_torch_threads(threads: int) -> None:
+    # Fixed per episode so numerics (and so results) do not depend on the process that runs it.
+    try:
+        import torch
+    except ImportError:
+        return
+    if torch.get_num_threads() != threads:
+        torch.set_num_threads(threads)
+
+
+def run_episode(spec: EpisodeSpec) -> tuple[dict, dict[str, bytes]]:
+    """Runs one episode of ``spec``.
+
+    Returns:
+        ``(result, files)``: the JSON-serialisable result and the video files it made
+        (path relative to the output folder -> mp4 bytes).
+    """
+    import sitcom_gym
+
+    _set_torch_threads(spec.torch_threads)
+    env = RealStepRecorder(gym.make(sitcom_gym.widowx_id(spec.task), domain=spec.domain, image_size=spec.image_size))
+    agent = build_agent(spec, env)
+    planning_times, decision_times, candidate_views = [], [], []
+    try:
+        obs, _ = agent.env.reset(seed=spec.seed)
+        if agent.reset is not None:
+            agent.reset()
+        done, t_start = False, time.perf_counter()
+        while not done:
+            decision = len(decision_times)
+            t0 = time.perf_counter()
+            if agent.act is None:
+                want_rollouts = spec.video and decision in spec.video_decisions
+                agent.env.return_rollouts = want_rollouts
+                obs, _, terminated, truncated, info = agent.env.step(None)
+                planning_times.append(float(info["planning_time"]))
+                if want_rollouts and info.get("rollouts") is not None:
+                    candidate_views.append((decision, len(env.frames) - 1 - len(info["executed_actions"]),
+                                            np.asarray(info["rollouts"]), int(info["chosen_index"]),
+                                            np.asarray(info["candidate_scores"], float)))
+            else:
+                obs, _, terminated, truncated, info = agent.env.step(agent.act(obs))
+            decision_times.append(time.perf_counter() - t0)
+            done = terminated or truncated
+        total_time = time.perf_counter() - t_start
+    finally:
+        agent.env.close()
+
+    steps = len(env.actions)
+    actions = np.stack(env.actions).astype(np.float32)
+    last = env.infos[-1]
+    base = f"videos/{spec.task}/{spec.cell_slug()}_seed{spec.seed}"
+    files = {}
+    if spec.video:
+        files[f"{base}.mp4"] = _mp4_bytes(env.frames, scale=max(1, 256 // spec.image_size))
+        if candidate_views:
+            files[f"{base}_candidates.mp4"] = _mp4_bytes(candidate_frames(candidate_views, env.frames), scale=1)
+    result = {
+        "version": RESULT_VERSION,
+        "spec": spec.to_dict(),
+        "instruction": obs["instruction"],
+        "success": bool(last["is_success"]),
+        "partial_success": bool(last["partial_success"]),
+        "ever_success": any(bool(i["is_success"]) for i in env.infos),
+        "steps": steps,
+        "decisions": len(decision_times),
+        "return": float(np.sum(env.rewards)),
+        "final_reward": float(env.rewards[-1]),
+        "actions_sha1": hashlib.sha1(actions.tobytes()).hexdigest(),
+        "videos": sorted(files),
+        # Wall-clock figures vary between runs; everything above is a function of the spec.
+        "timing": {
+            "total_s": total_time,
+            "per_action_s": total_time / steps,
+            "per_decision_s": float(np.mean(decision_times)),
+            "planning_per_decision_s": float(np.mean(planning_times)) if planning_times else None,
+        },
+    }
+    return result, files
+
+
+def _mp4_bytes(frames, scale: int) -> bytes:
+    from sitcom_gym.video import write_mp4
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = write_mp4(Path(tmp) / "v.mp4", frames, fps=5, scale=scale)
+        return path.read_bytes()
+
+
+def candidate_frames(views, real_frames, scale: int = 2) -> list[np.ndarray]:
+    """Video frames showing, for each planned decision, the real frame and the n imagined rollouts.
+
+    Args:
+        views: ``[(decision, real_step, rollouts (n, l + 1, H, W, 3), chosen, scores), ...]``.
+        real_frames: the episode's real frames (for the left-most panel).
+        scale: integer upscaling of each panel.
+
+    The chosen candidate has a green border, the others grey; each panel is labelled with
+    its score.
+    """
+    import cv2
+
+    out = []
+    for decision, real_step, rollouts, chosen, scores in views:
+        n, length = rollouts.shape[:2]
+        for t in range(length):
+            real = real_frames[min(real_step + t, len(real_frames) - 1)]
+            panels = [_panel(real, f"real t={real_step + t}", (255, 255, 255), scale)]
+            for i in range(n):
+                colour = (0, 200, 0) if i == chosen else (110, 110, 110)
+                panels.append(_panel(rollouts[i, t], f"#{i} {scores[i]:.2f}", colour, scale))
+            strip = np.concatenate(panels, axis=1)
+            header = np.zeros((14, strip.shape[1], 3), np.uint8)
+            cv2.putText(header, f"decision {decision}: {n} candidates, step {t}/{length - 1} (green = chosen)",
+                        (3, 10), cv2.FONT_HERSHEY_SIMPLEX, 0.32, (255, 255, 255), 1, cv2.LINE_AA)
+            out.append(np.concatenate([header, strip], axis=0))
+    return out
+
+
+def _panel(image, label: str, colour, scale: int) -> np.ndarray:
+    import cv2
+
+    img = np.asarray(image, np.uint8)
+    img = cv2.resize(img, (img.shape[1] * scale, img.shape[0] * scale), interpolation=cv2.INTER_NEAREST)
+    img = cv2.copyMakeBorder(img, 3, 3, 3, 3, cv2.BORDER_CONSTANT, value=colour)
+    cv2.putText(img, label, (5, 13), cv2.FONT_HERSHEY_SIMPLEX, 0.35, (255, 255, 0), 1, cv2.LINE_AA)
+    return img
+
+
+# ---------------------------------------------------------------------- result files
+def result_path(out: str | os.PathLike, spec: EpisodeSpec) -> Path:
+    return Path(out) / "episodes" / spec.task / spec.cell_slug() / f"seed_{spec.seed}.json"
+
+
+def _atomic_write(path: Path, payload: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write(payload)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def store_result(out: str | os.PathLike, spec: EpisodeSpec, result: dict, files: dict[str, bytes]) -> Path:
+    """Writes an episode's videos, then its result JSON (its presence marks the episode done)."""
+    for rel, payload in files.items():
+        _atomic_write(Path(out) / rel, payload)
+    path = result_path(out, spec)
+    _atomic_write(path, json.dumps(result, indent=1, sort_keys=True).encode())
+    return path
+
+
+def load_result(out: str | os.PathLike, spec: EpisodeSpec) -> dict | None:
+    """The stored result of ``spec``, or ``None`` if it is missing, unreadable or of another spec."""
+    path = result_path(out, spec)
+    try:
+        result = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    if result.get("version") != RESULT_VERSION or result.get("spec") != spec.to_dict():
+        return None
+    return result
+
+
+# ---------------------------------------------------------------------- running many
+def run_specs(specs: list[EpisodeSpec], out: str | os.PathLike, backend: str = "serial", address: str | None = None,
+              num_cpus: int | None = None, limit: int | None = None) -> list[dict]:
+    """Runs every spec not already stored in ``out``; returns all their results (in spec order).
+
+    Args:
+        specs: the episodes.
+        out: output folder (results are stored as they finish).
+        backend: ``"serial"`` or ``"ray"``.
+        address: Ray cluster address (``None``: start a local Ray instance).
+        num_cpus: CPUs of the local Ray instance (``None``: all).
+        limit: run at most this many new episodes (the rest stay pending; rerun to continue).
+
+    Raises:
+        ValueError: unknown backend.
+        ImportError: ``backend="ray"`` without Ray installed.
+    """
+    from sitcom_gym.trainers.common import progress
+
+    if backend not in ("serial", "ray"):
+        raise ValueError(f"backend must be 'serial' or 'ray', got {backend!r}.")
+    done = {spec: load_result(out, spec) for spec in specs}
+    pending = [s for s in specs if done[s] is None]
+    if limit is not None:
+        pending = pending[: max(0, int(limit))]
+    bar = progress(total=len(pending), desc=f"eval ({backend})", unit="ep")  # off when SITCOM_NO_PROGRESS is set
+    successes = 0
+
+    def finished(spec, result, files):
+        nonlocal successes
+        store_result(out, spec, result, files)
+        done[spec] = result
+        successes += result["success"]
+        bar.set_postfix_str(f"{spec.task} {spec.method} seed {spec.seed} {'ok' if result['success'] else 'fail'}; "
+                            f"{successes}/{bar.n + 1} succeeded")
+        bar.update(1)
+
+    try:
+        if backend == "serial" or not pending:
+            for spec in pending:
+                finished(spec, *run_episode(spec))
+        else:
+            _run_ray(pending, finished, address, num_cpus)
+    finally:
+        bar.close()
+    return [done[s] for s in specs if done[s] is not None]
+
+
+def _episode_task(spec_dict: dict):
+    """A Ray task: one episode from its spec (module-level so Ray pickles it by reference)."""
+    return run_episode(EpisodeSpec.from_dict(spec_dict))
+
+
+def _run_ray(pending, finished, address, num_cpus) -> None:
+    try:
+        import ray
+    except ImportError as err:
+        raise ImportError("backend='ray' needs Ray: pip install 'sitcom-gym[distributed]'.") from err
+    started = False
+    if not ray.is_initialized():
+        env_vars = {k: os.environ[k] for k in ("MENAGERIE_ROOT", "MUJOCO_GL", "RL_LOGGING_LEVEL", "PYTHONPATH")
+                    if k in os.environ}
+        kwargs = {"address": address} if address else {"num_cpus": num_cpus}
+        ray.init(**kwargs, include_dashboard=False, log_to_driver=False,
+                 runtime_env={"env_vars": env_vars} if env_vars else None)
+        started = True
+    try:
+        remote = ray.remote(num_cpus=1, max_retries=1)(_episode_task)
+        refs = {remote.remote(spec.to_dict()): spec for spec in pending}
+        try:
+            while refs:
+                ready, _ = ray.wait(list(refs), num_returns=1)
+                for ref in ready:
+                    spec = refs.pop(ref)
+                    finished(spec, *ray.get(ref))
+        except BaseException:
+            for ref in refs:
+                ray.cancel(ref, force=True)
+            raise
+    finally:
+        if started:
+            ray.shutdown()

@@ -1,0 +1,137 @@
+"""sitcom-eval end to end: tables, CSV, JSON, Markdown and videos from a tiny config; resume."""
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import pytest
+
+from sitcom_gym.eval import cli, runner
+
+TINY = ["--tasks", "PutCarrotOnPlate", "--episodes", "2", "--num-candidates", "2", "--horizon", "2",
+        "--policy", "random", "--plots", "false"]
+
+
+def evaluate(argv):
+    return cli.run(cli.parse_args(argv))
+
+
+def _frames(path: Path) -> int:
+    cap = cv2.VideoCapture(str(path))
+    count = 0
+    while cap.read()[0]:
+        count += 1
+    cap.release()
+    return count
+
+
+def test_cli_end_to_end_writes_table_csv_json_markdown_and_videos(tmp_path, capsys):
+    out = tmp_path / "run"
+    summary = evaluate([*TINY, "--methods", "sitcom-envsim,expert", "--out", str(out)])
+    printed = capsys.readouterr().out
+
+    episodes = sorted((out / "episodes").rglob("seed_*.json"))
+    assert len(episodes) == 4 and summary["pending"] == 0
+    results = [json.loads(p.read_text()) for p in episodes]
+    for r in results:
+        assert r["steps"] == 60 and r["spec"]["seed"] in (100000, 100001)
+    planned = [r for r in results if r["spec"]["method"] == "sitcom-envsim"]
+    # plan mode with horizon 2 executes 2 real actions per decision
+    assert all(r["decisions"] == 30 and r["timing"]["planning_per_decision_s"] > 0 for r in planned)
+    assert all(r["success"] for r in results if r["spec"]["method"] == "expert")
+
+    # the table on the terminal and in table.txt / results.md
+    table = (out / "table.txt").read_text()
+    assert "sitcom-envsim n=2 l=2 [random]" in table and "expert" in table and table in printed
+    assert "100.0 (100.0)" in table.splitlines()[3]  # expert row
+    assert "| method | PutCarrotOnPlate | average |" in (out / "results.md").read_text()
+
+    # CSV rates agree with the per-episode results
+    with open(out / "results.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    row = next(r for r in rows if r["method"] == "sitcom-envsim" and r["task"] == "PutCarrotOnPlate")
+    assert int(row["episodes"]) == 2 and row["num_candidates"] == "2" and row["horizon"] == "2"
+    assert float(row["success"]) == pytest.approx(sum(r["success"] for r in planned) / 2)
+    assert float(row["partial_success"]) == pytest.approx(sum(r["partial_success"] for r in planned) / 2)
+    assert json.loads((out / "results.json").read_text())["rows"][0]["label"] == "sitcom-envsim n=2 l=2 [random]"
+
+    # videos: the first episode of each cell; the real one has every real frame (61)
+    videos = sorted((out / "videos").rglob("*.mp4"))
+    names = [v.name for v in videos]
+    assert names == ["expert_seed100000.mp4", "sitcom-envsim__p-random__n2__l2__t1__xplan_seed100000.mp4",
+                     "sitcom-envsim__p-random__n2__l2__t1__xplan_seed100000_candidates.mp4"]
+    assert _frames(videos[1]) == 61
+    # candidates: decisions 0 and 3, each horizon + 1 = 3 frames, panels = real + 2 candidates
+    cand = cv2.VideoCapture(str(videos[2]))
+    ok, frame = cand.read()
+    assert ok and frame.shape[1] == 3 * (64 * 2 + 6)
+    assert _frames(videos[2]) == 6
+
+
+def test_limit_then_rerun_resumes_without_redoing(tmp_path, monkeypatch):
+    out = tmp_path / "run"
+    argv = [*TINY, "--methods", "expert", "--episodes", "3", "--out", str(out)]
+    first = evaluate([*argv, "--limit", "2"])
+    assert first["pending"] == 1 and len(first["results"]) == 2
+    stored = {p: p.read_bytes() for p in (out / "episodes").rglob("*.json")}
+
+    calls = []
+    real = runner.run_episode
+    monkeypatch.setattr(runner, "run_episode", lambda spec: calls.append(spec.seed) or real(spec))
+    second = evaluate(argv)
+    assert calls == [100002]  # only the missing episode ran
+    assert second["pending"] == 0 and second["rows"][0]["average"]["episodes"] == 3
+    assert all(p.read_bytes() == b for p, b in stored.items())  # finished results untouched
+
+
+def test_killed_run_resumes_and_leaves_no_partial_files(tmp_path):
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "sitcom_gym.eval", *TINY, "--methods", "expert", "--episodes", "4",
+           "--videos", "0", "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=dict(os.environ))
+    deadline = time.time() + 120
+    while time.time() < deadline and not list((out / "episodes").rglob("seed_*.json")):
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    done_before = sorted(p.name for p in (out / "episodes").rglob("seed_*.json"))
+    assert 1 <= len(done_before) < 4, done_before
+    for p in (out / "episodes").rglob("*.json"):
+        json.loads(p.read_text())  # every stored result is whole
+
+    summary = evaluate([*TINY, "--methods", "expert", "--episodes", "4", "--videos", "0", "--out", str(out)])
+    assert summary["pending"] == 0 and len(summary["results"]) == 4
+    assert all(r["success"] for r in summary["results"])
+    leftovers = [p for p in out.rglob("*") if ".tmp" in p.name]
+    assert not leftovers
+
+
+def test_import_factory_method_runs_greedily(tmp_path):
+    summary = evaluate(["--tasks", "put_spoon_on_towel", "--methods", "import:sitcom_gym.envs.expert:ScriptedExpert",
+                        "--episodes", "1", "--videos", "0", "--out", str(tmp_path)])
+    (row,) = summary["rows"]
+    assert row["label"] == "import:sitcom_gym.envs.expert:ScriptedExpert"
+    assert row["tasks"]["PutSpoonOnTowel"]["success"] == 1.0
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--tasks", "PutBananaInBowl"], "Unknown task 'PutBananaInBowl'"),
+    (["--methods", "sitcom-magic"], "Unknown method 'sitcom-magic'"),
+    (["--methods", "import:nosuchmodule:f"], "Cannot import module 'nosuchmodule'"),
+    (["--methods", "missing/policy.pt"], "No policy checkpoint at missing/policy.pt"),
+    (["--seed", "42"], "seed 42 is below 100000"),
+    (["--execute", "all"], "execute must be 'plan' or an int >= 1"),
+    (["--num-candidates", "0"], "num_candidates must be a non-empty list of ints >= 1"),
+    (["--backend", "dask"], "backend must be 'serial' or 'ray'"),
+    (["--episodes", "x"], "Config field 'episodes' expects int"),
+])
+def test_bad_options_exit_with_a_message_naming_the_value(argv, message, capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(argv)
+    assert exc.value.code == 2 and message in capsys.readouterr().err

@@ -1,0 +1,85 @@
+"""Aggregation, tables and sweep plots from synthetic episode results; spec naming; candidate frames."""
+
+import numpy as np
+import pytest
+
+from sitcom_gym.eval import report
+from sitcom_gym.eval.methods import EpisodeSpec, check_method, task_suffix
+from sitcom_gym.eval.runner import candidate_frames
+
+
+def fake(task, method, seed, success, partial, n=None, horizon=None, per_action=0.1, planning=None):
+    planned = n is not None
+    spec = EpisodeSpec(task=task, method=method, seed=seed, policy="sft" if planned else None, num_candidates=n,
+                       horizon=horizon, temperature=1.0 if planned else None, execute="plan" if planned else None)
+    return {"spec": spec.to_dict(), "success": success, "partial_success": partial, "videos": [],
+            "timing": {"per_action_s": per_action, "per_decision_s": per_action,
+                       "planning_per_decision_s": planning}}
+
+
+def test_aggregate_rates_per_task_and_average():
+    results = [fake("PutCarrotOnPlate", "sft", 100000, True, True), fake("PutCarrotOnPlate", "sft", 100001, False, True),
+               fake("PutSpoonOnTowel", "sft", 100000, False, False), fake("PutSpoonOnTowel", "sft", 100001, False, True),
+               fake("PutCarrotOnPlate", "sitcom-envsim", 100000, True, True, n=5, horizon=10, planning=2.0)]
+    rows = report.aggregate(results, tasks=["PutCarrotOnPlate", "PutSpoonOnTowel"])
+    sft, envsim = rows
+    assert sft["label"] == "sft" and envsim["label"] == "sitcom-envsim n=5 l=10"
+    assert sft["tasks"]["PutCarrotOnPlate"]["success"] == 0.5 and sft["tasks"]["PutSpoonOnTowel"]["success"] == 0.0
+    assert sft["average"]["success"] == 0.25 and sft["average"]["partial_success"] == 0.75
+    assert sft["average"]["episodes"] == 4 and sft["average"]["planning_per_decision_s"] is None
+    assert list(envsim["tasks"]) == ["PutCarrotOnPlate"] and envsim["average"]["planning_per_decision_s"] == 2.0
+
+    table = report.format_table(rows, ["PutCarrotOnPlate", "PutSpoonOnTowel"])
+    assert "25.0 (75.0)" in table and "50.0 (100.0)" in table
+    md = report.format_markdown(rows, ["PutCarrotOnPlate", "PutSpoonOnTowel"])
+    assert "| sitcom-envsim n=5 l=10 | 100.0 (100.0) | - | 100.0 (100.0) |" in md
+    lines = report.csv_text(rows).splitlines()
+    assert len(lines) == 1 + 3 + 2  # header, sft (2 tasks + average), envsim (1 task + average)
+
+
+def test_sweep_plots_are_written(tmp_path):
+    results = [fake("PutCarrotOnPlate", "sft", 100000, False, True)]
+    for n, p in [(1, 0.1), (5, 0.4), (10, 0.8)]:
+        results.append(fake("PutCarrotOnPlate", "sitcom-envsim", 100000, n > 1, True, n=n, horizon=10, planning=p))
+    for h in (1, 3):
+        results.append(fake("PutCarrotOnPlate", "sitcom-wm", 100000, h > 1, True, n=5, horizon=h, planning=0.2))
+    made = report.plot_sweeps(report.aggregate(results), tmp_path)
+    assert sorted(made) == ["planning_time_vs_n", "success_vs_horizon", "success_vs_n"]
+    for path in made.values():
+        assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    series = report._series(report.aggregate(results), "num_candidates")
+    assert list(series) == ["sitcom-envsim l=10"] and [x for x, _ in series["sitcom-envsim l=10"]] == [1, 5, 10]
+
+
+def test_spec_slugs_are_unique_and_safe():
+    a = EpisodeSpec("PutCarrotOnPlate", "sitcom-wm", 100000, policy="sft", num_candidates=5, horizon=10,
+                    temperature=1.0, execute="plan")
+    b = EpisodeSpec("PutCarrotOnPlate", "sitcom-wm", 100000, policy="sft", num_candidates=5, horizon=10,
+                    temperature=0.5, execute="plan")
+    c = EpisodeSpec("PutCarrotOnPlate", "import:my.mod:Factory", 100000)
+    assert len({a.cell_slug(), b.cell_slug(), c.cell_slug()}) == 3
+    assert "/" not in c.cell_slug() and ":" not in c.cell_slug()
+    assert EpisodeSpec.from_dict(a.to_dict()) == a
+
+
+def test_names_are_checked():
+    assert task_suffix("WidowX-PutEggplantInBasket-v0") == task_suffix("put_eggplant_in_basket") == "PutEggplantInBasket"
+    with pytest.raises(ValueError, match="Unknown task"):
+        task_suffix("carrot")
+    with pytest.raises(ValueError, match="must look like"):
+        check_method("import:nocolon")
+    with pytest.raises(ValueError, match="has no attribute 'Nope'"):
+        check_method("import:sitcom_gym.envs.expert:Nope")
+
+
+def test_candidate_frames_mark_the_chosen_rollout():
+    rng = np.random.default_rng(0)
+    rollouts = rng.integers(0, 255, (3, 4, 16, 16, 3), dtype=np.uint8)
+    real = [np.zeros((16, 16, 3), np.uint8)] * 10
+    frames = candidate_frames([(0, 2, rollouts, 1, np.array([0.1, 0.9, 0.3]))], real, scale=2)
+    assert len(frames) == 4
+    panel = 16 * 2 + 6
+    assert frames[0].shape == (14 + panel, 4 * panel, 3)
+    chosen_border = frames[0][14 + 1, 2 * panel + panel // 2]  # top border of candidate #1
+    other_border = frames[0][14 + 1, 1 * panel + panel // 2]
+    assert tuple(chosen_border) == (0, 200, 0) and tuple(other_border) == (110, 110, 110)
