@@ -50,7 +50,9 @@ class EvalConfig:
     world_model: str = dataclasses.field(default="", metadata={
         "help": "world-model checkpoint for sitcom-wm* (empty: the shipped one)"})
     out: str = dataclasses.field(default="outputs/eval/default", metadata={
-        "help": "output folder (results, tables, plots, videos); reusing it resumes"})
+        "help": "output folder (tables, plots; also episodes and videos unless --store is set); reusing it resumes"})
+    store: str = dataclasses.field(default="", metadata={
+        "help": "folder of per-episode results and videos, shareable between configs (empty: --out)"})
     videos: int = dataclasses.field(default=1, metadata={
         "help": "episodes per task and method that get an mp4 (the first ones); 0: none"})
     video_decisions: list[int] = dataclasses.field(default_factory=lambda: [0, 3], metadata={
@@ -118,12 +120,12 @@ def run(cfg: EvalConfig) -> dict:
     from . import report
     from .runner import run_specs
 
-    out = Path(cfg.out)
+    out, store = Path(cfg.out), Path(cfg.store or cfg.out)
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_bytes(out / "config.yaml", yaml.safe_dump(config_dict(cfg), sort_keys=False).encode())
     specs = episode_specs(cfg)
     t0 = time.perf_counter()
-    results = run_specs(specs, out, backend=cfg.backend, address=cfg.address or None,
+    results = run_specs(specs, store, backend=cfg.backend, address=cfg.address or None,
                         num_cpus=cfg.num_cpus or None, limit=cfg.limit or None)
     rows = report.aggregate(results, tasks=cfg.tasks)
     paths = report.write_reports(out, rows, results, cfg.tasks, config=config_dict(cfg), plots=cfg.plots)
@@ -131,12 +133,12 @@ def run(cfg: EvalConfig) -> dict:
     pending = len(specs) - len(results)
     print(table)
     if pending:
-        print(f"{pending} of {len(specs)} episodes still pending: rerun with --out {out} to continue.")
+        print(f"{pending} of {len(specs)} episodes still pending: rerun the same command to continue.")
     print(f"{len(results)} episodes ({time.perf_counter() - t0:.0f}s this run); reports in {out}/: "
           + ", ".join(sorted(p.name for p in paths.values())))
     videos = sorted({v for r in results for v in r["videos"]})
     if videos:
-        print(f"videos: {out / videos[0]}" + (f" (+{len(videos) - 1} more)" if len(videos) > 1 else ""))
+        print(f"videos: {store / videos[0]}" + (f" (+{len(videos) - 1} more)" if len(videos) > 1 else ""))
     return {"rows": rows, "results": results, "pending": pending, "paths": paths, "table": table}
 
 

@@ -135,3 +135,23 @@ def test_bad_options_exit_with_a_message_naming_the_value(argv, message, capsys)
     with pytest.raises(SystemExit) as exc:
         cli.main(argv)
     assert exc.value.code == 2 and message in capsys.readouterr().err
+
+
+def test_world_model_method_with_a_given_checkpoint(tmp_path):
+    import torch
+
+    from sitcom_gym.trainers.common import save_checkpoint
+    from sitcom_gym.world_model.dynamics import DynamicsConfig, PatchDynamicsModel
+
+    torch.manual_seed(0)
+    model = PatchDynamicsModel(DynamicsConfig(dim=32, heads=2, encoder_layers=1, decoder_layers=1))
+    ckpt = save_checkpoint(tmp_path / "tiny_wm.pt", model.checkpoint_state())
+    out = tmp_path / "run"
+    summary = evaluate([*TINY, "--methods", "sitcom-wm", "--episodes", "1", "--world-model", str(ckpt),
+                        "--video-decisions", "0", "--out", str(out)])
+    (result,) = summary["results"]
+    assert result["spec"]["world_model"] == str(ckpt) and result["decisions"] == 30
+    assert result["timing"]["planning_per_decision_s"] > 0
+    videos = sorted(p.name for p in (out / "videos").rglob("*.mp4"))
+    assert len(videos) == 2 and videos[1].endswith("_candidates.mp4")
+    assert _frames(out / "videos" / "PutCarrotOnPlate" / videos[1]) == 3  # one decision, horizon 2 + 1 frames
