@@ -166,6 +166,9 @@ class VLAPolicy:
     def encode_observations(self, obs_batch: dict) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
         """Observation batch -> model inputs (images, words, state), validating sizes."""
         cfg = self.model.config
+        if not isinstance(obs_batch, dict) or "image" not in obs_batch:
+            keys = sorted(obs_batch) if isinstance(obs_batch, dict) else type(obs_batch).__name__
+            raise ValueError(f"{self.name}: an observation batch must be a dict with an 'image' entry, got {keys}.")
         n = batch_size(obs_batch)
         images = np.asarray(obs_batch["image"])
         expected = (n, cfg.image_size, cfg.image_size, 3)
@@ -188,6 +191,8 @@ class VLAPolicy:
             raw = np.asarray(obs_batch["state"], dtype=np.float32)
             if raw.shape != (n, STATE_DIM):
                 raise ValueError(f"{self.name} expects states of shape {(n, STATE_DIM)}, got {raw.shape}.")
+            if not np.all(np.isfinite(raw)):  # NaN would give NaN logits: garbage actions or a sampling crash
+                raise ValueError(f"{self.name} got a state with NaN or inf: {raw.tolist()}.")
             state = torch.from_numpy((raw - self.state_mean) / self.state_std)
         return image_t, words, state
 

@@ -1,0 +1,34 @@
+"""Fixtures for the policy tests: a tiny compact VLA and synthetic observations."""
+
+import numpy as np
+import pytest
+
+
+def make_obs(n=None, size=64, seed=0, instruction="put carrot on plate"):
+    rng = np.random.default_rng(seed)
+    if n is None:
+        return {"image": rng.integers(0, 256, (size, size, 3), dtype=np.uint8), "instruction": instruction,
+                "state": rng.normal(size=7).astype(np.float32)}
+    return {"image": rng.integers(0, 256, (n, size, size, 3), dtype=np.uint8), "instruction": [instruction] * n,
+            "state": rng.normal(size=(n, 7)).astype(np.float32)}
+
+
+def repeat_obs(obs, n):
+    """The same observation n times (a planner's n candidates)."""
+    return {"image": np.repeat(obs["image"][None], n, 0), "instruction": [obs["instruction"]] * n,
+            "state": np.repeat(obs["state"][None], n, 0)}
+
+
+@pytest.fixture
+def tiny_vla():
+    import torch
+
+    from sitcom_gym.policies.tokenizer import ActionTokenizer, WordTokenizer
+    from sitcom_gym.policies.vla import CompactVLA, VLAConfig, VLAPolicy
+
+    torch.manual_seed(0)
+    words = WordTokenizer.build(["put carrot on plate", "stack the green block on the yellow block"], max_length=8)
+    config = VLAConfig(image_size=64, patch_size=16, d_model=32, depth=1, heads=2, vocab_size=len(words), max_words=8)
+    actions = np.random.default_rng(0).uniform(-0.05, 0.05, (200, 7))
+    actions[:, 6] = np.sign(actions[:, 6])
+    return VLAPolicy(CompactVLA(config), ActionTokenizer.fit(actions), words, seed=0)

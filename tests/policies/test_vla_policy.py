@@ -1,0 +1,110 @@
+import numpy as np
+import pytest
+import torch
+from conftest import make_obs, repeat_obs
+
+from sitcom_gym.policies.adapters import load_policy
+from sitcom_gym.policies.protocol import Policy
+from sitcom_gym.policies.vla import VLAPolicy
+
+
+def test_protocol_shapes_and_temperature(tiny_vla):
+    assert isinstance(tiny_vla, Policy)
+    obs = make_obs()
+    action = tiny_vla.act(obs)
+    assert action.shape == (7,) and action.dtype == np.float32
+    batch = repeat_obs(obs, 25)
+    greedy = tiny_vla.sample(batch, temperature=0.0)
+    assert greedy.shape == (25, 7)
+    assert np.all(greedy == greedy[0]) and np.allclose(greedy[0], action)
+    hot = tiny_vla.sample(batch, temperature=5.0)
+    assert hot.shape == (25, 7) and len(np.unique(hot, axis=0)) > 20
+    assert np.all(hot >= tiny_vla.action_tokenizer.low - 1e-6) and np.all(hot <= tiny_vla.action_tokenizer.high + 1e-6)
+
+
+def test_batch_is_vectorised_consistently(tiny_vla):
+    batch = make_obs(n=5, seed=3)
+    greedy = tiny_vla.sample(batch, 0.0)
+    singles = [tiny_vla.act({k: (v[i] if isinstance(v, list) else v[i]) for k, v in batch.items()}) for i in range(5)]
+    np.testing.assert_allclose(greedy, np.stack(singles), atol=1e-6)
+    actions, state = tiny_vla.predict(make_obs(), deterministic=True)
+    assert actions.shape == (1, 7) and state is None
+    assert tiny_vla.predict(batch, deterministic=False)[0].shape == (5, 7)
+
+
+def test_seeded_sampling_is_reproducible(tiny_vla):
+    batch = repeat_obs(make_obs(), 8)
+    tiny_vla.seed(7)
+    first = tiny_vla.sample(batch, 1.0)
+    tiny_vla.seed(7)
+    assert np.array_equal(first, tiny_vla.sample(batch, 1.0))
+
+
+def test_rejects_other_image_size_and_bad_input(tiny_vla):
+    with pytest.raises(ValueError, match="64x64"):
+        tiny_vla.act(make_obs(size=128))
+    with pytest.raises(ValueError, match="temperature"):
+        tiny_vla.sample(make_obs(n=2), temperature=-1.0)
+    obs = make_obs()
+    obs["state"] = np.zeros(6, np.float32)
+    with pytest.raises(ValueError, match="state"):
+        tiny_vla.act(obs)
+
+
+def test_checkpoint_round_trip(tiny_vla, tmp_path):
+    path = tiny_vla.save(tmp_path / "vla.pt", meta={"name": "tiny"})
+    loaded = load_policy(path)
+    batch = make_obs(n=4, seed=5)
+    assert np.array_equal(loaded.sample(batch, 0.0), tiny_vla.sample(batch, 0.0))
+    assert loaded.name == "tiny"
+
+
+def test_corrupted_and_mismatched_checkpoints_fail_clearly(tiny_vla, tmp_path):
+    path = tiny_vla.save(tmp_path / "vla.pt")
+    truncated = tmp_path / "truncated.pt"
+    truncated.write_bytes(path.read_bytes()[:1000])
+    with pytest.raises(ValueError, match="corrupted"):
+        VLAPolicy.load(truncated)
+
+    state = torch.load(path, weights_only=False)
+    state["config"]["d_model"] = 48  # config says one architecture, weights are another
+    torch.save(state, tmp_path / "mismatch.pt")
+    with pytest.raises(ValueError, match="do not match"):
+        VLAPolicy.load(tmp_path / "mismatch.pt")
+
+    state = torch.load(path, weights_only=False)
+    state["config"]["num_layers"] = 3
+    torch.save(state, tmp_path / "unknown_key.pt")
+    with pytest.raises(ValueError, match="num_layers"):
+        VLAPolicy.load(tmp_path / "unknown_key.pt")
+
+    state = torch.load(path, weights_only=False)
+    state["format_version"] = 99
+    torch.save(state, tmp_path / "version.pt")
+    with pytest.raises(ValueError, match="format version"):
+        VLAPolicy.load(tmp_path / "version.pt")
+
+    torch.save({"kind": "dynamics", "model": {}}, tmp_path / "other.pt")
+    with pytest.raises(ValueError, match="'dynamics'"):
+        VLAPolicy.load(tmp_path / "other.pt")
+
+
+def test_load_policy_names_and_paths(tmp_path):
+    with pytest.raises(ValueError, match="Unknown policy 'large'"):
+        load_policy("large")
+    with pytest.raises(FileNotFoundError, match="No policy checkpoint"):
+        load_policy(tmp_path / "missing.pt")
+
+
+@pytest.mark.parametrize("name", ["base", "sft"])
+def test_shipped_checkpoints_load_by_name(name):
+    from sitcom_gym.policies.adapters import CHECKPOINT_DIR, SHIPPED
+
+    if not (CHECKPOINT_DIR / SHIPPED[name]).is_file():
+        pytest.skip(f"{SHIPPED[name]} not built yet")
+    policy = load_policy(name, seed=0)
+    assert policy.model.config.image_size == 64
+    assert policy.num_parameters() < 5_000_000
+    batch = repeat_obs(make_obs(instruction="put carrot on plate"), 5)
+    assert policy.sample(batch, 0.0).shape == (5, 7)
+    assert len(np.unique(policy.sample(batch, 3.0), axis=0)) > 1

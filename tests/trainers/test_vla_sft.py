@@ -1,0 +1,130 @@
+"""The VLA SFT trainer on a tiny synthetic dataset: loss goes down, runs resume, bad resumes fail."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from sitcom_gym.data.episodes import Episode, episode_path, write_episode
+from sitcom_gym.trainers import vla_sft
+from sitcom_gym.trainers.common import make_config
+
+INSTRUCTIONS = {"put_carrot_on_plate": "put carrot on plate", "put_spoon_on_towel": "put the spoon on the towel"}
+
+
+def _write_dataset(folder, episodes_per_task=2, steps=12, seed=0):
+    """Episodes whose actions depend on the instruction and on the image brightness (learnable)."""
+    rng = np.random.default_rng(seed)
+    i = 0
+    for k, (task, text) in enumerate(INSTRUCTIONS.items()):
+        for e in range(episodes_per_task):
+            bright = rng.integers(0, 2, steps + 1)
+            images = (rng.integers(0, 60, (steps + 1, 64, 64, 3)) + 180 * bright[:, None, None, None]).astype(np.uint8)
+            actions = np.zeros((steps, 7), np.float32)
+            actions[:, 0] = 0.04 if k == 0 else -0.04
+            actions[:, 1] = np.where(bright[:-1] == 1, 0.03, -0.03)
+            actions[:, 6] = np.where(bright[:-1] == 1, 1.0, -1.0)
+            actions[:, 2:6] = rng.normal(0, 0.002, (steps, 4))
+            states = rng.normal(0, 0.1, (steps + 1, 7)).astype(np.float32)
+            flags = {"is_success": np.zeros(steps, bool), "partial_success": np.zeros(steps, bool)}
+            ep = Episode(images, states, actions, np.zeros(steps, np.float32), {"r": np.zeros(steps, np.float32)},
+                         flags, text, {"task": task, "domain": "sim", "seed": e})
+            write_episode(episode_path(folder, i), ep)
+            i += 1
+    return folder
+
+
+def _config(tmp_path, data, run="run", **overrides):
+    values = dict(data=[str(data)], run_dir=str(tmp_path / run), steps=30, batch_size=16, lr=3e-3, warmup_steps=5,
+                  patch_size=16, d_model=32, depth=1, heads=2, eval_every=0, checkpoint_every=10, log_every=5,
+                  threads=1, seed=0)
+    values.update(overrides)
+    return make_config(vla_sft.VLASFTConfig, values)
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    return _write_dataset(tmp_path_factory.mktemp("vla_data"))
+
+
+def test_smoke_run_lowers_loss_and_exports(tmp_path, dataset):
+    cfg = _config(tmp_path, dataset, steps=60, export_path=str(tmp_path / "export" / "vla.pt"),
+                  eval_every=60, eval_episodes_per_task=1, eval_tasks=["put_carrot_on_plate"])
+    summary = vla_sft.train(cfg)
+    log = [row for row in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
+    rows = [json.loads(r) for r in log]
+    losses = [r["loss"] for r in rows if "loss" in r]
+    assert losses[-1] < 0.6 * losses[0], losses
+    assert summary["frames"] == 4 * 12 and summary["episodes"] == 4
+    evals = [r for r in rows if "eval_success" in r]
+    assert len(evals) == 1 and 0.0 <= evals[0]["eval_success"] <= 1.0
+    from sitcom_gym.policies.adapters import load_policy
+
+    policy = load_policy(tmp_path / "export" / "vla.pt")
+    obs = {"image": np.full((64, 64, 3), 220, np.uint8), "instruction": "put carrot on plate",
+           "state": np.zeros(7, np.float32)}
+    action = policy.act(obs)
+    assert action[0] > 0.02 and action[6] > 0.5  # learned: carrot -> +x, bright -> open
+
+
+def test_sft_from_init_refits_action_stats(tmp_path, dataset):
+    vla_sft.train(_config(tmp_path, dataset, run="base", steps=10))
+    cfg = _config(tmp_path, dataset, run="sft", steps=10, init_from=str(tmp_path / "base" / "policy.pt"),
+                  episodes_per_task=1)
+    summary = vla_sft.train(cfg)
+    assert summary["episodes"] == 2
+    state = torch.load(tmp_path / "sft" / "policy.pt", weights_only=False)
+    assert state["meta"]["config"]["init_from"].endswith("policy.pt")
+
+
+def test_interrupted_run_resumes_to_the_same_weights(tmp_path, dataset, monkeypatch):
+    vla_sft.train(_config(tmp_path, dataset, run="straight"))
+    real_save = vla_sft.save_checkpoint
+
+    def save_then_die(path, state):
+        real_save(path, state)
+        if state["step"] == 20:
+            raise KeyboardInterrupt  # killed right after the step-20 checkpoint
+
+    monkeypatch.setattr(vla_sft, "save_checkpoint", save_then_die)
+    with pytest.raises(KeyboardInterrupt):
+        vla_sft.train(_config(tmp_path, dataset, run="killed"))
+    monkeypatch.setattr(vla_sft, "save_checkpoint", real_save)
+    assert torch.load(tmp_path / "killed" / "checkpoint.pt", weights_only=False)["step"] == 20
+    vla_sft.train(_config(tmp_path, dataset, run="killed"))
+
+    straight = torch.load(tmp_path / "straight" / "policy.pt", weights_only=False)["model"]
+    resumed = torch.load(tmp_path / "killed" / "policy.pt", weights_only=False)["model"]
+    for name in straight:
+        torch.testing.assert_close(resumed[name], straight[name], rtol=0, atol=1e-6)
+    steps = [json.loads(r)["step"] for r in (tmp_path / "killed" / "metrics.jsonl").read_text().splitlines()]
+    assert steps == sorted(steps) and len(steps) == len(set(steps))
+
+
+def test_resume_with_another_config_fails_clearly(tmp_path, dataset):
+    vla_sft.train(_config(tmp_path, dataset, steps=10))
+    with pytest.raises(ValueError, match="different config.*lr"):
+        vla_sft.train(_config(tmp_path, dataset, steps=20, lr=1e-2))
+
+
+def test_config_validation_and_cli_help(capsys):
+    with pytest.raises(ValueError, match="eval_seed"):
+        make_config(vla_sft.VLASFTConfig, {"eval_seed": 5})
+    with pytest.raises(ValueError, match="Unknown eval task"):
+        make_config(vla_sft.VLASFTConfig, {"eval_tasks": ["open_drawer"]})
+    with pytest.raises(SystemExit):
+        vla_sft.main(["--help"])
+    assert "--init-from" in capsys.readouterr().out
+
+
+def test_shipped_configs_parse():
+    from pathlib import Path
+
+    from sitcom_gym.trainers.common import parse_config
+
+    root = Path(__file__).resolve().parents[2] / "configs"
+    base = parse_config(vla_sft.VLASFTConfig, ["--config", str(root / "vla_base.yaml")])
+    sft = parse_config(vla_sft.VLASFTConfig, ["--config", str(root / "vla_sft.yaml")])
+    assert base.data == ("outputs/data/bridge_expert",) and not base.init_from
+    assert sft.init_from.endswith("vla_base.pt") and sft.episodes_per_task == 25
