@@ -25,6 +25,8 @@ from typing import Any, Sequence, TypeVar
 import numpy as np
 import yaml
 
+from sitcom_gym.atomic import atomic_write_bytes, atomic_write_text  # noqa: F401  (re-exported for trainers)
+
 from sitcom_gym.integrity import verify_torch_archive
 
 C = TypeVar("C")
@@ -154,23 +156,6 @@ def seed_everything(seed: int, deterministic_torch: bool = True) -> None:
 
 
 # ---------------------------------------------------------------------- checkpoints
-def atomic_write_bytes(path: str | os.PathLike, payload: bytes) -> Path:
-    """Writes bytes to ``path`` via a temporary file, fsync and rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    try:
-        with open(tmp, "wb") as fh:
-            fh.write(payload)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return path
-
-
 def save_checkpoint(path: str | os.PathLike, state: dict) -> Path:
     """Saves a dict of tensors/numbers with ``torch.save``, atomically."""
     import io

@@ -18,6 +18,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from sitcom_gym.atomic import atomic_path
+
 SUFFIX = ".hdf5"
 FLAGS = ("is_success", "is_grasped", "consecutive_grasp", "partial_success", "moved_correct_obj")
 
@@ -63,20 +65,10 @@ def write_episode(path: str | os.PathLike, episode: Episode) -> Path:
     """Writes ``episode`` to ``path`` atomically (temporary file, fsync, rename)."""
     episode.validate()
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    try:
-        # libver="latest" checksums the metadata; fletcher32 (below) checksums every dataset.
-        with h5py.File(tmp, "w", libver="latest") as f:
-            _write_demo(f.create_group("data"), "demo_0", episode)
-            f["data"].attrs["total"] = len(episode)
-            f["data"].attrs["env_args"] = json.dumps(episode.meta)
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+        _write_demo(f.create_group("data"), "demo_0", episode)
+        f["data"].attrs["total"] = len(episode)
+        f["data"].attrs["env_args"] = json.dumps(episode.meta)
     return path
 
 
@@ -140,17 +132,11 @@ def list_episodes(folder: str | os.PathLike) -> list[Path]:
 def merge_episodes(folder: str | os.PathLike, out_path: str | os.PathLike) -> Path:
     """Writes every episode of ``folder`` into one robomimic-style HDF5 file, atomically."""
     out_path = Path(out_path)
-    tmp = out_path.with_name(out_path.name + f".tmp{os.getpid()}")
-    try:
-        with h5py.File(tmp, "w", libver="latest") as f:
-            data, total = f.create_group("data"), 0
-            for i, p in enumerate(list_episodes(folder)):
-                ep = read_episode(p)
-                _write_demo(data, f"demo_{i}", ep)
-                total += len(ep)
-            data.attrs["total"] = total
-        os.replace(tmp, out_path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    with atomic_path(out_path) as tmp, h5py.File(tmp, "w") as f:
+        data, total = f.create_group("data"), 0
+        for i, p in enumerate(list_episodes(folder)):
+            ep = read_episode(p)
+            _write_demo(data, f"demo_{i}", ep)
+            total += len(ep)
+        data.attrs["total"] = total
     return out_path

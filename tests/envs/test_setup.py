@@ -1,6 +1,7 @@
 """Installation layout, headless GL selection and the Menagerie model lookup."""
 
 import os
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -12,14 +13,20 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_wheel_keeps_envs_and_trainers_inside_the_namespace(tmp_path):
+    # Build from a copy so the build/ folder setuptools leaves never lands in the checkout.
+    src = tmp_path / "src"
+    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(".venv", ".git", "outputs", "build", "*.egg-info",
+                                                             "__pycache__", "*.hdf5"))
     subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
-                    "-w", str(tmp_path), str(ROOT)], check=True)
+                    "-w", str(tmp_path), str(src)], check=True)
     (wheel,) = tmp_path.glob("sitcom_gym-*.whl")
     names = zipfile.ZipFile(wheel).namelist()
     tops = {n.split("/")[0] for n in names}
     assert "envs" not in tops and "trainers" not in tops, tops
     assert "sitcom_gym/envs/base.py" in names and "sitcom_gym/envs/tasks/put_carrot_on_plate.py" in names
     assert "sitcom_gym/trainers/common.py" in names
+    shipped = sorted(p.relative_to(ROOT).as_posix() for p in (ROOT / "sitcom_gym" / "checkpoints").glob("*.pt"))
+    assert all(name in names for name in shipped), shipped  # package data travels with the wheel
 
 
 def test_import_is_light():
