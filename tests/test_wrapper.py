@@ -8,7 +8,7 @@ import sitcom_gym
 from sitcom_gym.planning.base import PlanResult
 from sitcom_gym.planning.envsim import EnvSimPlanner
 
-from planning.conftest import ReachPolicy
+from planning.reach_policy import ReachPolicy
 
 
 def make_env(**kwargs):

@@ -1,0 +1,117 @@
+"""Seconds per SITCOM planning decision vs. the number of candidates (the paper's Table 3).
+
+    python benchmarks/planning_time.py                       # SFT VLA, shipped world model
+    python benchmarks/planning_time.py --candidates 1,5 --repeats 2
+
+For each n, from the same real state (64x64 put-carrot env, seed 100000), times
+``planner.plan`` (all n rollouts of ``--horizon`` steps plus scoring; the first actions
+are sampled beforehand, as the wrapper does) for:
+
+* EnvSim: simulator snapshots, task reward (privileged state);
+* World Model + learned reward: pure imagination, no simulator;
+* World Model + oracle: imagination, then every plan replayed in the simulator.
+
+Prints a Markdown table of the median over ``--repeats`` decisions and the machine load.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import time
+
+import numpy as np
+
+
+def build_policy(name: str, env):
+    if name == "noise":  # planner overhead only: a free policy
+        from sitcom_gym.policies.adapters import CallablePolicy
+
+        return CallablePolicy(lambda obs: np.zeros(7, np.float32), noise_std=0.01, seed=0), "zero action + noise"
+    from sitcom_gym.policies.adapters import load_policy
+
+    return load_policy(name, seed=0), f"VLA {name!r}"
+
+
+def build_world_model(name: str):
+    from sitcom_gym.world_model.dynamics import DynamicsConfig, PatchDynamicsModel, load_packaged
+
+    if name == "untrained":  # same architecture and cost as the shipped model
+        return PatchDynamicsModel(DynamicsConfig()).eval(), "untrained (shipped architecture)"
+    return load_packaged(name), f"shipped {name!r}"
+
+
+def time_plans(planner, env, obs, policy, n: int, horizon: int, repeats: int) -> float:
+    from sitcom_gym.planning.base import replicate_observation
+
+    times = []
+    for _ in range(repeats + 1):  # the first call warms caches up and is not counted
+        first = policy.sample(replicate_observation(obs, n), temperature=1.0)
+        t0 = time.perf_counter()
+        planner.plan(env, obs, first, policy, horizon)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times[1:])
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--candidates", default="1,5,10,15,20,25")
+    parser.add_argument("--horizon", type=int, default=10)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--policy", default="sft", help="'sft', 'base', a checkpoint path, or 'noise'")
+    parser.add_argument("--world-model", default="finetuned", help="'finetuned', 'base' or 'untrained'")
+    parser.add_argument("--reward-checkpoint", default=None, help="learned reward checkpoint (default: shipped)")
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--skip", default="", help="comma-separated planners to skip: envsim,wm_learned,wm_oracle")
+    args = parser.parse_args(argv)
+
+    import torch
+
+    import sitcom_gym  # noqa: F401
+    from sitcom_gym.envs import WidowXEnv
+    from sitcom_gym.planning.envsim import EnvSimPlanner
+    from sitcom_gym.planning.imagined import WorldModelPlanner, make_world_model_env
+    from sitcom_gym.planning.rewards import LearnedReward
+
+    torch.set_num_threads(args.threads)
+    env = WidowXEnv("put_carrot_on_plate", image_size=64)
+    obs, _ = env.reset(seed=100_000)
+    policy, policy_name = build_policy(args.policy, env)
+    model, model_name = build_world_model(args.world_model)
+    wm_env = make_world_model_env(env, model)
+    planners = {
+        "envsim": EnvSimPlanner(reward="task"),
+        "wm_learned": WorldModelPlanner(wm_env, reward=LearnedReward(args.reward_checkpoint)),
+        "wm_oracle": WorldModelPlanner(wm_env, reward="oracle"),
+    }
+    for skip in filter(None, args.skip.split(",")):
+        planners.pop(skip)
+    counts = [int(c) for c in args.candidates.split(",")]
+
+    load_before = os.getloadavg()
+    table = {name: {} for name in planners}
+    for n in counts:
+        for name, planner in planners.items():
+            table[name][n] = time_plans(planner, env, obs, policy, n, args.horizon, args.repeats)
+            print(f"  n={n:3d} {name:10s} {table[name][n]:.3f} s", flush=True)
+    load_after = os.getloadavg()
+
+    labels = {"envsim": "EnvSim (task reward)", "wm_learned": "World Model + learned reward",
+              "wm_oracle": "World Model + oracle replay"}
+    print(f"\nSeconds per planning decision, horizon {args.horizon}, median of {args.repeats} "
+          f"(policy: {policy_name}; world model: {model_name}; {args.threads} torch threads; "
+          f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs; "
+          f"load average {load_before[0]:.1f} -> {load_after[0]:.1f})\n")
+    print("| planner | " + " | ".join(f"n={n}" for n in counts) + " | n=max / n=min |")
+    print("|---|" + "---|" * (len(counts) + 1))
+    for name, row in table.items():
+        ratio = row[counts[-1]] / row[counts[0]]
+        print(f"| {labels[name]} | " + " | ".join(f"{row[n]:.2f}" for n in counts) + f" | {ratio:.2f} |")
+    env.close()
+    return table
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,112 @@
+"""How often the learned reward model picks the same candidate as oracle (simulator) scoring.
+
+    python benchmarks/reward_agreement.py                 # SFT VLA proposals, shipped models
+    python benchmarks/reward_agreement.py --episodes 1 --no-world-model
+
+At every planning decision of SITCOM episodes on evaluation seeds (>= 100000; the reward
+model trains on seeds < 100000), n first actions are sampled from the policy and rolled
+out ``horizon`` steps:
+
+* EnvSim rollouts: the oracle score is the task reward of each real final state; the
+  learned reward scores the rendered final frames.
+* World-model rollouts (same first actions, same state): the oracle replays each imagined
+  plan in the simulator; the learned reward scores the imagined final frames.
+
+Agreement = the learned argmax is one of the oracle's best candidates (ties count). The
+episode executes EnvSim's oracle-best plan, so decisions cover the states SITCOM visits.
+Prints the agreement rates, chance level and the mean Spearman rank correlation.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+import numpy as np
+
+
+def spearman(a: np.ndarray, b: np.ndarray) -> float:
+    ra, rb = np.argsort(np.argsort(a)), np.argsort(np.argsort(b))
+    if ra.std() == 0 or rb.std() == 0:
+        return float("nan")
+    return float(np.corrcoef(ra, rb)[0, 1])
+
+
+def agrees(oracle: np.ndarray, learned: np.ndarray, tol: float = 1e-9) -> bool:
+    return bool(oracle[int(np.argmax(learned))] >= oracle.max() - tol)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--policy", default="sft")
+    parser.add_argument("--tasks", default="put_carrot_on_plate,put_spoon_on_towel,stack_green_on_yellow,"
+                                           "put_eggplant_in_basket")
+    parser.add_argument("--episodes", type=int, default=2, help="episodes per task")
+    parser.add_argument("--decisions", type=int, default=6, help="planning decisions per episode (at most)")
+    parser.add_argument("--num-candidates", type=int, default=5)
+    parser.add_argument("--horizon", type=int, default=10)
+    parser.add_argument("--temperature", type=float, default=1.0)
+    parser.add_argument("--reward-checkpoint", default=None)
+    parser.add_argument("--world-model", default="finetuned")
+    parser.add_argument("--no-world-model", action="store_true")
+    parser.add_argument("--first-seed", type=int, default=100_000)
+    parser.add_argument("--threads", type=int, default=1)
+    args = parser.parse_args(argv)
+
+    import torch
+
+    from sitcom_gym.envs import WidowXEnv
+    from sitcom_gym.planning.base import replicate_observation
+    from sitcom_gym.planning.envsim import EnvSimPlanner
+    from sitcom_gym.planning.imagined import WorldModelPlanner, make_world_model_env
+    from sitcom_gym.planning.rewards import LearnedReward
+    from sitcom_gym.policies.adapters import load_policy
+
+    torch.set_num_threads(args.threads)
+    policy = load_policy(args.policy, seed=0)
+    learned = LearnedReward(args.reward_checkpoint)
+    envsim = EnvSimPlanner(reward="task")
+    n, horizon = args.num_candidates, args.horizon
+    records = {"envsim": [], "world_model": []}
+    for task in args.tasks.split(","):
+        env = WidowXEnv(task, image_size=64)
+        wm_planner = None if args.no_world_model else WorldModelPlanner(
+            make_world_model_env(env, args.world_model), reward="oracle")
+        for episode in range(args.episodes):
+            obs, _ = env.reset(seed=args.first_seed + episode)
+            policy.reset()
+            for _ in range(args.decisions):
+                first = policy.sample(replicate_observation(obs, n), temperature=args.temperature)
+                sim = envsim.plan(env, obs, first, policy, horizon, return_rollouts=True)
+                records["envsim"].append((sim.scores, learned.model.predict(sim.frames[:, -1], obs["instruction"])))
+                if wm_planner is not None:
+                    wm = wm_planner.plan(env, obs, first, policy, horizon, return_rollouts=True)
+                    records["world_model"].append(
+                        (wm.scores, learned.model.predict(wm.frames[:, -1], obs["instruction"])))
+                done = False
+                for a in sim.actions[sim.best_index]:
+                    obs, _, terminated, truncated, _ = env.step(a)
+                    if terminated or truncated:
+                        done = True
+                        break
+                if done:
+                    break
+            print(f"  {task} episode {episode}: {len(records['envsim'])} decisions so far", flush=True)
+        env.close()
+
+    print(f"\nLearned reward vs oracle, n={n}, horizon={horizon}, temperature={args.temperature}, "
+          f"policy {args.policy!r}, {os.cpu_count()} CPUs\n")
+    print("| rollouts | decisions | same choice as oracle | chance (ties counted) | mean Spearman |")
+    print("|---|---|---|---|---|")
+    for name, rows in records.items():
+        if not rows:
+            continue
+        agreement = np.mean([agrees(o, l) for o, l in rows])
+        chance = np.mean([np.mean(o >= o.max() - 1e-9) for o, _ in rows])
+        rho = np.nanmean([spearman(o, l) for o, l in rows])
+        print(f"| {name} | {len(rows)} | {agreement:.1%} | {chance:.1%} | {rho:.2f} |")
+    return records
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,75 @@
+"""Reward-model trainer: smoke run on tiny data, resume, export, loading and scoring."""
+
+import numpy as np
+import pytest
+
+
+@pytest.fixture(scope="module")
+def tiny_dataset(tmp_path_factory):
+    from sitcom_gym.data.episodes import Episode, episode_path, write_episode
+    from sitcom_gym.envs import WidowXEnv
+    from sitcom_gym.envs.expert import ScriptedExpert
+
+    folder = tmp_path_factory.mktemp("rm_data")
+    env = WidowXEnv("put_carrot_on_plate", image_size=64)
+    for i in range(3):
+        obs, _ = env.reset(seed=i)
+        expert = ScriptedExpert(env, noise=0.2, seed=i)
+        images, states, actions, rewards, infos = [obs["image"]], [obs["state"]], [], [], []
+        for _ in range(6):
+            a = expert.act(obs)
+            obs, r, _, _, info = env.step(a)
+            images.append(obs["image"]); states.append(obs["state"]); actions.append(a); rewards.append(r)
+            infos.append(info)
+        write_episode(episode_path(folder, i), Episode(
+            images=np.stack(images), states=np.stack(states), actions=np.stack(actions),
+            rewards=np.array(rewards, np.float32),
+            reward_terms={k: np.array([f["reward_terms"][k] for f in infos]) for k in infos[0]["reward_terms"]},
+            flags={k: np.array([f[k] for f in infos]) for k in ("is_success", "is_grasped")},
+            instruction=obs["instruction"], meta={"task": "put_carrot_on_plate", "seed": i}))
+    env.close()
+    return folder
+
+
+def test_train_resume_export_and_score(tiny_dataset, tmp_path):
+    from sitcom_gym.planning.base import Rollouts
+    from sitcom_gym.planning.reward_model import load_reward_model
+    from sitcom_gym.planning.rewards import LearnedReward
+    from sitcom_gym.trainers import reward_model as trainer
+
+    common = ["--data", str(tiny_dataset), "--run-dir", str(tmp_path / "run"), "--batch-size", "8",
+              "--val-every-nth-episode", "3", "--eval-every", "2", "--checkpoint-every", "2", "--threads", "1"]
+    trainer.main(common + ["--steps", "2"])
+    log = (tmp_path / "run" / "metrics.jsonl").read_text()
+    assert '"step": 2' in log and "val_mae" in log
+    export = tmp_path / "exported.pt"
+    metrics = trainer.main(common + ["--steps", "4", "--export-path", str(export)])  # resumes at step 2
+    assert 0 <= metrics["val_pair_order_accuracy"] <= 1 and np.isfinite(metrics["val_mae"])
+    import torch
+
+    assert torch.load(tmp_path / "run" / "checkpoint.pt", weights_only=False)["step"] == 4
+    model = load_reward_model(export)
+    frames = np.zeros((3, 64, 64, 3), np.uint8)
+    scores = LearnedReward(export).score(Rollouts(initial_obs={"instruction": "put carrot on plate"},
+                                                  actions=np.zeros((3, 1, 7)),
+                                                  final_obs={"image": frames, "instruction": ["x"] * 3}))
+    assert scores.shape == (3,) and np.all(np.isfinite(scores))
+    np.testing.assert_allclose(scores, model.predict(frames, ["x"] * 3))
+    with pytest.raises(ValueError, match="uint8 frames"):
+        model.predict(np.zeros((2, 32, 32, 3), np.uint8), "put carrot on plate")
+
+
+def test_bad_checkpoints_and_config(tmp_path):
+    from sitcom_gym.planning.reward_model import load_reward_model
+    from sitcom_gym.trainers.common import make_config, save_checkpoint
+    from sitcom_gym.trainers.reward_model import RewardTrainConfig
+
+    with pytest.raises(FileNotFoundError):
+        load_reward_model(tmp_path / "missing.pt")
+    save_checkpoint(tmp_path / "other.pt", {"kind": "vla"})
+    with pytest.raises(ValueError, match="expected 'sitcom_reward_model'"):
+        load_reward_model(tmp_path / "other.pt")
+    with pytest.raises(ValueError, match="blur_prob"):
+        make_config(RewardTrainConfig, {"blur_prob": 2.0})
+    with pytest.raises(ValueError, match="steps"):
+        make_config(RewardTrainConfig, {"steps": 0})
