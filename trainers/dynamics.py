@@ -49,18 +49,18 @@ class DynamicsTrainConfig:
     steps: int = 4000
     max_minutes: float = 0.0  # stop (and save) after this wall time; 0 = no limit
     batch_size: int = 32
-    lr: float = 1e-3
+    lr: float = 7e-4
     weight_decay: float = 0.01
     warmup_steps: int = 100
     grad_clip: float = 1.0
     l_train: int = 1  # unroll length on own predictions (DAgger); 1 = one-step training
     # loss
-    l1_weight: float = 1.0
+    l1_weight: float = 10.0
     perceptual: str = "stlpips_alex_shift_tolerant"
-    perceptual_weight: float = 0.2
+    perceptual_weight: float = 1.0
     perceptual_batch: int = 4
-    perceptual_every: int = 4
-    state_weight: float = 1.0
+    perceptual_every: int = 8
+    state_weight: float = 0.5
     # model (ignored when init_checkpoint is given: its architecture is used)
     image_size: int = 64
     patch_size: int = 8
@@ -82,11 +82,17 @@ class DynamicsTrainConfig:
             raise ValueError(f"lr must be > 0, got {self.lr}.")
 
 
-def lr_at(step: int, cfg: DynamicsTrainConfig) -> float:
-    """Linear warmup then cosine decay to 10% of ``cfg.lr``."""
+def lr_at(step: int, cfg: DynamicsTrainConfig, elapsed_s: float = 0.0) -> float:
+    """Linear warmup then cosine decay to 10% of ``cfg.lr``.
+
+    The decay follows whichever budget is closer to spent, steps or ``max_minutes``, so a
+    run cut by its time budget still ends at the low learning rate.
+    """
     if step < cfg.warmup_steps:
         return cfg.lr * (step + 1) / cfg.warmup_steps
     progress_frac = (step - cfg.warmup_steps) / max(1, cfg.steps - cfg.warmup_steps)
+    if cfg.max_minutes:
+        progress_frac = max(progress_frac, elapsed_s / (cfg.max_minutes * 60))
     return cfg.lr * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * min(1.0, progress_frac))))
 
 
@@ -150,8 +156,9 @@ def train(cfg: DynamicsTrainConfig) -> dict:
     done, terms, window_terms = start_step, {}, {}
     bar = progress(range(start_step, cfg.steps), initial=start_step, total=cfg.steps, desc="dynamics")
     for step in bar:
+        lr = lr_at(step, cfg, elapsed_before + time.perf_counter() - t0)
         for group in optimizer.param_groups:
-            group["lr"] = lr_at(step, cfg)
+            group["lr"] = lr
         pairs = windows[rng.integers(0, len(windows), cfg.batch_size)]
         imgs, states, actions = data.gather(pairs, cfg.l_train)
         frames = torch.from_numpy(imgs).permute(0, 1, 4, 2, 3).float().div_(255.0)  # (B, L+1, 3, H, W)
@@ -168,7 +175,7 @@ def train(cfg: DynamicsTrainConfig) -> dict:
             window_terms.setdefault(key, []).append(value)
         if done % cfg.log_every == 0 or done == cfg.steps:
             means = {k: float(np.mean(v)) for k, v in window_terms.items()}
-            log.log(step=done, lr=lr_at(step, cfg), elapsed_s=elapsed, **means)
+            log.log(step=done, lr=lr, elapsed_s=elapsed, **means)
             bar.set_postfix(loss=f"{means['loss']:.4f}", l1=f"{means['l1']:.4f}")
             window_terms = {}
         if done % cfg.checkpoint_every == 0:

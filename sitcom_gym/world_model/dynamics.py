@@ -135,6 +135,9 @@ class PatchDynamicsModel(nn.Module):
         state_t = _as_float_tensor(state, "state", STATE_DIM)
         action_t = _as_float_tensor(action, "action", ACTION_DIM)
         if single:
+            if state_t.numel() != STATE_DIM or action_t.numel() != ACTION_DIM:
+                raise ValueError(f"One frame needs one state and one action, got state {tuple(state_t.shape)} "
+                                 f"and action {tuple(action_t.shape)}.")
             state_t, action_t = state_t.reshape(1, -1), action_t.reshape(1, -1)
         _check_batch(frames, state_t, action_t)
         was_training = self.training
@@ -147,7 +150,10 @@ class PatchDynamicsModel(nn.Module):
 
     def frames_to_tensor(self, image) -> torch.Tensor:
         """uint8 ``(B, H, W, 3)`` frames -> float ``(B, 3, H, W)`` in [0, 1], checking size and dtype."""
-        image = torch.as_tensor(image)
+        try:
+            image = torch.as_tensor(image)
+        except (TypeError, ValueError, RuntimeError) as err:
+            raise TypeError(f"Frames must be a uint8 array, got {type(image).__name__}.") from err
         if image.dtype != torch.uint8:
             raise TypeError(f"Frames must be uint8, got {image.dtype}.")
         s = self.config.image_size

@@ -90,8 +90,13 @@ class WorldModelEnv(EnvBase):
         """
         if n < 1:
             raise ValueError(f"n must be >= 1, got {n}.")
+        missing = [k for k in ("image", "state") if not isinstance(obs, dict) or k not in obs]
+        if missing:
+            raise ValueError(f"An observation needs 'image' and 'state' entries; missing {missing}.")
         image = torch.as_tensor(np.asarray(obs["image"]))
         state = torch.as_tensor(np.asarray(obs["state"], np.float32))
+        if state.shape != (STATE_DIM,) or not torch.isfinite(state).all():
+            raise ValueError(f"The observation's state must be {STATE_DIM} finite numbers, got {state.tolist()}.")
         self._check_frames(image.unsqueeze(0))
         td = TensorDict({"pixels": image.expand(n, *image.shape).clone(),
                          "state": state.expand(n, *state.shape).clone()}, batch_size=[n])
@@ -128,6 +133,8 @@ class WorldModelEnv(EnvBase):
         if action.shape != (*lead, ACTION_DIM):
             raise ValueError(f"Action batch {tuple(action.shape)} does not match the env's batch "
                              f"{tuple(lead)} (expected {(*lead, ACTION_DIM)}).")
+        if not torch.isfinite(action).all():  # the real env rejects these too; the model would spread NaN
+            raise ValueError(f"Actions contain NaN or inf: {action.reshape(-1, ACTION_DIM).tolist()}.")
         flat_pixels = pixels.reshape(-1, *pixels.shape[-3:])
         frames = self._check_frames(flat_pixels)
         with torch.no_grad():  # one batched forward pass for all entries

@@ -1,0 +1,21 @@
+# World-model fine-tuning on in-domain sim episodes (expert demos + noisy rollouts incl. failures),
+# plain one-step training (no DAgger). Starts from the pretrained base model.
+# python -m sitcom_gym.trainers.dynamics --config configs/dynamics_finetune.yaml
+data_dirs: [outputs/data/sim_mixed, outputs/data/sim_expert]
+out_dir: outputs/runs/dynamics_finetune
+init_checkpoint: outputs/runs/dynamics_pretrain/model.pt
+holdout_every: 10
+seed: 1
+num_threads: 1
+steps: 2500
+max_minutes: 15
+batch_size: 32
+lr: 3.0e-4
+warmup_steps: 50
+l_train: 1
+l1_weight: 10.0
+perceptual: stlpips_alex_shift_tolerant
+perceptual_weight: 1.0
+perceptual_batch: 4
+perceptual_every: 8
+state_weight: 0.5

@@ -1,0 +1,105 @@
+"""Dynamics trainer smoke tests on a tiny synthetic dataset: loss goes down, resume, bad input."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from sitcom_gym.data.episodes import Episode, write_episode
+from sitcom_gym.trainers.common import make_config
+from sitcom_gym.trainers.dynamics import DynamicsTrainConfig, train
+
+TINY_MODEL = dict(image_size=16, patch_size=8, dim=32, heads=2, encoder_layers=1, decoder_layers=1)
+
+
+def _square_episode(seed: int, size: int = 16, steps: int = 12) -> Episode:
+    """A bright square that moves by the action's (dx, dy): learnable dynamics."""
+    rng = np.random.default_rng(seed)
+    pos = rng.uniform(3, size - 7, 2)
+    actions = np.zeros((steps, 7), np.float32)
+    actions[:, :2] = rng.uniform(-0.05, 0.05, (steps, 2))
+    images, states = [], []
+    for t in range(steps + 1):
+        img = np.full((size, size, 3), 30, np.uint8)
+        x, y = np.clip(pos.round().astype(int), 0, size - 4)
+        img[y:y + 4, x:x + 4] = (250, 200, 50)
+        images.append(img)
+        states.append(np.r_[pos / size, np.zeros(5)].astype(np.float32))
+        if t < steps:
+            pos = np.clip(pos + actions[t, :2] * 40, 0, size - 4)
+    return Episode(images=np.stack(images), states=np.stack(states), actions=actions,
+                   rewards=np.zeros(steps, np.float32), reward_terms={"dense": np.zeros(steps, np.float32)},
+                   flags={"is_success": np.zeros(steps, bool)}, instruction="move the square",
+                   meta={"seed": seed, "success": False})
+
+
+@pytest.fixture(scope="module")
+def square_data(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("squares")
+    for i in range(6):
+        write_episode(folder / f"episode_{i:06d}.hdf5", _square_episode(i))
+    return folder
+
+
+def _cfg(folder, out, **overrides):
+    values = dict(data_dirs=[str(folder)], out_dir=str(out), steps=40, batch_size=16, lr=3e-3, warmup_steps=1,
+                  perceptual_weight=0.0, holdout_every=3, log_every=5, checkpoint_every=10, **TINY_MODEL)
+    values.update(overrides)
+    return make_config(DynamicsTrainConfig, values)
+
+
+def _fixed_batch_loss(model_path, folder):
+    from sitcom_gym.world_model.data import dataset_files, load_episodes
+    from sitcom_gym.world_model.dynamics import PatchDynamicsModel
+
+    model = PatchDynamicsModel.from_checkpoint(model_path)
+    data = load_episodes(dataset_files([folder], 3, "train"))
+    imgs, states, actions = data.gather(data.windows(1), 1)
+    frames = torch.from_numpy(imgs).permute(0, 1, 4, 2, 3).float() / 255
+    with torch.no_grad():
+        pred, _ = model(frames[:, 0], torch.from_numpy(states[:, 0]), torch.from_numpy(actions[:, 0]))
+    return float((pred - frames[:, 1]).abs().mean())
+
+
+def test_tiny_run_lowers_loss_and_writes_outputs(square_data, tmp_path):
+    short = train(_cfg(square_data, tmp_path / "short", steps=1))
+    long = train(_cfg(square_data, tmp_path / "long", steps=60))
+    assert short["steps"] == 1 and long["steps"] == 60
+    assert _fixed_batch_loss(tmp_path / "long" / "model.pt", square_data) < \
+        0.8 * _fixed_batch_loss(tmp_path / "short" / "model.pt", square_data)
+    lines = [json.loads(x) for x in (tmp_path / "long" / "metrics.jsonl").read_text().splitlines()]
+    assert lines[0]["event"] == "start" and lines[0]["perceptual_loss"] == "none"
+    assert lines[-1]["event"] == "end"
+    ckpt = torch.load(tmp_path / "long" / "model.pt", weights_only=False)
+    assert ckpt["image_size"] == 16 and ckpt["perceptual_loss"] == "none" and ckpt["l_train"] == 1
+
+
+def test_dagger_run_and_resume_from_checkpoint(square_data, tmp_path):
+    out = tmp_path / "dagger"
+    first = train(_cfg(square_data, out, steps=10, l_train=3))
+    assert first["steps"] == 10
+    resumed = train(_cfg(square_data, out, steps=15, l_train=3))
+    assert resumed["steps"] == 15
+    steps = [json.loads(x)["step"] for x in (out / "metrics.jsonl").read_text().splitlines()]
+    assert steps == sorted(steps) and steps[0] == 0  # one start, no duplicated steps after the resume
+    with pytest.raises(ValueError, match="different config"):
+        train(_cfg(square_data, out, steps=20, l_train=2))
+
+
+def test_fine_tune_from_checkpoint_and_size_mismatch(square_data, tmp_path):
+    train(_cfg(square_data, tmp_path / "base", steps=3))
+    fine = train(_cfg(square_data, tmp_path / "fine", steps=3, init_checkpoint=str(tmp_path / "base" / "model.pt")))
+    assert fine["steps"] == 3
+    with pytest.raises(ValueError, match="trained on 16x16"):
+        train(_cfg(square_data, tmp_path / "bad", steps=3, init_checkpoint=str(tmp_path / "base" / "model.pt"),
+                   image_size=32, patch_size=8))
+    with pytest.raises(ValueError, match="16x16 frames; this model takes 32x32"):
+        train(_cfg(square_data, tmp_path / "bad2", steps=3, image_size=32))
+
+
+def test_config_rejects_bad_values(square_data, tmp_path):
+    with pytest.raises(ValueError, match="l_train"):
+        _cfg(square_data, tmp_path, l_train=0)
+    with pytest.raises(ValueError, match="Unknown config key"):
+        _cfg(square_data, tmp_path, unroll=3)

@@ -1,0 +1,110 @@
+"""WorldModelEnv: torchrl specs, batched stepping, reward slot, input checks, CEM/MPPI planning."""
+
+import numpy as np
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.envs.utils import check_env_specs
+
+from sitcom_gym.world_model.env import WorldModelEnv
+
+
+def _obs(frames, i=0):
+    return {"image": frames[i], "state": np.arange(7, dtype=np.float32) * 0.01, "instruction": "put carrot on plate"}
+
+
+class CountingModel(torch.nn.Module):
+    def __init__(self, inner):
+        super().__init__()
+        self.inner, self.batches = inner, []
+
+    def __getattr__(self, name):
+        try:
+            return super().__getattr__(name)
+        except AttributeError:
+            return getattr(self.inner, name)
+
+    def _step(self, frames, state, action, clamp=True):
+        self.batches.append(frames.shape[0])
+        return self.inner._step(frames, state, action, clamp)
+
+
+def test_check_env_specs_and_spec_contents(tiny_model):
+    env = WorldModelEnv(tiny_model, reward_fn=lambda p, s, a: -s[:, :3].norm(dim=-1))
+    check_env_specs(env)
+    assert env.observation_spec["pixels"].dtype == torch.uint8
+    assert env.observation_spec["pixels"].shape == (32, 32, 3)
+    assert env.action_spec.shape == (7,)
+    assert env.full_reward_spec["reward"].shape == (1,)
+    from sitcom_gym.envs.base import ACTION_HIGH
+
+    np.testing.assert_allclose(env.action_spec.space.high.numpy(), ACTION_HIGH)
+
+
+def test_reset_from_observation_and_batched_rollout(tiny_model, frames):
+    env = WorldModelEnv(tiny_model, reward_fn=lambda p, s, a: s[:, 0] * 0 + 2.0)
+    counting = CountingModel(tiny_model)
+    env.model = counting
+    td = env.reset_from_observation(_obs(frames), 5)
+    assert td.batch_size == (5,)
+    assert (td["pixels"] == torch.from_numpy(frames[0])).all()
+    actions = torch.linspace(-0.05, 0.05, 5)[:, None].expand(5, 7).clone()
+
+    from tensordict.nn import TensorDictModule
+
+    policy = TensorDictModule(lambda state: actions, in_keys=["state"], out_keys=["action"])
+
+    rollout = env.rollout(4, policy=policy, tensordict=td, auto_reset=False)
+    assert rollout.batch_size == (5, 4)
+    assert rollout["next", "pixels"].dtype == torch.uint8
+    assert rollout["next", "reward"].shape == (5, 4, 1)
+    assert torch.all(rollout["next", "reward"] == 2.0)
+    assert counting.batches == [5, 5, 5, 5]  # one forward pass per step for all candidates
+    # different actions give different imagined states; step 2 continues from step 1's prediction
+    assert not torch.allclose(rollout["next", "state"][0, -1], rollout["next", "state"][-1, -1])
+    assert torch.equal(rollout["pixels"][:, 1], rollout["next", "pixels"][:, 0])
+
+
+def test_zero_reward_without_reward_fn(tiny_model, frames):
+    env = WorldModelEnv(tiny_model)
+    td = env.reset_from_observation(_obs(frames), 2).set("action", torch.zeros(2, 7))
+    out = env.step(td)
+    assert torch.equal(out["next", "reward"], torch.zeros(2, 1))
+
+
+def test_bad_inputs(tiny_model, frames):
+    env = WorldModelEnv(tiny_model)
+    with pytest.raises(ValueError, match=r"\(B, 32, 32, 3\)"):
+        env.reset_from_observation({"image": np.zeros((64, 64, 3), np.uint8), "state": np.zeros(7)}, 2)
+    with pytest.raises(TypeError, match="uint8"):
+        env.reset_from_observation({"image": frames[0].astype(np.float32), "state": np.zeros(7)}, 2)
+    with pytest.raises(ValueError, match="n must be"):
+        env.reset_from_observation(_obs(frames), 0)
+    td = env.reset_from_observation(_obs(frames), 3)
+    with pytest.raises(ValueError, match="does not match the env's batch"):
+        env._step(TensorDict({"pixels": td["pixels"], "state": td["state"], "action": torch.zeros(2, 7)},
+                             batch_size=[]))
+    with pytest.raises(ValueError, match="Action bounds"):
+        WorldModelEnv(tiny_model, action_low=np.zeros(6), action_high=np.ones(6))
+
+
+@pytest.mark.parametrize("method", ["cem", "mppi"])
+def test_torchrl_planner_step_runs(tiny_model, frames, method):
+    from torchrl.modules import CEMPlanner, MPPIPlanner
+
+    target = torch.tensor([0.05, 0.0, 0.0])
+    env = WorldModelEnv(tiny_model, reward_fn=lambda p, s, a: -(s[:, :3] - target).norm(dim=-1))
+    if method == "cem":
+        planner = CEMPlanner(env, planning_horizon=3, optim_steps=2, num_candidates=6, top_k=2)
+    else:
+        from tensordict.nn import TensorDictModule
+
+        # advantage = the imagined step reward (a stand-in for a learned value)
+        value = TensorDictModule(lambda r: r, in_keys=[("next", "reward")], out_keys=["advantage"])
+        planner = MPPIPlanner(env, value, temperature=1.0, planning_horizon=3, optim_steps=2,
+                              num_candidates=6, top_k=2)
+    out = planner(env.reset_from_observation(_obs(frames), 1))
+    action = out["action"]
+    assert action.shape == (1, 7)
+    assert torch.isfinite(action).all()
+    assert env.action_spec.is_in(action[0])

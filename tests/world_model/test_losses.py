@@ -1,0 +1,49 @@
+"""DynamicsLoss: L1 + shift-tolerant LPIPS; clear error when the perceptual loss is unavailable."""
+
+import sys
+
+import pytest
+import torch
+
+from sitcom_gym.world_model.losses import DynamicsLoss, PerceptualLossUnavailable, make_perceptual_loss
+
+
+def test_perceptual_loss_unavailable_gives_clear_error(monkeypatch):
+    monkeypatch.setitem(sys.modules, "stlpips_pytorch", None)  # import now raises ImportError
+    with pytest.raises(PerceptualLossUnavailable, match="stlpips-pytorch.*perceptual_weight to 0"):
+        DynamicsLoss(perceptual_weight=0.5)
+    loss = DynamicsLoss(perceptual_weight=0.0)  # weight 0: no perceptual net needed
+    assert loss.perceptual_name == "none" and loss.perceptual_net is None
+
+
+def test_unknown_perceptual_name_and_bad_weights():
+    with pytest.raises(ValueError, match="Unknown perceptual loss"):
+        make_perceptual_loss("vgg_lpips")
+    with pytest.raises(ValueError, match="l1_weight"):
+        DynamicsLoss(l1_weight=-1, perceptual_weight=0)
+
+
+def test_loss_values_and_lpips_budget():
+    torch.manual_seed(0)
+    loss_fn = DynamicsLoss(l1_weight=1.0, perceptual_weight=1.0, state_weight=0.0, perceptual_batch=2,
+                           perceptual_every=2)
+    assert loss_fn.perceptual_name == "stlpips_alex_shift_tolerant"
+    assert not any(p.requires_grad for p in loss_fn.perceptual_net.parameters())
+    a = torch.rand(3, 3, 32, 32)
+    same, terms = loss_fn(a, a, torch.zeros(3, 7), torch.zeros(3, 7))
+    assert terms["l1"] == 0 and terms["lpips"] == pytest.approx(0, abs=1e-6)
+    b = torch.rand(3, 3, 32, 32, requires_grad=True)
+    _, terms_odd = loss_fn(b, a, torch.zeros(3, 7), torch.zeros(3, 7))  # 2nd call: LPIPS skipped
+    assert "lpips" not in terms_odd
+    loss, terms = loss_fn(b, a, torch.zeros(3, 7), torch.zeros(3, 7))
+    assert terms["lpips"] > 0.01
+    assert terms["loss"] == pytest.approx(terms["l1"] + 2 * terms["lpips"], rel=1e-5)  # weight x every
+    loss.backward()
+    assert b.grad is not None and b.grad.abs().sum() > 0
+
+
+def test_state_term_is_scaled_by_std():
+    loss_fn = DynamicsLoss(perceptual_weight=0.0)
+    x = torch.zeros(1, 3, 8, 8)
+    _, terms = loss_fn(x, x, torch.full((1, 7), 2.0), torch.zeros(1, 7), state_std=torch.full((7,), 4.0))
+    assert terms["state_l1"] == pytest.approx(0.5)
