@@ -137,8 +137,11 @@ class SITCOM(gym.Wrapper):
 
         proposals = []
         if action is not None:
-            own = np.asarray(action, dtype=np.float32)
-            if own.shape != (self._action_dim,) or not np.all(np.isfinite(own)):
+            try:
+                own = np.asarray(action, dtype=np.float32)
+            except (TypeError, ValueError):
+                own = None
+            if own is None or own.shape != (self._action_dim,) or not np.all(np.isfinite(own)):
                 raise ValueError(f"step(action) needs a finite action of shape ({self._action_dim},) or None, "
                                  f"got {np.asarray(action).tolist()!r}.")
             proposals.append(np.clip(own, self.action_space.low, self.action_space.high)[None])
@@ -202,8 +205,14 @@ def _check_policy_actions(policy, env, action_dim: int) -> None:
     # env to act (e.g. privileged experts) are checked on their first real step instead.
     from sitcom_gym.planning.base import replicate_observation
 
+    sample_obs = env.observation_space.sample()
+    task = getattr(env.unwrapped, "task", None)
+    if isinstance(sample_obs, dict) and "instruction" in sample_obs and hasattr(task, "instruction"):
+        sample_obs["instruction"] = task.instruction
     try:
-        probe = np.asarray(policy.sample(replicate_observation(env.observation_space.sample(), 1), temperature=0.0))
+        probe = np.asarray(policy.sample(replicate_observation(sample_obs, 1), temperature=0.0))
+    except (ValueError, TypeError) as err:  # the policy rejects this env's observations (e.g. image size)
+        raise ValueError(f"Policy {type(policy).__name__} cannot act on this env's observations: {err}") from err
     except Exception:
         return
     if probe.shape != (1, action_dim):

@@ -186,6 +186,15 @@ def test_constructor_errors(env):
     with pytest.raises(ValueError, match=r"shape \(6,\)"):
         sitcom_gym.SITCOM(env, SixDof())
 
+    class Wants128(ReachPolicy):
+        def sample(self, obs_batch, temperature=1.0):
+            if np.asarray(obs_batch["image"]).shape[1:3] != (128, 128):
+                raise ValueError("trained on 128x128 images")
+            return super().sample(obs_batch, temperature)
+
+    with pytest.raises(ValueError, match="cannot act on this env's observations: trained on 128x128"):
+        sitcom_gym.SITCOM(env, Wants128())
+
     class Declared(ReachPolicy):
         action_shape = (4,)
 
