@@ -211,3 +211,35 @@ def test_step_errors(env):
         wrapped.step(np.zeros(3))
     with pytest.raises(ValueError, match="action"):
         wrapped.step(np.full(7, np.nan))
+
+
+def _tiny_vla():
+    import torch
+
+    from sitcom_gym.policies.tokenizer import ActionTokenizer, WordTokenizer
+    from sitcom_gym.policies.vla import CompactVLA, VLAConfig, VLAPolicy
+
+    torch.manual_seed(0)
+    words = WordTokenizer.build(["put carrot on plate"], max_length=8)
+    config = VLAConfig(image_size=64, patch_size=16, d_model=32, depth=1, heads=2, vocab_size=len(words), max_words=8)
+    actions = np.random.default_rng(0).uniform(-0.05, 0.05, (200, 7))
+    actions[:, 6] = np.sign(actions[:, 6])
+    return VLAPolicy(CompactVLA(config), ActionTokenizer.fit(actions), words, seed=0)
+
+
+def test_wraps_the_vla_from_a_checkpoint_path(env, tmp_path):
+    path = _tiny_vla().save(tmp_path / "tiny_vla.pt")
+    wrapped = sitcom_gym.SITCOM(env, str(path), num_candidates=3, horizon=2, temperature=1.0)
+    wrapped.reset(seed=0)
+    start = env.unwrapped.get_sim_state()
+    _, reward, _, _, info = wrapped.step(None)
+    assert type(wrapped.policy).__name__ == "VLAPolicy"
+    assert info["candidate_actions"].shape == (3, 2, 7) and np.isfinite(reward)
+    # the second executed action is the VLA's greedy action on the frame after the first
+    env.unwrapped.set_sim_state(start)
+    obs1, *_ = env.unwrapped.step(info["executed_actions"][0])
+    np.testing.assert_array_equal(info["executed_actions"][1], wrapped.policy.act(obs1))
+    big_env = gym.make("WidowX-PutCarrotOnPlate-v0", image_size=128)
+    with pytest.raises(ValueError, match="64x64"):
+        sitcom_gym.SITCOM(big_env, str(path))
+    big_env.close()
