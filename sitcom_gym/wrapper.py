@@ -50,8 +50,9 @@ class SITCOM(gym.Wrapper):
         world_model: world-model checkpoint path or name for ``planner="world_model"``
             (default: the shipped one).
         workers: worker processes for EnvSim simulator steps (0: in-process).
-        seed: seed of the first-action sampling (policies that draw from their own RNG
-            are seeded through ``reset``).
+
+    ``reset(seed=s)`` also reseeds the policy's sampler when it has a ``seed`` method
+    (the compact VLA does), so a seeded episode is reproducible.
 
     ``step(action)`` returns the last real observation, the summed real reward, the real
     ``terminated``/``truncated``, and ``info`` with the last real step's info (success
@@ -62,7 +63,7 @@ class SITCOM(gym.Wrapper):
 
     def __init__(self, env: gym.Env, policy, planner="envsim", num_candidates: int = 5, horizon: int = 10,
                  temperature: float = 1.0, reward=None, execute="plan", return_rollouts: bool = False,
-                 world_model=None, workers: int = 0, seed: int | None = None):
+                 world_model=None, workers: int = 0):
         super().__init__(env)
         self.num_candidates = _positive_int("num_candidates", num_candidates)
         self.horizon = _positive_int("horizon", horizon)
@@ -81,13 +82,14 @@ class SITCOM(gym.Wrapper):
         self._action_dim = int(np.prod(env.action_space.shape))
         _check_policy_actions(self.policy, env, self._action_dim)
         self.planner = _make_planner(planner, env, reward, world_model, workers)
-        self._rng = np.random.default_rng(seed)
         self._obs = None
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         obs, info = self.env.reset(seed=seed, options=options)
         self.policy.reset()
+        if seed is not None and callable(getattr(self.policy, "seed", None)):
+            self.policy.seed(seed)
         self._obs = obs
         return obs, info
 

@@ -243,3 +243,12 @@ def test_wraps_the_vla_from_a_checkpoint_path(env, tmp_path):
     with pytest.raises(ValueError, match="64x64"):
         sitcom_gym.SITCOM(big_env, str(path))
     big_env.close()
+
+
+def test_seeded_reset_makes_episodes_reproducible(env):
+    runs = []
+    for _ in range(2):
+        wrapped = sitcom_gym.SITCOM(env, _tiny_vla(), num_candidates=3, horizon=2)
+        wrapped.reset(seed=7)
+        runs.append(wrapped.step(None)[4]["candidate_actions"])
+    np.testing.assert_array_equal(runs[0], runs[1])
