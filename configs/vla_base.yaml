@@ -3,12 +3,14 @@
 data: [outputs/data/bridge_expert]
 run_dir: outputs/runs/vla_base
 export_path: sitcom_gym/checkpoints/vla_base.pt
-steps: 2000
+steps: 3000
 batch_size: 32
 lr: 0.0003
 warmup_steps: 100
 shift_augment: 4
-patch_size: 8
+patch_size: 16
+stem: conv
+max_words: 12
 d_model: 128
 depth: 4
 heads: 4

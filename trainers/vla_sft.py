@@ -54,11 +54,13 @@ class VLASFTConfig:
     warmup_steps: int = 100
     grad_clip: float = 1.0
     shift_augment: int = dataclasses.field(default=4, metadata={"help": "random-shift augmentation in pixels"})
-    patch_size: int = 8
+    patch_size: int = 16
+    stem: str = "conv"
     d_model: int = 128
     depth: int = 4
     heads: int = 4
     use_state: bool = True
+    max_words: int = dataclasses.field(default=12, metadata={"help": "instruction length in words (cut/padded)"})
     dropout: float = 0.0
     eval_every: int = dataclasses.field(default=1000, metadata={"help": "evaluate in the env every N steps (0: never)"})
     eval_episodes_per_task: int = 2
@@ -201,8 +203,8 @@ def build_policy(cfg: VLASFTConfig, frames: Frames):
         return policy
     if frames.images.shape[1] != frames.images.shape[2]:
         raise ValueError(f"The VLA takes square images, the data has {frames.images.shape[1:3]}.")
-    words = WordTokenizer.build(sorted(set(frames.instructions)))
-    config = VLAConfig(image_size=int(frames.images.shape[1]), patch_size=cfg.patch_size, d_model=cfg.d_model,
+    words = WordTokenizer.build(sorted(set(frames.instructions)), max_length=cfg.max_words)
+    config = VLAConfig(image_size=int(frames.images.shape[1]), patch_size=cfg.patch_size, stem=cfg.stem, d_model=cfg.d_model,
                        depth=cfg.depth, heads=cfg.heads, vocab_size=max(len(words), 2), max_words=words.max_length,
                        use_state=cfg.use_state, dropout=cfg.dropout)
     return VLAPolicy(CompactVLA(config), ActionTokenizer.fit(frames.actions), words,

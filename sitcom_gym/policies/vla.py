@@ -35,7 +35,8 @@ class VLAConfig:
     """Architecture of the compact VLA (saved in, and checked against, every checkpoint)."""
 
     image_size: int = 64
-    patch_size: int = 8
+    patch_size: int = 16
+    stem: str = "conv"  # "conv": stride-2 convolutions down to the patch grid; "patch": one linear patch embedding
     d_model: int = 128
     depth: int = 4
     heads: int = 4
@@ -43,10 +44,15 @@ class VLAConfig:
     vocab_size: int = 32
     max_words: int = 16
     use_state: bool = True
+    pool_text: bool = True  # one instruction token (position-aware mean of word embeddings) instead of one per word
     num_bins: int = 256
     dropout: float = 0.0
 
     def validate(self) -> None:
+        if self.stem not in ("conv", "patch"):
+            raise ValueError(f"VLAConfig.stem must be 'conv' or 'patch', got {self.stem!r}.")
+        if self.stem == "conv" and (self.patch_size < 2 or self.patch_size & (self.patch_size - 1)):
+            raise ValueError(f"The conv stem needs a power-of-two patch_size >= 2, got {self.patch_size}.")
         if self.image_size % self.patch_size:
             raise ValueError(f"image_size {self.image_size} must be a multiple of patch_size {self.patch_size}.")
         if self.d_model % self.heads:
@@ -66,10 +72,11 @@ class CompactVLA(nn.Module):
         self.config = config
         d = config.d_model
         num_patches = (config.image_size // config.patch_size) ** 2
-        self.patch_embed = nn.Conv2d(3, d, kernel_size=config.patch_size, stride=config.patch_size)
+        self.patch_embed = self._stem(config)
         self.patch_pos = nn.Parameter(torch.randn(1, num_patches, d) * 0.02)
         self.word_embed = nn.Embedding(config.vocab_size, d, padding_idx=0)
         self.word_pos = nn.Parameter(torch.randn(1, config.max_words, d) * 0.02)
+        self.text_proj = nn.Sequential(nn.Linear(d, d), nn.GELU(), nn.Linear(d, d)) if config.pool_text else None
         self.state_embed = nn.Sequential(nn.Linear(STATE_DIM, d), nn.GELU(), nn.Linear(d, d)) if config.use_state else None
         self.action_queries = nn.Parameter(torch.randn(1, ACTION_DIM, d) * 0.02)
         layer = nn.TransformerEncoderLayer(d, config.heads, d * config.mlp_ratio, config.dropout,
@@ -77,6 +84,22 @@ class CompactVLA(nn.Module):
         self.encoder = nn.TransformerEncoder(layer, config.depth, enable_nested_tensor=False)
         self.norm = nn.LayerNorm(d)
         self.head = nn.Linear(d, config.num_bins)
+
+    @staticmethod
+    def _stem(config: VLAConfig) -> nn.Module:
+        """Image -> (B, d, H / patch, W / patch). The conv stem (as in "early convolutions help
+        transformers see better") halves the resolution per layer, so a 64 px image becomes a
+        4x4 grid of tokens at patch 16: few tokens keep a batch of candidates cheap."""
+        d = config.d_model
+        if config.stem == "patch":
+            return nn.Conv2d(3, d, kernel_size=config.patch_size, stride=config.patch_size)
+        layers, channels = [], 3
+        num_layers = config.patch_size.bit_length() - 1
+        for i in range(num_layers):
+            out = d if i == num_layers - 1 else min(32 * 2 ** i, d)
+            layers += [nn.Conv2d(channels, out, 3, stride=2, padding=1)] + ([nn.GELU()] if i < num_layers - 1 else [])
+            channels = out
+        return nn.Sequential(*layers)
 
     def forward(self, images: torch.Tensor, words: torch.Tensor, state: torch.Tensor | None = None) -> torch.Tensor:
         """Action-token logits.
@@ -89,7 +112,13 @@ class CompactVLA(nn.Module):
         b = images.shape[0]
         patches = self.patch_embed(images - 0.5).flatten(2).transpose(1, 2) + self.patch_pos
         text = self.word_embed(words) + self.word_pos[:, : words.shape[1]]
-        parts, pad = [patches, text], [torch.zeros(b, patches.shape[1], dtype=torch.bool), words == 0]
+        if self.config.pool_text:
+            real = (words != 0).unsqueeze(-1).float()
+            text = self.text_proj((text * real).sum(1, keepdim=True) / real.sum(1, keepdim=True).clamp(min=1.0))
+            text_pad = torch.zeros(b, 1, dtype=torch.bool)
+        else:
+            text_pad = words == 0
+        parts, pad = [patches, text], [torch.zeros(b, patches.shape[1], dtype=torch.bool), text_pad]
         if self.state_embed is not None:
             parts.append(self.state_embed(state).unsqueeze(1))
             pad.append(torch.zeros(b, 1, dtype=torch.bool))
