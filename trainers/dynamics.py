@@ -139,7 +139,7 @@ def train(cfg: DynamicsTrainConfig) -> dict:
         optimizer.load_state_dict(state["optimizer"])
         torch.set_rng_state(state["torch_rng"])
         start_step, elapsed_before = int(state["step"]), float(state["elapsed_s"])
-    rng = np.random.default_rng([cfg.seed, start_step])
+    loss_fn._calls = start_step  # LPIPS runs on every k-th step: a resumed run keeps the same phase
     log = MetricsLog(out_dir / "metrics.jsonl", resume_step=start_step if start_step else None)
     if not start_step:
         log.log(step=0, event="start", perceptual_loss=loss_fn.perceptual_name, episodes=len(data),
@@ -149,16 +149,20 @@ def train(cfg: DynamicsTrainConfig) -> dict:
     def save(step: int, elapsed: float) -> None:
         save_checkpoint(ckpt_path, {"kind": TRAIN_KIND, "step": step, "elapsed_s": elapsed,
                                     "train_config": config_dict(cfg), "model": model.checkpoint_state(),
-                                    "optimizer": optimizer.state_dict(), "torch_rng": torch.get_rng_state()})
+                                    "optimizer": optimizer.state_dict(), "torch_rng": torch.get_rng_state(),
+                                    "last_terms": terms})
 
     # ---- train
     t0 = time.perf_counter()
-    done, terms, window_terms = start_step, {}, {}
+    # A run resumed at its last step trains no more: its summary keeps the saved last loss terms.
+    done, terms, window_terms = start_step, (state.get("last_terms", {}) if start_step else {}), {}
     bar = progress(range(start_step, cfg.steps), initial=start_step, total=cfg.steps, desc="dynamics")
     for step in bar:
         lr = lr_at(step, cfg, elapsed_before + time.perf_counter() - t0)
         for group in optimizer.param_groups:
             group["lr"] = lr
+        # One generator per step, so a resumed run draws exactly the batches an uninterrupted one does.
+        rng = np.random.default_rng([cfg.seed, step])
         pairs = windows[rng.integers(0, len(windows), cfg.batch_size)]
         imgs, states, actions = data.gather(pairs, cfg.l_train)
         frames = torch.from_numpy(imgs).permute(0, 1, 4, 2, 3).float().div_(255.0)  # (B, L+1, 3, H, W)
