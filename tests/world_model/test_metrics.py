@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from sitcom_gym.world_model.metrics import InceptionFeatures, fid, frechet_distance, optical_flow_loss
+from sitcom_gym.world_model.metrics import InceptionFeatures, frechet_distance, optical_flow_loss
 
 
 def _blob_frames(n, shift=0, seed=0):
@@ -26,13 +26,14 @@ def test_frechet_distance_properties():
 
 
 def test_fid_zero_for_same_set_and_positive_for_other_set():
+    # Inception at 299x299 costs ~1 s a frame on the shared CPU: 3 + 3 frames only.
     features = InceptionFeatures(batch_size=8)
-    real = _blob_frames(6)
+    real = _blob_frames(3)
     feats = features(real)
-    assert feats.shape == (6, 2048)
-    assert fid(real, real, features) == pytest.approx(0, abs=1e-3)
-    noise = np.random.default_rng(1).integers(0, 256, (6, 64, 64, 3), dtype=np.uint8)
-    assert fid(real, noise, features) > 10.0
+    assert feats.shape == (3, 2048) and np.isfinite(feats).all()
+    assert frechet_distance(feats, feats) == pytest.approx(0, abs=1e-3)
+    noise = np.random.default_rng(1).integers(0, 256, (3, 64, 64, 3), dtype=np.uint8)
+    assert frechet_distance(feats, features(noise)) > 10.0
     with pytest.raises(ValueError, match="uint8"):
         features(real.astype(np.float32))
 

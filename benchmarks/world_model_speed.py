@@ -1,0 +1,108 @@
+"""Imagined frames per second of the dynamics model, against the CPU's matmul throughput.
+
+    python benchmarks/world_model_speed.py [--checkpoint PATH] [--threads 2] [--repeats 20]
+
+Prints, for batch sizes 1, 5 and 25 (the n candidates of a SITCOM planning step, stepped
+in one forward pass):
+  * ms per batched step and imagined frames/s;
+  * the physical limit frames/s = measured matmul GFLOP/s / (FLOPs per frame), and the
+    achieved fraction of it;
+  * the time of a horizon-10 imagined rollout through ``WorldModelEnv`` and the ratio
+    time(n=25) / time(n=1).
+FLOPs per frame are counted with ``torch.utils.flop_counter`` (matmuls and attention).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+
+import numpy as np
+import torch
+
+
+def matmul_gflops(size: int = 1024, repeats: int = 10) -> float:
+    a, b = torch.randn(size, size), torch.randn(size, size)
+    for _ in range(3):
+        a @ b
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        a @ b
+        best = min(best, time.perf_counter() - t0)
+    return 2 * size ** 3 / best / 1e9
+
+
+def flops_per_frame(model) -> float:
+    from torch.utils.flop_counter import FlopCounterMode
+
+    s = model.image_size
+    with torch.no_grad(), FlopCounterMode(display=False) as counter:
+        model._step(torch.rand(1, 3, s, s), torch.zeros(1, 7), torch.zeros(1, 7))
+    return float(counter.get_total_flops())
+
+
+def time_call(fn, repeats: int) -> float:
+    """Median seconds of ``fn()`` after warm-up (median: the machine is shared and noisy)."""
+    for _ in range(3):
+        fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--checkpoint", default=None, help="dynamics checkpoint (default: packaged finetuned)")
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--repeats", type=int, default=20)
+    parser.add_argument("--horizon", type=int, default=10)
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+
+    from sitcom_gym.world_model.dynamics import PatchDynamicsModel, load_packaged
+    from sitcom_gym.world_model.env import WorldModelEnv
+
+    model = PatchDynamicsModel.from_checkpoint(args.checkpoint) if args.checkpoint else load_packaged("finetuned")
+    s = model.image_size
+    gflops = matmul_gflops()
+    fpf = flops_per_frame(model)
+    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, torch threads "
+          f"{args.threads}, load average {os.getloadavg()[0]:.1f}")
+    print(f"model: {model.num_parameters() / 1e6:.2f} M parameters, {s}x{s} frames, "
+          f"{fpf / 1e6:.1f} MFLOP per imagined frame")
+    print(f"matmul throughput: {gflops:.1f} GFLOP/s -> physical limit {gflops * 1e9 / fpf:.0f} frames/s")
+    print("| batch | ms / step | frames/s | limit frames/s | fraction of limit |")
+    print("| --- | --- | --- | --- | --- |")
+    for b in (1, 5, 25):
+        frames, state, action = torch.rand(b, 3, s, s), torch.zeros(b, 7), torch.full((b, 7), 0.01)
+        with torch.no_grad():
+            sec = time_call(lambda: model._step(frames, state, action), args.repeats)
+        fps = b / sec
+        limit = gflops * 1e9 / fpf
+        print(f"| {b} | {sec * 1e3:.1f} | {fps:.0f} | {limit:.0f} | {fps / limit:.2f} |")
+
+    env = WorldModelEnv(model)
+    obs = {"image": np.zeros((s, s, 3), np.uint8), "state": np.zeros(7, np.float32), "instruction": "benchmark"}
+    rollout_times = {}
+    for n in (1, 5, 25):
+        actions = torch.full((n, 7), 0.01)
+
+        def rollout():
+            td = env.reset_from_observation(obs, n)
+            for _ in range(args.horizon):
+                td = env.step(td.set("action", actions))["next"]
+
+        rollout_times[n] = time_call(rollout, max(3, args.repeats // 4))
+    print(f"WorldModelEnv horizon-{args.horizon} rollout: " +
+          ", ".join(f"n={n}: {t * 1e3:.0f} ms" for n, t in rollout_times.items()) +
+          f"; time(n=25)/time(n=1) = {rollout_times[25] / rollout_times[1]:.2f}")
+
+
+if __name__ == "__main__":
+    main()

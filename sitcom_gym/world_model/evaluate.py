@@ -1,0 +1,221 @@
+"""Evaluate dynamics models on held-out sim episodes: Table 2, multi-step drift, true-vs-imagined strips.
+
+Usage::
+
+    python -m sitcom_gym.world_model.evaluate \\
+        --model base=sitcom_gym/checkpoints/dynamics_base.pt \\
+        --model finetuned=sitcom_gym/checkpoints/dynamics_finetuned.pt \\
+        --model finetuned_onestep=outputs/runs/dynamics_finetune/model.pt \\
+        --data-dirs outputs/data/sim_mixed outputs/data/sim_expert --out outputs/eval/world_model
+
+Writes to ``--out``: ``results.json``, ``results.md`` (Table 2 + drift table), ``drift.png``,
+``strip.png`` (rows: true, then each model; columns: steps) and ``strip.mp4`` (true | imagined).
+
+* **Table 2** (paper): FID and OFL of one-step predictions on ``--transitions`` held-out
+  transitions, plus pixel L1. A "copy input frame" row (predict no change) is the floor
+  any useful model must beat on OFL/L1.
+* **Drift**: mean absolute pixel error (0-255) at step l = 1..``--horizon`` of open-loop
+  rollouts (the model fed its own predictions and the recorded actions) from
+  ``--drift-windows`` held-out windows.
+
+Held-out episodes follow the trainer's rule (every ``--holdout-every``-th file of each folder).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from sitcom_gym.world_model.data import dataset_files, load_episodes
+from sitcom_gym.world_model.dynamics import PatchDynamicsModel, unroll
+
+COPY = "copy_input_frame"
+
+
+def _parse_models(items: list[str]) -> dict[str, str]:
+    models = {}
+    for item in items:
+        name, sep, path = item.partition("=")
+        if not sep or not name or not path:
+            raise ValueError(f"--model expects name=path, got {item!r}.")
+        models[name] = path
+    if not models:
+        raise ValueError("Give at least one --model name=path.")
+    return models
+
+
+def _frames(imgs: np.ndarray) -> torch.Tensor:
+    return torch.from_numpy(imgs).permute(0, 3, 1, 2).float().div_(255.0)
+
+
+def _to_uint8(frames: torch.Tensor) -> np.ndarray:
+    return PatchDynamicsModel.tensor_to_frames(frames)
+
+
+@torch.no_grad()
+def one_step_predictions(model: PatchDynamicsModel, imgs, states, actions, chunk: int = 64) -> np.ndarray:
+    """uint8 next-frame predictions for a batch of held-out transitions."""
+    out = []
+    for i in range(0, len(imgs), chunk):
+        nxt, _ = model._step(_frames(imgs[i:i + chunk]), torch.from_numpy(states[i:i + chunk]),
+                             torch.from_numpy(actions[i:i + chunk]))
+        out.append(_to_uint8(nxt))
+    return np.concatenate(out)
+
+
+@torch.no_grad()
+def open_loop(model: PatchDynamicsModel, imgs0, states0, actions) -> np.ndarray:
+    """uint8 frames (B, L, H, W, 3) of an open-loop rollout from the first frames."""
+    frames, _ = unroll(model, _frames(imgs0), torch.from_numpy(states0), torch.from_numpy(actions))
+    b, l = frames.shape[:2]
+    return _to_uint8(frames.reshape(b * l, *frames.shape[2:])).reshape(b, l, *imgs0.shape[1:])
+
+
+def table2(models: dict, data, n: int, rng) -> dict:
+    """FID, OFL and L1 of one-step predictions on ``n`` held-out transitions."""
+    from sitcom_gym.world_model.metrics import InceptionFeatures, frechet_distance, optical_flow_loss
+
+    windows = data.windows(1)
+    pairs = windows[rng.choice(len(windows), min(n, len(windows)), replace=False)]
+    imgs, states, actions = data.gather(pairs, 1)
+    start, true_next = imgs[:, 0], imgs[:, 1]
+    features = InceptionFeatures(batch_size=32)
+    real_feats = features(true_next)
+    rows = {}
+    preds = {COPY: start}
+    for name, model in models.items():
+        preds[name] = one_step_predictions(model, start, states[:, 0], actions[:, 0])
+    for name, pred in preds.items():
+        t0 = time.perf_counter()
+        rows[name] = {
+            "fid": frechet_distance(real_feats, features(pred)),
+            "ofl": optical_flow_loss(start, true_next, pred),
+            "l1_255": float(np.abs(pred.astype(np.float32) - true_next).mean()),
+            "seconds": time.perf_counter() - t0,
+        }
+        print(f"table2 {name}: {rows[name]}", flush=True)
+    return {"transitions": len(pairs), "rows": rows}
+
+
+def drift(models: dict, data, horizon: int, n_windows: int, rng) -> tuple[dict, dict]:
+    """Per-step mean abs pixel error (0-255) of open-loop rollouts; also returns the rollouts."""
+    windows = data.windows(horizon)
+    if not len(windows):
+        raise ValueError(f"No held-out episode has {horizon} steps for the drift evaluation.")
+    pairs = windows[rng.choice(len(windows), min(n_windows, len(windows)), replace=False)]
+    imgs, states, actions = data.gather(pairs, horizon)
+    truth = imgs[:, 1:]
+    errors, rollouts = {}, {"true": imgs}
+    copy = np.repeat(imgs[:, :1], horizon, axis=1)
+    for name, pred in [(COPY, copy)] + [(n, open_loop(m, imgs[:, 0], states[:, 0], actions)) for n, m in models.items()]:
+        errors[name] = np.abs(pred.astype(np.float32) - truth).mean(axis=(0, 2, 3, 4)).tolist()
+        rollouts[name] = pred
+    return {"windows": len(pairs), "horizon": horizon, "per_step_l1_255": errors}, rollouts
+
+
+def save_drift_plot(result: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for name, errs in result["per_step_l1_255"].items():
+        ax.plot(range(1, len(errs) + 1), errs, marker="o", ms=3, label=name,
+                linestyle="--" if name == COPY else "-")
+    ax.set_xlabel("rollout step l (open loop)")
+    ax.set_ylabel("mean |pixel error| (0-255)")
+    ax.set_title(f"World-model drift on {result['windows']} held-out sim windows")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def save_strip(rollouts: dict, path_png: Path, path_mp4: Path, window: int = 0, every: int = 2, scale: int = 2) -> None:
+    """Rows: true frames then each model's imagined frames; columns: steps 0, every, 2*every..."""
+    import cv2
+
+    true = rollouts["true"][window]  # (L+1, H, W, 3), includes the start frame
+    names = [n for n in rollouts if n not in ("true", COPY)]
+    steps = list(range(0, len(true), every))
+    rows = [np.concatenate([true[t] for t in steps], axis=1)]
+    for name in names:
+        imagined = np.concatenate([true[:1], rollouts[name][window]])  # step 0 is the given frame
+        rows.append(np.concatenate([imagined[t] for t in steps], axis=1))
+    strip = np.concatenate(rows, axis=0)
+    strip = cv2.resize(strip, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
+    cv2.imwrite(str(path_png), cv2.cvtColor(strip, cv2.COLOR_RGB2BGR))
+    h, w = true.shape[1:3]
+    writer = cv2.VideoWriter(str(path_mp4), cv2.VideoWriter_fourcc(*"mp4v"), 5,
+                             (w * scale * (1 + len(names)), h * scale))
+    for t in range(len(true)):
+        frame = [true[t]] + [true[0] if t == 0 else rollouts[n][window][t - 1] for n in names]
+        frame = cv2.resize(np.concatenate(frame, axis=1), None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
+        writer.write(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
+    writer.release()
+
+
+def to_markdown(result: dict) -> str:
+    lines = [f"Table 2 ({result['table2']['transitions']} held-out one-step transitions)", "",
+             "| model | FID | OFL (px) | L1 (0-255) |", "| --- | --- | --- | --- |"]
+    for name, row in result["table2"]["rows"].items():
+        lines.append(f"| {name} | {row['fid']:.2f} | {row['ofl']:.3f} | {row['l1_255']:.2f} |")
+    d = result["drift"]
+    names = list(d["per_step_l1_255"])
+    lines += ["", f"Drift: mean |pixel error| (0-255) at open-loop step l ({d['windows']} held-out windows)", "",
+              "| l | " + " | ".join(names) + " |", "| --- |" + " --- |" * len(names)]
+    for step in range(d["horizon"]):
+        lines.append(f"| {step + 1} | " + " | ".join(f"{d['per_step_l1_255'][n][step]:.2f}" for n in names) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--model", action="append", default=[], help="name=checkpoint path (repeatable)")
+    parser.add_argument("--data-dirs", nargs="+", default=["outputs/data/sim_mixed", "outputs/data/sim_expert"])
+    parser.add_argument("--holdout-every", type=int, default=10)
+    parser.add_argument("--transitions", type=int, default=256, help="held-out transitions for Table 2")
+    parser.add_argument("--horizon", type=int, default=20, help="drift rollout length")
+    parser.add_argument("--drift-windows", type=int, default=48)
+    parser.add_argument("--strip-model", default=None, help="only this model in the strip (default: all)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--out", default="outputs/eval/world_model")
+    args = parser.parse_args(argv)
+    torch.set_num_threads(args.threads)
+
+    paths = _parse_models(args.model)
+    models = {name: PatchDynamicsModel.from_checkpoint(path) for name, path in paths.items()}
+    sizes = {m.image_size for m in models.values()}
+    if len(sizes) != 1:
+        raise ValueError(f"Models take different frame sizes {sorted(sizes)}; evaluate them separately.")
+    files = dataset_files(args.data_dirs, args.holdout_every, "heldout")
+    data = load_episodes(files, image_size=sizes.pop())
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(args.seed)
+    t0 = time.perf_counter()
+    result = {"models": paths, "heldout_episodes": len(data), "heldout_failures": int(sum(not s for s in data.success)),
+              "data_dirs": args.data_dirs, "seed": args.seed}
+    result["table2"] = table2(models, data, args.transitions, rng)
+    result["drift"], rollouts = drift(models, data, args.horizon, args.drift_windows, rng)
+    result["seconds"] = time.perf_counter() - t0
+    save_drift_plot(result["drift"], out / "drift.png")
+    strip_rollouts = rollouts if args.strip_model is None else \
+        {k: v for k, v in rollouts.items() if k in ("true", args.strip_model)}
+    save_strip(strip_rollouts, out / "strip.png", out / "strip.mp4")
+    (out / "results.json").write_text(json.dumps(result, indent=1))
+    (out / "results.md").write_text(to_markdown(result))
+    print(to_markdown(result))
+    return result
+
+
+if __name__ == "__main__":
+    main()
