@@ -11,4 +11,5 @@ eval_every: 500
 checkpoint_every: 250
 seed: 0
 threads: 2
-channels: 16
+channels: 24
+huber_beta: 0.05

@@ -4,7 +4,7 @@
 
 Reads top to bottom: config -> seeding -> data (every post-action frame of the episode
 folders, labelled by the simulator's task reward; episodes split into train/validation)
--> model -> resume -> train loop (Huber loss on normalised rewards, periodic validation,
+-> model -> resume -> train loop (Huber loss on centred rewards, periodic validation,
 atomic checkpoints, metrics log) -> export. A killed run resumes from
 ``run_dir/checkpoint.pt``; batches are drawn from ``seed + step`` so a resumed run sees
 the same batches. Frames are blurred at random so imagined (world-model) frames, which
@@ -20,8 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from sitcom_gym.trainers.common import (MetricsLog, atomic_write_bytes, config_dict, load_checkpoint, parse_config, progress,
-                                        save_checkpoint, seed_everything)
+from sitcom_gym.trainers.common import (MetricsLog, atomic_write_bytes, config_dict, load_checkpoint, parse_config,
+                                        progress, save_checkpoint, seed_everything)
 
 RUN_KIND = "reward_model_run"
 
@@ -41,7 +41,9 @@ class RewardTrainConfig:
     lr: float = 1e-3
     weight_decay: float = 1e-4
     blur_prob: float = dataclasses.field(default=0.5, metadata={"help": "probability of a random Gaussian blur"})
-    channels: int = 16
+    huber_beta: float = dataclasses.field(default=0.05, metadata={
+        "help": "Huber transition in reward units: small, so fine differences before the grasp still count"})
+    channels: int = 24
     hidden: int = 256
     eval_every: int = 500
     checkpoint_every: int = 250
@@ -58,6 +60,8 @@ class RewardTrainConfig:
                 raise ValueError(f"RewardTrainConfig.{name} must be >= 1, got {getattr(self, name)}.")
         if not (self.lr > 0 and math.isfinite(self.lr)):
             raise ValueError(f"RewardTrainConfig.lr must be > 0, got {self.lr}.")
+        if not self.huber_beta > 0:
+            raise ValueError(f"RewardTrainConfig.huber_beta must be > 0, got {self.huber_beta}.")
         if not 0 <= self.blur_prob <= 1:
             raise ValueError(f"RewardTrainConfig.blur_prob must be in [0, 1], got {self.blur_prob}.")
 
@@ -122,7 +126,8 @@ def evaluate(model, data: LabelledFrames, rng_seed: int = 0, max_pairs: int = 40
     b = np.clip(a + rng.integers(-20, 21, len(a)), 0, len(pred) - 1)
     keep = (data.episode[a] == data.episode[b]) & (np.abs(data.rewards[a] - data.rewards[b]) > 0.05)
     a, b = a[keep][:max_pairs], b[keep][:max_pairs]
-    order = np.mean(np.sign(pred[a] - pred[b]) == np.sign(data.rewards[a] - data.rewards[b])) if len(a) else float("nan")
+    same_sign = np.sign(pred[a] - pred[b]) == np.sign(data.rewards[a] - data.rewards[b])
+    order = float(np.mean(same_sign)) if len(a) else float("nan")
     return {"val_mae": float(np.mean(np.abs(pred - data.rewards))), "val_pair_order_accuracy": float(order),
             "val_pairs": int(len(a))}
 
@@ -142,10 +147,12 @@ def main(argv=None) -> dict:
     print(f"reward model: {len(train.images)} train / {len(val.images)} val frames", file=sys.stderr)
 
     model = RewardModel(RewardModelConfig(image_size=train.images.shape[1], channels=cfg.channels, hidden=cfg.hidden))
+    # Centred but not rescaled: rescaling by the std (~5, from the on-target bonus) would make the
+    # pre-grasp differences (tenths of a unit), which rank most candidates, vanish from the loss.
     model.reward_mean.fill_(float(train.rewards.mean()))
-    model.reward_std.fill_(float(train.rewards.std() + 1e-6))
     optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    schedule = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda s: 0.5 * (1 + math.cos(math.pi * min(s / cfg.steps, 1))))
+    schedule = torch.optim.lr_scheduler.LambdaLR(
+        optimizer, lambda s: 0.5 * (1 + math.cos(math.pi * min(s / cfg.steps, 1))))  # cosine decay
     step = 0
     if cfg.resume and ckpt_path.is_file():
         state = load_checkpoint(ckpt_path, expected_kind=RUN_KIND)
@@ -172,7 +179,7 @@ def main(argv=None) -> dict:
         frames = augment(model.frames_to_tensor(train.images[idx]), cfg.blur_prob, rng)
         ids, offsets = hash_words([train.instructions[i] for i in idx], model.config.text_buckets)
         target = (torch.as_tensor(train.rewards[idx]) - model.reward_mean) / model.reward_std
-        loss = torch.nn.functional.smooth_l1_loss(model(frames, ids, offsets), target)
+        loss = torch.nn.functional.smooth_l1_loss(model(frames, ids, offsets), target, beta=cfg.huber_beta)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
