@@ -65,7 +65,7 @@ def write_episode(path: str | os.PathLike, episode: Episode) -> Path:
     """Writes ``episode`` to ``path`` atomically (temporary file, fsync, rename)."""
     episode.validate()
     path = Path(path)
-    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+    with atomic_path(path) as tmp, h5py.File(tmp, "w", libver="latest") as f:
         _write_demo(f.create_group("data"), "demo_0", episode)
         f["data"].attrs["total"] = len(episode)
         f["data"].attrs["env_args"] = json.dumps(episode.meta)
@@ -78,7 +78,9 @@ def _write_demo(data: h5py.Group, name: str, ep: Episode) -> None:
     g.attrs["instruction"] = ep.instruction
     g.attrs["meta"] = json.dumps(ep.meta)
     img = dict(compression="gzip", compression_opts=4, chunks=(1, *ep.images.shape[1:]), fletcher32=True)
-    checked = dict(fletcher32=True)  # a flipped bit fails the read instead of changing a value
+    # A flipped bit fails the read instead of changing a value: fletcher32 checksums every dataset,
+    # and the files are written with libver="latest", whose object headers carry checksums too.
+    checked = dict(fletcher32=True)
     for key, sl in (("obs", slice(0, -1)), ("next_obs", slice(1, None))):
         g.create_dataset(f"{key}/image", data=ep.images[sl], **img)
         g.create_dataset(f"{key}/state", data=ep.states[sl].astype(np.float32), **checked)
@@ -132,7 +134,7 @@ def list_episodes(folder: str | os.PathLike) -> list[Path]:
 def merge_episodes(folder: str | os.PathLike, out_path: str | os.PathLike) -> Path:
     """Writes every episode of ``folder`` into one robomimic-style HDF5 file, atomically."""
     out_path = Path(out_path)
-    with atomic_path(out_path) as tmp, h5py.File(tmp, "w") as f:
+    with atomic_path(out_path) as tmp, h5py.File(tmp, "w", libver="latest") as f:
         data, total = f.create_group("data"), 0
         for i, p in enumerate(list_episodes(folder)):
             ep = read_episode(p)
