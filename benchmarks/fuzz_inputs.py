@@ -553,7 +553,7 @@ def wrapper_cases(rng, count: int):
         ("workers", [-1, 0.5, "1"]),
         ("policy", [42, None, "no_such_policy"]),
     ]
-    wrapped = sitcom_gym.SITCOM(inner, greedy, num_candidates=2, horizon=2, seed=0)
+    wrapped = sitcom_gym.SITCOM(inner, greedy, num_candidates=2, horizon=2)
     wrapped.reset(seed=0)
     for _ in range(count):
         if rng.random() < 0.6:
