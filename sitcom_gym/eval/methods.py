@@ -117,6 +117,9 @@ class RandomPolicy:
 
     def __init__(self, low, high, seed: int | None = None):
         self.low, self.high = np.asarray(low, np.float32), np.asarray(high, np.float32)
+        self.seed(seed)
+
+    def seed(self, seed: int | None) -> None:
         self.rng = np.random.default_rng(seed)
 
     def act(self, obs: dict) -> np.ndarray:
@@ -236,7 +239,7 @@ def _sitcom(planner: str, reward: str):
         execute = "plan" if spec.execute == "plan" else int(spec.execute)
         wrapped = SITCOM(env, policy, planner=planner, num_candidates=spec.num_candidates, horizon=spec.horizon,
                          temperature=spec.temperature, reward=reward, execute=execute,
-                         world_model=spec.world_model or None, seed=spec.seed)
+                         world_model=spec.world_model or None)  # reset(seed=spec.seed) reseeds the policy
         return Agent(env=wrapped, act=None)
 
     return build
