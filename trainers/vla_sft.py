@@ -51,6 +51,8 @@ class VLASFTConfig:
     batch_size: int = 32
     lr: float = 3e-4
     weight_decay: float = 0.01
+    label_sigma_bins: float = dataclasses.field(default=0.0, metadata={
+        "help": "std (in bins) of a Gaussian soft target around the true action bin; 0: one-hot"})
     warmup_steps: int = 100
     grad_clip: float = 1.0
     shift_augment: int = dataclasses.field(default=4, metadata={"help": "random-shift augmentation in pixels"})
@@ -211,6 +213,23 @@ def build_policy(cfg: VLASFTConfig, frames: Frames):
                      state_mean=frames.states.mean(0), state_std=frames.states.std(0) + 1e-3, name="compact-vla")
 
 
+def token_loss(logits, targets, sigma_bins: float = 0.0):
+    """Cross-entropy over the 7 action tokens, mean over tokens.
+
+    With ``sigma_bins > 0`` the target is a discretised Gaussian around the true bin (std in
+    bins) instead of a one-hot: neighbouring bins are near-equally right for a continuous
+    action, and a one-hot over 256 fine bins makes noisy demonstrations hard to learn from.
+    """
+    import torch
+
+    flat_logits, flat_targets = logits.reshape(-1, logits.shape[-1]), targets.reshape(-1)
+    if sigma_bins <= 0:
+        return torch.nn.functional.cross_entropy(flat_logits, flat_targets)
+    bins = torch.arange(logits.shape[-1], dtype=torch.float32)
+    soft = torch.softmax(-0.5 * ((bins[None] - flat_targets[:, None].float()) / sigma_bins) ** 2, -1)
+    return -(soft * torch.log_softmax(flat_logits, -1)).sum(-1).mean()
+
+
 def learning_rate(cfg: VLASFTConfig, step: int) -> float:
     """Linear warm-up, then cosine decay to 10% of ``lr``."""
     if step < cfg.warmup_steps:
@@ -284,7 +303,7 @@ def train(cfg: VLASFTConfig) -> dict:
         idx = torch.from_numpy(rng.integers(0, len(targets_all), size=cfg.batch_size))
         images = random_shift(images_all[idx].permute(0, 3, 1, 2).float().div_(255.0), cfg.shift_augment, rng)
         logits = model(images, words_all[idx], states_all[idx] if model.config.use_state else None)
-        loss = torch.nn.functional.cross_entropy(logits.reshape(-1, logits.shape[-1]), targets_all[idx].reshape(-1))
+        loss = token_loss(logits, targets_all[idx], cfg.label_sigma_bins)
         for group in optimizer.param_groups:
             group["lr"] = learning_rate(cfg, step)
         optimizer.zero_grad(set_to_none=True)

@@ -128,3 +128,14 @@ def test_shipped_configs_parse():
     sft = parse_config(vla_sft.VLASFTConfig, ["--config", str(root / "vla_sft.yaml")])
     assert base.data == ("outputs/data/bridge_expert",) and not base.init_from
     assert sft.init_from.endswith("vla_base.pt") and sft.episodes_per_task == 25
+
+
+def test_soft_token_loss_prefers_spread_around_the_true_bin():
+    targets = torch.full((2, 7), 100)
+    bins = torch.arange(256.0).expand(2, 7, 256)
+    spread = -0.5 * ((bins - 100) / 4) ** 2  # the soft target itself, as logits
+    one_hot = torch.where(bins == 100, 20.0, 0.0)
+    torch.testing.assert_close(vla_sft.token_loss(spread, targets),
+                               torch.nn.functional.cross_entropy(spread.reshape(-1, 256), targets.reshape(-1)))
+    assert float(vla_sft.token_loss(one_hot, targets)) < float(vla_sft.token_loss(spread, targets))
+    assert float(vla_sft.token_loss(spread, targets, 4.0)) < float(vla_sft.token_loss(one_hot, targets, 4.0))
