@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 # Keys whose values are wall-clock measurements: they differ between any two runs.
-TIMING_KEYS = {"train_seconds", "elapsed_s", "planning_time", "execution_time", "time_per_action",
+TIMING_KEYS = {"timing", "train_seconds", "elapsed_s", "planning_time", "execution_time", "time_per_action",
                "seconds", "wall_s", "eval_seconds", "time", "duration_s", "planning_s", "step_time",
                "planning_time_s", "execution_time_s", "episode_seconds", "time_per_action_s"}
 
@@ -137,7 +137,7 @@ FOLDER_KEYS = {"out", "out_dir", "run_dir", "store"}
 def _strip(value):
     if isinstance(value, dict):
         return {k: _strip(v) for k, v in value.items()
-                if k not in TIMING_KEYS and k not in FOLDER_KEYS and not k.endswith("_time")}
+                if k not in TIMING_KEYS and k not in FOLDER_KEYS and not k.endswith(("_time", "_s"))}
     if isinstance(value, list):
         return [_strip(v) for v in value]
     return value
