@@ -9,7 +9,8 @@ in one forward pass):
     achieved fraction of it;
   * the time of a horizon-10 imagined rollout through ``WorldModelEnv`` and the ratio
     time(n=25) / time(n=1).
-FLOPs per frame are counted with ``torch.utils.flop_counter`` (matmuls and attention).
+FLOPs per frame are counted with ``torch.utils.flop_counter`` (matmuls and attention;
+elementwise ops, norms and softmax are not counted).
 """
 
 from __future__ import annotations
@@ -38,9 +39,13 @@ def matmul_gflops(size: int = 1024, repeats: int = 10) -> float:
 def flops_per_frame(model) -> float:
     from torch.utils.flop_counter import FlopCounterMode
 
+    # Counted in train mode: eval mode takes PyTorch's fused transformer fast path, which the
+    # counter does not see. Dropout is 0, so both modes do the same arithmetic.
     s = model.image_size
+    model.train()
     with torch.no_grad(), FlopCounterMode(display=False) as counter:
         model._step(torch.rand(1, 3, s, s), torch.zeros(1, 7), torch.zeros(1, 7))
+    model.eval()
     return float(counter.get_total_flops())
 
 

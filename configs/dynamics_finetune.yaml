@@ -1,19 +1,20 @@
 # World-model fine-tuning on in-domain sim episodes (expert demos + noisy rollouts incl. failures),
-# plain one-step training (no DAgger). Starts from the pretrained base model.
+# plain one-step training (no DAgger). Starts from the pretrained base model (stage 2).
 # python -m sitcom_gym.trainers.dynamics --config configs/dynamics_finetune.yaml
 data_dirs: [outputs/data/sim_mixed, outputs/data/sim_expert]
 out_dir: outputs/runs/dynamics_finetune
-init_checkpoint: outputs/runs/dynamics_pretrain/model.pt
+init_checkpoint: outputs/runs/dynamics_pretrain_motion/model.pt
 holdout_every: 10
 seed: 1
 num_threads: 1
 steps: 2500
-max_minutes: 15
+max_minutes: 12
 batch_size: 32
 lr: 3.0e-4
 warmup_steps: 50
 l_train: 1
 l1_weight: 10.0
+motion_weight: 50.0
 perceptual: stlpips_alex_shift_tolerant
 perceptual_weight: 1.0
 perceptual_batch: 4

@@ -1,20 +1,21 @@
 # World-model fine-tuning on in-domain sim episodes (expert demos + noisy rollouts incl. failures),
 # DAgger-style: unroll 4 steps on its own predictions, loss at every step; batch 8 x 4 steps = the
-# same 32 predicted frames per update as the one-step run. Starts from the pretrained base model.
+# same 32 predicted frames per update as the one-step run. Starts from the pretrained base model (stage 2).
 # python -m sitcom_gym.trainers.dynamics --config configs/dynamics_finetune_dagger.yaml
 data_dirs: [outputs/data/sim_mixed, outputs/data/sim_expert]
 out_dir: outputs/runs/dynamics_finetune_dagger
-init_checkpoint: outputs/runs/dynamics_pretrain/model.pt
+init_checkpoint: outputs/runs/dynamics_pretrain_motion/model.pt
 holdout_every: 10
 seed: 1
 num_threads: 1
 steps: 2500
-max_minutes: 15
+max_minutes: 12
 batch_size: 8
 lr: 3.0e-4
 warmup_steps: 50
 l_train: 4
 l1_weight: 10.0
+motion_weight: 50.0
 perceptual: stlpips_alex_shift_tolerant
 perceptual_weight: 1.0
 perceptual_batch: 4

@@ -61,6 +61,7 @@ class DynamicsTrainConfig:
     perceptual_batch: int = 4
     perceptual_every: int = 8
     state_weight: float = 0.5
+    motion_weight: float = 0.0  # >0: weight pixel L1 by 1 + w * |true frame change| (see losses.py)
     # model (ignored when init_checkpoint is given: its architecture is used)
     image_size: int = 64
     patch_size: int = 8
@@ -116,7 +117,7 @@ def train(cfg: DynamicsTrainConfig) -> dict:
         model = PatchDynamicsModel(DynamicsConfig(cfg.image_size, cfg.patch_size, cfg.dim, cfg.heads,
                                                   cfg.encoder_layers, cfg.decoder_layers, cfg.mlp_ratio)).train()
     loss_fn = DynamicsLoss(cfg.l1_weight, cfg.perceptual_weight, cfg.state_weight, cfg.perceptual,
-                           cfg.perceptual_batch, cfg.perceptual_every)
+                           cfg.perceptual_batch, cfg.perceptual_every, cfg.motion_weight)
 
     # ---- data (the frame size is checked against the model's)
     files = dataset_files(cfg.data_dirs, cfg.holdout_every, "train", cfg.max_episodes)
@@ -168,7 +169,8 @@ def train(cfg: DynamicsTrainConfig) -> dict:
         frames = torch.from_numpy(imgs).permute(0, 1, 4, 2, 3).float().div_(255.0)  # (B, L+1, 3, H, W)
         states_t, actions_t = torch.from_numpy(states), torch.from_numpy(actions)
         pred_frames, pred_states = unroll(model, frames[:, 0], states_t[:, 0], actions_t)
-        loss, terms = loss_fn(pred_frames, frames[:, 1:], pred_states, states_t[:, 1:], model.state_std)
+        loss, terms = loss_fn(pred_frames, frames[:, 1:], pred_states, states_t[:, 1:], model.state_std,
+                              prev_frames=frames[:, :-1])
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)

@@ -37,10 +37,10 @@ class DynamicsConfig:
 
     image_size: int = 64  # square frames, pixels per side
     patch_size: int = 8
-    dim: int = 128
+    dim: int = 96
     heads: int = 4
-    encoder_layers: int = 3
-    decoder_layers: int = 3
+    encoder_layers: int = 2
+    decoder_layers: int = 2
     mlp_ratio: int = 2
 
     def validate(self) -> None:

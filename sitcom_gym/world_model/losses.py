@@ -7,6 +7,13 @@ If it cannot be imported and its weight is non-zero, :func:`make_perceptual_loss
 raises: the loss is never swapped or dropped silently. The name of the perceptual
 loss in use is :attr:`DynamicsLoss.perceptual_name` (trainers log it).
 
+Motion weighting: only ~1.5% of the pixels change between two frames (the arm and the
+moved object), so plain L1 is minimised by predicting "no change" (the median), and a
+model trained on it collapses to copying its input frame (measured: residual 0.01/255).
+``motion_weight`` > 0 weights each pixel's L1 by ``1 + motion_weight * |true_t+1 - true_t|``
+(channel mean), so the pixels that move carry a share of the loss comparable to the static
+background.
+
 LPIPS costs more than the dynamics model itself on the CPU, so it is budgeted: it is
 evaluated on at most ``perceptual_batch`` samples of a batch, every
 ``perceptual_every``-th call (its weight is scaled so its average contribution equals
@@ -59,20 +66,24 @@ def make_perceptual_loss(name: str = "stlpips_alex_shift_tolerant") -> nn.Module
 class DynamicsLoss(nn.Module):
     """``l1_weight * L1(frames) + perceptual_weight * LPIPS(frames) + state_weight * L1(state)``.
 
+    The L1 on frames is motion-weighted when ``motion_weight`` > 0; ``terms["l1"]`` always
+    logs the plain (unweighted) pixel L1.
+
     Args:
         l1_weight, perceptual_weight, state_weight: loss weights.
         perceptual: name of the perceptual loss (see :func:`make_perceptual_loss`); a zero
             weight never builds it.
         perceptual_batch: at most this many samples per call go through LPIPS.
         perceptual_every: LPIPS runs on every k-th call only (weight scaled by k).
+        motion_weight: pixel L1 weighted by ``1 + motion_weight * |true change|`` (0: plain L1).
     """
 
-    def __init__(self, l1_weight: float = 1.0, perceptual_weight: float = 0.2, state_weight: float = 1.0,
+    def __init__(self, l1_weight: float = 10.0, perceptual_weight: float = 1.0, state_weight: float = 0.5,
                  perceptual: str = "stlpips_alex_shift_tolerant", perceptual_batch: int = 4,
-                 perceptual_every: int = 4):
+                 perceptual_every: int = 8, motion_weight: float = 0.0):
         super().__init__()
         for key, value in (("l1_weight", l1_weight), ("perceptual_weight", perceptual_weight),
-                           ("state_weight", state_weight)):
+                           ("state_weight", state_weight), ("motion_weight", motion_weight)):
             if value < 0:
                 raise ValueError(f"{key} must be >= 0, got {value}.")
         if perceptual_batch < 1 or perceptual_every < 1:
@@ -80,26 +91,39 @@ class DynamicsLoss(nn.Module):
                              f"{perceptual_batch}, {perceptual_every}.")
         self.l1_weight, self.perceptual_weight, self.state_weight = l1_weight, perceptual_weight, state_weight
         self.perceptual_batch, self.perceptual_every = perceptual_batch, perceptual_every
+        self.motion_weight = motion_weight
         self.perceptual_net = make_perceptual_loss(perceptual) if perceptual_weight > 0 else None
         self.perceptual_name = perceptual if self.perceptual_net is not None else "none"
         self._calls = 0
 
-    def forward(self, pred_frames, true_frames, pred_state, true_state, state_std=None) -> tuple[torch.Tensor, dict]:
+    def forward(self, pred_frames, true_frames, pred_state, true_state, state_std=None,
+                prev_frames=None) -> tuple[torch.Tensor, dict]:
         """Loss over frames ``(..., 3, H, W)`` in [0, 1] and states ``(..., 7)``.
 
         Args:
             state_std: optional (7,) scale; state errors are divided by it so all dims count.
+            prev_frames: the true frames one step before ``true_frames`` (same shape); needed
+                when ``motion_weight`` > 0.
 
         Returns:
             ``(loss, terms)`` where ``terms`` holds floats for logging.
         """
-        l1 = (pred_frames - true_frames).abs().mean()
+        pixel_err = (pred_frames - true_frames).abs()
+        l1 = pixel_err.mean()
+        image_term = l1
+        if self.motion_weight > 0:
+            if prev_frames is None or prev_frames.shape != true_frames.shape:
+                raise ValueError("motion_weight > 0 needs prev_frames shaped like true_frames.")
+            motion = (true_frames - prev_frames).abs().mean(dim=-3, keepdim=True)
+            image_term = ((1 + self.motion_weight * motion) * pixel_err).mean()
         diff = pred_state - true_state
         if state_std is not None:
             diff = diff / state_std
         state_l1 = diff.abs().mean()
-        loss = self.l1_weight * l1 + self.state_weight * state_l1
+        loss = self.l1_weight * image_term + self.state_weight * state_l1
         terms = {"l1": l1.item(), "state_l1": state_l1.item()}
+        if self.motion_weight > 0:
+            terms["motion_l1"] = image_term.item()
         if self.perceptual_net is not None and self._calls % self.perceptual_every == 0:
             p = pred_frames.reshape(-1, *pred_frames.shape[-3:])
             t = true_frames.reshape(-1, *true_frames.shape[-3:])

@@ -47,3 +47,20 @@ def test_state_term_is_scaled_by_std():
     x = torch.zeros(1, 3, 8, 8)
     _, terms = loss_fn(x, x, torch.full((1, 7), 2.0), torch.zeros(1, 7), state_std=torch.full((7,), 4.0))
     assert terms["state_l1"] == pytest.approx(0.5)
+
+
+def test_motion_weighting_emphasises_changed_pixels():
+    prev = torch.zeros(1, 3, 8, 8)
+    true = prev.clone()
+    true[..., :2, :2] = 1.0  # 4 of 64 pixels change
+    pred = prev.clone()  # predicts "no change"
+    plain = DynamicsLoss(perceptual_weight=0.0, state_weight=0.0)
+    weighted = DynamicsLoss(perceptual_weight=0.0, state_weight=0.0, motion_weight=15.0)
+    zeros = torch.zeros(1, 7)
+    loss_plain, _ = plain(pred, true, zeros, zeros, prev_frames=prev)
+    loss_weighted, terms = weighted(pred, true, zeros, zeros, prev_frames=prev)
+    assert terms["l1"] == pytest.approx(4 / 64)
+    assert float(loss_weighted) == pytest.approx(10 * 16 * 4 / 64)  # l1_weight x (1 + 15) on moved pixels
+    assert float(loss_plain) == pytest.approx(10 * 4 / 64)
+    with pytest.raises(ValueError, match="prev_frames"):
+        weighted(pred, true, zeros, zeros)
