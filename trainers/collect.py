@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sitcom_gym.trainers.common import config_dict, load_yaml, parse_config, progress
+from sitcom_gym.trainers.common import atomic_write_text, config_dict, load_yaml, parse_config, progress
 
 ALL_TASKS = ("put_carrot_on_plate", "put_spoon_on_towel", "stack_green_on_yellow", "put_eggplant_in_basket")
 
@@ -99,7 +99,7 @@ def collect(cfg: CollectConfig) -> dict:
 
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "collect_config.json").write_text(json.dumps(config_dict(cfg), indent=1))
+    atomic_write_text(out / "collect_config.json", json.dumps(config_dict(cfg), indent=1))
     log = out / "attempts.jsonl"
     attempts = read_attempts(log)
     ids = {task: sitcom_gym.widowx_id(suffix) for suffix, (task, _) in sitcom_gym.WIDOWX_TASKS.items()}
@@ -131,7 +131,7 @@ def collect(cfg: CollectConfig) -> dict:
         env.close()
         tried = [r for (t, _), r in attempts.items() if t == task]
         summary[task] = {"kept": kept, "attempted": len(tried), "successes": sum(r["success"] for r in tried)}
-    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    atomic_write_text(out / "summary.json", json.dumps(summary, indent=1))
     return summary
 
 

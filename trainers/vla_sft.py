@@ -17,15 +17,14 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import shutil
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from sitcom_gym.trainers.common import (MetricsLog, config_dict, load_checkpoint, parse_config, progress,
-                                        save_checkpoint, seed_everything)
+from sitcom_gym.trainers.common import (MetricsLog, atomic_write_bytes, atomic_write_text, config_dict, load_checkpoint,
+                                        parse_config, progress, save_checkpoint, seed_everything)
 
 ALL_TASKS = ("put_carrot_on_plate", "put_spoon_on_towel", "stack_green_on_yellow", "put_eggplant_in_basket")
 RUN_KIND = "vla_sft_run"
@@ -275,7 +274,7 @@ def train(cfg: VLASFTConfig) -> dict:
         optimizer.load_state_dict(saved["optimizer"])
         start_step, train_seconds = int(saved["step"]), float(saved["train_seconds"])
     metrics = MetricsLog(run_dir / "metrics.jsonl", resume_step=start_step if start_step else None)
-    (run_dir / "config.json").write_text(json.dumps(config_dict(cfg), indent=1))
+    atomic_write_text(run_dir / "config.json", json.dumps(config_dict(cfg), indent=1))
 
     # Model inputs for the whole dataset (tokenised once; images stay uint8 until batched).
     words_all = torch.from_numpy(policy.word_tokenizer.encode(frames.instructions))
@@ -332,8 +331,7 @@ def train(cfg: VLASFTConfig) -> dict:
 
     policy_path = policy.save(run_dir / "policy.pt", meta=_meta(cfg.steps))
     if cfg.export_path:
-        Path(cfg.export_path).parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(policy_path, cfg.export_path)
+        atomic_write_bytes(cfg.export_path, policy_path.read_bytes())  # a shipped file is never half-copied
     summary = {"steps": cfg.steps, "train_seconds": round(train_seconds, 1), "frames": len(frames.actions),
                "episodes": frames.num_episodes, "parameters": policy.num_parameters(),
                "final_loss": float(np.mean(losses[-cfg.log_every:])) if losses else None,
@@ -341,7 +339,7 @@ def train(cfg: VLASFTConfig) -> dict:
     if cfg.final_eval_episodes:
         summary["evaluation"] = evaluate_policy(policy, cfg.eval_tasks, cfg.final_eval_episodes, cfg.eval_domain,
                                                 cfg.eval_seed)
-    (run_dir / "summary.json").write_text(json.dumps(summary, indent=1))
+    atomic_write_text(run_dir / "summary.json", json.dumps(summary, indent=1))
     return summary
 
 
