@@ -70,3 +70,37 @@ def test_harness_catches_a_leaky_planner(leak, monkeypatch):
     trial = dict(_trials({"envsim"}, 1, seed=7)[0], n=2, horizon=2, sitcom_steps=1, warmup_steps=2)
     problems = bench.run_trial(trial, planners)
     assert any("plan call" in p for p in problems), problems
+
+
+class _FailingPolicy(bench.NoisyReach):
+    """Raises on its ``fail_at``-th batch: a policy crashing in the middle of the rollouts."""
+
+    def __init__(self, fail_at):
+        super().__init__([0.3, 0.0, 0.05], seed=0)
+        self.calls, self.fail_at = 0, fail_at
+
+    def sample(self, obs_batch, temperature=1.0):
+        self.calls += 1
+        if self.calls == self.fail_at:
+            raise RuntimeError("policy crashed mid-rollout")
+        return super().sample(obs_batch, temperature)
+
+
+@pytest.mark.parametrize("planner", ["envsim", "world_model"])
+def test_a_crash_during_planning_leaves_the_real_env_untouched(planner, planners):
+    import gymnasium as gym
+
+    import sitcom_gym
+
+    env = gym.make("WidowX-PutCarrotOnPlate-v0", image_size=32)
+    policy = _FailingPolicy(fail_at=3)  # 1: the first actions, 2-3: greedy rollout steps
+    wrapped = sitcom_gym.SITCOM(env, policy, planner=planners.get(planner, env), num_candidates=3, horizon=4)
+    wrapped.reset(seed=2)
+    for _ in range(3):
+        env.step(policy.act(wrapped._obs))
+    wrapped._obs = env.unwrapped.observation()
+    before = env.unwrapped.get_sim_state()
+    with pytest.raises(RuntimeError, match="mid-rollout"):
+        wrapped.step()
+    assert env.unwrapped.get_sim_state().equals(before)
+    env.close()
