@@ -5,8 +5,7 @@ run_dir: outputs/runs/vla_base
 export_path: sitcom_gym/checkpoints/vla_base.pt
 steps: 3000
 batch_size: 32
-lr: 0.0005
-label_sigma_bins: 8.0
+lr: 0.0003
 warmup_steps: 100
 shift_augment: 4
 patch_size: 16

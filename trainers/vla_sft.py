@@ -45,6 +45,8 @@ class VLASFTConfig:
     refit_action_stats: bool = dataclasses.field(default=True, metadata={
         "help": "with init_from: recompute the action 1st/99th percentiles on this data (OpenVLA per-dataset stats)"})
     episodes_per_task: int = dataclasses.field(default=0, metadata={"help": "use at most this many episodes per task (0: all)"})
+    drop_noops: bool = dataclasses.field(default=False, metadata={
+        "help": "drop no-op transitions (robot still, gripper command unchanged), as OpenVLA filters its data"})
     max_seed: int = dataclasses.field(default=99_999, metadata={"help": "ignore episodes with a seed above this (eval seeds)"})
     steps: int = dataclasses.field(default=3000, metadata={"help": "optimizer steps"})
     batch_size: int = 32
@@ -104,7 +106,20 @@ class Frames:
     num_episodes: int
 
 
-def load_frames(folders, episodes_per_task: int = 0, max_seed: int = 99_999) -> Frames:
+NOOP_TRANSLATION, NOOP_ROTATION, NOOP_GRIPPER_MOTION = 1e-3, 1e-2, 1e-2  # m, rad, opening fraction
+
+
+def noop_mask(episode) -> np.ndarray:
+    """True for transitions that change nothing: a (near-)zero action, the same gripper command as
+    the step before, and fingers that do not move. A noise-free expert idles like this after the
+    task is done; kept in the data, such frames teach an imitator to stand still (OpenVLA drops them)."""
+    a, s = episode.actions, episode.states
+    previous_gripper = np.concatenate([[np.nan], a[:-1, 6]])
+    return ((np.linalg.norm(a[:, :3], axis=1) < NOOP_TRANSLATION) & (np.linalg.norm(a[:, 3:6], axis=1) < NOOP_ROTATION)
+            & (a[:, 6] == previous_gripper) & (np.abs(np.diff(s[:, 6])) < NOOP_GRIPPER_MOTION))
+
+
+def load_frames(folders, episodes_per_task: int = 0, max_seed: int = 99_999, drop_noops: bool = False) -> Frames:
     """Reads episode folders into frames (the observation before each action).
 
     Raises:
@@ -125,10 +140,11 @@ def load_frames(folders, episodes_per_task: int = 0, max_seed: int = 99_999) -> 
             per_task[task] = per_task.get(task, 0) + 1
             if images and ep.images.shape[1:] != images[0].shape[1:]:
                 raise ValueError(f"Episode {path} has {ep.images.shape[1:]} images, others {images[0].shape[1:]}.")
-            images.append(ep.images[:-1])
-            states.append(ep.states[:-1])
-            actions.append(ep.actions)
-            instructions += [ep.instruction] * len(ep)
+            keep = ~noop_mask(ep) if drop_noops else np.ones(len(ep), bool)
+            images.append(ep.images[:-1][keep])
+            states.append(ep.states[:-1][keep])
+            actions.append(ep.actions[keep])
+            instructions += [ep.instruction] * int(keep.sum())
     if not images:
         raise ValueError(f"No episodes found in {list(folders)}.")
     return Frames(np.concatenate(images), np.concatenate(states).astype(np.float32),
@@ -257,12 +273,12 @@ def train(cfg: VLASFTConfig) -> dict:
     run_dir.mkdir(parents=True, exist_ok=True)
     ckpt_path = run_dir / "checkpoint.pt"
 
-    frames = load_frames(cfg.data, cfg.episodes_per_task, cfg.max_seed)
+    frames = load_frames(cfg.data, cfg.episodes_per_task, cfg.max_seed, cfg.drop_noops)
     policy = build_policy(cfg, frames)
     model = policy.model
     optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
 
-    start_step, train_seconds = 0, 0.0
+    start_step, train_seconds, losses = 0, 0.0, []
     if cfg.resume and ckpt_path.exists():
         saved = load_checkpoint(ckpt_path, expected_kind=RUN_KIND)
         _check_resumable(saved["config"], cfg, ckpt_path)
@@ -273,6 +289,8 @@ def train(cfg: VLASFTConfig) -> dict:
         optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
         optimizer.load_state_dict(saved["optimizer"])
         start_step, train_seconds = int(saved["step"]), float(saved["train_seconds"])
+        # The losses the next log line and the summary average over, as if never interrupted.
+        losses = list(saved.get("recent_losses", []))
     metrics = MetricsLog(run_dir / "metrics.jsonl", resume_step=start_step if start_step else None)
     atomic_write_text(run_dir / "config.json", json.dumps(config_dict(cfg), indent=1))
 
@@ -285,14 +303,15 @@ def train(cfg: VLASFTConfig) -> dict:
     def save(step: int) -> None:
         save_checkpoint(ckpt_path, {"kind": RUN_KIND, "config": config_dict(cfg), "step": step,
                                     "train_seconds": train_seconds, "policy": policy.state_dict(meta=_meta(step)),
-                                    "optimizer": optimizer.state_dict()})
+                                    "optimizer": optimizer.state_dict(),
+                                    "recent_losses": losses[-cfg.log_every:], "first_loss": first_loss})
 
     def _meta(step: int) -> dict:
         return {"name": "compact-vla", "trainer": "vla_sft", "config": config_dict(cfg), "step": step,
                 "train_seconds": round(train_seconds, 1), "frames": len(frames.actions),
                 "episodes": frames.num_episodes}
 
-    losses = []
+    first_loss = saved.get("first_loss") if start_step else None
     bar = progress(range(start_step, cfg.steps), desc=f"vla_sft {run_dir.name}", initial=start_step, total=cfg.steps)
     for step in bar:
         tick = time.perf_counter()
@@ -312,6 +331,8 @@ def train(cfg: VLASFTConfig) -> dict:
         model.eval()
         train_seconds += time.perf_counter() - tick
         losses.append(loss.item())
+        if step == 0:
+            first_loss = losses[0]
 
         done = step + 1
         if done % cfg.log_every == 0 or done == cfg.steps:
@@ -335,7 +356,7 @@ def train(cfg: VLASFTConfig) -> dict:
     summary = {"steps": cfg.steps, "train_seconds": round(train_seconds, 1), "frames": len(frames.actions),
                "episodes": frames.num_episodes, "parameters": policy.num_parameters(),
                "final_loss": float(np.mean(losses[-cfg.log_every:])) if losses else None,
-               "first_loss": losses[0] if losses and start_step == 0 else None}
+               "first_loss": first_loss}
     if cfg.final_eval_episodes:
         summary["evaluation"] = evaluate_policy(policy, cfg.eval_tasks, cfg.final_eval_episodes, cfg.eval_domain,
                                                 cfg.eval_seed)

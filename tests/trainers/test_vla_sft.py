@@ -127,7 +127,7 @@ def test_shipped_configs_parse():
     base = parse_config(vla_sft.VLASFTConfig, ["--config", str(root / "vla_base.yaml")])
     sft = parse_config(vla_sft.VLASFTConfig, ["--config", str(root / "vla_sft.yaml")])
     assert base.data == ("outputs/data/bridge_expert",) and not base.init_from
-    assert sft.init_from.endswith("vla_base.pt") and sft.episodes_per_task == 25
+    assert sft.init_from.endswith("vla_base.pt") and sft.episodes_per_task == 25 and sft.eval_domain == "sim"
 
 
 def test_soft_token_loss_prefers_spread_around_the_true_bin():
