@@ -217,6 +217,9 @@ def _compare_metrics(ref: Path, run: Path) -> tuple[int, int, list[str]]:
 
 def compare_vla(ref: Path, run: Path) -> tuple[int, int, list[str]]:
     items, lost, diffs = _compare_metrics(ref / "metrics.jsonl", run / "metrics.jsonl")
+    a, b = (_strip(json.loads((d / "summary.json").read_text())) for d in (ref, run))
+    if a != b:
+        diffs.append(f"summary.json differs in {sorted(k for k in a if a.get(k) != b.get(k))}")
     weight_diffs = _compare_weights(_weights(ref / "policy.pt", ("model",)), _weights(run / "policy.pt", ("model",)))
     return items + 1, lost + bool(weight_diffs), diffs + weight_diffs
 

@@ -110,7 +110,7 @@ def test_vla_sft_training_resumes_bit_identically(reference, tmp_path, monkeypat
     def cfg(out):
         return make_config(vla_sft.VLASFTConfig, dict(
             data=[str(reference)], run_dir=str(out), steps=12, batch_size=4, d_model=32, depth=1, heads=2,
-            patch_size=8, eval_every=0, checkpoint_every=4, log_every=2, warmup_steps=2, threads=1, seed=1))
+            patch_size=8, eval_every=0, checkpoint_every=4, log_every=3, warmup_steps=2, threads=1, seed=1))
 
     with single_torch_thread():
         vla_sft.train(cfg(tmp_path / "straight"))
