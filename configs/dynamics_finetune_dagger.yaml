@@ -11,11 +11,12 @@ num_threads: 1
 steps: 2500
 max_minutes: 12
 batch_size: 8
-lr: 3.0e-4
+lr: 1.0e-3
 warmup_steps: 50
 l_train: 4
 l1_weight: 10.0
 motion_weight: 50.0
+mse_weight: 1000.0
 perceptual: stlpips_alex_shift_tolerant
 perceptual_weight: 1.0
 perceptual_batch: 4

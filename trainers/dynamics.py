@@ -62,6 +62,7 @@ class DynamicsTrainConfig:
     perceptual_every: int = 8
     state_weight: float = 0.5
     motion_weight: float = 0.0  # >0: weight pixel L1 by 1 + w * |true frame change| (see losses.py)
+    mse_weight: float = 0.0  # weight of an extra motion-weighted squared pixel error
     # model (ignored when init_checkpoint is given: its architecture is used)
     image_size: int = 64
     patch_size: int = 8
@@ -117,7 +118,7 @@ def train(cfg: DynamicsTrainConfig) -> dict:
         model = PatchDynamicsModel(DynamicsConfig(cfg.image_size, cfg.patch_size, cfg.dim, cfg.heads,
                                                   cfg.encoder_layers, cfg.decoder_layers, cfg.mlp_ratio)).train()
     loss_fn = DynamicsLoss(cfg.l1_weight, cfg.perceptual_weight, cfg.state_weight, cfg.perceptual,
-                           cfg.perceptual_batch, cfg.perceptual_every, cfg.motion_weight)
+                           cfg.perceptual_batch, cfg.perceptual_every, cfg.motion_weight, cfg.mse_weight)
 
     # ---- data (the frame size is checked against the model's)
     files = dataset_files(cfg.data_dirs, cfg.holdout_every, "train", cfg.max_episodes)

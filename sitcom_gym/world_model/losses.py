@@ -12,7 +12,9 @@ moved object), so plain L1 is minimised by predicting "no change" (the median), 
 model trained on it collapses to copying its input frame (measured: residual 0.01/255).
 ``motion_weight`` > 0 weights each pixel's L1 by ``1 + motion_weight * |true_t+1 - true_t|``
 (channel mean), so the pixels that move carry a share of the loss comparable to the static
-background.
+background. Even so, L1's constant-size gradient moved the collapsed model only slowly;
+``mse_weight`` adds the same weighting on squared error, which in a 200-step probe cut the
+error on moving pixels from 55 to 47 (0-255) where motion-weighted L1 alone did not move it.
 
 LPIPS costs more than the dynamics model itself on the CPU, so it is budgeted: it is
 evaluated on at most ``perceptual_batch`` samples of a batch, every
@@ -76,14 +78,16 @@ class DynamicsLoss(nn.Module):
         perceptual_batch: at most this many samples per call go through LPIPS.
         perceptual_every: LPIPS runs on every k-th call only (weight scaled by k).
         motion_weight: pixel L1 weighted by ``1 + motion_weight * |true change|`` (0: plain L1).
+        mse_weight: weight of an extra (equally motion-weighted) squared pixel error.
     """
 
     def __init__(self, l1_weight: float = 10.0, perceptual_weight: float = 1.0, state_weight: float = 0.5,
                  perceptual: str = "stlpips_alex_shift_tolerant", perceptual_batch: int = 4,
-                 perceptual_every: int = 8, motion_weight: float = 0.0):
+                 perceptual_every: int = 8, motion_weight: float = 0.0, mse_weight: float = 0.0):
         super().__init__()
         for key, value in (("l1_weight", l1_weight), ("perceptual_weight", perceptual_weight),
-                           ("state_weight", state_weight), ("motion_weight", motion_weight)):
+                           ("state_weight", state_weight), ("motion_weight", motion_weight),
+                           ("mse_weight", mse_weight)):
             if value < 0:
                 raise ValueError(f"{key} must be >= 0, got {value}.")
         if perceptual_batch < 1 or perceptual_every < 1:
@@ -91,7 +95,7 @@ class DynamicsLoss(nn.Module):
                              f"{perceptual_batch}, {perceptual_every}.")
         self.l1_weight, self.perceptual_weight, self.state_weight = l1_weight, perceptual_weight, state_weight
         self.perceptual_batch, self.perceptual_every = perceptual_batch, perceptual_every
-        self.motion_weight = motion_weight
+        self.motion_weight, self.mse_weight = motion_weight, mse_weight
         self.perceptual_net = make_perceptual_loss(perceptual) if perceptual_weight > 0 else None
         self.perceptual_name = perceptual if self.perceptual_net is not None else "none"
         self._calls = 0
@@ -110,12 +114,12 @@ class DynamicsLoss(nn.Module):
         """
         pixel_err = (pred_frames - true_frames).abs()
         l1 = pixel_err.mean()
-        image_term = l1
+        weight = 1.0
         if self.motion_weight > 0:
             if prev_frames is None or prev_frames.shape != true_frames.shape:
                 raise ValueError("motion_weight > 0 needs prev_frames shaped like true_frames.")
-            motion = (true_frames - prev_frames).abs().mean(dim=-3, keepdim=True)
-            image_term = ((1 + self.motion_weight * motion) * pixel_err).mean()
+            weight = 1 + self.motion_weight * (true_frames - prev_frames).abs().mean(dim=-3, keepdim=True)
+        image_term = (weight * pixel_err).mean()
         diff = pred_state - true_state
         if state_std is not None:
             diff = diff / state_std
@@ -124,6 +128,10 @@ class DynamicsLoss(nn.Module):
         terms = {"l1": l1.item(), "state_l1": state_l1.item()}
         if self.motion_weight > 0:
             terms["motion_l1"] = image_term.item()
+        if self.mse_weight > 0:  # squared error: a gradient that grows with the miss, unlike L1's sign
+            mse = (weight * pixel_err ** 2).mean()
+            loss = loss + self.mse_weight * mse
+            terms["mse"] = mse.item()
         if self.perceptual_net is not None and self._calls % self.perceptual_every == 0:
             p = pred_frames.reshape(-1, *pred_frames.shape[-3:])
             t = true_frames.reshape(-1, *true_frames.shape[-3:])

@@ -64,3 +64,14 @@ def test_motion_weighting_emphasises_changed_pixels():
     assert float(loss_plain) == pytest.approx(10 * 4 / 64)
     with pytest.raises(ValueError, match="prev_frames"):
         weighted(pred, true, zeros, zeros)
+
+
+def test_mse_term_adds_weighted_squared_error():
+    prev = torch.zeros(1, 3, 8, 8)
+    true = prev.clone()
+    true[..., :2, :2] = 0.5
+    loss_fn = DynamicsLoss(l1_weight=0.0, perceptual_weight=0.0, state_weight=0.0, motion_weight=2.0, mse_weight=3.0)
+    loss, terms = loss_fn(prev, true, torch.zeros(1, 7), torch.zeros(1, 7), prev_frames=prev)
+    # moved pixels: weight 1 + 2 * 0.5 = 2, squared error 0.25, on 4 of 64 pixels
+    assert terms["mse"] == pytest.approx(2 * 0.25 * 4 / 64)
+    assert float(loss) == pytest.approx(3 * terms["mse"])
