@@ -382,8 +382,19 @@ def checkpoint_cases(rng, count: int, workdir: Path):
     except (ImportError, AttributeError, TypeError):
         pass
     try:
-        from sitcom_gym.planning.reward_model import load_reward_model  # noqa: F401
-    except ImportError:
+        from sitcom_gym.planning.reward_model import RewardModel, RewardModelConfig, load_reward_model
+
+        torch.manual_seed(0)
+        reward_model = RewardModel(RewardModelConfig(image_size=32, channels=4, hidden=16))
+        path = save_checkpoint(workdir / "reward.pt", reward_model.checkpoint_state())
+        ref_reward = {k: v.clone() for k, v in reward_model.state_dict().items()}
+
+        def same_reward(m):
+            ok = all(torch.equal(v, ref_reward[k]) for k, v in m.state_dict().items())
+            return None if ok else "a damaged reward-model checkpoint loaded with different weights"
+
+        loaders.append(("load_reward_model", path, load_reward_model, same_reward))
+    except (ImportError, TypeError):
         pass
 
     for i in range(count):
