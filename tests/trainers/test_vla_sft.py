@@ -139,3 +139,15 @@ def test_soft_token_loss_prefers_spread_around_the_true_bin():
                                torch.nn.functional.cross_entropy(spread.reshape(-1, 256), targets.reshape(-1)))
     assert float(vla_sft.token_loss(one_hot, targets)) < float(vla_sft.token_loss(spread, targets))
     assert float(vla_sft.token_loss(spread, targets, 4.0)) < float(vla_sft.token_loss(one_hot, targets, 4.0))
+
+
+def test_noop_mask_drops_only_transitions_that_change_nothing():
+    steps = 5
+    actions = np.zeros((steps, 7), np.float32)
+    actions[0, 0] = 0.03  # a move
+    actions[:, 6] = [1, 1, -1, -1, -1]  # the gripper command changes at step 2
+    states = np.zeros((steps + 1, 7), np.float32)
+    states[:, 6] = [1.0, 1.0, 1.0, 0.5, 0.5, 0.5]  # fingers close during step 2 -> 3
+    ep = Episode(np.zeros((steps + 1, 64, 64, 3), np.uint8), states, actions, np.zeros(steps, np.float32),
+                 {"r": np.zeros(steps)}, {"is_success": np.zeros(steps, bool)}, "put carrot on plate", {})
+    assert vla_sft.noop_mask(ep).tolist() == [False, True, False, True, True]
