@@ -448,11 +448,36 @@ def episode_cases(rng, count: int, workdir: Path):
             yield Case("read_episode(<foreign HDF5 layout>)", lambda: read_episode(foreign), (str(foreign),))
         elif kind == 2:
             yield Case("read_episode(<a directory>)", lambda: read_episode(workdir), (str(workdir),))
+        elif kind == 3:  # writing a malformed episode must fail before anything lands at the target
+            bad, needles = _bad_episode(ep, rng)
+            target = workdir / f"written_{i}.hdf5"
+
+            def nothing_written(target=target):
+                return f"{target.name} exists after a failed write" if target.exists() else None
+
+            yield Case(f"write_episode({needles[0]})", lambda b=bad, t=target: write_episode(t, b), needles,
+                       after=nothing_written)
         else:
             data, how = damage(source.read_bytes(), rng)
             path = workdir / f"damaged_{i}.hdf5"
             path.write_bytes(data)
             yield Case(f"read_episode(episode {how})", lambda p=path: read_episode(p), (str(path),), accept=same)
+
+
+def _bad_episode(ep, rng):
+    """A copy of ``ep`` with one field malformed, and words its error must contain."""
+    import dataclasses as dc
+
+    kind = int(rng.integers(5))
+    if kind == 0:
+        return dc.replace(ep, images=ep.images.astype(np.float32)), ("images", "uint8")
+    if kind == 1:
+        return dc.replace(ep, states=ep.states[:-1]), ("states",)
+    if kind == 2:
+        return dc.replace(ep, rewards=np.zeros(len(ep) + 2, np.float32)), ("rewards",)
+    if kind == 3:
+        return dc.replace(ep, flags=dict(ep.flags, is_success=np.zeros(1, bool))), ("flags/is_success",)
+    return dc.replace(ep, meta={"seed": object()}), ("object", "serializable")
 
 
 # ---------------------------------------------------------------------- observations for models
