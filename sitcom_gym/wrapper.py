@@ -98,8 +98,9 @@ class SITCOM(gym.Wrapper):
             raise RuntimeError("Call reset() before step().")
         if getattr(self.planner, "needs_first_actions", True):
             first_actions = self._first_actions(self._obs, action)
-        else:  # e.g. CEM/MPPI: they sample their own actions
-            first_actions = self._first_actions(self._obs, action, count=1 if action is None else 0)
+        else:  # CEM/MPPI sample their own actions: no policy call (a placeholder when none given)
+            first_actions = self._first_actions(self._obs, action, count=0) if action is not None \
+                else np.zeros((1, self._action_dim), np.float32)
         horizon = min(self.horizon, self._remaining_steps())
 
         t0 = time.perf_counter()

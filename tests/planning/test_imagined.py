@@ -98,3 +98,15 @@ def test_torchrl_planners_on_the_world_model(carrot_env, tiny_model, method):
         TorchRLPlanner(make_world_model_env(carrot_env, tiny_model), method=method)
     with pytest.raises(ValueError, match="method"):
         TorchRLPlanner(wm_env, method="random")
+
+
+def test_wrapper_cem_with_the_shipped_learned_reward(carrot_env, policy, tiny_model):
+    import sitcom_gym
+
+    wrapped = sitcom_gym.SITCOM(carrot_env, policy, planner="cem", world_model=tiny_model, horizon=2)
+    wrapped.planner.planner.num_candidates, wrapped.planner.planner.optim_steps = 4, 1  # keep the test fast
+    wrapped.reset(seed=0)
+    policy.calls = 0
+    _, _, _, _, info = wrapped.step(None)
+    assert policy.calls == 0  # CEM samples its own actions
+    assert info["executed_actions"].shape == (1, 7) and np.isnan(info["candidate_scores"]).all()
