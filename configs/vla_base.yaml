@@ -3,7 +3,7 @@
 data: [outputs/data/bridge_expert]
 run_dir: outputs/runs/vla_base
 export_path: sitcom_gym/checkpoints/vla_base.pt
-steps: 3000
+steps: 2500
 batch_size: 32
 lr: 0.0003
 warmup_steps: 100
@@ -15,6 +15,7 @@ d_model: 128
 depth: 4
 heads: 4
 use_state: true
+keypoints: 32
 dropout: 0.0
 eval_every: 1000
 eval_episodes_per_task: 2

@@ -63,6 +63,7 @@ class VLASFTConfig:
     depth: int = 4
     heads: int = 4
     use_state: bool = True
+    keypoints: int = dataclasses.field(default=0, metadata={"help": "spatial-softmax keypoints token (0: none)"})
     max_words: int = dataclasses.field(default=12, metadata={"help": "instruction length in words (cut/padded)"})
     dropout: float = 0.0
     eval_every: int = dataclasses.field(default=1000, metadata={"help": "evaluate in the env every N steps (0: never)"})
@@ -223,7 +224,7 @@ def build_policy(cfg: VLASFTConfig, frames: Frames):
     words = WordTokenizer.build(sorted(set(frames.instructions)), max_length=cfg.max_words)
     config = VLAConfig(image_size=int(frames.images.shape[1]), patch_size=cfg.patch_size, stem=cfg.stem, d_model=cfg.d_model,
                        depth=cfg.depth, heads=cfg.heads, vocab_size=max(len(words), 2), max_words=words.max_length,
-                       use_state=cfg.use_state, dropout=cfg.dropout)
+                       use_state=cfg.use_state, keypoints=cfg.keypoints, dropout=cfg.dropout)
     return VLAPolicy(CompactVLA(config), ActionTokenizer.fit(frames.actions), words,
                      state_mean=frames.states.mean(0), state_std=frames.states.std(0) + 1e-3, name="compact-vla")
 

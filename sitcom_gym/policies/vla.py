@@ -44,6 +44,7 @@ class VLAConfig:
     vocab_size: int = 32
     max_words: int = 16
     use_state: bool = True
+    keypoints: int = 0  # > 0: add a token of this many spatial-softmax keypoints from the conv stem (x, y each)
     pool_text: bool = True  # one instruction token (position-aware mean of word embeddings) instead of one per word
     num_bins: int = 256
     dropout: float = 0.0
@@ -53,6 +54,8 @@ class VLAConfig:
             raise ValueError(f"VLAConfig.stem must be 'conv' or 'patch', got {self.stem!r}.")
         if self.stem == "conv" and (self.patch_size < 2 or self.patch_size & (self.patch_size - 1)):
             raise ValueError(f"The conv stem needs a power-of-two patch_size >= 2, got {self.patch_size}.")
+        if self.keypoints and (self.stem != "conv" or self.patch_size < 4):
+            raise ValueError("VLAConfig.keypoints needs the conv stem with patch_size >= 4.")
         if self.image_size % self.patch_size:
             raise ValueError(f"image_size {self.image_size} must be a multiple of patch_size {self.patch_size}.")
         if self.d_model % self.heads:
@@ -73,6 +76,16 @@ class CompactVLA(nn.Module):
         d = config.d_model
         num_patches = (config.image_size // config.patch_size) ** 2
         self.patch_embed = self._stem(config)
+        if config.keypoints:
+            # Spatial softmax over a quarter-resolution feature map: the expected (x, y) of each of
+            # K learned features, the classic sample-efficient image encoder for visuomotor BC.
+            mid = self.patch_embed[2].out_channels
+            self.keypoint_conv = nn.Conv2d(mid, config.keypoints, 1)
+            side = config.image_size // 4
+            grid = torch.linspace(-1.0, 1.0, side)
+            self.register_buffer("keypoint_grid", torch.stack(torch.meshgrid(grid, grid, indexing="ij"), -1).reshape(-1, 2),
+                                 persistent=False)
+            self.keypoint_embed = nn.Sequential(nn.Linear(2 * config.keypoints, d), nn.GELU(), nn.Linear(d, d))
         self.patch_pos = nn.Parameter(torch.randn(1, num_patches, d) * 0.02)
         self.word_embed = nn.Embedding(config.vocab_size, d, padding_idx=0)
         self.word_pos = nn.Parameter(torch.randn(1, config.max_words, d) * 0.02)
@@ -110,7 +123,17 @@ class CompactVLA(nn.Module):
             state: (B, 7) normalised proprio state (used when ``config.use_state``).
         """
         b = images.shape[0]
-        patches = self.patch_embed(images - 0.5).flatten(2).transpose(1, 2) + self.patch_pos
+        x = images - 0.5
+        if self.config.keypoints:
+            quarter = self.patch_embed[:4](x)  # two stride-2 convolutions (+ GELU): H / 4
+            attention = torch.softmax(self.keypoint_conv(quarter).flatten(2), -1)  # (B, K, H/4 * W/4)
+            keypoints = self.keypoint_embed((attention @ self.keypoint_grid).flatten(1)).unsqueeze(1)
+            x = self.patch_embed[4:](quarter)
+        else:
+            x = self.patch_embed(x)
+        patches = x.flatten(2).transpose(1, 2) + self.patch_pos
+        if self.config.keypoints:
+            patches = torch.cat([patches, keypoints], 1)
         text = self.word_embed(words) + self.word_pos[:, : words.shape[1]]
         if self.config.pool_text:
             real = (words != 0).unsqueeze(-1).float()

@@ -108,3 +108,16 @@ def test_shipped_checkpoints_load_by_name(name):
     batch = repeat_obs(make_obs(instruction="put carrot on plate"), 5)
     assert policy.sample(batch, 0.0).shape == (5, 7)
     assert len(np.unique(policy.sample(batch, 3.0), axis=0)) > 1
+
+
+def test_architecture_variants_run_and_reject_bad_configs():
+    from sitcom_gym.policies.vla import CompactVLA, VLAConfig
+
+    images, words, state = torch.rand(3, 3, 64, 64), torch.ones(3, 6, dtype=torch.long), torch.zeros(3, 7)
+    for kwargs in (dict(stem="patch", patch_size=8), dict(pool_text=False), dict(use_state=False, keypoints=8)):
+        model = CompactVLA(VLAConfig(d_model=32, depth=1, heads=2, max_words=6, **kwargs))
+        assert model(images, words, state).shape == (3, 7, 256)
+    with pytest.raises(ValueError, match="power-of-two"):
+        VLAConfig(patch_size=12).validate()
+    with pytest.raises(ValueError, match="keypoints"):
+        VLAConfig(stem="patch", keypoints=4).validate()
