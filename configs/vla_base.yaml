@@ -1,9 +1,10 @@
 # Base compact VLA: "bridge"-domain expert demonstrations only (our stand-in for BridgeV2).
 # python -m sitcom_gym.trainers.vla_sft --config configs/vla_base.yaml
 data: [outputs/data/bridge_expert]
+trim_idle_tail: true
 run_dir: outputs/runs/vla_base
 export_path: sitcom_gym/checkpoints/vla_base.pt
-steps: 2500
+steps: 2000
 batch_size: 32
 lr: 0.0003
 warmup_steps: 100

@@ -1,12 +1,15 @@
-# SFT compact VLA: the base fine-tuned on 100 "sim"-domain expert trajectories (25 per task,
-# outputs/data/sim_expert), as the paper fine-tunes OpenVLA on 100 SIMPLER trajectories.
-# Needs sitcom_gym/checkpoints/vla_base.pt (configs/vla_base.yaml).
-# No-op transitions (the expert idling once the task is done: ~75% of its frames) are dropped,
-# as OpenVLA drops no-op actions from its fine-tuning data; kept, they teach the VLA to stand still.
+# SFT compact VLA: the base fine-tuned on 100 "sim"-domain expert trajectories (25 per task),
+# as the paper fine-tunes OpenVLA on 100 SIMPLER trajectories. Needs sitcom_gym/checkpoints/vla_base.pt
+# (configs/vla_base.yaml). The trajectories are the scripted expert's successes with 5% action noise,
+# the same recipe as the bridge-domain data; collect them first with
+#   python -m sitcom_gym.trainers.collect --out outputs/data/sim_expert_noisy --domain sim --noise 0.05 \
+#       --episodes-per-task 25 --seed 20000
+# Each episode's idle tail (the expert waiting once the task is done, ~half its frames) is dropped, as
+# OpenVLA drops no-op actions: kept, it teaches the VLA to stand still.
 # python -m sitcom_gym.trainers.vla_sft --config configs/vla_sft.yaml
-data: [outputs/data/sim_expert]
+data: [outputs/data/sim_expert_noisy]
 episodes_per_task: 25
-drop_noops: true
+trim_idle_tail: true
 init_from: sitcom_gym/checkpoints/vla_base.pt
 refit_action_stats: true
 run_dir: outputs/runs/vla_sft

@@ -47,6 +47,8 @@ class VLASFTConfig:
     episodes_per_task: int = dataclasses.field(default=0, metadata={"help": "use at most this many episodes per task (0: all)"})
     drop_noops: bool = dataclasses.field(default=False, metadata={
         "help": "drop no-op transitions (robot still, gripper command unchanged), as OpenVLA filters its data"})
+    trim_idle_tail: bool = dataclasses.field(default=False, metadata={
+        "help": "drop each episode's idle tail (after its last move > 1 cm or gripper change): robust to action noise"})
     max_seed: int = dataclasses.field(default=99_999, metadata={"help": "ignore episodes with a seed above this (eval seeds)"})
     steps: int = dataclasses.field(default=3000, metadata={"help": "optimizer steps"})
     batch_size: int = 32
@@ -120,7 +122,23 @@ def noop_mask(episode) -> np.ndarray:
             & (a[:, 6] == previous_gripper) & (np.abs(np.diff(s[:, 6])) < NOOP_GRIPPER_MOTION))
 
 
-def load_frames(folders, episodes_per_task: int = 0, max_seed: int = 99_999, drop_noops: bool = False) -> Frames:
+IDLE_TAIL_TRANSLATION = 0.01  # m: well above the noisy expert's per-step noise (2.5 mm per axis)
+
+
+def idle_tail_mask(episode) -> np.ndarray:
+    """True for the transitions after an episode's last real move (translation > 1 cm or a gripper
+    command change): the demonstrator waiting for the episode to end. Unlike :func:`noop_mask` this
+    also finds the idle tail of demonstrations with action noise."""
+    a = episode.actions
+    gripper_change = np.concatenate([[True], a[1:, 6] != a[:-1, 6]])
+    active = np.flatnonzero((np.linalg.norm(a[:, :3], axis=1) > IDLE_TAIL_TRANSLATION) | gripper_change)
+    mask = np.zeros(len(a), bool)
+    mask[(active[-1] + 1 if len(active) else 0):] = True
+    return mask
+
+
+def load_frames(folders, episodes_per_task: int = 0, max_seed: int = 99_999, drop_noops: bool = False,
+                trim_idle_tail: bool = False) -> Frames:
     """Reads episode folders into frames (the observation before each action).
 
     Raises:
@@ -141,7 +159,11 @@ def load_frames(folders, episodes_per_task: int = 0, max_seed: int = 99_999, dro
             per_task[task] = per_task.get(task, 0) + 1
             if images and ep.images.shape[1:] != images[0].shape[1:]:
                 raise ValueError(f"Episode {path} has {ep.images.shape[1:]} images, others {images[0].shape[1:]}.")
-            keep = ~noop_mask(ep) if drop_noops else np.ones(len(ep), bool)
+            keep = np.ones(len(ep), bool)
+            if drop_noops:
+                keep &= ~noop_mask(ep)
+            if trim_idle_tail:
+                keep &= ~idle_tail_mask(ep)
             images.append(ep.images[:-1][keep])
             states.append(ep.states[:-1][keep])
             actions.append(ep.actions[keep])
@@ -274,7 +296,7 @@ def train(cfg: VLASFTConfig) -> dict:
     run_dir.mkdir(parents=True, exist_ok=True)
     ckpt_path = run_dir / "checkpoint.pt"
 
-    frames = load_frames(cfg.data, cfg.episodes_per_task, cfg.max_seed, cfg.drop_noops)
+    frames = load_frames(cfg.data, cfg.episodes_per_task, cfg.max_seed, cfg.drop_noops, cfg.trim_idle_tail)
     policy = build_policy(cfg, frames)
     model = policy.model
     optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)

@@ -151,3 +151,14 @@ def test_noop_mask_drops_only_transitions_that_change_nothing():
     ep = Episode(np.zeros((steps + 1, 64, 64, 3), np.uint8), states, actions, np.zeros(steps, np.float32),
                  {"r": np.zeros(steps)}, {"is_success": np.zeros(steps, bool)}, "put carrot on plate", {})
     assert vla_sft.noop_mask(ep).tolist() == [False, True, False, True, True]
+
+
+def test_idle_tail_mask_ignores_noise_but_keeps_the_last_move():
+    rng = np.random.default_rng(0)
+    steps = 8
+    actions = rng.normal(0, 0.0025, (steps, 7)).astype(np.float32)  # a noisy demonstrator's idle jitter
+    actions[2, 2] = 0.05  # the last real move
+    actions[:, 6] = [1, 1, 1, -1, -1, -1, -1, -1]  # ... then a gripper change at step 3
+    ep = Episode(np.zeros((steps + 1, 64, 64, 3), np.uint8), np.zeros((steps + 1, 7), np.float32), actions,
+                 np.zeros(steps, np.float32), {"r": np.zeros(steps)}, {"is_success": np.zeros(steps, bool)}, "x", {})
+    assert vla_sft.idle_tail_mask(ep).tolist() == [False] * 4 + [True] * 4
