@@ -41,6 +41,12 @@ class RewardTrainConfig:
     lr: float = 1e-3
     weight_decay: float = 1e-4
     blur_prob: float = dataclasses.field(default=0.5, metadata={"help": "probability of a random Gaussian blur"})
+    candidate_data: str = dataclasses.field(default="", metadata={
+        "help": "npz of planning candidate sets (trainers/reward_candidates.py) for a pairwise ranking loss"})
+    rank_weight: float = dataclasses.field(default=1.0, metadata={"help": "weight of the ranking loss"})
+    rank_sets: int = dataclasses.field(default=8, metadata={"help": "candidate sets per batch"})
+    rank_scale: float = dataclasses.field(default=0.05, metadata={"help": "reward gap that counts as a clear order"})
+    init_from: str = dataclasses.field(default="", metadata={"help": "reward-model checkpoint to fine-tune"})
     huber_beta: float = dataclasses.field(default=0.05, metadata={
         "help": "Huber transition in reward units: small, so fine differences before the grasp still count"})
     channels: int = 24
@@ -117,6 +123,45 @@ def augment(frames, blur_prob: float, rng: np.random.Generator):
     return frames
 
 
+@dataclasses.dataclass
+class CandidateSets:
+    frames: np.ndarray  # (S, n, H, W, 3) uint8 final frames of each decision's candidates
+    rewards: np.ndarray  # (S, n) simulator task rewards
+    instructions: list[str]
+
+
+def load_candidate_sets(path: str, val_every: int) -> tuple[CandidateSets, CandidateSets]:
+    """Candidate sets from ``trainers/reward_candidates.py``, split into (train, validation)."""
+    if not Path(path).is_file():
+        raise FileNotFoundError(f"Candidate data {path} does not exist (collect it with "
+                                f"python -m sitcom_gym.trainers.reward_candidates).")
+    data = np.load(path)
+    val = np.arange(len(data["rewards"])) % val_every == val_every - 1
+    return tuple(CandidateSets(data["frames"][m], data["rewards"][m], [str(t) for t in data["instructions"][m]])
+                 for m in (~val, val))
+
+
+def pairwise_rank_loss(pred, target, scale: float):
+    """Logistic loss on every pair of a set whose true rewards differ by more than ``scale`` / 5."""
+    import torch
+
+    dp = pred.unsqueeze(-1) - pred.unsqueeze(-2)  # (S, n, n)
+    dt = target.unsqueeze(-1) - target.unsqueeze(-2)
+    clear = dt > scale / 5
+    if not clear.any():
+        return pred.sum() * 0
+    return torch.nn.functional.softplus(-dp[clear] / scale).mean()
+
+
+def candidate_agreement(model, sets: CandidateSets) -> float:
+    """Fraction of sets where the model's best candidate is one of the simulator's best."""
+    hits = []
+    for frames, rewards, text in zip(sets.frames, sets.rewards, sets.instructions):
+        pred = model.predict(frames, text)
+        hits.append(rewards[int(np.argmax(pred))] >= rewards.max() - 1e-9)
+    return float(np.mean(hits)) if hits else float("nan")
+
+
 def evaluate(model, data: LabelledFrames, rng_seed: int = 0, max_pairs: int = 4000) -> dict:
     """Validation error, and how often the model orders two frames of one episode like the task reward."""
     pred = np.concatenate([model.predict(data.images[i:i + 512], data.instructions[i:i + 512])
@@ -150,6 +195,11 @@ def main(argv=None) -> dict:
     # Centred but not rescaled: rescaling by the std (~5, from the on-target bonus) would make the
     # pre-grasp differences (tenths of a unit), which rank most candidates, vanish from the loss.
     model.reward_mean.fill_(float(train.rewards.mean()))
+    if cfg.init_from:
+        from sitcom_gym.planning.reward_model import load_reward_model
+
+        model.load_state_dict(load_reward_model(cfg.init_from).state_dict())
+    sets, val_sets = load_candidate_sets(cfg.candidate_data, 5) if cfg.candidate_data else (None, None)
     optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     schedule = torch.optim.lr_scheduler.LambdaLR(
         optimizer, lambda s: 0.5 * (1 + math.cos(math.pi * min(s / cfg.steps, 1))))  # cosine decay
@@ -180,6 +230,16 @@ def main(argv=None) -> dict:
         ids, offsets = hash_words([train.instructions[i] for i in idx], model.config.text_buckets)
         target = (torch.as_tensor(train.rewards[idx]) - model.reward_mean) / model.reward_std
         loss = torch.nn.functional.smooth_l1_loss(model(frames, ids, offsets), target, beta=cfg.huber_beta)
+        if sets is not None:  # rank the candidates of whole planning decisions
+            pick = rng.integers(0, len(sets.rewards), cfg.rank_sets)
+            k = sets.frames.shape[1]
+            cand = augment(model.frames_to_tensor(sets.frames[pick].reshape(-1, *sets.frames.shape[2:])),
+                           cfg.blur_prob, rng)
+            cids, coffsets = hash_words([sets.instructions[i] for i in pick for _ in range(k)],
+                                        model.config.text_buckets)
+            pred = model(cand, cids, coffsets).reshape(len(pick), k)
+            loss = loss + cfg.rank_weight * pairwise_rank_loss(pred, torch.as_tensor(sets.rewards[pick]),
+                                                               cfg.rank_scale)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
@@ -191,6 +251,8 @@ def main(argv=None) -> dict:
             bar.set_postfix(loss=f"{float(loss):.4f}")
         if step % cfg.eval_every == 0 or step == cfg.steps:
             metrics = evaluate(model, val)
+            if val_sets is not None:
+                metrics["val_candidate_agreement"] = candidate_agreement(model, val_sets)
             log.log(step=step, **metrics)
             model.train()
         if step % cfg.checkpoint_every == 0 or step == cfg.steps:

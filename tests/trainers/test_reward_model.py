@@ -73,3 +73,23 @@ def test_bad_checkpoints_and_config(tmp_path):
         make_config(RewardTrainConfig, {"blur_prob": 2.0})
     with pytest.raises(ValueError, match="steps"):
         make_config(RewardTrainConfig, {"steps": 0})
+
+
+def test_ranking_loss_on_candidate_sets(tiny_dataset, tmp_path):
+    import torch
+
+    from sitcom_gym.trainers import reward_model as trainer
+
+    rng = np.random.default_rng(0)
+    np.savez(tmp_path / "sets.npz", frames=rng.integers(0, 256, (10, 3, 64, 64, 3), dtype=np.uint8),
+             rewards=rng.normal(size=(10, 3)).astype(np.float32), instructions=np.array(["put carrot on plate"] * 10))
+    base = ["--data", str(tiny_dataset), "--batch-size", "8", "--val-every-nth-episode", "3", "--threads", "1",
+            "--eval-every", "2", "--steps", "2"]
+    trainer.main(base + ["--run-dir", str(tmp_path / "a"), "--export-path", str(tmp_path / "a.pt")])
+    metrics = trainer.main(base + ["--run-dir", str(tmp_path / "b"), "--candidate-data", str(tmp_path / "sets.npz"),
+                                   "--rank-sets", "4", "--init-from", str(tmp_path / "a.pt")])
+    assert 0 <= metrics["val_candidate_agreement"] <= 1
+    pred = torch.tensor([[2.0, 1.0, 0.0]], requires_grad=True)
+    good = trainer.pairwise_rank_loss(pred, torch.tensor([[1.0, 0.5, 0.0]]), 0.05)
+    bad = trainer.pairwise_rank_loss(pred, torch.tensor([[0.0, 0.5, 1.0]]), 0.05)
+    assert good < 1e-6 < bad  # right order: ~no loss; reversed order: large loss
