@@ -277,6 +277,26 @@ def check_method(method: str) -> str:
                      f"or a checkpoint path.")
 
 
+def model_files(spec: EpisodeSpec) -> list[Path]:
+    """The checkpoint files an episode of ``spec`` loads (their contents key resumed results)."""
+    from sitcom_gym.policies.adapters import CHECKPOINT_DIR, SHIPPED
+
+    def policy_file(name):
+        if name in SHIPPED:
+            return CHECKPOINT_DIR / SHIPPED[name]
+        return Path(name) if is_checkpoint_path(name) else None
+
+    files = [policy_file(spec.method)]
+    if spec.plans:
+        files.append(policy_file(spec.policy))
+        if spec.method.startswith("sitcom-wm"):
+            wm = spec.world_model or "finetuned"
+            files.append(CHECKPOINT_DIR / f"dynamics_{wm}.pt" if wm in ("base", "finetuned") else Path(wm))
+        if spec.method == "sitcom-wm-learned":
+            files.append(CHECKPOINT_DIR / "reward_model.pt")
+    return [f for f in files if f is not None]
+
+
 def build_agent(spec: EpisodeSpec, env) -> Agent:
     """The agent of ``spec.method`` on ``env``."""
     if spec.method in METHODS:

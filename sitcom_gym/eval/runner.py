@@ -2,9 +2,10 @@
 
 Each finished episode is stored as one small JSON file
 ``<out>/episodes/<task>/<cell>/seed_<seed>.json`` (written to a temporary name and
-renamed), after its videos. A restarted run skips every spec whose file exists and holds
-the same spec, so an interruption loses at most the episodes in flight and never leaves
-a half-written result. Workers return results and video bytes; only the driver writes,
+renamed), after its videos. A restarted run skips every spec whose file exists, holds
+the same spec and was made with checkpoints of the same contents (SHA-1), so an
+interruption loses at most the episodes in flight and never leaves a half-written result,
+and a retrained model is never reported under old results. Workers return results and video bytes; only the driver writes,
 so a Ray cluster needs no shared file system.
 """
 
@@ -20,9 +21,10 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-from .methods import EpisodeSpec, build_agent
+from .methods import EpisodeSpec, build_agent, model_files
 
 RESULT_VERSION = 1
+_DIGESTS: dict[tuple, str] = {}
 
 
 class RealStepRecorder(gym.Wrapper):
@@ -40,6 +42,22 @@ class RealStepRecorder(gym.Wrapper):
         self.infos.append(info)
         self.actions.append(np.asarray(action, np.float32))
         return obs, reward, terminated, truncated, info
+
+
+def model_digests(spec: EpisodeSpec) -> dict[str, str]:
+    """SHA-1 of every checkpoint the spec loads (``"missing"`` for absent files), cached by mtime and size."""
+    digests = {}
+    for path in model_files(spec):
+        try:
+            stat = path.stat()
+        except OSError:
+            digests[str(path)] = "missing"
+            continue
+        key = (str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+        if key not in _DIGESTS:
+            _DIGESTS[key] = hashlib.sha1(path.read_bytes()).hexdigest()
+        digests[path.name if path.parent.name == "checkpoints" else str(path)] = _DIGESTS[key]
+    return digests
 
 
 def _set_torch_threads(threads: int) -> None:
@@ -102,6 +120,7 @@ def run_episode(spec: EpisodeSpec) -> tuple[dict, dict[str, bytes]]:
     result = {
         "version": RESULT_VERSION,
         "spec": spec.to_dict(),
+        "models": model_digests(spec),
         "instruction": obs["instruction"],
         "success": bool(last["is_success"]),
         "partial_success": bool(last["partial_success"]),
@@ -200,13 +219,16 @@ def store_result(out: str | os.PathLike, spec: EpisodeSpec, result: dict, files:
 
 
 def load_result(out: str | os.PathLike, spec: EpisodeSpec) -> dict | None:
-    """The stored result of ``spec``, or ``None`` if it is missing, unreadable or of another spec."""
+    """The stored result of ``spec``, or ``None`` if it is missing, unreadable, of another spec, or
+    made with checkpoints whose contents have changed since (then the episode is run again)."""
     path = result_path(out, spec)
     try:
         result = json.loads(path.read_text())
     except (OSError, ValueError):
         return None
     if result.get("version") != RESULT_VERSION or result.get("spec") != spec.to_dict():
+        return None
+    if result.get("models") != model_digests(spec):
         return None
     return result
 

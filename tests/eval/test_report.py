@@ -83,3 +83,19 @@ def test_candidate_frames_mark_the_chosen_rollout():
     chosen_border = frames[0][14 + 1, 2 * panel + panel // 2]  # top border of candidate #1
     other_border = frames[0][14 + 1, 1 * panel + panel // 2]
     assert tuple(chosen_border) == (0, 200, 0) and tuple(other_border) == (110, 110, 110)
+
+
+def test_stored_result_is_reused_only_while_its_checkpoints_are_unchanged(tmp_path):
+    from sitcom_gym.eval.runner import load_result, model_digests, store_result
+
+    ckpt = tmp_path / "wm.pt"
+    ckpt.write_bytes(b"weights v1")
+    spec = EpisodeSpec("PutCarrotOnPlate", "sitcom-wm", 100000, policy="random", num_candidates=2, horizon=2,
+                       temperature=1.0, execute="plan", world_model=str(ckpt))
+    result = {"version": 1, "spec": spec.to_dict(), "models": model_digests(spec), "success": True}
+    store_result(tmp_path / "out", spec, result, {})
+    assert load_result(tmp_path / "out", spec) == result
+    other_seed = EpisodeSpec.from_dict({**spec.to_dict(), "seed": 100001})
+    assert load_result(tmp_path / "out", other_seed) is None
+    ckpt.write_bytes(b"weights v2, retrained")
+    assert load_result(tmp_path / "out", spec) is None  # a retrained model reruns the episode
