@@ -496,7 +496,7 @@ def _bad_observation(rng, n: int, size: int):
         return obs, ("uint8", "dtype")
     if kind == 2:
         del obs[_pick(rng, ["image", "state"])]
-        return obs, ("image", "state")
+        return obs, ("image", "state", "frame")
     if kind == 3:
         obs["state"] = rng.normal(size=_pick(rng, [(n, 6), (n, 8), (n,)])).astype(np.float32)
         return obs, ("state",)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import zlib
 from pathlib import Path
 
 import h5py
@@ -77,6 +78,8 @@ def _write_demo(data: h5py.Group, name: str, ep: Episode) -> None:
     g.attrs["num_samples"] = len(ep)
     g.attrs["instruction"] = ep.instruction
     g.attrs["meta"] = json.dumps(ep.meta)
+    # HDF5 does not checksum attribute values: a CRC of the two text attributes catches a flipped bit.
+    g.attrs["text_crc32"] = _text_crc(ep.instruction, g.attrs["meta"])
     img = dict(compression="gzip", compression_opts=4, chunks=(1, *ep.images.shape[1:]), fletcher32=True)
     # A flipped bit fails the read instead of changing a value: fletcher32 checksums every dataset,
     # and the files are written with libver="latest", whose object headers carry checksums too.
@@ -117,10 +120,17 @@ def read_episode(path: str | os.PathLike, demo: str = "demo_0") -> Episode:
                 flags={k: v[:] for k, v in g["flags"].items()},
                 instruction=str(g.attrs["instruction"]), meta=json.loads(g.attrs["meta"]),
             )
+            if "text_crc32" in g.attrs and int(g.attrs["text_crc32"]) != _text_crc(g.attrs["instruction"],
+                                                                                 g.attrs["meta"]):
+                raise ValueError("the instruction/meta attributes fail their CRC-32 check")
     except Exception as err:  # h5py raises OSError, KeyError, RuntimeError, TypeError... on damaged files
         raise ValueError(f"Episode file {path} is corrupted or not a sitcom-gym episode ({err}).") from err
     episode.validate()
     return episode
+
+
+def _text_crc(instruction: str, meta_json: str) -> int:
+    return zlib.crc32(f"{instruction}\0{meta_json}".encode("utf-8", "surrogateescape"))
 
 
 def list_episodes(folder: str | os.PathLike) -> list[Path]:

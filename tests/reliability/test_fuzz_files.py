@@ -149,3 +149,16 @@ def test_fuzz_benchmark_file_families_handle_every_case():
     for family in ("yaml_config", "checkpoint", "episode"):
         result = bench.run_family(family, 40, seed=5)
         assert result["tried"] == 40 and result["handled"] == 40, result["failures"]
+
+
+@pytest.mark.parametrize("needle", [b"put carrot on plate", b'{"seed": 1}'])
+def test_a_flipped_bit_in_the_text_attributes_is_caught(tmp_path, episode_file, needle):
+    source, _ = episode_file
+    raw = bytearray(source.read_bytes())
+    at = raw.find(needle)
+    assert at >= 0
+    raw[at + 2] ^= 0x20  # e.g. 't' -> 'T': still valid UTF-8 and JSON-free text, so only a checksum sees it
+    path = tmp_path / "flipped.hdf5"
+    path.write_bytes(bytes(raw))
+    with pytest.raises(ValueError, match="CRC-32|corrupted"):
+        read_episode(path)
