@@ -98,6 +98,17 @@ def main(argv=None):
             print(f"  n={n:3d} {name:10s} {table[name][n]:.3f} s", flush=True)
     load_after = os.getloadavg()
 
+    # Why the world model's time grows with n: its forward pass is compute-bound on a CPU.
+    forward_cpu = {}
+    for n in (counts[0], counts[-1]):
+        frames, state, action = torch.rand(n, 3, 64, 64), torch.zeros(n, 7), torch.zeros(n, 7)
+        with torch.inference_mode():
+            model._step(frames, state, action)
+            c0 = time.process_time()
+            for _ in range(5):
+                model._step(frames, state, action)
+        forward_cpu[n] = (time.process_time() - c0) / 5
+
     labels = {"envsim": "EnvSim (task reward)", "wm_learned": "World Model + learned reward",
               "wm_oracle": "World Model + oracle replay"}
     print(f"\nSeconds per planning decision, horizon {args.horizon}, median of {args.repeats} "
@@ -109,6 +120,9 @@ def main(argv=None):
     for name, row in table.items():
         ratio = row[counts[-1]] / row[counts[0]]
         print(f"| {labels[name]} | " + " | ".join(f"{row[n]:.2f}" for n in counts) + f" | {ratio:.2f} |")
+    print(f"\nDynamics-model forward pass, CPU seconds per call: " + ", ".join(
+        f"batch {n}: {t * 1000:.1f} ms" for n, t in forward_cpu.items())
+          + f" (x{forward_cpu[counts[-1]] / forward_cpu[counts[0]]:.1f})")
     env.close()
     return table
 

@@ -12,9 +12,11 @@ out ``horizon`` steps:
 * World-model rollouts (same first actions, same state): the oracle replays each imagined
   plan in the simulator; the learned reward scores the imagined final frames.
 
-Agreement = the learned argmax is one of the oracle's best candidates (ties count). The
+Agreement = the learned argmax is one of the oracle's best candidates (ties count). Most
+decisions are near-ties (candidates' task rewards differ by thousandths), so the rates are
+also given on "clear" decisions (oracle spread > ``--clear-gap``), with the fraction of the
+oracle's best-minus-worst gap the learned choice recovers (random choice: ~0.5). The
 episode executes EnvSim's oracle-best plan, so decisions cover the states SITCOM visits.
-Prints the agreement rates, chance level and the mean Spearman rank correlation.
 """
 
 from __future__ import annotations
@@ -51,6 +53,8 @@ def main(argv=None):
     parser.add_argument("--no-world-model", action="store_true")
     parser.add_argument("--first-seed", type=int, default=100_000)
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--clear-gap", type=float, default=0.05,
+                        help="oracle best-minus-worst reward above which a decision counts as clear")
     args = parser.parse_args(argv)
 
     import torch
@@ -96,16 +100,25 @@ def main(argv=None):
 
     print(f"\nLearned reward vs oracle, n={n}, horizon={horizon}, temperature={args.temperature}, "
           f"policy {args.policy!r}, {os.cpu_count()} CPUs\n")
-    print("| rollouts | decisions | same choice as oracle | chance (ties counted) | mean Spearman |")
-    print("|---|---|---|---|---|")
+    print("| rollouts | decisions | same choice as oracle | chance | clear decisions (oracle spread > "
+          f"{args.clear_gap}) | same choice on clear | chance on clear | oracle gap closed on clear | mean Spearman |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for name, rows in records.items():
         if not rows:
             continue
-        agreement = np.mean([agrees(o, l) for o, l in rows])
-        chance = np.mean([np.mean(o >= o.max() - 1e-9) for o, _ in rows])
-        rho = np.nanmean([spearman(o, l) for o, l in rows])
-        print(f"| {name} | {len(rows)} | {agreement:.1%} | {chance:.1%} | {rho:.2f} |")
+        clear = [(o, l) for o, l in rows if o.max() - o.min() > args.clear_gap]
+        # Of the oracle's best-minus-worst gap, how much the learned choice recovers (1 = oracle's choice).
+        closed = [(o[int(np.argmax(l))] - o.min()) / (o.max() - o.min()) for o, l in clear]
+        print(f"| {name} | {len(rows)} | {np.mean([agrees(o, l) for o, l in rows]):.1%} | {chance(rows):.1%} "
+              f"| {len(clear)} | {np.mean([agrees(o, l) for o, l in clear]) if clear else float('nan'):.1%} "
+              f"| {chance(clear):.1%} | {np.mean(closed) if clear else float('nan'):.2f} "
+              f"| {np.nanmean([spearman(o, l) for o, l in rows]):.2f} |")
     return records
+
+
+def chance(rows) -> float:
+    """Agreement of a uniformly random choice (ties at the oracle's best count)."""
+    return float(np.mean([np.mean(o >= o.max() - 1e-9) for o, _ in rows])) if rows else float("nan")
 
 
 if __name__ == "__main__":

@@ -1,0 +1,22 @@
+# Stage 2 of the shipped reward model: fine-tune the frame-regression model (configs/reward_model.yaml)
+# with a pairwise ranking loss on planning candidate sets recorded on training seeds:
+#   python -m sitcom_gym.trainers.reward_candidates --episodes-per-task 8
+#   python -m sitcom_gym.trainers.reward_model --config configs/reward_model_rank.yaml
+data: [outputs/data/sim_mixed, outputs/data/sim_expert]
+candidate_data: outputs/data/reward_candidates.npz
+init_from: outputs/runs/reward_model/reward_model.pt
+run_dir: outputs/runs/reward_model_rank
+export_path: sitcom_gym/checkpoints/reward_model.pt
+steps: 600
+batch_size: 64
+rank_sets: 8
+rank_weight: 1.0
+rank_scale: 0.05
+lr: 0.0003
+blur_prob: 0.5
+huber_beta: 0.05
+channels: 24
+eval_every: 200
+checkpoint_every: 100
+seed: 0
+threads: 2
