@@ -4,12 +4,17 @@
 # the same recipe as the bridge-domain data; collect them first with
 #   python -m sitcom_gym.trainers.collect --out outputs/data/sim_expert_noisy --domain sim --noise 0.05 \
 #       --episodes-per-task 25 --seed 20000
-# Each episode's idle tail (the expert waiting once the task is done, ~half its frames) is dropped, as
-# OpenVLA drops no-op actions: kept, it teaches the VLA to stand still.
+# No-op transitions are dropped, as OpenVLA drops no-op actions: each episode's idle tail (the expert
+# waiting once the task is done, ~half its frames) and the steps where the expert only inches (moves
+# below its own noise level while it tests arrival). Kept, they are a fixed point where the greedy
+# VLA stands still forever.
 # python -m sitcom_gym.trainers.vla_sft --config configs/vla_sft.yaml
 data: [outputs/data/sim_expert_noisy]
 episodes_per_task: 25
 trim_idle_tail: true
+drop_noops: true
+noop_translation: 0.006
+noop_rotation: 0.06
 init_from: sitcom_gym/checkpoints/vla_base.pt
 refit_action_stats: true
 run_dir: outputs/runs/vla_sft

@@ -47,6 +47,10 @@ class VLASFTConfig:
     episodes_per_task: int = dataclasses.field(default=0, metadata={"help": "use at most this many episodes per task (0: all)"})
     drop_noops: bool = dataclasses.field(default=False, metadata={
         "help": "drop no-op transitions (robot still, gripper command unchanged), as OpenVLA filters its data"})
+    noop_translation: float = dataclasses.field(default=1e-3, metadata={
+        "help": "with drop_noops: translation (m) below which a step counts as still (raise it above action noise)"})
+    noop_rotation: float = dataclasses.field(default=1e-2, metadata={
+        "help": "with drop_noops: rotation (rad) below which a step counts as still"})
     trim_idle_tail: bool = dataclasses.field(default=False, metadata={
         "help": "drop each episode's idle tail (after its last move > 1 cm or gripper change): robust to action noise"})
     max_seed: int = dataclasses.field(default=99_999, metadata={"help": "ignore episodes with a seed above this (eval seeds)"})
@@ -109,16 +113,17 @@ class Frames:
     num_episodes: int
 
 
-NOOP_TRANSLATION, NOOP_ROTATION, NOOP_GRIPPER_MOTION = 1e-3, 1e-2, 1e-2  # m, rad, opening fraction
+NOOP_GRIPPER_MOTION = 1e-2  # change of the gripper opening (fraction) below which the fingers are still
 
 
-def noop_mask(episode) -> np.ndarray:
-    """True for transitions that change nothing: a (near-)zero action, the same gripper command as
-    the step before, and fingers that do not move. A noise-free expert idles like this after the
-    task is done; kept in the data, such frames teach an imitator to stand still (OpenVLA drops them)."""
+def noop_mask(episode, translation: float = 1e-3, rotation: float = 1e-2) -> np.ndarray:
+    """True for transitions that change nothing: a move below ``translation`` (m) and ``rotation``
+    (rad), the same gripper command as the step before, and fingers that do not move. An expert
+    idles or inches like this while it waits (arrival tests, the end of the task); kept in the data,
+    such frames are a fixed point where a greedy imitator stands still (OpenVLA drops no-ops)."""
     a, s = episode.actions, episode.states
     previous_gripper = np.concatenate([[np.nan], a[:-1, 6]])
-    return ((np.linalg.norm(a[:, :3], axis=1) < NOOP_TRANSLATION) & (np.linalg.norm(a[:, 3:6], axis=1) < NOOP_ROTATION)
+    return ((np.linalg.norm(a[:, :3], axis=1) < translation) & (np.linalg.norm(a[:, 3:6], axis=1) < rotation)
             & (a[:, 6] == previous_gripper) & (np.abs(np.diff(s[:, 6])) < NOOP_GRIPPER_MOTION))
 
 
@@ -138,7 +143,7 @@ def idle_tail_mask(episode) -> np.ndarray:
 
 
 def load_frames(folders, episodes_per_task: int = 0, max_seed: int = 99_999, drop_noops: bool = False,
-                trim_idle_tail: bool = False) -> Frames:
+                trim_idle_tail: bool = False, noop_translation: float = 1e-3, noop_rotation: float = 1e-2) -> Frames:
     """Reads episode folders into frames (the observation before each action).
 
     Raises:
@@ -161,7 +166,7 @@ def load_frames(folders, episodes_per_task: int = 0, max_seed: int = 99_999, dro
                 raise ValueError(f"Episode {path} has {ep.images.shape[1:]} images, others {images[0].shape[1:]}.")
             keep = np.ones(len(ep), bool)
             if drop_noops:
-                keep &= ~noop_mask(ep)
+                keep &= ~noop_mask(ep, noop_translation, noop_rotation)
             if trim_idle_tail:
                 keep &= ~idle_tail_mask(ep)
             images.append(ep.images[:-1][keep])
@@ -296,7 +301,8 @@ def train(cfg: VLASFTConfig) -> dict:
     run_dir.mkdir(parents=True, exist_ok=True)
     ckpt_path = run_dir / "checkpoint.pt"
 
-    frames = load_frames(cfg.data, cfg.episodes_per_task, cfg.max_seed, cfg.drop_noops, cfg.trim_idle_tail)
+    frames = load_frames(cfg.data, cfg.episodes_per_task, cfg.max_seed, cfg.drop_noops, cfg.trim_idle_tail,
+                         cfg.noop_translation, cfg.noop_rotation)
     policy = build_policy(cfg, frames)
     model = policy.model
     optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
