@@ -69,9 +69,18 @@ def frechet_distance(feats_a: np.ndarray, feats_b: np.ndarray) -> float:
     if min(len(feats_a), len(feats_b)) < 2:
         raise ValueError("FID needs at least 2 samples per set.")
     mu_a, mu_b = feats_a.mean(0), feats_b.mean(0)
-    cov_a, cov_b = np.cov(feats_a, rowvar=False), np.cov(feats_b, rowvar=False)
-    covmean = np.real(scipy.linalg.sqrtm(cov_a @ cov_b))
-    return float(np.sum((mu_a - mu_b) ** 2) + np.trace(cov_a + cov_b - 2.0 * covmean))
+    a, b = feats_a - mu_a, feats_b - mu_b
+    scale = np.sqrt((len(a) - 1) * (len(b) - 1))
+    trace_a, trace_b = np.sum(a * a) / (len(a) - 1), np.sum(b * b) / (len(b) - 1)
+    if min(len(a), len(b)) < a.shape[1]:
+        # With fewer samples than dimensions, tr(sqrtm(cov_a @ cov_b)) is exactly the nuclear
+        # norm of A @ B.T / scale (A, B the centred features): an (N, M) SVD instead of a
+        # 2048x2048 matrix square root that takes minutes on two cores.
+        trace_covmean = np.linalg.svd(a @ b.T, compute_uv=False).sum() / scale
+    else:
+        cov_a, cov_b = np.cov(feats_a, rowvar=False), np.cov(feats_b, rowvar=False)
+        trace_covmean = np.trace(np.real(scipy.linalg.sqrtm(cov_a @ cov_b)))
+    return float(np.sum((mu_a - mu_b) ** 2) + trace_a + trace_b - 2.0 * trace_covmean)
 
 
 def fid(real: np.ndarray, fake: np.ndarray, features: InceptionFeatures | None = None) -> float:
