@@ -8,8 +8,8 @@ init_from: outputs/runs/reward_model/reward_model.pt
 run_dir: outputs/runs/reward_model_rank
 export_path: sitcom_gym/checkpoints/reward_model.pt
 steps: 600
-batch_size: 64
-rank_sets: 8
+batch_size: 32
+rank_sets: 16
 rank_weight: 1.0
 rank_scale: 0.05
 lr: 0.0003
@@ -19,4 +19,4 @@ channels: 24
 eval_every: 200
 checkpoint_every: 100
 seed: 0
-threads: 2
+threads: 1
