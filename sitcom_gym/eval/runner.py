@@ -226,11 +226,19 @@ def load_result(out: str | os.PathLike, spec: EpisodeSpec) -> dict | None:
         result = json.loads(path.read_text())
     except (OSError, ValueError):
         return None
-    if result.get("version") != RESULT_VERSION or result.get("spec") != spec.to_dict():
+    if result.get("version") != RESULT_VERSION or not isinstance(result.get("spec"), dict):
+        return None
+    stored = result["spec"]
+    # Video options do not change what an episode does; a wanted but missing video reruns it.
+    if _without_video(stored) != _without_video(spec.to_dict()) or (spec.video and not result.get("videos")):
         return None
     if result.get("models") != model_digests(spec):
         return None
     return result
+
+
+def _without_video(spec_dict: dict) -> dict:
+    return {k: v for k, v in spec_dict.items() if k not in ("video", "video_decisions")}
 
 
 # ---------------------------------------------------------------------- running many

@@ -99,3 +99,15 @@ def test_stored_result_is_reused_only_while_its_checkpoints_are_unchanged(tmp_pa
     assert load_result(tmp_path / "out", other_seed) is None
     ckpt.write_bytes(b"weights v2, retrained")
     assert load_result(tmp_path / "out", spec) is None  # a retrained model reruns the episode
+
+
+def test_video_options_do_not_change_the_identity_of_a_result(tmp_path):
+    from sitcom_gym.eval.runner import load_result, store_result
+
+    with_video = EpisodeSpec("PutCarrotOnPlate", "expert", 100000, video=True, video_decisions=(0, 3))
+    without = EpisodeSpec("PutCarrotOnPlate", "expert", 100000, video=False)
+    result = {"version": 1, "spec": with_video.to_dict(), "models": {}, "videos": ["videos/x.mp4"]}
+    store_result(tmp_path, with_video, result, {})
+    assert load_result(tmp_path, without) == result
+    store_result(tmp_path, without, {**result, "spec": without.to_dict(), "videos": []}, {})
+    assert load_result(tmp_path, with_video) is None  # the video is wanted but was never made
