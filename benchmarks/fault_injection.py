@@ -264,9 +264,10 @@ def run_to_end(cmd: list[str], log) -> float:
 def interrupted_run(cmd: list[str], out: Path, kills: int, duration: float, rng, log) -> dict:
     """Kills ``cmd`` up to ``kills`` times at random moments, checking the files after each; then finishes it."""
     injected, problems, seen_tmp, cut_lines = 0, [], 0, 0
-    for _ in range(kills):
+    for attempt in range(kills):
         proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=_env())
-        delay = float(rng.uniform(0.3, 1.0) * duration)
+        # A restarted run has less left to do: later kills come sooner, so they still land mid-run.
+        delay = float(rng.uniform(0.25, 0.9) * duration * 0.7**attempt)
         try:
             proc.wait(timeout=delay)
             break  # finished before the kill: nothing left to interrupt
