@@ -100,16 +100,19 @@ def main(argv=None):
 
     print(f"\nLearned reward vs oracle, n={n}, horizon={horizon}, temperature={args.temperature}, "
           f"policy {args.policy!r}, {os.cpu_count()} CPUs\n")
-    print("| rollouts | decisions | same choice as oracle | chance | clear decisions (oracle spread > "
-          f"{args.clear_gap}) | same choice on clear | chance on clear | oracle gap closed on clear | mean Spearman |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| rollouts | decisions | median oracle spread | same choice as oracle | chance | clear decisions "
+          f"(spread > {args.clear_gap}) | same choice on clear | chance on clear | oracle gap closed on clear "
+          "| mean Spearman |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for name, rows in records.items():
         if not rows:
             continue
         clear = [(o, l) for o, l in rows if o.max() - o.min() > args.clear_gap]
         # Of the oracle's best-minus-worst gap, how much the learned choice recovers (1 = oracle's choice).
         closed = [(o[int(np.argmax(l))] - o.min()) / (o.max() - o.min()) for o, l in clear]
-        print(f"| {name} | {len(rows)} | {np.mean([agrees(o, l) for o, l in rows]):.1%} | {chance(rows):.1%} "
+        spread = np.median([o.max() - o.min() for o, _ in rows])
+        print(f"| {name} | {len(rows)} | {spread:.4f} | {np.mean([agrees(o, l) for o, l in rows]):.1%} "
+              f"| {chance(rows):.1%} "
               f"| {len(clear)} | {np.mean([agrees(o, l) for o, l in clear]) if clear else float('nan'):.1%} "
               f"| {chance(clear):.1%} | {np.mean(closed) if clear else float('nan'):.2f} "
               f"| {np.nanmean([spearman(o, l) for o, l in rows]):.2f} |")
