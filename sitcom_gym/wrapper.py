@@ -51,6 +51,9 @@ class SITCOM(gym.Wrapper):
             (default: the shipped one).
         workers: worker processes for EnvSim simulator steps (0: in-process).
 
+    Planners work on ``env.unwrapped``: EnvSim rollouts see the base env's observations,
+    so observation wrappers between SITCOM and the task env are not applied inside rollouts.
+
     ``reset(seed=s)`` also reseeds the policy's sampler when it has a ``seed`` method
     (the compact VLA does), so a seeded episode is reproducible.
 

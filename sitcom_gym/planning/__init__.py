@@ -1,1 +1,9 @@
-"""sitcom_gym.planning"""
+"""Planners and rewards behind the SITCOM wrapper.
+
+- :mod:`.base`: the ``Planner``/``Reward`` interfaces, ``PlanResult`` and ``Rollouts``.
+- :mod:`.envsim`: EnvSim planning with simulator snapshots (optional worker pool).
+- :mod:`.imagined`: world-model planning (batched ``WorldModelEnv``), torchrl CEM/MPPI.
+- :mod:`.rewards`: task reward, oracle replay scoring, learned reward (:mod:`.reward_model`).
+
+Submodules load torch/mujoco only when imported.
+"""
