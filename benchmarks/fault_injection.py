@@ -5,7 +5,7 @@ Scenarios (each a CLI run in a subprocess, small enough for a 2-core CPU):
 * ``collect``   ``python -m sitcom_gym.trainers.collect`` (noisy expert, failures kept);
 * ``vla_sft``   ``python -m sitcom_gym.trainers.vla_sft`` (tiny compact VLA on a tiny dataset);
 * ``dynamics``  ``python -m sitcom_gym.trainers.dynamics`` (tiny world model, no perceptual loss);
-* ``eval``      ``python -m sitcom_gym.eval`` (a small sweep: random policy, expert, SITCOM-EnvSim).
+* ``eval``      ``python -m sitcom_gym.eval`` (a small sweep: random policy and SITCOM-EnvSim).
 
 For each run: an uninterrupted reference run; then the same command in a fresh folder,
 SIGKILLed after a random delay, up to ``--kills`` times, each restart reusing the folder,
@@ -70,7 +70,7 @@ def dynamics_cmd(out: Path, data: Path) -> list[str]:
 
 def eval_cmd(out: Path, _: Path) -> list[str]:
     return _python() + ["-m", "sitcom_gym.eval", "--tasks", "PutCarrotOnPlate,PutSpoonOnTowel",
-                        "--methods", "random,expert,sitcom-envsim", "--policy", "random", "--episodes", "2",
+                        "--methods", "random,sitcom-envsim", "--policy", "random", "--episodes", "2",
                         "--num-candidates", "2", "--horizon", "2", "--image-size", "32", "--videos", "0",
                         "--plots", "false", "--torch-threads", "1", "--out", str(out)]
 
