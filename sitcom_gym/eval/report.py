@@ -191,14 +191,17 @@ def plot_sweeps(rows: list[dict], folder: str | os.PathLike) -> dict[str, Path]:
             xs = [x for x, _ in points]
             ys = [r["average"][metric] for _, r in points]
             ys = [100 * y for y in ys] if metric == "success" else ys
-            ax.plot(xs, ys, marker="o", label=label)
+            (line,) = ax.plot(xs, ys, marker="o", label=label)
+            if metric == "success":
+                partial = [100 * r["average"]["partial_success"] for _, r in points]
+                ax.plot(xs, partial, marker="x", ls=":", color=line.get_color(), label=f"{label} (partial)")
         if with_baselines:
             for r in baselines:
                 ax.axhline(100 * r["average"]["success"], ls="--", lw=1, color="grey")
                 ax.annotate(r["label"], (ax.get_xlim()[0], 100 * r["average"]["success"]), fontsize=7,
                             color="grey", va="bottom")
         ax.set_xlabel(xlabel)
-        ax.set_ylabel("average success (%)" if metric == "success" else "planning time per decision (s)")
+        ax.set_ylabel("average success / partial (%)" if metric == "success" else "planning time per decision (s)")
         if metric == "success":
             ax.set_ylim(-3, 103)
         ax.grid(alpha=0.3)
