@@ -15,6 +15,9 @@ trim_idle_tail: true
 drop_noops: true
 noop_translation: 0.006
 noop_rotation: 0.06
+# The expert closes / opens its gripper when an arrival test passes; the frames just before look
+# alike, so each step's gripper label is the command 2 steps later (as an action chunk would see it).
+gripper_lookahead: 2
 init_from: sitcom_gym/checkpoints/vla_base.pt
 refit_action_stats: true
 run_dir: outputs/runs/vla_sft

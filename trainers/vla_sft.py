@@ -53,6 +53,8 @@ class VLASFTConfig:
         "help": "with drop_noops: rotation (rad) below which a step counts as still"})
     trim_idle_tail: bool = dataclasses.field(default=False, metadata={
         "help": "drop each episode's idle tail (after its last move > 1 cm or gripper change): robust to action noise"})
+    gripper_lookahead: int = dataclasses.field(default=0, metadata={
+        "help": "label each step's gripper with the demonstrator's command this many steps later"})
     max_seed: int = dataclasses.field(default=99_999, metadata={"help": "ignore episodes with a seed above this (eval seeds)"})
     steps: int = dataclasses.field(default=3000, metadata={"help": "optimizer steps"})
     batch_size: int = 32
@@ -142,8 +144,23 @@ def idle_tail_mask(episode) -> np.ndarray:
     return mask
 
 
+def gripper_lookahead_actions(actions: np.ndarray, steps: int) -> np.ndarray:
+    """Actions whose gripper entry is the command ``steps`` later (the last one at the end).
+
+    A demonstrator closes (or opens) its gripper when an arrival test passes; the frames just
+    before look the same, so a greedy imitator waits there forever. Labelling them with the
+    coming command makes the imitator act on arrival (like predicting an action chunk)."""
+    if steps <= 0 or len(actions) == 0:
+        return actions
+    relabeled = actions.copy()
+    ahead = np.minimum(np.arange(len(actions)) + steps, len(actions) - 1)
+    relabeled[:, 6] = actions[ahead, 6]
+    return relabeled
+
+
 def load_frames(folders, episodes_per_task: int = 0, max_seed: int = 99_999, drop_noops: bool = False,
-                trim_idle_tail: bool = False, noop_translation: float = 1e-3, noop_rotation: float = 1e-2) -> Frames:
+                trim_idle_tail: bool = False, noop_translation: float = 1e-3, noop_rotation: float = 1e-2,
+                gripper_lookahead: int = 0) -> Frames:
     """Reads episode folders into frames (the observation before each action).
 
     Raises:
@@ -171,7 +188,7 @@ def load_frames(folders, episodes_per_task: int = 0, max_seed: int = 99_999, dro
                 keep &= ~idle_tail_mask(ep)
             images.append(ep.images[:-1][keep])
             states.append(ep.states[:-1][keep])
-            actions.append(ep.actions[keep])
+            actions.append(gripper_lookahead_actions(ep.actions, gripper_lookahead)[keep])
             instructions += [ep.instruction] * int(keep.sum())
     if not images:
         raise ValueError(f"No episodes found in {list(folders)}.")
@@ -302,7 +319,7 @@ def train(cfg: VLASFTConfig) -> dict:
     ckpt_path = run_dir / "checkpoint.pt"
 
     frames = load_frames(cfg.data, cfg.episodes_per_task, cfg.max_seed, cfg.drop_noops, cfg.trim_idle_tail,
-                         cfg.noop_translation, cfg.noop_rotation)
+                         cfg.noop_translation, cfg.noop_rotation, cfg.gripper_lookahead)
     policy = build_policy(cfg, frames)
     model = policy.model
     optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)

@@ -162,3 +162,13 @@ def test_idle_tail_mask_ignores_noise_but_keeps_the_last_move():
     ep = Episode(np.zeros((steps + 1, 64, 64, 3), np.uint8), np.zeros((steps + 1, 7), np.float32), actions,
                  np.zeros(steps, np.float32), {"r": np.zeros(steps)}, {"is_success": np.zeros(steps, bool)}, "x", {})
     assert vla_sft.idle_tail_mask(ep).tolist() == [False] * 4 + [True] * 4
+
+
+def test_gripper_lookahead_relabels_only_the_gripper():
+    actions = np.zeros((6, 7), np.float32)
+    actions[:, 0] = np.arange(6)
+    actions[:, 6] = [1, 1, 1, -1, -1, 1]
+    relabeled = vla_sft.gripper_lookahead_actions(actions, 2)
+    assert relabeled[:, 6].tolist() == [1, -1, -1, 1, 1, 1]
+    assert np.array_equal(relabeled[:, :6], actions[:, :6])
+    assert np.array_equal(vla_sft.gripper_lookahead_actions(actions, 0), actions)
