@@ -134,16 +134,23 @@ class RandomPolicy:
         """Stateless."""
 
 
-_VLA_CACHE: dict[str, object] = {}  # one loaded network per checkpoint and process
+_VLA_CACHE: dict[tuple, object] = {}  # one loaded network per checkpoint file version and process
 
 
 def _vla(name_or_path: str, seed: int):
-    """A shipped/checkpoint VLA, loaded once per process and reseeded for every episode."""
-    from sitcom_gym.policies.adapters import load_policy
+    """A shipped/checkpoint VLA, loaded once per process (again when its file changes), reseeded per episode."""
+    from sitcom_gym.policies.adapters import CHECKPOINT_DIR, SHIPPED, load_policy
 
-    key = str(name_or_path)
+    path = CHECKPOINT_DIR / SHIPPED[name_or_path] if name_or_path in SHIPPED else Path(name_or_path)
+    try:
+        stat = path.stat()
+        key = (str(name_or_path), stat.st_mtime_ns, stat.st_size)
+    except OSError:
+        key = (str(name_or_path), None, None)  # load_policy raises the clear error
     if key not in _VLA_CACHE:
-        _VLA_CACHE[key] = load_policy(key)
+        for stale in [k for k in _VLA_CACHE if k[0] == key[0]]:
+            del _VLA_CACHE[stale]
+        _VLA_CACHE[key] = load_policy(name_or_path)
     policy = _VLA_CACHE[key]
     policy.seed(seed)
     policy.reset()

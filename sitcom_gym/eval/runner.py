@@ -80,6 +80,7 @@ def run_episode(spec: EpisodeSpec) -> tuple[dict, dict[str, bytes]]:
     import sitcom_gym
 
     _set_torch_threads(spec.torch_threads)
+    models = model_digests(spec)  # before loading, so the digests name the weights this episode uses
     env = RealStepRecorder(gym.make(sitcom_gym.widowx_id(spec.task), domain=spec.domain, image_size=spec.image_size))
     agent = build_agent(spec, env)
     planning_times, decision_times, candidate_views = [], [], []
@@ -120,7 +121,7 @@ def run_episode(spec: EpisodeSpec) -> tuple[dict, dict[str, bytes]]:
     result = {
         "version": RESULT_VERSION,
         "spec": spec.to_dict(),
-        "models": model_digests(spec),
+        "models": models,
         "instruction": obs["instruction"],
         "success": bool(last["is_success"]),
         "partial_success": bool(last["partial_success"]),
