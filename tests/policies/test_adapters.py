@@ -1,7 +1,7 @@
 import gymnasium as gym
 import numpy as np
 import pytest
-from conftest import make_obs, repeat_obs
+from policy_helpers import make_obs, repeat_obs
 
 from sitcom_gym.policies.adapters import CallablePolicy, OpenVLAPolicy, SB3Policy
 from sitcom_gym.policies.protocol import Policy

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 import torch
-from conftest import make_obs, repeat_obs
+from policy_helpers import make_obs, repeat_obs
 
 from sitcom_gym.policies.adapters import load_policy
 from sitcom_gym.policies.protocol import Policy
