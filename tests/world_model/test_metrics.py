@@ -26,14 +26,14 @@ def test_frechet_distance_properties():
 
 
 def test_fid_zero_for_same_set_and_positive_for_other_set():
-    # Inception at 299x299 costs ~1 s a frame on the shared CPU: 3 + 3 frames only.
-    features = InceptionFeatures(batch_size=8)
-    real = _blob_frames(3)
-    feats = features(real)
-    assert feats.shape == (3, 2048) and np.isfinite(feats).all()
-    assert frechet_distance(feats, feats) == pytest.approx(0, abs=1e-3)
-    noise = np.random.default_rng(1).integers(0, 256, (3, 64, 64, 3), dtype=np.uint8)
-    assert frechet_distance(feats, features(noise)) > 10.0
+    # Inception at 299x299 is the costly part: 2 + 2 frames in one batch.
+    features = InceptionFeatures(batch_size=4)
+    real = _blob_frames(2)
+    noise = np.random.default_rng(1).integers(0, 256, (2, 64, 64, 3), dtype=np.uint8)
+    feats = features(np.concatenate([real, noise]))
+    assert feats.shape == (4, 2048) and np.isfinite(feats).all()
+    assert frechet_distance(feats[:2], feats[:2]) == pytest.approx(0, abs=1e-3)
+    assert frechet_distance(feats[:2], feats[2:]) > 10.0
     with pytest.raises(ValueError, match="uint8"):
         features(real.astype(np.float32))
 
