@@ -1,7 +1,7 @@
 # `make run`: a short SITCOM evaluation with the shipped checkpoints (a few minutes on 2 CPU cores):
-# SFT greedy vs SITCOM-EnvSim vs SITCOM-World-Model on one task, printing the table, one video each.
+# SFT greedy vs SITCOM-EnvSim vs SITCOM-World-Model on two tasks, printing the table, one video each.
 #   python -m sitcom_gym.eval --config configs/eval_run.yaml
-tasks: [PutCarrotOnPlate]
+tasks: [PutCarrotOnPlate, PutEggplantInBasket]
 methods: [sft, sitcom-envsim, sitcom-wm]
 policy: sft
 episodes: 4
