@@ -1,14 +1,23 @@
 """MuJoCo WidowX-250 tabletop tasks (installed as ``sitcom_gym.envs``).
 
-Importing this package chooses a headless GL backend (see :mod:`.gl`) before MuJoCo
-loads, so rendering works on machines without a display.
+Importing this package only picks a headless GL backend (see :mod:`.gl`); MuJoCo loads
+with :mod:`.base`.
 """
 
 from . import gl as _gl
 
-_gl.select_backend()
-
-from .base import WidowXEnv  # noqa: E402
-from .sim_state import SimState  # noqa: E402
+_gl.select_backend(strict=False)
 
 __all__ = ["WidowXEnv", "SimState"]
+
+
+def __getattr__(name: str):
+    if name == "WidowXEnv":
+        from .base import WidowXEnv
+
+        return WidowXEnv
+    if name == "SimState":
+        from .sim_state import SimState
+
+        return SimState
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

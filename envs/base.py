@@ -9,12 +9,18 @@ from __future__ import annotations
 
 import string
 
-import gymnasium as gym
-import mujoco
-import numpy as np
-from gymnasium import spaces
+from . import gl
 
-from . import robot
+gl.preload_triton()  # before Mesa's LLVM: see gl.preload_triton
+gl.select_backend()  # before mujoco is imported
+gl.rebind_mujoco()  # or, if another library imported it first, rebind its GL context class
+
+import gymnasium as gym  # noqa: E402
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+from gymnasium import spaces  # noqa: E402
+
+from . import robot  # noqa: E402
 from .scene import CAMERA, TABLE_TOP_Z, WORKSPACE_HIGH, WORKSPACE_LOW, get_domain, new_scene
 from .sim_state import SimState
 from .task import Measurements, load_task, yaw_quat

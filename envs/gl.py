@@ -57,20 +57,42 @@ def preload_triton() -> None:
             pass
 
 
-def select_backend() -> str:
+def select_backend(strict: bool = True) -> str | None:
     """Sets ``MUJOCO_GL`` (egl, then osmesa) when unset and returns the backend in use.
 
+    Also sets ``PYOPENGL_PLATFORM`` to match: whichever library imports PyOpenGL or MuJoCo
+    first (torchrl does, for instance) fixes the GL platform for the whole process, so this
+    runs at ``import sitcom_gym``, before any of them.
+
+    Args:
+        strict: raise when no backend is found (else return None and fail at render time).
+
     Raises:
-        RuntimeError: neither EGL nor OSMesa can be loaded and ``MUJOCO_GL`` is unset.
+        RuntimeError: ``strict`` and neither EGL nor OSMesa can be loaded with ``MUJOCO_GL`` unset.
     """
-    preload_triton()
     chosen = os.environ.get("MUJOCO_GL")
-    if chosen:
-        return chosen
-    for backend in ("egl", "osmesa"):
-        if _loadable(backend):
-            os.environ["MUJOCO_GL"] = backend
-            if backend == "osmesa":
-                os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
-            return backend
-    raise RuntimeError(f"No headless OpenGL backend found for MuJoCo rendering: {HOW_TO_FIX}.")
+    if not chosen:
+        chosen = next((b for b in ("egl", "osmesa") if _loadable(b)), None)
+        if chosen:
+            os.environ["MUJOCO_GL"] = chosen
+    if chosen in ("egl", "osmesa"):
+        os.environ.setdefault("PYOPENGL_PLATFORM", chosen)
+    if chosen is None and strict:
+        raise RuntimeError(f"No headless OpenGL backend found for MuJoCo rendering: {HOW_TO_FIX}.")
+    return chosen
+
+
+def rebind_mujoco() -> None:
+    """Makes an already imported MuJoCo use the selected backend.
+
+    MuJoCo binds its GL context class when it is imported; a library imported before
+    sitcom_gym (torchrl imports mujoco) binds it with ``MUJOCO_GL`` unset, i.e. to GLFW,
+    which cannot open a context without a display. Re-importing that one module rebinds it.
+    """
+    import importlib
+    import sys
+
+    module = sys.modules.get("mujoco.rendering.classic.gl_context")
+    wanted = os.environ.get("MUJOCO_GL", "").lower().strip()
+    if module is not None and getattr(module, "_MUJOCO_GL", wanted) != wanted:
+        importlib.reload(module)

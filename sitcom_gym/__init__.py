@@ -4,6 +4,9 @@ Importing the package only registers the Gymnasium ids; MuJoCo, torch and torchr
 when an env, model or planner is built.
 """
 
+# Picks the headless GL backend (cheap: environment variables only) before anything else
+# can import PyOpenGL or MuJoCo with the wrong platform.
+from .envs import gl as _gl  # noqa: F401
 from .registration import WIDOWX_TASKS, register_envs, widowx_id
 
 __version__ = "0.1.0"

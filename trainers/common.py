@@ -1,6 +1,9 @@
 """Pieces every trainer shares: config (dataclass + YAML + CLI), seeding, atomic
 checkpoints that resume, a JSON-lines metrics log, and progress bars.
 
+Config and checkpoint I/O live in :mod:`sitcom_gym.config` and
+:mod:`sitcom_gym.checkpoint_io` (the models use them too) and are re-exported here.
+
 A trainer reads top to bottom (CleanRL style)::
 
     cfg = parse_config(MyConfig)          # defaults < --config file.yaml < --field value
@@ -12,133 +15,17 @@ A trainer reads top to bottom (CleanRL style)::
 
 from __future__ import annotations
 
-import argparse
-import dataclasses
 import json
 import os
 import random
-import reprlib
-import typing
 from pathlib import Path
-from typing import Any, Sequence, TypeVar
 
 import numpy as np
-import yaml
 
-from sitcom_gym.atomic import atomic_write_bytes, atomic_write_text  # noqa: F401  (re-exported for trainers)
-
-from sitcom_gym.integrity import verify_torch_archive
-
-C = TypeVar("C")
-
-
-# ---------------------------------------------------------------------- config
-def _field_type(cls, field: dataclasses.Field):
-    hints = typing.get_type_hints(cls)
-    return hints.get(field.name, str)
-
-
-def _coerce(value: Any, kind, name: str):
-    """Casts a YAML/CLI value to a dataclass field's type, naming the field on failure."""
-    origin = typing.get_origin(kind)
-    args = [a for a in typing.get_args(kind) if a is not type(None)]
-    if value is None:
-        return None
-    if origin is typing.Union and args:
-        kind, origin = args[0], typing.get_origin(args[0])
-    try:
-        if kind is bool:
-            if isinstance(value, str):
-                if value.lower() in ("1", "true", "yes", "on"):
-                    return True
-                if value.lower() in ("0", "false", "no", "off"):
-                    return False
-                raise ValueError(value)
-            if isinstance(value, (bool, int)) and value in (0, 1):
-                return bool(value)
-            raise ValueError(value)
-        if origin in (list, tuple):
-            if isinstance(value, str):
-                value = [v for v in value.split(",") if v]
-            if not isinstance(value, (list, tuple)):
-                raise ValueError(value)
-            inner = typing.get_args(kind)[0] if typing.get_args(kind) else str
-            items = [_coerce(v, inner, name) for v in value]
-            return tuple(items) if origin is tuple else items
-        if kind in (int, float, str):
-            if isinstance(value, (list, tuple, dict)):  # str([1, 2]) would pass as a string
-                raise ValueError(value)
-            if kind is int and isinstance(value, float) and not value.is_integer():
-                raise ValueError(value)
-            if kind in (int, float) and isinstance(value, bool):
-                raise ValueError(value)
-            return kind(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"Config field {name!r} expects {getattr(kind, '__name__', kind)}, "
-                         f"got {reprlib.repr(value)}.") from None
-    return value
-
-
-def load_yaml(path: str | os.PathLike) -> dict:
-    """Reads a YAML mapping with errors that name the file.
-
-    Raises:
-        FileNotFoundError: no such file.
-        ValueError: malformed YAML or not a mapping.
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"Config file {path} does not exist.")
-    try:
-        text = path.read_text()
-        # Aliases (*name) can expand a few lines into billions of entries ("billion laughs").
-        if any(isinstance(event, yaml.AliasEvent) for event in yaml.parse(text, Loader=yaml.SafeLoader)):
-            raise ValueError(f"Config file {path} uses YAML aliases (*name); write the values out instead.")
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise ValueError(f"Config file {path} is not valid YAML: {err}") from err
-    except UnicodeDecodeError as err:
-        raise ValueError(f"Config file {path} is not UTF-8 text: {err}") from err
-    if data is None:
-        return {}
-    if not isinstance(data, dict):
-        raise ValueError(f"Config file {path} must hold a mapping of field: value, got {type(data).__name__}.")
-    return data
-
-
-def make_config(cls: type[C], values: dict) -> C:
-    """Builds config dataclass ``cls`` from a dict, rejecting unknown keys and bad types."""
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    unknown = sorted(set(values) - set(fields))
-    if unknown:
-        raise ValueError(f"Unknown config key(s) {unknown} for {cls.__name__}; valid keys: {sorted(fields)}.")
-    kwargs = {k: _coerce(v, _field_type(cls, fields[k]), k) for k, v in values.items()}
-    cfg = cls(**kwargs)
-    validate = getattr(cfg, "validate", None)
-    if callable(validate):
-        validate()
-    return cfg
-
-
-def parse_config(cls: type[C], argv: Sequence[str] | None = None, description: str | None = None) -> C:
-    """Defaults of ``cls``, overridden by ``--config file.yaml``, overridden by ``--<field> value``.
-
-    ``--help`` lists every field with its default and the first line of its doc comment.
-    """
-    parser = argparse.ArgumentParser(description=description or (cls.__doc__ or "").strip().splitlines()[0])
-    parser.add_argument("--config", help="YAML file of field: value overrides")
-    for f in dataclasses.fields(cls):
-        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore
-        parser.add_argument(f"--{f.name.replace('_', '-')}", dest=f.name, default=None,
-                            help=f"{f.metadata.get('help', '')} (default: {default!r})")
-    args = vars(parser.parse_args(argv))
-    values = load_yaml(args.pop("config")) if args.get("config") else {}
-    values.update({k: v for k, v in args.items() if v is not None})
-    return make_config(cls, values)
-
-
-def config_dict(cfg) -> dict:
-    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(cfg).items()}
+# Re-exported so a trainer imports everything it needs from one place.
+from sitcom_gym.atomic import atomic_write_bytes, atomic_write_text  # noqa: F401
+from sitcom_gym.checkpoint_io import load_checkpoint, save_checkpoint  # noqa: F401
+from sitcom_gym.config import config_dict, load_yaml, make_config, parse_config  # noqa: F401
 
 
 # ---------------------------------------------------------------------- seeding
@@ -153,45 +40,6 @@ def seed_everything(seed: int, deterministic_torch: bool = True) -> None:
     torch.manual_seed(seed)
     if deterministic_torch:
         torch.use_deterministic_algorithms(True, warn_only=True)
-
-
-# ---------------------------------------------------------------------- checkpoints
-def save_checkpoint(path: str | os.PathLike, state: dict) -> Path:
-    """Saves a dict of tensors/numbers with ``torch.save``, atomically."""
-    import io
-
-    import torch
-
-    buffer = io.BytesIO()
-    torch.save(state, buffer)
-    return atomic_write_bytes(path, buffer.getvalue())
-
-
-def load_checkpoint(path: str | os.PathLike, expected_kind: str | None = None) -> dict:
-    """Loads a checkpoint written by :func:`save_checkpoint`.
-
-    Args:
-        expected_kind: when given, the checkpoint's ``"kind"`` entry must match it.
-
-    Raises:
-        FileNotFoundError: no such file.
-        ValueError: truncated/corrupted file, or a checkpoint of another kind.
-    """
-    import torch
-
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"No checkpoint at {path}.")
-    verify_torch_archive(path)  # torch.load skips the archive's CRCs: a flipped bit would load silently
-    try:
-        state = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as err:  # torch raises several types for truncated or foreign files
-        raise ValueError(f"Checkpoint {path} is truncated or corrupted ({type(err).__name__}: {err}).") from err
-    if not isinstance(state, dict):
-        raise ValueError(f"Checkpoint {path} does not hold a dict (got {type(state).__name__}).")
-    if expected_kind is not None and state.get("kind") != expected_kind:
-        raise ValueError(f"Checkpoint {path} is a {state.get('kind')!r} checkpoint, expected {expected_kind!r}.")
-    return state
 
 
 # ---------------------------------------------------------------------- metrics and progress

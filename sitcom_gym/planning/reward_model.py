@@ -16,7 +16,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from sitcom_gym.integrity import verify_torch_archive
+from sitcom_gym.checkpoint_io import load_checkpoint
 
 CHECKPOINT_KIND = "sitcom_reward_model"
 
@@ -112,14 +112,7 @@ def load_reward_model(path: str | Path, device: str = "cpu") -> RewardModel:
     if not path.is_file():
         raise FileNotFoundError(f"No reward-model checkpoint at {path} (train one with "
                                 f"python -m sitcom_gym.trainers.reward_model).")
-    verify_torch_archive(path)  # torch.load skips the archive's CRCs: a flipped bit would load silently
-    try:
-        state = torch.load(path, map_location=device, weights_only=False)
-    except Exception as err:
-        raise ValueError(f"Checkpoint {path} is truncated or corrupted ({type(err).__name__}: {err}).") from err
-    if not isinstance(state, dict) or state.get("kind") != CHECKPOINT_KIND:
-        kind = state.get("kind") if isinstance(state, dict) else type(state).__name__
-        raise ValueError(f"Checkpoint {path} is a {kind!r} checkpoint, expected {CHECKPOINT_KIND!r}.")
+    state = load_checkpoint(path, expected_kind=CHECKPOINT_KIND)
     model = RewardModel(RewardModelConfig(**state["config"]))
     model.load_state_dict(state["model"])
     return model.to(device).eval()

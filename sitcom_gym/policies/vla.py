@@ -275,7 +275,7 @@ class VLAPolicy:
 
     def save(self, path: str | os.PathLike, meta: dict | None = None) -> Path:
         """Writes the policy checkpoint atomically."""
-        from sitcom_gym.trainers.common import save_checkpoint
+        from sitcom_gym.checkpoint_io import save_checkpoint
 
         return save_checkpoint(path, self.state_dict(meta))
 
@@ -287,7 +287,7 @@ class VLAPolicy:
             ValueError: wrong kind or format version, unknown config keys, or weights that do
                 not fit the architecture the config describes.
         """
-        from sitcom_gym.trainers.common import make_config
+        from sitcom_gym.config import make_config
 
         if state.get("kind") != CHECKPOINT_KIND:
             raise ValueError(f"{source} is a {state.get('kind')!r} checkpoint, expected {CHECKPOINT_KIND!r}.")
@@ -321,7 +321,7 @@ class VLAPolicy:
             FileNotFoundError: no such file.
             ValueError: corrupted, of another kind, or not matching this code.
         """
-        from sitcom_gym.trainers.common import load_checkpoint
+        from sitcom_gym.checkpoint_io import load_checkpoint
 
         state = load_checkpoint(path)
         if state.get("kind") != CHECKPOINT_KIND and isinstance(state.get("policy"), dict):

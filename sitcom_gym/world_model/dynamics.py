@@ -24,7 +24,6 @@ import numpy as np
 import torch
 from torch import nn
 
-from sitcom_gym.integrity import verify_torch_archive
 
 CHECKPOINT_KIND = "sitcom_dynamics"
 STATE_DIM = 7
@@ -271,17 +270,12 @@ def load_packaged(name: str = "finetuned") -> PatchDynamicsModel:
 
 
 def _load_file(path: Path) -> dict:
-    # Mirrors trainers.common.load_checkpoint; world_model sits below trainers and must not import them.
-    if not path.is_file():
-        raise FileNotFoundError(f"No dynamics checkpoint at {path}.")
-    verify_torch_archive(path)  # torch.load skips the archive's CRCs: a flipped bit would load silently
+    from sitcom_gym.checkpoint_io import load_checkpoint
+
     try:
-        state = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as err:  # torch raises several types for truncated or foreign files
-        raise ValueError(f"Checkpoint {path} is truncated or corrupted ({type(err).__name__}: {err}).") from err
-    if not isinstance(state, dict):
-        raise ValueError(f"Checkpoint {path} does not hold a dict (got {type(state).__name__}).")
-    return state
+        return load_checkpoint(path)
+    except FileNotFoundError:
+        raise FileNotFoundError(f"No dynamics checkpoint at {path}.") from None
 
 
 def _as_float_tensor(x, name: str, dim: int) -> torch.Tensor:

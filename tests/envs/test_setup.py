@@ -57,3 +57,14 @@ def test_missing_menagerie_model_says_how_to_fix(monkeypatch, tmp_path):
     monkeypatch.setenv("MENAGERIE_ROOT", str(tmp_path))
     with pytest.raises(FileNotFoundError, match="MENAGERIE_ROOT"):
         load_arm_spec()
+
+
+def test_renders_when_another_library_imported_mujoco_first():
+    # torchrl imports mujoco (binding its GL context class) before sitcom_gym picks a backend.
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
+    code = ("import torchrl.envs, sys; assert 'mujoco' in sys.modules\n"
+            "from sitcom_gym.envs import WidowXEnv\n"
+            "obs, _ = WidowXEnv('put_carrot_on_plate', image_size=32).reset(seed=0)\n"
+            "print(obs['image'].std() > 0)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert out.returncode == 0 and out.stdout.strip() == "True", out.stderr[-2000:]
