@@ -13,7 +13,7 @@ endif
 export RL_LOGGING_LEVEL ?= WARNING
 PYTEST_ARGS ?=
 
-.PHONY: run test install install-test sysdeps bench clean
+.PHONY: run demo test install install-test sysdeps bench clean
 
 $(VENV)/bin/python:
 	$(PYTHON) -m venv $(VENV)
@@ -46,7 +46,12 @@ $(VENV)/.installed-test: setup.cfg pyproject.toml | $(VENV)/bin/python
 install: sysdeps $(VENV)/.installed
 install-test: sysdeps $(VENV)/.installed-test
 
+# The main job: a short SITCOM evaluation (SFT vs SITCOM-EnvSim vs SITCOM-World-Model).
 run: install
+	$(PY) -m sitcom_gym.eval --config configs/eval_run.yaml
+
+# The scripted expert on every task, one mp4 per task.
+demo: install
 	$(PY) -m sitcom_gym.demo --out outputs/demo
 
 test: install-test
