@@ -95,8 +95,10 @@ def _write_demo(data: h5py.Group, name: str, ep: Episode) -> None:
     g.create_dataset("dones", data=dones, **checked)
     for k, v in ep.reward_terms.items():
         g.create_dataset(f"reward_terms/{k}", data=np.asarray(v, dtype=np.float32), **checked)
+    g.require_group("reward_terms")  # present even when empty, so the reader finds it
     for k, v in ep.flags.items():
         g.create_dataset(f"flags/{k}", data=np.asarray(v, dtype=bool), **checked)
+    g.require_group("flags")
 
 
 def read_episode(path: str | os.PathLike, demo: str = "demo_0") -> Episode:

@@ -63,3 +63,10 @@ def test_bad_files_give_clear_errors(tmp_path):
         read_episode(path)
     with pytest.raises(FileNotFoundError, match="No dataset folder"):
         list_episodes(tmp_path / "nope")
+
+
+def test_episode_without_reward_terms_round_trips(tmp_path):
+    ep = make_episode()
+    ep.reward_terms = {}
+    back = read_episode(write_episode(tmp_path / "episode_a.hdf5", ep))
+    assert back.reward_terms == {} and back.success
