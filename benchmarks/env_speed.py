@@ -15,10 +15,10 @@ import time
 import numpy as np
 
 
-def measure(task: str, size: int, steps: int) -> dict:
+def measure(task: str, size: int, steps: int, antialias: bool = False) -> dict:
     from sitcom_gym.envs import WidowXEnv
 
-    env = WidowXEnv(task, image_size=size)
+    env = WidowXEnv(task, image_size=size, antialias=antialias)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     actions = rng.uniform(env.action_space.low, env.action_space.high, (steps, 7)).astype(np.float32) * 0.3
@@ -48,12 +48,14 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=200)
     parser.add_argument("--sizes", type=int, nargs="+", default=[64, 128])
+    parser.add_argument("--tasks", nargs="+", default=None, help="task modules (default: all)")
+    parser.add_argument("--antialias", action="store_true", help="render with 4x MSAA (off by default)")
     args = parser.parse_args(argv)
     print(f"{'task':26s} {'px':>4s} {'renders/s':>10s} {'steps/s':>8s} {'save+restore':>13s} {'of a step':>10s}")
     worst = {}
-    for task in task_names():
+    for task in args.tasks or task_names():
         for size in args.sizes:
-            r = measure(task, size, args.steps)
+            r = measure(task, size, args.steps, antialias=args.antialias)
             print(f"{task:26s} {size:4d} {r['renders_per_s']:10.1f} {r['steps_per_s']:8.1f} "
                   f"{r['snapshot_us']:11.1f}us {100 * r['snapshot_frac']:9.3f}%")
             w = worst.setdefault(size, {"steps_per_s": np.inf, "snapshot_frac": 0.0})

@@ -86,7 +86,7 @@ class WidowXEnv(gym.Env):
         image_size: int or (height, width) of the camera image, default 128.
         terminate_on_success: end the episode as soon as the source is on target.
         shadows: render shadows (about 10x slower on CPUs).
-        antialias: 4x multisample anti-aliasing (about 2.5x slower on CPUs).
+        antialias: 4x multisample anti-aliasing (about 2x slower rendering on CPUs).
         render_mode: only ``"rgb_array"`` (the camera image).
     """
 

@@ -71,7 +71,7 @@ def new_scene(domain: Domain, image_size: tuple[int, int], shadows: bool = False
     """Arm on a table with lights and the Bridge-like camera; tasks add their objects after.
 
     Shadows and multisample anti-aliasing are off by default: on a CPU (Mesa llvmpipe)
-    they cost 10x and 2.5x in rendering speed respectively.
+    shadows cost ~10x (the field notes: ~9 renders/s with the default shadow map), MSAA ~2x.
     """
     spec = load_arm_spec()
     spec.modelname = f"widowx_tabletop_{domain.name}"
