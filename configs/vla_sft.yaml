@@ -2,14 +2,13 @@
 # as the paper fine-tunes OpenVLA on 100 SIMPLER trajectories. Needs sitcom_gym/checkpoints/vla_base.pt
 # (configs/vla_base.yaml). The trajectories are the scripted expert's successes with 5% action noise,
 # the same recipe as the bridge-domain data; collect them first with
-#   python -m sitcom_gym.trainers.collect --out outputs/data/sim_expert_noisy --domain sim --noise 0.05 \
+#   python -m sitcom_gym.trainers.collect --out outputs/data/sim_demos --domain sim --noise 0.05 \
 #       --episodes-per-task 25 --seed 20000
 # No-op transitions are dropped, as OpenVLA drops no-op actions: each episode's idle tail (the expert
-# waiting once the task is done, ~half its frames) and the steps where the expert only inches (moves
-# below its own noise level while it tests arrival). Kept, they are a fixed point where the greedy
-# VLA stands still forever.
+# waiting once the task is done) and the steps where the expert only inches (moves below its own
+# noise level while it tests arrival). Kept, they are a fixed point where the greedy VLA stands still.
 # python -m sitcom_gym.trainers.vla_sft --config configs/vla_sft.yaml
-data: [outputs/data/sim_expert_noisy]
+data: [outputs/data/sim_demos]
 episodes_per_task: 25
 trim_idle_tail: true
 drop_noops: true
@@ -20,16 +19,17 @@ noop_rotation: 0.06
 gripper_lookahead: 2
 init_from: sitcom_gym/checkpoints/vla_base.pt
 refit_action_stats: true
+object_loss_weight: 1.0
 run_dir: outputs/runs/vla_sft
 export_path: sitcom_gym/checkpoints/vla_sft.pt
-steps: 1500
+steps: 3000
 batch_size: 32
 lr: 0.0003
 label_sigma_bins: 2.0
-warmup_steps: 50
+warmup_steps: 100
 shift_augment: 4
-eval_every: 500
-eval_episodes_per_task: 2
+eval_every: 1500
+eval_episodes_per_task: 3
 eval_domain: sim
 checkpoint_every: 250
 seed: 0

@@ -24,11 +24,17 @@ class ScriptedExpert:
         noise: std of Gaussian noise added to the translation and rotation of each action,
             as a fraction of the action bound; > 0 gives diverse and sometimes failing demos.
         seed: seed of the noise generator.
+        max_step: largest translation per control step (m). The arm lags its controller
+            target by ~15% of a step, and that target is not observed, so fast moves make the
+            demonstrations hard to imitate from images; slower moves keep the lag small.
     """
 
-    def __init__(self, env, noise: float = 0.0, seed: int | None = None):
+    def __init__(self, env, noise: float = 0.0, seed: int | None = None, max_step: float = 0.02):
         if not (np.isfinite(noise) and noise >= 0):
             raise ValueError(f"noise must be a finite number >= 0, got {noise!r}.")
+        if not (np.isfinite(max_step) and 0 < max_step <= ACTION_HIGH[0]):
+            raise ValueError(f"max_step must be in (0, {ACTION_HIGH[0]}] m, got {max_step!r}.")
+        self.max_step = float(max_step)
         self.env = env.unwrapped
         self.task = self.env.task
         self.noise = float(noise)
@@ -64,7 +70,10 @@ class ScriptedExpert:
             "retreat": np.array([target_pos[0], target_pos[1], place_z + HOVER]),
         }[name]
         delta = goal - target_pos
-        reached = np.linalg.norm(delta) < (0.004 if name == "descend" else 0.01)
+        distance = np.linalg.norm(delta)
+        if distance > self.max_step:
+            delta = delta * (self.max_step / distance)
+        reached = distance < (0.004 if name == "descend" else 0.01)
         if name in ("grasp", "release"):
             self.timer += 1
             reached = self.timer >= (GRASP_STEPS if name == "grasp" else RELEASE_STEPS)

@@ -35,6 +35,7 @@ class CollectConfig:
     domain: str = "sim"
     policy: str = "expert"  # "expert", or a name/path accepted by sitcom_gym.policies.load_policy
     noise: float = 0.0  # expert action noise (fraction of the action bound)
+    expert_max_step: float = 0.02  # expert's largest move per step (m); datasets before this field used 0.05
     temperature: float = 0.0  # sampling temperature of a learned policy (0 = greedy)
     episodes_per_task: int = 25
     max_attempts_per_task: int = 100
@@ -77,7 +78,7 @@ def make_actor(cfg: CollectConfig, env, seed: int):
     if cfg.policy == "expert":
         from sitcom_gym.envs.expert import ScriptedExpert
 
-        expert = ScriptedExpert(env, noise=cfg.noise, seed=seed)
+        expert = ScriptedExpert(env, noise=cfg.noise, seed=seed, max_step=cfg.expert_max_step)
         return expert.act, expert.reset
     from sitcom_gym.policies import load_policy
 
@@ -116,6 +117,7 @@ def collect(cfg: CollectConfig) -> dict:
                 continue
             act, reset = make_actor(cfg, env, seed)
             meta = {"task": task, "domain": cfg.domain, "policy": cfg.policy, "noise": cfg.noise,
+                    "expert_max_step": cfg.expert_max_step if cfg.policy == "expert" else None,
                     "image_size": cfg.image_size, "env_id": ids[task]}
             episode = record_episode(env, act, seed, meta=meta, reset=reset)
             keep = episode.success or cfg.keep_failures

@@ -25,7 +25,7 @@ import numpy as np
 # Re-exported so a trainer imports everything it needs from one place.
 from sitcom_gym.atomic import atomic_write_bytes, atomic_write_text  # noqa: F401
 from sitcom_gym.checkpoint_io import load_checkpoint, save_checkpoint  # noqa: F401
-from sitcom_gym.config import config_dict, load_yaml, make_config, parse_config  # noqa: F401
+from sitcom_gym.config import config_changes, config_dict, load_yaml, make_config, parse_config  # noqa: F401
 
 
 # ---------------------------------------------------------------------- seeding

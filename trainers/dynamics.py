@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from sitcom_gym.trainers.common import (
-    MetricsLog, config_dict, load_checkpoint, parse_config, progress, save_checkpoint, seed_everything)
+    MetricsLog, config_changes, config_dict, load_checkpoint, parse_config, progress, save_checkpoint, seed_everything)
 
 TRAIN_KIND = "sitcom_dynamics_train"
 
@@ -131,10 +131,8 @@ def train(cfg: DynamicsTrainConfig) -> dict:
     start_step, elapsed_before = 0, 0.0
     if ckpt_path.exists():
         state = load_checkpoint(ckpt_path, expected_kind=TRAIN_KIND)
-        saved = {k: v for k, v in state["train_config"].items() if k not in ("steps", "max_minutes")}
-        now = {k: v for k, v in config_dict(cfg).items() if k not in ("steps", "max_minutes")}
-        if saved != now:
-            diff = sorted(k for k in now if saved.get(k) != now[k])
+        diff = config_changes(state["train_config"], cfg, ignore=("steps", "max_minutes"))
+        if diff:
             raise ValueError(f"{ckpt_path} was written by a run with a different config (fields {diff}); "
                              f"use another out_dir or delete it.")
         model.load_state_dict(state["model"]["model"])

@@ -23,14 +23,15 @@ from pathlib import Path
 
 import numpy as np
 
-from sitcom_gym.trainers.common import (MetricsLog, atomic_write_bytes, atomic_write_text, config_dict, load_checkpoint,
-                                        parse_config, progress, save_checkpoint, seed_everything)
+from sitcom_gym.trainers.common import (MetricsLog, atomic_write_bytes, atomic_write_text, config_changes, config_dict,
+                                        load_checkpoint, parse_config, progress, save_checkpoint, seed_everything)
 
 ALL_TASKS = ("put_carrot_on_plate", "put_spoon_on_towel", "stack_green_on_yellow", "put_eggplant_in_basket")
 RUN_KIND = "vla_sft_run"
 # Fields a resumed run may change; any other difference means a different run.
 RESUMABLE_CHANGES = {"steps", "eval_every", "eval_episodes_per_task", "eval_tasks", "checkpoint_every",
-                     "log_every", "threads", "resume", "export_path", "evaluate_checkpoint", "final_eval_episodes"}
+                     "log_every", "threads", "resume", "export_path", "evaluate_checkpoint", "final_eval_episodes",
+                     "eval_seed"}
 
 
 @dataclasses.dataclass
@@ -55,7 +56,8 @@ class VLASFTConfig:
         "help": "drop each episode's idle tail (after its last move > 1 cm or gripper change): robust to action noise"})
     gripper_lookahead: int = dataclasses.field(default=0, metadata={
         "help": "label each step's gripper with the demonstrator's command this many steps later"})
-    max_seed: int = dataclasses.field(default=99_999, metadata={"help": "ignore episodes with a seed above this (eval seeds)"})
+    max_seed: int = dataclasses.field(default=89_999, metadata={
+        "help": "ignore episodes with a seed above this (90000-99999 validate, >= 100000 evaluate)"})
     steps: int = dataclasses.field(default=3000, metadata={"help": "optimizer steps"})
     batch_size: int = 32
     lr: float = 3e-4
@@ -74,11 +76,18 @@ class VLASFTConfig:
     keypoints: int = dataclasses.field(default=0, metadata={"help": "spatial-softmax keypoints token (0: none)"})
     max_words: int = dataclasses.field(default=12, metadata={"help": "instruction length in words (cut/padded)"})
     dropout: float = 0.0
+    object_loss_weight: float = dataclasses.field(default=0.0, metadata={
+        "help": "weight of the auxiliary loss on the object head (source/target positions from a simulator "
+                "replay of each episode); > 0 adds the head (needs keypoints), 0: no head"})
     eval_every: int = dataclasses.field(default=1000, metadata={"help": "evaluate in the env every N steps (0: never)"})
     eval_episodes_per_task: int = 2
     eval_tasks: tuple[str, ...] = ALL_TASKS
     eval_domain: str = "sim"
-    eval_seed: int = dataclasses.field(default=100_000, metadata={"help": "first evaluation seed (>= 100000)"})
+    eval_seed: int = dataclasses.field(default=100_000, metadata={
+        "help": "first seed of the final evaluation (>= 100000, the project's evaluation seeds)"})
+    val_seed: int = dataclasses.field(default=90_000, metadata={
+        "help": "first seed of the periodic evaluation during training (90000-99999: validation, so "
+                "choices made while training never see the evaluation seeds)"})
     final_eval_episodes: int = dataclasses.field(default=0, metadata={"help": "episodes per task of a final evaluation"})
     checkpoint_every: int = 250
     log_every: int = 50
@@ -101,6 +110,10 @@ class VLASFTConfig:
             raise ValueError(f"Unknown eval task(s) {unknown}; choose from {list(ALL_TASKS)}.")
         if self.eval_seed < 100_000:
             raise ValueError(f"eval_seed must be >= 100000 (training data uses seeds < 100000), got {self.eval_seed}.")
+        if not 90_000 <= self.val_seed < 100_000 - self.eval_episodes_per_task:
+            raise ValueError(f"val_seed must leave its episodes within 90000-99999, got {self.val_seed}.")
+        if self.max_seed >= 90_000:
+            raise ValueError(f"max_seed must be < 90000 (validation and evaluation seeds), got {self.max_seed}.")
 
 
 # ---------------------------------------------------------------------- data
@@ -113,6 +126,7 @@ class Frames:
     actions: np.ndarray  # (N, 7) float32
     instructions: list[str]  # one per frame
     num_episodes: int
+    objects: np.ndarray | None = None  # (N, 6) source and target positions, with object_positions=True
 
 
 NOOP_GRIPPER_MOTION = 1e-2  # change of the gripper opening (fraction) below which the fingers are still
@@ -160,16 +174,20 @@ def gripper_lookahead_actions(actions: np.ndarray, steps: int) -> np.ndarray:
 
 def load_frames(folders, episodes_per_task: int = 0, max_seed: int = 99_999, drop_noops: bool = False,
                 trim_idle_tail: bool = False, noop_translation: float = 1e-3, noop_rotation: float = 1e-2,
-                gripper_lookahead: int = 0) -> Frames:
+                gripper_lookahead: int = 0, object_positions: bool = False) -> Frames:
     """Reads episode folders into frames (the observation before each action).
+
+    With ``object_positions`` each frame also gets the objects' positions, replayed in the
+    simulator (:func:`sitcom_gym.data.replay.cached_object_positions`).
 
     Raises:
         FileNotFoundError: a folder is missing.
         ValueError: no episodes, or episodes of different image sizes.
     """
     from sitcom_gym.data.episodes import list_episodes, read_episode
+    from sitcom_gym.data.replay import cached_object_positions
 
-    images, states, actions, instructions, per_task = [], [], [], [], {}
+    images, states, actions, instructions, objects, per_task = [], [], [], [], [], {}
     for folder in folders:
         for path in list_episodes(folder):
             ep = read_episode(path)
@@ -190,10 +208,13 @@ def load_frames(folders, episodes_per_task: int = 0, max_seed: int = 99_999, dro
             states.append(ep.states[:-1][keep])
             actions.append(gripper_lookahead_actions(ep.actions, gripper_lookahead)[keep])
             instructions += [ep.instruction] * int(keep.sum())
+            if object_positions:
+                objects.append(cached_object_positions(path, ep)[:-1][keep])
     if not images:
         raise ValueError(f"No episodes found in {list(folders)}.")
     return Frames(np.concatenate(images), np.concatenate(states).astype(np.float32),
-                  np.concatenate(actions).astype(np.float32), instructions, sum(per_task.values()))
+                  np.concatenate(actions).astype(np.float32), instructions, sum(per_task.values()),
+                  np.concatenate(objects) if object_positions else None)
 
 
 def random_shift(images, pad: int, rng: np.random.Generator):
@@ -268,7 +289,8 @@ def build_policy(cfg: VLASFTConfig, frames: Frames):
     words = WordTokenizer.build(sorted(set(frames.instructions)), max_length=cfg.max_words)
     config = VLAConfig(image_size=int(frames.images.shape[1]), patch_size=cfg.patch_size, stem=cfg.stem, d_model=cfg.d_model,
                        depth=cfg.depth, heads=cfg.heads, vocab_size=max(len(words), 2), max_words=words.max_length,
-                       use_state=cfg.use_state, keypoints=cfg.keypoints, dropout=cfg.dropout)
+                       use_state=cfg.use_state, keypoints=cfg.keypoints, dropout=cfg.dropout,
+                       object_head=cfg.object_loss_weight > 0)
     return VLAPolicy(CompactVLA(config), ActionTokenizer.fit(frames.actions), words,
                      state_mean=frames.states.mean(0), state_std=frames.states.std(0) + 1e-3, name="compact-vla")
 
@@ -300,7 +322,7 @@ def learning_rate(cfg: VLASFTConfig, step: int) -> float:
 
 def _check_resumable(saved: dict, cfg: VLASFTConfig, path: Path) -> None:
     now = config_dict(cfg)
-    changed = sorted(k for k in now if k not in RESUMABLE_CHANGES and saved.get(k) != now[k])
+    changed = config_changes(saved, cfg, ignore=RESUMABLE_CHANGES)
     if changed:
         raise ValueError(f"Run checkpoint {path} was written with a different config ({changed}: "
                          f"{[saved.get(k) for k in changed]} -> {[now[k] for k in changed]}); "
@@ -319,9 +341,13 @@ def train(cfg: VLASFTConfig) -> dict:
     ckpt_path = run_dir / "checkpoint.pt"
 
     frames = load_frames(cfg.data, cfg.episodes_per_task, cfg.max_seed, cfg.drop_noops, cfg.trim_idle_tail,
-                         cfg.noop_translation, cfg.noop_rotation, cfg.gripper_lookahead)
+                         cfg.noop_translation, cfg.noop_rotation, cfg.gripper_lookahead,
+                         object_positions=cfg.object_loss_weight > 0)
     policy = build_policy(cfg, frames)
     model = policy.model
+    if cfg.object_loss_weight > 0 and model.object_head is None:
+        raise ValueError(f"object_loss_weight {cfg.object_loss_weight} needs a VLA with an object head; "
+                         f"init_from {cfg.init_from!r} has none.")
     optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
 
     start_step, train_seconds, losses = 0, 0.0, []
@@ -345,6 +371,8 @@ def train(cfg: VLASFTConfig) -> dict:
     states_all = torch.from_numpy((frames.states - policy.state_mean) / policy.state_std)
     targets_all = torch.from_numpy(policy.action_tokenizer.encode(frames.actions))
     images_all = torch.from_numpy(frames.images)
+    if frames.objects is not None:  # standardised per coordinate, so every axis weighs the same
+        objects_all = torch.from_numpy((frames.objects - frames.objects.mean(0)) / (frames.objects.std(0) + 1e-3))
 
     def save(step: int) -> None:
         save_checkpoint(ckpt_path, {"kind": RUN_KIND, "config": config_dict(cfg), "step": step,
@@ -358,6 +386,7 @@ def train(cfg: VLASFTConfig) -> dict:
                 "episodes": frames.num_episodes}
 
     first_loss = saved.get("first_loss") if start_step else None
+    object_losses: list[float] = []
     bar = progress(range(start_step, cfg.steps), desc=f"vla_sft {run_dir.name}", initial=start_step, total=cfg.steps)
     for step in bar:
         tick = time.perf_counter()
@@ -366,8 +395,16 @@ def train(cfg: VLASFTConfig) -> dict:
         torch.manual_seed(cfg.seed * 1_000_003 + step)
         idx = torch.from_numpy(rng.integers(0, len(targets_all), size=cfg.batch_size))
         images = random_shift(images_all[idx].permute(0, 3, 1, 2).float().div_(255.0), cfg.shift_augment, rng)
-        logits = model(images, words_all[idx], states_all[idx] if model.config.use_state else None)
-        loss = token_loss(logits, targets_all[idx], cfg.label_sigma_bins)
+        state = states_all[idx] if model.config.use_state else None
+        if cfg.object_loss_weight > 0:
+            logits, objects = model(images, words_all[idx], state, return_objects=True)
+            object_loss = torch.nn.functional.smooth_l1_loss(objects, objects_all[idx])
+            loss = token_loss(logits, targets_all[idx], cfg.label_sigma_bins) + cfg.object_loss_weight * object_loss
+        else:
+            logits = model(images, words_all[idx], state)
+            object_loss = None
+            loss = token_loss(logits, targets_all[idx], cfg.label_sigma_bins)
+        object_losses.append(object_loss.item() if object_loss is not None else float("nan"))
         for group in optimizer.param_groups:
             group["lr"] = learning_rate(cfg, step)
         optimizer.zero_grad(set_to_none=True)
@@ -383,15 +420,16 @@ def train(cfg: VLASFTConfig) -> dict:
         done = step + 1
         if done % cfg.log_every == 0 or done == cfg.steps:
             accuracy = float((logits.argmax(-1) == targets_all[idx]).float().mean())
-            metrics.log(step=done, loss=float(np.mean(losses[-cfg.log_every:])), token_accuracy=accuracy,
+            extra = {"object_loss": float(np.mean(object_losses[-cfg.log_every:]))} if cfg.object_loss_weight > 0 else {}
+            metrics.log(step=done, loss=float(np.mean(losses[-cfg.log_every:])), token_accuracy=accuracy, **extra,
                         lr=learning_rate(cfg, step), train_seconds=round(train_seconds, 2))
             bar.set_postfix(loss=f"{np.mean(losses[-cfg.log_every:]):.3f}")
         if cfg.eval_every and (done % cfg.eval_every == 0 or done == cfg.steps) and cfg.eval_episodes_per_task:
             result = evaluate_policy(policy, cfg.eval_tasks, cfg.eval_episodes_per_task, cfg.eval_domain,
-                                     cfg.eval_seed, show_progress=False)
-            metrics.log(step=done, eval_success=result["mean"]["success"],
-                        eval_partial_success=result["mean"]["partial_success"],
-                        **{f"eval_success/{t}": result[t]["success"] for t in cfg.eval_tasks})
+                                     cfg.val_seed, show_progress=False)
+            metrics.log(step=done, val_success=result["mean"]["success"],
+                        val_partial_success=result["mean"]["partial_success"],
+                        **{f"val_success/{t}": result[t]["success"] for t in cfg.eval_tasks})
         if done % cfg.checkpoint_every == 0 or done == cfg.steps:
             save(done)
     bar.close()

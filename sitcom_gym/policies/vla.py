@@ -28,6 +28,7 @@ from .tokenizer import ACTION_DIM, ActionTokenizer, WordTokenizer
 CHECKPOINT_KIND = "sitcom_vla"
 FORMAT_VERSION = 1
 STATE_DIM = 7
+OBJECT_DIM = 6  # source xyz, target xyz
 
 
 @dataclasses.dataclass
@@ -48,6 +49,10 @@ class VLAConfig:
     pool_text: bool = True  # one instruction token (position-aware mean of word embeddings) instead of one per word
     num_bins: int = 256
     dropout: float = 0.0
+    # Head on the keypoints predicting the source and target objects' positions, trained with an
+    # auxiliary loss (a direct signal that makes the image encoder localise what to reach for);
+    # its prediction is also a token the action queries read.
+    object_head: bool = False
 
     def validate(self) -> None:
         if self.stem not in ("conv", "patch"):
@@ -56,6 +61,8 @@ class VLAConfig:
             raise ValueError(f"The conv stem needs a power-of-two patch_size >= 2, got {self.patch_size}.")
         if self.keypoints and (self.stem != "conv" or self.patch_size < 4):
             raise ValueError("VLAConfig.keypoints needs the conv stem with patch_size >= 4.")
+        if self.object_head and not self.keypoints:
+            raise ValueError("VLAConfig.object_head reads the keypoints: set keypoints > 0.")
         if self.image_size % self.patch_size:
             raise ValueError(f"image_size {self.image_size} must be a multiple of patch_size {self.patch_size}.")
         if self.d_model % self.heads:
@@ -86,6 +93,10 @@ class CompactVLA(nn.Module):
             self.register_buffer("keypoint_grid", torch.stack(torch.meshgrid(grid, grid, indexing="ij"), -1).reshape(-1, 2),
                                  persistent=False)
             self.keypoint_embed = nn.Sequential(nn.Linear(2 * config.keypoints, d), nn.GELU(), nn.Linear(d, d))
+        self.object_head = (nn.Sequential(nn.Linear(2 * config.keypoints, d), nn.GELU(), nn.Linear(d, OBJECT_DIM))
+                            if config.object_head else None)
+        self.object_embed = (nn.Sequential(nn.Linear(OBJECT_DIM, d), nn.GELU(), nn.Linear(d, d))
+                             if config.object_head else None)
         self.patch_pos = nn.Parameter(torch.randn(1, num_patches, d) * 0.02)
         self.word_embed = nn.Embedding(config.vocab_size, d, padding_idx=0)
         self.word_pos = nn.Parameter(torch.randn(1, config.max_words, d) * 0.02)
@@ -114,20 +125,32 @@ class CompactVLA(nn.Module):
             channels = out
         return nn.Sequential(*layers)
 
-    def forward(self, images: torch.Tensor, words: torch.Tensor, state: torch.Tensor | None = None) -> torch.Tensor:
+    def forward(self, images: torch.Tensor, words: torch.Tensor, state: torch.Tensor | None = None,
+                return_objects: bool = False):
         """Action-token logits.
 
         Args:
             images: (B, 3, H, W) float in [0, 1].
             words: (B, max_words) int64 word ids, 0 = padding.
             state: (B, 7) normalised proprio state (used when ``config.use_state``).
+            return_objects: also return the object head's (B, 6) normalised object positions.
+
+        Returns:
+            (B, 7, num_bins) logits, or ``(logits, objects)`` with ``return_objects``.
         """
+        if return_objects and self.object_head is None:
+            raise ValueError("This VLA has no object head (VLAConfig.object_head is False).")
+        objects = None
         b = images.shape[0]
         x = images - 0.5
         if self.config.keypoints:
             quarter = self.patch_embed[:4](x)  # two stride-2 convolutions (+ GELU): H / 4
             attention = torch.softmax(self.keypoint_conv(quarter).flatten(2), -1)  # (B, K, H/4 * W/4)
-            keypoints = self.keypoint_embed((attention @ self.keypoint_grid).flatten(1)).unsqueeze(1)
+            coords = (attention @ self.keypoint_grid).flatten(1)
+            keypoints = self.keypoint_embed(coords).unsqueeze(1)
+            if self.object_head is not None:
+                objects = self.object_head(coords)
+                keypoints = torch.cat([keypoints, self.object_embed(objects).unsqueeze(1)], 1)
             x = self.patch_embed[4:](quarter)
         else:
             x = self.patch_embed(x)
@@ -148,7 +171,8 @@ class CompactVLA(nn.Module):
         parts.append(self.action_queries.expand(b, -1, -1))
         pad.append(torch.zeros(b, ACTION_DIM, dtype=torch.bool))
         hidden = self.encoder(torch.cat(parts, 1), src_key_padding_mask=torch.cat(pad, 1))
-        return self.head(self.norm(hidden[:, -ACTION_DIM:]))
+        logits = self.head(self.norm(hidden[:, -ACTION_DIM:]))
+        return (logits, objects) if return_objects else logits
 
 
 class VLAPolicy:

@@ -191,3 +191,24 @@ def test_expert_succeeds_and_flags_follow(envs, task):
         assert info["partial_success"] == grasped_ever and info["moved_correct_obj"]
     assert successes == 2
     env.close()
+
+
+@pytest.mark.parametrize("max_step", [0.0, -0.01, 0.06, float("nan")])
+def test_expert_rejects_bad_max_step(max_step):
+    env = WidowXEnv("put_carrot_on_plate", image_size=32)
+    with pytest.raises(ValueError, match="max_step"):
+        ScriptedExpert(env, max_step=max_step)
+    env.close()
+
+
+def test_expert_moves_at_most_max_step():
+    env = WidowXEnv("put_carrot_on_plate", image_size=32)
+    env.reset(seed=0)
+    expert = ScriptedExpert(env, max_step=0.015)
+    moves = []
+    for _ in range(20):
+        action = expert.act()
+        moves.append(np.linalg.norm(action[:3]))
+        env.step(action)
+    assert 0.014 < max(moves) <= 0.015 + 1e-6
+    env.close()

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 import torch
+from counting_model import CountingModel
 
 from sitcom_gym.planning.base import Rollouts, replicate_observation
 from sitcom_gym.planning.imagined import TorchRLPlanner, WorldModelPlanner, make_world_model_env
@@ -19,22 +20,6 @@ def tiny_model():
     for head in (model.patch_head, model.state_head):  # move away from the identity init
         torch.nn.init.normal_(head.weight, std=0.01)
     return model.eval()
-
-
-class CountingModel(torch.nn.Module):
-    def __init__(self, model):
-        super().__init__()
-        self.inner, self.batches = model, []
-
-    def __getattr__(self, name):
-        try:
-            return super().__getattr__(name)
-        except AttributeError:
-            return getattr(self.inner, name)
-
-    def _step(self, frames, state, action, clamp=True):
-        self.batches.append(frames.shape[0])
-        return self.inner._step(frames, state, action, clamp)
 
 
 def test_world_model_plan_is_batched_and_oracle_scored(carrot_env, policy, tiny_model):

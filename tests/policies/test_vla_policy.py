@@ -121,3 +121,27 @@ def test_architecture_variants_run_and_reject_bad_configs():
         VLAConfig(patch_size=12).validate()
     with pytest.raises(ValueError, match="keypoints"):
         VLAConfig(stem="patch", keypoints=4).validate()
+
+
+def test_object_head_predicts_six_numbers_per_frame():
+    import torch
+
+    from sitcom_gym.policies.vla import OBJECT_DIM, CompactVLA, VLAConfig
+
+    model = CompactVLA(VLAConfig(d_model=32, depth=1, heads=2, keypoints=4, object_head=True))
+    images, words = torch.rand(3, 3, 64, 64), torch.ones(3, 16, dtype=torch.long)
+    logits, objects = model(images, words, torch.zeros(3, 7), return_objects=True)
+    assert logits.shape == (3, 7, 256) and objects.shape == (3, OBJECT_DIM)
+    torch.testing.assert_close(model(images, words, torch.zeros(3, 7)), logits)
+
+
+def test_object_head_needs_keypoints_and_exists_only_when_configured():
+    import torch
+
+    from sitcom_gym.policies.vla import CompactVLA, VLAConfig
+
+    with pytest.raises(ValueError, match="object_head reads the keypoints"):
+        CompactVLA(VLAConfig(object_head=True, keypoints=0))
+    model = CompactVLA(VLAConfig(d_model=32, depth=1, heads=2, keypoints=4))
+    with pytest.raises(ValueError, match="no object head"):
+        model(torch.rand(1, 3, 64, 64), torch.ones(1, 16, dtype=torch.long), torch.zeros(1, 7), return_objects=True)

@@ -57,8 +57,8 @@ def test_smoke_run_lowers_loss_and_exports(tmp_path, dataset):
     losses = [r["loss"] for r in rows if "loss" in r]
     assert losses[-1] < 0.6 * losses[0], losses
     assert summary["frames"] == 4 * 12 and summary["episodes"] == 4
-    evals = [r for r in rows if "eval_success" in r]
-    assert len(evals) == 1 and 0.0 <= evals[0]["eval_success"] <= 1.0
+    evals = [r for r in rows if "val_success" in r]
+    assert len(evals) == 1 and 0.0 <= evals[0]["val_success"] <= 1.0
     from sitcom_gym.policies.adapters import load_policy
 
     policy = load_policy(tmp_path / "export" / "vla.pt")
@@ -126,7 +126,7 @@ def test_shipped_configs_parse():
     root = Path(__file__).resolve().parents[2] / "configs"
     base = parse_config(vla_sft.VLASFTConfig, ["--config", str(root / "vla_base.yaml")])
     sft = parse_config(vla_sft.VLASFTConfig, ["--config", str(root / "vla_sft.yaml")])
-    assert base.data == ("outputs/data/bridge_expert",) and not base.init_from
+    assert base.data == ("outputs/data/bridge_demos",) and not base.init_from and base.object_loss_weight > 0
     assert sft.init_from.endswith("vla_base.pt") and sft.episodes_per_task == 25 and sft.eval_domain == "sim"
 
 
@@ -172,3 +172,57 @@ def test_gripper_lookahead_relabels_only_the_gripper():
     assert relabeled[:, 6].tolist() == [1, -1, -1, 1, 1, 1]
     assert np.array_equal(relabeled[:, :6], actions[:, :6])
     assert np.array_equal(vla_sft.gripper_lookahead_actions(actions, 0), actions)
+
+
+@pytest.fixture(scope="module")
+def recorded_dataset(tmp_path_factory):
+    """Short real expert episodes (they can be replayed for the object labels)."""
+    from gymnasium.wrappers import TimeLimit
+
+    from sitcom_gym.data.record import record_episode
+    from sitcom_gym.envs import WidowXEnv
+    from sitcom_gym.envs.expert import ScriptedExpert
+
+    folder = tmp_path_factory.mktemp("recorded")
+    for i, task in enumerate(["put_carrot_on_plate", "put_spoon_on_towel"] * 2):
+        env = WidowXEnv(task, domain="sim", image_size=64)
+        expert = ScriptedExpert(env, noise=0.05, seed=i)
+        episode = record_episode(TimeLimit(env, 16), expert.act, seed=i, meta={"task": task, "domain": "sim"})
+        write_episode(episode_path(folder, i), episode)
+        env.close()
+    return folder
+
+
+def test_object_loss_is_trained_and_logged(tmp_path, recorded_dataset):
+    cfg = _config(tmp_path, recorded_dataset, steps=150, keypoints=8, object_loss_weight=1.0, lr=3e-3, log_every=25)
+    vla_sft.train(cfg)
+    rows = [json.loads(r) for r in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
+    object_losses = [r["object_loss"] for r in rows if "object_loss" in r]
+    assert len(object_losses) == 6 and object_losses[-1] < 0.7 * object_losses[0], object_losses
+    from sitcom_gym.policies.adapters import load_policy
+
+    assert load_policy(tmp_path / "run" / "policy.pt").model.object_head is not None
+
+
+def test_object_loss_needs_a_model_with_an_object_head(tmp_path, recorded_dataset):
+    vla_sft.train(_config(tmp_path, recorded_dataset, run="plain", steps=5, keypoints=8))
+    cfg = _config(tmp_path, recorded_dataset, run="sft", steps=5, object_loss_weight=1.0,
+                  init_from=str(tmp_path / "plain" / "policy.pt"))
+    with pytest.raises(ValueError, match="needs a VLA with an object head"):
+        vla_sft.train(cfg)
+
+
+def test_a_field_added_since_the_run_started_does_not_block_resume(tmp_path, dataset):
+    cfg = _config(tmp_path, dataset, steps=10)
+    vla_sft.train(cfg)
+    ckpt = tmp_path / "run" / "checkpoint.pt"
+    state = torch.load(ckpt, weights_only=False)
+    del state["config"]["val_seed"], state["config"]["object_loss_weight"]  # as written by older code
+    from sitcom_gym.checkpoint_io import save_checkpoint
+
+    save_checkpoint(ckpt, state)
+    assert vla_sft.train(_config(tmp_path, dataset, steps=20))["steps"] == 20
+    state["config"]["val_seed"] = 95_000  # a real difference still stops it
+    save_checkpoint(ckpt, state)
+    with pytest.raises(ValueError, match="val_seed"):
+        vla_sft.train(_config(tmp_path, dataset, steps=30))

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 import torch
+from counting_model import CountingModel
 from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 
@@ -11,22 +12,6 @@ from sitcom_gym.world_model.env import WorldModelEnv
 
 def _obs(frames, i=0):
     return {"image": frames[i], "state": np.arange(7, dtype=np.float32) * 0.01, "instruction": "put carrot on plate"}
-
-
-class CountingModel(torch.nn.Module):
-    def __init__(self, inner):
-        super().__init__()
-        self.inner, self.batches = inner, []
-
-    def __getattr__(self, name):
-        try:
-            return super().__getattr__(name)
-        except AttributeError:
-            return getattr(self.inner, name)
-
-    def _step(self, frames, state, action, clamp=True):
-        self.batches.append(frames.shape[0])
-        return self.inner._step(frames, state, action, clamp)
 
 
 def test_check_env_specs_and_spec_contents(tiny_model):

@@ -1,0 +1,87 @@
+"""Privileged labels for recorded episodes, recovered by replaying them in the simulator.
+
+An episode collected in a WidowX env stores its task, domain and reset seed, and the envs
+are deterministic, so replaying its actions from ``reset(seed)`` revisits exactly the
+recorded states. Along the way the simulator can report anything it knows, such as where
+the objects are, which the trainers use as auxiliary targets (the VLA's object head) without
+the episode format having to carry them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+# Replayed proprio states must match the recorded ones this closely (they match bit for bit
+# on one machine; the margin allows a different BLAS or CPU).
+STATE_TOLERANCE = 1e-4
+
+
+def object_positions(episode) -> np.ndarray:
+    """World positions of the source and target objects at every observation of ``episode``.
+
+    Args:
+        episode: an :class:`~sitcom_gym.data.episodes.Episode` recorded in a WidowX env (its
+            ``meta`` names ``task``, ``domain`` and ``seed``).
+
+    Returns:
+        ``(T + 1, 6)`` float32: source xyz then target xyz, aligned with ``episode.states``.
+
+    Raises:
+        ValueError: the episode lacks the metadata to replay it, or the replay does not
+            reproduce the recorded states (the episode comes from other code or another env).
+    """
+    from sitcom_gym.envs import WidowXEnv
+
+    missing = [k for k in ("task", "domain", "seed") if k not in episode.meta]
+    if missing:
+        raise ValueError(f"Episode cannot be replayed: its meta lacks {missing} (has {sorted(episode.meta)}).")
+    env = WidowXEnv(episode.meta["task"], domain=episode.meta["domain"], image_size=int(episode.images.shape[1]))
+    try:
+        obs, _ = env.reset(seed=int(episode.meta["seed"]))
+        positions = [_positions(env)]
+        states = [obs["state"]]
+        for action in episode.actions:
+            obs, *_ = env.step(action)
+            positions.append(_positions(env))
+            states.append(obs["state"])
+    finally:
+        env.close()
+    error = float(np.max(np.abs(np.stack(states) - episode.states)))
+    if not error <= STATE_TOLERANCE:
+        raise ValueError(f"Replaying episode (task {episode.meta['task']}, seed {episode.meta['seed']}) does not "
+                         f"reproduce its states: max |difference| {error:.3g} > {STATE_TOLERANCE}.")
+    return np.asarray(positions, np.float32)
+
+
+def _positions(env) -> np.ndarray:
+    poses = env.object_poses()
+    return np.concatenate([poses["source"][0], poses["target"][0]])
+
+
+CACHE_NAME = "object_positions.npz"
+
+
+def cached_object_positions(path, episode) -> np.ndarray:
+    """:func:`object_positions` of the episode file ``path``, cached beside it.
+
+    The cache (``object_positions.npz`` in the episode's folder, one entry per file name,
+    written atomically) saves the replay on the next run; an entry whose length does not fit
+    the episode is recomputed.
+    """
+    from pathlib import Path
+
+    from sitcom_gym.atomic import atomic_path
+
+    path = Path(path)
+    cache_path = path.parent / CACHE_NAME
+    cache = {}
+    if cache_path.exists():
+        with np.load(cache_path) as stored:
+            cache = {k: stored[k] for k in stored.files}
+    hit = cache.get(path.name)
+    if hit is not None and hit.shape == (len(episode) + 1, 6):
+        return hit
+    cache[path.name] = object_positions(episode)
+    with atomic_path(cache_path, suffix=".npz") as tmp:
+        np.savez(tmp, **cache)
+    return cache[path.name]

@@ -1,0 +1,68 @@
+"""Privileged labels by replay: object positions follow the recorded episode, bad episodes fail."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from sitcom_gym.data import replay
+from sitcom_gym.data.episodes import write_episode
+from sitcom_gym.data.record import record_episode
+from sitcom_gym.envs import WidowXEnv
+from sitcom_gym.envs.expert import ScriptedExpert
+
+
+@pytest.fixture(scope="module")
+def recorded():
+    """A 24-step expert episode with its true object positions, read from the env as it ran."""
+    env = WidowXEnv("put_carrot_on_plate", domain="bridge", image_size=32)
+    expert = ScriptedExpert(env, noise=0.05, seed=3)
+    truth = []
+
+    def act(obs):
+        poses = env.object_poses()
+        truth.append(np.concatenate([poses["source"][0], poses["target"][0]]))
+        return expert.act(obs)
+
+    from gymnasium.wrappers import TimeLimit
+
+    episode = record_episode(TimeLimit(env, 24), act, seed=11, meta={"task": "put_carrot_on_plate", "domain": "bridge"})
+    poses = env.object_poses()
+    truth.append(np.concatenate([poses["source"][0], poses["target"][0]]))
+    env.close()
+    return episode, np.asarray(truth, np.float32)
+
+
+def test_replay_gives_the_positions_seen_while_recording(recorded):
+    episode, truth = recorded
+    positions = replay.object_positions(episode)
+    assert positions.shape == (len(episode) + 1, 6) and positions.dtype == np.float32
+    np.testing.assert_array_equal(positions, truth)
+    assert np.linalg.norm(positions[-1, :3] - positions[0, :3]) > 0.01  # the expert moved the carrot
+
+
+def test_replay_of_altered_actions_is_refused(recorded):
+    episode, _ = recorded
+    actions = episode.actions.copy()
+    actions[2, :3] = [0.05, 0.05, 0.05]
+    with pytest.raises(ValueError, match="does not reproduce its states"):
+        replay.object_positions(dataclasses.replace(episode, actions=actions))
+
+
+def test_replay_needs_task_domain_and_seed(recorded):
+    episode, _ = recorded
+    with pytest.raises(ValueError, match=r"lacks \['domain'\]"):
+        replay.object_positions(dataclasses.replace(episode, meta={"task": "put_carrot_on_plate", "seed": 11}))
+
+
+def test_cache_is_written_and_reused(recorded, tmp_path, monkeypatch):
+    episode, truth = recorded
+    path = write_episode(tmp_path / "episode_0.hdf5", episode)
+    np.testing.assert_array_equal(replay.cached_object_positions(path, episode), truth)
+    assert (tmp_path / replay.CACHE_NAME).exists()
+
+    def no_replay(_):
+        raise AssertionError("replayed although cached")
+
+    monkeypatch.setattr(replay, "object_positions", no_replay)
+    np.testing.assert_array_equal(replay.cached_object_positions(path, episode), truth)
