@@ -1,6 +1,11 @@
 # World-model fine-tuning on in-domain sim episodes (expert demos + noisy rollouts incl. failures),
 # plain one-step training (no DAgger). Starts from the pretrained base model (stage 2).
 # python -m sitcom_gym.trainers.dynamics --config configs/dynamics_finetune.yaml
+# Its data (the session-1 expert, up to 5 cm per step, hence --expert-max-step 0.05):
+#   python -m sitcom_gym.trainers.collect --out outputs/data/sim_mixed --domain sim --noise 0.15 \
+#       --episodes-per-task 60 --max-attempts-per-task 60 --keep-failures true --seed 2000 --expert-max-step 0.05
+#   python -m sitcom_gym.trainers.collect --out outputs/data/sim_expert --domain sim --episodes-per-task 25 \
+#       --seed 0 --expert-max-step 0.05
 data_dirs: [outputs/data/sim_mixed, outputs/data/sim_expert]
 out_dir: outputs/runs/dynamics_finetune
 init_checkpoint: outputs/runs/dynamics_pretrain_motion/model.pt

@@ -1,5 +1,8 @@
 # World-model pretraining on bridge-domain episodes (stand-in for BridgeV2), from scratch.
 # python -m sitcom_gym.trainers.dynamics --config configs/dynamics_pretrain.yaml
+# Its data (the session-1 expert, up to 5 cm per step, hence --expert-max-step 0.05):
+#   python -m sitcom_gym.trainers.collect --out outputs/data/bridge_expert --domain bridge --noise 0.05 \
+#       --episodes-per-task 100 --max-attempts-per-task 300 --seed 5000 --expert-max-step 0.05
 data_dirs: [outputs/data/bridge_expert]
 out_dir: outputs/runs/dynamics_pretrain
 holdout_every: 10

@@ -28,7 +28,7 @@ keypoints: 32
 # The object head: source/target positions (from a simulator replay of each episode) as an
 # auxiliary target. Without it the image encoder never learns where the objects are and the
 # policy replays the mean motion (0% success in session 1's runs).
-object_loss_weight: 1.0
+object_loss_weight: 5.0
 dropout: 0.0
 eval_every: 3000
 eval_episodes_per_task: 3

@@ -19,7 +19,14 @@ noop_rotation: 0.06
 gripper_lookahead: 2
 init_from: sitcom_gym/checkpoints/vla_base.pt
 refit_action_stats: true
-object_loss_weight: 1.0
+object_loss_weight: 5.0
+# Localisation also learns from the frames of other sim episodes (policy rollouts, their actions
+# are not imitated): 100 demonstrations show only 100 scenes, too few to learn where a small
+# object is (OpenVLA brings a vision backbone pretrained on web images for that). Collect with
+#   python -m sitcom_gym.trainers.collect --out outputs/data/sim_scenes --domain sim --noise 0.15 \
+#       --keep-failures true --episodes-per-task 100 --max-attempts-per-task 100 --seed 1000
+# (sim_mixed and sim_expert: see configs/dynamics_finetune.yaml).
+object_data: [outputs/data/sim_scenes, outputs/data/sim_mixed, outputs/data/sim_expert]
 run_dir: outputs/runs/vla_sft
 export_path: sitcom_gym/checkpoints/vla_sft.pt
 steps: 3000

@@ -79,6 +79,10 @@ class VLASFTConfig:
     object_loss_weight: float = dataclasses.field(default=0.0, metadata={
         "help": "weight of the auxiliary loss on the object head (source/target positions from a simulator "
                 "replay of each episode); > 0 adds the head (needs keypoints), 0: no head"})
+    object_data: tuple[str, ...] = dataclasses.field(default=(), metadata={
+        "help": "with object_loss_weight: extra episode folders whose frames train only the object head (their "
+                "actions are not imitated), e.g. policy rollouts: more scenes to learn localisation from"})
+    object_batch_size: int = dataclasses.field(default=32, metadata={"help": "frames of object_data per step"})
     eval_every: int = dataclasses.field(default=1000, metadata={"help": "evaluate in the env every N steps (0: never)"})
     eval_episodes_per_task: int = 2
     eval_tasks: tuple[str, ...] = ALL_TASKS
@@ -112,6 +116,8 @@ class VLASFTConfig:
             raise ValueError(f"eval_seed must be >= 100000 (training data uses seeds < 100000), got {self.eval_seed}.")
         if not 90_000 <= self.val_seed < 100_000 - self.eval_episodes_per_task:
             raise ValueError(f"val_seed must leave its episodes within 90000-99999, got {self.val_seed}.")
+        if self.object_data and self.object_loss_weight <= 0:
+            raise ValueError("object_data is only used by the object loss: set object_loss_weight > 0.")
         if self.max_seed >= 90_000:
             raise ValueError(f"max_seed must be < 90000 (validation and evaluation seeds), got {self.max_seed}.")
 
@@ -371,8 +377,13 @@ def train(cfg: VLASFTConfig) -> dict:
     states_all = torch.from_numpy((frames.states - policy.state_mean) / policy.state_std)
     targets_all = torch.from_numpy(policy.action_tokenizer.encode(frames.actions))
     images_all = torch.from_numpy(frames.images)
-    if frames.objects is not None:  # standardised per coordinate, so every axis weighs the same
-        objects_all = torch.from_numpy((frames.objects - frames.objects.mean(0)) / (frames.objects.std(0) + 1e-3))
+    if frames.objects is not None:  # in the units of the normalised state's xyz (see VLAConfig.object_head)
+        xyz_mean, xyz_std = np.tile(policy.state_mean[:3], 2), np.tile(policy.state_std[:3], 2)
+        objects_all = torch.from_numpy(((frames.objects - xyz_mean) / xyz_std).astype(np.float32))
+    if cfg.object_data:
+        extra = load_frames(cfg.object_data, max_seed=cfg.max_seed, object_positions=True)
+        extra_images = torch.from_numpy(extra.images)
+        extra_objects = torch.from_numpy(((extra.objects - xyz_mean) / xyz_std).astype(np.float32))
 
     def save(step: int) -> None:
         save_checkpoint(ckpt_path, {"kind": RUN_KIND, "config": config_dict(cfg), "step": step,
@@ -399,6 +410,12 @@ def train(cfg: VLASFTConfig) -> dict:
         if cfg.object_loss_weight > 0:
             logits, objects = model(images, words_all[idx], state, return_objects=True)
             object_loss = torch.nn.functional.smooth_l1_loss(objects, objects_all[idx])
+            if cfg.object_data:
+                extra_idx = torch.from_numpy(rng.integers(0, len(extra_objects), size=cfg.object_batch_size))
+                extra_batch = random_shift(extra_images[extra_idx].permute(0, 3, 1, 2).float().div_(255.0),
+                                           cfg.shift_augment, rng)
+                object_loss = 0.5 * (object_loss + torch.nn.functional.smooth_l1_loss(
+                    model.locate(extra_batch), extra_objects[extra_idx]))
             loss = token_loss(logits, targets_all[idx], cfg.label_sigma_bins) + cfg.object_loss_weight * object_loss
         else:
             logits = model(images, words_all[idx], state)

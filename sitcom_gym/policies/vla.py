@@ -49,9 +49,10 @@ class VLAConfig:
     pool_text: bool = True  # one instruction token (position-aware mean of word embeddings) instead of one per word
     num_bins: int = 256
     dropout: float = 0.0
-    # Head on the keypoints predicting the source and target objects' positions, trained with an
-    # auxiliary loss (a direct signal that makes the image encoder localise what to reach for);
-    # its prediction is also a token the action queries read.
+    # Head on the keypoints predicting the source and target objects' positions (in the units of
+    # the normalised proprio state), trained with an auxiliary loss: a direct signal that makes
+    # the image encoder localise what to reach for. Its prediction, and the offsets from the end
+    # effector to both objects, form a token the action queries read.
     object_head: bool = False
 
     def validate(self) -> None:
@@ -95,7 +96,7 @@ class CompactVLA(nn.Module):
             self.keypoint_embed = nn.Sequential(nn.Linear(2 * config.keypoints, d), nn.GELU(), nn.Linear(d, d))
         self.object_head = (nn.Sequential(nn.Linear(2 * config.keypoints, d), nn.GELU(), nn.Linear(d, OBJECT_DIM))
                             if config.object_head else None)
-        self.object_embed = (nn.Sequential(nn.Linear(OBJECT_DIM, d), nn.GELU(), nn.Linear(d, d))
+        self.object_embed = (nn.Sequential(nn.Linear(2 * OBJECT_DIM, d), nn.GELU(), nn.Linear(d, d))
                              if config.object_head else None)
         self.patch_pos = nn.Parameter(torch.randn(1, num_patches, d) * 0.02)
         self.word_embed = nn.Embedding(config.vocab_size, d, padding_idx=0)
@@ -125,6 +126,22 @@ class CompactVLA(nn.Module):
             channels = out
         return nn.Sequential(*layers)
 
+    def _keypoints(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Centred images -> (quarter-resolution features, (B, 2K) keypoint coordinates)."""
+        quarter = self.patch_embed[:4](x)  # two stride-2 convolutions (+ GELU): H / 4
+        attention = torch.softmax(self.keypoint_conv(quarter).flatten(2), -1)  # (B, K, H/4 * W/4)
+        return quarter, (attention @ self.keypoint_grid).flatten(1)
+
+    def locate(self, images: torch.Tensor) -> torch.Tensor:
+        """The object head alone: (B, 3, H, W) images in [0, 1] -> (B, 6) normalised object xyz.
+
+        Cheaper than :meth:`forward` (only the first two convolutions run), so the trainer can
+        supervise localisation on extra frames that have no action labels.
+        """
+        if self.object_head is None:
+            raise ValueError("This VLA has no object head (VLAConfig.object_head is False).")
+        return self.object_head(self._keypoints(images - 0.5)[1])
+
     def forward(self, images: torch.Tensor, words: torch.Tensor, state: torch.Tensor | None = None,
                 return_objects: bool = False):
         """Action-token logits.
@@ -133,7 +150,8 @@ class CompactVLA(nn.Module):
             images: (B, 3, H, W) float in [0, 1].
             words: (B, max_words) int64 word ids, 0 = padding.
             state: (B, 7) normalised proprio state (used when ``config.use_state``).
-            return_objects: also return the object head's (B, 6) normalised object positions.
+            return_objects: also return the object head's (B, 6) source and target xyz, normalised
+                like the state's xyz (``(position - state_mean[:3]) / state_std[:3]``).
 
         Returns:
             (B, 7, num_bins) logits, or ``(logits, objects)`` with ``return_objects``.
@@ -144,13 +162,13 @@ class CompactVLA(nn.Module):
         b = images.shape[0]
         x = images - 0.5
         if self.config.keypoints:
-            quarter = self.patch_embed[:4](x)  # two stride-2 convolutions (+ GELU): H / 4
-            attention = torch.softmax(self.keypoint_conv(quarter).flatten(2), -1)  # (B, K, H/4 * W/4)
-            coords = (attention @ self.keypoint_grid).flatten(1)
+            quarter, coords = self._keypoints(x)
             keypoints = self.keypoint_embed(coords).unsqueeze(1)
             if self.object_head is not None:
                 objects = self.object_head(coords)
-                keypoints = torch.cat([keypoints, self.object_embed(objects).unsqueeze(1)], 1)
+                ee = state[:, None, :3] if state is not None else torch.zeros(b, 1, 3)
+                offsets = (objects.reshape(b, 2, 3) - ee).flatten(1)  # end effector -> source, -> target
+                keypoints = torch.cat([keypoints, self.object_embed(torch.cat([objects, offsets], 1)).unsqueeze(1)], 1)
             x = self.patch_embed[4:](quarter)
         else:
             x = self.patch_embed(x)

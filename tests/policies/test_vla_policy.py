@@ -145,3 +145,12 @@ def test_object_head_needs_keypoints_and_exists_only_when_configured():
     model = CompactVLA(VLAConfig(d_model=32, depth=1, heads=2, keypoints=4))
     with pytest.raises(ValueError, match="no object head"):
         model(torch.rand(1, 3, 64, 64), torch.ones(1, 16, dtype=torch.long), torch.zeros(1, 7), return_objects=True)
+
+
+def test_locate_matches_the_object_head_of_a_full_forward_pass():
+    from sitcom_gym.policies.vla import CompactVLA, VLAConfig
+
+    model = CompactVLA(VLAConfig(d_model=32, depth=1, heads=2, keypoints=4, object_head=True)).eval()
+    images = torch.rand(2, 3, 64, 64)
+    _, objects = model(images, torch.ones(2, 16, dtype=torch.long), torch.zeros(2, 7), return_objects=True)
+    torch.testing.assert_close(model.locate(images), objects)

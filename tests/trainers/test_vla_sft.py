@@ -226,3 +226,22 @@ def test_a_field_added_since_the_run_started_does_not_block_resume(tmp_path, dat
     save_checkpoint(ckpt, state)
     with pytest.raises(ValueError, match="val_seed"):
         vla_sft.train(_config(tmp_path, dataset, steps=30))
+
+
+def test_object_data_frames_train_the_object_head_only(tmp_path, recorded_dataset, monkeypatch):
+    from sitcom_gym.policies.vla import CompactVLA
+
+    calls = []
+    original = CompactVLA.locate
+
+    def counting_locate(self, images):
+        calls.append(images.shape[0])
+        return original(self, images)
+
+    monkeypatch.setattr(CompactVLA, "locate", counting_locate)
+    cfg = _config(tmp_path, recorded_dataset, steps=6, keypoints=8, object_loss_weight=1.0,
+                  object_data=[str(recorded_dataset)], object_batch_size=5)
+    vla_sft.train(cfg)
+    assert calls == [5] * 6
+    with pytest.raises(ValueError, match="object_data is only used by the object loss"):
+        make_config(vla_sft.VLASFTConfig, {"object_data": [str(recorded_dataset)]})

@@ -1,0 +1,103 @@
+"""Behaviour cloning from privileged object positions: how far the demonstrations take a policy
+that does not have to find the objects in the image.
+
+A diagnostic for the compact VLA (issue 3): the same frames, filters and 256-bin action tokens
+as ``trainers/vla_sft.py``, but the input is the proprio state, the true source and target
+positions (replayed in the simulator), the offsets from the end effector to both and the task,
+through an MLP. Its greedy success is a reference for what the VLA loses to localisation.
+
+    python benchmarks/privileged_bc.py --data outputs/data/sim_demos --steps 4000 --episodes 6
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+
+def features(states, objects, instructions, tasks):
+    onehot = np.zeros((len(states), len(tasks)), np.float32)
+    onehot[np.arange(len(states)), [tasks.index(i) for i in instructions]] = 1
+    ee = states[:, :3]
+    return np.concatenate([states, objects, objects[:, :3] - ee, objects[:, 3:] - ee, onehot], 1).astype(np.float32)
+
+
+class PrivilegedPolicy:
+    """Greedy MLP policy reading the object positions from the env it acts in."""
+
+    def __init__(self, net, tokenizer, mean, std, tasks):
+        self.net, self.tokenizer, self.mean, self.std, self.tasks, self.env = net, tokenizer, mean, std, tasks, None
+
+    def reset(self):
+        pass
+
+    def act(self, obs):
+        import torch
+
+        poses = self.env.object_poses()
+        objects = np.concatenate([poses["source"][0], poses["target"][0]])[None]
+        x = (features(obs["state"][None], objects, [obs["instruction"]], self.tasks) - self.mean) / self.std
+        with torch.no_grad():
+            tokens = self.net(torch.from_numpy(x)).reshape(1, 7, -1).argmax(-1).numpy()
+        return self.tokenizer.decode(tokens)[0]
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", default="outputs/data/sim_demos")
+    parser.add_argument("--episodes-per-task", type=int, default=25)
+    parser.add_argument("--steps", type=int, default=4000)
+    parser.add_argument("--episodes", type=int, default=6, help="evaluation episodes per task and seed range")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[20000, 100000],
+                        help="first seeds of the evaluations (20000: the first training episodes' scenes)")
+    args = parser.parse_args(argv)
+
+    import torch
+
+    from sitcom_gym.envs import WidowXEnv
+    from sitcom_gym.policies.tokenizer import ActionTokenizer
+    from sitcom_gym.trainers.vla_sft import evaluate_policy, load_frames, token_loss
+
+    torch.set_num_threads(1)
+    torch.manual_seed(0)
+    frames = load_frames([args.data], args.episodes_per_task, drop_noops=True, trim_idle_tail=True,
+                         noop_translation=0.006, noop_rotation=0.06, gripper_lookahead=2, object_positions=True)
+    tokenizer = ActionTokenizer.fit(frames.actions)
+    tasks = sorted(set(frames.instructions))
+    x = features(frames.states, frames.objects, frames.instructions, tasks)
+    mean, std = x.mean(0), x.std(0) + 1e-3
+    inputs, targets = torch.from_numpy((x - mean) / std), torch.from_numpy(tokenizer.encode(frames.actions))
+    net = torch.nn.Sequential(torch.nn.Linear(x.shape[1], 256), torch.nn.GELU(), torch.nn.Linear(256, 256),
+                              torch.nn.GELU(), torch.nn.Linear(256, 7 * tokenizer.num_bins))
+    optimizer = torch.optim.AdamW(net.parameters(), 1e-3)
+    rng = np.random.default_rng(0)
+    for step in range(args.steps):
+        idx = torch.from_numpy(rng.integers(0, len(targets), 64))
+        loss = token_loss(net(inputs[idx]).reshape(-1, 7, tokenizer.num_bins), targets[idx], 2.0)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    print(f"{len(targets)} frames of {frames.num_episodes} episodes, {args.steps} steps, final loss {loss.item():.3f}")
+
+    policy = PrivilegedPolicy(net.eval(), tokenizer, mean, std, tasks)
+    original_reset = WidowXEnv.reset
+
+    def reset(env, *a, **k):  # the policy reads privileged positions from the env being evaluated
+        policy.env = env
+        return original_reset(env, *a, **k)
+
+    WidowXEnv.reset = reset
+    try:
+        for first in args.seeds:
+            result = evaluate_policy(policy, episodes_per_task=args.episodes, first_seed=first, show_progress=False)
+            cells = "  ".join(f"{t}: {100 * result[t]['success']:.0f}% / {100 * result[t]['partial_success']:.0f}%"
+                              for t in result if t != "mean")
+            print(f"seeds {first}..: {cells}  mean: {100 * result['mean']['success']:.1f}% / "
+                  f"{100 * result['mean']['partial_success']:.1f}% (success / partial)")
+    finally:
+        WidowXEnv.reset = original_reset
+
+
+if __name__ == "__main__":
+    main()
