@@ -11,7 +11,7 @@ noop_rotation: 0.06
 gripper_lookahead: 2
 run_dir: outputs/runs/vla_base
 export_path: sitcom_gym/checkpoints/vla_base.pt
-steps: 6000
+steps: 4000
 batch_size: 32
 lr: 0.001
 warmup_steps: 200
@@ -30,9 +30,9 @@ keypoints: 32
 # policy replays the mean motion (0% success in session 1's runs).
 object_loss_weight: 5.0
 dropout: 0.0
-eval_every: 3000
+eval_every: 4000
 eval_episodes_per_task: 3
 eval_domain: sim
 checkpoint_every: 250
 seed: 0
-threads: 1
+threads: 2

@@ -31,13 +31,13 @@ run_dir: outputs/runs/vla_sft
 export_path: sitcom_gym/checkpoints/vla_sft.pt
 steps: 3000
 batch_size: 32
-lr: 0.0003
+lr: 0.001
 label_sigma_bins: 2.0
 warmup_steps: 100
 shift_augment: 4
-eval_every: 1500
+eval_every: 3000
 eval_episodes_per_task: 3
 eval_domain: sim
 checkpoint_every: 250
 seed: 0
-threads: 1
+threads: 2

@@ -98,6 +98,12 @@ class CompactVLA(nn.Module):
                             if config.object_head else None)
         self.object_embed = (nn.Sequential(nn.Linear(2 * OBJECT_DIM, d), nn.GELU(), nn.Linear(d, d))
                              if config.object_head else None)
+        # A direct path from (objects, offsets, state, instruction) to the action logits, added to
+        # the transformer's: attention alone learned to use the offsets too slowly on 2 CPU cores
+        # (the policy kept replaying the mean motion past a well-localised object).
+        self.object_action = (nn.Sequential(nn.Linear(2 * OBJECT_DIM + STATE_DIM + d, 2 * d), nn.GELU(),
+                                            nn.Linear(2 * d, ACTION_DIM * config.num_bins))
+                              if config.object_head else None)
         self.patch_pos = nn.Parameter(torch.randn(1, num_patches, d) * 0.02)
         self.word_embed = nn.Embedding(config.vocab_size, d, padding_idx=0)
         self.word_pos = nn.Parameter(torch.randn(1, config.max_words, d) * 0.02)
@@ -158,7 +164,7 @@ class CompactVLA(nn.Module):
         """
         if return_objects and self.object_head is None:
             raise ValueError("This VLA has no object head (VLAConfig.object_head is False).")
-        objects = None
+        objects = offsets = None
         b = images.shape[0]
         x = images - 0.5
         if self.config.keypoints:
@@ -190,6 +196,10 @@ class CompactVLA(nn.Module):
         pad.append(torch.zeros(b, ACTION_DIM, dtype=torch.bool))
         hidden = self.encoder(torch.cat(parts, 1), src_key_padding_mask=torch.cat(pad, 1))
         logits = self.head(self.norm(hidden[:, -ACTION_DIM:]))
+        if self.object_action is not None:
+            direct = torch.cat([objects, offsets, state if state is not None else torch.zeros(b, STATE_DIM),
+                                text.mean(1)], 1)
+            logits = logits + self.object_action(direct).reshape(b, ACTION_DIM, -1)
         return (logits, objects) if return_objects else logits
 
 
