@@ -195,7 +195,10 @@ def load_frames(folders, episodes_per_task: int = 0, max_seed: int = 99_999, dro
 
     images, states, actions, instructions, objects, per_task = [], [], [], [], [], {}
     for folder in folders:
-        for path in list_episodes(folder):
+        paths = list_episodes(folder)
+        # Replaying for object positions takes ~10 ms a step the first time (then it is cached).
+        for path in (progress(paths, desc=f"object positions {Path(folder).name}", leave=False)
+                     if object_positions else paths):
             ep = read_episode(path)
             task = ep.meta.get("task", ep.instruction)
             if int(ep.meta.get("seed", 0)) > max_seed:
@@ -356,7 +359,7 @@ def train(cfg: VLASFTConfig) -> dict:
                          f"init_from {cfg.init_from!r} has none.")
     optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
 
-    start_step, train_seconds, losses = 0, 0.0, []
+    start_step, train_seconds, losses, object_losses = 0, 0.0, [], []
     if cfg.resume and ckpt_path.exists():
         saved = load_checkpoint(ckpt_path, expected_kind=RUN_KIND)
         _check_resumable(saved["config"], cfg, ckpt_path)
@@ -369,6 +372,7 @@ def train(cfg: VLASFTConfig) -> dict:
         start_step, train_seconds = int(saved["step"]), float(saved["train_seconds"])
         # The losses the next log line and the summary average over, as if never interrupted.
         losses = list(saved.get("recent_losses", []))
+        object_losses = list(saved.get("recent_object_losses", []))
     metrics = MetricsLog(run_dir / "metrics.jsonl", resume_step=start_step if start_step else None)
     atomic_write_text(run_dir / "config.json", json.dumps(config_dict(cfg), indent=1))
 
@@ -389,7 +393,8 @@ def train(cfg: VLASFTConfig) -> dict:
         save_checkpoint(ckpt_path, {"kind": RUN_KIND, "config": config_dict(cfg), "step": step,
                                     "train_seconds": train_seconds, "policy": policy.state_dict(meta=_meta(step)),
                                     "optimizer": optimizer.state_dict(),
-                                    "recent_losses": losses[-cfg.log_every:], "first_loss": first_loss})
+                                    "recent_losses": losses[-cfg.log_every:], "first_loss": first_loss,
+                                    "recent_object_losses": object_losses[-cfg.log_every:]})
 
     def _meta(step: int) -> dict:
         return {"name": "compact-vla", "trainer": "vla_sft", "config": config_dict(cfg), "step": step,
@@ -397,7 +402,6 @@ def train(cfg: VLASFTConfig) -> dict:
                 "episodes": frames.num_episodes}
 
     first_loss = saved.get("first_loss") if start_step else None
-    object_losses: list[float] = []
     bar = progress(range(start_step, cfg.steps), desc=f"vla_sft {run_dir.name}", initial=start_step, total=cfg.steps)
     for step in bar:
         tick = time.perf_counter()

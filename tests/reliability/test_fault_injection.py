@@ -103,14 +103,18 @@ def test_dynamics_training_resumes_bit_identically(reference, tmp_path, monkeypa
     assert len(keys) == len(set(keys)), "the resumed run logged some steps twice"
 
 
-def test_vla_sft_training_resumes_bit_identically(reference, tmp_path, monkeypatch):
+@pytest.mark.parametrize("object_loss", [False, True], ids=["plain", "object_head"])
+def test_vla_sft_training_resumes_bit_identically(reference, tmp_path, monkeypatch, object_loss):
     from sitcom_gym.trainers import vla_sft
     from sitcom_gym.trainers.common import make_config
+
+    extra = dict(keypoints=4, object_loss_weight=1.0, object_data=[str(reference)], object_batch_size=3) \
+        if object_loss else {}
 
     def cfg(out):
         return make_config(vla_sft.VLASFTConfig, dict(
             data=[str(reference)], run_dir=str(out), steps=12, batch_size=4, d_model=32, depth=1, heads=2,
-            patch_size=8, eval_every=0, checkpoint_every=4, log_every=3, warmup_steps=2, threads=1, seed=1))
+            patch_size=8, eval_every=0, checkpoint_every=4, log_every=3, warmup_steps=2, threads=1, seed=1, **extra))
 
     with single_torch_thread():
         vla_sft.train(cfg(tmp_path / "straight"))
