@@ -1,12 +1,12 @@
 """Behaviour cloning from privileged object positions: how far the demonstrations take a policy
 that does not have to find the objects in the image.
 
-A diagnostic for the compact VLA (issue 3): the same frames, filters and 256-bin action tokens
-as ``trainers/vla_sft.py``, but the input is the proprio state, the true source and target
+A diagnostic for the compact VLA (issue 3): the same demos, frame filters and 256-bin action
+tokens as the SFT config (``--config``, read through ``trainers/vla_sft.py``), but the input is the proprio state, the true source and target
 positions (replayed in the simulator), the offsets from the end effector to both and the task,
 through an MLP. Its greedy success is a reference for what the VLA loses to localisation.
 
-    python benchmarks/privileged_bc.py --data outputs/data/sim_demos --steps 4000 --episodes 6
+    python benchmarks/privileged_bc.py --config configs/vla_sft.yaml --steps 4000 --episodes 6
 """
 
 from __future__ import annotations
@@ -35,8 +35,9 @@ class PrivilegedPolicy:
     def act(self, obs):
         import torch
 
-        poses = self.env.object_poses()
-        objects = np.concatenate([poses["source"][0], poses["target"][0]])[None]
+        from sitcom_gym.data.replay import current_object_positions
+
+        objects = current_object_positions(self.env)[None]
         x = (features(obs["state"][None], objects, [obs["instruction"]], self.tasks) - self.mean) / self.std
         with torch.no_grad():
             tokens = self.net(torch.from_numpy(x)).reshape(1, 7, -1).argmax(-1).numpy()
@@ -45,8 +46,7 @@ class PrivilegedPolicy:
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", default="outputs/data/sim_demos")
-    parser.add_argument("--episodes-per-task", type=int, default=25)
+    parser.add_argument("--config", default="configs/vla_sft.yaml", help="SFT config whose data and filters to use")
     parser.add_argument("--steps", type=int, default=4000)
     parser.add_argument("--episodes", type=int, default=6, help="evaluation episodes per task and seed range")
     parser.add_argument("--seeds", type=int, nargs="+", default=[20000, 100000],
@@ -57,12 +57,14 @@ def main(argv=None):
 
     from sitcom_gym.envs import WidowXEnv
     from sitcom_gym.policies.tokenizer import ActionTokenizer
-    from sitcom_gym.trainers.vla_sft import evaluate_policy, load_frames, token_loss
+    from sitcom_gym.trainers.common import parse_config
+    from sitcom_gym.trainers.vla_sft import VLASFTConfig, evaluate_policy, load_frames, token_loss
 
     torch.set_num_threads(1)
     torch.manual_seed(0)
-    frames = load_frames([args.data], args.episodes_per_task, drop_noops=True, trim_idle_tail=True,
-                         noop_translation=0.006, noop_rotation=0.06, gripper_lookahead=2, object_positions=True)
+    cfg = parse_config(VLASFTConfig, ["--config", args.config])
+    frames = load_frames(cfg.data, cfg.episodes_per_task, cfg.max_seed, cfg.drop_noops, cfg.trim_idle_tail,
+                         cfg.noop_translation, cfg.noop_rotation, cfg.gripper_lookahead, object_positions=True)
     tokenizer = ActionTokenizer.fit(frames.actions)
     tasks = sorted(set(frames.instructions))
     x = features(frames.states, frames.objects, frames.instructions, tasks)
@@ -74,7 +76,7 @@ def main(argv=None):
     rng = np.random.default_rng(0)
     for step in range(args.steps):
         idx = torch.from_numpy(rng.integers(0, len(targets), 64))
-        loss = token_loss(net(inputs[idx]).reshape(-1, 7, tokenizer.num_bins), targets[idx], 2.0)
+        loss = token_loss(net(inputs[idx]).reshape(-1, 7, tokenizer.num_bins), targets[idx], cfg.label_sigma_bins)
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()

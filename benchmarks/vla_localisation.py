@@ -26,6 +26,7 @@ def main(argv=None):
     import torch
 
     from sitcom_gym import WIDOWX_TASKS
+    from sitcom_gym.data.replay import current_object_positions
     from sitcom_gym.envs import WidowXEnv
     from sitcom_gym.policies.adapters import load_policy
 
@@ -44,8 +45,8 @@ def main(argv=None):
                 images, words, state = policy.encode_observations(batch)
                 with torch.inference_mode():
                     estimate = policy.model.locate(images).numpy()[0] * std + mean
-                poses = env.object_poses()
-                source, target = poses["source"][0], poses["target"][0]
+                positions = current_object_positions(env)
+                source, target = positions[:3], positions[3:]
                 rows.append((np.linalg.norm(obs["state"][:3] - source), np.linalg.norm(estimate[:3] - source),
                              np.linalg.norm(estimate[3:] - target)))
                 obs, *_ = env.step(policy.act(obs))

@@ -25,7 +25,7 @@ class ScriptedExpert:
             as a fraction of the action bound; > 0 gives diverse and sometimes failing demos.
         seed: seed of the noise generator.
         max_step: largest translation per control step (m). The arm lags its controller
-            target by ~15% of a step, and that target is not observed, so fast moves make the
+            target, and that target is not observed, so fast moves make the
             demonstrations hard to imitate from images; slower moves keep the lag small.
     """
 

@@ -131,12 +131,9 @@ def config_changes(saved: dict, cfg, ignore=()) -> list[str]:
     """Fields of ``cfg`` whose value differs from a run's ``saved`` config dict.
 
     A field missing from ``saved`` counts as its default: a field added to the code since the
-    run was started, left at its default, does not stop the run from resuming.
+    run was started, left at its default, does not stop the run from resuming. (Trainer
+    configs give every field a default, so ``type(cfg)()`` is their defaults.)
     """
-    defaults = {f.name: f.default if f.default is not dataclasses.MISSING else f.default_factory()
-                for f in dataclasses.fields(cfg) if f.default is not dataclasses.MISSING
-                or f.default_factory is not dataclasses.MISSING}
+    before = {**config_dict(type(cfg)()), **saved}
     now = config_dict(cfg)
-    before = {k: (list(v) if isinstance(v, tuple) else v) for k, v in defaults.items()}
-    before.update(saved)
     return sorted(k for k in now if k not in ignore and before.get(k) != now[k])

@@ -38,11 +38,11 @@ def object_positions(episode) -> np.ndarray:
     env = WidowXEnv(episode.meta["task"], domain=episode.meta["domain"], image_size=int(episode.images.shape[1]))
     try:
         obs, _ = env.reset(seed=int(episode.meta["seed"]))
-        positions = [_positions(env)]
+        positions = [current_object_positions(env)]
         states = [obs["state"]]
         for action in episode.actions:
             obs, *_ = env.step(action)
-            positions.append(_positions(env))
+            positions.append(current_object_positions(env))
             states.append(obs["state"])
     finally:
         env.close()
@@ -53,8 +53,9 @@ def object_positions(episode) -> np.ndarray:
     return np.asarray(positions, np.float32)
 
 
-def _positions(env) -> np.ndarray:
-    poses = env.object_poses()
+def current_object_positions(env) -> np.ndarray:
+    """``(6,)`` source xyz then target xyz of a WidowX env now (privileged simulator state)."""
+    poses = env.unwrapped.object_poses()
     return np.concatenate([poses["source"][0], poses["target"][0]])
 
 

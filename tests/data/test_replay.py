@@ -20,15 +20,13 @@ def recorded():
     truth = []
 
     def act(obs):
-        poses = env.object_poses()
-        truth.append(np.concatenate([poses["source"][0], poses["target"][0]]))
+        truth.append(replay.current_object_positions(env))
         return expert.act(obs)
 
     from gymnasium.wrappers import TimeLimit
 
     episode = record_episode(TimeLimit(env, 24), act, seed=11, meta={"task": "put_carrot_on_plate", "domain": "bridge"})
-    poses = env.object_poses()
-    truth.append(np.concatenate([poses["source"][0], poses["target"][0]]))
+    truth.append(replay.current_object_positions(env))
     env.close()
     return episode, np.asarray(truth, np.float32)
 
