@@ -35,7 +35,7 @@ def main(argv=None):
     if policy.model.object_head is None:
         raise SystemExit(f"{args.policy} has no object head.")
     mean, std = np.tile(policy.state_mean[:3], 2), np.tile(policy.state_std[:3], 2)
-    rows = []  # (gripper-source distance, source error, target error) in m
+    rows, tasks, axis_errors = [], [], []  # rows: (gripper-source distance, source error, target error) in m
     for task, steps in WIDOWX_TASKS.values():
         env = WidowXEnv(task, domain="sim", image_size=policy.model.config.image_size)
         for i in range(args.episodes):
@@ -49,6 +49,8 @@ def main(argv=None):
                 source, target = positions[:3], positions[3:]
                 rows.append((np.linalg.norm(obs["state"][:3] - source), np.linalg.norm(estimate[:3] - source),
                              np.linalg.norm(estimate[3:] - target)))
+                tasks.append(task)
+                axis_errors.append(np.abs(estimate[:3] - source))
                 obs, *_ = env.step(policy.act(obs))
         env.close()
     rows = np.asarray(rows)
@@ -59,6 +61,12 @@ def main(argv=None):
         if sel.any():
             print(f"{name:>15s} {sel.sum():7d} {100 * np.median(rows[sel, 1]):9.2f} (med) "
                   f"{100 * np.median(rows[sel, 2]):9.2f} (med)")
+    tasks, axis_errors = np.asarray(tasks), np.asarray(axis_errors)
+    print(f"\n{'task':>24s} {'source error cm':>16s} {'|dx|, |dy|, |dz| cm (med)':>28s}")
+    for task in dict.fromkeys(tasks):
+        sel = tasks == task
+        dx, dy, dz = 100 * np.median(axis_errors[sel], 0)
+        print(f"{task:>24s} {100 * np.median(rows[sel, 1]):9.2f} (med) {dx:12.2f} {dy:6.2f} {dz:6.2f}")
 
 
 if __name__ == "__main__":

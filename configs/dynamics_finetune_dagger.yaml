@@ -1,6 +1,6 @@
 # World-model fine-tuning on in-domain sim episodes (expert demos + noisy rollouts incl. failures),
 # DAgger-style: unroll 4 steps on its own predictions, loss at every step; batch 8 x 4 steps = the
-# same 32 predicted frames per update as the one-step run. Starts from the pretrained base model (stage 2).
+# same 32 predicted frames per update as the one-step run. Starts from the pretrained base model (configs/dynamics_pretrain.yaml).
 # python -m sitcom_gym.trainers.dynamics --config configs/dynamics_finetune_dagger.yaml
 # Its data (the session-1 expert, up to 5 cm per step, hence --expert-max-step 0.05):
 #   python -m sitcom_gym.trainers.collect --out outputs/data/sim_mixed --domain sim --noise 0.15 \
@@ -9,7 +9,7 @@
 #       --seed 0 --expert-max-step 0.05
 data_dirs: [outputs/data/sim_mixed, outputs/data/sim_expert]
 out_dir: outputs/runs/dynamics_finetune_dagger
-init_checkpoint: outputs/runs/dynamics_pretrain_motion/model.pt
+init_checkpoint: outputs/runs/dynamics_pretrain/model.pt
 holdout_every: 10
 seed: 1
 num_threads: 1
@@ -26,4 +26,4 @@ perceptual: stlpips_alex_shift_tolerant
 perceptual_weight: 1.0
 perceptual_batch: 4
 perceptual_every: 8
-state_weight: 0.5
+state_weight: 2.0

@@ -34,7 +34,10 @@ batch_size: 32
 lr: 0.001
 label_sigma_bins: 2.0
 warmup_steps: 100
-shift_augment: 4
+# No random-shift augmentation: the camera is fixed, and a shifted frame moves every object by up to
+# ~2 cm in the image while its position label stays put (measured: median source error 2.40 -> 2.03 cm
+# on validation rollouts when the SFT run dropped it).
+shift_augment: 0
 eval_every: 3000
 eval_episodes_per_task: 3
 eval_domain: sim

@@ -71,6 +71,7 @@ class DynamicsTrainConfig:
     encoder_layers: int = 2
     decoder_layers: int = 2
     mlp_ratio: int = 2
+    composite: bool = True  # per-pixel mask gating the residual (see world_model/dynamics.py)
     # bookkeeping
     checkpoint_every: int = 250
     log_every: int = 25
@@ -116,7 +117,8 @@ def train(cfg: DynamicsTrainConfig) -> dict:
         model = PatchDynamicsModel.from_checkpoint(cfg.init_checkpoint, image_size=cfg.image_size).train()
     else:
         model = PatchDynamicsModel(DynamicsConfig(cfg.image_size, cfg.patch_size, cfg.dim, cfg.heads,
-                                                  cfg.encoder_layers, cfg.decoder_layers, cfg.mlp_ratio)).train()
+                                                  cfg.encoder_layers, cfg.decoder_layers, cfg.mlp_ratio,
+                                                  cfg.composite)).train()
     loss_fn = DynamicsLoss(cfg.l1_weight, cfg.perceptual_weight, cfg.state_weight, cfg.perceptual,
                            cfg.perceptual_batch, cfg.perceptual_every, cfg.motion_weight, cfg.mse_weight)
 

@@ -74,6 +74,8 @@ class VLASFTConfig:
     heads: int = 4
     use_state: bool = True
     keypoints: int = dataclasses.field(default=0, metadata={"help": "spatial-softmax keypoints token (0: none)"})
+    keypoint_upsample: int = dataclasses.field(default=1, metadata={
+        "help": "upsample the keypoint logits by this factor before the softmax (sub-cell positions)"})
     max_words: int = dataclasses.field(default=12, metadata={"help": "instruction length in words (cut/padded)"})
     dropout: float = 0.0
     object_loss_weight: float = dataclasses.field(default=0.0, metadata={
@@ -298,7 +300,8 @@ def build_policy(cfg: VLASFTConfig, frames: Frames):
     words = WordTokenizer.build(sorted(set(frames.instructions)), max_length=cfg.max_words)
     config = VLAConfig(image_size=int(frames.images.shape[1]), patch_size=cfg.patch_size, stem=cfg.stem, d_model=cfg.d_model,
                        depth=cfg.depth, heads=cfg.heads, vocab_size=max(len(words), 2), max_words=words.max_length,
-                       use_state=cfg.use_state, keypoints=cfg.keypoints, dropout=cfg.dropout,
+                       use_state=cfg.use_state, keypoints=cfg.keypoints,
+                       keypoint_upsample=cfg.keypoint_upsample, dropout=cfg.dropout,
                        object_head=cfg.object_loss_weight > 0)
     return VLAPolicy(CompactVLA(config), ActionTokenizer.fit(frames.actions), words,
                      state_mean=frames.states.mean(0), state_std=frames.states.std(0) + 1e-3, name="compact-vla")

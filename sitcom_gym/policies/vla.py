@@ -46,6 +46,10 @@ class VLAConfig:
     max_words: int = 16
     use_state: bool = True
     keypoints: int = 0  # > 0: add a token of this many spatial-softmax keypoints from the conv stem (x, y each)
+    # The keypoint logits come from the quarter-resolution features; > 1 upsamples them bilinearly by
+    # this factor before the softmax. A peaked softmax on the coarse grid snaps each keypoint to a
+    # 4-pixel cell (~2 cm on the table at 64 px); interpolated logits keep sub-cell positions.
+    keypoint_upsample: int = 1
     pool_text: bool = True  # one instruction token (position-aware mean of word embeddings) instead of one per word
     num_bins: int = 256
     dropout: float = 0.0
@@ -62,6 +66,8 @@ class VLAConfig:
             raise ValueError(f"The conv stem needs a power-of-two patch_size >= 2, got {self.patch_size}.")
         if self.keypoints and (self.stem != "conv" or self.patch_size < 4):
             raise ValueError("VLAConfig.keypoints needs the conv stem with patch_size >= 4.")
+        if self.keypoint_upsample < 1:
+            raise ValueError(f"VLAConfig.keypoint_upsample must be >= 1, got {self.keypoint_upsample}.")
         if self.object_head and not self.keypoints:
             raise ValueError("VLAConfig.object_head reads the keypoints: set keypoints > 0.")
         if self.image_size % self.patch_size:
@@ -89,7 +95,7 @@ class CompactVLA(nn.Module):
             # K learned features, the classic sample-efficient image encoder for visuomotor BC.
             mid = self.patch_embed[2].out_channels
             self.keypoint_conv = nn.Conv2d(mid, config.keypoints, 1)
-            side = config.image_size // 4
+            side = config.image_size // 4 * config.keypoint_upsample
             grid = torch.linspace(-1.0, 1.0, side)
             self.register_buffer("keypoint_grid", torch.stack(torch.meshgrid(grid, grid, indexing="ij"), -1).reshape(-1, 2),
                                  persistent=False)
@@ -135,7 +141,11 @@ class CompactVLA(nn.Module):
     def _keypoints(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Centred images -> (quarter-resolution features, (B, 2K) keypoint coordinates)."""
         quarter = self.patch_embed[:4](x)  # two stride-2 convolutions (+ GELU): H / 4
-        attention = torch.softmax(self.keypoint_conv(quarter).flatten(2), -1)  # (B, K, H/4 * W/4)
+        logits = self.keypoint_conv(quarter)
+        if self.config.keypoint_upsample > 1:
+            logits = nn.functional.interpolate(logits, scale_factor=self.config.keypoint_upsample, mode="bilinear",
+                                               align_corners=False)
+        attention = torch.softmax(logits.flatten(2), -1)  # (B, K, side * side)
         return quarter, (attention @ self.keypoint_grid).flatten(1)
 
     def locate(self, images: torch.Tensor) -> torch.Tensor:

@@ -8,6 +8,12 @@ An encoder-decoder transformer over image patches (paper, Section 3.1):
   embedding), self-attends, cross-attends to the encoder memory, and predicts a
   per-patch *residual* over the input frame and a delta for the 7-D proprio state.
 
+With ``composite`` (the default) the residual is gated per pixel: the decoder also predicts
+a mask ``m`` in (0, 1) and the next frame is ``input + m * residual``, a compositing mask as
+in Finn et al.'s video prediction. Only ~1.5% of the pixels change per step; without the
+mask the residual head adds noise to the static ones (measured: worse than copying the
+input frame), with it "unchanged" is one mask value away.
+
 The model is deterministic (no dropout, no sampling) and batched: one forward pass
 steps every candidate of a planning step at once. Public methods take uint8 frames
 ``(B, H, W, 3)``; the private ``_step`` works on float frames ``(B, 3, H, W)`` in
@@ -41,6 +47,7 @@ class DynamicsConfig:
     encoder_layers: int = 2
     decoder_layers: int = 2
     mlp_ratio: int = 2
+    composite: bool = True  # gate the residual with a predicted per-pixel mask (checkpoints before it: False)
 
     def validate(self) -> None:
         if self.image_size <= 0 or self.patch_size <= 0 or self.image_size % self.patch_size:
@@ -101,6 +108,9 @@ class PatchDynamicsModel(nn.Module):
         for head in (self.patch_head, self.state_head):
             nn.init.zeros_(head.weight)
             nn.init.zeros_(head.bias)
+        self.mask_head = nn.Linear(d, p * p) if config.composite else None  # one gate per pixel, all channels
+        if self.mask_head is not None:
+            nn.init.constant_(self.mask_head.bias, -3.0)  # mostly closed at the start (m ~ 0.05)
 
     # ------------------------------------------------------------------ public API
     @property
@@ -180,7 +190,11 @@ class PatchDynamicsModel(nn.Module):
         memory = self.encoder(torch.cat([tokens, act + self.type_embed[:, :1], st + self.type_embed[:, 1:]], dim=1))
         queries = torch.cat([tokens + act, self.state_query.expand(b, -1, -1) + act + st], dim=1)
         out = self.decoder(queries, memory)
-        next_patches = patches + self.patch_head(out[:, : self.num_patches])
+        residual = self.patch_head(out[:, : self.num_patches])
+        if self.mask_head is not None:
+            mask = torch.sigmoid(self.mask_head(out[:, : self.num_patches]))  # (B, N, p p)
+            residual = residual * mask.repeat(1, 1, 3)  # patch vectors are channel-major (c, p, p)
+        next_patches = patches + residual
         next_frames = self._unpatchify(next_patches)
         next_state = state + self.state_head(out[:, self.num_patches]) * self.state_std
         if clamp:
@@ -226,7 +240,9 @@ class PatchDynamicsModel(nn.Module):
             state, name = _load_file(Path(source)), str(source)
         if state.get("kind") != CHECKPOINT_KIND:
             raise ValueError(f"Checkpoint {name} is a {state.get('kind')!r} checkpoint, expected {CHECKPOINT_KIND!r}.")
-        config = DynamicsConfig(**state["config"])
+        saved = dict(state["config"])
+        saved.setdefault("composite", False)  # written before the mask existed
+        config = DynamicsConfig(**saved)
         if image_size is not None and int(image_size) != config.image_size:
             raise ValueError(f"Checkpoint {name} was trained on {config.image_size}x{config.image_size} frames, "
                              f"but {image_size}x{image_size} frames were requested.")

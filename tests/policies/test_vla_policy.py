@@ -154,3 +154,30 @@ def test_locate_matches_the_object_head_of_a_full_forward_pass():
     images = torch.rand(2, 3, 64, 64)
     _, objects = model(images, torch.ones(2, 16, dtype=torch.long), torch.zeros(2, 7), return_objects=True)
     torch.testing.assert_close(model.locate(images), objects)
+
+
+def test_upsampled_keypoints_resolve_positions_inside_a_coarse_cell():
+    """A sharp bump in the coarse logit map, moved by a fraction of a cell: the upsampled keypoint
+    follows it, the coarse one stays snapped to the nearest cell."""
+    from sitcom_gym.policies.vla import CompactVLA, VLAConfig
+
+    class Bump(torch.nn.Module):  # stands in for keypoint_conv: logits peaked at column `centre`
+        centre = 0.0
+
+        def forward(self, features):
+            cols = torch.arange(features.shape[-1], dtype=torch.float32)
+            return (-20.0 * (cols - self.centre) ** 2).expand(features.shape[0], 1, features.shape[-2], -1)
+
+    def keypoint_x(upsample, centre):
+        model = CompactVLA(VLAConfig(d_model=32, depth=1, heads=2, keypoints=1, keypoint_upsample=upsample)).eval()
+        model.keypoint_conv = Bump()
+        model.keypoint_conv.centre = centre
+        with torch.no_grad():
+            return model._keypoints(torch.zeros(1, 3, 64, 64))[1][0, 1].item()  # grid is (row, col): x second
+
+    coarse = keypoint_x(1, 7.6) - keypoint_x(1, 7.9)
+    fine = keypoint_x(4, 7.6) - keypoint_x(4, 7.9)
+    assert abs(coarse) < 0.01  # both bumps snap to cell 8
+    assert fine < -0.02  # 0.3 of a cell is ~0.04 of the [-1, 1] range
+    with pytest.raises(ValueError, match="keypoint_upsample"):
+        VLAConfig(keypoints=4, keypoint_upsample=0).validate()

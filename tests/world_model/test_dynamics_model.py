@@ -40,6 +40,31 @@ def test_identity_init_predicts_input_frame(frames):
     np.testing.assert_allclose(st, 1.0)
 
 
+def test_composite_mask_gates_the_residual(tiny_model, frames):
+    """A closed mask leaves every pixel as it was, whatever the residual head predicts."""
+    state, action = np.zeros((3, 7), np.float32), np.ones((3, 7), np.float32)
+    assert tiny_model.config.composite
+    moved = tiny_model.predict(frames, state, action)[0]
+    assert np.abs(moved.astype(int) - frames).max() > 0  # the fixture's residual head is not zero
+    with torch.no_grad():
+        tiny_model.mask_head.bias.fill_(-50.0)
+        tiny_model.mask_head.weight.zero_()
+    np.testing.assert_array_equal(tiny_model.predict(frames, state, action)[0], frames)
+
+
+def test_checkpoint_from_before_the_mask_loads_without_it(frames):
+    config = DynamicsConfig(image_size=32, patch_size=8, dim=32, heads=2, encoder_layers=1, decoder_layers=1,
+                            composite=False)
+    old = PatchDynamicsModel(config).eval()
+    torch.nn.init.normal_(old.patch_head.weight, std=0.05)
+    state = old.checkpoint_state()
+    del state["config"]["composite"]  # as written by the first release
+    loaded = PatchDynamicsModel.from_checkpoint(state)
+    assert loaded.mask_head is None and not loaded.config.composite
+    args = (frames, np.zeros((3, 7)), np.ones((3, 7)))
+    np.testing.assert_array_equal(loaded.predict(*args)[0], old.predict(*args)[0])
+
+
 def test_parameter_count_is_a_few_million_at_most():
     assert 1e5 < PatchDynamicsModel(DynamicsConfig()).num_parameters() < 3e6
 
