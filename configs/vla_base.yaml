@@ -16,10 +16,7 @@ batch_size: 32
 lr: 0.001
 warmup_steps: 200
 label_sigma_bins: 2.0
-# No random-shift augmentation: the camera is fixed, and a shifted frame moves every object by up to
-# ~2 cm in the image while its position label stays put (measured: median source error 2.40 -> 2.03 cm
-# on validation rollouts when the SFT run dropped it).
-shift_augment: 0
+shift_augment: 4
 patch_size: 16
 stem: conv
 max_words: 12
@@ -28,9 +25,6 @@ depth: 4
 heads: 4
 use_state: true
 keypoints: 32
-# Keypoint logits upsampled 4x before the spatial softmax: on the 16x16 grid a sharp keypoint snaps
-# to a 4-pixel cell, about 2 cm on the table.
-keypoint_upsample: 4
 # The object head: source/target positions (from a simulator replay of each episode) as an
 # auxiliary target. Without it the image encoder never learns where the objects are and the
 # policy replays the mean motion (0% success in session 1's runs).

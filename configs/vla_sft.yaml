@@ -7,7 +7,7 @@
 # No-op transitions are dropped, as OpenVLA drops no-op actions: each episode's idle tail (the expert
 # waiting once the task is done) and the steps where the expert only inches (moves below its own
 # noise level while it tests arrival). Kept, they are a fixed point where the greedy VLA stands still.
-# python -m sitcom_gym.trainers.vla_sft --config configs/vla_sft.yaml
+# python -m sitcom_gym.trainers.vla_sft --config configs/vla_sft.yaml   (shipped run: --threads 1, 18 min)
 data: [outputs/data/sim_demos]
 episodes_per_task: 25
 trim_idle_tail: true
@@ -29,14 +29,16 @@ object_loss_weight: 5.0
 object_data: [outputs/data/sim_scenes, outputs/data/sim_mixed, outputs/data/sim_expert]
 run_dir: outputs/runs/vla_sft
 export_path: sitcom_gym/checkpoints/vla_sft.pt
-steps: 3000
+# 6000 steps: same validation success as 3000 (14.1%), partial success 28.1 -> 48.4%.
+steps: 6000
 batch_size: 32
 lr: 0.001
 label_sigma_bins: 2.0
 warmup_steps: 100
-# No random-shift augmentation: the camera is fixed, and a shifted frame moves every object by up to
-# ~2 cm in the image while its position label stays put (measured: median source error 2.40 -> 2.03 cm
-# on validation rollouts when the SFT run dropped it).
+# No random-shift augmentation here: the sim camera is fixed, and a shifted frame moves every object
+# by up to ~2 cm in the image while its position label stays put (validation: median source error
+# 2.40 -> 2.03 cm, success 1.6 -> 14.1% on seeds 91000-91015). The base keeps its shift: a base
+# trained without it made a worse starting point (4.7%); see docs/RESULTS.md, issue 3.
 shift_augment: 0
 eval_every: 3000
 eval_episodes_per_task: 3

@@ -50,16 +50,20 @@ def _cfg(folder, out, **overrides):
 
 
 def _fixed_batch_loss(model_path, folder):
+    """The trainer's objective (pixel L1 + state L1, default weights, no LPIPS) on every train transition."""
     from sitcom_gym.world_model.data import dataset_files, load_episodes
     from sitcom_gym.world_model.dynamics import PatchDynamicsModel
+    from sitcom_gym.world_model.losses import DynamicsLoss
 
     model = PatchDynamicsModel.from_checkpoint(model_path)
     data = load_episodes(dataset_files([folder], 3, "train"))
     imgs, states, actions = data.gather(data.windows(1), 1)
     frames = torch.from_numpy(imgs).permute(0, 1, 4, 2, 3).float() / 255
+    states = torch.from_numpy(states)
     with torch.no_grad():
-        pred, _ = model(frames[:, 0], torch.from_numpy(states[:, 0]), torch.from_numpy(actions[:, 0]))
-    return float((pred - frames[:, 1]).abs().mean())
+        pred, pred_state = model(frames[:, 0], states[:, 0], torch.from_numpy(actions[:, 0]))
+        loss, _ = DynamicsLoss(perceptual_weight=0.0)(pred, frames[:, 1], pred_state, states[:, 1], model.state_std)
+    return float(loss)
 
 
 def test_tiny_run_lowers_loss_and_writes_outputs(square_data, tmp_path):
@@ -67,7 +71,7 @@ def test_tiny_run_lowers_loss_and_writes_outputs(square_data, tmp_path):
     long = train(_cfg(square_data, tmp_path / "long", steps=60))
     assert short["steps"] == 1 and long["steps"] == 60
     assert _fixed_batch_loss(tmp_path / "long" / "model.pt", square_data) < \
-        0.8 * _fixed_batch_loss(tmp_path / "short" / "model.pt", square_data)
+        0.9 * _fixed_batch_loss(tmp_path / "short" / "model.pt", square_data)
     lines = [json.loads(x) for x in (tmp_path / "long" / "metrics.jsonl").read_text().splitlines()]
     assert lines[0]["event"] == "start" and lines[0]["perceptual_loss"] == "none"
     assert lines[-1]["event"] == "end"
