@@ -44,7 +44,7 @@ def main(argv=None):
                 batch = {"image": obs["image"][None], "instruction": [obs["instruction"]], "state": obs["state"][None]}
                 images, words, state = policy.encode_observations(batch)
                 with torch.inference_mode():
-                    estimate = policy.model.locate(images).numpy()[0] * std + mean
+                    estimate = policy.model.locate(images, words).numpy()[0] * std + mean
                 positions = current_object_positions(env)
                 source, target = positions[:3], positions[3:]
                 rows.append((np.linalg.norm(obs["state"][:3] - source), np.linalg.norm(estimate[:3] - source),

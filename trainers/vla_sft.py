@@ -85,6 +85,8 @@ class VLASFTConfig:
         "help": "with object_loss_weight: extra episode folders whose frames train only the object head (their "
                 "actions are not imitated), e.g. policy rollouts: more scenes to learn localisation from"})
     object_batch_size: int = dataclasses.field(default=32, metadata={"help": "frames of object_data per step"})
+    object_text: bool = dataclasses.field(default=False, metadata={
+        "help": "the object head also reads the instruction (which object is the source)"})
     eval_every: int = dataclasses.field(default=1000, metadata={"help": "evaluate in the env every N steps (0: never)"})
     eval_episodes_per_task: int = 2
     eval_tasks: tuple[str, ...] = ALL_TASKS
@@ -302,7 +304,7 @@ def build_policy(cfg: VLASFTConfig, frames: Frames):
                        depth=cfg.depth, heads=cfg.heads, vocab_size=max(len(words), 2), max_words=words.max_length,
                        use_state=cfg.use_state, keypoints=cfg.keypoints,
                        keypoint_upsample=cfg.keypoint_upsample, dropout=cfg.dropout,
-                       object_head=cfg.object_loss_weight > 0)
+                       object_head=cfg.object_loss_weight > 0, object_text=cfg.object_text)
     return VLAPolicy(CompactVLA(config), ActionTokenizer.fit(frames.actions), words,
                      state_mean=frames.states.mean(0), state_std=frames.states.std(0) + 1e-3, name="compact-vla")
 
@@ -391,6 +393,7 @@ def train(cfg: VLASFTConfig) -> dict:
         extra = load_frames(cfg.object_data, max_seed=cfg.max_seed, object_positions=True)
         extra_images = torch.from_numpy(extra.images)
         extra_objects = torch.from_numpy(((extra.objects - xyz_mean) / xyz_std).astype(np.float32))
+        extra_words = torch.from_numpy(policy.word_tokenizer.encode(extra.instructions))
 
     def save(step: int) -> None:
         save_checkpoint(ckpt_path, {"kind": RUN_KIND, "config": config_dict(cfg), "step": step,
@@ -422,7 +425,7 @@ def train(cfg: VLASFTConfig) -> dict:
                 extra_batch = random_shift(extra_images[extra_idx].permute(0, 3, 1, 2).float().div_(255.0),
                                            cfg.shift_augment, rng)
                 object_loss = 0.5 * (object_loss + torch.nn.functional.smooth_l1_loss(
-                    model.locate(extra_batch), extra_objects[extra_idx]))
+                    model.locate(extra_batch, extra_words[extra_idx]), extra_objects[extra_idx]))
             loss = token_loss(logits, targets_all[idx], cfg.label_sigma_bins) + cfg.object_loss_weight * object_loss
         else:
             logits = model(images, words_all[idx], state)

@@ -58,6 +58,10 @@ class VLAConfig:
     # the image encoder localise what to reach for. Its prediction, and the offsets from the end
     # effector to both objects, form a token the action queries read.
     object_head: bool = False
+    # The object head also reads the pooled instruction embedding. Without it the head must infer
+    # from keypoint coordinates alone which blob is the source: measured, it confused the green
+    # and the yellow block of the stack task (5.8 cm source error along the line between them).
+    object_text: bool = False
 
     def validate(self) -> None:
         if self.stem not in ("conv", "patch"):
@@ -68,6 +72,8 @@ class VLAConfig:
             raise ValueError("VLAConfig.keypoints needs the conv stem with patch_size >= 4.")
         if self.keypoint_upsample < 1:
             raise ValueError(f"VLAConfig.keypoint_upsample must be >= 1, got {self.keypoint_upsample}.")
+        if self.object_text and not self.object_head:
+            raise ValueError("VLAConfig.object_text feeds the object head: set object_head too.")
         if self.object_head and not self.keypoints:
             raise ValueError("VLAConfig.object_head reads the keypoints: set keypoints > 0.")
         if self.image_size % self.patch_size:
@@ -100,7 +106,8 @@ class CompactVLA(nn.Module):
             self.register_buffer("keypoint_grid", torch.stack(torch.meshgrid(grid, grid, indexing="ij"), -1).reshape(-1, 2),
                                  persistent=False)
             self.keypoint_embed = nn.Sequential(nn.Linear(2 * config.keypoints, d), nn.GELU(), nn.Linear(d, d))
-        self.object_head = (nn.Sequential(nn.Linear(2 * config.keypoints, d), nn.GELU(), nn.Linear(d, OBJECT_DIM))
+        object_in = 2 * config.keypoints + (d if config.object_text else 0)
+        self.object_head = (nn.Sequential(nn.Linear(object_in, d), nn.GELU(), nn.Linear(d, OBJECT_DIM))
                             if config.object_head else None)
         self.object_embed = (nn.Sequential(nn.Linear(2 * OBJECT_DIM, d), nn.GELU(), nn.Linear(d, d))
                              if config.object_head else None)
@@ -148,15 +155,34 @@ class CompactVLA(nn.Module):
         attention = torch.softmax(logits.flatten(2), -1)  # (B, K, side * side)
         return quarter, (attention @ self.keypoint_grid).flatten(1)
 
-    def locate(self, images: torch.Tensor) -> torch.Tensor:
+    def _instruction(self, words: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Word ids -> (text tokens, their padding mask, one pooled (B, d) vector)."""
+        b = words.shape[0]
+        text = self.word_embed(words) + self.word_pos[:, : words.shape[1]]
+        if self.config.pool_text:
+            real = (words != 0).unsqueeze(-1).float()
+            text = self.text_proj((text * real).sum(1, keepdim=True) / real.sum(1, keepdim=True).clamp(min=1.0))
+            return text, torch.zeros(b, 1, dtype=torch.bool), text[:, 0]
+        return text, words == 0, text.mean(1)
+
+    def _objects(self, coords: torch.Tensor, pooled_text: torch.Tensor | None) -> torch.Tensor:
+        if self.config.object_text:
+            if pooled_text is None:
+                raise ValueError("This VLA's object head reads the instruction: pass its word ids.")
+            coords = torch.cat([coords, pooled_text], 1)
+        return self.object_head(coords)
+
+    def locate(self, images: torch.Tensor, words: torch.Tensor | None = None) -> torch.Tensor:
         """The object head alone: (B, 3, H, W) images in [0, 1] -> (B, 6) normalised object xyz.
 
         Cheaper than :meth:`forward` (only the first two convolutions run), so the trainer can
-        supervise localisation on extra frames that have no action labels.
+        supervise localisation on extra frames that have no action labels. ``words`` (B,
+        max_words) are needed when ``config.object_text``.
         """
         if self.object_head is None:
             raise ValueError("This VLA has no object head (VLAConfig.object_head is False).")
-        return self.object_head(self._keypoints(images - 0.5)[1])
+        pooled = self._instruction(words)[2] if (self.config.object_text and words is not None) else None
+        return self._objects(self._keypoints(images - 0.5)[1], pooled)
 
     def forward(self, images: torch.Tensor, words: torch.Tensor, state: torch.Tensor | None = None,
                 return_objects: bool = False):
@@ -177,11 +203,12 @@ class CompactVLA(nn.Module):
         objects = offsets = None
         b = images.shape[0]
         x = images - 0.5
+        text, text_pad, pooled_text = self._instruction(words)
         if self.config.keypoints:
             quarter, coords = self._keypoints(x)
             keypoints = self.keypoint_embed(coords).unsqueeze(1)
             if self.object_head is not None:
-                objects = self.object_head(coords)
+                objects = self._objects(coords, pooled_text)
                 ee = state[:, None, :3] if state is not None else torch.zeros(b, 1, 3)
                 offsets = (objects.reshape(b, 2, 3) - ee).flatten(1)  # end effector -> source, -> target
                 keypoints = torch.cat([keypoints, self.object_embed(torch.cat([objects, offsets], 1)).unsqueeze(1)], 1)
@@ -191,13 +218,6 @@ class CompactVLA(nn.Module):
         patches = x.flatten(2).transpose(1, 2) + self.patch_pos
         if self.config.keypoints:
             patches = torch.cat([patches, keypoints], 1)
-        text = self.word_embed(words) + self.word_pos[:, : words.shape[1]]
-        if self.config.pool_text:
-            real = (words != 0).unsqueeze(-1).float()
-            text = self.text_proj((text * real).sum(1, keepdim=True) / real.sum(1, keepdim=True).clamp(min=1.0))
-            text_pad = torch.zeros(b, 1, dtype=torch.bool)
-        else:
-            text_pad = words == 0
         parts, pad = [patches, text], [torch.zeros(b, patches.shape[1], dtype=torch.bool), text_pad]
         if self.state_embed is not None:
             parts.append(self.state_embed(state).unsqueeze(1))
@@ -208,7 +228,7 @@ class CompactVLA(nn.Module):
         logits = self.head(self.norm(hidden[:, -ACTION_DIM:]))
         if self.object_action is not None:
             direct = torch.cat([objects, offsets, state if state is not None else torch.zeros(b, STATE_DIM),
-                                text.mean(1)], 1)
+                                pooled_text], 1)
             logits = logits + self.object_action(direct).reshape(b, ACTION_DIM, -1)
         return (logits, objects) if return_objects else logits
 

@@ -156,6 +156,24 @@ def test_locate_matches_the_object_head_of_a_full_forward_pass():
     torch.testing.assert_close(model.locate(images), objects)
 
 
+def test_object_head_can_read_the_instruction():
+    """With object_text the same image gives different object estimates for different instructions."""
+    from sitcom_gym.policies.vla import CompactVLA, VLAConfig
+
+    torch.manual_seed(0)
+    model = CompactVLA(VLAConfig(d_model=32, depth=1, heads=2, keypoints=4, object_head=True, object_text=True)).eval()
+    images = torch.rand(1, 3, 64, 64).expand(2, -1, -1, -1)
+    words = torch.tensor([[1, 2, 0, 0], [3, 4, 5, 0]])
+    located = model.locate(images, words)
+    assert not torch.allclose(located[0], located[1])
+    _, objects = model(images, words, torch.zeros(2, 7), return_objects=True)
+    torch.testing.assert_close(located, objects)
+    with pytest.raises(ValueError, match="reads the instruction"):
+        model.locate(images)
+    with pytest.raises(ValueError, match="object_text feeds the object head"):
+        VLAConfig(keypoints=4, object_text=True).validate()
+
+
 def test_upsampled_keypoints_resolve_positions_inside_a_coarse_cell():
     """A sharp bump in the coarse logit map, moved by a fraction of a cell: the upsampled keypoint
     follows it, the coarse one stays snapped to the nearest cell."""

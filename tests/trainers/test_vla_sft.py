@@ -234,9 +234,9 @@ def test_object_data_frames_train_the_object_head_only(tmp_path, recorded_datase
     calls = []
     original = CompactVLA.locate
 
-    def counting_locate(self, images):
+    def counting_locate(self, images, words=None):
         calls.append(images.shape[0])
-        return original(self, images)
+        return original(self, images, words)
 
     monkeypatch.setattr(CompactVLA, "locate", counting_locate)
     cfg = _config(tmp_path, recorded_dataset, steps=6, keypoints=8, object_loss_weight=1.0,
