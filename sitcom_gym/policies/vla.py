@@ -49,6 +49,7 @@ class VLAConfig:
     # The keypoint logits come from the quarter-resolution features; > 1 upsamples them bilinearly by
     # this factor before the softmax. A peaked softmax on the coarse grid snaps each keypoint to a
     # 4-pixel cell (~2 cm on the table at 64 px); interpolated logits keep sub-cell positions.
+    # Tried at 4 for the shipped recipe: the keypoints stayed diffuse and localisation got worse.
     keypoint_upsample: int = 1
     pool_text: bool = True  # one instruction token (position-aware mean of word embeddings) instead of one per word
     num_bins: int = 256
