@@ -62,6 +62,7 @@ class VLAConfig:
     # The object head also reads the pooled instruction embedding. Without it the head must infer
     # from keypoint coordinates alone which blob is the source: measured, it confused the green
     # and the yellow block of the stack task (5.8 cm source error along the line between them).
+    # Tried once for the shipped recipe: worse in the same budget (docs/RESULTS.md, issue 3).
     object_text: bool = False
 
     def validate(self) -> None:
