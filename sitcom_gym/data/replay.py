@@ -62,12 +62,16 @@ def current_object_positions(env) -> np.ndarray:
 CACHE_NAME = "object_positions.npz"
 
 
+_LOADED_CACHES: dict = {}  # cache file -> (its mtime when read or written, {file name: positions})
+
+
 def cached_object_positions(path, episode) -> np.ndarray:
     """:func:`object_positions` of the episode file ``path``, cached beside it.
 
     The cache (``object_positions.npz`` in the episode's folder, one entry per file name,
     written atomically) saves the replay on the next run; an entry whose length does not fit
-    the episode is recomputed.
+    the episode is recomputed. Each cache file is read once per process (again only if another
+    process has rewritten it), so loading a folder of N episodes reads it once, not N times.
     """
     from pathlib import Path
 
@@ -75,14 +79,19 @@ def cached_object_positions(path, episode) -> np.ndarray:
 
     path = Path(path)
     cache_path = path.parent / CACHE_NAME
-    cache = {}
-    if cache_path.exists():
-        with np.load(cache_path) as stored:
-            cache = {k: stored[k] for k in stored.files}
+    mtime = cache_path.stat().st_mtime_ns if cache_path.exists() else None
+    loaded_mtime, cache = _LOADED_CACHES.get(cache_path, (None, None))
+    if cache is None or loaded_mtime != mtime:
+        cache = {}
+        if mtime is not None:
+            with np.load(cache_path) as stored:
+                cache = {k: stored[k] for k in stored.files}
+        _LOADED_CACHES[cache_path] = (mtime, cache)
     hit = cache.get(path.name)
     if hit is not None and hit.shape == (len(episode) + 1, 6):
         return hit
     cache[path.name] = object_positions(episode)
     with atomic_path(cache_path, suffix=".npz") as tmp:
         np.savez(tmp, **cache)
+    _LOADED_CACHES[cache_path] = (cache_path.stat().st_mtime_ns, cache)
     return cache[path.name]

@@ -64,3 +64,30 @@ def test_cache_is_written_and_reused(recorded, tmp_path, monkeypatch):
 
     monkeypatch.setattr(replay, "object_positions", no_replay)
     np.testing.assert_array_equal(replay.cached_object_positions(path, episode), truth)
+
+
+def test_cache_file_is_read_once_and_reread_after_another_writer(recorded, tmp_path, monkeypatch):
+    import os
+
+    episode, truth = recorded
+    path = write_episode(tmp_path / "episode_0.hdf5", episode)
+    replay.cached_object_positions(path, episode)  # writes the cache
+    replay._LOADED_CACHES.clear()  # as a fresh process
+    loads = []
+    real_load = np.load
+    monkeypatch.setattr(np, "load", lambda *a, **k: loads.append(a[0]) or real_load(*a, **k))
+    for _ in range(5):
+        np.testing.assert_array_equal(replay.cached_object_positions(path, episode), truth)
+    assert len(loads) == 1
+
+    # Another process adds an entry: the changed file is read again and its entry is used.
+    cache_file = tmp_path / replay.CACHE_NAME
+    with real_load(cache_file) as stored:
+        entries = {k: stored[k] for k in stored.files}
+    other = write_episode(tmp_path / "episode_1.hdf5", episode)
+    np.savez(cache_file, **entries, **{other.name: truth + 1.0})
+    stat = cache_file.stat()
+    os.utime(cache_file, ns=(stat.st_atime_ns, stat.st_mtime_ns + 10**9))
+    monkeypatch.setattr(replay, "object_positions", lambda _: (_ for _ in ()).throw(AssertionError("replayed")))
+    np.testing.assert_array_equal(replay.cached_object_positions(other, episode), truth + 1.0)
+    assert len(loads) == 2
