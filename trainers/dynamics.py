@@ -116,9 +116,9 @@ def train(cfg: DynamicsTrainConfig) -> dict:
     if cfg.init_checkpoint:
         model = PatchDynamicsModel.from_checkpoint(cfg.init_checkpoint, image_size=cfg.image_size).train()
     else:
-        model = PatchDynamicsModel(DynamicsConfig(cfg.image_size, cfg.patch_size, cfg.dim, cfg.heads,
-                                                  cfg.encoder_layers, cfg.decoder_layers, cfg.mlp_ratio,
-                                                  cfg.composite)).train()
+        # The architecture fields share their names with DynamicsConfig's.
+        arch = {f.name: getattr(cfg, f.name) for f in dataclasses.fields(DynamicsConfig)}
+        model = PatchDynamicsModel(DynamicsConfig(**arch)).train()
     loss_fn = DynamicsLoss(cfg.l1_weight, cfg.perceptual_weight, cfg.state_weight, cfg.perceptual,
                            cfg.perceptual_batch, cfg.perceptual_every, cfg.motion_weight, cfg.mse_weight)
 

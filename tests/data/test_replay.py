@@ -88,6 +88,9 @@ def test_cache_file_is_read_once_and_reread_after_another_writer(recorded, tmp_p
     np.savez(cache_file, **entries, **{other.name: truth + 1.0})
     stat = cache_file.stat()
     os.utime(cache_file, ns=(stat.st_atime_ns, stat.st_mtime_ns + 10**9))
-    monkeypatch.setattr(replay, "object_positions", lambda _: (_ for _ in ()).throw(AssertionError("replayed")))
+    def no_replay(_):
+        raise AssertionError("replayed although another writer cached it")
+
+    monkeypatch.setattr(replay, "object_positions", no_replay)
     np.testing.assert_array_equal(replay.cached_object_positions(other, episode), truth + 1.0)
     assert len(loads) == 2
