@@ -33,7 +33,7 @@ def main(argv=None):
     print("|---|" + "---|" * (len(ALL_TASKS) + 1))
     for name in args.policies:
         result = evaluate_policy(load_policy(name), episodes_per_task=args.episodes, first_seed=VALIDATION_SEED,
-                                 show_progress=False)
+                                 show_progress=True)
         cells = [f"{100 * result[k]['success']:.1f} ({100 * result[k]['partial_success']:.1f})"
                  for k in (*ALL_TASKS, "mean")]
         print(f"| {name} | " + " | ".join(cells) + " |", flush=True)
