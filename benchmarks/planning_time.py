@@ -11,7 +11,10 @@ are sampled beforehand, as the wrapper does) for:
 * World Model + learned reward: pure imagination, no simulator;
 * World Model + oracle: imagination, then every plan replayed in the simulator.
 
-Prints a Markdown table of the median over ``--repeats`` decisions and the machine load.
+Prints a Markdown table of the median over ``--repeats`` decisions and the machine load,
+then the arithmetic floor of the world-model planner: the FLOPs of one candidate step (one
+policy call and one dynamics step, counted) times n x horizon, over the machine's measured
+matmul throughput. A decision that is compute-bound cannot run faster than that floor.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ import statistics
 import time
 
 import numpy as np
+from flops import count_flops, matmul_gflops  # benchmarks/flops.py, beside this script
 
 
 def build_policy(name: str, env):
@@ -109,6 +113,17 @@ def main(argv=None):
                 model._step(frames, state, action)
         forward_cpu[n] = (time.process_time() - c0) / 5
 
+    # The floor: arithmetic per candidate step (policy on the imagined frame + one dynamics step).
+    from sitcom_gym.planning.base import replicate_observation
+
+    policy_flops = 0.0
+    if hasattr(policy, "encode_observations"):  # the VLA; a callable policy has no arithmetic to count
+        inputs = policy.encode_observations(replicate_observation(obs, 1))
+        policy_flops = count_flops(policy.model, lambda: policy.model(*inputs))
+    s = model.image_size
+    dynamics_flops = count_flops(model, lambda: model._step(torch.rand(1, 3, s, s), torch.zeros(1, 7), torch.zeros(1, 7)))
+    peak = matmul_gflops() * 1e9
+
     labels = {"envsim": "EnvSim (task reward)", "wm_learned": "World Model + learned reward",
               "wm_oracle": "World Model + oracle replay"}
     print(f"\nSeconds per planning decision, horizon {args.horizon}, median of {args.repeats} "
@@ -123,6 +138,20 @@ def main(argv=None):
     print(f"\nDynamics-model forward pass, CPU seconds per call: " + ", ".join(
         f"batch {n}: {t * 1000:.1f} ms" for n, t in forward_cpu.items())
           + f" (x{forward_cpu[counts[-1]] / forward_cpu[counts[0]]:.1f})")
+    # A decision steps the dynamics `horizon` times and calls the policy `horizon - 1` times (the
+    # first actions are given); the learned reward's one batched call is left out of the floor.
+    n_max = counts[-1]
+    step_flops = (args.horizon - 1) * policy_flops + args.horizon * dynamics_flops
+    floor = n_max * step_flops / peak
+    print(f"Arithmetic per candidate: policy {policy_flops / 1e6:.1f} MFLOP x {args.horizon - 1} + dynamics "
+          f"{dynamics_flops / 1e6:.1f} MFLOP x {args.horizon} = {step_flops / 1e9:.2f} GFLOP; matmul throughput "
+          f"{peak / 1e9:.0f} GFLOP/s ({args.threads} threads, 1024x1024), so a world-model decision at n={n_max} "
+          f"takes at least {floor:.3f} s")
+    if "wm_learned" in table:
+        budget = 3 * table["wm_learned"][counts[0]]
+        print(f"time(n={n_max}) / time(n={counts[0]}) < 3 with the learned reward needs n={n_max} under "
+              f"{budget:.3f} s: the floor is {'below' if floor < budget else 'above'} that, "
+              f"{floor / table['wm_learned'][counts[0]]:.2f} x time(n={counts[0]}) even at 100% of matmul peak")
     env.close()
     return table
 

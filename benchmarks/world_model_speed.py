@@ -22,31 +22,12 @@ import time
 
 import numpy as np
 import torch
-
-
-def matmul_gflops(size: int = 1024, repeats: int = 10) -> float:
-    a, b = torch.randn(size, size), torch.randn(size, size)
-    for _ in range(3):
-        a @ b
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        a @ b
-        best = min(best, time.perf_counter() - t0)
-    return 2 * size ** 3 / best / 1e9
+from flops import count_flops, matmul_gflops  # benchmarks/flops.py, beside this script
 
 
 def flops_per_frame(model) -> float:
-    from torch.utils.flop_counter import FlopCounterMode
-
-    # Counted in train mode: eval mode takes PyTorch's fused transformer fast path, which the
-    # counter does not see. Dropout is 0, so both modes do the same arithmetic.
     s = model.image_size
-    model.train()
-    with torch.no_grad(), FlopCounterMode(display=False) as counter:
-        model._step(torch.rand(1, 3, s, s), torch.zeros(1, 7), torch.zeros(1, 7))
-    model.eval()
-    return float(counter.get_total_flops())
+    return count_flops(model, lambda: model._step(torch.rand(1, 3, s, s), torch.zeros(1, 7), torch.zeros(1, 7)))
 
 
 def time_call(fn, repeats: int) -> float:

@@ -26,7 +26,22 @@ object_loss_weight: 5.0
 #   python -m sitcom_gym.trainers.collect --out outputs/data/sim_scenes --domain sim --noise 0.15 \
 #       --keep-failures true --episodes-per-task 100 --max-attempts-per-task 100 --seed 1000
 # (sim_mixed and sim_expert: see configs/dynamics_finetune.yaml).
-object_data: [outputs/data/sim_scenes, outputs/data/sim_mixed, outputs/data/sim_expert]
+# It also learns from the frames of an earlier SFT policy's own rollouts (DAgger for the object
+# head: greedy rollouts visit states the expert never shows, e.g. a gripper hovering beside the
+# object, where the session-3 head was 2-6 cm off). That earlier policy is this recipe without them:
+#   python -m sitcom_gym.trainers.vla_sft --config configs/vla_sft.yaml --threads 1 --object-loss smooth_l1 \
+#       --object-pretrain-steps 0 --object-data outputs/data/sim_scenes,outputs/data/sim_mixed,outputs/data/sim_expert \
+#       --run-dir outputs/runs/vla_sft_round0 --export-path ""
+#   python -m sitcom_gym.trainers.collect --out outputs/data/sim_vla_rollouts --domain sim \
+#       --policy outputs/runs/vla_sft_round0/policy.pt --keep-failures true --episodes-per-task 50 \
+#       --max-attempts-per-task 50 --seed 30000
+#   (the same with --temperature 1.0 --seed 31000 --out outputs/data/sim_vla_rollouts_t1)
+object_data: [outputs/data/sim_scenes, outputs/data/sim_mixed, outputs/data/sim_expert, outputs/data/sim_vla_rollouts,
+              outputs/data/sim_vla_rollouts_t1]
+# Localisation to a few millimetres takes far more steps than imitation: the object head is first
+# trained alone (a step of it costs ~1/4 of a full one), with an L1 loss.
+object_pretrain_steps: 12000
+object_loss: l1
 run_dir: outputs/runs/vla_sft
 export_path: sitcom_gym/checkpoints/vla_sft.pt
 # 6000 steps: same validation success as 3000 (14.1%), partial success 28.1 -> 48.4%.

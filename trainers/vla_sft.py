@@ -28,6 +28,7 @@ from sitcom_gym.trainers.common import (MetricsLog, atomic_write_bytes, atomic_w
 
 ALL_TASKS = ("put_carrot_on_plate", "put_spoon_on_towel", "stack_green_on_yellow", "put_eggplant_in_basket")
 RUN_KIND = "vla_sft_run"
+OBJECT_LOSSES = {"smooth_l1": "smooth_l1_loss", "l1": "l1_loss"}  # names in torch.nn.functional
 # Fields a resumed run may change; any other difference means a different run.
 RESUMABLE_CHANGES = {"steps", "eval_every", "eval_episodes_per_task", "eval_tasks", "checkpoint_every",
                      "log_every", "threads", "resume", "export_path", "evaluate_checkpoint", "final_eval_episodes",
@@ -85,6 +86,13 @@ class VLASFTConfig:
         "help": "with object_loss_weight: extra episode folders whose frames train only the object head (their "
                 "actions are not imitated), e.g. policy rollouts: more scenes to learn localisation from"})
     object_batch_size: int = dataclasses.field(default=32, metadata={"help": "frames of object_data per step"})
+    object_pretrain_steps: int = dataclasses.field(default=0, metadata={
+        "help": "with object_loss_weight: first train the object head alone (locate: the two first convolutions, "
+                "keypoints and head) for this many steps of batch_size demo + object_batch_size object_data frames, "
+                "about 4x cheaper than a full step; then the SFT steps"})
+    object_loss: str = dataclasses.field(default="smooth_l1", metadata={
+        "help": "'smooth_l1' or 'l1' (in normalised-state units, where errors of a few cm sit in smooth L1's "
+                "quadratic zone and their gradient fades; L1 keeps pulling)"})
     object_text: bool = dataclasses.field(default=False, metadata={
         "help": "the object head also reads the instruction (which object is the source)"})
     eval_every: int = dataclasses.field(default=1000, metadata={"help": "evaluate in the env every N steps (0: never)"})
@@ -120,6 +128,10 @@ class VLASFTConfig:
             raise ValueError(f"eval_seed must be >= 100000 (training data uses seeds < 100000), got {self.eval_seed}.")
         if not 90_000 <= self.val_seed < 100_000 - self.eval_episodes_per_task:
             raise ValueError(f"val_seed must leave its episodes within 90000-99999, got {self.val_seed}.")
+        if self.object_loss not in OBJECT_LOSSES:
+            raise ValueError(f"VLASFTConfig.object_loss must be one of {sorted(OBJECT_LOSSES)}, got {self.object_loss!r}.")
+        if self.object_pretrain_steps and self.object_loss_weight <= 0:
+            raise ValueError("object_pretrain_steps trains the object head: set object_loss_weight > 0.")
         if self.object_data and self.object_loss_weight <= 0:
             raise ValueError("object_data is only used by the object loss: set object_loss_weight > 0.")
         if self.max_seed >= 90_000:
@@ -343,6 +355,46 @@ def _check_resumable(saved: dict, cfg: VLASFTConfig, path: Path) -> None:
                          f"use another run_dir or --resume false.")
 
 
+def pretrain_object_head(cfg: VLASFTConfig, model, images, objects, words, extra, loss_fn) -> float:
+    """Trains the object head alone (``model.locate``) for ``cfg.object_pretrain_steps``: localisation
+    to a few millimetres needs many more steps than imitation does, and a locate step is cheap.
+
+    Each step: ``batch_size`` demo frames plus ``object_batch_size`` frames of ``extra`` (images,
+    objects, words of object_data), weighted half and half as in the SFT steps. Batches are drawn
+    from ``(seed, 1, step)``. Returns the seconds spent.
+    """
+    import torch
+
+    params = [p for name, p in model.named_parameters()
+              if name.startswith(("patch_embed.0.", "patch_embed.2.", "keypoint_conv.", "object_head."))]
+    optimizer = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+    schedule = dataclasses.replace(cfg, steps=cfg.object_pretrain_steps)
+    model.train()
+    tick = time.perf_counter()
+    bar = progress(range(cfg.object_pretrain_steps), desc="object head")
+    for step in bar:
+        rng = np.random.default_rng([cfg.seed, 1, step])  # the SFT steps draw from [seed, step]
+        idx = torch.from_numpy(rng.integers(0, len(objects), size=cfg.batch_size))
+        batch = random_shift(images[idx].permute(0, 3, 1, 2).float().div_(255.0), cfg.shift_augment, rng)
+        loss = loss_fn(model.locate(batch, words[idx]), objects[idx])
+        if extra is not None:
+            extra_images, extra_objects, extra_words = extra
+            extra_idx = torch.from_numpy(rng.integers(0, len(extra_objects), size=cfg.object_batch_size))
+            extra_batch = random_shift(extra_images[extra_idx].permute(0, 3, 1, 2).float().div_(255.0),
+                                       cfg.shift_augment, rng)
+            loss = 0.5 * (loss + loss_fn(model.locate(extra_batch, extra_words[extra_idx]), extra_objects[extra_idx]))
+        for group in optimizer.param_groups:
+            group["lr"] = learning_rate(schedule, step)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip)
+        optimizer.step()
+        if step % cfg.log_every == 0:
+            bar.set_postfix(object_loss=f"{loss.item():.4f}")
+    model.eval()
+    return time.perf_counter() - tick
+
+
 # ---------------------------------------------------------------------- main
 def train(cfg: VLASFTConfig) -> dict:
     """Runs the training described by ``cfg``; returns a summary (losses, time, evaluation)."""
@@ -395,6 +447,8 @@ def train(cfg: VLASFTConfig) -> dict:
         extra_objects = torch.from_numpy(((extra.objects - xyz_mean) / xyz_std).astype(np.float32))
         extra_words = torch.from_numpy(policy.word_tokenizer.encode(extra.instructions))
 
+    object_loss_fn = getattr(torch.nn.functional, OBJECT_LOSSES[cfg.object_loss])
+
     def save(step: int) -> None:
         save_checkpoint(ckpt_path, {"kind": RUN_KIND, "config": config_dict(cfg), "step": step,
                                     "train_seconds": train_seconds, "policy": policy.state_dict(meta=_meta(step)),
@@ -408,6 +462,11 @@ def train(cfg: VLASFTConfig) -> dict:
                 "episodes": frames.num_episodes}
 
     first_loss = saved.get("first_loss") if start_step else None
+    if cfg.object_pretrain_steps and not ckpt_path.exists():  # a run checkpoint exists only after this phase
+        train_seconds += pretrain_object_head(cfg, model, images_all, objects_all, words_all,
+                                              (extra_images, extra_objects, extra_words) if cfg.object_data else None,
+                                              object_loss_fn)
+        save(0)
     bar = progress(range(start_step, cfg.steps), desc=f"vla_sft {run_dir.name}", initial=start_step, total=cfg.steps)
     for step in bar:
         tick = time.perf_counter()
@@ -419,12 +478,12 @@ def train(cfg: VLASFTConfig) -> dict:
         state = states_all[idx] if model.config.use_state else None
         if cfg.object_loss_weight > 0:
             logits, objects = model(images, words_all[idx], state, return_objects=True)
-            object_loss = torch.nn.functional.smooth_l1_loss(objects, objects_all[idx])
+            object_loss = object_loss_fn(objects, objects_all[idx])
             if cfg.object_data:
                 extra_idx = torch.from_numpy(rng.integers(0, len(extra_objects), size=cfg.object_batch_size))
                 extra_batch = random_shift(extra_images[extra_idx].permute(0, 3, 1, 2).float().div_(255.0),
                                            cfg.shift_augment, rng)
-                object_loss = 0.5 * (object_loss + torch.nn.functional.smooth_l1_loss(
+                object_loss = 0.5 * (object_loss + object_loss_fn(
                     model.locate(extra_batch, extra_words[extra_idx]), extra_objects[extra_idx]))
             loss = token_loss(logits, targets_all[idx], cfg.label_sigma_bins) + cfg.object_loss_weight * object_loss
         else:

@@ -113,6 +113,8 @@ def test_config_validation_and_cli_help(capsys):
         make_config(vla_sft.VLASFTConfig, {"eval_seed": 5})
     with pytest.raises(ValueError, match="Unknown eval task"):
         make_config(vla_sft.VLASFTConfig, {"eval_tasks": ["open_drawer"]})
+    with pytest.raises(ValueError, match="object_loss must be one of.*'l2'"):
+        make_config(vla_sft.VLASFTConfig, {"object_loss": "l2"})
     with pytest.raises(SystemExit):
         vla_sft.main(["--help"])
     assert "--init-from" in capsys.readouterr().out
@@ -193,8 +195,10 @@ def recorded_dataset(tmp_path_factory):
     return folder
 
 
-def test_object_loss_is_trained_and_logged(tmp_path, recorded_dataset):
-    cfg = _config(tmp_path, recorded_dataset, steps=150, keypoints=8, object_loss_weight=1.0, lr=3e-3, log_every=25)
+@pytest.mark.parametrize("object_loss", ["smooth_l1", "l1"])
+def test_object_loss_is_trained_and_logged(tmp_path, recorded_dataset, object_loss):
+    cfg = _config(tmp_path, recorded_dataset, steps=150, keypoints=8, object_loss_weight=1.0, lr=3e-3, log_every=25,
+                  object_loss=object_loss)
     vla_sft.train(cfg)
     rows = [json.loads(r) for r in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
     object_losses = [r["object_loss"] for r in rows if "object_loss" in r]
@@ -245,3 +249,40 @@ def test_object_data_frames_train_the_object_head_only(tmp_path, recorded_datase
     assert calls == [5] * 6
     with pytest.raises(ValueError, match="object_data is only used by the object loss"):
         make_config(vla_sft.VLASFTConfig, {"object_data": [str(recorded_dataset)]})
+
+
+def test_object_pretraining_trains_only_the_object_path_and_is_not_redone_on_resume(tmp_path, recorded_dataset,
+                                                                                     monkeypatch):
+    from sitcom_gym.policies.vla import CompactVLA, VLAConfig
+
+    model = CompactVLA(VLAConfig(d_model=32, depth=1, heads=2, keypoints=8, object_head=True))
+    before = {k: v.clone() for k, v in model.state_dict().items()}
+    frames = vla_sft.load_frames([str(recorded_dataset)], object_positions=True)
+    images = torch.from_numpy(frames.images)
+    objects = torch.from_numpy((frames.objects - frames.objects.mean(0)) / (frames.objects.std(0) + 1e-2)).float()
+    words = torch.zeros(len(objects), 12, dtype=torch.long)
+    cfg = _config(tmp_path, recorded_dataset, keypoints=8, object_loss_weight=1.0, object_pretrain_steps=200,
+                  batch_size=8, lr=3e-3)
+
+    def error():
+        with torch.no_grad():
+            return float((model.locate(images.permute(0, 3, 1, 2).float() / 255) - objects).abs().mean())
+
+    start = error()
+    vla_sft.pretrain_object_head(cfg, model, images, objects, words, None, torch.nn.functional.l1_loss)
+    assert error() < 0.7 * start
+    changed = {k for k, v in model.state_dict().items() if not torch.equal(v, before[k])}
+    assert changed and all(k.startswith(("patch_embed.0.", "patch_embed.2.", "keypoint_conv.", "object_head."))
+                           for k in changed), changed
+
+    # In a run: the phase comes first, once; a resumed run does not redo it.
+    calls = []
+    original = vla_sft.pretrain_object_head
+    monkeypatch.setattr(vla_sft, "pretrain_object_head", lambda *a: calls.append(1) or original(*a))
+    vla_sft.train(_config(tmp_path, recorded_dataset, steps=4, keypoints=8, object_loss_weight=1.0,
+                          object_pretrain_steps=5))
+    vla_sft.train(_config(tmp_path, recorded_dataset, steps=8, keypoints=8, object_loss_weight=1.0,
+                          object_pretrain_steps=5))
+    assert calls == [1]
+    with pytest.raises(ValueError, match="object_pretrain_steps trains the object head"):
+        make_config(vla_sft.VLASFTConfig, {"object_pretrain_steps": 10})
