@@ -355,18 +355,28 @@ def _check_resumable(saved: dict, cfg: VLASFTConfig, path: Path) -> None:
                          f"use another run_dir or --resume false.")
 
 
+def object_data_loss(cfg: VLASFTConfig, model, object_data, rng: np.random.Generator, loss_fn):
+    """Object-head loss on ``cfg.object_batch_size`` random frames of ``object_data`` ((images,
+    objects, words) of the object_data folders), drawn from ``rng``."""
+    import torch
+
+    images, objects, words = object_data
+    idx = torch.from_numpy(rng.integers(0, len(objects), size=cfg.object_batch_size))
+    batch = random_shift(images[idx].permute(0, 3, 1, 2).float().div_(255.0), cfg.shift_augment, rng)
+    return loss_fn(model.locate(batch, words[idx]), objects[idx])
+
+
 def pretrain_object_head(cfg: VLASFTConfig, model, images, objects, words, extra, loss_fn) -> float:
     """Trains the object head alone (``model.locate``) for ``cfg.object_pretrain_steps``: localisation
     to a few millimetres needs many more steps than imitation does, and a locate step is cheap.
 
-    Each step: ``batch_size`` demo frames plus ``object_batch_size`` frames of ``extra`` (images,
-    objects, words of object_data), weighted half and half as in the SFT steps. Batches are drawn
+    Each step: ``batch_size`` demo frames plus, when ``extra`` (see :func:`object_data_loss`) is
+    given, ``object_batch_size`` object_data frames, weighted half and half as in the SFT steps. Batches are drawn
     from ``(seed, 1, step)``. Returns the seconds spent.
     """
     import torch
 
-    params = [p for name, p in model.named_parameters()
-              if name.startswith(("patch_embed.0.", "patch_embed.2.", "keypoint_conv.", "object_head."))]
+    params = model.locate_parameters()
     optimizer = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
     schedule = dataclasses.replace(cfg, steps=cfg.object_pretrain_steps)
     model.train()
@@ -378,11 +388,7 @@ def pretrain_object_head(cfg: VLASFTConfig, model, images, objects, words, extra
         batch = random_shift(images[idx].permute(0, 3, 1, 2).float().div_(255.0), cfg.shift_augment, rng)
         loss = loss_fn(model.locate(batch, words[idx]), objects[idx])
         if extra is not None:
-            extra_images, extra_objects, extra_words = extra
-            extra_idx = torch.from_numpy(rng.integers(0, len(extra_objects), size=cfg.object_batch_size))
-            extra_batch = random_shift(extra_images[extra_idx].permute(0, 3, 1, 2).float().div_(255.0),
-                                       cfg.shift_augment, rng)
-            loss = 0.5 * (loss + loss_fn(model.locate(extra_batch, extra_words[extra_idx]), extra_objects[extra_idx]))
+            loss = 0.5 * (loss + object_data_loss(cfg, model, extra, rng, loss_fn))
         for group in optimizer.param_groups:
             group["lr"] = learning_rate(schedule, step)
         optimizer.zero_grad(set_to_none=True)
@@ -441,12 +447,12 @@ def train(cfg: VLASFTConfig) -> dict:
     if frames.objects is not None:  # in the units of the normalised state's xyz (see VLAConfig.object_head)
         xyz_mean, xyz_std = np.tile(policy.state_mean[:3], 2), np.tile(policy.state_std[:3], 2)
         objects_all = torch.from_numpy(((frames.objects - xyz_mean) / xyz_std).astype(np.float32))
+    object_data = None  # (images, objects, words) of the object_data folders' frames
     if cfg.object_data:
         extra = load_frames(cfg.object_data, max_seed=cfg.max_seed, object_positions=True)
-        extra_images = torch.from_numpy(extra.images)
-        extra_objects = torch.from_numpy(((extra.objects - xyz_mean) / xyz_std).astype(np.float32))
-        extra_words = torch.from_numpy(policy.word_tokenizer.encode(extra.instructions))
-
+        object_data = (torch.from_numpy(extra.images),
+                       torch.from_numpy(((extra.objects - xyz_mean) / xyz_std).astype(np.float32)),
+                       torch.from_numpy(policy.word_tokenizer.encode(extra.instructions)))
     object_loss_fn = getattr(torch.nn.functional, OBJECT_LOSSES[cfg.object_loss])
 
     def save(step: int) -> None:
@@ -463,8 +469,7 @@ def train(cfg: VLASFTConfig) -> dict:
 
     first_loss = saved.get("first_loss") if start_step else None
     if cfg.object_pretrain_steps and not ckpt_path.exists():  # a run checkpoint exists only after this phase
-        train_seconds += pretrain_object_head(cfg, model, images_all, objects_all, words_all,
-                                              (extra_images, extra_objects, extra_words) if cfg.object_data else None,
+        train_seconds += pretrain_object_head(cfg, model, images_all, objects_all, words_all, object_data,
                                               object_loss_fn)
         save(0)
     bar = progress(range(start_step, cfg.steps), desc=f"vla_sft {run_dir.name}", initial=start_step, total=cfg.steps)
@@ -480,11 +485,7 @@ def train(cfg: VLASFTConfig) -> dict:
             logits, objects = model(images, words_all[idx], state, return_objects=True)
             object_loss = object_loss_fn(objects, objects_all[idx])
             if cfg.object_data:
-                extra_idx = torch.from_numpy(rng.integers(0, len(extra_objects), size=cfg.object_batch_size))
-                extra_batch = random_shift(extra_images[extra_idx].permute(0, 3, 1, 2).float().div_(255.0),
-                                           cfg.shift_augment, rng)
-                object_loss = 0.5 * (object_loss + object_loss_fn(
-                    model.locate(extra_batch, extra_words[extra_idx]), extra_objects[extra_idx]))
+                object_loss = 0.5 * (object_loss + object_data_loss(cfg, model, object_data, rng, object_loss_fn))
             loss = token_loss(logits, targets_all[idx], cfg.label_sigma_bins) + cfg.object_loss_weight * object_loss
         else:
             logits = model(images, words_all[idx], state)

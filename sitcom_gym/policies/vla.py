@@ -186,6 +186,17 @@ class CompactVLA(nn.Module):
         pooled = self._instruction(words)[2] if (self.config.object_text and words is not None) else None
         return self._objects(self._keypoints(images - 0.5)[1], pooled)
 
+    def locate_parameters(self) -> list[nn.Parameter]:
+        """The parameters :meth:`locate` depends on: the first two convolutions, the keypoint
+        convolution, the object head (and the instruction encoder with ``config.object_text``)."""
+        if self.object_head is None:
+            raise ValueError("This VLA has no object head (VLAConfig.object_head is False).")
+        modules = [self.patch_embed[:4], self.keypoint_conv, self.object_head]
+        if self.config.object_text:
+            modules += [self.word_embed, self.text_proj] if self.text_proj is not None else [self.word_embed]
+        params = [p for m in modules for p in m.parameters()]
+        return params + ([self.word_pos] if self.config.object_text else [])
+
     def forward(self, images: torch.Tensor, words: torch.Tensor, state: torch.Tensor | None = None,
                 return_objects: bool = False):
         """Action-token logits.

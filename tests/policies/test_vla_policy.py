@@ -199,3 +199,16 @@ def test_upsampled_keypoints_resolve_positions_inside_a_coarse_cell():
     assert fine < -0.02  # 0.3 of a cell is ~0.04 of the [-1, 1] range
     with pytest.raises(ValueError, match="keypoint_upsample"):
         VLAConfig(keypoints=4, keypoint_upsample=0).validate()
+
+
+@pytest.mark.parametrize("object_text", [False, True])
+def test_locate_parameters_are_exactly_what_locate_depends_on(object_text):
+    from sitcom_gym.policies.vla import CompactVLA, VLAConfig
+
+    model = CompactVLA(VLAConfig(d_model=32, depth=1, heads=2, keypoints=4, object_head=True, object_text=object_text))
+    words = torch.tensor([[1, 2, 3] + [0] * (model.config.max_words - 3)] * 2)
+    model.locate(torch.rand(2, 3, 64, 64), words).square().sum().backward()
+    used = {id(p) for p in model.parameters() if p.grad is not None and p.grad.abs().sum() > 0}
+    assert used == {id(p) for p in model.locate_parameters()}
+    with pytest.raises(ValueError, match="no object head"):
+        CompactVLA(VLAConfig(d_model=32, depth=1, heads=2)).locate_parameters()
