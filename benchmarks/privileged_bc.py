@@ -7,6 +7,7 @@ positions (replayed in the simulator), the offsets from the end effector to both
 through an MLP. Its greedy success is a reference for what the VLA loses to localisation.
 
     python benchmarks/privileged_bc.py --config configs/vla_sft.yaml --steps 4000 --episodes 6
+    python benchmarks/privileged_bc.py --seeds 91000 --episodes 8 --objects-from sft   # estimated positions
 """
 
 from __future__ import annotations
@@ -24,20 +25,33 @@ def features(states, objects, instructions, tasks):
 
 
 class PrivilegedPolicy:
-    """Greedy MLP policy reading the object positions from the env it acts in."""
+    """Greedy MLP policy reading the object positions from the env it acts in, or, with
+    ``locator`` (a VLA policy with an object head), its estimates from the camera image."""
 
-    def __init__(self, net, tokenizer, mean, std, tasks):
+    def __init__(self, net, tokenizer, mean, std, tasks, locator=None):
         self.net, self.tokenizer, self.mean, self.std, self.tasks, self.env = net, tokenizer, mean, std, tasks, None
+        self.locator = locator
 
     def reset(self):
         pass
 
-    def act(self, obs):
+    def objects(self, obs):
         import torch
 
         from sitcom_gym.data.replay import current_object_positions
 
-        objects = current_object_positions(self.env)[None]
+        if self.locator is None:
+            return current_object_positions(self.env)[None]
+        images, words, _ = self.locator.encode_observations(
+            {k: [v] if isinstance(v, str) else np.asarray(v)[None] for k, v in obs.items()})
+        with torch.no_grad():
+            estimate = self.locator.model.locate(images, words).numpy()
+        return estimate * np.tile(self.locator.state_std[:3], 2) + np.tile(self.locator.state_mean[:3], 2)
+
+    def act(self, obs):
+        import torch
+
+        objects = self.objects(obs)
         x = (features(obs["state"][None], objects, [obs["instruction"]], self.tasks) - self.mean) / self.std
         with torch.no_grad():
             tokens = self.net(torch.from_numpy(x)).reshape(1, 7, -1).argmax(-1).numpy()
@@ -51,6 +65,8 @@ def main(argv=None):
     parser.add_argument("--episodes", type=int, default=6, help="evaluation episodes per task and seed range")
     parser.add_argument("--seeds", type=int, nargs="+", default=[20000, 100000],
                         help="first seeds of the evaluations (20000: the first training episodes' scenes)")
+    parser.add_argument("--objects-from", default=None,
+                        help="evaluate with this VLA checkpoint's object-head estimates instead of the true positions")
     args = parser.parse_args(argv)
 
     import torch
@@ -82,7 +98,12 @@ def main(argv=None):
         optimizer.step()
     print(f"{len(targets)} frames of {frames.num_episodes} episodes, {args.steps} steps, final loss {loss.item():.3f}")
 
-    policy = PrivilegedPolicy(net.eval(), tokenizer, mean, std, tasks)
+    locator = None
+    if args.objects_from:
+        from sitcom_gym.policies.adapters import load_policy
+
+        locator = load_policy(args.objects_from)
+    policy = PrivilegedPolicy(net.eval(), tokenizer, mean, std, tasks, locator)
     original_reset = WidowXEnv.reset
 
     def reset(env, *a, **k):  # the policy reads privileged positions from the env being evaluated
