@@ -12,8 +12,8 @@ are sampled beforehand, as the wrapper does) for:
 * World Model + oracle: imagination, then every plan replayed in the simulator.
 
 Prints a Markdown table of the median over ``--repeats`` decisions and the machine load,
-then the arithmetic floor of the world-model planner: the FLOPs of one candidate step (one
-policy call and one dynamics step, counted) times n x horizon, over the machine's measured
+then the arithmetic floor of the world-model planner: the counted FLOPs of one candidate
+(horizon - 1 policy calls and horizon dynamics steps) times n, over the machine's measured
 matmul throughput. A decision that is compute-bound cannot run faster than that floor.
 """
 
