@@ -31,7 +31,7 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", default=",".join(FOLDERS), help="comma-separated episode folders")
     parser.add_argument("--init", default="base", help="checkpoint whose object head to start from ('base', 'sft', path)")
-    parser.add_argument("--loss", default="l1", choices=["l1", "smooth_l1"])
+    parser.add_argument("--loss", default="l1", help="'l1' or 'smooth_l1' (the trainer's object_loss)")
     parser.add_argument("--steps", type=int, default=3000)
     parser.add_argument("--batch-size", type=int, default=64)
     parser.add_argument("--lr", type=float, default=1e-3)
@@ -42,7 +42,10 @@ def main(argv=None):
     import torch
 
     from sitcom_gym.policies.adapters import load_policy
-    from sitcom_gym.trainers.vla_sft import load_frames
+    from sitcom_gym.trainers.vla_sft import OBJECT_LOSSES, load_frames
+
+    if args.loss not in OBJECT_LOSSES:
+        parser.error(f"--loss must be one of {sorted(OBJECT_LOSSES)}, got {args.loss!r}")
 
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
@@ -82,7 +85,7 @@ def main(argv=None):
 
     params = model.locate_parameters()
     optimizer = torch.optim.AdamW(params, lr=args.lr, weight_decay=0.01)
-    loss_fn = getattr(torch.nn.functional, {"l1": "l1_loss", "smooth_l1": "smooth_l1_loss"}[args.loss])
+    loss_fn = getattr(torch.nn.functional, OBJECT_LOSSES[args.loss])
     rng = np.random.default_rng(0)
     tick = time.perf_counter()
     report(0, 0.0)

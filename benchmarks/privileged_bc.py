@@ -39,11 +39,11 @@ class PrivilegedPolicy:
         import torch
 
         from sitcom_gym.data.replay import current_object_positions
+        from sitcom_gym.planning.base import replicate_observation
 
         if self.locator is None:
             return current_object_positions(self.env)[None]
-        images, words, _ = self.locator.encode_observations(
-            {k: [v] if isinstance(v, str) else np.asarray(v)[None] for k, v in obs.items()})
+        images, words, _ = self.locator.encode_observations(replicate_observation(obs, 1))
         with torch.no_grad():
             estimate = self.locator.model.locate(images, words).numpy()
         return estimate * np.tile(self.locator.state_std[:3], 2) + np.tile(self.locator.state_mean[:3], 2)
