@@ -51,10 +51,10 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
 
-    from sitcom_gym.world_model.dynamics import PatchDynamicsModel, load_packaged
+    from sitcom_gym.world_model.dynamics import DynamicsModel, load_packaged
     from sitcom_gym.world_model.env import WorldModelEnv
 
-    model = PatchDynamicsModel.from_checkpoint(args.checkpoint) if args.checkpoint else load_packaged("finetuned")
+    model = DynamicsModel.from_checkpoint(args.checkpoint) if args.checkpoint else load_packaged("finetuned")
     s = model.image_size
     gflops = matmul_gflops()
     fpf = flops_per_frame(model)

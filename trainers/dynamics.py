@@ -7,7 +7,8 @@ Three uses of one trainer, chosen by config (see ``configs/dynamics_*.yaml``):
   checkpoint (``init_checkpoint``);
 * **DAgger-style multi-step training**: ``l_train`` > 1 unrolls the model on its own
   predictions for ``l_train`` steps with a loss at every step (``l_train = 1`` is
-  plain one-step teacher forcing).
+  plain one-step teacher forcing). A ``curriculum`` lengthens the unroll in phases
+  (e.g. 1, then 3, then 6, then 10 steps), each with its own batch size and step count.
 
 Usage::
 
@@ -54,6 +55,9 @@ class DynamicsTrainConfig:
     warmup_steps: int = 100
     grad_clip: float = 1.0
     l_train: int = 1  # unroll length on own predictions (DAgger); 1 = one-step training
+    # Phases "UNROLL:BATCH:STEPS" run in order and replace (l_train, batch_size, steps) when given.
+    curriculum: tuple[str, ...] = ()
+    channels_last: bool = True  # conv models train ~20% faster on the CPU in this memory layout
     # loss
     l1_weight: float = 10.0
     perceptual: str = "stlpips_alex_shift_tolerant"
@@ -64,6 +68,7 @@ class DynamicsTrainConfig:
     motion_weight: float = 0.0  # >0: weight pixel L1 by 1 + w * |true frame change| (see losses.py)
     mse_weight: float = 0.0  # weight of an extra motion-weighted squared pixel error
     # model (ignored when init_checkpoint is given: its architecture is used)
+    arch: str = "patch_transformer"  # "patch_transformer" or "conv_film" (see world_model/dynamics.py)
     image_size: int = 64
     patch_size: int = 8
     dim: int = 96
@@ -72,6 +77,11 @@ class DynamicsTrainConfig:
     decoder_layers: int = 2
     mlp_ratio: int = 2
     composite: bool = True  # per-pixel mask gating the residual (see world_model/dynamics.py)
+    channels: int = 48  # conv_film widths and depths
+    encoder_blocks: int = 1
+    middle_blocks: int = 3
+    decoder_blocks: int = 2
+    cond_dim: int = 128
     # bookkeeping
     checkpoint_every: int = 250
     log_every: int = 25
@@ -83,6 +93,35 @@ class DynamicsTrainConfig:
             raise ValueError(f"steps and batch_size must be >= 1, got {self.steps}, {self.batch_size}.")
         if self.lr <= 0:
             raise ValueError(f"lr must be > 0, got {self.lr}.")
+        self.phases()  # checks the curriculum entries
+
+    def phases(self) -> list[tuple[int, int, int]]:
+        """(unroll length, batch size, steps) of every training phase, in order."""
+        if not self.curriculum:
+            return [(self.l_train, self.batch_size, self.steps)]
+        out = []
+        for entry in self.curriculum:
+            try:
+                length, batch, steps = (int(v) for v in str(entry).split(":"))
+            except ValueError:
+                raise ValueError(f"curriculum entry {entry!r} must read UNROLL:BATCH:STEPS, e.g. '3:16:2500'.") from None
+            if min(length, batch, steps) < 1:
+                raise ValueError(f"curriculum entry {entry!r}: unroll, batch and steps must be >= 1.")
+            out.append((length, batch, steps))
+        return out
+
+    @property
+    def total_steps(self) -> int:
+        return sum(steps for _, _, steps in self.phases())
+
+    def phase_at(self, step: int) -> tuple[int, int]:
+        """(unroll length, batch size) used at optimisation step ``step``."""
+        end = 0
+        for length, batch, steps in self.phases():
+            end += steps
+            if step < end:
+                return length, batch
+        return self.phases()[-1][:2]
 
 
 def lr_at(step: int, cfg: DynamicsTrainConfig, elapsed_s: float = 0.0) -> float:
@@ -93,7 +132,7 @@ def lr_at(step: int, cfg: DynamicsTrainConfig, elapsed_s: float = 0.0) -> float:
     """
     if step < cfg.warmup_steps:
         return cfg.lr * (step + 1) / cfg.warmup_steps
-    progress_frac = (step - cfg.warmup_steps) / max(1, cfg.steps - cfg.warmup_steps)
+    progress_frac = (step - cfg.warmup_steps) / max(1, cfg.total_steps - cfg.warmup_steps)
     if cfg.max_minutes:
         progress_frac = max(progress_frac, elapsed_s / (cfg.max_minutes * 60))
     return cfg.lr * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * min(1.0, progress_frac))))
@@ -104,7 +143,7 @@ def train(cfg: DynamicsTrainConfig) -> dict:
     import torch
 
     from sitcom_gym.world_model.data import dataset_files, load_episodes
-    from sitcom_gym.world_model.dynamics import DynamicsConfig, PatchDynamicsModel, unroll
+    from sitcom_gym.world_model.dynamics import DynamicsConfig, DynamicsModel, build_dynamics_model, unroll
     from sitcom_gym.world_model.losses import DynamicsLoss
 
     torch.set_num_threads(cfg.num_threads)
@@ -114,26 +153,29 @@ def train(cfg: DynamicsTrainConfig) -> dict:
 
     # ---- model: from scratch, from a base checkpoint, or resumed
     if cfg.init_checkpoint:
-        model = PatchDynamicsModel.from_checkpoint(cfg.init_checkpoint, image_size=cfg.image_size).train()
+        model = DynamicsModel.from_checkpoint(cfg.init_checkpoint, image_size=cfg.image_size).train()
     else:
         # The architecture fields share their names with DynamicsConfig's.
         arch = {f.name: getattr(cfg, f.name) for f in dataclasses.fields(DynamicsConfig)}
-        model = PatchDynamicsModel(DynamicsConfig(**arch)).train()
+        model = build_dynamics_model(DynamicsConfig(**arch)).train()
+    memory_format = torch.channels_last if cfg.channels_last else torch.contiguous_format
+    model = model.to(memory_format=memory_format)
     loss_fn = DynamicsLoss(cfg.l1_weight, cfg.perceptual_weight, cfg.state_weight, cfg.perceptual,
                            cfg.perceptual_batch, cfg.perceptual_every, cfg.motion_weight, cfg.mse_weight)
 
     # ---- data (the frame size is checked against the model's)
     files = dataset_files(cfg.data_dirs, cfg.holdout_every, "train", cfg.max_episodes)
-    data = load_episodes(files, image_size=model.image_size, min_steps=cfg.l_train)
+    longest = max(length for length, _, _ in cfg.phases())
+    data = load_episodes(files, image_size=model.image_size, min_steps=longest)
     if not cfg.init_checkpoint:
         model.set_state_stats(np.concatenate(data.states))
-    windows = data.windows(cfg.l_train)
+    windows = {length: data.windows(length) for length, _, _ in cfg.phases()}
 
-    optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay, foreach=True)
     start_step, elapsed_before = 0, 0.0
     if ckpt_path.exists():
         state = load_checkpoint(ckpt_path, expected_kind=TRAIN_KIND)
-        diff = config_changes(state["train_config"], cfg, ignore=("steps", "max_minutes"))
+        diff = config_changes(state["train_config"], cfg, ignore=("steps", "max_minutes", "curriculum"))
         if diff:
             raise ValueError(f"{ckpt_path} was written by a run with a different config (fields {diff}); "
                              f"use another out_dir or delete it.")
@@ -145,7 +187,8 @@ def train(cfg: DynamicsTrainConfig) -> dict:
     log = MetricsLog(out_dir / "metrics.jsonl", resume_step=start_step if start_step else None)
     if not start_step:
         log.log(step=0, event="start", perceptual_loss=loss_fn.perceptual_name, episodes=len(data),
-                transitions=data.num_transitions, windows=len(windows), parameters=model.num_parameters(),
+                transitions=data.num_transitions, windows={k: len(v) for k, v in windows.items()},
+                parameters=model.num_parameters(),
                 config=config_dict(cfg))
 
     def save(step: int, elapsed: float) -> None:
@@ -158,18 +201,21 @@ def train(cfg: DynamicsTrainConfig) -> dict:
     t0 = time.perf_counter()
     # A run resumed at its last step trains no more: its summary keeps the saved last loss terms.
     done, terms, window_terms = start_step, (state.get("last_terms", {}) if start_step else {}), {}
-    bar = progress(range(start_step, cfg.steps), initial=start_step, total=cfg.steps, desc="dynamics")
+    total = cfg.total_steps
+    bar = progress(range(start_step, total), initial=start_step, total=total, desc="dynamics")
     for step in bar:
+        length, batch_size = cfg.phase_at(step)
         lr = lr_at(step, cfg, elapsed_before + time.perf_counter() - t0)
         for group in optimizer.param_groups:
             group["lr"] = lr
         # One generator per step, so a resumed run draws exactly the batches an uninterrupted one does.
         rng = np.random.default_rng([cfg.seed, step])
-        pairs = windows[rng.integers(0, len(windows), cfg.batch_size)]
-        imgs, states, actions = data.gather(pairs, cfg.l_train)
+        pairs = windows[length][rng.integers(0, len(windows[length]), batch_size)]
+        imgs, states, actions = data.gather(pairs, length)
         frames = torch.from_numpy(imgs).permute(0, 1, 4, 2, 3).float().div_(255.0)  # (B, L+1, 3, H, W)
         states_t, actions_t = torch.from_numpy(states), torch.from_numpy(actions)
-        pred_frames, pred_states = unroll(model, frames[:, 0], states_t[:, 0], actions_t)
+        start = frames[:, 0].contiguous(memory_format=memory_format)
+        pred_frames, pred_states = unroll(model, start, states_t[:, 0], actions_t)
         loss, terms = loss_fn(pred_frames, frames[:, 1:], pred_states, states_t[:, 1:], model.state_std,
                               prev_frames=frames[:, :-1])
         optimizer.zero_grad(set_to_none=True)
@@ -180,9 +226,9 @@ def train(cfg: DynamicsTrainConfig) -> dict:
         elapsed = elapsed_before + time.perf_counter() - t0
         for key, value in terms.items():  # mean of each term since the last log line
             window_terms.setdefault(key, []).append(value)
-        if done % cfg.log_every == 0 or done == cfg.steps:
+        if done % cfg.log_every == 0 or done == total:
             means = {k: float(np.mean(v)) for k, v in window_terms.items()}
-            log.log(step=done, lr=lr, elapsed_s=elapsed, **means)
+            log.log(step=done, lr=lr, elapsed_s=elapsed, l_train=length, **means)
             bar.set_postfix(loss=f"{means['loss']:.4f}", l1=f"{means['l1']:.4f}")
             window_terms = {}
         if done % cfg.checkpoint_every == 0:
@@ -191,9 +237,11 @@ def train(cfg: DynamicsTrainConfig) -> dict:
             break
     elapsed = elapsed_before + time.perf_counter() - t0
     save(done, elapsed)
+    model = model.to(memory_format=torch.contiguous_format)
     save_checkpoint(out_dir / "model.pt", model.checkpoint_state(
         trained_steps=done, train_seconds=elapsed, perceptual_loss=loss_fn.perceptual_name,
-        l_train=cfg.l_train, data_dirs=list(cfg.data_dirs), init_checkpoint=cfg.init_checkpoint))
+        l_train=longest, curriculum=[list(p) for p in cfg.phases()], data_dirs=list(cfg.data_dirs),
+        transitions=data.num_transitions, init_checkpoint=cfg.init_checkpoint))
     summary = {"steps": done, "train_seconds": elapsed, "perceptual_loss": loss_fn.perceptual_name,
                "final_loss": terms.get("loss")}
     log.log(step=done, event="end", **summary)

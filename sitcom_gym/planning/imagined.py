@@ -26,15 +26,15 @@ from .rewards import LearnedReward, make_reward
 
 def load_world_model(world_model=None):
     """A dynamics model from ``None`` (shipped ``"finetuned"``), ``"base"``/``"finetuned"``, a path or a model."""
-    from sitcom_gym.world_model.dynamics import PatchDynamicsModel, load_packaged
+    from sitcom_gym.world_model.dynamics import DynamicsModel, load_packaged
 
     if world_model is None:
         return load_packaged("finetuned")
-    if isinstance(world_model, PatchDynamicsModel):
+    if isinstance(world_model, DynamicsModel):
         return world_model.eval()
     if isinstance(world_model, str) and world_model in ("base", "finetuned"):
         return load_packaged(world_model)
-    return PatchDynamicsModel.from_checkpoint(world_model)
+    return DynamicsModel.from_checkpoint(world_model)
 
 
 def make_world_model_env(env, world_model=None, reward_fn=None):

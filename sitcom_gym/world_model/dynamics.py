@@ -1,23 +1,29 @@
 """The learned dynamics model ``f_dyn(image, state, action) -> next image, next state``.
 
-An encoder-decoder transformer over image patches (paper, Section 3.1):
+Two architectures share one interface (:class:`DynamicsModel`), chosen by
+``DynamicsConfig.arch`` and stored in every checkpoint:
 
-* the **encoder** reads the current frame's patches plus one action token and one
-  proprio-state token, so every patch can see what the arm is told to do;
-* the **decoder** starts from the current frame's patch embeddings (plus the action
-  embedding), self-attends, cross-attends to the encoder memory, and predicts a
-  per-patch *residual* over the input frame and a delta for the 7-D proprio state.
+* ``"conv_film"`` (:class:`ConvDynamicsModel`, the shipped one): a convolutional U-Net
+  over the frame, space-to-depth by ``patch_size``, one stage at that resolution and one
+  at half of it, every residual block modulated (FiLM) by the normalised proprio state and
+  action. The next proprio state is predicted from the pooled bottleneck, and the decoder
+  blocks are modulated by that *predicted* state, so where the arm is drawn follows
+  where the state says it is. Coordinate channels let the network map a state to a
+  place in the frame. Output: a per-pixel change and a per-pixel mask, composited over the
+  input frame (``next = input + mask * change``).
+* ``"patch_transformer"`` (:class:`PatchDynamicsModel`): an encoder-decoder transformer
+  over image patches (paper, Section 3.1). The encoder reads the current frame's patches
+  plus one action and one state token; the decoder starts from the patch embeddings,
+  cross-attends to the encoder memory and predicts a per-patch residual (gated by a
+  per-pixel mask when ``composite``) and a state delta.
 
-With ``composite`` (the default) the residual is gated per pixel: the decoder also predicts
-a mask ``m`` in (0, 1) and the next frame is ``input + m * residual``, a compositing mask as
-in Finn et al.'s video prediction. Only ~1.5% of the pixels change per step; without the
-mask the residual head adds noise to the static ones (measured: worse than copying the
-input frame), with it "unchanged" is one mask value away.
+Only a few percent of the pixels change per step, so both predict a change over the
+input frame that starts at zero: an untrained model copies its input.
 
-The model is deterministic (no dropout, no sampling) and batched: one forward pass
-steps every candidate of a planning step at once. Public methods take uint8 frames
-``(B, H, W, 3)``; the private ``_step`` works on float frames ``(B, 3, H, W)`` in
-``[0, 1]`` so training and multi-step unrolls avoid quantisation.
+The models are deterministic and batched: one forward pass steps every candidate of a
+planning step at once. Public methods take uint8 frames ``(B, H, W, 3)``; ``forward``
+works on float frames ``(B, 3, H, W)`` in ``[0, 1]`` so training and multi-step unrolls
+avoid quantisation.
 """
 
 from __future__ import annotations
@@ -29,37 +35,66 @@ from typing import Sequence
 import numpy as np
 import torch
 from torch import nn
+from torch.nn import functional as F
 
 
 CHECKPOINT_KIND = "sitcom_dynamics"
+ARCHITECTURES = ("patch_transformer", "conv_film")
 STATE_DIM = 7
 ACTION_DIM = 7
 
 
 @dataclasses.dataclass
 class DynamicsConfig:
-    """Architecture of :class:`PatchDynamicsModel` (stored in every checkpoint)."""
+    """Architecture of a dynamics model (stored in every checkpoint).
 
+    ``image_size`` and ``patch_size`` serve both architectures (for ``conv_film`` the patch
+    size is the space-to-depth factor); the other fields belong to one of them.
+    """
+
+    arch: str = "patch_transformer"  # one of ARCHITECTURES (checkpoints before the field: patch_transformer)
     image_size: int = 64  # square frames, pixels per side
     patch_size: int = 8
+    # patch_transformer
     dim: int = 96
     heads: int = 4
     encoder_layers: int = 2
     decoder_layers: int = 2
     mlp_ratio: int = 2
     composite: bool = True  # gate the residual with a predicted per-pixel mask (checkpoints before it: False)
+    # conv_film
+    channels: int = 48  # width of the full-resolution stage; the half-resolution stage has twice as many
+    encoder_blocks: int = 1  # residual blocks before downsampling
+    middle_blocks: int = 3  # residual blocks at half resolution
+    decoder_blocks: int = 2  # residual blocks after upsampling (modulated by the predicted state)
+    cond_dim: int = 128  # width of the (state, action) conditioning vector
 
     def validate(self) -> None:
+        if self.arch not in ARCHITECTURES:
+            raise ValueError(f"Unknown dynamics architecture {self.arch!r}; choose one of {ARCHITECTURES}.")
         if self.image_size <= 0 or self.patch_size <= 0 or self.image_size % self.patch_size:
             raise ValueError(f"image_size {self.image_size} must be a positive multiple of patch_size {self.patch_size}.")
-        if self.dim % self.heads:
-            raise ValueError(f"dim {self.dim} must be divisible by heads {self.heads}.")
-        if min(self.encoder_layers, self.decoder_layers, self.mlp_ratio) < 1:
-            raise ValueError("encoder_layers, decoder_layers and mlp_ratio must be >= 1.")
+        if self.arch == "patch_transformer":
+            if self.dim % self.heads:
+                raise ValueError(f"dim {self.dim} must be divisible by heads {self.heads}.")
+            if min(self.encoder_layers, self.decoder_layers, self.mlp_ratio) < 1:
+                raise ValueError("encoder_layers, decoder_layers and mlp_ratio must be >= 1.")
+        else:
+            if (self.image_size // self.patch_size) % 2:
+                raise ValueError(f"conv_film halves the {self.image_size // self.patch_size}-cell grid "
+                                 f"(image_size / patch_size): it must be even.")
+            if self.channels < 8 or self.channels % 8 or self.cond_dim < 1:
+                raise ValueError(f"channels must be a multiple of 8 (got {self.channels}) and cond_dim >= 1 "
+                                 f"(got {self.cond_dim}).")
+            if min(self.encoder_blocks, self.middle_blocks, self.decoder_blocks) < 0:
+                raise ValueError("encoder_blocks, middle_blocks and decoder_blocks must be >= 0.")
 
 
-class PatchDynamicsModel(nn.Module):
-    """Encoder-decoder patch transformer predicting the next frame and proprio state.
+class DynamicsModel(nn.Module):
+    """What every dynamics model shares: normalisation buffers, uint8 I/O, checkpoints.
+
+    Subclasses implement ``forward(frames, state, action) -> (next_frames, next_state)`` on
+    float frames ``(B, 3, H, W)`` in [0, 1], unclamped.
 
     Args:
         config: architecture; ``config.image_size`` is the only frame size accepted.
@@ -68,15 +103,11 @@ class PatchDynamicsModel(nn.Module):
             measured on the training data (:meth:`set_state_stats`).
     """
 
-    def __init__(self, config: DynamicsConfig | None = None, action_scale: Sequence[float] | None = None,
+    def __init__(self, config: DynamicsConfig, action_scale: Sequence[float] | None = None,
                  state_mean: Sequence[float] | None = None, state_std: Sequence[float] | None = None):
         super().__init__()
-        self.config = config = config or DynamicsConfig()
+        self.config = config
         config.validate()
-        p, d = config.patch_size, config.dim
-        self.grid = config.image_size // p
-        self.num_patches = self.grid * self.grid
-        patch_dim = 3 * p * p
         if action_scale is None:
             from sitcom_gym.envs.base import ACTION_HIGH
 
@@ -86,31 +117,6 @@ class PatchDynamicsModel(nn.Module):
             state_mean if state_mean is not None else np.zeros(STATE_DIM), np.float32)))
         self.register_buffer("state_std", torch.as_tensor(np.asarray(
             state_std if state_std is not None else np.ones(STATE_DIM), np.float32)))
-
-        self.patch_embed = nn.Linear(patch_dim, d)
-        self.pos_embed = nn.Parameter(torch.randn(1, self.num_patches, d) * 0.02)
-        self.action_embed = nn.Sequential(nn.Linear(ACTION_DIM, d), nn.GELU(), nn.Linear(d, d))
-        self.state_embed = nn.Sequential(nn.Linear(STATE_DIM, d), nn.GELU(), nn.Linear(d, d))
-        self.type_embed = nn.Parameter(torch.randn(1, 2, d) * 0.02)  # action token, state token
-
-        def layer(kind):
-            return kind(d, config.heads, dim_feedforward=config.mlp_ratio * d, dropout=0.0,
-                        activation="gelu", batch_first=True, norm_first=True)
-
-        self.encoder = nn.TransformerEncoder(layer(nn.TransformerEncoderLayer), config.encoder_layers,
-                                             norm=nn.LayerNorm(d), enable_nested_tensor=False)
-        self.decoder = nn.TransformerDecoder(layer(nn.TransformerDecoderLayer), config.decoder_layers,
-                                             norm=nn.LayerNorm(d))
-        self.state_query = nn.Parameter(torch.randn(1, 1, d) * 0.02)
-        self.patch_head = nn.Linear(d, patch_dim)
-        self.state_head = nn.Linear(d, STATE_DIM)
-        # Start as the identity map (zero residual): the first gradient steps learn motion.
-        for head in (self.patch_head, self.state_head):
-            nn.init.zeros_(head.weight)
-            nn.init.zeros_(head.bias)
-        self.mask_head = nn.Linear(d, p * p) if config.composite else None  # one gate per pixel, all channels
-        if self.mask_head is not None:
-            nn.init.constant_(self.mask_head.bias, -3.0)  # mostly closed at the start (m ~ 0.05)
 
     # ------------------------------------------------------------------ public API
     @property
@@ -175,46 +181,6 @@ class PatchDynamicsModel(nn.Module):
         """float ``(B, 3, H, W)`` in [0, 1] -> uint8 ``(B, H, W, 3)``."""
         return (frames.detach().clamp(0, 1).mul(255).round().to(torch.uint8).permute(0, 2, 3, 1).numpy())
 
-    # ------------------------------------------------------------------ tensors
-    def forward(self, frames: torch.Tensor, state: torch.Tensor, action: torch.Tensor):
-        """One step on float frames ``(B, 3, H, W)`` in [0, 1]; returns unclamped predictions."""
-        return self._step(frames, state, action, clamp=False)
-
-    def _step(self, frames: torch.Tensor, state: torch.Tensor, action: torch.Tensor, clamp: bool = True):
-        b = frames.shape[0]
-        patches = self._patchify(frames)  # (B, N, 3 p p)
-        tokens = self.patch_embed(patches * 2.0 - 1.0) + self.pos_embed
-        act = self.action_embed(action / self.action_scale).unsqueeze(1)  # (B, 1, d)
-        norm_state = (state - self.state_mean) / self.state_std
-        st = self.state_embed(norm_state).unsqueeze(1)
-        memory = self.encoder(torch.cat([tokens, act + self.type_embed[:, :1], st + self.type_embed[:, 1:]], dim=1))
-        queries = torch.cat([tokens + act, self.state_query.expand(b, -1, -1) + act + st], dim=1)
-        out = self.decoder(queries, memory)
-        residual = self.patch_head(out[:, : self.num_patches])
-        if self.mask_head is not None:
-            mask = torch.sigmoid(self.mask_head(out[:, : self.num_patches]))  # (B, N, p p)
-            residual = residual * mask.repeat(1, 1, 3)  # patch vectors are channel-major (c, p, p)
-        next_patches = patches + residual
-        next_frames = self._unpatchify(next_patches)
-        next_state = state + self.state_head(out[:, self.num_patches]) * self.state_std
-        if clamp:
-            next_frames = next_frames.clamp(0.0, 1.0)
-        return next_frames, next_state
-
-    def _patchify(self, frames: torch.Tensor) -> torch.Tensor:
-        b, c, h, w = frames.shape
-        p, g = self.config.patch_size, self.grid
-        if h != self.config.image_size or w != self.config.image_size:
-            raise ValueError(f"Frames are {h}x{w}, this model takes {self.config.image_size}x{self.config.image_size}.")
-        x = frames.reshape(b, c, g, p, g, p).permute(0, 2, 4, 1, 3, 5)
-        return x.reshape(b, g * g, c * p * p)
-
-    def _unpatchify(self, patches: torch.Tensor) -> torch.Tensor:
-        b = patches.shape[0]
-        p, g = self.config.patch_size, self.grid
-        x = patches.reshape(b, g, g, 3, p, p).permute(0, 3, 1, 4, 2, 5)
-        return x.reshape(b, 3, g * p, g * p)
-
     # ------------------------------------------------------------------ checkpoints
     def checkpoint_state(self, **extra) -> dict:
         """The dict to pass to ``save_checkpoint`` (architecture, frame size, weights, extras)."""
@@ -222,8 +188,11 @@ class PatchDynamicsModel(nn.Module):
                 "image_size": self.config.image_size, "model": self.state_dict(), **extra}
 
     @classmethod
-    def from_checkpoint(cls, source: str | Path | dict, image_size: int | None = None) -> "PatchDynamicsModel":
+    def from_checkpoint(cls, source: str | Path | dict, image_size: int | None = None) -> "DynamicsModel":
         """Builds a model from a checkpoint path or dict, in eval mode.
+
+        The class is the one the checkpoint's ``config.arch`` names, whichever subclass
+        this is called on.
 
         Args:
             source: path written by the dynamics trainer, or the loaded dict.
@@ -242,13 +211,201 @@ class PatchDynamicsModel(nn.Module):
             raise ValueError(f"Checkpoint {name} is a {state.get('kind')!r} checkpoint, expected {CHECKPOINT_KIND!r}.")
         saved = dict(state["config"])
         saved.setdefault("composite", False)  # written before the mask existed
+        saved.setdefault("arch", "patch_transformer")  # written before the conv architecture existed
+        unknown = sorted(set(saved) - {f.name for f in dataclasses.fields(DynamicsConfig)})
+        if unknown:
+            raise ValueError(f"Checkpoint {name} has architecture fields this code does not know: {unknown}.")
         config = DynamicsConfig(**saved)
         if image_size is not None and int(image_size) != config.image_size:
             raise ValueError(f"Checkpoint {name} was trained on {config.image_size}x{config.image_size} frames, "
                              f"but {image_size}x{image_size} frames were requested.")
-        model = cls(config)
+        model = MODEL_CLASSES[config.arch](config)
         model.load_state_dict(state["model"])
         return model.eval()
+
+    # ------------------------------------------------------------------ tensors
+    def forward(self, frames: torch.Tensor, state: torch.Tensor, action: torch.Tensor):
+        """One step on float frames ``(B, 3, H, W)`` in [0, 1]; returns unclamped predictions."""
+        raise NotImplementedError
+
+    def _step(self, frames: torch.Tensor, state: torch.Tensor, action: torch.Tensor, clamp: bool = True):
+        next_frames, next_state = self(frames, state, action)
+        return (next_frames.clamp(0.0, 1.0) if clamp else next_frames), next_state
+
+    def _normalised_inputs(self, state: torch.Tensor, action: torch.Tensor):
+        return (state - self.state_mean) / self.state_std, action / self.action_scale
+
+
+class PatchDynamicsModel(DynamicsModel):
+    """Encoder-decoder patch transformer predicting the next frame and proprio state.
+
+    Args: as :class:`DynamicsModel`; ``config.arch`` must be ``"patch_transformer"``.
+    """
+
+    def __init__(self, config: DynamicsConfig | None = None, action_scale: Sequence[float] | None = None,
+                 state_mean: Sequence[float] | None = None, state_std: Sequence[float] | None = None):
+        config = config or DynamicsConfig()
+        super().__init__(config, action_scale, state_mean, state_std)
+        if config.arch != "patch_transformer":
+            raise ValueError(f"PatchDynamicsModel needs arch 'patch_transformer', got {config.arch!r}.")
+        p, d = config.patch_size, config.dim
+        self.grid = config.image_size // p
+        self.num_patches = self.grid * self.grid
+        patch_dim = 3 * p * p
+
+        self.patch_embed = nn.Linear(patch_dim, d)
+        self.pos_embed = nn.Parameter(torch.randn(1, self.num_patches, d) * 0.02)
+        self.action_embed = nn.Sequential(nn.Linear(ACTION_DIM, d), nn.GELU(), nn.Linear(d, d))
+        self.state_embed = nn.Sequential(nn.Linear(STATE_DIM, d), nn.GELU(), nn.Linear(d, d))
+        self.type_embed = nn.Parameter(torch.randn(1, 2, d) * 0.02)  # action token, state token
+
+        def layer(kind):
+            return kind(d, config.heads, dim_feedforward=config.mlp_ratio * d, dropout=0.0,
+                        activation="gelu", batch_first=True, norm_first=True)
+
+        self.encoder = nn.TransformerEncoder(layer(nn.TransformerEncoderLayer), config.encoder_layers,
+                                             norm=nn.LayerNorm(d), enable_nested_tensor=False)
+        self.decoder = nn.TransformerDecoder(layer(nn.TransformerDecoderLayer), config.decoder_layers,
+                                             norm=nn.LayerNorm(d))
+        self.state_query = nn.Parameter(torch.randn(1, 1, d) * 0.02)
+        self.patch_head = nn.Linear(d, patch_dim)
+        self.state_head = nn.Linear(d, STATE_DIM)
+        # Start as the identity map (zero residual): the first gradient steps learn motion.
+        for head in (self.patch_head, self.state_head):
+            nn.init.zeros_(head.weight)
+            nn.init.zeros_(head.bias)
+        self.mask_head = nn.Linear(d, p * p) if config.composite else None  # one gate per pixel, all channels
+        if self.mask_head is not None:
+            nn.init.constant_(self.mask_head.bias, -3.0)  # mostly closed at the start (m ~ 0.05)
+
+    def forward(self, frames: torch.Tensor, state: torch.Tensor, action: torch.Tensor):
+        """One step on float frames ``(B, 3, H, W)`` in [0, 1]; returns unclamped predictions."""
+        b = frames.shape[0]
+        patches = self._patchify(frames)  # (B, N, 3 p p)
+        tokens = self.patch_embed(patches * 2.0 - 1.0) + self.pos_embed
+        act = self.action_embed(action / self.action_scale).unsqueeze(1)  # (B, 1, d)
+        norm_state = (state - self.state_mean) / self.state_std
+        st = self.state_embed(norm_state).unsqueeze(1)
+        memory = self.encoder(torch.cat([tokens, act + self.type_embed[:, :1], st + self.type_embed[:, 1:]], dim=1))
+        queries = torch.cat([tokens + act, self.state_query.expand(b, -1, -1) + act + st], dim=1)
+        out = self.decoder(queries, memory)
+        residual = self.patch_head(out[:, : self.num_patches])
+        if self.mask_head is not None:
+            mask = torch.sigmoid(self.mask_head(out[:, : self.num_patches]))  # (B, N, p p)
+            residual = residual * mask.repeat(1, 1, 3)  # patch vectors are channel-major (c, p, p)
+        next_patches = patches + residual
+        next_frames = self._unpatchify(next_patches)
+        next_state = state + self.state_head(out[:, self.num_patches]) * self.state_std
+        return next_frames, next_state
+
+    def _patchify(self, frames: torch.Tensor) -> torch.Tensor:
+        b, c, h, w = frames.shape
+        p, g = self.config.patch_size, self.grid
+        if h != self.config.image_size or w != self.config.image_size:
+            raise ValueError(f"Frames are {h}x{w}, this model takes {self.config.image_size}x{self.config.image_size}.")
+        x = frames.reshape(b, c, g, p, g, p).permute(0, 2, 4, 1, 3, 5)
+        return x.reshape(b, g * g, c * p * p)
+
+    def _unpatchify(self, patches: torch.Tensor) -> torch.Tensor:
+        b = patches.shape[0]
+        p, g = self.config.patch_size, self.grid
+        x = patches.reshape(b, g, g, 3, p, p).permute(0, 3, 1, 4, 2, 5)
+        return x.reshape(b, 3, g * p, g * p)
+
+
+
+class _FiLMBlock(nn.Module):
+    """Pre-norm residual conv block whose second norm is scaled and shifted by a condition."""
+
+    def __init__(self, channels: int, cond_dim: int):
+        super().__init__()
+        self.norm1 = nn.GroupNorm(8, channels)
+        self.conv1 = nn.Conv2d(channels, channels, 3, padding=1)
+        self.norm2 = nn.GroupNorm(8, channels)
+        self.film = nn.Linear(cond_dim, 2 * channels)
+        self.conv2 = nn.Conv2d(channels, channels, 3, padding=1)
+        nn.init.zeros_(self.film.weight)
+        nn.init.zeros_(self.film.bias)
+
+    def forward(self, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+        h = self.conv1(F.silu(self.norm1(x)))
+        scale, shift = self.film(cond)[:, :, None, None].chunk(2, dim=1)
+        h = self.conv2(F.silu(self.norm2(h) * (1 + scale) + shift))
+        return x + h
+
+
+class ConvDynamicsModel(DynamicsModel):
+    """Convolutional U-Net with FiLM conditioning and a composited per-pixel change.
+
+    Args: as :class:`DynamicsModel`; ``config.arch`` must be ``"conv_film"``.
+    """
+
+    def __init__(self, config: DynamicsConfig | None = None, action_scale: Sequence[float] | None = None,
+                 state_mean: Sequence[float] | None = None, state_std: Sequence[float] | None = None):
+        config = config or DynamicsConfig(arch="conv_film", patch_size=4)
+        super().__init__(config, action_scale, state_mean, state_std)
+        if config.arch != "conv_film":
+            raise ValueError(f"ConvDynamicsModel needs arch 'conv_film', got {config.arch!r}.")
+        p, c, k = config.patch_size, config.channels, config.cond_dim
+        grid = config.image_size // p
+        ys, xs = torch.meshgrid(torch.linspace(-1, 1, grid), torch.linspace(-1, 1, grid), indexing="ij")
+        self.register_buffer("coords", torch.stack([xs, ys])[None], persistent=False)  # (1, 2, g, g)
+        self.cond = nn.Sequential(nn.Linear(STATE_DIM + ACTION_DIM, k), nn.SiLU(), nn.Linear(k, k))
+        self.stem = nn.Conv2d(3 * p * p + 2, c, 3, padding=1)
+        self.encoder = nn.ModuleList(_FiLMBlock(c, k) for _ in range(config.encoder_blocks))
+        self.down = nn.Conv2d(c, 2 * c, 3, stride=2, padding=1)
+        self.middle = nn.ModuleList(_FiLMBlock(2 * c, k) for _ in range(config.middle_blocks))
+        self.state_head = nn.Sequential(nn.Linear(2 * c + k, k), nn.SiLU(), nn.Linear(k, STATE_DIM))
+        # The decoder's condition adds the predicted next state to the current (state, action).
+        self.decoder_cond = nn.Sequential(nn.Linear(k + STATE_DIM, k), nn.SiLU(), nn.Linear(k, k))
+        self.up = nn.Conv2d(2 * c, c, 3, padding=1)
+        self.merge = nn.Conv2d(2 * c + 2, c, 1)  # upsampled bottleneck + skip + coordinates
+        self.decoder = nn.ModuleList(_FiLMBlock(c, k) for _ in range(config.decoder_blocks))
+        self.out_norm = nn.GroupNorm(8, c)
+        self.head = nn.Conv2d(c, 4 * p * p, 1)  # per pixel: 3 change channels + 1 mask logit
+        # Start as the identity map (zero change, mostly closed mask); the first steps learn motion.
+        nn.init.zeros_(self.head.weight)
+        nn.init.zeros_(self.head.bias)
+        with torch.no_grad():
+            self.head.bias[3 * p * p:] = -3.0
+        nn.init.zeros_(self.state_head[-1].weight)
+        nn.init.zeros_(self.state_head[-1].bias)
+
+    def forward(self, frames: torch.Tensor, state: torch.Tensor, action: torch.Tensor):
+        """One step on float frames ``(B, 3, H, W)`` in [0, 1]; returns unclamped predictions."""
+        b, _, h, w = frames.shape
+        if h != self.config.image_size or w != self.config.image_size:
+            raise ValueError(f"Frames are {h}x{w}, this model takes {self.config.image_size}x{self.config.image_size}.")
+        p = self.config.patch_size
+        norm_state, norm_action = self._normalised_inputs(state, action)
+        cond = self.cond(torch.cat([norm_state, norm_action], dim=1))
+        coords = self.coords.expand(b, -1, -1, -1)
+        x = self.stem(torch.cat([F.pixel_unshuffle(frames * 2.0 - 1.0, p), coords], dim=1))
+        for block in self.encoder:
+            x = block(x, cond)
+        skip = x
+        x = self.down(x)
+        for block in self.middle:
+            x = block(x, cond)
+        delta = self.state_head(torch.cat([x.mean(dim=(2, 3)), cond], dim=1))
+        next_state = state + delta * self.state_std
+        dec_cond = self.decoder_cond(torch.cat([cond, norm_state + delta], dim=1))
+        x = self.up(F.interpolate(x, scale_factor=2, mode="nearest"))
+        x = self.merge(torch.cat([x, skip, coords], dim=1))
+        for block in self.decoder:
+            x = block(x, dec_cond)
+        out = F.pixel_shuffle(self.head(F.silu(self.out_norm(x))), p)  # (B, 4, H, W)
+        change, mask = out[:, :3], torch.sigmoid(out[:, 3:])
+        return frames + mask * change, next_state
+
+
+MODEL_CLASSES = {"patch_transformer": PatchDynamicsModel, "conv_film": ConvDynamicsModel}
+
+
+def build_dynamics_model(config: DynamicsConfig, **kwargs) -> DynamicsModel:
+    """A fresh model of the architecture ``config.arch`` names (``kwargs`` as :class:`DynamicsModel`)."""
+    config.validate()
+    return MODEL_CLASSES[config.arch](config, **kwargs)
 
 
 def unroll(model: nn.Module, frames: torch.Tensor, state: torch.Tensor, actions: torch.Tensor,
@@ -277,12 +434,12 @@ def unroll(model: nn.Module, frames: torch.Tensor, state: torch.Tensor, actions:
     return torch.stack(out_frames, 1), torch.stack(out_states, 1)
 
 
-def load_packaged(name: str = "finetuned") -> PatchDynamicsModel:
+def load_packaged(name: str = "finetuned") -> DynamicsModel:
     """Loads a shipped checkpoint: ``"base"`` (bridge pretraining) or ``"finetuned"`` (sim)."""
     if name not in ("base", "finetuned"):
         raise ValueError(f"Unknown packaged dynamics model {name!r}; choose 'base' or 'finetuned'.")
     path = Path(__file__).resolve().parent.parent / "checkpoints" / f"dynamics_{name}.pt"
-    return PatchDynamicsModel.from_checkpoint(path)
+    return DynamicsModel.from_checkpoint(path)
 
 
 def _load_file(path: Path) -> dict:

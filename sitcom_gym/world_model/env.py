@@ -1,6 +1,6 @@
 """``WorldModelEnv``: the learned dynamics model as a TorchRL environment.
 
-A thin :class:`torchrl.envs.EnvBase` around :class:`PatchDynamicsModel`:
+A thin :class:`torchrl.envs.EnvBase` around a :class:`DynamicsModel`:
 
 * keys: ``"pixels"`` (H, W, 3) uint8, ``"state"`` (7,) float32, ``"action"`` (7,)
   bounded as the real task env's action space, ``("next", "reward")`` (..., 1), and
@@ -27,7 +27,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Composite, NonTensor, Unbounded
 from torchrl.envs import EnvBase
 
-from sitcom_gym.world_model.dynamics import ACTION_DIM, STATE_DIM, PatchDynamicsModel
+from sitcom_gym.world_model.dynamics import ACTION_DIM, STATE_DIM, DynamicsModel
 
 RewardFn = Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
 
@@ -47,7 +47,7 @@ class WorldModelEnv(EnvBase):
         # Not batch-locked (as torchrl's ModelBasedEnvBase): tensordicts of any batch shape step.
         return super().__new__(cls, *args, _inplace_update=False, _batch_locked=False, **kwargs)
 
-    def __init__(self, model: PatchDynamicsModel, action_low=None, action_high=None,
+    def __init__(self, model: DynamicsModel, action_low=None, action_high=None,
                  reward_fn: RewardFn | None = None, instruction: str = ""):
         super().__init__(device="cpu", batch_size=torch.Size([]))
         self.model = model.eval()
@@ -71,7 +71,7 @@ class WorldModelEnv(EnvBase):
         self.reward_spec = Unbounded((1,), dtype=torch.float32)
 
     @classmethod
-    def from_gym_env(cls, model: PatchDynamicsModel, env, reward_fn: RewardFn | None = None) -> "WorldModelEnv":
+    def from_gym_env(cls, model: DynamicsModel, env, reward_fn: RewardFn | None = None) -> "WorldModelEnv":
         """Copies the action bounds of a real (gymnasium) task env and checks its frame size."""
         space = env.action_space
         img_shape = env.observation_space["image"].shape

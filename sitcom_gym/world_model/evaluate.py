@@ -32,7 +32,7 @@ import numpy as np
 import torch
 
 from sitcom_gym.world_model.data import dataset_files, load_episodes
-from sitcom_gym.world_model.dynamics import PatchDynamicsModel, unroll
+from sitcom_gym.world_model.dynamics import DynamicsModel, unroll
 
 COPY = "copy_input_frame"
 
@@ -54,11 +54,11 @@ def _frames(imgs: np.ndarray) -> torch.Tensor:
 
 
 def _to_uint8(frames: torch.Tensor) -> np.ndarray:
-    return PatchDynamicsModel.tensor_to_frames(frames)
+    return DynamicsModel.tensor_to_frames(frames)
 
 
 @torch.no_grad()
-def one_step_predictions(model: PatchDynamicsModel, imgs, states, actions, chunk: int = 64) -> np.ndarray:
+def one_step_predictions(model: DynamicsModel, imgs, states, actions, chunk: int = 64) -> np.ndarray:
     """uint8 next-frame predictions for a batch of held-out transitions."""
     out = []
     for i in range(0, len(imgs), chunk):
@@ -69,7 +69,7 @@ def one_step_predictions(model: PatchDynamicsModel, imgs, states, actions, chunk
 
 
 @torch.no_grad()
-def open_loop(model: PatchDynamicsModel, imgs0, states0, actions) -> np.ndarray:
+def open_loop(model: DynamicsModel, imgs0, states0, actions) -> np.ndarray:
     """uint8 frames (B, L, H, W, 3) of an open-loop rollout from the first frames."""
     frames, _ = unroll(model, _frames(imgs0), torch.from_numpy(states0), torch.from_numpy(actions))
     b, l = frames.shape[:2]
@@ -192,7 +192,7 @@ def main(argv=None) -> dict:
     torch.set_num_threads(args.threads)
 
     paths = _parse_models(args.model)
-    models = {name: PatchDynamicsModel.from_checkpoint(path) for name, path in paths.items()}
+    models = {name: DynamicsModel.from_checkpoint(path) for name, path in paths.items()}
     sizes = {m.image_size for m in models.values()}
     if len(sizes) != 1:
         raise ValueError(f"Models take different frame sizes {sorted(sizes)}; evaluate them separately.")

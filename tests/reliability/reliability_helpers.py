@@ -5,22 +5,7 @@ The benchmarks in ``benchmarks/`` hold the one implementation of each reliabilit
 them, the benchmarks the full counts.
 """
 
-import importlib.util
-import sys
-from pathlib import Path
-
-BENCHMARKS = Path(__file__).resolve().parents[2] / "benchmarks"
-
-
-def load_benchmark(name: str):
-    """Imports ``benchmarks/<name>.py`` as a module (once)."""
-    key = f"sitcom_benchmarks_{name}"
-    if key not in sys.modules:
-        spec = importlib.util.spec_from_file_location(key, BENCHMARKS / f"{name}.py")
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[key] = module
-        spec.loader.exec_module(module)
-    return sys.modules[key]
+from benchmark_loader import BENCHMARKS, load_benchmark  # noqa: F401  (re-exported)
 
 
 def single_torch_thread():

@@ -107,3 +107,41 @@ def test_config_rejects_bad_values(square_data, tmp_path):
         _cfg(square_data, tmp_path, l_train=0)
     with pytest.raises(ValueError, match="Unknown config key"):
         _cfg(square_data, tmp_path, unroll=3)
+
+
+def test_curriculum_runs_its_phases_and_a_killed_run_resumes_bit_identically(square_data, tmp_path, monkeypatch):
+    import sitcom_gym.world_model.dynamics as dynamics
+
+    conv = dict(arch="conv_film", patch_size=4, channels=8, encoder_blocks=1, middle_blocks=1, decoder_blocks=1,
+                cond_dim=8, checkpoint_every=2, log_every=2)
+    cfg = _cfg(square_data, tmp_path / "killed", curriculum=["1:8:4", "3:4:4"], **conv)
+    assert cfg.total_steps == 8 and cfg.phase_at(3) == (1, 8) and cfg.phase_at(4) == (3, 4)
+    real_unroll, calls = dynamics.unroll, []
+
+    def dying_unroll(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 7:  # step 7 of 8, after the checkpoint of step 6 (phase 2)
+            raise KeyboardInterrupt
+        return real_unroll(*args, **kwargs)
+
+    monkeypatch.setattr(dynamics, "unroll", dying_unroll)
+    with pytest.raises(KeyboardInterrupt):
+        train(cfg)
+    monkeypatch.setattr(dynamics, "unroll", real_unroll)
+    assert train(cfg)["steps"] == 8
+    lines = [json.loads(x) for x in (tmp_path / "killed" / "metrics.jsonl").read_text().splitlines()]
+    assert {x["l_train"] for x in lines if "event" not in x} == {1, 3}
+    ckpt = torch.load(tmp_path / "killed" / "model.pt", weights_only=False)
+    assert ckpt["config"]["arch"] == "conv_film" and ckpt["curriculum"] == [[1, 8, 4], [3, 4, 4]]
+    train(_cfg(square_data, tmp_path / "straight", curriculum=["1:8:4", "3:4:4"], **conv))
+    straight = torch.load(tmp_path / "straight" / "model.pt", weights_only=False)["model"]
+    for key, value in ckpt["model"].items():
+        torch.testing.assert_close(value, straight[key], rtol=0, atol=0)
+
+
+def test_curriculum_entries_are_checked(square_data, tmp_path):
+    with pytest.raises(ValueError, match="'3x16'"):
+        _cfg(square_data, tmp_path, curriculum=["3x16"])
+    with pytest.raises(ValueError, match="'0:4:10'"):
+        _cfg(square_data, tmp_path, curriculum=["0:4:10"])
+

@@ -161,3 +161,77 @@ def test_unroll_rejects_mismatched_actions(tiny_model):
 def test_load_packaged_rejects_unknown_name():
     with pytest.raises(ValueError, match="Unknown packaged"):
         load_packaged("huge")
+
+
+# ---------------------------------------------------------------------- the conv_film architecture
+CONV = dict(arch="conv_film", image_size=32, patch_size=4, channels=8, encoder_blocks=1, middle_blocks=1,
+            decoder_blocks=1, cond_dim=16)
+
+
+def _moved_conv_model():
+    from sitcom_gym.world_model.dynamics import ConvDynamicsModel
+
+    torch.manual_seed(0)
+    model = ConvDynamicsModel(DynamicsConfig(**CONV))
+    torch.nn.init.normal_(model.head.weight, std=0.05)  # away from the identity init
+    torch.nn.init.normal_(model.state_head[-1].weight, std=0.05)
+    for block in [*model.encoder, *model.middle, *model.decoder]:  # FiLM starts at zero: no conditioning
+        torch.nn.init.normal_(block.film.weight, std=0.5)
+    return model.eval()
+
+
+def test_conv_model_starts_as_the_identity(frames):
+    from sitcom_gym.world_model.dynamics import ConvDynamicsModel
+
+    model = ConvDynamicsModel(DynamicsConfig(**CONV))
+    img, st = model.predict(frames, np.ones((3, 7), np.float32), np.zeros((3, 7), np.float32))
+    np.testing.assert_array_equal(img, frames)
+    np.testing.assert_allclose(st, 1.0)
+
+
+def test_conv_model_is_batched_deterministic_and_action_conditioned(frames):
+    model = _moved_conv_model()
+    states = np.zeros((3, 7), np.float32)
+    img, st = model.predict(frames, states, np.full((3, 7), 0.02, np.float32))
+    one_img, one_st = model.predict(frames[1], states[1], np.full(7, 0.02, np.float32))
+    np.testing.assert_array_equal(one_img, img[1])
+    np.testing.assert_allclose(one_st, st[1], atol=1e-5)
+    other_img, other_st = model.predict(frames, states, np.full((3, 7), -0.05, np.float32))
+    assert not np.array_equal(img, other_img) and not np.allclose(st, other_st)
+
+
+def test_conv_checkpoint_loads_as_its_own_architecture(frames, tmp_path):
+    from sitcom_gym.checkpoint_io import save_checkpoint
+    from sitcom_gym.world_model.dynamics import ConvDynamicsModel, DynamicsModel
+
+    model = _moved_conv_model()
+    save_checkpoint(tmp_path / "conv.pt", model.checkpoint_state())
+    loaded = PatchDynamicsModel.from_checkpoint(tmp_path / "conv.pt", image_size=32)  # any subclass dispatches
+    assert type(loaded) is ConvDynamicsModel and isinstance(loaded, DynamicsModel)
+    args = (frames, np.zeros((3, 7)), np.ones((3, 7)) * 0.01)
+    np.testing.assert_array_equal(loaded.predict(*args)[0], model.predict(*args)[0])
+
+
+def test_checkpoint_from_before_the_arch_field_is_a_patch_transformer(frames):
+    old = PatchDynamicsModel(DynamicsConfig(image_size=32, patch_size=8, dim=32, heads=2, encoder_layers=1,
+                                            decoder_layers=1)).eval()
+    state = old.checkpoint_state()
+    del state["config"]["arch"]
+    for name in ("channels", "encoder_blocks", "middle_blocks", "decoder_blocks", "cond_dim"):
+        del state["config"][name]
+    assert type(PatchDynamicsModel.from_checkpoint(state)) is PatchDynamicsModel
+
+
+def test_bad_architectures_are_named():
+    from sitcom_gym.world_model.dynamics import ConvDynamicsModel, build_dynamics_model
+
+    with pytest.raises(ValueError, match="'unet3d'"):
+        build_dynamics_model(DynamicsConfig(arch="unet3d"))
+    with pytest.raises(ValueError, match="must be even"):
+        build_dynamics_model(DynamicsConfig(arch="conv_film", image_size=24, patch_size=8))
+    with pytest.raises(ValueError, match="needs arch 'conv_film'"):
+        ConvDynamicsModel(DynamicsConfig(arch="patch_transformer"))
+    state = _moved_conv_model().checkpoint_state()
+    state["config"]["wings"] = 2
+    with pytest.raises(ValueError, match="wings"):
+        PatchDynamicsModel.from_checkpoint(state)

@@ -1,0 +1,342 @@
+"""What planning needs from a world model: imagined plans against simulated ones, step by step.
+
+Start states come from the SFT policy's *own* episodes (greedy and at temperature 1) on
+validation seeds, where planning starts. From each, the same ``n`` first actions (drawn
+at the planner's temperature) are rolled out ``l`` steps twice with the same greedy
+follow-up policy: in the simulator (the EnvSim plan) and in the world model (the
+imagined plan). The imagined plan's actions are then replayed in the simulator, so every
+imagined step has a rendered twin. Per task and per step ``l = 1..horizon``:
+
+* **regret**: task reward of the EnvSim plan minus that of the imagined plan (replayed),
+  candidate by candidate (same first action), and per decision (EnvSim's best minus the
+  best imagined plan's, both scored by the oracle); with the EnvSim oracle spread (best
+  minus worst candidate) for scale. Positive regret = imagination loses reward;
+* **picks**: how often the oracle-scored imagined plans pick EnvSim's best candidate, over
+  the decisions whose EnvSim spread is clear (> ``--clear``);
+* **position errors (cm)**: imagined end-effector vs the replayed true one; the VLA object
+  head's source estimate on the imagined frame vs on the rendered frame, and the rendered
+  frame's estimate vs the true source position (how good the reading itself is);
+* **action disagreement (mm)**: the policy's greedy translation on the imagined frame vs on
+  the rendered frame of the same step.
+
+Closed loop (as WorldGym reports it): the SFT policy acts for a whole episode inside the
+world model from the reset observation; its actions are replayed in the simulator, and the
+outcome is compared with the real greedy episode from the same seed (success rates and the
+per-task Pearson r of the final task reward).
+
+Usage::
+
+    python benchmarks/imagination_gap.py --world-model sitcom_gym/checkpoints/dynamics_finetuned.pt
+    python benchmarks/imagination_gap.py --world-model base --states-per-task 4 --closed-loop-seeds 2
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+VALIDATION_SEED = 92_000  # inside the validation range 90000-99999; never evaluation seeds
+
+
+def _task_reward(info: dict) -> float:
+    return float(sum(info["reward_terms"].values()))
+
+
+def _batch(frames, states, instruction: str) -> dict:
+    return {"image": frames, "state": states, "instruction": [instruction] * len(frames)}
+
+
+def start_states(env, policy, seed: int, count: int, temperature: float, rng) -> list[tuple]:
+    """``count`` (sim state, obs) pairs from one policy episode, spread over its steps."""
+    from sitcom_gym.policies.protocol import stack_observations
+
+    obs, _ = env.reset(seed=seed)
+    visited = [(env.unwrapped.get_sim_state(), obs)]
+    limit = env.spec.max_episode_steps if env.spec is not None else 60
+    for _ in range(limit - 1):
+        if temperature > 0:
+            action = policy.sample(stack_observations([obs]), temperature)[0]
+        else:
+            action = policy.act(obs)
+        obs, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            break
+        visited.append((env.unwrapped.get_sim_state(), obs))
+    picks = rng.choice(len(visited), size=min(count, len(visited)), replace=False)
+    return [visited[i] for i in sorted(picks)]
+
+
+def sim_plans(env, start, first_actions, policy, horizon: int, follow: bool):
+    """Rolls each candidate in the simulator from ``start``.
+
+    With ``follow`` the candidate's later actions come from the greedy policy on the rendered
+    frames (the EnvSim plan); without, ``first_actions`` is a full ``(n, horizon, 7)`` plan to
+    replay. Returns actions, per-step rewards, states, frames and true source positions.
+    """
+    from sitcom_gym.data.replay import current_object_positions
+
+    base = env.unwrapped
+    n = len(first_actions)
+    out = {"actions": np.zeros((n, horizon, 7), np.float32), "reward": np.zeros((n, horizon)),
+           "state": np.zeros((n, horizon, 7), np.float32), "source": np.zeros((n, horizon, 3)),
+           "frames": None}
+    frames = []
+    for i in range(n):
+        base.set_sim_state(start)
+        action = first_actions[i] if follow else first_actions[i, 0]
+        row = []
+        for t in range(horizon):
+            out["actions"][i, t] = action
+            obs, _, _, _, info = base.step(action)
+            out["reward"][i, t] = _task_reward(info)
+            out["state"][i, t] = obs["state"]
+            out["source"][i, t] = current_object_positions(base)[:3]
+            row.append(obs["image"])
+            if t + 1 < horizon:
+                action = policy.act(obs) if follow else first_actions[i, t + 1]
+        frames.append(np.stack(row))
+    base.set_sim_state(start)
+    out["frames"] = np.stack(frames)  # (n, horizon, H, W, 3)
+    return out
+
+
+def imagined_plans(model, obs, first_actions, policy, horizon: int):
+    """The same candidates imagined in the world model, follow-ups from the greedy policy."""
+    import torch
+
+    n = len(first_actions)
+    frames = model.frames_to_tensor(np.repeat(np.asarray(obs["image"])[None], n, 0))
+    state = torch.from_numpy(np.repeat(np.asarray(obs["state"], np.float32)[None], n, 0))
+    actions = np.zeros((n, horizon, 7), np.float32)
+    images, states = [], []
+    action = np.asarray(first_actions, np.float32)
+    with torch.no_grad():
+        for t in range(horizon):
+            actions[:, t] = action
+            frames, state = model._step(frames, state, torch.from_numpy(action))
+            images.append(model.tensor_to_frames(frames))
+            states.append(state.numpy().copy())
+            if t + 1 < horizon:
+                action = policy.sample(_batch(images[-1], states[-1], str(obs["instruction"])), temperature=0.0)
+    return {"actions": actions, "frames": np.stack(images, 1), "state": np.stack(states, 1)}
+
+
+def locate_sources(policy, frames: np.ndarray) -> np.ndarray:
+    """World xyz of the source object that the VLA's object head reads off ``(N, H, W, 3)`` frames."""
+    import torch
+
+    images = torch.from_numpy(np.ascontiguousarray(frames)).permute(0, 3, 1, 2).float().div_(255.0)
+    with torch.inference_mode():
+        norm = policy.model.locate(images).numpy()[:, :3]
+    return norm * policy.state_std[:3] + policy.state_mean[:3]
+
+
+def greedy_translation(policy, frames, states, instruction: str) -> np.ndarray:
+    return policy.sample(_batch(frames, states, instruction), temperature=0.0)[:, :3]
+
+
+def decision_metrics(env, model, policy, start, obs, first_actions, horizon: int) -> dict:
+    """Every per-step figure of one decision (arrays of length ``horizon``)."""
+    envsim = sim_plans(env, start, first_actions, policy, horizon, follow=True)
+    imagined = imagined_plans(model, obs, first_actions, policy, horizon)
+    replay = sim_plans(env, start, imagined["actions"], policy, horizon, follow=False)
+    n = len(first_actions)
+    flat = lambda a: a.reshape(n * horizon, *a.shape[2:])  # noqa: E731
+    src_imagined = locate_sources(policy, flat(imagined["frames"])).reshape(n, horizon, 3)
+    src_rendered = locate_sources(policy, flat(replay["frames"])).reshape(n, horizon, 3)
+    instruction = str(obs["instruction"])
+    act_imagined = greedy_translation(policy, flat(imagined["frames"]), flat(imagined["state"]), instruction)
+    act_rendered = greedy_translation(policy, flat(replay["frames"]), flat(replay["state"]), instruction)
+    r_env, r_wm = envsim["reward"], replay["reward"]
+    return {
+        "candidate_regret": (r_env - r_wm).mean(0),
+        "decision_regret": r_env.max(0) - r_wm[r_wm.argmax(0), np.arange(horizon)],
+        "spread": r_env.max(0) - r_env.min(0),
+        "same_pick": (r_wm.argmax(0) == r_env.argmax(0)).astype(float),
+        "ee_cm": 100 * np.linalg.norm(imagined["state"][..., :3] - replay["state"][..., :3], axis=-1).mean(0),
+        "source_imagined_vs_rendered_cm": 100 * np.linalg.norm(src_imagined - src_rendered, axis=-1).mean(0),
+        "source_rendered_vs_true_cm": 100 * np.linalg.norm(src_rendered - replay["source"], axis=-1).mean(0),
+        "action_mm": 1000 * np.linalg.norm(act_imagined - act_rendered, axis=-1).reshape(n, horizon).mean(0),
+    }
+
+
+def closed_loop(env, model, policy, seed: int) -> dict:
+    """Real greedy episode vs the greedy episode imagined from the same reset, replayed in the sim."""
+    import torch
+
+    obs, _ = env.reset(seed=seed)
+    start = env.unwrapped.get_sim_state()
+    limit = env.spec.max_episode_steps if env.spec is not None else 60
+    real_info, real_obs = None, obs
+    for _ in range(limit):
+        real_obs, _, terminated, truncated, real_info = env.unwrapped.step(policy.act(real_obs))
+        if terminated:
+            break
+    frames = model.frames_to_tensor(np.asarray(obs["image"])[None])
+    state = torch.from_numpy(np.asarray(obs["state"], np.float32)[None])
+    batch = _batch(np.asarray(obs["image"])[None], state.numpy(), str(obs["instruction"]))
+    actions = []
+    with torch.no_grad():
+        for _ in range(limit):
+            action = policy.sample(batch, temperature=0.0)
+            actions.append(action[0])
+            frames, state = model._step(frames, state, torch.from_numpy(action))
+            batch = _batch(model.tensor_to_frames(frames), state.numpy().copy(), str(obs["instruction"]))
+    env.unwrapped.set_sim_state(start)
+    info = None
+    for action in actions:
+        _, _, terminated, _, info = env.unwrapped.step(action)
+        if terminated:
+            break
+    return {"real_success": bool(real_info["is_success"]), "real_reward": _task_reward(real_info),
+            "imagined_success": bool(info["is_success"]), "imagined_reward": _task_reward(info)}
+
+
+def run(args) -> dict:
+    import gymnasium as gym
+    import torch
+
+    import sitcom_gym
+    from sitcom_gym.planning.base import replicate_observation
+    from sitcom_gym.planning.imagined import load_world_model
+    from sitcom_gym.policies import load_policy
+
+    torch.set_num_threads(args.threads)
+    model = load_world_model(args.world_model)
+    policy = load_policy(args.policy, seed=args.seed)
+    rng = np.random.default_rng(args.seed)
+    report = {"world_model": args.world_model, "policy": args.policy, "num_candidates": args.num_candidates,
+              "horizon": args.horizon, "temperature": args.temperature, "clear": args.clear, "tasks": {}}
+    t0 = time.perf_counter()
+    for k, suffix in enumerate(args.tasks):
+        env = gym.make(sitcom_gym.widowx_id(suffix), image_size=model.image_size)
+        decisions = []
+        half = args.states_per_task // 2
+        for j, temperature in enumerate((0.0, 1.0)):
+            count = half if j == 0 else args.states_per_task - half
+            seed = args.first_seed + 100 * k + j
+            for start, obs in start_states(env, policy, seed, count, temperature, rng):
+                policy.seed(int(rng.integers(2**31)))
+                first = policy.sample(replicate_observation(obs, args.num_candidates), args.temperature)
+                decisions.append(decision_metrics(env, model, policy, start, obs, first, args.horizon))
+        loops = [closed_loop(env, model, policy, args.first_seed + 100 * k + 50 + i)
+                 for i in range(args.closed_loop_seeds)]
+        env.close()
+        report["tasks"][suffix] = summarise(decisions, loops, args.clear)
+        print(f"{suffix}: {len(decisions)} decisions, {len(loops)} closed-loop episodes "
+              f"({time.perf_counter() - t0:.0f} s)", file=sys.stderr)
+    report["all"] = summarise_tasks(report["tasks"], args.clear)
+    report["seconds"] = time.perf_counter() - t0
+    return report
+
+
+def summarise(decisions: list[dict], loops: list[dict], clear: float) -> dict:
+    keys = [k for k in decisions[0] if k != "same_pick"]
+    out = {k: np.mean([d[k] for d in decisions], 0).tolist() for k in keys}
+    spread = np.stack([d["spread"] for d in decisions])
+    picks = np.stack([d["same_pick"] for d in decisions])
+    clear_mask = spread > clear
+    out["clear_decisions"] = clear_mask.sum(0).tolist()
+    out["same_pick_clear"] = [float(picks[clear_mask[:, t], t].mean()) if clear_mask[:, t].any() else float("nan")
+                              for t in range(picks.shape[1])]
+    out["decisions"] = len(decisions)
+    out["_raw"] = {"decision_regret": np.stack([d["decision_regret"] for d in decisions]).tolist(),
+                   "spread": spread.tolist(), "same_pick": picks.tolist()}
+    real = np.array([r["real_reward"] for r in loops])
+    imagined = np.array([r["imagined_reward"] for r in loops])
+    out["closed_loop"] = {
+        "episodes": len(loops),
+        "real_success": float(np.mean([r["real_success"] for r in loops])) if loops else float("nan"),
+        "imagined_success": float(np.mean([r["imagined_success"] for r in loops])) if loops else float("nan"),
+        "success_agreement": float(np.mean([r["real_success"] == r["imagined_success"] for r in loops]))
+        if loops else float("nan"),
+        "reward_pearson_r": float(np.corrcoef(real, imagined)[0, 1]) if len(loops) > 2 and real.std() > 0
+        and imagined.std() > 0 else float("nan"),
+    }
+    return out
+
+
+def summarise_tasks(tasks: dict, clear_spread: float) -> dict:
+    """All tasks pooled: per-step means over every decision and the clear-decision pick rate."""
+    raw = {k: np.concatenate([np.asarray(t["_raw"][k]) for t in tasks.values()]) for k in
+           ("decision_regret", "spread", "same_pick")}
+    weights = np.array([t["decisions"] for t in tasks.values()], float)
+    pooled = {k: np.average([t[k] for t in tasks.values()], axis=0, weights=weights).tolist()
+              for k in ("candidate_regret", "decision_regret", "spread", "ee_cm", "source_imagined_vs_rendered_cm",
+                        "source_rendered_vs_true_cm", "action_mm")}
+    clear = raw["spread"] > clear_spread
+    pooled["same_pick_clear"] = [float(raw["same_pick"][clear[:, t], t].mean()) if clear[:, t].any() else float("nan")
+                                 for t in range(clear.shape[1])]
+    pooled["clear_decisions"] = clear.sum(0).tolist()
+    pooled["regret_over_spread"] = (np.asarray(pooled["decision_regret"]) / np.maximum(
+        np.asarray(pooled["spread"]), 1e-9)).tolist()
+    return pooled
+
+
+def to_markdown(report: dict) -> str:
+    lines = [f"world model {report['world_model']}, policy {report['policy']}, n={report['num_candidates']}, "
+             f"l=1..{report['horizon']}, clear spread > {report['clear']}", ""]
+    cols = ["l", "cand. regret", "dec. regret", "spread", "dec. regret / spread", "same pick (clear)",
+            "EE cm", "src img-vs-rend cm", "src rend-vs-true cm", "action mm"]
+    for name, t in list(report["tasks"].items()) + [("all tasks", report["all"])]:
+        lines += [f"### {name}", "", "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+        for i in range(report["horizon"]):
+            ratio = t["decision_regret"][i] / max(t["spread"][i], 1e-9)
+            lines.append(f"| {i + 1} | {t['candidate_regret'][i]:.3f} | {t['decision_regret'][i]:.3f} | "
+                         f"{t['spread'][i]:.3f} | {ratio:.2f} | {t['same_pick_clear'][i]:.2f} "
+                         f"({t['clear_decisions'][i]}) | {t['ee_cm'][i]:.2f} | "
+                         f"{t['source_imagined_vs_rendered_cm'][i]:.2f} | {t['source_rendered_vs_true_cm'][i]:.2f} | "
+                         f"{t['action_mm'][i]:.2f} |")
+        if "closed_loop" in t:
+            c = t["closed_loop"]
+            lines += ["", f"closed loop: {c['episodes']} episodes, real success {c['real_success']:.2f}, imagined "
+                          f"(replayed) {c['imagined_success']:.2f}, agreement {c['success_agreement']:.2f}, "
+                          f"final-reward r = {c['reward_pearson_r']:.2f}"]
+        lines.append("")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--world-model", default=None, help="checkpoint path, 'base' or 'finetuned' (default: shipped)")
+    parser.add_argument("--policy", default="sft")
+    parser.add_argument("--tasks", nargs="+", default=["PutSpoonOnTowel", "PutCarrotOnPlate", "StackGreenOnYellow",
+                                                       "PutEggplantInBasket"])
+    parser.add_argument("--states-per-task", type=int, default=16, help="half from greedy, half from T=1 episodes")
+    parser.add_argument("--num-candidates", type=int, default=5)
+    parser.add_argument("--horizon", type=int, default=10)
+    parser.add_argument("--temperature", type=float, default=1.0, help="first-action temperature")
+    parser.add_argument("--clear", type=float, default=0.05, help="EnvSim spread above which a decision is clear")
+    parser.add_argument("--closed-loop-seeds", type=int, default=8, help="closed-loop episodes per task")
+    parser.add_argument("--first-seed", type=int, default=VALIDATION_SEED)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--out", default=None, help="write results.json and results.md here")
+    args = parser.parse_args(argv)
+    last_seed = args.first_seed + 100 * (len(args.tasks) - 1) + 50 + args.closed_loop_seeds
+    if not (90_000 <= args.first_seed and last_seed < 100_000):
+        raise ValueError(f"--first-seed {args.first_seed} must keep every episode in the validation range "
+                         f"90000-99999.")
+    if min(args.states_per_task, args.num_candidates, args.horizon) < 1 or args.closed_loop_seeds < 0:
+        raise ValueError("--states-per-task, --num-candidates and --horizon must be >= 1, "
+                         "--closed-loop-seeds >= 0.")
+    report = run(args)
+    text = to_markdown(report)
+    print(text)
+    if args.out:
+        from sitcom_gym.atomic import atomic_write_text
+
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(out / "results.json", json.dumps(report, indent=1))
+        atomic_write_text(out / "results.md", text)
+    return report
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,49 @@
+"""benchmarks/imagination_gap.py on a tiny untrained world model (it copies its input frame)."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from benchmark_loader import load_benchmark
+
+
+@pytest.fixture(scope="module")
+def copy_model_path(tmp_path_factory):
+    from sitcom_gym.checkpoint_io import save_checkpoint
+    from sitcom_gym.world_model.dynamics import ConvDynamicsModel, DynamicsConfig
+
+    torch.manual_seed(0)
+    model = ConvDynamicsModel(DynamicsConfig(arch="conv_film", patch_size=8, channels=8, encoder_blocks=1,
+                                             middle_blocks=1, decoder_blocks=1, cond_dim=8))
+    path = tmp_path_factory.mktemp("wm") / "model.pt"
+    save_checkpoint(path, model.checkpoint_state())
+    return path
+
+
+def test_gap_on_a_copying_model(copy_model_path, tmp_path):
+    gap = load_benchmark("imagination_gap")
+    with torch.inference_mode(False):
+        report = gap.main(["--world-model", str(copy_model_path), "--tasks", "PutCarrotOnPlate",
+                           "--states-per-task", "2", "--num-candidates", "2", "--horizon", "3",
+                           "--closed-loop-seeds", "1", "--out", str(tmp_path)])
+    task = report["tasks"]["PutCarrotOnPlate"]
+    assert task["decisions"] == 2
+    # Step 1 runs the same first action in both plans from the same state: no regret, same pick.
+    assert task["candidate_regret"][0] == 0.0 and task["decision_regret"][0] == 0.0
+    assert np.all(np.asarray(task["_raw"]["same_pick"])[:, 0] == 1.0)
+    # The untrained model keeps the start frame and state, so its end-effector lags the real one.
+    assert task["ee_cm"][0] > 0.0 and all(np.isfinite(task["ee_cm"]))
+    assert len(task["action_mm"]) == 3 and task["closed_loop"]["episodes"] == 1
+    saved = json.loads((tmp_path / "results.json").read_text())
+    assert saved["tasks"]["PutCarrotOnPlate"]["decisions"] == 2
+    assert "| 3 |" in (tmp_path / "results.md").read_text()
+
+
+def test_gap_refuses_seeds_outside_validation():
+    gap = load_benchmark("imagination_gap")
+    with pytest.raises(ValueError, match="validation range"):
+        gap.main(["--first-seed", "100000"])
+    with pytest.raises(ValueError, match="validation range"):
+        gap.main(["--first-seed", "89000"])
