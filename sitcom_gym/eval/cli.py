@@ -17,7 +17,7 @@ from pathlib import Path
 
 from sitcom_gym.registration import WIDOWX_TASKS
 
-from .methods import DOMAINS, EVAL_SEED_START, METHODS, EpisodeSpec, check_method, method_plans, task_suffix
+from .methods import DOMAINS, EVAL_SEED_START, METHODS, VALIDATION_SEED_START, EpisodeSpec, check_method, method_plans, task_suffix
 
 _METHOD_HELP = "; ".join(f"{name}: {m.help}" for name, m in METHODS.items())
 
@@ -33,9 +33,10 @@ class EvalConfig:
         metadata={"help": f"comma-separated methods: {_METHOD_HELP}; or import:module:factory (factory(env) -> "
                           f"policy, run greedily) or a VLA checkpoint path"})
     episodes: int = dataclasses.field(default=24, metadata={"help": "episodes per task (SimplerEnv uses 24)"})
-    seed: int = dataclasses.field(default=EVAL_SEED_START,
-                                  metadata={"help": f"first evaluation seed (>= {EVAL_SEED_START}; training "
-                                                    f"data uses seeds below it); episode i uses seed + i"})
+    seed: int = dataclasses.field(default=EVAL_SEED_START, metadata={
+        "help": f"first seed; episode i uses seed + i. Evaluation seeds start at {EVAL_SEED_START}; "
+                f"validation seeds {VALIDATION_SEED_START}-{EVAL_SEED_START - 1} are for choosing settings; "
+                f"training data uses seeds below {VALIDATION_SEED_START}"})
     policy: str = dataclasses.field(default="sft", metadata={
         "help": "proposal policy of the SITCOM methods: base, sft, random, import:module:factory or a checkpoint"})
     num_candidates: list[int] = dataclasses.field(default_factory=lambda: [5], metadata={
@@ -79,9 +80,12 @@ class EvalConfig:
             values = getattr(self, name)
             if not values or any(v < 1 for v in values):
                 raise ValueError(f"{name} must be a non-empty list of ints >= 1, got {values}.")
-        if self.seed < EVAL_SEED_START:
-            raise ValueError(f"seed {self.seed} is below {EVAL_SEED_START}: seeds below it are used for training "
-                             f"data, so evaluation must not use them.")
+        if self.seed < VALIDATION_SEED_START:
+            raise ValueError(f"seed {self.seed} is below {VALIDATION_SEED_START}: seeds below it are used for "
+                             f"training data, so evaluation must not use them.")
+        if self.seed < EVAL_SEED_START <= self.seed + self.episodes - 1:
+            raise ValueError(f"seeds {self.seed}..{self.seed + self.episodes - 1} mix validation and evaluation "
+                             f"seeds (evaluation starts at {EVAL_SEED_START}).")
         if not (self.temperature >= 0 and self.temperature < float("inf")):
             raise ValueError(f"temperature must be a finite number >= 0, got {self.temperature}.")
         if self.execute != "plan" and not (self.execute.isdigit() and int(self.execute) >= 1):

@@ -29,7 +29,8 @@ import numpy as np
 
 from sitcom_gym.registration import WIDOWX_TASKS
 
-EVAL_SEED_START = 100_000  # training data uses seeds below this (trainers/collect.py)
+EVAL_SEED_START = 100_000  # evaluation seeds (the tables) start here
+VALIDATION_SEED_START = 90_000  # validation seeds (choosing settings); training data uses seeds below this
 DOMAINS = ("sim", "bridge")
 
 
