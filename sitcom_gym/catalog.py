@@ -1,0 +1,87 @@
+"""Constants several packages share, in one place (ground floor: imports nothing heavy).
+
+Seed splits. Every reset seed belongs to exactly one split:
+
+- **training** ``[0, VALIDATION_SEED_START)``: data collection, trainers, anything a model
+  or a recipe may learn from;
+- **validation** ``[VALIDATION_SEED_START, EVALUATION_SEED_START)``: checks made while
+  choosing recipes, settings and defaults (benchmarks default here);
+- **evaluation** ``[EVALUATION_SEED_START, ...)``: the reported tables, run once per shipped
+  set of checkpoints and never used to choose anything.
+
+Collectors and trainers call :func:`check_training_seeds` with the whole range of seeds they
+will touch, so no training episode can come from a validation or evaluation scene.
+"""
+
+from __future__ import annotations
+
+import operator
+
+VALIDATION_SEED_START = 90_000
+EVALUATION_SEED_START = 100_000
+TRAINING_SEEDS = range(0, VALIDATION_SEED_START)  # [0, 90000)
+VALIDATION_SEEDS = range(VALIDATION_SEED_START, EVALUATION_SEED_START)  # [90000, 100000)
+
+
+def seed_split(seed: int) -> str:
+    """``"training"``, ``"validation"`` or ``"evaluation"``: the split ``seed`` belongs to.
+
+    Raises:
+        ValueError: a negative or non-integer seed.
+    """
+    if isinstance(seed, bool):
+        raise ValueError(f"A seed must be an int, got {seed!r}.")
+    try:
+        seed = operator.index(seed)
+    except TypeError:
+        raise ValueError(f"A seed must be an int, got {seed!r}.") from None
+    if seed < 0:
+        raise ValueError(f"Seeds are >= 0, got {seed}.")
+    if seed < VALIDATION_SEED_START:
+        return "training"
+    return "validation" if seed < EVALUATION_SEED_START else "evaluation"
+
+
+def check_training_seeds(first: int, last: int, what: str) -> None:
+    """Refuses a seed range that is not entirely training seeds.
+
+    Args:
+        first: the smallest seed that will be used.
+        last: the largest seed that will be used (inclusive).
+        what: who uses them, for the message (e.g. ``"collect --seed 95000"``).
+
+    Raises:
+        ValueError: ``first > last``, a negative seed, or a range that reaches the
+            validation (90000-99999) or evaluation (>= 100000) seeds; the message names
+            the range and the split it reaches.
+    """
+    first, last = int(first), int(last)
+    if first > last:
+        raise ValueError(f"{what}: empty seed range {first}..{last}.")
+    if first < 0:
+        raise ValueError(f"{what}: seeds are >= 0, got {first}.")
+    if last >= VALIDATION_SEED_START:
+        split = seed_split(last)
+        raise ValueError(
+            f"{what} would use seeds {first}..{last}, which reach the {split} seeds "
+            f"({VALIDATION_SEED_START}-{EVALUATION_SEED_START - 1} validate, >= {EVALUATION_SEED_START} evaluate): "
+            f"training and data collection must stay below {VALIDATION_SEED_START}.")
+
+
+def check_training_episodes(seeds, what: str) -> None:
+    """Refuses training data that holds an episode from a validation or evaluation seed.
+
+    Args:
+        seeds: the reset seeds of the episodes (``None`` entries, episodes without a
+            recorded seed such as converted real-robot data, are allowed).
+        what: the data's name, for the message.
+
+    Raises:
+        ValueError: some seed is >= 90000; the message names how many and the largest.
+    """
+    bad = sorted(int(s) for s in seeds if s is not None and int(s) >= VALIDATION_SEED_START)
+    if bad:
+        raise ValueError(
+            f"{what}: {len(bad)} episode(s) come from validation/evaluation seeds (e.g. seed {bad[0]}, largest "
+            f"{bad[-1]}; training data must have seeds < {VALIDATION_SEED_START}). Collect them with training "
+            f"seeds or leave those files out.")
