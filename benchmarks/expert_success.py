@@ -13,6 +13,7 @@ def main(argv=None):
     import gymnasium as gym
 
     import sitcom_gym
+    from sitcom_gym.catalog import VALIDATION_SEED_START
     from sitcom_gym.data.record import record_episode
     from sitcom_gym.envs.expert import ScriptedExpert
 
@@ -20,7 +21,8 @@ def main(argv=None):
     parser.add_argument("--episodes", type=int, default=50)
     parser.add_argument("--noise", type=float, default=0.0)
     parser.add_argument("--domain", default="sim")
-    parser.add_argument("--seed", type=int, default=100000)
+    parser.add_argument("--seed", type=int, default=VALIDATION_SEED_START,
+                        help="first reset seed (default: the first validation seed)")
     parser.add_argument("--image-size", type=int, default=64)
     args = parser.parse_args(argv)
     print(f"scripted expert, domain={args.domain}, noise={args.noise}, seeds {args.seed}..{args.seed + args.episodes - 1}")

@@ -26,13 +26,14 @@ def main() -> None:
 
     import torch
 
+    from sitcom_gym.catalog import VALIDATION_SEED_START
     from sitcom_gym.envs import WidowXEnv
     from sitcom_gym.policies.adapters import load_policy
 
     torch.set_num_threads(args.threads)
     policy = load_policy(args.policy, seed=0)
     env = WidowXEnv("put_carrot_on_plate", image_size=policy.model.config.image_size)
-    obs, _ = env.reset(seed=100_000)
+    obs, _ = env.reset(seed=VALIDATION_SEED_START)
     env.close()
     print(f"policy {args.policy}: {policy.num_parameters() / 1e6:.2f} M parameters, {args.threads} threads")
 

@@ -16,6 +16,8 @@ import argparse
 
 import numpy as np
 
+from sitcom_gym.catalog import VALIDATION_SEED_START
+
 
 def features(states, objects, instructions, tasks):
     onehot = np.zeros((len(states), len(tasks)), np.float32)
@@ -63,8 +65,9 @@ def main(argv=None):
     parser.add_argument("--config", default="configs/vla_sft.yaml", help="SFT config whose data and filters to use")
     parser.add_argument("--steps", type=int, default=4000)
     parser.add_argument("--episodes", type=int, default=6, help="evaluation episodes per task and seed range")
-    parser.add_argument("--seeds", type=int, nargs="+", default=[20000, 100000],
-                        help="first seeds of the evaluations (20000: the first training episodes' scenes)")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[20000, VALIDATION_SEED_START],
+                        help=f"first seeds of the evaluations (20000: the first training episodes' scenes; "
+                             f"{VALIDATION_SEED_START}: validation seeds)")
     parser.add_argument("--objects-from", default=None,
                         help="evaluate with this VLA checkpoint's object-head estimates instead of the true positions")
     args = parser.parse_args(argv)

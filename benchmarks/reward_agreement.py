@@ -3,8 +3,8 @@
     python benchmarks/reward_agreement.py                 # SFT VLA proposals, shipped models
     python benchmarks/reward_agreement.py --episodes 1 --no-world-model
 
-At every planning decision of SITCOM episodes on evaluation seeds (>= 100000; the reward
-model trains on seeds < 100000), n first actions are sampled from the policy and rolled
+At every planning decision of SITCOM episodes on validation seeds by default (90000-99999;
+the reward model trains on seeds < 90000), n first actions are sampled from the policy and rolled
 out ``horizon`` steps:
 
 * EnvSim rollouts: the oracle score is the task reward of each real final state; the
@@ -25,6 +25,8 @@ import argparse
 import os
 
 import numpy as np
+
+from sitcom_gym.catalog import VALIDATION_SEED_START
 
 
 def spearman(a: np.ndarray, b: np.ndarray) -> float:
@@ -51,7 +53,8 @@ def main(argv=None):
     parser.add_argument("--reward-checkpoint", default=None)
     parser.add_argument("--world-model", default="finetuned")
     parser.add_argument("--no-world-model", action="store_true")
-    parser.add_argument("--first-seed", type=int, default=100_000)
+    parser.add_argument("--first-seed", type=int, default=VALIDATION_SEED_START,
+                        help="first reset seed (default: the first validation seed)")
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--clear-gap", type=float, default=0.05,
                         help="oracle best-minus-worst reward above which a decision counts as clear")

@@ -21,9 +21,11 @@ from pathlib import Path
 
 import numpy as np
 
+from sitcom_gym.catalog import check_training_seeds
 from sitcom_gym.trainers.common import atomic_write_text, config_dict, load_yaml, parse_config, progress
 
 ALL_TASKS = ("put_carrot_on_plate", "put_spoon_on_towel", "stack_green_on_yellow", "put_eggplant_in_basket")
+TASK_SEED_STRIDE = 10_000  # episodes of the k-th task use seeds seed + k * TASK_SEED_STRIDE + i
 
 
 @dataclasses.dataclass
@@ -40,7 +42,7 @@ class CollectConfig:
     episodes_per_task: int = 25
     max_attempts_per_task: int = 100
     keep_failures: bool = False
-    seed: int = 0  # episodes of task k use seeds seed + k * 10000 + i
+    seed: int = 0  # episodes of task k use seeds seed + k * 10000 + i (all must be training seeds, < 90000)
     image_size: int = 64
 
     def validate(self):
@@ -54,6 +56,10 @@ class CollectConfig:
                              f"({self.max_attempts_per_task}).")
         if not np.isfinite(self.noise) or self.noise < 0:
             raise ValueError(f"noise must be >= 0, got {self.noise}.")
+        check_training_seeds(self.seed, self.seed + (len(self.tasks) - 1) * TASK_SEED_STRIDE
+                             + self.max_attempts_per_task - 1,
+                             f"collect --seed {self.seed} ({len(self.tasks)} tasks x {self.max_attempts_per_task} "
+                             f"attempts)")
 
 
 def episode_file(out: Path, task: str, seed: int) -> Path:
@@ -107,7 +113,7 @@ def collect(cfg: CollectConfig) -> dict:
     summary = {}
     for k, task in enumerate(cfg.tasks):
         env = gym.make(ids[task], domain=cfg.domain, image_size=cfg.image_size)
-        seeds = [cfg.seed + k * 10000 + i for i in range(cfg.max_attempts_per_task)]
+        seeds = [cfg.seed + k * TASK_SEED_STRIDE + i for i in range(cfg.max_attempts_per_task)]
         kept = sum(1 for s in seeds if (task, s) in attempts and attempts[(task, s)]["kept"])
         bar = progress(total=cfg.episodes_per_task, initial=kept, desc=f"{task} ({cfg.domain})")
         for seed in seeds:

@@ -103,6 +103,8 @@ def train(cfg: DynamicsTrainConfig) -> dict:
     """Runs (or resumes) one training run; returns a summary dict."""
     import torch
 
+    from sitcom_gym.catalog import check_training_episodes
+    from sitcom_gym.data.episodes import read_meta
     from sitcom_gym.world_model.data import dataset_files, load_episodes
     from sitcom_gym.world_model.dynamics import DynamicsConfig, PatchDynamicsModel, unroll
     from sitcom_gym.world_model.losses import DynamicsLoss
@@ -124,6 +126,7 @@ def train(cfg: DynamicsTrainConfig) -> dict:
 
     # ---- data (the frame size is checked against the model's)
     files = dataset_files(cfg.data_dirs, cfg.holdout_every, "train", cfg.max_episodes)
+    check_training_episodes([read_meta(f).get("seed") for f in files], f"dynamics data {list(cfg.data_dirs)}")
     data = load_episodes(files, image_size=model.image_size, min_steps=cfg.l_train)
     if not cfg.init_checkpoint:
         model.set_state_stats(np.concatenate(data.states))

@@ -17,6 +17,7 @@ import sys
 
 import numpy as np
 
+from sitcom_gym.catalog import check_training_seeds
 from sitcom_gym.trainers.common import atomic_write_bytes, parse_config, progress, seed_everything
 
 ALL_TASKS = ("put_carrot_on_plate", "put_spoon_on_towel", "stack_green_on_yellow", "put_eggplant_in_basket")
@@ -30,7 +31,7 @@ class CandidateConfig:
     policy: str = dataclasses.field(default="sft", metadata={"help": "proposing policy (name or checkpoint)"})
     tasks: tuple[str, ...] = ALL_TASKS
     episodes_per_task: int = 6
-    first_seed: int = dataclasses.field(default=50_000, metadata={"help": "first seed (training seeds < 100000)"})
+    first_seed: int = dataclasses.field(default=50_000, metadata={"help": "first seed (training seeds: all < 90000)"})
     num_candidates: int = 5
     horizon: int = 10
     temperature: float = 1.0
@@ -38,11 +39,11 @@ class CandidateConfig:
     threads: int = 1
 
     def validate(self) -> None:
-        if self.first_seed + self.episodes_per_task > 100_000:
-            raise ValueError("Candidate seeds must stay below 100000 (evaluation seeds start there).")
         for name in ("episodes_per_task", "num_candidates", "horizon"):
             if getattr(self, name) < 1:
                 raise ValueError(f"CandidateConfig.{name} must be >= 1, got {getattr(self, name)}.")
+        check_training_seeds(self.first_seed, self.first_seed + self.episodes_per_task - 1,
+                             f"reward_candidates --first-seed {self.first_seed} ({self.episodes_per_task} episodes)")
 
 
 def main(argv=None) -> dict:

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sitcom_gym.catalog import VALIDATION_SEED_START
 from sitcom_gym.trainers.common import (MetricsLog, atomic_write_bytes, config_dict, load_checkpoint, parse_config,
                                         progress, save_checkpoint, seed_everything)
 
@@ -34,7 +35,9 @@ class RewardTrainConfig:
                                               metadata={"help": "episode folders (comma-separated)"})
     run_dir: str = dataclasses.field(default="outputs/runs/reward_model", metadata={"help": "checkpoints and metrics"})
     export_path: str = dataclasses.field(default="", metadata={"help": "copy the final model checkpoint here"})
-    max_seed: int = dataclasses.field(default=99_999, metadata={"help": "ignore episodes with a seed above this"})
+    max_seed: int = dataclasses.field(default=VALIDATION_SEED_START - 1, metadata={
+        "help": f"ignore episodes with a seed above this (< {VALIDATION_SEED_START}: validation and evaluation seeds "
+                f"start there)"})
     val_every_nth_episode: int = dataclasses.field(default=10, metadata={"help": "every n-th episode is validation"})
     steps: int = 1500
     batch_size: int = 64
@@ -61,6 +64,9 @@ class RewardTrainConfig:
     def validate(self) -> None:
         if not self.data:
             raise ValueError("RewardTrainConfig.data needs at least one episode folder.")
+        if self.max_seed >= VALIDATION_SEED_START:
+            raise ValueError(f"RewardTrainConfig.max_seed must be < {VALIDATION_SEED_START} (validation and "
+                             f"evaluation seeds), got {self.max_seed}.")
         for name in ("steps", "batch_size", "threads", "val_every_nth_episode", "eval_every", "checkpoint_every"):
             if getattr(self, name) < 1:
                 raise ValueError(f"RewardTrainConfig.{name} must be >= 1, got {getattr(self, name)}.")

@@ -131,6 +131,23 @@ def read_episode(path: str | os.PathLike, demo: str = "demo_0") -> Episode:
     return episode
 
 
+def read_meta(path: str | os.PathLike, demo: str = "demo_0") -> dict:
+    """The ``meta`` dict of one episode file (task, domain, seed, ...) without reading its arrays.
+
+    Raises:
+        FileNotFoundError: no such file.
+        ValueError: the file is damaged or not in this layout.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"No episode file at {path}.")
+    try:
+        with h5py.File(path, "r") as f:
+            return json.loads(f["data"][demo].attrs["meta"])
+    except Exception as err:
+        raise ValueError(f"Episode file {path} is corrupted or not a sitcom-gym episode ({err}).") from err
+
+
 def _text_crc(instruction: str, meta_json: str) -> int:
     return zlib.crc32(f"{instruction}\0{meta_json}".encode("utf-8", "surrogateescape"))
 

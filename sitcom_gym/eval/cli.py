@@ -15,9 +15,10 @@ import sys
 import time
 from pathlib import Path
 
+from sitcom_gym.catalog import EVALUATION_SEED_START, VALIDATION_SEED_START, seed_split
 from sitcom_gym.registration import WIDOWX_TASKS
 
-from .methods import DOMAINS, EVAL_SEED_START, METHODS, EpisodeSpec, check_method, method_plans, task_suffix
+from .methods import DOMAINS, METHODS, EpisodeSpec, check_method, method_plans, task_suffix
 
 _METHOD_HELP = "; ".join(f"{name}: {m.help}" for name, m in METHODS.items())
 
@@ -33,9 +34,10 @@ class EvalConfig:
         metadata={"help": f"comma-separated methods: {_METHOD_HELP}; or import:module:factory (factory(env) -> "
                           f"policy, run greedily) or a VLA checkpoint path"})
     episodes: int = dataclasses.field(default=24, metadata={"help": "episodes per task (SimplerEnv uses 24)"})
-    seed: int = dataclasses.field(default=EVAL_SEED_START,
-                                  metadata={"help": f"first evaluation seed (>= {EVAL_SEED_START}; training "
-                                                    f"data uses seeds below it); episode i uses seed + i"})
+    seed: int = dataclasses.field(default=EVALUATION_SEED_START, metadata={
+        "help": f"first seed; episode i uses seed + i. Evaluation seeds (>= {EVALUATION_SEED_START}) for reported "
+                f"tables, validation seeds ({VALIDATION_SEED_START}-{EVALUATION_SEED_START - 1}) for choosing "
+                f"settings; training seeds (< {VALIDATION_SEED_START}) are refused"})
     policy: str = dataclasses.field(default="sft", metadata={
         "help": "proposal policy of the SITCOM methods: base, sft, random, import:module:factory or a checkpoint"})
     num_candidates: list[int] = dataclasses.field(default_factory=lambda: [5], metadata={
@@ -79,9 +81,13 @@ class EvalConfig:
             values = getattr(self, name)
             if not values or any(v < 1 for v in values):
                 raise ValueError(f"{name} must be a non-empty list of ints >= 1, got {values}.")
-        if self.seed < EVAL_SEED_START:
-            raise ValueError(f"seed {self.seed} is below {EVAL_SEED_START}: seeds below it are used for training "
-                             f"data, so evaluation must not use them.")
+        if self.seed < VALIDATION_SEED_START:
+            raise ValueError(f"seed {self.seed} is below {VALIDATION_SEED_START}: seeds below it are training seeds "
+                             f"(the models learn from them), so evaluation must not use them.")
+        last = self.seed + self.episodes - 1
+        if seed_split(self.seed) != seed_split(last):
+            raise ValueError(f"seeds {self.seed}..{last} straddle the validation and evaluation splits (evaluation "
+                             f"starts at {EVALUATION_SEED_START}); keep one run within one split.")
         if not (self.temperature >= 0 and self.temperature < float("inf")):
             raise ValueError(f"temperature must be a finite number >= 0, got {self.temperature}.")
         if self.execute != "plan" and not (self.execute.isdigit() and int(self.execute) >= 1):

@@ -29,7 +29,6 @@ import numpy as np
 
 from sitcom_gym.registration import WIDOWX_TASKS
 
-EVAL_SEED_START = 100_000  # training data uses seeds below this (trainers/collect.py)
 DOMAINS = ("sim", "bridge")
 
 
