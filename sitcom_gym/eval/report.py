@@ -2,9 +2,9 @@
 
 A *row* is one method configuration (method, proposal policy, n, horizon, temperature,
 execute mode, ...) with per-task and average success rate, partial success rate, time per
-real action and planning time per decision. The average is the mean over tasks of the
-per-task rates (SimplerEnv's convention; equal to the pooled rate when every task has the
-same number of episodes).
+real action, planning time per decision, and the git commit(s) its episodes ran on. The
+average is the mean over tasks of the per-task rates (SimplerEnv's convention; equal to the
+pooled rate when every task has the same number of episodes).
 """
 
 from __future__ import annotations
@@ -71,8 +71,16 @@ def aggregate(results: list[dict], tasks: list[str] | None = None) -> list[dict]
                for m in ("success", "partial_success", "time_per_action_s", "time_per_decision_s",
                          "planning_per_decision_s")},
         }
-        rows.append({**key_dict, "label": row_label(key_dict), "tasks": per_task, "average": average})
+        commits = sorted({r.get("commit", "unknown") for t in order for r in by_task[t]})
+        rows.append({**key_dict, "label": row_label(key_dict), "tasks": per_task, "average": average,
+                     "commit": ", ".join(commits)})
     return rows
+
+
+def _short_commits(commits: str) -> str:
+    """``"<40-hex sha>[+dirty], ..."`` -> 12-character shas (``"unknown"`` stays)."""
+    return ", ".join(c[:12] + ("+dirty" if c.endswith("+dirty") else "") if c != "unknown" else c
+                     for c in commits.split(", "))
 
 
 def _pct(x) -> str:
@@ -85,7 +93,7 @@ def _secs(x) -> str:
 
 def table_rows(rows: list[dict], tasks: list[str]) -> tuple[list[str], list[list[str]]]:
     """Header and cells of the summary table: success % (partial %) per task and on average."""
-    header = ["method", *tasks, "average", "s/action", "plan s/decision", "episodes"]
+    header = ["method", *tasks, "average", "s/action", "plan s/decision", "episodes", "commit"]
     cells = []
     for row in rows:
         line = [row["label"]]
@@ -94,7 +102,8 @@ def table_rows(rows: list[dict], tasks: list[str]) -> tuple[list[str], list[list
             line.append("-" if s is None else f"{_pct(s['success'])} ({_pct(s['partial_success'])})")
         a = row["average"]
         line += [f"{_pct(a['success'])} ({_pct(a['partial_success'])})", _secs(a["time_per_action_s"]),
-                 _secs(a["planning_per_decision_s"]), str(a["episodes"])]
+                 _secs(a["planning_per_decision_s"]), str(a["episodes"]),
+                 _short_commits(row.get("commit", "unknown"))]
         cells.append(line)
     return header, cells
 
@@ -120,12 +129,13 @@ def csv_text(rows: list[dict]) -> str:
     """One CSV line per row and task (plus ``average``)."""
     buffer = io.StringIO()
     fields = ["label", *ROW_FIELDS, "task", "episodes", "success", "partial_success", "time_per_action_s",
-              "time_per_decision_s", "planning_per_decision_s"]
+              "time_per_decision_s", "planning_per_decision_s", "commit"]
     writer = csv.DictWriter(buffer, fieldnames=fields, lineterminator="\n")
     writer.writeheader()
     for row in rows:
         for task, stats in [*row["tasks"].items(), ("average", row["average"])]:
-            writer.writerow({"label": row["label"], **{f: row[f] for f in ROW_FIELDS}, "task": task, **stats})
+            writer.writerow({"label": row["label"], **{f: row[f] for f in ROW_FIELDS}, "task": task, **stats,
+                             "commit": row.get("commit", "unknown")})
     return buffer.getvalue()
 
 

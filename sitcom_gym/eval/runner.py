@@ -2,18 +2,23 @@
 
 Each finished episode is stored as one small JSON file
 ``<out>/episodes/<task>/<cell>/seed_<seed>.json`` (written to a temporary name and
-renamed), after its videos. A restarted run skips every spec whose file exists, holds
-the same spec and was made with checkpoints of the same contents (SHA-1), so an
-interruption loses at most the episodes in flight and never leaves a half-written result,
-and a retrained model is never reported under old results. Workers return results and video bytes; only the driver writes,
-so a Ray cluster needs no shared file system.
+renamed), after its videos. A stored episode is reused only when its key matches: the same
+spec, checkpoints of the same contents (SHA-1) and the same code (a SHA-1 of the source
+files that decide what an episode does, :data:`EPISODE_CODE`). So an interruption loses at
+most the episodes in flight and never leaves a half-written result, and neither a
+retrained model nor changed env/policy/planner code is ever reported under old results:
+a changed key is recomputed, never reused. Each result also records the git commit it ran
+on (``"unknown"`` outside a git checkout). Workers return results and video bytes; only the
+driver writes, so a Ray cluster needs no shared file system.
 """
 
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import json
 import os
+import subprocess
 import tempfile
 import time
 from pathlib import Path
@@ -23,8 +28,14 @@ import numpy as np
 
 from .methods import EpisodeSpec, build_agent, model_files
 
-RESULT_VERSION = 1
+RESULT_VERSION = 2  # 2: results carry the code digest and the commit
 _DIGESTS: dict[tuple, str] = {}
+_COMMITS: dict[str, str] = {}
+
+# The modules whose source decides what an episode does (packages: every .py file under them).
+EPISODE_CODE = ("sitcom_gym.envs", "sitcom_gym.policies", "sitcom_gym.planning", "sitcom_gym.world_model",
+                "sitcom_gym.wrapper", "sitcom_gym.registration", "sitcom_gym.catalog", "sitcom_gym.config",
+                "sitcom_gym.checkpoint_io", "sitcom_gym.eval.methods", "sitcom_gym.eval.runner")
 
 
 class RealStepRecorder(gym.Wrapper):
@@ -49,15 +60,80 @@ def model_digests(spec: EpisodeSpec) -> dict[str, str]:
     digests = {}
     for path in model_files(spec):
         try:
-            stat = path.stat()
+            digest = _file_sha1(path)
         except OSError:
             digests[str(path)] = "missing"
             continue
-        key = (str(path.resolve()), stat.st_mtime_ns, stat.st_size)
-        if key not in _DIGESTS:
-            _DIGESTS[key] = hashlib.sha1(path.read_bytes()).hexdigest()
-        digests[path.name if path.parent.name == "checkpoints" else str(path)] = _DIGESTS[key]
+        digests[path.name if path.parent.name == "checkpoints" else str(path)] = digest
     return digests
+
+
+def _file_sha1(path: Path) -> str:
+    """SHA-1 of a file's bytes, cached by path, mtime and size."""
+    stat = path.stat()
+    key = (str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+    if key not in _DIGESTS:
+        _DIGESTS[key] = hashlib.sha1(path.read_bytes()).hexdigest()
+    return _DIGESTS[key]
+
+
+def code_files(modules=None) -> dict[str, Path]:
+    """``module/relative/path.py`` -> file of every source file of ``modules`` (default
+    :data:`EPISODE_CODE`); no module is imported."""
+    files = {}
+    for name in modules or EPISODE_CODE:
+        spec = importlib.util.find_spec(name)
+        if spec is None:
+            raise ImportError(f"Cannot find module {name!r} (EPISODE_CODE).")
+        if spec.submodule_search_locations:
+            for location in spec.submodule_search_locations:
+                root = Path(location)
+                for path in sorted(root.rglob("*.py")):
+                    files[f"{name}/{path.relative_to(root).as_posix()}"] = path
+        else:
+            files[f"{name}.py"] = Path(spec.origin)
+    return dict(sorted(files.items()))
+
+
+def code_digest(modules=None) -> str:
+    """SHA-1 over the names and contents of the source files of ``modules`` (default
+    :data:`EPISODE_CODE`): the version of the code that decides an episode.
+
+    Independent of where the checkout lives; any edit to any of those files changes it.
+    """
+    h = hashlib.sha1()
+    for rel, path in code_files(modules).items():
+        h.update(f"{rel}\0{_file_sha1(path)}\n".encode())
+    return h.hexdigest()
+
+
+def code_commit() -> str:
+    """The git commit the package runs from, ``<sha>+dirty`` when tracked files differ from it,
+    ``"unknown"`` when it is not run from a git checkout (or git is missing)."""
+    import sitcom_gym
+
+    digest = code_digest()
+    if digest in _COMMITS:
+        return _COMMITS[digest]
+    root = Path(sitcom_gym.__file__).resolve().parent.parent
+
+    def git(*args):
+        out = subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True, timeout=30)
+        if out.returncode != 0:
+            raise OSError(out.stderr.strip())
+        return out.stdout.strip()
+
+    try:
+        # The package must be the checkout's own, not a copy inside some other repository.
+        if Path(git("rev-parse", "--show-toplevel")).resolve() != root:
+            raise OSError("the package is not at the top of its git checkout")
+        commit = git("rev-parse", "HEAD")
+        if git("status", "--porcelain", "--untracked-files=no"):
+            commit += "+dirty"
+    except (OSError, subprocess.SubprocessError):
+        commit = "unknown"
+    _COMMITS[digest] = commit
+    return commit
 
 
 def _set_torch_threads(threads: int) -> None:
@@ -81,6 +157,7 @@ def run_episode(spec: EpisodeSpec) -> tuple[dict, dict[str, bytes]]:
 
     _set_torch_threads(spec.torch_threads)
     models = model_digests(spec)  # before loading, so the digests name the weights this episode uses
+    code, commit = code_digest(), code_commit()
     env = RealStepRecorder(gym.make(sitcom_gym.widowx_id(spec.task), domain=spec.domain, image_size=spec.image_size))
     agent = build_agent(spec, env)
     planning_times, decision_times, candidate_views = [], [], []
@@ -122,6 +199,8 @@ def run_episode(spec: EpisodeSpec) -> tuple[dict, dict[str, bytes]]:
         "version": RESULT_VERSION,
         "spec": spec.to_dict(),
         "models": models,
+        "code": code,
+        "commit": commit,
         "instruction": obs["instruction"],
         "success": bool(last["is_success"]),
         "partial_success": bool(last["partial_success"]),
@@ -221,7 +300,7 @@ def store_result(out: str | os.PathLike, spec: EpisodeSpec, result: dict, files:
 
 def load_result(out: str | os.PathLike, spec: EpisodeSpec) -> dict | None:
     """The stored result of ``spec``, or ``None`` if it is missing, unreadable, of another spec, or
-    made with checkpoints whose contents have changed since (then the episode is run again)."""
+    made with checkpoints or episode code that have changed since (then the episode is run again)."""
     path = result_path(out, spec)
     try:
         result = json.loads(path.read_text())
@@ -233,7 +312,7 @@ def load_result(out: str | os.PathLike, spec: EpisodeSpec) -> dict | None:
     # Video options do not change what an episode does; a wanted but missing video reruns it.
     if _without_video(stored) != _without_video(spec.to_dict()) or (spec.video and not result.get("videos")):
         return None
-    if result.get("models") != model_digests(spec):
+    if result.get("models") != model_digests(spec) or result.get("code") != code_digest():
         return None
     return result
 

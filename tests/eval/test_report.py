@@ -8,11 +8,12 @@ from sitcom_gym.eval.methods import EpisodeSpec, check_method, task_suffix
 from sitcom_gym.eval.runner import candidate_frames
 
 
-def fake(task, method, seed, success, partial, n=None, horizon=None, per_action=0.1, planning=None):
+def fake(task, method, seed, success, partial, n=None, horizon=None, per_action=0.1, planning=None,
+         commit="0123456789abcdef0123456789abcdef01234567"):
     planned = n is not None
     spec = EpisodeSpec(task=task, method=method, seed=seed, policy="sft" if planned else None, num_candidates=n,
                        horizon=horizon, temperature=1.0 if planned else None, execute="plan" if planned else None)
-    return {"spec": spec.to_dict(), "success": success, "partial_success": partial, "videos": [],
+    return {"spec": spec.to_dict(), "success": success, "partial_success": partial, "videos": [], "commit": commit,
             "timing": {"per_action_s": per_action, "per_decision_s": per_action,
                        "planning_per_decision_s": planning}}
 
@@ -33,8 +34,20 @@ def test_aggregate_rates_per_task_and_average():
     assert "25.0 (75.0)" in table and "50.0 (100.0)" in table
     md = report.format_markdown(rows, ["PutCarrotOnPlate", "PutSpoonOnTowel"])
     assert "| sitcom-envsim n=5 l=10 | 100.0 (100.0) | - | 100.0 (100.0) |" in md
+    assert md.splitlines()[0].endswith("| episodes | commit |") and md.splitlines()[2].endswith("| 4 | 0123456789ab |")
     lines = report.csv_text(rows).splitlines()
     assert len(lines) == 1 + 3 + 2  # header, sft (2 tasks + average), envsim (1 task + average)
+    assert lines[0].endswith(",commit") and lines[1].endswith(",0123456789abcdef0123456789abcdef01234567")
+
+
+def test_a_row_names_every_commit_its_episodes_ran_on():
+    results = [fake("PutCarrotOnPlate", "sft", 100000, True, True, commit="a" * 40 + "+dirty"),
+               fake("PutCarrotOnPlate", "sft", 100001, True, True, commit="b" * 40),
+               fake("PutSpoonOnTowel", "sft", 100000, True, True, commit="unknown")]
+    (row,) = report.aggregate(results)
+    assert row["commit"] == f"{'a' * 40}+dirty, {'b' * 40}, unknown"
+    table = report.format_table([row], ["PutCarrotOnPlate", "PutSpoonOnTowel"])
+    assert table.splitlines()[2].endswith(f"{'a' * 12}+dirty, {'b' * 12}, unknown")
 
 
 def test_sweep_plots_are_written(tmp_path):
@@ -86,13 +99,14 @@ def test_candidate_frames_mark_the_chosen_rollout():
 
 
 def test_stored_result_is_reused_only_while_its_checkpoints_are_unchanged(tmp_path):
-    from sitcom_gym.eval.runner import load_result, model_digests, store_result
+    from sitcom_gym.eval.runner import RESULT_VERSION, code_digest, load_result, model_digests, store_result
 
     ckpt = tmp_path / "wm.pt"
     ckpt.write_bytes(b"weights v1")
     spec = EpisodeSpec("PutCarrotOnPlate", "sitcom-wm", 100000, policy="random", num_candidates=2, horizon=2,
                        temperature=1.0, execute="plan", world_model=str(ckpt))
-    result = {"version": 1, "spec": spec.to_dict(), "models": model_digests(spec), "success": True}
+    result = {"version": RESULT_VERSION, "spec": spec.to_dict(), "models": model_digests(spec),
+              "code": code_digest(), "success": True}
     store_result(tmp_path / "out", spec, result, {})
     assert load_result(tmp_path / "out", spec) == result
     other_seed = EpisodeSpec.from_dict({**spec.to_dict(), "seed": 100001})
@@ -102,12 +116,83 @@ def test_stored_result_is_reused_only_while_its_checkpoints_are_unchanged(tmp_pa
 
 
 def test_video_options_do_not_change_the_identity_of_a_result(tmp_path):
-    from sitcom_gym.eval.runner import load_result, store_result
+    from sitcom_gym.eval.runner import RESULT_VERSION, code_digest, load_result, store_result
 
     with_video = EpisodeSpec("PutCarrotOnPlate", "expert", 100000, video=True, video_decisions=(0, 3))
     without = EpisodeSpec("PutCarrotOnPlate", "expert", 100000, video=False)
-    result = {"version": 1, "spec": with_video.to_dict(), "models": {}, "videos": ["videos/x.mp4"]}
+    result = {"version": RESULT_VERSION, "spec": with_video.to_dict(), "models": {}, "code": code_digest(),
+              "videos": ["videos/x.mp4"]}
     store_result(tmp_path, with_video, result, {})
     assert load_result(tmp_path, without) == result
     store_result(tmp_path, without, {**result, "spec": without.to_dict(), "videos": []}, {})
     assert load_result(tmp_path, with_video) is None  # the video is wanted but was never made
+
+
+def test_the_code_digest_covers_the_episode_code_and_follows_every_edit(tmp_path, monkeypatch):
+    from sitcom_gym.eval import runner
+
+    files = runner.code_files()
+    for expected in ("sitcom_gym.envs/base.py", "sitcom_gym.envs/tasks/put_carrot_on_plate.py",
+                     "sitcom_gym.policies/vla.py", "sitcom_gym.planning/envsim.py", "sitcom_gym.world_model/dynamics.py",
+                     "sitcom_gym.wrapper.py", "sitcom_gym.eval.methods.py"):
+        assert expected in files, expected
+    (tmp_path / "episode_code_probe").mkdir()
+    probe = tmp_path / "episode_code_probe" / "__init__.py"
+    probe.write_text("GAIN = 1\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setattr(runner, "EPISODE_CODE", runner.EPISODE_CODE + ("episode_code_probe",))
+    before = runner.code_digest()
+    assert before == runner.code_digest() and before != runner.code_digest(runner.EPISODE_CODE[:-1])
+    import os
+
+    probe.write_text("GAIN = 2\n")  # same size; an edit moves the mtime, which keys the hash cache
+    os.utime(probe, ns=(probe.stat().st_atime_ns, probe.stat().st_mtime_ns + 1))
+    assert runner.code_digest() != before
+
+
+def test_a_store_made_with_other_episode_code_is_recomputed(tmp_path, monkeypatch):
+    import json
+    import os
+
+    from sitcom_gym.eval import runner
+
+    (tmp_path / "episode_code_probe").mkdir()
+    probe = tmp_path / "episode_code_probe" / "__init__.py"
+    probe.write_text("VERSION = 'a'\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setattr(runner, "EPISODE_CODE", runner.EPISODE_CODE + ("episode_code_probe",))
+    calls = []
+    real = runner.run_episode
+    monkeypatch.setattr(runner, "run_episode", lambda spec: calls.append(spec.seed) or real(spec))
+    spec = EpisodeSpec("PutCarrotOnPlate", "random", 100000)
+    (first,) = runner.run_specs([spec], tmp_path / "store")
+    assert calls == [100000] and first["code"] == runner.code_digest()
+    assert runner.run_specs([spec], tmp_path / "store") == [first] and calls == [100000]  # same key: reused
+    probe.write_text("VERSION = 'b'\n")
+    os.utime(probe, ns=(probe.stat().st_atime_ns, probe.stat().st_mtime_ns + 1))
+    (second,) = runner.run_specs([spec], tmp_path / "store")
+    assert calls == [100000, 100000] and second["code"] != first["code"]  # changed key: recomputed
+    stored = json.loads(runner.result_path(tmp_path / "store", spec).read_text())
+    assert stored["code"] == second["code"]
+
+
+def test_results_record_the_commit_they_ran_on(monkeypatch):
+    import re
+    import subprocess
+    from pathlib import Path
+
+    from sitcom_gym.eval import runner
+
+    commit = runner.code_commit()
+    assert re.fullmatch(r"[0-9a-f]{40}(\+dirty)?|unknown", commit)
+    root = Path(runner.__file__).resolve().parents[2]
+    head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True)
+    if head.returncode == 0:  # run from a git checkout: its HEAD
+        assert commit.split("+")[0] == head.stdout.strip()
+
+    def no_git(*args, **kwargs):
+        raise FileNotFoundError("git")
+
+    monkeypatch.setattr(runner, "_COMMITS", {})
+    monkeypatch.setattr(runner.subprocess, "run", no_git)
+    assert runner.code_commit() == "unknown"
