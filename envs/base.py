@@ -226,6 +226,15 @@ class WidowXEnv(gym.Env):
         return obs, self._info(self._measure())
 
     def step(self, action):
+        reward, terminated, info = self.advance(action)
+        return self._observation(), reward, terminated, False, info
+
+    def advance(self, action) -> tuple[float, bool, dict]:
+        """:meth:`step` without the observation, so without a render: ``(reward, terminated, info)``.
+
+        For replays whose frames nobody looks at (oracle scoring); the state it leaves, the
+        reward and the info are those of ``step``.
+        """
         action = self._check_action(action)
         ep = self._episode
         if not ep:
@@ -249,7 +258,7 @@ class WidowXEnv(gym.Env):
         info = self._info(m)
         reward = float(sum(info["reward_terms"].values()))
         terminated = bool(self.terminate_on_success and info["is_success"])
-        return self._observation(), reward, terminated, False, info
+        return reward, terminated, info
 
     def render(self):
         if self.render_mode != "rgb_array":

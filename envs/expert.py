@@ -29,6 +29,8 @@ class ScriptedExpert:
             demonstrations hard to imitate from images; slower moves keep the lag small.
     """
 
+    privileged = True  # acts on the simulator's state, not on its observation (see policies.protocol)
+
     def __init__(self, env, noise: float = 0.0, seed: int | None = None, max_step: float = 0.02):
         if not (np.isfinite(noise) and noise >= 0):
             raise ValueError(f"noise must be a finite number >= 0, got {noise!r}.")

@@ -31,7 +31,9 @@ class SITCOM(gym.Wrapper):
             ``"base"``) or checkpoint path (``load_policy``); a Stable-Baselines3 model
             (``SB3Policy``; fed ``obs["state"]`` when its observation space is the state's);
             or a callable ``obs -> action`` (``CallablePolicy``, candidates drawn with
-            Gaussian noise of 10% of the action bounds times ``temperature``).
+            Gaussian noise of 10% of the action bounds times ``temperature``). A policy that
+            reads the simulator (``privileged = True``, as the scripted expert) is refused
+            for ``planner="world_model"``: it would imagine from the true state.
         planner: ``"envsim"`` (simulator snapshots), ``"world_model"`` (batched
             ``WorldModelEnv`` rollouts), ``"cem"``/``"mppi"`` (torchrl's planners on the
             ``WorldModelEnv`` with the learned reward; they ignore the policy and plan one
@@ -85,6 +87,13 @@ class SITCOM(gym.Wrapper):
         self._action_dim = int(np.prod(env.action_space.shape))
         _check_policy_actions(self.policy, env, self._action_dim)
         self.planner = _make_planner(planner, env, reward, world_model, workers)
+        if getattr(self.planner, "imagined", False):
+            from sitcom_gym.policies.protocol import reads_simulator
+
+            if reads_simulator(self.policy):
+                raise ValueError(f"Policy {type(self.policy).__name__} reads the simulator's state (privileged), so "
+                                 f"it cannot propose for imagined (world-model) rollouts: it would imagine from the "
+                                 f"true state. Use an observation-only policy, or planner='envsim'.")
         self._obs = None
 
     # ------------------------------------------------------------------ gym API

@@ -1,4 +1,4 @@
-"""A dynamics-model wrapper that records the batch size of every forward step (batching checks)."""
+"""Dynamics-model stand-ins for tests: one that records batch sizes, one with known (point-mass) dynamics."""
 
 import torch
 
@@ -19,3 +19,25 @@ class CountingModel(torch.nn.Module):
     def _step(self, frames, state, action, clamp=True):
         self.batches.append(frames.shape[0])
         return self.inner._step(frames, state, action, clamp)
+
+
+class PointMassModel(torch.nn.Module):
+    """Known dynamics for planner tests: the frame stays, the state's first 6 entries move by the action's.
+
+    Delegates everything else (image size, state statistics, frame checks) to ``inner``.
+    """
+
+    def __init__(self, inner):
+        super().__init__()
+        self.inner = inner
+
+    def __getattr__(self, name):
+        try:
+            return super().__getattr__(name)
+        except AttributeError:
+            return getattr(self.inner, name)
+
+    def _step(self, frames, state, action, clamp=True):
+        next_state = state.clone()
+        next_state[:, :6] += action[:, :6]
+        return frames, next_state

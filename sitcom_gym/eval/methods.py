@@ -9,7 +9,9 @@ wrapper's ``step(None)``). Besides the names in :data:`METHODS`, a method can be
 - a compact-VLA checkpoint path (``*.pt``), run greedily.
 
 The proposal policy of the SITCOM methods (``spec.policy``) is resolved the same way, plus
-the shipped names ``base``/``sft`` and ``random``.
+the shipped names ``base``/``sft`` and ``random``. For the world-model methods an ``import:``
+factory is given only the env's spaces (:class:`EnvSpaces`), not the env: a proposer that
+read the simulator would imagine from the true state, so one that tries is refused.
 
 Everything an episode does is a function of its spec: env reset, policy sampling and the
 wrapper's first-action draws are all seeded with ``spec.seed``, so an episode gives the
@@ -156,6 +158,29 @@ def _vla(name_or_path: str, seed: int):
     return policy
 
 
+class PrivilegedAccessError(AttributeError):
+    """A proposal policy for imagined rollouts tried to read the simulator."""
+
+
+class EnvSpaces:
+    """What a proposal policy for imagined rollouts may know of its env: the spaces, nothing else.
+
+    Reading any other attribute (``unwrapped``, ``get_sim_state``, ...) raises
+    :class:`PrivilegedAccessError`.
+    """
+
+    def __init__(self, env, who: str):
+        self.action_space, self.observation_space, self._who = env.action_space, env.observation_space, who
+
+    def __getattr__(self, name):
+        if name.startswith("__") or name == "_who":  # protocol probes (copy, pickle) and unpickling
+            raise AttributeError(name)
+        raise PrivilegedAccessError(
+            f"{self._who} read env.{name}: world-model methods give proposal policies only the env's "
+            f"action_space and observation_space, because a policy that reads the simulator would imagine from "
+            f"the true state. Use an observation-only policy, or sitcom-envsim.")
+
+
 def _import_object(ref: str):
     """``import:package.module:attr`` -> the attribute."""
     body = ref[len("import:"):]
@@ -179,19 +204,23 @@ def is_checkpoint_path(name: str) -> bool:
     return name.endswith(".pt") or Path(name).is_file()
 
 
-def resolve_policy(name: str, env, seed: int):
+def resolve_policy(name: str, env, seed: int, imagined: bool = False):
     """A Policy (act/sample/reset) for ``name``, seeded with ``seed``.
 
     Args:
         name: ``"base"``, ``"sft"``, ``"random"``, ``import:module:factory`` or a checkpoint path.
         env: the episode's env (bounds; passed to import factories).
         seed: the episode seed.
+        imagined: the policy proposes for imagined rollouts: an import factory gets only
+            :class:`EnvSpaces`, and a policy that reads the simulator is refused.
 
     Raises:
-        ValueError: an unknown name or a bad import reference.
+        ValueError: an unknown name, a bad import reference, or (``imagined``) a policy that
+            reads the simulator.
         FileNotFoundError: a checkpoint path that does not exist.
     """
     from sitcom_gym.policies.adapters import SHIPPED, CallablePolicy
+    from sitcom_gym.policies.protocol import reads_simulator
 
     space = env.action_space
     if name == "random":
@@ -199,7 +228,17 @@ def resolve_policy(name: str, env, seed: int):
     if name in SHIPPED:
         return _vla(name, seed)
     if name.startswith("import:"):
-        made = _import_object(name)(env)
+        factory = _import_object(name)
+        if imagined:
+            try:
+                made = factory(EnvSpaces(env, f"Proposal policy {name!r}"))
+            except PrivilegedAccessError as err:
+                raise ValueError(str(err)) from None
+            if reads_simulator(made):
+                raise ValueError(f"Proposal policy {name!r} reads the simulator's state (privileged): world-model "
+                                 f"methods cannot plan with it (it would imagine from the true state).")
+        else:
+            made = factory(env)
         if all(callable(getattr(made, m, None)) for m in ("act", "sample", "reset")):
             if callable(getattr(made, "seed", None)):
                 made.seed(seed)
@@ -241,7 +280,7 @@ def _sitcom(planner: str, reward: str):
     def build(spec: EpisodeSpec, env) -> Agent:
         from sitcom_gym.wrapper import SITCOM
 
-        policy = resolve_policy(spec.policy, env, spec.seed)
+        policy = resolve_policy(spec.policy, env, spec.seed, imagined=planner == "world_model")
         execute = "plan" if spec.execute == "plan" else int(spec.execute)
         wrapped = SITCOM(env, policy, planner=planner, num_candidates=spec.num_candidates, horizon=spec.horizon,
                          temperature=spec.temperature, reward=reward, execute=execute,

@@ -30,8 +30,10 @@ class Rollouts:
             ``instruction`` list) or ``None`` when the planner has none.
         final_infos: per-candidate env ``info`` of the final step (privileged state;
             only from a simulator), or ``None`` for imagined rollouts.
-        real_env: the unwrapped real env (for rewards that replay in the simulator).
-        start_state: the real env's ``SimState`` when planning began, if it has one.
+        real_env: the unwrapped real env, given only to rewards that replay in the simulator
+            (``needs_real_env = True``: :class:`~sitcom_gym.planning.rewards.OracleReward`);
+            ``None`` for every other reward, so they cannot read privileged state.
+        start_state: the real env's ``SimState`` when planning began (with ``real_env`` only).
         frames: (n, l + 1, H, W, 3) uint8 frames of every rollout step, when recorded.
     """
 

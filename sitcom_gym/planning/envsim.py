@@ -32,15 +32,21 @@ def require_sim_state(env) -> None:
                         f"{type(base).__name__} lacks {missing}.")
 
 
-def step_from_states(env, states: list, actions: np.ndarray) -> list[tuple]:
+def step_from_states(env, states: list, actions: np.ndarray, render: bool = True) -> list[tuple]:
     """From each snapshot, applies one action: ``[(state', obs, reward, terminated, info), ...]``.
 
-    Leaves ``env`` in the last candidate's new state; callers restore what they need.
+    With ``render=False`` and an env that can step without observing (``advance``, as the
+    WidowX env), nothing is rendered and ``obs`` is ``None``. Leaves ``env`` in the last
+    candidate's new state; callers restore what they need.
     """
+    advance = None if render else getattr(env, "advance", None)
     out = []
     for state, action in zip(states, actions):
         env.set_sim_state(state)
-        obs, reward, terminated, _, info = env.step(action)
+        if advance is not None:
+            obs, (reward, terminated, info) = None, advance(action)
+        else:
+            obs, reward, terminated, _, info = env.step(action)
         out.append((env.get_sim_state(), obs, float(reward), bool(terminated), info))
     return out
 
@@ -134,8 +140,11 @@ class EnvSimPlanner:
         finally:
             env.set_sim_state(start)
 
+        # Only a reward that replays in the simulator (the oracle) is handed the real env.
+        replays = getattr(self.reward, "needs_real_env", False)
         rollouts = Rollouts(initial_obs=obs, actions=actions, final_obs=stack_observations(final_obs),
-                            final_infos=final_infos, real_env=env, start_state=start, frames=frames)
+                            final_infos=final_infos, real_env=env if replays else None,
+                            start_state=start if replays else None, frames=frames)
         scores = np.asarray(self.reward.score(rollouts), dtype=np.float64)
         env.set_sim_state(start)  # a replaying reward may have moved the sim
         info = {"rollout_time": time.perf_counter() - t0, "policy_time": policy_time,

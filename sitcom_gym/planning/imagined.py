@@ -75,6 +75,8 @@ class WorldModelPlanner:
         reward: ``"oracle"`` (replay in the simulator, default), ``"learned"`` or a reward object.
     """
 
+    imagined = True  # the policy acts on imagined frames: the wrapper refuses policies that read the simulator
+
     def __init__(self, world_model_env, reward="oracle"):
         self.world_model_env = world_model_env
         self.reward = make_reward(reward)
@@ -93,8 +95,11 @@ class WorldModelPlanner:
         horizon = check_horizon(horizon)
         n, dim = first_actions.shape
         wm = self.world_model_env
-        env = getattr(real_env, "unwrapped", real_env)
-        start = _sim_state_or_none(env)
+        # Only a reward that replays in the simulator (the oracle) sees the real env; with any
+        # other reward planning makes no simulator call at all.
+        replays = getattr(self.reward, "needs_real_env", False)
+        env = getattr(real_env, "unwrapped", real_env) if replays else None
+        start = _sim_state_or_none(env) if replays else None
         instruction = str(obs["instruction"])
         t0 = time.perf_counter()
         policy_time = 0.0
@@ -120,7 +125,7 @@ class WorldModelPlanner:
 
         stacked = np.stack(frames, 1) if frames is not None else None
         rollouts = Rollouts(initial_obs=obs, actions=actions, final_obs=batch, final_infos=None,
-                            real_env=env if start is not None else None, start_state=start, frames=stacked)
+                            real_env=env, start_state=start, frames=stacked)
         t1 = time.perf_counter()
         scores = np.asarray(self.reward.score(rollouts), dtype=np.float64)
         info = {"imagine_time": imagine_time, "policy_time": policy_time, "score_time": time.perf_counter() - t1,
@@ -142,7 +147,10 @@ class TorchRLPlanner:
 
     The policy and the first actions are not used; the plan is one action (torchrl's
     planners return the first action of the optimised mean), so the wrapper executes
-    one step and replans. The env's reward (``reward_fn``) is summed over the horizon;
+    one step and replans. They optimise in the normalised action space ``[-1, 1]``
+    (torchrl's ``ActionScaling``): their sampler starts at mean 0, std 1, which in raw
+    units (translations of at most 0.05 m) would clip nearly every first sample to a
+    corner of the action box. The env's reward (``reward_fn``) is summed over the horizon;
     :meth:`for_env` scores imagined frames with the learned reward model. ``scores`` is
     NaN: these planners do not expose candidate scores.
 
@@ -157,6 +165,8 @@ class TorchRLPlanner:
 
     def __init__(self, world_model_env, method: str = "cem", optim_steps: int = 3, num_candidates: int = 32,
                  top_k: int = 4, temperature: float = 1.0):
+        from torchrl.envs import TransformedEnv
+        from torchrl.envs.transforms import ActionScaling
         from torchrl.modules import CEMPlanner, MPPIPlanner
 
         if method not in ("cem", "mppi"):
@@ -167,11 +177,14 @@ class TorchRLPlanner:
         if world_model_env.reward_fn is None:
             raise ValueError("TorchRLPlanner needs a WorldModelEnv with a reward_fn (its reward is all zeros).")
         self.world_model_env, self.method = world_model_env, method
+        spec = world_model_env.action_spec.space
+        self._loc, self._scale = (spec.high + spec.low) / 2, (spec.high - spec.low) / 2
+        normalised = TransformedEnv(world_model_env, ActionScaling())
         common = dict(planning_horizon=1, optim_steps=optim_steps, num_candidates=num_candidates, top_k=top_k)
         if method == "cem":
-            self.planner = CEMPlanner(world_model_env, **common)
+            self.planner = CEMPlanner(normalised, **common)
         else:
-            self.planner = MPPIPlanner(world_model_env, _ReturnToGo(), temperature=temperature, **common)
+            self.planner = MPPIPlanner(normalised, _ReturnToGo(), temperature=temperature, **common)
 
     @classmethod
     def for_env(cls, env, world_model=None, method: str = "cem", reward_checkpoint=None, **kwargs):
@@ -193,6 +206,6 @@ class TorchRLPlanner:
         t0 = time.perf_counter()
         td = self.world_model_env.reset_from_observation(obs, 1)
         with torch.no_grad():
-            action = self.planner.planning(td).reshape(1, 1, -1).numpy().astype(np.float32)
+            action = (self.planner.planning(td).reshape(1, 1, -1) * self._scale + self._loc).numpy().astype(np.float32)
         return PlanResult(actions=action, scores=np.array([np.nan]), frames=None,
                           info={"method": self.method, "optimise_time": time.perf_counter() - t0})

@@ -44,9 +44,13 @@ class OracleReward:
     """Scores imagined rollouts by replaying their actions in the real simulator.
 
     The real env's snapshot is restored afterwards. Candidates are stepped in lockstep
-    (one restore/step/snapshot per candidate per step), without rendering the policy's
-    view: replay needs no policy.
+    (one restore/step/snapshot per candidate per step) without rendering: replay needs no
+    policy and no frames (``WidowXEnv.advance``; an env without it is stepped, and renders).
+    Planners hand the real env (``Rollouts.real_env``) to rewards that declare
+    ``needs_real_env``: this one only.
     """
+
+    needs_real_env = True
 
     def score(self, rollouts: Rollouts) -> np.ndarray:
         from .envsim import require_sim_state, step_from_states
@@ -64,8 +68,8 @@ class OracleReward:
                 live = np.flatnonzero(~done)
                 if not len(live):
                     break
-                for i, (state, _, _, terminated, info) in zip(
-                        live, step_from_states(env, [states[i] for i in live], rollouts.actions[live, t])):
+                stepped = step_from_states(env, [states[i] for i in live], rollouts.actions[live, t], render=False)
+                for i, (state, _, _, terminated, info) in zip(live, stepped):
                     states[i], infos[i], done[i] = state, info, terminated
         finally:
             env.set_sim_state(start)

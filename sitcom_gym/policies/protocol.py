@@ -28,6 +28,18 @@ class Policy(Protocol):
     def reset(self) -> None: ...
 
 
+def reads_simulator(policy) -> bool:
+    """Whether ``policy`` acts on privileged simulator state rather than its observations.
+
+    True when the policy, the function a ``CallablePolicy`` wraps, or the object a bound
+    method belongs to declares ``privileged = True`` (the scripted expert does). Such a policy
+    must not propose for imagined rollouts: it would "imagine" from the true state.
+    """
+    seen = [policy, getattr(policy, "fn", None)]
+    seen += [getattr(obj, "__self__", None) for obj in list(seen)]
+    return any(getattr(obj, "privileged", False) is True for obj in seen if obj is not None)
+
+
 def stack_observations(observations: Sequence[dict]) -> dict:
     """Stacks single observations into a batch: arrays gain a leading axis, texts become a list."""
     if not observations:

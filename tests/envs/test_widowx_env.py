@@ -212,3 +212,23 @@ def test_expert_moves_at_most_max_step():
         env.step(action)
     assert 0.014 < max(moves) <= 0.015 + 1e-6
     env.close()
+
+
+def test_advance_is_step_without_the_render():
+    env = WidowXEnv("put_carrot_on_plate", image_size=32)
+    env.reset(seed=4)
+    start = env.get_sim_state()
+    actions = np.random.default_rng(0).uniform(env.action_space.low, env.action_space.high, (5, 7))
+    stepped = [(reward, info) for _, reward, _, _, info in map(env.step, actions)]
+    after_step = env.get_sim_state()
+    env.set_sim_state(start)
+    renders = []
+    real_render = env._render
+    env._render = lambda: renders.append(1) or real_render()
+    advanced = [env.advance(a) for a in actions]
+    assert renders == []
+    assert env.get_sim_state().equals(after_step)
+    for (reward, info), (reward2, terminated, info2) in zip(stepped, advanced):
+        assert reward == reward2 and not terminated and info["reward_terms"] == info2["reward_terms"]
+        assert info["is_success"] == info2["is_success"] and info["is_grasped"] == info2["is_grasped"]
+    env.close()

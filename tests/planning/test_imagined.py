@@ -3,11 +3,12 @@
 import numpy as np
 import pytest
 import torch
-from counting_model import CountingModel
+from counting_model import CountingModel, PointMassModel
+from sim_probe import probe_simulator
 
 from sitcom_gym.planning.base import Rollouts, replicate_observation
 from sitcom_gym.planning.imagined import TorchRLPlanner, WorldModelPlanner, make_world_model_env
-from sitcom_gym.planning.rewards import OracleReward
+from sitcom_gym.planning.rewards import OracleReward, task_reward_of
 
 
 @pytest.fixture(scope="module")
@@ -66,23 +67,137 @@ def test_frame_size_mismatch_is_rejected(tiny_model):
     env.close()
 
 
+def _point_mass_objective(state, target):
+    """Normalised distance of the imagined pose (state[:6]) to a target: the planners' objective."""
+    from sitcom_gym.envs.base import ACTION_HIGH
+
+    return -((state[..., :6] - target) / torch.from_numpy(ACTION_HIGH[:6])).norm(dim=-1)
+
+
 @pytest.mark.parametrize("method", ["cem", "mppi"])
-def test_torchrl_planners_on_the_world_model(carrot_env, tiny_model, method):
-    obs, _ = carrot_env.reset(seed=0)
+def test_torchrl_planners_beat_random_sampling_at_the_same_budget(tiny_model, method):
+    """CEM/MPPI on a WorldModelEnv with known dynamics reach a better objective than the best of
+    as many uniformly random actions as they evaluate."""
+    from sitcom_gym.envs.base import ACTION_HIGH
+    from sitcom_gym.world_model.env import WorldModelEnv
 
-    def reward_fn(pixels, state, action):  # toy reward: move the end effector up
-        return state[:, 2:3]
+    steps, candidates = 3, 32
+    obs = {"image": np.zeros((64, 64, 3), np.uint8), "state": np.zeros(7, np.float32), "instruction": "reach"}
+    rng = np.random.default_rng(0)
+    planned, sampled = [], []
+    for k in range(6):
+        target = torch.from_numpy((rng.uniform(-0.8, 0.8, 6) * ACTION_HIGH[:6]).astype(np.float32))
+        wm_env = WorldModelEnv(PointMassModel(tiny_model), reward_fn=lambda p, s, a: _point_mass_objective(s, target))
+        torch.manual_seed(k)
+        planner = TorchRLPlanner(wm_env, method=method, optim_steps=steps, num_candidates=candidates, top_k=4)
+        action = planner.plan(None, obs, None, None, horizon=1).actions
+        assert action.shape == (1, 1, 7) and np.all(np.abs(action) <= ACTION_HIGH + 1e-6)
+        planned.append(float(_point_mass_objective(torch.from_numpy(action[0]), target)))
+        random = np.random.default_rng(k).uniform(-ACTION_HIGH, ACTION_HIGH, (steps * candidates, 7))
+        sampled.append(float(_point_mass_objective(torch.from_numpy(random.astype(np.float32)), target).max()))
+    planned, sampled = np.array(planned), np.array(sampled)
+    # measured (mean objective): CEM -0.31, MPPI -0.28, random -0.77; planning in raw action units
+    # (std 1 against bounds of 0.05, so first samples clip to corners) gave -0.56 / -0.57
+    assert planned.mean() > sampled.mean() + 0.35 and (planned > sampled).all(), (planned, sampled)
 
-    wm_env = make_world_model_env(carrot_env, tiny_model, reward_fn=reward_fn)
-    planner = TorchRLPlanner(wm_env, method=method, optim_steps=2, num_candidates=8, top_k=2)
-    result = planner.plan(carrot_env.unwrapped, obs, None, None, horizon=3)
-    assert result.actions.shape == (1, 1, 7)
-    low, high = carrot_env.action_space.low, carrot_env.action_space.high
-    assert np.all(result.actions >= low - 1e-6) and np.all(result.actions <= high + 1e-6)
+
+def test_torchrl_planner_errors(carrot_env, tiny_model):
+    wm_env = make_world_model_env(carrot_env, tiny_model, reward_fn=lambda p, s, a: s[:, 2])
     with pytest.raises(ValueError, match="reward_fn"):
-        TorchRLPlanner(make_world_model_env(carrot_env, tiny_model), method=method)
+        TorchRLPlanner(make_world_model_env(carrot_env, tiny_model), method="cem")
     with pytest.raises(ValueError, match="method"):
         TorchRLPlanner(wm_env, method="random")
+
+
+def test_learned_reward_planning_makes_no_simulator_call(carrot_env, policy, tiny_model, monkeypatch):
+    import sitcom_gym
+
+    wrapped = sitcom_gym.SITCOM(carrot_env, policy, planner="world_model", reward="learned", num_candidates=4,
+                                horizon=3, world_model=make_world_model_env(carrot_env, tiny_model))
+    wrapped.reset(seed=0)
+    calls = probe_simulator(carrot_env, monkeypatch)
+    plans = []
+    real_plan = wrapped.planner.plan
+    monkeypatch.setattr(wrapped.planner, "plan", lambda *a, **k: plans.append(dict(calls)) or real_plan(*a, **k))
+    for _ in range(2):
+        _, _, _, _, info = wrapped.step(None)
+        assert np.isfinite(info["candidate_scores"]).all() and info["executed_actions"].shape == (3, 7)
+    executed = 6
+    # the real env only ran the executed actions (one step = one advance + one render); planning touched nothing
+    assert calls == {"step": executed, "advance": executed, "_render": executed, "set_sim_state": 0,
+                     "get_sim_state": 0}
+    assert plans == [dict.fromkeys(calls, 0), {**dict.fromkeys(calls, 0), "step": 3, "advance": 3, "_render": 3}]
+
+
+def test_oracle_scoring_makes_exactly_the_documented_replays(carrot_env, policy, tiny_model, monkeypatch):
+    obs, _ = carrot_env.reset(seed=1)
+    env = carrot_env.unwrapped
+    before = env.get_sim_state()
+    planner = WorldModelPlanner(make_world_model_env(carrot_env, tiny_model), reward="oracle")
+    n, horizon = 5, 4
+    first = policy.sample(replicate_observation(obs, n), 1.0)
+    calls = probe_simulator(carrot_env, monkeypatch)
+    result = planner.plan(env, obs, first, policy, horizon)
+    # one snapshot of the start, then per candidate and step one restore, one unrendered step, one
+    # snapshot, and a final restore: n x horizon simulator steps, no frame rendered
+    assert calls == {"get_sim_state": 1 + n * horizon, "set_sim_state": n * horizon + 1, "advance": n * horizon,
+                     "step": 0, "_render": 0}
+    assert env.get_sim_state().equals(before)
+    # the scores are the task rewards of the rendered replays (stepping with frames gives the same states)
+    for i in range(n):
+        env.set_sim_state(before)
+        for a in result.actions[i]:
+            *_, info = env.step(a)
+        assert result.scores[i] == task_reward_of(info)
+    env.set_sim_state(before)
+
+
+class RecordingReward:
+    """Scores zero and keeps the rollouts it was given."""
+
+    def __init__(self):
+        self.seen = []
+
+    def score(self, rollouts):
+        self.seen.append(rollouts)
+        return np.zeros(rollouts.num_candidates)
+
+
+class RecordingOracle(OracleReward):
+    def __init__(self):
+        self.seen = []
+
+    def score(self, rollouts):
+        self.seen.append(rollouts)
+        return super().score(rollouts)
+
+
+def test_only_the_oracle_reward_receives_the_real_env(carrot_env, policy, tiny_model):
+    from sitcom_gym.planning.envsim import EnvSimPlanner
+
+    obs, _ = carrot_env.reset(seed=2)
+    env = carrot_env.unwrapped
+    first = policy.sample(replicate_observation(obs, 2), 1.0)
+    wm_env = make_world_model_env(carrot_env, tiny_model)
+    for make_planner in (lambda r: WorldModelPlanner(wm_env, reward=r), lambda r: EnvSimPlanner(reward=r)):
+        other, oracle = RecordingReward(), RecordingOracle()
+        make_planner(other).plan(env, obs, first, policy, 2)
+        make_planner(oracle).plan(env, obs, first, policy, 2)
+        (given,), (replayed,) = other.seen, oracle.seen
+        assert given.real_env is None and given.start_state is None
+        assert replayed.real_env is env and replayed.start_state is not None
+
+
+def test_a_policy_that_reads_the_simulator_cannot_propose_for_imagination(carrot_env, tiny_model):
+    import sitcom_gym
+    from sitcom_gym.envs.expert import ScriptedExpert
+
+    expert = ScriptedExpert(carrot_env)
+    wm = make_world_model_env(carrot_env, tiny_model)
+    for proposer in (expert, expert.act):
+        with pytest.raises(ValueError, match="reads the simulator's state"):
+            sitcom_gym.SITCOM(carrot_env, proposer, planner="world_model", world_model=wm)
+    sitcom_gym.SITCOM(carrot_env, expert.act, planner="envsim")  # the simulator itself: nothing to leak
 
 
 def test_wrapper_cem_with_the_shipped_learned_reward(carrot_env, policy, tiny_model):

@@ -1,4 +1,8 @@
-"""WorldModelEnv: torchrl specs, batched stepping, reward slot, input checks, CEM/MPPI planning."""
+"""WorldModelEnv: torchrl specs, batched stepping, reward slot, input checks.
+
+torchrl's CEM/MPPI planning on it is tested in tests/planning/test_imagined.py (TorchRLPlanner beats
+random sampling at the same budget).
+"""
 
 import numpy as np
 import pytest
@@ -71,25 +75,3 @@ def test_bad_inputs(tiny_model, frames):
                              batch_size=[]))
     with pytest.raises(ValueError, match="Action bounds"):
         WorldModelEnv(tiny_model, action_low=np.zeros(6), action_high=np.ones(6))
-
-
-@pytest.mark.parametrize("method", ["cem", "mppi"])
-def test_torchrl_planner_step_runs(tiny_model, frames, method):
-    from torchrl.modules import CEMPlanner, MPPIPlanner
-
-    target = torch.tensor([0.05, 0.0, 0.0])
-    env = WorldModelEnv(tiny_model, reward_fn=lambda p, s, a: -(s[:, :3] - target).norm(dim=-1))
-    if method == "cem":
-        planner = CEMPlanner(env, planning_horizon=3, optim_steps=2, num_candidates=6, top_k=2)
-    else:
-        from tensordict.nn import TensorDictModule
-
-        # advantage = the imagined step reward (a stand-in for a learned value)
-        value = TensorDictModule(lambda r: r, in_keys=[("next", "reward")], out_keys=["advantage"])
-        planner = MPPIPlanner(env, value, temperature=1.0, planning_horizon=3, optim_steps=2,
-                              num_candidates=6, top_k=2)
-    out = planner(env.reset_from_observation(_obs(frames), 1))
-    action = out["action"]
-    assert action.shape == (1, 7)
-    assert torch.isfinite(action).all()
-    assert env.action_spec.is_in(action[0])
