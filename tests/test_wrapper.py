@@ -8,7 +8,7 @@ import sitcom_gym
 from sitcom_gym.planning.base import PlanResult
 from sitcom_gym.planning.envsim import EnvSimPlanner
 
-from planning.reach_policy import ReachPolicy
+from planning.reach_policy import NoisyReachPolicy, ReachPolicy
 
 
 def make_env(**kwargs):
@@ -77,6 +77,32 @@ def test_step_plans_and_executes_argmax(env):
     assert reward != 0 and not terminated and not truncated
 
 
+def _episode_return(seed: int, plan: bool, steps: int = 15):
+    e = make_env(max_episode_steps=steps)
+    policy = NoisyReachPolicy(seed=seed)
+    env = sitcom_gym.SITCOM(e, policy, num_candidates=4, horizon=3) if plan else e
+    obs, _ = env.reset(seed=seed)
+    policy.seed(seed)
+    policy.goal = e.unwrapped.object_poses()["source"][0] + np.array([0.0, 0.0, 0.03])  # above the carrot
+    total, done = 0.0, False
+    while not done:
+        obs, reward, terminated, truncated, _ = env.step(None if plan else policy.act(obs))
+        total, done = total + reward, terminated or truncated
+    distance = float(np.linalg.norm(obs["state"][:3] - policy.goal))
+    env.close()
+    return total, distance
+
+
+def test_envsim_lifts_a_noisy_policy_on_fixed_seeds():
+    """The headline claim, small: SITCOM-EnvSim (n=4, l=3) with a deliberately noisy reaching policy
+    earns more task reward than the same policy alone, on the same seeds and step budget."""
+    alone = np.array([_episode_return(seed, plan=False) for seed in range(3)])
+    planned = np.array([_episode_return(seed, plan=True) for seed in range(3)])
+    # measured: return -3.46 alone vs -2.08 planned (mean of 3), final gap 9.0 vs 5.5 cm
+    assert planned[:, 0].mean() > alone[:, 0].mean() + 0.5, (alone, planned)
+    assert planned[:, 1].mean() < alone[:, 1].mean(), (alone, planned)
+
+
 def test_n1_temperature0_executes_what_the_policy_would(env):
     policy = ReachPolicy()
     wrapped = sitcom_gym.SITCOM(env, policy, num_candidates=1, horizon=4, temperature=0.0)
@@ -128,18 +154,26 @@ def test_return_rollouts(env):
 
 
 def test_wraps_a_callable(env):
+    own = np.array([0.01, 0, 0, 0, 0, 0, 1], np.float32)
     calls = []
 
     def fn(obs):
-        calls.append(1)
-        return np.array([0.01, 0, 0, 0, 0, 0, 1], np.float32)
+        calls.append(np.asarray(obs["state"]).copy())
+        return own
 
     wrapped = sitcom_gym.SITCOM(env, fn, num_candidates=3, horizon=2)
-    wrapped.reset(seed=0)
+    obs, _ = wrapped.reset(seed=0)
+    before = len(calls)  # the constructor's shape probe
     _, _, _, _, info = wrapped.step(None)
     first = info["candidate_actions"][:, 0]
     assert len(np.unique(first, axis=0)) == 3  # noise makes the candidates differ
     assert np.all(first >= env.action_space.low) and np.all(first <= env.action_space.high)
+    # one call per candidate for the first actions (on the real observation), then one per candidate
+    # for the greedy second step, on each candidate's own rolled-out observation
+    proposals, rollout = calls[before:before + 3], calls[before + 3:]
+    assert len(rollout) == 3 and all(np.array_equal(s, obs["state"]) for s in proposals)
+    assert len({s.tobytes() for s in rollout}) == 3 and not any(np.array_equal(s, obs["state"]) for s in rollout)
+    np.testing.assert_array_equal(info["candidate_actions"][:, 1], np.stack([own] * 3))  # greedy: no noise
 
 
 def test_wraps_an_sb3_model_trained_on_state():

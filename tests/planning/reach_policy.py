@@ -33,3 +33,34 @@ class ReachPolicy:
 
     def reset(self):
         pass
+
+
+class NoisyReachPolicy:
+    """A deliberately bad observation-only policy: steer the gripper to ``goal``, plus large noise.
+
+    The noise is part of the policy (it is drawn at every call, greedy or not), so its
+    candidates differ and every rollout is one more draw of the same bad policy.
+    """
+
+    action_shape = (7,)
+
+    def __init__(self, goal=(0.3, 0.0, 0.05), noise=0.05, seed=0):
+        self.goal, self.noise = np.asarray(goal, np.float32), float(noise)
+        self.seed(seed)
+
+    def seed(self, seed):
+        self.rng = np.random.default_rng(seed)
+
+    def sample(self, obs_batch, temperature=1.0):
+        states = np.asarray(obs_batch["state"])
+        out = np.zeros((len(states), 7), np.float32)
+        out[:, :3] = np.clip(self.goal - states[:, :3], -0.02, 0.02) + self.rng.normal(0, self.noise, (len(states), 3))
+        out[:, :3] = np.clip(out[:, :3], -0.05, 0.05)
+        out[:, 6] = 1.0  # open: reaching only
+        return out
+
+    def act(self, obs):
+        return self.sample({"state": np.asarray(obs["state"])[None]})[0]
+
+    def reset(self):
+        pass

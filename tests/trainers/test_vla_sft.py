@@ -48,9 +48,16 @@ def dataset(tmp_path_factory):
     return _write_dataset(tmp_path_factory.mktemp("vla_data"))
 
 
-def test_smoke_run_lowers_loss_and_exports(tmp_path, dataset):
+def test_smoke_run_lowers_loss_and_exports(tmp_path, dataset, monkeypatch):
     cfg = _config(tmp_path, dataset, steps=60, export_path=str(tmp_path / "export" / "vla.pt"),
                   eval_every=60, eval_episodes_per_task=1, eval_tasks=["put_carrot_on_plate"])
+    real_evaluate, evaluations = vla_sft.evaluate_policy, []
+
+    def recording_evaluate(*args, **kwargs):
+        evaluations.append((args, real_evaluate(*args, **kwargs)))
+        return evaluations[-1][1]
+
+    monkeypatch.setattr(vla_sft, "evaluate_policy", recording_evaluate)
     summary = vla_sft.train(cfg)
     log = [row for row in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
     rows = [json.loads(r) for r in log]
@@ -58,10 +65,17 @@ def test_smoke_run_lowers_loss_and_exports(tmp_path, dataset):
     assert losses[-1] < 0.6 * losses[0], losses
     assert summary["frames"] == 4 * 12 and summary["episodes"] == 4
     evals = [r for r in rows if "val_success" in r]
-    assert len(evals) == 1 and 0.0 <= evals[0]["val_success"] <= 1.0
+    # the periodic check ran once, on validation seeds, and its log line is what it measured
+    ((args, result),) = evaluations
+    assert (list(args[1]), *args[2:]) == (["put_carrot_on_plate"], 1, "sim", 90_000)
+    assert len(evals) == 1 and evals[0]["step"] == 60
+    assert evals[0]["val_success"] == result["mean"]["success"]
+    assert evals[0]["val_partial_success"] == result["mean"]["partial_success"]
     from sitcom_gym.policies.adapters import load_policy
 
     policy = load_policy(tmp_path / "export" / "vla.pt")
+    again = real_evaluate(policy, ["put_carrot_on_plate"], 1, "sim", 90_000, show_progress=False)
+    assert again == result  # the exported weights are the evaluated ones (greedy rollouts are deterministic)
     obs = {"image": np.full((64, 64, 3), 220, np.uint8), "instruction": "put carrot on plate",
            "state": np.zeros(7, np.float32)}
     action = policy.act(obs)
@@ -69,13 +83,31 @@ def test_smoke_run_lowers_loss_and_exports(tmp_path, dataset):
 
 
 def test_sft_from_init_refits_action_stats(tmp_path, dataset):
+    from sitcom_gym.policies.adapters import load_policy
+    from sitcom_gym.policies.tokenizer import ActionTokenizer
+
     vla_sft.train(_config(tmp_path, dataset, run="base", steps=10))
+    base = load_policy(tmp_path / "base" / "policy.pt").action_tokenizer
     cfg = _config(tmp_path, dataset, run="sft", steps=10, init_from=str(tmp_path / "base" / "policy.pt"),
                   episodes_per_task=1)
     summary = vla_sft.train(cfg)
     assert summary["episodes"] == 2
     state = torch.load(tmp_path / "sft" / "policy.pt", weights_only=False)
     assert state["meta"]["config"]["init_from"].endswith("policy.pt")
+    # the SFT tokenizer's 1st/99th percentiles are those of the SFT data (not the base's)
+    frames = vla_sft.load_frames(cfg.data, cfg.episodes_per_task, cfg.max_seed, cfg.drop_noops, cfg.trim_idle_tail,
+                                 cfg.noop_translation, cfg.noop_rotation, cfg.gripper_lookahead)
+    expected = ActionTokenizer.fit(frames.actions, base.num_bins)
+    sft = load_policy(tmp_path / "sft" / "policy.pt").action_tokenizer
+    np.testing.assert_array_equal(sft.low, expected.low)
+    np.testing.assert_array_equal(sft.high, expected.high)
+    assert not (np.array_equal(sft.low, base.low) and np.array_equal(sft.high, base.high))
+    # and without refitting the base's stay
+    vla_sft.train(_config(tmp_path, dataset, run="kept", steps=10, init_from=str(tmp_path / "base" / "policy.pt"),
+                          episodes_per_task=1, refit_action_stats=False))
+    kept = load_policy(tmp_path / "kept" / "policy.pt").action_tokenizer
+    np.testing.assert_array_equal(kept.low, base.low)
+    np.testing.assert_array_equal(kept.high, base.high)
 
 
 def test_interrupted_run_resumes_to_the_same_weights(tmp_path, dataset, monkeypatch):
