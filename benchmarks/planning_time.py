@@ -1,20 +1,24 @@
 """Seconds per SITCOM planning decision vs. the number of candidates (the paper's Table 3).
 
     python benchmarks/planning_time.py                       # SFT VLA, shipped world model
-    python benchmarks/planning_time.py --candidates 1,5 --repeats 2
+    python benchmarks/planning_time.py --candidates 1,5 --repeats 5 --start-seeds 90000,90001,90002
 
-For each n, from the same real state (64x64 put-carrot env, seed 100000), times
-``planner.plan`` (all n rollouts of ``--horizon`` steps plus scoring; the first actions
-are sampled beforehand, as the wrapper does) for:
+A decision is what one ``SITCOM.step`` spends before it acts: **sampling the n first
+actions** from the policy (one batched call at ``--temperature``) **plus** ``planner.plan``
+(all n rollouts of ``--horizon`` steps and their scoring). For each n it is timed
+``--repeats`` times from each of the start states (64x64 put-carrot env reset with each of
+``--start-seeds``, validation seeds by default), after one untimed warm-up decision, for:
 
 * EnvSim: simulator snapshots, task reward (privileged state);
 * World Model + learned reward: pure imagination, no simulator;
-* World Model + oracle: imagination, then every plan replayed in the simulator.
+* World Model + oracle: imagination, then every plan replayed in the simulator (without
+  rendering: the replay needs no frames).
 
-Prints a Markdown table of the median over ``--repeats`` decisions and the machine load,
-then the arithmetic floor of the world-model planner: the counted FLOPs of one candidate
-(horizon - 1 policy calls and horizon dynamics steps) times n, over the machine's measured
-matmul throughput. A decision that is compute-bound cannot run faster than that floor.
+Prints a Markdown table of the median (min) over all timed decisions, the median time of
+the first-action sampling alone (included in the table), and the machine load; then the
+arithmetic floor of the world-model planner: the counted FLOPs of one candidate (horizon
+policy calls, the first being the sampling, and horizon dynamics steps) times n, over the
+machine's measured matmul throughput. A compute-bound decision cannot run faster than that.
 """
 
 from __future__ import annotations
@@ -22,11 +26,13 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import statistics
 import time
 
 import numpy as np
 from flops import count_flops, matmul_gflops  # benchmarks/flops.py, beside this script
+from timing import check_repeats, median_min  # benchmarks/timing.py
+
+from sitcom_gym.catalog import VALIDATION_SEED_START
 
 
 def build_policy(name: str, env):
@@ -47,29 +53,41 @@ def build_world_model(name: str):
     return load_packaged(name), f"shipped {name!r}"
 
 
-def time_plans(planner, env, obs, policy, n: int, horizon: int, repeats: int) -> float:
+def time_decisions(planner, env, starts, policy, n: int, horizon: int, repeats: int, temperature: float):
+    """(decision seconds, sampling seconds) of ``repeats`` decisions from each start ``(sim state, obs)``."""
     from sitcom_gym.planning.base import replicate_observation
 
-    times = []
-    for _ in range(repeats + 1):  # the first call warms caches up and is not counted
-        first = policy.sample(replicate_observation(obs, n), temperature=1.0)
+    def decision(state, obs):
+        env.set_sim_state(state)
         t0 = time.perf_counter()
+        first = policy.sample(replicate_observation(obs, n), temperature=temperature)
+        t1 = time.perf_counter()
         planner.plan(env, obs, first, policy, horizon)
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times[1:])
+        return time.perf_counter() - t0, t1 - t0
+
+    decision(*starts[0])  # warms caches up; not counted
+    timed = [decision(state, obs) for state, obs in starts for _ in range(repeats)]
+    return [t for t, _ in timed], [s for _, s in timed]
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--candidates", default="1,5,10,15,20,25")
     parser.add_argument("--horizon", type=int, default=10)
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=5, help="timed decisions per start state and n (>= 5)")
+    parser.add_argument("--start-seeds", default=",".join(str(VALIDATION_SEED_START + i) for i in range(3)),
+                        help="reset seeds of the start states (>= 3; default: validation seeds)")
+    parser.add_argument("--temperature", type=float, default=1.0, help="first-action sampling temperature")
     parser.add_argument("--policy", default="sft", help="'sft', 'base', a checkpoint path, or 'noise'")
     parser.add_argument("--world-model", default="finetuned", help="'finetuned', 'base' or 'untrained'")
     parser.add_argument("--reward-checkpoint", default=None, help="learned reward checkpoint (default: shipped)")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--skip", default="", help="comma-separated planners to skip: envsim,wm_learned,wm_oracle")
     args = parser.parse_args(argv)
+    check_repeats(args.repeats)
+    seeds = [int(s) for s in args.start_seeds.split(",") if s]
+    if len(seeds) < 3:
+        raise SystemExit(f"--start-seeds needs >= 3 start states, got {seeds}.")
 
     import torch
 
@@ -81,7 +99,10 @@ def main(argv=None):
 
     torch.set_num_threads(args.threads)
     env = WidowXEnv("put_carrot_on_plate", image_size=64)
-    obs, _ = env.reset(seed=100_000)
+    starts = []
+    for seed in seeds:
+        obs, _ = env.reset(seed=seed)
+        starts.append((env.get_sim_state(), obs))
     policy, policy_name = build_policy(args.policy, env)
     model, model_name = build_world_model(args.world_model)
     wm_env = make_world_model_env(env, model)
@@ -95,11 +116,17 @@ def main(argv=None):
     counts = [int(c) for c in args.candidates.split(",")]
 
     load_before = os.getloadavg()
-    table = {name: {} for name in planners}
+    table = {name: {} for name in planners}  # name -> n -> (median, min) seconds per decision
+    sampling = {}  # n -> median seconds of the first-action sampling (pooled over planners)
     for n in counts:
+        samples = []
         for name, planner in planners.items():
-            table[name][n] = time_plans(planner, env, obs, policy, n, args.horizon, args.repeats)
-            print(f"  n={n:3d} {name:10s} {table[name][n]:.3f} s", flush=True)
+            times, sample_times = time_decisions(planner, env, starts, policy, n, args.horizon, args.repeats,
+                                                 args.temperature)
+            table[name][n] = median_min(times)
+            samples += sample_times
+            print(f"  n={n:3d} {name:10s} {table[name][n][0]:.3f} s (min {table[name][n][1]:.3f})", flush=True)
+        sampling[n] = median_min(samples)[0]
     load_after = os.getloadavg()
 
     # Why the world model's time grows with n: its forward pass is compute-bound on a CPU.
@@ -118,7 +145,7 @@ def main(argv=None):
 
     policy_flops = 0.0
     if hasattr(policy, "encode_observations"):  # the VLA; a callable policy has no arithmetic to count
-        inputs = policy.encode_observations(replicate_observation(obs, 1))
+        inputs = policy.encode_observations(replicate_observation(starts[0][1], 1))
         policy_flops = count_flops(policy.model, lambda: policy.model(*inputs))
     s = model.image_size
     dynamics_flops = count_flops(model, lambda: model._step(torch.rand(1, 3, s, s), torch.zeros(1, 7), torch.zeros(1, 7)))
@@ -126,32 +153,37 @@ def main(argv=None):
 
     labels = {"envsim": "EnvSim (task reward)", "wm_learned": "World Model + learned reward",
               "wm_oracle": "World Model + oracle replay"}
-    print(f"\nSeconds per planning decision, horizon {args.horizon}, median of {args.repeats} "
+    print(f"\nSeconds per planning decision (first-action sampling + plan), horizon {args.horizon}, median (min) of "
+          f"{args.repeats} x {len(seeds)} start states (seeds {', '.join(map(str, seeds))}) "
           f"(policy: {policy_name}; world model: {model_name}; {args.threads} torch threads; "
           f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs; "
           f"load average {load_before[0]:.1f} -> {load_after[0]:.1f})\n")
-    print("| planner | " + " | ".join(f"n={n}" for n in counts) + " | n=max / n=min |")
+    print("| planner | " + " | ".join(f"n={n}" for n in counts) + " | n=max / n=min (medians) |")
     print("|---|" + "---|" * (len(counts) + 1))
     for name, row in table.items():
-        ratio = row[counts[-1]] / row[counts[0]]
-        print(f"| {labels[name]} | " + " | ".join(f"{row[n]:.2f}" for n in counts) + f" | {ratio:.2f} |")
+        ratio = row[counts[-1]][0] / row[counts[0]][0]
+        print(f"| {labels[name]} | " + " | ".join(f"{row[n][0]:.2f} ({row[n][1]:.2f})" for n in counts)
+              + f" | {ratio:.2f} |")
+    print("| of which first-action sampling (median) | " + " | ".join(f"{sampling[n]:.3f}" for n in counts)
+          + " | |")
     print(f"\nDynamics-model forward pass, CPU seconds per call: " + ", ".join(
         f"batch {n}: {t * 1000:.1f} ms" for n, t in forward_cpu.items())
           + f" (x{forward_cpu[counts[-1]] / forward_cpu[counts[0]]:.1f})")
-    # A decision steps the dynamics `horizon` times and calls the policy `horizon - 1` times (the
-    # first actions are given); the learned reward's one batched call is left out of the floor.
+    # A decision calls the policy `horizon` times (the first-action sampling, then horizon - 1 greedy
+    # steps) and steps the dynamics `horizon` times; the learned reward's one batched call is left
+    # out of the floor.
     n_max = counts[-1]
-    step_flops = (args.horizon - 1) * policy_flops + args.horizon * dynamics_flops
+    step_flops = args.horizon * policy_flops + args.horizon * dynamics_flops
     floor = n_max * step_flops / peak
-    print(f"Arithmetic per candidate: policy {policy_flops / 1e6:.1f} MFLOP x {args.horizon - 1} + dynamics "
+    print(f"Arithmetic per candidate: policy {policy_flops / 1e6:.1f} MFLOP x {args.horizon} + dynamics "
           f"{dynamics_flops / 1e6:.1f} MFLOP x {args.horizon} = {step_flops / 1e9:.2f} GFLOP; matmul throughput "
           f"{peak / 1e9:.0f} GFLOP/s ({args.threads} threads, 1024x1024), so a world-model decision at n={n_max} "
           f"takes at least {floor:.3f} s")
     if "wm_learned" in table:
-        budget = 3 * table["wm_learned"][counts[0]]
+        base = table["wm_learned"][counts[0]][0]
         print(f"time(n={n_max}) / time(n={counts[0]}) < 3 with the learned reward needs n={n_max} under "
-              f"{budget:.3f} s: the floor is {'below' if floor < budget else 'above'} that, "
-              f"{floor / table['wm_learned'][counts[0]]:.2f} x time(n={counts[0]}) even at 100% of matmul peak")
+              f"{3 * base:.3f} s (3 x the median): the floor is {'below' if floor < 3 * base else 'above'} that, "
+              f"{floor / base:.2f} x time(n={counts[0]}) even at 100% of matmul peak")
     env.close()
     return table
 

@@ -1,19 +1,19 @@
 """Compact VLA speed: actions/s at batch 1, 5 and 25 (the planner's candidates in one call).
 
-Times ``policy.sample(batch, temperature=1.0)`` on a real 64x64 observation repeated to the
-batch size; best of 5 timed chunks per size (the machine is shared: the minimum is the
-figure least inflated by other processes). Target on 2 CPU cores: a batch of 25 costs
-less than 5x a batch of 1.
+Times ``policy.sample(batch, temperature=1.0)`` on a real 64x64 observation (validation seed
+90000) repeated to the batch size; prints the median (typical) and the min (least disturbed
+by the other processes of a shared machine) of ``--repeats`` timed chunks of ``--calls`` calls
+per size. Target on 2 CPU cores: a batch of 25 costs less than 5x a batch of 1 (medians).
 
-    python benchmarks/policy_speed.py [--policy sft] [--threads 2] [--calls 20]
+    python benchmarks/policy_speed.py [--policy sft] [--threads 2] [--calls 20] [--repeats 5]
 """
 
 from __future__ import annotations
 
 import argparse
-import time
 
 import numpy as np
+from timing import check_repeats, median_min, repeat_times  # benchmarks/timing.py, beside this script
 
 
 def main() -> None:
@@ -22,7 +22,9 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--calls", type=int, default=20, help="calls per timed chunk")
     parser.add_argument("--batches", type=int, nargs="+", default=[1, 5, 25])
+    parser.add_argument("--repeats", type=int, default=5, help="timed chunks per batch size (>= 5)")
     args = parser.parse_args()
+    check_repeats(args.repeats)
 
     import torch
 
@@ -38,21 +40,17 @@ def main() -> None:
     print(f"policy {args.policy}: {policy.num_parameters() / 1e6:.2f} M parameters, {args.threads} threads")
 
     seconds = {}
+    print(f"median (min) of {args.repeats} chunks of {args.calls} calls")
     for n in args.batches:
         batch = {"image": np.repeat(obs["image"][None], n, 0), "instruction": [obs["instruction"]] * n,
                  "state": np.repeat(obs["state"][None], n, 0)}
-        policy.sample(batch, 1.0)  # warm-up
-        chunks = []
-        for _ in range(5):
-            tick = time.perf_counter()
-            for _ in range(args.calls):
-                policy.sample(batch, 1.0)
-            chunks.append((time.perf_counter() - tick) / args.calls)
-        seconds[n] = min(chunks)
-        print(f"batch {n:3d}: {seconds[n] * 1e3:7.2f} ms/call  {n / seconds[n]:8.1f} actions/s")
+        median, best = median_min(repeat_times(lambda i: policy.sample(batch, 1.0), args.repeats, args.calls))
+        seconds[n] = median
+        print(f"batch {n:3d}: {median * 1e3:7.2f} ({best * 1e3:.2f}) ms/call  {n / median:8.1f} ({n / best:.1f}) "
+              f"actions/s")
     if 1 in seconds and 25 in seconds:
         ratio = seconds[25] / seconds[1]
-        print(f"batch 25 / batch 1 time: {ratio:.2f}x (target < 5x: {'met' if ratio < 5 else 'NOT met'})")
+        print(f"batch 25 / batch 1 time (medians): {ratio:.2f}x (target < 5x: {'met' if ratio < 5 else 'NOT met'})")
 
 
 if __name__ == "__main__":

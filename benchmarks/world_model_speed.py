@@ -3,7 +3,7 @@
     python benchmarks/world_model_speed.py [--checkpoint PATH] [--threads 2] [--repeats 20]
 
 Prints, for batch sizes 1, 5 and 25 (the n candidates of a SITCOM planning step, stepped
-in one forward pass):
+in one forward pass), as median (min) over ``--repeats`` timed calls after 3 warm-up calls:
   * ms per batched step and imagined frames/s;
   * the physical limit frames/s = measured matmul GFLOP/s / (FLOPs per frame), and the
     achieved fraction of it;
@@ -18,11 +18,11 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import time
 
 import numpy as np
 import torch
 from flops import count_flops, matmul_gflops  # benchmarks/flops.py, beside this script
+from timing import check_repeats, median_min, repeat_times  # benchmarks/timing.py
 
 
 def flops_per_frame(model) -> float:
@@ -30,16 +30,9 @@ def flops_per_frame(model) -> float:
     return count_flops(model, lambda: model._step(torch.rand(1, 3, s, s), torch.zeros(1, 7), torch.zeros(1, 7)))
 
 
-def time_call(fn, repeats: int) -> float:
-    """Median seconds of ``fn()`` after warm-up (median: the machine is shared and noisy)."""
-    for _ in range(3):
-        fn()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
+def time_call(fn, repeats: int) -> tuple[float, float]:
+    """(median, min) seconds of ``fn()`` over ``repeats`` calls after 3 warm-up calls."""
+    return median_min(repeat_times(lambda i: fn(), repeats, warmup=3))
 
 
 def main() -> None:
@@ -49,6 +42,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=20)
     parser.add_argument("--horizon", type=int, default=10)
     args = parser.parse_args()
+    check_repeats(args.repeats)
     torch.set_num_threads(args.threads)
 
     from sitcom_gym.world_model.dynamics import PatchDynamicsModel, load_packaged
@@ -63,15 +57,17 @@ def main() -> None:
     print(f"model: {model.num_parameters() / 1e6:.2f} M parameters, {s}x{s} frames, "
           f"{fpf / 1e6:.1f} MFLOP per imagined frame")
     print(f"matmul throughput: {gflops:.1f} GFLOP/s -> physical limit {gflops * 1e9 / fpf:.0f} frames/s")
+    print(f"median (min) of {args.repeats} timed calls")
     print("| batch | ms / step | frames/s | limit frames/s | fraction of limit |")
     print("| --- | --- | --- | --- | --- |")
     for b in (1, 5, 25):
         frames, state, action = torch.rand(b, 3, s, s), torch.zeros(b, 7), torch.full((b, 7), 0.01)
         with torch.no_grad():
-            sec = time_call(lambda: model._step(frames, state, action), args.repeats)
+            sec, best = time_call(lambda: model._step(frames, state, action), args.repeats)
         fps = b / sec
         limit = gflops * 1e9 / fpf
-        print(f"| {b} | {sec * 1e3:.1f} | {fps:.0f} | {limit:.0f} | {fps / limit:.2f} |")
+        print(f"| {b} | {sec * 1e3:.1f} ({best * 1e3:.1f}) | {fps:.0f} ({b / best:.0f}) | {limit:.0f} | "
+              f"{fps / limit:.2f} ({b / best / limit:.2f}) |")
 
     env = WorldModelEnv(model)
     obs = {"image": np.zeros((s, s, 3), np.uint8), "state": np.zeros(7, np.float32), "instruction": "benchmark"}
@@ -84,10 +80,10 @@ def main() -> None:
             for _ in range(args.horizon):
                 td = env.step(td.set("action", actions))["next"]
 
-        rollout_times[n] = time_call(rollout, max(3, args.repeats // 4))
-    print(f"WorldModelEnv horizon-{args.horizon} rollout: " +
-          ", ".join(f"n={n}: {t * 1e3:.0f} ms" for n, t in rollout_times.items()) +
-          f"; time(n=25)/time(n=1) = {rollout_times[25] / rollout_times[1]:.2f}")
+        rollout_times[n] = time_call(rollout, max(5, args.repeats // 4))
+    print(f"WorldModelEnv horizon-{args.horizon} rollout, median (min): " +
+          ", ".join(f"n={n}: {t * 1e3:.0f} ({b * 1e3:.0f}) ms" for n, (t, b) in rollout_times.items()) +
+          f"; time(n=25)/time(n=1) of the medians = {rollout_times[25][0] / rollout_times[1][0]:.2f}")
 
 
 if __name__ == "__main__":
