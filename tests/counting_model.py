@@ -3,29 +3,8 @@
 import torch
 
 
-class CountingModel(torch.nn.Module):
-    """Delegates to ``inner``; ``batches`` lists the batch size of each ``_step`` call."""
-
-    def __init__(self, inner):
-        super().__init__()
-        self.inner, self.batches = inner, []
-
-    def __getattr__(self, name):
-        try:
-            return super().__getattr__(name)
-        except AttributeError:
-            return getattr(self.inner, name)
-
-    def _step(self, frames, state, action, clamp=True):
-        self.batches.append(frames.shape[0])
-        return self.inner._step(frames, state, action, clamp)
-
-
-class PointMassModel(torch.nn.Module):
-    """Known dynamics for planner tests: the frame stays, the state's first 6 entries move by the action's.
-
-    Delegates everything else (image size, state statistics, frame checks) to ``inner``.
-    """
+class _Delegating(torch.nn.Module):
+    """Hands every attribute it lacks (image size, state statistics, frame checks) to ``inner``."""
 
     def __init__(self, inner):
         super().__init__()
@@ -36,6 +15,22 @@ class PointMassModel(torch.nn.Module):
             return super().__getattr__(name)
         except AttributeError:
             return getattr(self.inner, name)
+
+
+class CountingModel(_Delegating):
+    """Delegates to ``inner``; ``batches`` lists the batch size of each ``_step`` call."""
+
+    def __init__(self, inner):
+        super().__init__(inner)
+        self.batches = []
+
+    def _step(self, frames, state, action, clamp=True):
+        self.batches.append(frames.shape[0])
+        return self.inner._step(frames, state, action, clamp)
+
+
+class PointMassModel(_Delegating):
+    """Known dynamics for planner tests: the frame stays, the state's first 6 entries move by the action's."""
 
     def _step(self, frames, state, action, clamp=True):
         next_state = state.clone()
