@@ -133,8 +133,8 @@ def test_the_code_digest_covers_the_episode_code_and_follows_every_edit(tmp_path
 
     files = runner.code_files()
     for expected in ("sitcom_gym.envs/base.py", "sitcom_gym.envs/tasks/put_carrot_on_plate.py",
-                     "sitcom_gym.policies/vla.py", "sitcom_gym.planning/envsim.py", "sitcom_gym.world_model/dynamics.py",
-                     "sitcom_gym.wrapper.py", "sitcom_gym.eval.methods.py"):
+                     "sitcom_gym.policies/vla.py", "sitcom_gym.planning/envsim.py",
+                     "sitcom_gym.world_model/dynamics.py", "sitcom_gym.wrapper.py", "sitcom_gym.eval.methods.py"):
         assert expected in files, expected
     (tmp_path / "episode_code_probe").mkdir()
     probe = tmp_path / "episode_code_probe" / "__init__.py"
