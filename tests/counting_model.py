@@ -1,14 +1,14 @@
-"""A dynamics-model wrapper that records the batch size of every forward step (batching checks)."""
+"""Dynamics-model stand-ins for tests: one that records batch sizes, one with known (point-mass) dynamics."""
 
 import torch
 
 
-class CountingModel(torch.nn.Module):
-    """Delegates to ``inner``; ``batches`` lists the batch size of each ``_step`` call."""
+class _Delegating(torch.nn.Module):
+    """Hands every attribute it lacks (image size, state statistics, frame checks) to ``inner``."""
 
     def __init__(self, inner):
         super().__init__()
-        self.inner, self.batches = inner, []
+        self.inner = inner
 
     def __getattr__(self, name):
         try:
@@ -16,6 +16,23 @@ class CountingModel(torch.nn.Module):
         except AttributeError:
             return getattr(self.inner, name)
 
+
+class CountingModel(_Delegating):
+    """Delegates to ``inner``; ``batches`` lists the batch size of each ``_step`` call."""
+
+    def __init__(self, inner):
+        super().__init__(inner)
+        self.batches = []
+
     def _step(self, frames, state, action, clamp=True):
         self.batches.append(frames.shape[0])
         return self.inner._step(frames, state, action, clamp)
+
+
+class PointMassModel(_Delegating):
+    """Known dynamics for planner tests: the frame stays, the state's first 6 entries move by the action's."""
+
+    def _step(self, frames, state, action, clamp=True):
+        next_state = state.clone()
+        next_state[:, :6] += action[:, :6]
+        return frames, next_state
