@@ -1,7 +1,7 @@
 # World-model fine-tuning on in-domain sim episodes (expert demos + noisy rollouts incl. failures),
 # plain one-step training (no DAgger). Starts from the pretrained base model (configs/dynamics_pretrain.yaml).
 # python -m sitcom_gym.trainers.dynamics --config configs/dynamics_finetune.yaml
-# Its data (the session-1 expert, up to 5 cm per step, hence --expert-max-step 0.05):
+# Its data (the expert as it was before commit 2997612, up to 5 cm per step, hence --expert-max-step 0.05):
 #   python -m sitcom_gym.trainers.collect --out outputs/data/sim_mixed --domain sim --noise 0.15 \
 #       --episodes-per-task 60 --max-attempts-per-task 60 --keep-failures true --seed 2000 --expert-max-step 0.05
 #   python -m sitcom_gym.trainers.collect --out outputs/data/sim_expert --domain sim --episodes-per-task 25 \

@@ -2,7 +2,7 @@
 # DAgger-style: unroll 4 steps on its own predictions, loss at every step; batch 8 x 4 steps = the
 # same 32 predicted frames per update as the one-step run. Starts from the pretrained base model (configs/dynamics_pretrain.yaml).
 # python -m sitcom_gym.trainers.dynamics --config configs/dynamics_finetune_dagger.yaml
-# Its data (the session-1 expert, up to 5 cm per step, hence --expert-max-step 0.05):
+# Its data (the expert as it was before commit 2997612, up to 5 cm per step, hence --expert-max-step 0.05):
 #   python -m sitcom_gym.trainers.collect --out outputs/data/sim_mixed --domain sim --noise 0.15 \
 #       --episodes-per-task 60 --max-attempts-per-task 60 --keep-failures true --seed 2000 --expert-max-step 0.05
 #   python -m sitcom_gym.trainers.collect --out outputs/data/sim_expert --domain sim --episodes-per-task 25 \

@@ -1,6 +1,6 @@
 # World-model pretraining on bridge-domain episodes (stand-in for BridgeV2), from scratch.
 # python -m sitcom_gym.trainers.dynamics --config configs/dynamics_pretrain.yaml
-# Its data (the session-1 expert, up to 5 cm per step, hence --expert-max-step 0.05):
+# Its data (the expert as it was before commit 2997612, up to 5 cm per step, hence --expert-max-step 0.05):
 #   python -m sitcom_gym.trainers.collect --out outputs/data/bridge_expert --domain bridge --noise 0.05 \
 #       --episodes-per-task 100 --max-attempts-per-task 300 --seed 5000 --expert-max-step 0.05
 # Loss: only ~1.5% of the pixels change per step, so plain L1 is minimised by copying the input

@@ -2,7 +2,7 @@
 # with a pairwise ranking loss on planning candidate sets recorded on training seeds:
 #   python -m sitcom_gym.trainers.reward_candidates --episodes-per-task 8
 #   python -m sitcom_gym.trainers.reward_model --config configs/reward_model_rank.yaml
-# Its data (the session-1 expert, up to 5 cm per step, hence --expert-max-step 0.05):
+# Its data (the expert as it was before commit 2997612, up to 5 cm per step, hence --expert-max-step 0.05):
 #   python -m sitcom_gym.trainers.collect --out outputs/data/sim_mixed --domain sim --noise 0.15 \
 #       --episodes-per-task 60 --max-attempts-per-task 60 --keep-failures true --seed 2000 --expert-max-step 0.05
 #   python -m sitcom_gym.trainers.collect --out outputs/data/sim_expert --domain sim --episodes-per-task 25 \

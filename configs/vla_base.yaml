@@ -27,7 +27,7 @@ use_state: true
 keypoints: 32
 # The object head: source/target positions (from a simulator replay of each episode) as an
 # auxiliary target. Without it the image encoder never learns where the objects are and the
-# policy replays the mean motion (0% success in session 1's runs).
+# policy replays the mean motion (0% success in the runs of 2026-12-12 before commit 2997612 added it).
 object_loss_weight: 5.0
 dropout: 0.0
 eval_every: 4000

@@ -28,7 +28,7 @@ object_loss_weight: 5.0
 # (sim_mixed and sim_expert: see configs/dynamics_finetune.yaml).
 # It also learns from the frames of an earlier SFT policy's own rollouts (DAgger for the object
 # head: greedy rollouts visit states the expert never shows, e.g. a gripper hovering beside the
-# object, where the session-3 head was 2-6 cm off). That earlier policy is this recipe without them:
+# object, where the head of the 122a6a3 SFT was 2-6 cm off). That earlier policy is this recipe without them:
 #   python -m sitcom_gym.trainers.vla_sft --config configs/vla_sft.yaml --threads 1 --object-loss smooth_l1 \
 #       --object-pretrain-steps 0 --object-data outputs/data/sim_scenes,outputs/data/sim_mixed,outputs/data/sim_expert \
 #       --run-dir outputs/runs/vla_sft_round0 --export-path ""
