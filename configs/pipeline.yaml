@@ -1,0 +1,254 @@
+# Every shipped checkpoint from nothing: data collection, base VLA, SFT with its rollout round, the
+# world models and the reward model, in one resumable command (see trainers/pipeline.py):
+#   python -m sitcom_gym.trainers.pipeline --config configs/pipeline.yaml --dry-run   # plan and time
+#   python -m sitcom_gym.trainers.pipeline --config configs/pipeline.yaml             # run / resume
+#   python -m sitcom_gym.trainers.pipeline --config configs/pipeline.yaml --install   # + copy into sitcom_gym/checkpoints
+# or `make checkpoints` (run) and `make install-checkpoints` (run, then install).
+#
+# A stage runs `python -m <module> --config <config updated with args>` in the work folder (default:
+# the current one). `config` paths are relative to this file's folder; every other path to the work
+# folder. Stages run in this order; each lists the files and folders it reads (`inputs`) and makes
+# (`outputs`); `workdirs` are run folders it owns (their checkpoints make a killed stage resume).
+# Records, effective configs and logs: outputs/pipeline/<stage>/.
+#
+# The recipes are those of the shipped checkpoints (their configs, seeds, episode counts); the
+# trainer configs' own `export_path` (straight into sitcom_gym/checkpoints) is blanked: installing
+# happens only with --install. Where a recipe once read a shipped checkpoint (`--policy sft`,
+# `init_from: sitcom_gym/checkpoints/vla_base.pt`), the stage reads the output of the stage that
+# makes it instead; `shipped_refs` makes any such reference an error.
+#
+# expected_minutes: the recorded durations of the individual runs that made the shipped
+# checkpoints (their train_seconds, RESULTS.md, file times of the data folders), not of a pipeline
+# run; "estimate" marks stages with no recorded duration. See docs/results/16.md.
+# Summed, ~3 h 20 min on the 2-core machine (dynamics_conv alone ~1.5 h); `--dry-run` prints the sum.
+state_dir: outputs/pipeline
+runner: subprocess
+heartbeat_s: 120
+# Names left out of folder digests: temporary files and the object-position replay cache that the
+# VLA trainer writes into the episode folders it reads (sitcom_gym/data/replay.py).
+digest_ignore: [".*", "__pycache__", "object_positions.npz"]
+# Values that would read the shipped checkpoints: a from-nothing pipeline must not (an error).
+shipped_refs: [sitcom_gym/checkpoints, sft, base, finetuned]
+
+stages:
+  # ---------------------------------------------------------------- data for the VLA
+  - name: bridge_demos
+    description: base-VLA demonstrations, bridge domain (stand-in for BridgeV2), successes only
+    module: sitcom_gym.trainers.collect
+    config_class: sitcom_gym.trainers.collect:CollectConfig
+    args: {out: outputs/data/bridge_demos, domain: bridge, noise: 0.05, episodes_per_task: 100, seed: 5000,
+           expert_max_step: 0.02}
+    outputs: [outputs/data/bridge_demos]
+    expected_minutes: 3  # estimate: 400 expert episodes at the wm_expert_noisy rate (0.34 s each)
+
+  - name: sim_demos
+    description: the 100 SFT demonstrations, sim domain
+    module: sitcom_gym.trainers.collect
+    config_class: sitcom_gym.trainers.collect:CollectConfig
+    args: {out: outputs/data/sim_demos, domain: sim, noise: 0.05, episodes_per_task: 25, seed: 20000,
+           expert_max_step: 0.02}
+    outputs: [outputs/data/sim_demos]
+    expected_minutes: 1  # estimate
+
+  - name: sim_scenes
+    description: noisy-expert sim episodes (failures kept), frames for the VLA's object head
+    module: sitcom_gym.trainers.collect
+    config_class: sitcom_gym.trainers.collect:CollectConfig
+    args: {out: outputs/data/sim_scenes, domain: sim, noise: 0.15, keep_failures: true, episodes_per_task: 100,
+           max_attempts_per_task: 100, seed: 1000, expert_max_step: 0.02}
+    outputs: [outputs/data/sim_scenes]
+    expected_minutes: 2.5  # estimate
+
+  - name: sim_mixed
+    description: noisy 5 cm-step expert sim episodes (failures kept); VLA object head and reward model
+    module: sitcom_gym.trainers.collect
+    config_class: sitcom_gym.trainers.collect:CollectConfig
+    args: {out: outputs/data/sim_mixed, domain: sim, noise: 0.15, episodes_per_task: 60, max_attempts_per_task: 60,
+           keep_failures: true, seed: 2000, expert_max_step: 0.05}
+    outputs: [outputs/data/sim_mixed]
+    expected_minutes: 1.5  # estimate
+
+  - name: sim_expert
+    description: 5 cm-step expert sim episodes; VLA object head and reward model
+    module: sitcom_gym.trainers.collect
+    config_class: sitcom_gym.trainers.collect:CollectConfig
+    args: {out: outputs/data/sim_expert, domain: sim, episodes_per_task: 25, seed: 0, expert_max_step: 0.05}
+    outputs: [outputs/data/sim_expert]
+    expected_minutes: 1  # estimate
+
+  # ---------------------------------------------------------------- VLA: base, SFT round 0, its rollouts, SFT
+  - name: vla_base
+    description: base compact VLA, bridge-domain demonstrations only
+    module: sitcom_gym.trainers.vla_sft
+    config: vla_base.yaml
+    config_class: sitcom_gym.trainers.vla_sft:VLASFTConfig
+    args: {export_path: ""}
+    inputs: [outputs/data/bridge_demos]
+    outputs: [outputs/runs/vla_base/policy.pt]
+    workdirs: [outputs/runs/vla_base]
+    expected_minutes: 12  # train_seconds 445.7 (2 threads) + replaying 394 episodes for object positions (estimate)
+
+  - name: vla_sft_round0
+    description: the SFT recipe without the policy's own rollouts (session-3 SFT, run vla_sft_noshift6k); its rollouts feed vla_sft
+    module: sitcom_gym.trainers.vla_sft
+    config: vla_sft.yaml
+    config_class: sitcom_gym.trainers.vla_sft:VLASFTConfig
+    args: {init_from: outputs/runs/vla_base/policy.pt, threads: 1, object_loss: smooth_l1, object_pretrain_steps: 0,
+           object_data: [outputs/data/sim_scenes, outputs/data/sim_mixed, outputs/data/sim_expert],
+           run_dir: outputs/runs/vla_sft_round0, export_path: ""}
+    inputs: [outputs/runs/vla_base/policy.pt, outputs/data/sim_demos, outputs/data/sim_scenes, outputs/data/sim_mixed,
+             outputs/data/sim_expert]
+    outputs: [outputs/runs/vla_sft_round0/policy.pt]
+    workdirs: [outputs/runs/vla_sft_round0]
+    expected_minutes: 25  # estimate: no recorded train_seconds (6000 steps, 1 thread, + replays of 840 episodes)
+
+  - name: sim_vla_rollouts
+    description: greedy rollouts of vla_sft_round0 (failures kept), frames for the object head
+    module: sitcom_gym.trainers.collect
+    config_class: sitcom_gym.trainers.collect:CollectConfig
+    args: {out: outputs/data/sim_vla_rollouts, domain: sim, policy: outputs/runs/vla_sft_round0/policy.pt,
+           keep_failures: true, episodes_per_task: 50, max_attempts_per_task: 50, seed: 30000}
+    inputs: [outputs/runs/vla_sft_round0/policy.pt]
+    outputs: [outputs/data/sim_vla_rollouts]
+    expected_minutes: 2.5  # estimate: 200 episodes at the wm_sft_greedy rate (0.72 s each)
+
+  - name: sim_vla_rollouts_t1
+    description: rollouts of vla_sft_round0 at temperature 1 (failures kept), frames for the object head
+    module: sitcom_gym.trainers.collect
+    config_class: sitcom_gym.trainers.collect:CollectConfig
+    args: {out: outputs/data/sim_vla_rollouts_t1, domain: sim, policy: outputs/runs/vla_sft_round0/policy.pt,
+           temperature: 1.0, keep_failures: true, episodes_per_task: 50, max_attempts_per_task: 50, seed: 31000}
+    inputs: [outputs/runs/vla_sft_round0/policy.pt]
+    outputs: [outputs/data/sim_vla_rollouts_t1]
+    expected_minutes: 3  # estimate: 200 episodes at the wm_sft_t1 rate (0.94 s each)
+
+  - name: vla_sft
+    description: SFT compact VLA (base + 100 sim demos; object head also on other sim episodes and round-0 rollouts)
+    module: sitcom_gym.trainers.vla_sft
+    config: vla_sft.yaml
+    config_class: sitcom_gym.trainers.vla_sft:VLASFTConfig
+    args: {init_from: outputs/runs/vla_base/policy.pt, export_path: ""}
+    inputs: [outputs/runs/vla_base/policy.pt, outputs/data/sim_demos, outputs/data/sim_scenes, outputs/data/sim_mixed,
+             outputs/data/sim_expert, outputs/data/sim_vla_rollouts, outputs/data/sim_vla_rollouts_t1]
+    outputs: [outputs/runs/vla_sft/policy.pt]
+    workdirs: [outputs/runs/vla_sft]
+    expected_minutes: 23  # train_seconds 1083.2 (2 threads) + replaying the 400 rollouts (estimate)
+
+  # ---------------------------------------------------------------- reward model (swap these stages to change it)
+  - name: reward_candidates
+    description: SITCOM-EnvSim candidate sets of the SFT VLA on training seeds 50000-50007, for the ranking loss
+    module: sitcom_gym.trainers.reward_candidates
+    config_class: sitcom_gym.trainers.reward_candidates:CandidateConfig
+    args: {out: outputs/data/reward_candidates.npz, policy: outputs/runs/vla_sft/policy.pt, episodes_per_task: 8}
+    inputs: [outputs/runs/vla_sft/policy.pt]
+    outputs: [outputs/data/reward_candidates.npz]
+    expected_minutes: 3  # estimate (240 decisions, n=5, l=10)
+
+  - name: reward_regression
+    description: reward model stage 1, frame regression of the task reward
+    module: sitcom_gym.trainers.reward_model
+    config: reward_model.yaml
+    config_class: sitcom_gym.trainers.reward_model:RewardTrainConfig
+    args: {export_path: ""}
+    inputs: [outputs/data/sim_mixed, outputs/data/sim_expert]
+    outputs: [outputs/runs/reward_model/reward_model.pt]
+    workdirs: [outputs/runs/reward_model]
+    expected_minutes: 5  # estimate: no recorded duration
+
+  - name: reward_rank
+    description: reward model stage 2, stage 1 fine-tuned with a pairwise ranking loss on the candidate sets
+    module: sitcom_gym.trainers.reward_model
+    config: reward_model_rank.yaml
+    config_class: sitcom_gym.trainers.reward_model:RewardTrainConfig
+    args: {export_path: ""}
+    inputs: [outputs/data/sim_mixed, outputs/data/sim_expert, outputs/data/reward_candidates.npz,
+             outputs/runs/reward_model/reward_model.pt]
+    outputs: [outputs/runs/reward_model_rank/reward_model.pt]
+    workdirs: [outputs/runs/reward_model_rank]
+    expected_minutes: 3  # estimate: no recorded duration
+
+  # ---------------------------------------------------------------- world models
+  - name: bridge_expert
+    description: bridge-domain 5 cm-step expert episodes for the patch-transformer base world model
+    module: sitcom_gym.trainers.collect
+    config_class: sitcom_gym.trainers.collect:CollectConfig
+    args: {out: outputs/data/bridge_expert, domain: bridge, noise: 0.05, episodes_per_task: 100,
+           max_attempts_per_task: 300, seed: 5000, expert_max_step: 0.05}
+    outputs: [outputs/data/bridge_expert]
+    expected_minutes: 3  # estimate
+
+  - name: dynamics_pretrain
+    description: patch-transformer world model pretrained on bridge-domain episodes (shipped as dynamics_base.pt)
+    module: sitcom_gym.trainers.dynamics
+    config: dynamics_pretrain.yaml
+    config_class: sitcom_gym.trainers.dynamics:DynamicsTrainConfig
+    inputs: [outputs/data/bridge_expert]
+    outputs: [outputs/runs/dynamics_pretrain/model.pt]
+    workdirs: [outputs/runs/dynamics_pretrain]
+    expected_minutes: 14  # train_seconds 783.3 (1 thread); 13.1 min wall in RESULTS
+
+  - name: wm_expert_noisy
+    description: noisy-expert sim episodes (failures kept) for the conv world model
+    module: sitcom_gym.trainers.collect
+    config_class: sitcom_gym.trainers.collect:CollectConfig
+    args: {out: outputs/data/wm_expert_noisy, domain: sim, noise: 0.15, episodes_per_task: 50,
+           max_attempts_per_task: 50, keep_failures: true, seed: 7000, expert_max_step: 0.02}
+    outputs: [outputs/data/wm_expert_noisy]
+    expected_minutes: 1.2  # file times of the 2026-12-15 collection: 68 s
+
+  - name: wm_sft_t1
+    description: SFT VLA rollouts at temperature 1 (failures kept) for the conv world model
+    module: sitcom_gym.trainers.collect
+    config_class: sitcom_gym.trainers.collect:CollectConfig
+    args: {out: outputs/data/wm_sft_t1, domain: sim, policy: outputs/runs/vla_sft/policy.pt, temperature: 1.0,
+           episodes_per_task: 40, max_attempts_per_task: 40, keep_failures: true, seed: 8000}
+    inputs: [outputs/runs/vla_sft/policy.pt]
+    outputs: [outputs/data/wm_sft_t1]
+    expected_minutes: 2.5  # file times of the 2026-12-15 collection: 150 s
+
+  - name: wm_sft_greedy
+    description: greedy SFT VLA rollouts (failures kept) for the conv world model
+    module: sitcom_gym.trainers.collect
+    config_class: sitcom_gym.trainers.collect:CollectConfig
+    args: {out: outputs/data/wm_sft_greedy, domain: sim, policy: outputs/runs/vla_sft/policy.pt,
+           episodes_per_task: 25, max_attempts_per_task: 25, keep_failures: true, seed: 9000}
+    inputs: [outputs/runs/vla_sft/policy.pt]
+    outputs: [outputs/data/wm_sft_greedy]
+    expected_minutes: 1.2  # file times of the 2026-12-15 collection: 72 s
+
+  - name: dynamics_conv
+    description: conv U-Net world model with FiLM conditioning, from scratch on sim episodes, unroll curriculum 1-3-6-10 (shipped as dynamics_finetuned.pt)
+    module: sitcom_gym.trainers.dynamics
+    config: dynamics_conv.yaml
+    config_class: sitcom_gym.trainers.dynamics:DynamicsTrainConfig
+    inputs: [outputs/data/wm_expert_noisy, outputs/data/wm_sft_t1, outputs/data/wm_sft_greedy]
+    outputs: [outputs/runs/dynamics_conv/model.pt]
+    workdirs: [outputs/runs/dynamics_conv]
+    expected_minutes: 90  # estimate from the 2026-12-15 run's first 3225 steps (1 thread); capped by max_minutes 150
+
+install:
+  # dir: default sitcom_gym/checkpoints (the installed package's checkpoint folder)
+  checkpoints:
+    - name: vla_base.pt
+      source: outputs/runs/vla_base/policy.pt
+      loader: sitcom_gym.policies.vla:VLAPolicy.load
+      metrics_log: outputs/runs/vla_base/metrics.jsonl
+      description: Base compact VLA (1.7 M parameters), trained on bridge-domain expert demonstrations only.
+    - name: vla_sft.pt
+      source: outputs/runs/vla_sft/policy.pt
+      loader: sitcom_gym.policies.vla:VLAPolicy.load
+      metrics_log: outputs/runs/vla_sft/metrics.jsonl
+      description: SFT compact VLA, the base fine-tuned on 100 sim demonstrations.
+    - name: dynamics_base.pt
+      source: outputs/runs/dynamics_pretrain/model.pt
+      loader: sitcom_gym.world_model.dynamics:DynamicsModel.from_checkpoint
+      description: Patch-transformer world model pretrained on bridge-domain episodes.
+    - name: dynamics_finetuned.pt
+      source: outputs/runs/dynamics_conv/model.pt
+      loader: sitcom_gym.world_model.dynamics:DynamicsModel.from_checkpoint
+      description: Conv (FiLM) world model trained on in-domain sim episodes with a multi-step unroll curriculum.
+    - name: reward_model.pt
+      source: outputs/runs/reward_model_rank/reward_model.pt
+      loader: sitcom_gym.planning.reward_model:load_reward_model
+      metrics_log: outputs/runs/reward_model_rank/metrics.jsonl
+      description: Learned reward (frame + instruction -> task reward), regression then pairwise ranking.

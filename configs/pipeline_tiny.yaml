@@ -1,0 +1,30 @@
+# The pipeline of configs/pipeline.yaml on a tiny budget (one task, one or two episodes per
+# collection, a few optimiser steps per trainer): every stage runs end to end and makes loadable
+# checkpoints in about a minute. The test suite runs it (tests/trainers/test_pipeline.py):
+#   python -m sitcom_gym.trainers.pipeline --config configs/pipeline_tiny.yaml --work-dir /tmp/tiny \
+#       --install --install-dir /tmp/tiny/checkpoints
+# Same stages, inputs and outputs as the real recipe; only the budget fields are overridden, and the
+# stages run inside the pipeline's process (torch is imported once).
+base: pipeline.yaml
+runner: inprocess
+heartbeat_s: 30
+overrides:
+  bridge_demos: {args: {tasks: [put_carrot_on_plate], episodes_per_task: 1, max_attempts_per_task: 1, keep_failures: true}, expected_minutes: 0.02}
+  sim_demos: {args: {tasks: [put_carrot_on_plate], episodes_per_task: 1, max_attempts_per_task: 1, keep_failures: true}, expected_minutes: 0.02}
+  sim_scenes: {args: {tasks: [put_carrot_on_plate], episodes_per_task: 1, max_attempts_per_task: 1}, expected_minutes: 0.02}
+  sim_mixed: {args: {tasks: [put_carrot_on_plate], episodes_per_task: 1, max_attempts_per_task: 1}, expected_minutes: 0.02}
+  sim_expert: {args: {tasks: [put_carrot_on_plate], episodes_per_task: 1, max_attempts_per_task: 1, keep_failures: true}, expected_minutes: 0.02}
+  vla_base: {args: {steps: 3, batch_size: 4, warmup_steps: 1, eval_every: 0, checkpoint_every: 2, log_every: 1, threads: 1}, expected_minutes: 0.05}
+  vla_sft_round0: {args: {steps: 3, batch_size: 4, object_batch_size: 4, warmup_steps: 1, eval_every: 0, checkpoint_every: 2, log_every: 1}, expected_minutes: 0.05}
+  sim_vla_rollouts: {args: {tasks: [put_carrot_on_plate], episodes_per_task: 1, max_attempts_per_task: 1}, expected_minutes: 0.02}
+  sim_vla_rollouts_t1: {args: {tasks: [put_carrot_on_plate], episodes_per_task: 1, max_attempts_per_task: 1}, expected_minutes: 0.02}
+  vla_sft: {args: {steps: 3, batch_size: 4, object_batch_size: 4, object_pretrain_steps: 2, warmup_steps: 1, eval_every: 0, checkpoint_every: 2, log_every: 1, threads: 1}, expected_minutes: 0.05}
+  reward_candidates: {args: {tasks: [put_carrot_on_plate], episodes_per_task: 1, num_candidates: 2}, expected_minutes: 0.05}
+  reward_regression: {args: {steps: 3, batch_size: 8, eval_every: 3, checkpoint_every: 3, log_every: 1, val_every_nth_episode: 2, threads: 1}, expected_minutes: 0.02}
+  reward_rank: {args: {steps: 2, batch_size: 8, rank_sets: 2, eval_every: 2, checkpoint_every: 2, log_every: 1, val_every_nth_episode: 2}, expected_minutes: 0.02}
+  bridge_expert: {args: {tasks: [put_carrot_on_plate], episodes_per_task: 1, max_attempts_per_task: 1, keep_failures: true}, expected_minutes: 0.02}
+  dynamics_pretrain: {args: {steps: 2, batch_size: 2, warmup_steps: 1, checkpoint_every: 1, log_every: 1}, expected_minutes: 0.05}
+  wm_expert_noisy: {args: {tasks: [put_carrot_on_plate], episodes_per_task: 1, max_attempts_per_task: 1}, expected_minutes: 0.02}
+  wm_sft_t1: {args: {tasks: [put_carrot_on_plate], episodes_per_task: 1, max_attempts_per_task: 1}, expected_minutes: 0.02}
+  wm_sft_greedy: {args: {tasks: [put_carrot_on_plate], episodes_per_task: 1, max_attempts_per_task: 1}, expected_minutes: 0.02}
+  dynamics_conv: {args: {curriculum: ["1:2:2", "3:2:1"], warmup_steps: 1, checkpoint_every: 1, log_every: 1}, expected_minutes: 0.05}
