@@ -13,7 +13,7 @@ endif
 export RL_LOGGING_LEVEL ?= WARNING
 PYTEST_ARGS ?=
 
-.PHONY: run demo test install install-test sysdeps bench clean
+.PHONY: run demo test install install-test sysdeps bench clean checkpoints install-checkpoints
 
 $(VENV)/bin/python:
 	$(PYTHON) -m venv $(VENV)
@@ -56,6 +56,17 @@ demo: install
 
 test: install-test
 	$(PY) -m pytest -q $(PYTEST_ARGS)
+
+# Every shipped checkpoint from nothing (hours on 2 CPU cores; resumes where a killed run stopped):
+# data, base VLA, SFT with its rollout round, world models, reward model, under outputs/.
+# `make checkpoints PIPELINE_ARGS=--dry-run` prints what would run and the expected time.
+PIPELINE_ARGS ?=
+checkpoints: install
+	$(PY) -m sitcom_gym.trainers.pipeline --config configs/pipeline.yaml $(PIPELINE_ARGS)
+
+# The same, then copy the results into sitcom_gym/checkpoints/ with a model card each.
+install-checkpoints: install
+	$(PY) -m sitcom_gym.trainers.pipeline --config configs/pipeline.yaml --install $(PIPELINE_ARGS)
 
 bench: install
 	$(PY) benchmarks/env_speed.py

@@ -20,7 +20,7 @@
 # expected_minutes: the recorded durations of the individual runs that made the shipped
 # checkpoints (their train_seconds, RESULTS.md, file times of the data folders), not of a pipeline
 # run; "estimate" marks stages with no recorded duration. See docs/results/16.md.
-# Summed, ~3 h 20 min on the 2-core machine (dynamics_conv alone ~1.5 h); `--dry-run` prints the sum.
+# Summed, ~3.5 hours on the 2-core machine (dynamics_conv alone ~1.7 h); `--dry-run` prints the sum.
 state_dir: outputs/pipeline
 runner: subprocess
 heartbeat_s: 120
@@ -224,7 +224,7 @@ stages:
     inputs: [outputs/data/wm_expert_noisy, outputs/data/wm_sft_t1, outputs/data/wm_sft_greedy]
     outputs: [outputs/runs/dynamics_conv/model.pt]
     workdirs: [outputs/runs/dynamics_conv]
-    expected_minutes: 90  # estimate from the 2026-12-15 run's first 3225 steps (1 thread); capped by max_minutes 150
+    expected_minutes: 100  # estimate from the 2026-12-15 run's first 4175 steps (1 thread); capped by max_minutes 150
 
 install:
   # dir: default sitcom_gym/checkpoints (the installed package's checkpoint folder)

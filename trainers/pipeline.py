@@ -2,7 +2,7 @@
 
     python -m sitcom_gym.trainers.pipeline --config configs/pipeline.yaml            # run, or resume
     python -m sitcom_gym.trainers.pipeline --config configs/pipeline.yaml --dry-run  # what would run, and how long
-    python -m sitcom_gym.trainers.pipeline --config configs/pipeline.yaml --install  # then copy into sitcom_gym/checkpoints
+    python -m sitcom_gym.trainers.pipeline --config configs/pipeline.yaml --install  # then into sitcom_gym/checkpoints
 
 The pipeline file lists stages, run in order. A stage is ``{name, module, config, args, inputs,
 outputs}``: ``python -m <module> --config <state_dir>/<name>/config.yaml``, where that file is the
@@ -177,13 +177,13 @@ def load_pipeline(path: str | os.PathLike, work_dir: str | os.PathLike | None = 
     """Reads a pipeline file (with its ``base`` and ``overrides``) and checks its fields' types.
 
     Raises:
-        FileNotFoundError: no such file. PipelineError: a field of the wrong type, an unknown key,
-            two stages of one name or one output made by two stages.
+        PipelineError: no such file, a field of the wrong type, an unknown key, two stages of one
+            name or one output made by two stages.
     """
     path = Path(path)
     try:
         data, config_paths = _merge_file(path)
-    except ValueError as err:  # load_yaml's errors name the file
+    except (ValueError, FileNotFoundError) as err:  # load_yaml's errors name the file
         raise PipelineError(str(err)) from err
     work = Path(work_dir if work_dir is not None else data.get("work_dir", ".")).resolve()
     state_dir = Path(str(data.get("state_dir", "outputs/pipeline")))
@@ -299,7 +299,7 @@ def check(pipe: Pipeline) -> dict[str, dict]:
                 raise PipelineError(f"Stage {stage.name!r}: {err}") from None
         for field, text in (pair for key, value in full.items() for pair in _strings(value, key)):
             for ref in pipe.shipped_refs:
-                if text == ref or ref in text and "/" in ref:
+                if text == ref or ("/" in ref and ref in text):
                     raise PipelineError(f"Stage {stage.name!r}: field {field!r} = {text!r} reads the shipped "
                                         f"checkpoints ({ref!r}); a from-nothing pipeline takes it from an earlier "
                                         f"stage's output.")
@@ -538,7 +538,8 @@ def run_inprocess(pipe: Pipeline, stage: Stage, config_path: Path) -> None:
         main(["--config", str(config_path)])
     except SystemExit as err:
         if err.code not in (0, None):
-            raise PipelineError(f"Stage {stage.name!r} failed (python -m {stage.module} exited with {err.code}).") from None
+            raise PipelineError(f"Stage {stage.name!r} failed (python -m {stage.module} exited with "
+                                f"{err.code}).") from None
     except (KeyboardInterrupt, PipelineError):
         raise
     except Exception as err:
@@ -599,19 +600,19 @@ def _assess(pipe: Pipeline, stage: Stage, config: dict, digests: Digests, rebuil
                                 f"{stage.name} to record them as made from the current inputs and config.")
         return "run", "not built yet", inputs
     if record.get("key") != stage_key(stage, config, inputs):
-        changes = ([f"module: {record.get('module')!r} -> {stage.module!r}"] if record.get("module") != stage.module
-                   else []) + _changes(record.get("config", {}), config, "config field ")
-        changed_inputs = [k for k in set(inputs) | set(record.get("inputs", {}))
-                          if record.get("inputs", {}).get(k) != inputs.get(k)]
-        changes += [f"input {k}: {record.get('inputs', {}).get(k, '(absent)')} -> {inputs.get(k, '(absent)')}"
-                    for k in sorted(changed_inputs)]
-        if not changes[:len(changes) - len(changed_inputs)] and all(
-                _norm(pipe.work_dir, k) in rebuilt for k in changed_inputs):
+        before = record.get("inputs", {})
+        config_changes = ([f"module: {record.get('module')!r} -> {stage.module!r}"]
+                          if record.get("module") != stage.module else [])
+        config_changes += _changes(record.get("config", {}), config, "config field ")
+        changed = sorted(k for k in set(inputs) | set(before) if before.get(k) != inputs.get(k))
+        if not config_changes and all(_norm(pipe.work_dir, k) in rebuilt for k in changed):
             return "rerun", "an input was rebuilt by this run", inputs
-        raise PipelineError(f"Stage {stage.name!r}: its inputs changed since it "
-                            f"{'was started' if record.get('status') != 'done' else 'made its outputs'} ("
+        changes = config_changes + [f"input {k}: {before.get(k, '(absent)')} -> {inputs.get(k, '(absent)')}"
+                                    for k in changed]
+        since = "was started" if record.get("status") != "done" else "made its outputs"
+        raise PipelineError(f"Stage {stage.name!r}: its config or inputs changed since it {since} ("
                             + "; ".join(changes) + f"). Pass --rerun {stage.name} to rebuild it (removes "
-                            f"{list(stage.outputs) + list(stage.workdirs)}), or restore the inputs.")
+                            f"{list(stage.outputs) + list(stage.workdirs)}), or restore them.")
     if record.get("status") != "done":
         return "resume", "stopped before the end: resuming", inputs
     now = {p: digests.of(Path(_norm(pipe.work_dir, p))) for p in stage.outputs}
@@ -830,11 +831,12 @@ def model_card(pipe: Pipeline, entry: InstallEntry, stage: Stage, record: dict, 
     facts = _card_facts(Path(_norm(pipe.work_dir, entry.source)))
     validation = facts.pop("validation", None) or (
         _last_validation(Path(_norm(pipe.work_dir, entry.metrics_log))) if entry.metrics_log else {})
+    wall = fmt_duration(record["elapsed_s"]) if record.get("elapsed_s") is not None else "not recorded (adopted)"
     lines = [f"# {entry.name}", "", entry.description or stage.description, "",
              f"- sha256: `{sha}` ({size} bytes)",
              f"- made by pipeline stage `{stage.name}`: `python -m {stage.module} --config <config below>` "
-             f"(record {record.get('finished') or record.get('adopted')}, stage wall time "
-             f"{fmt_duration(record['elapsed_s']) if record.get('elapsed_s') is not None else 'not recorded (adopted)'})",
+             f"(finished {record.get('finished') or record.get('adopted')}, stage wall time "
+             f"{wall})",
              f"- pipeline file: `{pipe.path.name}`", "", "## Data (the stage's inputs)", ""]
     lines += [_data_line(pipe, p, d) for p, d in record.get("inputs", {}).items()] or ["- none"]
     lines += ["", "## Training (from the checkpoint)", ""]
@@ -926,12 +928,16 @@ def run(argv=None) -> dict:
                                             "as p; help(p)') and the header of configs/pipeline.yaml.")
     parser.add_argument("--config", required=True, help="pipeline YAML file (e.g. configs/pipeline.yaml)")
     parser.add_argument("--work-dir", default=None, help="folder the stages run in (default: the file's work_dir, '.')")
-    parser.add_argument("--dry-run", action="store_true", help="print what would run and the expected time; run nothing")
+    parser.add_argument("--dry-run", action="store_true",
+                        help="print what would run and the expected time; run nothing")
     parser.add_argument("--until", default="", help="stop after this stage")
-    parser.add_argument("--rerun", action="append", default=[], help="rebuild this stage (repeat or comma-separate)")
+    parser.add_argument("--rerun", action="append", default=[],
+                        help="rebuild this stage from scratch, removing its outputs and workdirs first (repeat or "
+                             "comma-separate); to resume an interrupted rebuild, run again without --rerun")
     parser.add_argument("--adopt", action="append", default=[],
                         help="record this stage's existing outputs as made from the current inputs and config")
-    parser.add_argument("--install", action="store_true", help="after a full run, copy the checkpoints with model cards")
+    parser.add_argument("--install", action="store_true",
+                        help="after a full run, copy the checkpoints with model cards")
     parser.add_argument("--install-dir", default=None, help="install folder (default: sitcom_gym/checkpoints)")
     parser.add_argument("--compare-installed", action="store_true",
                         help="only list where each stage's config differs from its installed checkpoint's recorded one")

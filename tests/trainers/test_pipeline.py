@@ -159,7 +159,7 @@ def test_resume_skips_done_stages_and_a_changed_input_is_an_error_naming_stage_a
     assert toy.run() == {"make_a": "skip", "make_b": "skip"} and len(toy.starts()) == 2
 
     (toy.root / "raw/data.txt").write_text("other data\n")
-    with pytest.raises(PipelineError, match=r"Stage 'make_a': its inputs changed.*input raw/data.txt: sha256:"
+    with pytest.raises(PipelineError, match=r"Stage 'make_a': its config or inputs changed.*input raw/data.txt: sha256:"
                                             r".*--rerun make_a"):
         toy.run()
     assert len(toy.starts()) == 2  # found before anything ran
@@ -247,3 +247,14 @@ def test_a_killed_pipeline_resumes_at_the_stage_and_step_where_it_stopped(toy):
     assert starts[2]["start"] >= 3  # make_b went on from its saved step
     assert (toy.root / "b.txt").read_text() == "40 steps\n3 steps\nraw data\n"
     assert "make_b" in (toy.root / "outputs/pipeline/make_b/log.txt").read_text()
+
+
+def test_two_runs_cannot_share_a_work_folder(toy):
+    import fcntl
+
+    (toy.root / "outputs/pipeline").mkdir(parents=True)
+    with open(toy.root / "outputs/pipeline/lock", "w") as held:
+        fcntl.flock(held, fcntl.LOCK_EX)
+        with pytest.raises(PipelineError, match="Another pipeline run is using"):
+            toy.run()
+    assert toy.starts() == []
