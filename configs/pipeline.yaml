@@ -89,7 +89,7 @@ stages:
     expected_minutes: 12  # train_seconds 445.7 (2 threads) + replaying 394 episodes for object positions (estimate)
 
   - name: vla_sft_round0
-    description: the SFT recipe without the policy's own rollouts (session-3 SFT, run vla_sft_noshift6k); its rollouts feed vla_sft
+    description: the SFT recipe without the policy's own rollouts (the SFT shipped in 122a6a3, run vla_sft_noshift6k); its rollouts feed vla_sft
     module: sitcom_gym.trainers.vla_sft
     config: vla_sft.yaml
     config_class: sitcom_gym.trainers.vla_sft:VLASFTConfig
