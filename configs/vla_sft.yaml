@@ -53,7 +53,7 @@ warmup_steps: 100
 # No random-shift augmentation here: the sim camera is fixed, and a shifted frame moves every object
 # by up to ~2 cm in the image while its position label stays put (validation: median source error
 # 2.40 -> 2.03 cm, success 1.6 -> 14.1% on seeds 91000-91015). The base keeps its shift: a base
-# trained without it made a worse starting point (4.7%); see docs/RESULTS.md, issue 3.
+# trained without it made a worse starting point (4.7%); see docs/RESULTS.md, History, Policies.
 shift_augment: 0
 eval_every: 3000
 eval_episodes_per_task: 3
