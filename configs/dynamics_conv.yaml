@@ -15,7 +15,7 @@ out_dir: outputs/runs/dynamics_conv
 holdout_every: 10
 seed: 0
 num_threads: 1
-curriculum: ["1:32:3000", "3:12:3000", "6:8:2500", "10:5:1500"]
+curriculum: ["1:32:3000", "3:12:2000", "6:8:1500", "10:5:1000"]
 max_minutes: 150
 lr: 1.0e-3
 warmup_steps: 200
