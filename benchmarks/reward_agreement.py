@@ -1,61 +1,89 @@
-"""How often the learned reward model picks the same candidate as oracle (simulator) scoring.
+"""How often simulator-free rewards pick the same candidate as the oracle (simulator) reward.
 
-    python benchmarks/reward_agreement.py                 # SFT VLA proposals, shipped models
-    python benchmarks/reward_agreement.py --episodes 1 --no-world-model
+    python benchmarks/reward_agreement.py                       # validation seeds, shipped models
+    python benchmarks/reward_agreement.py --world-model outputs/runs/dynamics/dynamics.pt
+    python benchmarks/reward_agreement.py --min-clear 5 --max-episodes 1 --no-world-model   # quick look
 
-At every planning decision of SITCOM episodes on evaluation seeds (>= 100000; the reward
-model trains on seeds < 100000), n first actions are sampled from the policy and rolled
-out ``horizon`` steps:
+Fresh decisions of the shipped policy on validation seeds (``--first-seed``, default
+90000; the rewards train on seeds < 90000). At every SITCOM decision the policy samples
+``n`` first actions, each rolled out ``horizon`` steps:
 
-* EnvSim rollouts: the oracle score is the task reward of each real final state; the
-  learned reward scores the rendered final frames.
-* World-model rollouts (same first actions, same state): the oracle replays each imagined
-  plan in the simulator; the learned reward scores the imagined final frames.
+* rendered: EnvSim rollouts; the oracle is the task reward of each real final state;
+* imagined: world-model rollouts from the same state and first actions; the oracle
+  replays each imagined plan in the simulator.
 
-Agreement = the learned argmax is one of the oracle's best candidates (ties count). Most
-decisions are near-ties (candidates' task rewards differ by thousandths), so the rates are
-also given on "clear" decisions (oracle spread > ``--clear-gap``), with the fraction of the
-oracle's best-minus-worst gap the learned choice recovers (random choice: ~0.5). The
-episode executes EnvSim's oracle-best plan, so decisions cover the states SITCOM visits.
+Every scorer sees only what a reward gets on a robot (the start observation, the plan's
+actions, the final frames and proprio states, never the simulator):
+
+* ``learned``: the shipped ranker (``reward="learned"``, ``--ranker``);
+* ``perceived``: the task reward's formula on the SFT VLA's object estimates;
+* ``frame``: the earlier frame + instruction CNN (``--frame-model``).
+
+Agreement = the scorer's pick is one of the oracle's best (ties count). Most decisions
+are near-ties, so the rates are given on "clear" decisions (oracle spread >
+``--clear-gap``), with the fraction of the oracle's best-minus-worst gap the pick closes
+(random: ~0.5) and the mean Spearman correlation over all decisions. Episodes run until
+every task has ``--min-clear`` clear decisions on both kinds of frames (at most
+``--max-episodes``); each executes EnvSim's oracle-best plan. Cost: milliseconds per
+decision of each scorer, against the world model's imagination time of the same decisions.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import subprocess
+import time
 
 import numpy as np
 
-
-def spearman(a: np.ndarray, b: np.ndarray) -> float:
-    ra, rb = np.argsort(np.argsort(a)), np.argsort(np.argsort(b))
-    if ra.std() == 0 or rb.std() == 0:
-        return float("nan")
-    return float(np.corrcoef(ra, rb)[0, 1])
+ALL_TASKS = "put_carrot_on_plate,put_spoon_on_towel,stack_green_on_yellow,put_eggplant_in_basket"
 
 
-def agrees(oracle: np.ndarray, learned: np.ndarray, tol: float = 1e-9) -> bool:
-    return bool(oracle[int(np.argmax(learned))] >= oracle.max() - tol)
+def robot_view(obs: dict, actions: np.ndarray, final_images: np.ndarray, final_states: np.ndarray):
+    """The rollouts as a reward sees them without a simulator (no real_env, no final_infos)."""
+    from sitcom_gym.planning.base import Rollouts
+
+    n = len(final_images)
+    return Rollouts(initial_obs=obs, actions=actions, final_obs={
+        "image": final_images, "state": np.asarray(final_states, np.float32), "instruction": [obs["instruction"]] * n})
+
+
+def build_scorers(names, ranker, frame_model):
+    from sitcom_gym.planning.perceived import PerceivedReward
+    from sitcom_gym.planning.reward_ranker import RankerReward
+    from sitcom_gym.planning.rewards import LearnedReward
+
+    make = {"learned": lambda: RankerReward(ranker), "perceived": PerceivedReward,
+            "frame": lambda: LearnedReward(frame_model)}
+    unknown = [n for n in names if n not in make]
+    if unknown:
+        raise SystemExit(f"Unknown scorer(s) {unknown}; choose from {sorted(make)}.")
+    return {name: make[name]() for name in names}
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--policy", default="sft")
-    parser.add_argument("--tasks", default="put_carrot_on_plate,put_spoon_on_towel,stack_green_on_yellow,"
-                                           "put_eggplant_in_basket")
-    parser.add_argument("--episodes", type=int, default=2, help="episodes per task")
-    parser.add_argument("--decisions", type=int, default=6, help="planning decisions per episode (at most)")
+    parser.add_argument("--tasks", default=ALL_TASKS)
+    parser.add_argument("--scorers", default="learned,perceived,frame")
+    parser.add_argument("--ranker", default=None, help="ranker checkpoint (default: the shipped one)")
+    parser.add_argument("--frame-model", default=None, help="frame reward-model checkpoint (default: shipped)")
+    parser.add_argument("--world-model", default="finetuned", help="world model name or checkpoint path")
+    parser.add_argument("--no-world-model", action="store_true")
+    parser.add_argument("--min-clear", type=int, default=30, help="clear decisions per task and frame kind")
+    parser.add_argument("--max-episodes", type=int, default=30, help="episodes per task at most")
     parser.add_argument("--num-candidates", type=int, default=5)
     parser.add_argument("--horizon", type=int, default=10)
     parser.add_argument("--temperature", type=float, default=1.0)
-    parser.add_argument("--reward-checkpoint", default=None)
-    parser.add_argument("--world-model", default="finetuned")
-    parser.add_argument("--no-world-model", action="store_true")
-    parser.add_argument("--first-seed", type=int, default=100_000)
+    parser.add_argument("--first-seed", type=int, default=90_000)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--clear-gap", type=float, default=0.05,
                         help="oracle best-minus-worst reward above which a decision counts as clear")
+    parser.add_argument("--save", default=None, help="write every decision's scores to this .npz")
     args = parser.parse_args(argv)
+    if args.first_seed >= 100_000:
+        print("note: seeds >= 100000 are evaluation seeds; choose nothing on these numbers.")
 
     import torch
 
@@ -63,65 +91,95 @@ def main(argv=None):
     from sitcom_gym.planning.base import replicate_observation
     from sitcom_gym.planning.envsim import EnvSimPlanner
     from sitcom_gym.planning.imagined import WorldModelPlanner, make_world_model_env
-    from sitcom_gym.planning.rewards import LearnedReward
+    from sitcom_gym.planning.reward_ranker import agreement_metrics
+    from sitcom_gym.planning.rewards import RecordingReward
     from sitcom_gym.policies.adapters import load_policy
 
     torch.set_num_threads(args.threads)
     policy = load_policy(args.policy, seed=0)
-    learned = LearnedReward(args.reward_checkpoint)
-    envsim = EnvSimPlanner(reward="task")
+    scorers = build_scorers(args.scorers.split(","), args.ranker, args.frame_model)
+    envsim = EnvSimPlanner(reward=RecordingReward("task"))
     n, horizon = args.num_candidates, args.horizon
-    records = {"envsim": [], "world_model": []}
-    for task in args.tasks.split(","):
+    kinds = ("rendered",) if args.no_world_model else ("rendered", "imagined")
+    # records[task][kind] = list of (oracle scores, {scorer: scores}); seconds[scorer] = per-decision times
+    records = {t: {k: [] for k in kinds} for t in args.tasks.split(",")}
+    seconds = {name: [] for name in scorers}
+    imagine_seconds, episodes = [], {}
+    for task, rows in records.items():
         env = WidowXEnv(task, image_size=64)
         wm_planner = None if args.no_world_model else WorldModelPlanner(
             make_world_model_env(env, args.world_model), reward="oracle")
-        for episode in range(args.episodes):
+        episode = 0
+        while episode < args.max_episodes and min(
+                sum(o.max() - o.min() > args.clear_gap for o, _ in rows[k]) for k in kinds) < args.min_clear:
             obs, _ = env.reset(seed=args.first_seed + episode)
             policy.reset()
-            for _ in range(args.decisions):
+            policy.seed(args.first_seed + episode)
+            for _ in range(env.task.max_episode_steps // horizon):
                 first = policy.sample(replicate_observation(obs, n), temperature=args.temperature)
                 sim = envsim.plan(env, obs, first, policy, horizon, return_rollouts=True)
-                records["envsim"].append((sim.scores, learned.model.predict(sim.frames[:, -1], obs["instruction"])))
+                views = {"rendered": (sim.scores, robot_view(obs, sim.actions, sim.frames[:, -1],
+                                                             envsim.reward.last.final_obs["state"]))}
                 if wm_planner is not None:
                     wm = wm_planner.plan(env, obs, first, policy, horizon, return_rollouts=True)
-                    records["world_model"].append(
-                        (wm.scores, learned.model.predict(wm.frames[:, -1], obs["instruction"])))
-                done = False
+                    imagine_seconds.append(wm.info["imagine_time"])
+                    views["imagined"] = (wm.scores, robot_view(obs, wm.actions, wm.frames[:, -1],
+                                                               wm.info["final_states"]))
+                for kind, (oracle, rollouts) in views.items():
+                    scores = {}
+                    for name, scorer in scorers.items():
+                        t0 = time.perf_counter()
+                        scores[name] = np.asarray(scorer.score(rollouts), np.float64)
+                        seconds[name].append(time.perf_counter() - t0)
+                    rows[kind].append((np.asarray(oracle, np.float64), scores))
                 for a in sim.actions[sim.best_index]:
-                    obs, _, terminated, truncated, _ = env.step(a)
-                    if terminated or truncated:
-                        done = True
-                        break
-                if done:
-                    break
-            print(f"  {task} episode {episode}: {len(records['envsim'])} decisions so far", flush=True)
+                    obs, *_ = env.step(a)
+            episode += 1
+        episodes[task] = episode
+        print(f"  {task}: {episode} episodes, {len(rows['rendered'])} decisions, clear "
+              + ", ".join(f"{k} {sum(o.max() - o.min() > args.clear_gap for o, _ in rows[k])}" for k in kinds),
+              flush=True)
         env.close()
 
-    print(f"\nLearned reward vs oracle, n={n}, horizon={horizon}, temperature={args.temperature}, "
-          f"policy {args.policy!r}, {os.cpu_count()} CPUs\n")
-    print("| rollouts | decisions | median oracle spread | same choice as oracle | chance | clear decisions "
-          f"(spread > {args.clear_gap}) | same choice on clear | chance on clear | oracle gap closed on clear "
-          "| mean Spearman |")
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                            cwd=os.path.dirname(os.path.abspath(__file__))).stdout.strip()
+    print(f"\nScorers vs oracle: policy {args.policy!r}, n={n}, horizon={horizon}, temperature={args.temperature}, "
+          f"seeds from {args.first_seed}, world model {args.world_model!r}, clear gap {args.clear_gap}, "
+          f"commit {commit}, {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.1f}\n")
+    print("| frames | task | scorer | decisions | clear | same choice on clear | chance on clear "
+          "| gap closed on clear | mean Spearman | same choice (all) |")
     print("|---|---|---|---|---|---|---|---|---|---|")
-    for name, rows in records.items():
-        if not rows:
-            continue
-        clear = [(o, l) for o, l in rows if o.max() - o.min() > args.clear_gap]
-        # Of the oracle's best-minus-worst gap, how much the learned choice recovers (1 = oracle's choice).
-        closed = [(o[int(np.argmax(l))] - o.min()) / (o.max() - o.min()) for o, l in clear]
-        spread = np.median([o.max() - o.min() for o, _ in rows])
-        print(f"| {name} | {len(rows)} | {spread:.4f} | {np.mean([agrees(o, l) for o, l in rows]):.1%} "
-              f"| {chance(rows):.1%} "
-              f"| {len(clear)} | {np.mean([agrees(o, l) for o, l in clear]) if clear else float('nan'):.1%} "
-              f"| {chance(clear):.1%} | {np.mean(closed) if clear else float('nan'):.2f} "
-              f"| {np.nanmean([spearman(o, l) for o, l in rows]):.2f} |")
-    return records
+    results = {}
+    for kind in kinds:
+        for task in list(records) + ["all"]:
+            rows = [r for t in records for r in records[t][kind]] if task == "all" else records[task][kind]
+            for name in scorers:
+                m = agreement_metrics([o for o, _ in rows], [s[name] for _, s in rows], args.clear_gap)
+                results[(kind, task, name)] = m
+                print(f"| {kind} | {task} | {name} | {m['decisions']} | {m['clear']} | {m['clear_agreement']:.1%} "
+                      f"| {m['clear_chance']:.1%} | {m['gap_closed']:.2f} | {m['spearman']:.2f} "
+                      f"| {m['agreement']:.1%} |")
+    print("\n| scorer | ms per decision (median) | ms (90th percentile) |")
+    print("|---|---|---|")
+    for name, ts in seconds.items():
+        print(f"| {name} | {1000 * np.median(ts):.1f} | {1000 * np.percentile(ts, 90):.1f} |")
+    if imagine_seconds:
+        print(f"| (world-model imagination of the same decisions) | {1000 * np.median(imagine_seconds):.0f} "
+              f"| {1000 * np.percentile(imagine_seconds, 90):.0f} |")
+    if args.save:
+        from sitcom_gym.atomic import atomic_write_bytes
+        import io
 
-
-def chance(rows) -> float:
-    """Agreement of a uniformly random choice (ties at the oracle's best count)."""
-    return float(np.mean([np.mean(o >= o.max() - 1e-9) for o, _ in rows])) if rows else float("nan")
+        arrays = {}
+        for task in records:
+            for kind in kinds:
+                arrays[f"{task}/{kind}/oracle"] = np.array([o for o, _ in records[task][kind]])
+                for name in scorers:
+                    arrays[f"{task}/{kind}/{name}"] = np.array([s[name] for _, s in records[task][kind]])
+        buffer = io.BytesIO()
+        np.savez_compressed(buffer, **arrays)
+        atomic_write_bytes(args.save, buffer.getvalue())
+    return results
 
 
 if __name__ == "__main__":

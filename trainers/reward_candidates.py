@@ -1,88 +1,170 @@
-"""Collect SITCOM candidate sets for the reward model's ranking loss.
+"""Collect SITCOM candidate sets: what a reward must rank at planning time.
 
     python -m sitcom_gym.trainers.reward_candidates --out outputs/data/reward_candidates.npz
 
-Runs SITCOM with EnvSim planning (the policy proposes ``num_candidates`` first actions,
-rolls each out ``horizon`` steps) on training seeds, and stores every decision's final
-frames with their simulator task rewards: exactly the sets a reward model must rank at
-planning time. Frame regression alone learns coarse reward levels; these sets teach the
-fine differences between candidates of one decision. The episode executes the best
-candidate, so the decisions follow the states SITCOM visits.
+Runs SITCOM with EnvSim planning on training seeds: at every decision the policy proposes
+``num_candidates`` first actions and each is rolled out ``horizon`` steps in the simulator.
+With a world model (``--world-model``, default the shipped one) the same first actions are
+also rolled out in imagination and each imagined plan is scored by replaying it in the
+simulator (the oracle), so a reward can be trained on the imagined frames it will score.
+
+Every decision stores the real observation it starts from, and per candidate its action
+sequence, final frame, final proprio state and task reward, rendered and imagined. The
+episode then executes the oracle-best rendered candidate (a random one with probability
+``explore``, so the data also covers states a weaker scorer leads to).
+
+Each episode is written to its own file under ``<out>.parts/`` as soon as it ends; a killed
+run resumes by skipping the episodes already written. The parts are merged into ``out``.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import io
+import json
 import sys
+from pathlib import Path
 
 import numpy as np
 
-from sitcom_gym.trainers.common import atomic_write_bytes, parse_config, progress, seed_everything
+from sitcom_gym.trainers.common import atomic_write_bytes, config_dict, parse_config, progress, seed_everything
 
 ALL_TASKS = ("put_carrot_on_plate", "put_spoon_on_towel", "stack_green_on_yellow", "put_eggplant_in_basket")
+# Keys of a candidate file: per decision (S, ...) and per candidate (S, n, ...).
+DECISION_KEYS = ("instructions", "tasks", "seeds", "initial_images", "initial_states")
+CANDIDATE_KEYS = ("frames", "rewards", "final_states", "actions", "wm_frames", "wm_rewards", "wm_states", "wm_actions")
 
 
 @dataclasses.dataclass
 class CandidateConfig:
-    """Record planning candidate sets (final frames + task rewards) on training seeds."""
+    """Record planning candidate sets (rendered and imagined final states + oracle rewards)."""
 
     out: str = "outputs/data/reward_candidates.npz"
     policy: str = dataclasses.field(default="sft", metadata={"help": "proposing policy (name or checkpoint)"})
+    world_model: str = dataclasses.field(default="finetuned", metadata={
+        "help": "world model (name or checkpoint) for imagined candidates; empty: rendered only"})
     tasks: tuple[str, ...] = ALL_TASKS
     episodes_per_task: int = 6
-    first_seed: int = dataclasses.field(default=50_000, metadata={"help": "first seed (training seeds < 100000)"})
+    first_seed: int = dataclasses.field(default=50_000, metadata={"help": "first seed (evaluation seeds start at 100000)"})
     num_candidates: int = 5
     horizon: int = 10
     temperature: float = 1.0
+    max_decisions: int = dataclasses.field(default=0, metadata={
+        "help": "decisions per episode at most (0: the whole episode, episode length // horizon)"})
+    explore: float = dataclasses.field(default=0.0, metadata={
+        "help": "probability of executing a random candidate instead of the oracle's best"})
     seed: int = 0
     threads: int = 1
 
     def validate(self) -> None:
-        if self.first_seed + self.episodes_per_task > 100_000:
-            raise ValueError("Candidate seeds must stay below 100000 (evaluation seeds start there).")
-        for name in ("episodes_per_task", "num_candidates", "horizon"):
+        if self.first_seed < 0 or self.first_seed + self.episodes_per_task > 100_000:
+            raise ValueError(f"Candidate seeds must lie in [0, 100000) (evaluation seeds start there), got "
+                             f"{self.first_seed}..{self.first_seed + self.episodes_per_task - 1}.")
+        if self.max_decisions < 0:
+            raise ValueError(f"CandidateConfig.max_decisions must be >= 0, got {self.max_decisions}.")
+        for name in ("episodes_per_task", "num_candidates", "horizon", "threads"):
             if getattr(self, name) < 1:
                 raise ValueError(f"CandidateConfig.{name} must be >= 1, got {getattr(self, name)}.")
+        if not 0 <= self.explore <= 1:
+            raise ValueError(f"CandidateConfig.explore must be in [0, 1], got {self.explore}.")
+        unknown = [t for t in self.tasks if t not in ALL_TASKS]
+        if unknown or not self.tasks:
+            raise ValueError(f"CandidateConfig.tasks must name some of {ALL_TASKS}, got {list(self.tasks)}.")
+
+
+def save_npz(path, arrays: dict) -> None:
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **arrays)
+    atomic_write_bytes(path, buffer.getvalue())
+
+
+def collect_episode(cfg: CandidateConfig, env, policy, planner, wm_planner, task: str, seed: int) -> dict:
+    """The candidate sets of one SITCOM-EnvSim episode (arrays stacked over its decisions)."""
+    from sitcom_gym.planning.base import replicate_observation
+
+    rows = {k: [] for k in DECISION_KEYS + CANDIDATE_KEYS}
+    rng = np.random.default_rng([cfg.seed, seed])
+    obs, _ = env.reset(seed=seed)
+    policy.reset()
+    policy.seed(seed)
+    decisions = env.task.max_episode_steps // cfg.horizon
+    for _ in range(min(decisions, cfg.max_decisions) if cfg.max_decisions else decisions):
+        first = policy.sample(replicate_observation(obs, cfg.num_candidates), temperature=cfg.temperature)
+        sim = planner.plan(env, obs, first, policy, cfg.horizon, return_rollouts=True)
+        rows["instructions"].append(obs["instruction"])
+        rows["tasks"].append(task)
+        rows["seeds"].append(seed)
+        rows["initial_images"].append(obs["image"])
+        rows["initial_states"].append(obs["state"])
+        rows["frames"].append(sim.frames[:, -1])
+        rows["rewards"].append(sim.scores.astype(np.float32))
+        rows["final_states"].append(np.asarray(planner.reward.last.final_obs["state"], np.float32))
+        rows["actions"].append(sim.actions)
+        if wm_planner is not None:
+            wm = wm_planner.plan(env, obs, first, policy, cfg.horizon, return_rollouts=True)
+            rows["wm_frames"].append(wm.frames[:, -1])
+            rows["wm_rewards"].append(wm.scores.astype(np.float32))
+            rows["wm_states"].append(wm.info["final_states"].astype(np.float32))
+            rows["wm_actions"].append(wm.actions)
+        chosen = int(rng.integers(cfg.num_candidates)) if rng.random() < cfg.explore else sim.best_index
+        for a in sim.actions[chosen]:
+            obs, *_ = env.step(a)
+    return {k: np.stack(v) if k not in ("instructions", "tasks") else np.array(v) for k, v in rows.items() if v}
 
 
 def main(argv=None) -> dict:
     cfg = parse_config(CandidateConfig, argv)
-    import io
-
     import torch
 
     from sitcom_gym.envs import WidowXEnv
-    from sitcom_gym.planning.base import replicate_observation
     from sitcom_gym.planning.envsim import EnvSimPlanner
+    from sitcom_gym.planning.rewards import RecordingReward
     from sitcom_gym.policies.adapters import load_policy
 
     seed_everything(cfg.seed)
     torch.set_num_threads(cfg.threads)
     policy = load_policy(cfg.policy, seed=cfg.seed)
-    planner = EnvSimPlanner(reward="task")
-    frames, rewards, instructions = [], [], []
-    bar = progress(total=len(cfg.tasks) * cfg.episodes_per_task, desc="candidate sets")
+    planner = EnvSimPlanner(reward=RecordingReward("task"))
+    # What an episode file depends on: a resumed run must not mix in episodes of other settings.
+    recipe = json.dumps({k: v for k, v in config_dict(cfg).items()
+                         if k not in ("out", "tasks", "episodes_per_task", "first_seed", "threads")}, sort_keys=True)
+    parts = Path(str(cfg.out) + ".parts")
+    parts.mkdir(parents=True, exist_ok=True)
+    bar = progress(total=len(cfg.tasks) * cfg.episodes_per_task, desc="candidate episodes")
+    files = []
     for task in cfg.tasks:
         env = WidowXEnv(task, image_size=policy.model.config.image_size)
-        for episode in range(cfg.episodes_per_task):
-            obs, _ = env.reset(seed=cfg.first_seed + episode)
-            policy.reset()
-            for _ in range(env.task.max_episode_steps // cfg.horizon):
-                first = policy.sample(replicate_observation(obs, cfg.num_candidates), temperature=cfg.temperature)
-                plan = planner.plan(env, obs, first, policy, cfg.horizon, return_rollouts=True)
-                frames.append(plan.frames[:, -1])
-                rewards.append(plan.scores.astype(np.float32))
-                instructions.append(obs["instruction"])
-                for a in plan.actions[plan.best_index]:
-                    obs, *_ = env.step(a)
+        wm_planner = None
+        for seed in range(cfg.first_seed, cfg.first_seed + cfg.episodes_per_task):
+            path = parts / f"{task}_{seed}.npz"
+            files.append(path)
+            if path.is_file():  # written atomically: a file that exists is complete
+                with np.load(path) as part:
+                    made_with = str(part["config"]) if "config" in part else "unrecorded"
+                if made_with != recipe:
+                    raise ValueError(f"{path} was collected with other settings ({made_with}, now {recipe}); "
+                                     f"use another --out.")
+            else:
+                if cfg.world_model and wm_planner is None:
+                    from sitcom_gym.planning.imagined import WorldModelPlanner, make_world_model_env
+
+                    wm_planner = WorldModelPlanner(make_world_model_env(env, cfg.world_model), reward="oracle")
+                episode = collect_episode(cfg, env, policy, planner, wm_planner, task, seed)
+                save_npz(path, dict(episode, config=np.array(recipe)))
             bar.update(1)
         env.close()
     bar.close()
-    buffer = io.BytesIO()
-    np.savez_compressed(buffer, frames=np.stack(frames), rewards=np.stack(rewards), instructions=np.array(instructions))
-    atomic_write_bytes(cfg.out, buffer.getvalue())
-    print(f"{len(frames)} candidate sets of {cfg.num_candidates} -> {cfg.out}", file=sys.stderr)
-    return {"sets": len(frames)}
+    merged = merge_parts(files)
+    save_npz(cfg.out, dict(merged, config=np.array(recipe)))
+    print(f"{len(merged['rewards'])} candidate sets of {cfg.num_candidates} -> {cfg.out}", file=sys.stderr)
+    return {"sets": len(merged["rewards"])}
+
+
+def merge_parts(files) -> dict:
+    """Concatenates episode files along the decision axis (keys every file has, but ``config``)."""
+    loaded = [dict(np.load(f)) for f in files]
+    keys = [k for k in loaded[0] if k != "config" and all(k in d for d in loaded)]
+    return {k: np.concatenate([d[k] for d in loaded]) for k in keys}
 
 
 if __name__ == "__main__":

@@ -261,7 +261,9 @@ METHODS: dict[str, Method] = {
     "sitcom-wm": Method(_sitcom("world_model", "oracle"), True,
                         "SITCOM, rollouts in the world model, oracle reward (replayed in the simulator)"),
     "sitcom-wm-learned": Method(_sitcom("world_model", "learned"), True,
-                                "SITCOM, rollouts in the world model, learned image reward"),
+                                "SITCOM, rollouts in the world model, learned reward (no simulator)"),
+    "sitcom-envsim-learned": Method(_sitcom("envsim", "learned"), True,
+                                    "SITCOM, rollouts in simulator copies, learned reward (no privileged state)"),
 }
 
 
@@ -299,8 +301,8 @@ def model_files(spec: EpisodeSpec) -> list[Path]:
         if spec.method.startswith("sitcom-wm"):
             wm = spec.world_model or "finetuned"
             files.append(CHECKPOINT_DIR / f"dynamics_{wm}.pt" if wm in ("base", "finetuned") else Path(wm))
-        if spec.method == "sitcom-wm-learned":
-            files.append(CHECKPOINT_DIR / "reward_model.pt")
+        if spec.method in ("sitcom-wm-learned", "sitcom-envsim-learned"):
+            files.append(CHECKPOINT_DIR / "reward_ranker.pt")
     return [f for f in files if f is not None]
 
 

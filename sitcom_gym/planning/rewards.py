@@ -6,8 +6,14 @@
 - :class:`OracleReward`: for imagined (world-model) rollouts, replays each candidate's
   action sequence from the saved real state in the simulator and scores it there with
   :class:`TaskReward`. This is how the SITCOM paper reports its world-model numbers.
-- :class:`LearnedReward`: an image + instruction reward model (``trainers/reward_model.py``),
-  so planning needs no simulator at all, as on a real robot.
+- ``reward="learned"`` (:class:`~.reward_ranker.RankerReward`): a ranker trained on planning
+  candidate sets (``trainers/reward_ranker.py``) that reads what a robot has: the object
+  estimates of the VLA's object head on the start and final frames, the proprio state, the
+  instruction and the plan's gripper commands. No simulator at plan time, as on a real robot.
+- ``reward="perceived"`` (:class:`~.perceived.PerceivedReward`): the task reward's formula on
+  those perceived positions, untrained.
+- :class:`LearnedReward` (``reward="learned-frame"``): the earlier frame + instruction CNN
+  (``trainers/reward_model.py``). It scores a frame alone, so CEM/MPPI use it per step.
 """
 
 from __future__ import annotations
@@ -36,7 +42,7 @@ class TaskReward:
     def score(self, rollouts: Rollouts) -> np.ndarray:
         if rollouts.final_infos is None:
             raise ValueError("TaskReward needs simulator rollouts (final_infos); imagined rollouts have none — "
-                             "use OracleReward (replays the actions in the simulator) or LearnedReward.")
+                             "use OracleReward (replays the actions in the simulator) or a learned reward.")
         return np.array([task_reward_of(info) for info in rollouts.final_infos])
 
 
@@ -73,7 +79,7 @@ class OracleReward:
 
 
 class LearnedReward:
-    """Scores rollouts' final frames with a trained image + instruction reward model.
+    """Scores rollouts' final frames with the frame + instruction CNN (``reward="learned-frame"``).
 
     Args:
         checkpoint: path of a ``reward_model`` checkpoint (default: the shipped one).
@@ -95,11 +101,40 @@ class LearnedReward:
         return self.model.predict(images, instructions)
 
 
-REWARDS = {"task": TaskReward, "oracle": OracleReward, "learned": LearnedReward}
+class RecordingReward:
+    """Scores with another reward and keeps the last :class:`Rollouts` it was given (``last``).
+
+    For benchmarks and data collection that need what a planner handed its reward (e.g.
+    EnvSim's final proprio states), without changing the planner.
+    """
+
+    def __init__(self, reward="task"):
+        self.reward = make_reward(reward)
+        self.last: Rollouts | None = None
+
+    def score(self, rollouts: Rollouts) -> np.ndarray:
+        self.last = rollouts
+        return self.reward.score(rollouts)
+
+
+def _ranker_reward():
+    from .reward_ranker import RankerReward
+
+    return RankerReward()
+
+
+def _perceived_reward():
+    from .perceived import PerceivedReward
+
+    return PerceivedReward()
+
+
+REWARDS = {"task": TaskReward, "oracle": OracleReward, "learned": _ranker_reward, "perceived": _perceived_reward,
+           "learned-frame": LearnedReward}
 
 
 def make_reward(reward) -> Reward:
-    """A reward object from a name (``"task"``, ``"oracle"``, ``"learned"``) or an object with ``score``.
+    """A reward object from a name (see :data:`REWARDS`) or an object with ``score``.
 
     Raises:
         ValueError: unknown name.

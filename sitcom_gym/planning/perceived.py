@@ -1,0 +1,332 @@
+"""Scoring without a simulator: the task reward's formula on what a robot perceives.
+
+A robot has its camera frames, its proprio state, the instruction and the actions it sent.
+The shipped SFT VLA's object head (:meth:`CompactVLA.locate`) turns a frame into source and
+target positions (metres, robot base frame, after undoing the policy's state
+normalisation), which :class:`PerceivedReward` puts into the task reward's formula
+(``envs/task.py``): before a grasp ``-2 x`` gripper-source distance, after it the grasp
+bonus ``-2 x`` source-target distance, ``+1`` for a grasp held to the end of the plan and
+the on-target bonus when the source rests on the target.
+
+:func:`perception_features` gathers the same quantities (and the perceived reward) as a
+feature vector per candidate, the input of the learned ranker (:mod:`.reward_ranker`).
+
+Where positions come from: the target rests on the table and is read from the real
+frame the plan starts from (sharp, even when the final frame is imagined). The source is
+read from the start frame while it is not grasped (it rests where it was), and from the
+final frame for the on-target test; while it is grasped, it sits between the fingers, so
+the proprio end-effector position stands in for it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from functools import lru_cache
+
+import numpy as np
+import torch
+
+from .base import Rollouts
+
+# Gripper opening (proprio state, 1 = open) above which closed fingers hold something: closed
+# on nothing they read ~0.0. Closed on the thick objects the fingers stop at 0.3-1.0, so the
+# opening alone cannot tell a grasp from an open gripper; the plan's gripper command can.
+CLOSED_ON_NOTHING = 0.15
+GRASP_RADIUS = 0.04  # end effector within this of the estimated source (m) to count as a grasp
+HELD_STEPS = 5  # the env's consecutive-grasp length (envs.base.CONSECUTIVE_GRASP_STEPS)
+
+
+@dataclasses.dataclass(frozen=True)
+class TaskSpec:
+    """The reward constants of one task, looked up by its instruction."""
+
+    name: str
+    instruction: str
+    grasp_bonus: float
+    on_target_bonus: float
+    half_extent: float  # the smaller half size of the target's support region (m)
+    xy_target_distance: bool
+    index: int  # position in :func:`task_specs` (a stable one-hot order)
+
+
+@lru_cache(maxsize=1)
+def task_specs() -> dict[str, TaskSpec]:
+    """Instruction -> :class:`TaskSpec` for every task in ``envs/tasks/``."""
+    from sitcom_gym.envs.task import load_task, task_names
+
+    specs = {}
+    for i, name in enumerate(task_names()):
+        t = load_task(name)
+        specs[t.instruction] = TaskSpec(name, t.instruction, float(t.grasp_bonus), float(t.on_target_bonus),
+                                        float(min(t.target_half_extent)), bool(t.xy_target_distance), i)
+    return specs
+
+
+def task_spec(instruction: str) -> TaskSpec:
+    """The task an instruction asks for.
+
+    Raises:
+        ValueError: an instruction no task uses (the perceived reward knows only these tasks).
+    """
+    specs = task_specs()
+    if instruction not in specs:
+        raise ValueError(f"No task has the instruction {instruction!r}; the perceived reward knows "
+                         f"{sorted(specs)}.")
+    return specs[instruction]
+
+
+class ObjectLocator:
+    """A compact VLA's object head alone: frames -> source and target xyz in metres.
+
+    Args:
+        model: a :class:`~sitcom_gym.policies.vla.CompactVLA` with an object head.
+        state_mean, state_std: the policy's proprio-state statistics (the head's units).
+        word_tokenizer: the policy's vocabulary (read only when the head reads the instruction).
+    """
+
+    def __init__(self, model, state_mean, state_std, word_tokenizer=None):
+        if model.object_head is None:
+            raise ValueError("The locator needs a VLA with an object head (VLAConfig.object_head).")
+        self.model = model.eval()
+        self.mean = np.tile(np.asarray(state_mean, np.float64)[:3], 2)
+        self.std = np.tile(np.asarray(state_std, np.float64)[:3], 2)
+        self.word_tokenizer = word_tokenizer
+        self.image_size = int(model.config.image_size)
+
+    @classmethod
+    def from_policy(cls, policy="sft") -> "ObjectLocator":
+        """From a :class:`~sitcom_gym.policies.vla.VLAPolicy` or its name / checkpoint path."""
+        if isinstance(policy, str):
+            from sitcom_gym.policies.adapters import load_policy
+
+            policy = load_policy(policy)
+        model = getattr(policy, "model", None)
+        if model is None or not hasattr(model, "locate"):
+            raise TypeError(f"The locator needs a compact-VLA policy, got {type(policy).__name__}.")
+        return cls(model, policy.state_mean, policy.state_std, policy.word_tokenizer)
+
+    def state_dict(self) -> dict:
+        """The weights :meth:`locate` reads, the VLA config and the statistics (a few 100 kB)."""
+        names = {id(p): n for n, p in self.model.named_parameters()}
+        return {"config": dataclasses.asdict(self.model.config),
+                "weights": {names[id(p)]: p.detach().clone() for p in self.model.locate_parameters()},
+                "state_mean": self.mean[:3].tolist(), "state_std": self.std[:3].tolist(),
+                "words": None if self.word_tokenizer is None else self.word_tokenizer.state_dict()}
+
+    @classmethod
+    def from_state_dict(cls, state: dict) -> "ObjectLocator":
+        from sitcom_gym.config import make_config
+        from sitcom_gym.policies.tokenizer import WordTokenizer
+        from sitcom_gym.policies.vla import CompactVLA, VLAConfig
+
+        model = CompactVLA(make_config(VLAConfig, state["config"]))
+        missing = set(state["weights"]) - set(dict(model.named_parameters()))
+        if missing:
+            raise ValueError(f"Locator weights {sorted(missing)} do not fit the VLA config {state['config']}.")
+        model.load_state_dict(state["weights"], strict=False)
+        words = WordTokenizer.from_state_dict(state["words"]) if state.get("words") else None
+        mean, std = np.zeros(7), np.ones(7)
+        mean[:3], std[:3] = state["state_mean"], state["state_std"]
+        return cls(model, mean, std, words)
+
+    def check_frames(self, images) -> np.ndarray:
+        images = np.asarray(images)
+        s = self.image_size
+        if images.ndim != 4 or images.shape[1:] != (s, s, 3) or images.dtype != np.uint8:
+            raise ValueError(f"The object locator reads (B, {s}, {s}, 3) uint8 frames, got "
+                             f"{images.shape} {images.dtype}.")
+        return images
+
+    def locate(self, images, instructions=None) -> np.ndarray:
+        """(B, H, W, 3) uint8 frames -> (B, 6) float64 [source xyz, target xyz] in metres."""
+        return self.locate_with_keypoints(images, instructions)[0]
+
+    @torch.inference_mode()
+    def locate_with_keypoints(self, images, instructions=None) -> tuple[np.ndarray, np.ndarray]:
+        """Object positions (B, 6) in metres and the head's (B, 2K) spatial-softmax keypoints in [-1, 1]."""
+        images = self.check_frames(images)
+        frames = torch.from_numpy(np.ascontiguousarray(images)).permute(0, 3, 1, 2).float().div_(255.0)
+        pooled = None
+        if self.model.config.object_text:
+            if instructions is None or self.word_tokenizer is None:
+                raise ValueError("This locator's object head reads the instruction: pass one per frame.")
+            words = torch.from_numpy(self.word_tokenizer.encode(list(instructions)))
+            pooled = self.model._instruction(words)[2]
+        keypoints = self.model._keypoints(frames - 0.5)[1]
+        objects = self.model._objects(keypoints, pooled)
+        return objects.double().numpy() * self.std + self.mean, keypoints.double().numpy()
+
+
+@dataclasses.dataclass
+class Perception:
+    """What one decision's candidates look like to the robot (n candidates)."""
+
+    spec: TaskSpec
+    source_0: np.ndarray  # (3,) source estimate on the real frame the plan starts from
+    target_0: np.ndarray  # (3,) target estimate on that frame
+    source: np.ndarray  # (n, 3) source estimate on each final frame
+    target: np.ndarray  # (n, 3) target estimate on each final frame
+    state_0: np.ndarray  # (7,) proprio state the plan starts from
+    state: np.ndarray  # (n, 7) final proprio state
+    gripper_commands: np.ndarray  # (n, l) gripper action of every plan step (-1 closed, +1 open)
+    sharpness: np.ndarray  # (n,) final frame's high-frequency energy over the initial frame's
+    keypoints_0: np.ndarray  # (2K,) the object head's keypoints on the start frame
+    keypoints: np.ndarray  # (n, 2K) and on each final frame
+
+
+def _check_rollouts(rollouts: Rollouts, who: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
+    final = rollouts.final_obs
+    if final is None or "image" not in final or "state" not in final:
+        raise ValueError(f"{who} needs the rollouts' final frames and proprio states (final_obs['image'], "
+                         f"final_obs['state']).")
+    initial = rollouts.initial_obs
+    if not isinstance(initial, dict) or not all(k in initial for k in ("image", "state", "instruction")):
+        raise ValueError(f"{who} needs the real observation the plan starts from (image, state, instruction).")
+    n = rollouts.num_candidates
+    states = np.asarray(final["state"], np.float64)
+    images = np.asarray(final["image"])
+    if states.shape != (n, 7) or len(images) != n:
+        raise ValueError(f"{who}: {n} candidates but final states {states.shape} and {len(images)} frames.")
+    if not np.all(np.isfinite(states)):
+        raise ValueError(f"{who}: final proprio states contain NaN or inf.")
+    return images, states, np.asarray(initial["state"], np.float64), str(initial["instruction"])
+
+
+def _sharpness(images: np.ndarray) -> np.ndarray:
+    """Mean absolute horizontal + vertical pixel difference of each frame: (B,)."""
+    x = images.astype(np.float32)
+    return (np.abs(np.diff(x, axis=1)).mean((1, 2, 3)) + np.abs(np.diff(x, axis=2)).mean((1, 2, 3)))
+
+
+def perceive(rollouts: Rollouts, locator: ObjectLocator, who: str = "The perceived reward") -> Perception:
+    """Reads a decision's candidates from frames, proprio states, instruction and actions only.
+
+    The initial and the ``n`` final frames go through the object head in one batch.
+    """
+    images, states, state_0, instruction = _check_rollouts(rollouts, who)
+    spec = task_spec(instruction)
+    initial_image = np.asarray(rollouts.initial_obs["image"])[None]
+    both = np.concatenate([locator.check_frames(initial_image), locator.check_frames(images)])
+    located, keypoints = locator.locate_with_keypoints(both, [instruction] * len(both))
+    sharp = _sharpness(both)
+    return Perception(spec=spec, source_0=located[0, :3], target_0=located[0, 3:], source=located[1:, :3],
+                      target=located[1:, 3:], state_0=state_0, state=states,
+                      gripper_commands=np.asarray(rollouts.actions, np.float64)[:, :, 6],
+                      sharpness=sharp[1:] / max(float(sharp[0]), 1e-6), keypoints_0=keypoints[0],
+                      keypoints=keypoints[1:])
+
+
+def perceived_terms(p: Perception) -> dict[str, np.ndarray]:
+    """The task reward's terms, computed from a :class:`Perception`: name -> (n,).
+
+    "Grasped": the plan's last gripper command is "close", the fingers did not close on
+    nothing (opening > ``CLOSED_ON_NOTHING``) and the end effector is within
+    ``GRASP_RADIUS`` of the source (as seen at the start or at the end). "On target": not
+    grasped, and the source seen on the final frame lies over the target (xy) within the
+    target's smaller half extent.
+    """
+    ee, opening = p.state[:, :3], p.state[:, 6]
+    n = len(ee)
+    near_source = np.minimum(np.linalg.norm(ee - p.source, axis=1), np.linalg.norm(ee - p.source_0, axis=1))
+    closing = p.gripper_commands[:, -1] < 0
+    grasped = closing & (opening > CLOSED_ON_NOTHING) & (near_source < GRASP_RADIUS)
+    held = grasped & np.all(p.gripper_commands[:, -HELD_STEPS:] < 0, axis=1)
+    target = np.broadcast_to(p.target_0, (n, 3))
+    delta = ee - target  # a grasped source sits between the fingers
+    distance = np.linalg.norm(delta[:, :2] if p.spec.xy_target_distance else delta, axis=1)
+    on_target = ~grasped & ~closing & (np.linalg.norm((p.source - target)[:, :2], axis=1) < p.spec.half_extent)
+    return {"reach": np.where(grasped, 0.0, -2.0 * np.linalg.norm(ee - p.source_0, axis=1)),
+            "grasp": grasped * p.spec.grasp_bonus,
+            "place": np.where(grasped, -2.0 * distance, 0.0),
+            "consecutive_grasp": held * 1.0,
+            "on_target": on_target * p.spec.on_target_bonus}
+
+
+class PerceivedReward:
+    """The task reward's formula on perceived positions: frames, proprio state, instruction, actions.
+
+    Never reads the simulator (``real_env``, ``final_infos``); works on rendered and imagined
+    final frames alike.
+
+    Args:
+        locator: an :class:`ObjectLocator`, or the name / checkpoint path of a VLA with an
+            object head (default: the shipped SFT VLA).
+    """
+
+    def __init__(self, locator="sft"):
+        self.locator = locator if isinstance(locator, ObjectLocator) else ObjectLocator.from_policy(locator)
+        self.image_size = self.locator.image_size
+
+    def score(self, rollouts: Rollouts) -> np.ndarray:
+        terms = perceived_terms(perceive(rollouts, self.locator))
+        return np.sum(list(terms.values()), axis=0).astype(np.float64)
+
+
+FEATURE_SETS = ("base", "keypoints")
+
+
+def perception_features(p: Perception, feature_set: str = "base") -> np.ndarray:
+    """(n, F) float32 features of one decision's candidates (columns named by :func:`feature_names`).
+
+    ``"base"``: positions, distances, proprio state, gripper commands, sharpness and the
+    perceived reward's terms; ``"keypoints"`` adds the object head's keypoints on the final
+    frame and their motion since the start frame.
+    """
+    _check_feature_set(feature_set)
+    terms = perceived_terms(p)
+    n = len(p.state)
+    ee, opening = p.state[:, :3], p.state[:, 6:7]
+    tgt0 = np.broadcast_to(p.target_0, (n, 3))
+    src0 = np.broadcast_to(p.source_0, (n, 3))
+    onehot = np.zeros((n, len(task_specs())))
+    onehot[:, p.spec.index] = 1.0
+
+    def dist(a, b, xy=False):
+        d = a - b
+        return np.linalg.norm(d[:, :2] if xy else d, axis=1, keepdims=True)
+
+    cmds = p.gripper_commands
+    last_commands = np.concatenate([np.repeat(cmds[:, :1], max(0, 3 - cmds.shape[1]), 1), cmds], 1)[:, -3:]
+    closed = cmds < 0
+    trailing = np.array([len(row) - (np.flatnonzero(~row)[-1] + 1) if (~row).any() else len(row) for row in closed])
+    columns = [
+        onehot, ee, opening, p.state[:, 3:6], ee - p.state_0[:3], np.broadcast_to(p.state_0[[2, 6]], (n, 2)),
+        p.source, p.target, src0, tgt0,
+        ee - src0, ee - p.source, p.source - src0, p.source - tgt0, ee - tgt0, p.target - tgt0,
+        dist(ee, src0), dist(ee, p.source), dist(p.source, src0), dist(p.source, tgt0), dist(p.source, tgt0, True),
+        dist(ee, tgt0), dist(ee, tgt0, True),
+        last_commands, closed.mean(1, keepdims=True), trailing[:, None] / cmds.shape[1],
+        p.sharpness[:, None],
+        np.stack([terms[k] for k in PERCEIVED_TERMS], 1), np.sum(list(terms.values()), 0)[:, None],
+    ]
+    if feature_set == "keypoints":
+        columns += [p.keypoints, p.keypoints - p.keypoints_0]
+    return np.concatenate([np.asarray(c, np.float64).reshape(n, -1) for c in columns], 1).astype(np.float32)
+
+
+PERCEIVED_TERMS = ("reach", "grasp", "place", "consecutive_grasp", "on_target")
+
+
+def _check_feature_set(feature_set: str) -> None:
+    if feature_set not in FEATURE_SETS:
+        raise ValueError(f"Unknown feature set {feature_set!r}; choose one of {FEATURE_SETS}.")
+
+
+def feature_names(feature_set: str = "base", keypoints: int = 32) -> tuple[str, ...]:
+    """Names of the columns of :func:`perception_features` (``keypoints``: the head's K)."""
+    _check_feature_set(feature_set)
+    extra = () if feature_set == "base" else tuple(
+        f"{what}_{i}_{a}" for what in ("keypoint", "keypoint_moved") for i in range(keypoints) for a in "xy")
+    base = tuple(
+        [f"task_{spec.name}" for spec in sorted(task_specs().values(), key=lambda s: s.index)]
+        + ["ee_x", "ee_y", "ee_z", "opening", "roll", "pitch", "yaw"]
+        + [f"ee_moved_{a}" for a in "xyz"] + ["ee_z_0", "opening_0"]
+        + [f"{what}_{a}" for what in ("source", "target", "source_0", "target_0", "ee_to_source_0", "ee_to_source",
+                                      "source_moved", "source_to_target_0", "ee_to_target_0", "target_moved")
+           for a in "xyz"]
+        + ["d_ee_source_0", "d_ee_source", "d_source_moved", "d_source_target_0", "d_source_target_0_xy",
+           "d_ee_target_0", "d_ee_target_0_xy", "gripper_command_-3", "gripper_command_-2",
+           "gripper_command_-1", "closed_fraction", "trailing_closed",
+           "sharpness"]
+        + [f"perceived_{k}" for k in PERCEIVED_TERMS] + ["perceived_reward"])
+    return base + extra

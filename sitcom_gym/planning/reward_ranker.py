@@ -1,0 +1,179 @@
+"""The learned reward ``reward="learned"``: a ranker on perceived features of each candidate.
+
+Per candidate it reads :func:`~sitcom_gym.planning.perceived.perception_features` (the
+object head's source and target estimates on the start and final frames, the final
+proprio state, the plan's gripper commands, the frame's sharpness and the perceived task
+reward's terms) and outputs one score, in the units of the task reward. A small MLP,
+trained (``python -m sitcom_gym.trainers.reward_ranker``) on planning candidate sets of the
+shipped policy, rendered and imagined, to order each set like the simulator's task reward.
+
+The checkpoint is self-contained: it holds the object head's weights it was trained with,
+the feature names, the frame size and the instructions it knows.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from sitcom_gym.checkpoint_io import load_checkpoint
+
+from .base import Rollouts
+
+CHECKPOINT_KIND = "sitcom_reward_ranker"
+DEFAULT_RANKER = Path(__file__).resolve().parent.parent / "checkpoints" / "reward_ranker.pt"
+
+
+@dataclasses.dataclass
+class RankerConfig:
+    """Architecture and input contract of :class:`RewardRanker` (stored in every checkpoint)."""
+
+    features: tuple[str, ...] = ()
+    feature_set: str = "base"  # see perceived.perception_features
+    instructions: tuple[str, ...] = ()
+    image_size: int = 64
+    hidden: int = 64
+    layers: int = 2
+    set_context: bool = True  # also read each feature minus its mean over the candidate set
+
+    def validate(self) -> None:
+        if not self.features or not self.instructions:
+            raise ValueError("RankerConfig needs its feature names and the instructions it was trained on.")
+        if self.hidden < 1 or self.layers < 1:
+            raise ValueError(f"RankerConfig.hidden and layers must be >= 1, got {self.hidden}, {self.layers}.")
+
+
+class RewardRanker(nn.Module):
+    """(S, n, F) candidate features -> (S, n) scores (task-reward units)."""
+
+    def __init__(self, config: RankerConfig):
+        super().__init__()
+        config.validate()
+        self.config = config
+        width = len(config.features) * (2 if config.set_context else 1)
+        layers, size = [], width
+        for _ in range(config.layers):
+            layers += [nn.Linear(size, config.hidden), nn.GELU()]
+            size = config.hidden
+        self.mlp = nn.Sequential(*layers, nn.Linear(size, 1))
+        self.register_buffer("feature_mean", torch.zeros(len(config.features)))
+        self.register_buffer("feature_std", torch.ones(len(config.features)))
+        self.register_buffer("reward_mean", torch.zeros(()))
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        x = (features - self.feature_mean) / self.feature_std
+        if self.config.set_context:
+            x = torch.cat([x, x - x.mean(-2, keepdim=True)], -1)
+        return self.mlp(x).squeeze(-1) + self.reward_mean
+
+    def checkpoint_state(self, locator_state: dict, **extra) -> dict:
+        config = dataclasses.asdict(self.config)
+        config["features"], config["instructions"] = list(config["features"]), list(config["instructions"])
+        return {"kind": CHECKPOINT_KIND, "config": config, "model": self.state_dict(), "locator": locator_state,
+                **extra}
+
+
+def load_reward_ranker(path: str | Path):
+    """Loads a ranker checkpoint: ``(model, locator, state)``.
+
+    Raises:
+        FileNotFoundError: no such file.
+        ValueError: a checkpoint of another kind, or one whose features this code does not compute.
+    """
+    from sitcom_gym.config import make_config
+
+    from .perceived import ObjectLocator, feature_names
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"No reward-ranker checkpoint at {path} (train one with "
+                                f"python -m sitcom_gym.trainers.reward_ranker).")
+    state = load_checkpoint(path, expected_kind=CHECKPOINT_KIND)
+    config = make_config(RankerConfig, state["config"])
+    locator = ObjectLocator.from_state_dict(state["locator"])
+    expected = feature_names(config.feature_set, locator.model.config.keypoints)
+    if tuple(config.features) != expected:
+        raise ValueError(f"Checkpoint {path} was trained on other features than this code computes "
+                         f"({len(config.features)} vs {len(expected)}); retrain the ranker.")
+    model = RewardRanker(config)
+    model.load_state_dict(state["model"])
+    if locator.image_size != config.image_size:
+        raise ValueError(f"Checkpoint {path}: ranker frame size {config.image_size} but its locator reads "
+                         f"{locator.image_size}.")
+    return model.eval(), locator, state
+
+
+class RankerReward:
+    """``reward="learned"``: scores candidates with a trained :class:`RewardRanker`.
+
+    Reads only the start observation, the final frames and proprio states, and the plan's
+    actions (never the simulator). All candidates' frames go through the object head in
+    one batch.
+
+    Args:
+        checkpoint: a ``reward_ranker`` checkpoint (default: the shipped one).
+    """
+
+    def __init__(self, checkpoint: str | Path | None = None):
+        self.checkpoint = Path(checkpoint) if checkpoint is not None else DEFAULT_RANKER
+        self.model, self.locator, _ = load_reward_ranker(self.checkpoint)
+        self.image_size = self.model.config.image_size
+
+    def features(self, rollouts: Rollouts) -> np.ndarray:
+        from .perceived import perceive, perception_features
+
+        instruction = rollouts.initial_obs.get("instruction") if isinstance(rollouts.initial_obs, dict) else None
+        if instruction not in self.model.config.instructions:
+            raise ValueError(f"The learned reward ({self.checkpoint.name}) was trained on the instructions "
+                             f"{list(self.model.config.instructions)}, not {instruction!r}.")
+        return perception_features(perceive(rollouts, self.locator, who="The learned reward"),
+                                   self.model.config.feature_set)
+
+    @torch.no_grad()
+    def score(self, rollouts: Rollouts) -> np.ndarray:
+        feats = torch.from_numpy(self.features(rollouts))[None]
+        return self.model(feats)[0].double().numpy()
+
+
+# ---------------------------------------------------------------------- how a scorer ranks candidate sets
+def spearman(a: np.ndarray, b: np.ndarray) -> float:
+    """Spearman rank correlation (NaN when either side is constant)."""
+    ra, rb = np.argsort(np.argsort(a)), np.argsort(np.argsort(b))
+    if ra.std() == 0 or rb.std() == 0:
+        return float("nan")
+    return float(np.corrcoef(ra, rb)[0, 1])
+
+
+def agreement_metrics(oracle_sets, scored_sets, clear_gap: float = 0.05) -> dict:
+    """How a scorer's picks compare with the oracle's, over decisions.
+
+    Args:
+        oracle_sets, scored_sets: per decision, the oracle's and the scorer's (n,) scores.
+        clear_gap: oracle best-minus-worst above which a decision counts as clear.
+
+    Returns:
+        ``decisions``, ``agreement`` (the scorer's pick is one of the oracle's best),
+        ``chance``, ``clear`` (number of clear decisions) and on those ``clear_agreement``,
+        ``clear_chance``, ``gap_closed`` (fraction of the oracle's best-minus-worst gap the
+        pick recovers; random: ~0.5), and ``spearman`` (mean over decisions).
+    """
+    rows = [(np.asarray(o, np.float64), np.asarray(s, np.float64)) for o, s in zip(oracle_sets, scored_sets)]
+
+    def agree(o, s):
+        return o[int(np.argmax(s))] >= o.max() - 1e-9
+
+    def chance(rs):
+        return float(np.mean([np.mean(o >= o.max() - 1e-9) for o, _ in rs])) if rs else float("nan")
+
+    clear = [(o, s) for o, s in rows if o.max() - o.min() > clear_gap]
+    mean = (lambda xs: float(np.mean(xs)) if len(xs) else float("nan"))
+    ranks = [spearman(o, s) for o, s in rows]
+    return {"decisions": len(rows), "agreement": mean([agree(o, s) for o, s in rows]), "chance": chance(rows),
+            "clear": len(clear), "clear_agreement": mean([agree(o, s) for o, s in clear]),
+            "clear_chance": chance(clear),
+            "gap_closed": mean([(o[int(np.argmax(s))] - o.min()) / (o.max() - o.min()) for o, s in clear]),
+            "spearman": float(np.nanmean(ranks)) if np.isfinite(ranks).any() else float("nan")}

@@ -1,0 +1,119 @@
+"""The simulator-free rewards: the perceived task reward and the shipped learned ranker."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+
+@pytest.fixture(scope="module")
+def scene():
+    from sitcom_gym.envs import WidowXEnv
+
+    env = WidowXEnv("put_carrot_on_plate", image_size=64)
+    obs, info = env.reset(seed=90_123)
+    yield env, obs, info
+    env.close()
+
+
+def _rollouts(obs, final_states, gripper=1.0, images=None):
+    from sitcom_gym.planning.base import Rollouts
+
+    n = len(final_states)
+    actions = np.zeros((n, 10, 7), np.float32)
+    actions[:, :, 6] = gripper
+    return Rollouts(initial_obs=obs, actions=actions, final_obs={
+        "image": np.repeat(obs["image"][None], n, 0) if images is None else images,
+        "state": np.asarray(final_states, np.float32), "instruction": [obs["instruction"]] * n})
+
+
+def test_object_head_estimates_are_in_metres(scene):
+    from sitcom_gym.planning.perceived import ObjectLocator
+
+    _, obs, info = scene
+    located = ObjectLocator.from_policy("sft").locate(obs["image"][None])[0]
+    assert np.linalg.norm(located[:3] - info["source_pos"]) < 0.03
+    assert np.linalg.norm(located[3:] - info["target_pos"]) < 0.03
+
+
+def test_perceived_reward_follows_the_reach_term(scene):
+    from sitcom_gym.planning.perceived import PerceivedReward
+
+    _, obs, info = scene
+    states = np.repeat(obs["state"][None], 3, 0)
+    states[0, :3] = info["source_pos"]  # at the carrot, gripper open: not grasped
+    states[1, :3] = info["source_pos"] + [0.0, 0.0, 0.10]
+    states[2, :3] = info["source_pos"] + [0.0, 0.0, 0.20]
+    scores = PerceivedReward().score(_rollouts(obs, states))  # no real_env: nothing but what a robot has
+    gaps = np.array([0.0, 0.10, 0.20])
+    # reach = -2 x gripper-source distance; the estimate's error (< 3 cm) shifts all three alike
+    np.testing.assert_allclose(scores - scores[0], -2 * (gaps - gaps[0]), atol=0.06)
+    assert scores[0] > scores[1] > scores[2]
+
+
+def test_perceived_grasp_needs_a_closing_command_and_the_object(scene):
+    from sitcom_gym.planning.perceived import PerceivedReward
+
+    _, obs, info = scene
+    states = np.repeat(obs["state"][None], 3, 0)
+    states[:, :3] = info["source_pos"]
+    states[:, 6] = [0.8, 0.8, 0.0]  # fingers stopped by something, twice; closed on nothing
+    reward = PerceivedReward()
+    closing = reward.score(_rollouts(obs, states, gripper=-1.0))
+    opening = reward.score(_rollouts(obs, states, gripper=1.0))
+    assert closing[0] - closing[2] > 2.0  # grasp bonus (2) + held to the end (+1) - place distance
+    assert abs(opening[0] - opening[2]) < 0.05  # an open gripper is not a grasp
+
+
+def test_simulator_free_rewards_reject_what_they_cannot_read(scene):
+    from sitcom_gym.planning.perceived import PerceivedReward
+
+    _, obs, _ = scene
+    reward = PerceivedReward()
+    rollouts = _rollouts(obs, np.repeat(obs["state"][None], 2, 0))
+    with pytest.raises(ValueError, match="No task has the instruction 'pick up the mug'"):
+        reward.score(dataclasses.replace(rollouts, initial_obs=dict(obs, instruction="pick up the mug")))
+    with pytest.raises(ValueError, match=r"\(B, 64, 64, 3\) uint8"):
+        reward.score(dataclasses.replace(rollouts, final_obs=dict(rollouts.final_obs,
+                                                                  image=np.zeros((2, 32, 32, 3), np.uint8))))
+    with pytest.raises(ValueError, match="NaN"):
+        reward.score(dataclasses.replace(rollouts, final_obs=dict(rollouts.final_obs,
+                                                                  state=np.full((2, 7), np.nan, np.float32))))
+    with pytest.raises(ValueError, match="final frames and proprio states"):
+        reward.score(dataclasses.replace(rollouts, final_obs={"image": rollouts.final_obs["image"]}))
+
+
+@pytest.mark.parametrize("name", ["learned", "perceived"])
+def test_envsim_with_a_simulator_free_reward_leaves_the_real_env_untouched(name, carrot_env, policy):
+    from sitcom_gym.planning.envsim import EnvSimPlanner
+    from sitcom_gym.planning.rewards import make_reward
+
+    reward = make_reward(name)
+    seen = []
+
+    class Spy:  # what the planner hands the reward, and the reward's scores
+        def score(self, rollouts):
+            seen.append(rollouts)
+            return reward.score(rollouts)
+
+    env = carrot_env.unwrapped
+    obs, _ = carrot_env.reset(seed=90_001)
+    before = env.get_sim_state()
+    first = np.tile(policy.act(obs), (3, 1)) + np.linspace(-0.02, 0.02, 3)[:, None] * [1, 1, 0, 0, 0, 0, 0]
+    plan = EnvSimPlanner(reward=Spy()).plan(carrot_env, obs, first.astype(np.float32), policy, 3)
+    after = env.get_sim_state()
+    np.testing.assert_array_equal(before.physics, after.physics)
+    assert plan.scores.shape == (3,) and np.all(np.isfinite(plan.scores))
+    stripped = dataclasses.replace(seen[0], real_env=None, start_state=None, final_infos=None)
+    np.testing.assert_array_equal(reward.score(stripped), plan.scores)  # the simulator was never read
+
+
+def test_shipped_learned_reward_knows_the_four_tasks():
+    from sitcom_gym.planning.perceived import task_specs
+    from sitcom_gym.planning.reward_ranker import load_reward_ranker
+    from sitcom_gym.planning.rewards import make_reward
+
+    reward = make_reward("learned")
+    assert set(reward.model.config.instructions) == set(task_specs())
+    _, _, state = load_reward_ranker(reward.checkpoint)
+    assert state["data"]["seeds"][1] < 90_000 and state["steps"] > 0 and state["train_seconds"] > 0

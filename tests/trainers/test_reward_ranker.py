@@ -1,0 +1,150 @@
+"""Candidate collection and the ranker trainer: smoke runs, resume, bad inputs."""
+
+import numpy as np
+import pytest
+
+COLLECT = ["--tasks", "put_carrot_on_plate", "--episodes-per-task", "4", "--first-seed", "100", "--num-candidates",
+           "3", "--horizon", "3", "--max-decisions", "2", "--explore", "0.5"]
+
+
+@pytest.fixture(scope="module")
+def candidates(tmp_path_factory):
+    from sitcom_gym.trainers import reward_candidates
+
+    out = tmp_path_factory.mktemp("candidates") / "sets.npz"
+    reward_candidates.main(COLLECT + ["--out", str(out)])
+    return out
+
+
+def test_candidate_sets_hold_what_the_simulator_gives(candidates):
+    from sitcom_gym.envs import WidowXEnv
+
+    d = np.load(candidates)
+    assert d["frames"].shape == d["wm_frames"].shape == (8, 3, 64, 64, 3)
+    assert d["actions"].shape == d["wm_actions"].shape == (8, 3, 3, 7)
+    assert d["seeds"].tolist() == [100, 100, 101, 101, 102, 102, 103, 103]
+    env = WidowXEnv("put_carrot_on_plate", image_size=64)
+    for prefix, states in (("", "final_states"), ("wm_", "wm_states")):
+        obs, _ = env.reset(seed=100)
+        np.testing.assert_array_equal(obs["image"], d["initial_images"][0])
+        for a in d[f"{prefix}actions"][0, 1]:  # replaying the second candidate of the first decision
+            obs, reward, *_ = env.step(a)
+        assert reward == pytest.approx(float(d[f"{prefix}rewards"][0, 1]), abs=1e-5)  # the oracle's score
+        if not prefix:
+            np.testing.assert_array_equal(obs["image"], d["frames"][0, 1])
+            np.testing.assert_allclose(obs["state"], d[states][0, 1], atol=1e-6)
+    env.close()
+
+
+def test_collection_resumes_and_refuses_other_settings(candidates, tmp_path):
+    import shutil
+
+    from sitcom_gym.trainers import reward_candidates
+
+    parts = tmp_path / "sets.npz.parts"
+    shutil.copytree(str(candidates) + ".parts", parts)
+    (parts / "put_carrot_on_plate_102.npz").unlink()  # as if killed during that episode
+    reward_candidates.main(COLLECT + ["--out", str(tmp_path / "sets.npz")])
+    before, after = np.load(candidates), np.load(tmp_path / "sets.npz")
+    for key in before:
+        np.testing.assert_array_equal(before[key], after[key], err_msg=key)
+    with pytest.raises(ValueError, match="other settings"):
+        reward_candidates.main(COLLECT[:-1] + ["0.0", "--out", str(tmp_path / "sets.npz")])
+    with pytest.raises(ValueError, match="evaluation seeds"):
+        reward_candidates.main(["--first-seed", "99999", "--episodes-per-task", "2", "--out", str(tmp_path / "x.npz")])
+
+
+def _train(candidates, run_dir, steps, extra=()):
+    from sitcom_gym.trainers import reward_ranker
+
+    return reward_ranker.main(["--data", str(candidates), "--run-dir", str(run_dir), "--val-every-nth-seed", "2",
+                               "--sets-per-batch", "4", "--hidden", "8", "--eval-every", "2", "--checkpoint-every",
+                               "2", "--steps", str(steps), *extra])
+
+
+def test_ranker_trains_resumes_bit_identical_and_scores(candidates, tmp_path, monkeypatch, capsys):
+    import torch
+
+    from sitcom_gym.trainers import reward_ranker
+
+    from sitcom_gym.planning.perceived import perceive, perception_features
+    from sitcom_gym.planning.reward_ranker import RankerReward
+    from sitcom_gym.trainers.common import load_checkpoint
+    from sitcom_gym.trainers.reward_ranker import decision_rollouts
+
+    metrics = _train(candidates, tmp_path / "a", 4, ["--export-path", str(tmp_path / "a.pt")])
+    assert 0 <= metrics["val_rendered_clear_agreement"] <= 1 or np.isnan(metrics["val_rendered_clear_agreement"])
+    save = reward_ranker.save_checkpoint
+
+    def save_then_die(path, state):  # the run is killed right after its step-2 checkpoint
+        save(path, state)
+        if state.get("step") == 2:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(reward_ranker, "save_checkpoint", save_then_die)
+    with pytest.raises(KeyboardInterrupt):
+        _train(candidates, tmp_path / "b", 4)
+    monkeypatch.setattr(reward_ranker, "save_checkpoint", save)
+    _train(candidates, tmp_path / "b", 4, ["--export-path", str(tmp_path / "b.pt")])
+    assert "at step 2" in capsys.readouterr().err
+    a, b = load_checkpoint(tmp_path / "a.pt"), load_checkpoint(tmp_path / "b.pt")
+    assert a["model"].keys() == b["model"].keys()
+    for key in a["model"]:
+        assert torch.equal(a["model"][key], b["model"][key]), key
+    run = load_checkpoint(tmp_path / "b" / "checkpoint.pt")
+    assert run["step"] == 4 and run["train_seconds"] > 0
+    assert run["data"]["files"][0]["used"] == 8 and len(run["data"]["files"][0]["sha256"]) == 64
+    assert a["steps"] == 4 and a["data"]["train_decisions"] == 4 and a["data"]["val_decisions"] == 4
+
+    reward = RankerReward(tmp_path / "a.pt")
+    rollouts = decision_rollouts(dict(np.load(candidates)), 0, "imagined")
+    scores = reward.score(rollouts)
+    assert scores.shape == (3,) and np.all(np.isfinite(scores))
+    with torch.no_grad():
+        expected = reward.model(torch.from_numpy(perception_features(perceive(rollouts, reward.locator)))[None])[0]
+    np.testing.assert_allclose(scores, expected.numpy(), rtol=1e-6)
+
+
+def test_ranker_rejects_bad_inputs(candidates, tmp_path):
+    import dataclasses
+
+    from sitcom_gym.planning.reward_ranker import RankerReward
+    from sitcom_gym.trainers.common import load_checkpoint, make_config, save_checkpoint
+    from sitcom_gym.trainers.reward_ranker import RankerTrainConfig, decision_rollouts
+
+    _train(candidates, tmp_path / "run", 2, ["--export-path", str(tmp_path / "r.pt")])
+    with pytest.raises(ValueError, match="other settings"):
+        _train(candidates, tmp_path / "run", 4, ["--lr", "0.1"])
+    with pytest.raises(ValueError, match="No decisions with seed"):
+        _train(candidates, tmp_path / "low", 2, ["--max-seed", "50"])
+    with pytest.raises(ValueError, match="below 90000"):
+        make_config(RankerTrainConfig, {"max_seed": 95_000})
+    with pytest.raises(ValueError, match="frames"):
+        make_config(RankerTrainConfig, {"frames": ["depth"]})
+
+    reward = RankerReward(tmp_path / "r.pt")
+    rollouts = decision_rollouts(dict(np.load(candidates)), 0, "rendered")
+    other = dataclasses.replace(rollouts, initial_obs=dict(rollouts.initial_obs, instruction="put the cup on the mug"))
+    with pytest.raises(ValueError, match="not 'put the cup on the mug'"):
+        reward.score(other)
+    small = dict(rollouts.final_obs, image=rollouts.final_obs["image"][:, ::2, ::2])
+    with pytest.raises(ValueError, match=r"\(B, 64, 64, 3\) uint8 frames"):
+        reward.score(dataclasses.replace(rollouts, final_obs=small))
+    with pytest.raises(ValueError, match="final frames and proprio states"):
+        reward.score(dataclasses.replace(rollouts, final_obs=None))
+
+    save_checkpoint(tmp_path / "vla.pt", {"kind": "sitcom_vla"})
+    with pytest.raises(ValueError, match="expected 'sitcom_reward_ranker'"):
+        RankerReward(tmp_path / "vla.pt")
+    state = load_checkpoint(tmp_path / "r.pt")
+    state["config"]["features"] = state["config"]["features"][:-1]
+    save_checkpoint(tmp_path / "old.pt", state)
+    with pytest.raises(ValueError, match="other features"):
+        RankerReward(tmp_path / "old.pt")
+    state = load_checkpoint(tmp_path / "r.pt")
+    state["config"]["image_size"] = 128
+    save_checkpoint(tmp_path / "size.pt", state)
+    with pytest.raises(ValueError, match="frame size 128"):
+        RankerReward(tmp_path / "size.pt")
+    with pytest.raises(FileNotFoundError, match="reward_ranker"):
+        RankerReward(tmp_path / "missing.pt")

@@ -1,0 +1,290 @@
+"""Train the learned reward (``reward="learned"``): rank planning candidates like the oracle.
+
+    python -m sitcom_gym.trainers.reward_candidates --out outputs/data/rank_train.npz ...
+    python -m sitcom_gym.trainers.reward_ranker --config configs/reward_ranker.yaml
+
+Reads top to bottom: config -> seeding -> data (candidate sets of
+``trainers/reward_candidates.py`` on training seeds, rendered and imagined; decisions split
+by episode seed into train/validation) -> features (the object head's estimates and the
+proprio state, :func:`~sitcom_gym.planning.perceived.perception_features`, computed once)
+-> model -> resume -> train loop (listwise cross-entropy against the softmax of the oracle
+rewards, a pairwise logistic loss on clear pairs and a small Huber regression; periodic
+validation; atomic checkpoints; metrics log) -> export.
+
+A killed run resumes from ``run_dir/checkpoint.pt``; batches are drawn from ``seed + step``,
+so a resumed run ends bit-identical to an uninterrupted one. The checkpoint records the
+data (files, their SHA-256, decisions, seeds), the steps and the training time.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from sitcom_gym.trainers.common import (MetricsLog, atomic_write_bytes, config_changes, config_dict, load_checkpoint,
+                                        parse_config, progress, save_checkpoint, seed_everything)
+
+RUN_KIND = "reward_ranker_run"
+FRAME_SOURCES = ("rendered", "imagined")
+
+
+@dataclasses.dataclass
+class RankerTrainConfig:
+    """Train the candidate ranker on planning candidate sets (rendered and imagined final states)."""
+
+    data: tuple[str, ...] = dataclasses.field(default=("outputs/data/rank_train.npz",), metadata={
+        "help": "candidate-set files of trainers/reward_candidates.py (comma-separated)"})
+    run_dir: str = dataclasses.field(default="outputs/runs/reward_ranker", metadata={"help": "checkpoints and metrics"})
+    export_path: str = dataclasses.field(default="", metadata={"help": "copy the final ranker checkpoint here"})
+    locator: str = dataclasses.field(default="sft", metadata={"help": "VLA whose object head locates the objects"})
+    frames: tuple[str, ...] = dataclasses.field(default=FRAME_SOURCES, metadata={
+        "help": "which final frames to train on: rendered, imagined (comma-separated)"})
+    max_seed: int = dataclasses.field(default=89_999, metadata={
+        "help": "ignore decisions of episodes seeded above this (validation seeds start at 90000)"})
+    val_every_nth_seed: int = dataclasses.field(default=5, metadata={"help": "every n-th episode seed is validation"})
+    steps: int = 3000
+    sets_per_batch: int = 64
+    lr: float = 3e-3
+    weight_decay: float = 1e-4
+    feature_set: str = dataclasses.field(default="base", metadata={"help": "base or keypoints (perceived.py)"})
+    hidden: int = 64
+    layers: int = 2
+    set_context: bool = True
+    list_temperature: float = dataclasses.field(default=0.05, metadata={
+        "help": "temperature (reward units) of the oracle's softmax the listwise loss matches"})
+    pair_weight: float = 1.0
+    pair_scale: float = dataclasses.field(default=0.05, metadata={"help": "reward gap that counts as a clear order"})
+    regression_weight: float = dataclasses.field(default=0.1, metadata={"help": "weight of the Huber regression"})
+    clear_gap: float = dataclasses.field(default=0.05, metadata={"help": "oracle spread of a clear decision"})
+    eval_every: int = 500
+    checkpoint_every: int = 250
+    log_every: int = 100
+    seed: int = 0
+    threads: int = 1
+    resume: bool = True
+
+    def validate(self) -> None:
+        if not self.data:
+            raise ValueError("RankerTrainConfig.data needs at least one candidate-set file.")
+        if self.feature_set not in ("base", "keypoints"):
+            raise ValueError(f"RankerTrainConfig.feature_set must be 'base' or 'keypoints', got {self.feature_set!r}.")
+        bad = [f for f in self.frames if f not in FRAME_SOURCES]
+        if bad or not self.frames:
+            raise ValueError(f"RankerTrainConfig.frames must be some of {FRAME_SOURCES}, got {list(self.frames)}.")
+        if self.max_seed >= 90_000:
+            raise ValueError(f"RankerTrainConfig.max_seed must stay below 90000 (validation and evaluation seeds), "
+                             f"got {self.max_seed}.")
+        for name in ("steps", "sets_per_batch", "threads", "val_every_nth_seed", "eval_every", "checkpoint_every",
+                     "log_every", "hidden", "layers"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"RankerTrainConfig.{name} must be >= 1, got {getattr(self, name)}.")
+        for name in ("lr", "list_temperature", "pair_scale"):
+            if not (getattr(self, name) > 0 and math.isfinite(getattr(self, name))):
+                raise ValueError(f"RankerTrainConfig.{name} must be > 0, got {getattr(self, name)}.")
+        for name in ("pair_weight", "regression_weight", "weight_decay"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"RankerTrainConfig.{name} must be >= 0, got {getattr(self, name)}.")
+
+
+# ---------------------------------------------------------------------- data
+def decision_rollouts(data: dict, i: int, source: str):
+    """The :class:`~sitcom_gym.planning.base.Rollouts` of decision ``i`` of a candidate file, as a
+    planner hands them to a reward (no simulator): ``source`` ``"rendered"`` or ``"imagined"``."""
+    from sitcom_gym.planning.base import Rollouts
+
+    prefix = "wm_" if source == "imagined" else ""
+    frames = data[f"{prefix}frames"][i]
+    instruction = str(data["instructions"][i])
+    return Rollouts(initial_obs={"image": data["initial_images"][i], "state": data["initial_states"][i],
+                                 "instruction": instruction},
+                    actions=data[f"{prefix}actions"][i],
+                    final_obs={"image": frames, "state": data["wm_states" if prefix else "final_states"][i],
+                               "instruction": [instruction] * len(frames)})
+
+
+def load_candidate_files(paths, max_seed: int, frames) -> tuple[dict, dict]:
+    """Candidate files -> (arrays of the decisions with seed <= max_seed, a summary of the data).
+
+    Raises:
+        FileNotFoundError: a file is missing. ValueError: a file lacks what ``frames`` needs,
+        candidate counts differ, or no decision is left.
+    """
+    need = ["instructions", "seeds", "initial_images", "initial_states", "rewards", "frames", "final_states",
+            "actions"] + (["wm_frames", "wm_rewards", "wm_states", "wm_actions"] if "imagined" in frames else [])
+    parts, summary = [], {"files": []}
+    for path in paths:
+        if not Path(path).is_file():
+            raise FileNotFoundError(f"Candidate file {path} does not exist (collect it with "
+                                    f"python -m sitcom_gym.trainers.reward_candidates).")
+        raw = dict(np.load(path))
+        missing = [k for k in need if k not in raw]
+        if missing:
+            raise ValueError(f"Candidate file {path} lacks {missing} (collect it again with this code's "
+                             f"trainers/reward_candidates.py; imagined frames need --world-model).")
+        keep = raw["seeds"] <= max_seed
+        parts.append({k: raw[k][keep] for k in need})
+        summary["files"].append({"path": str(path), "sha256": hashlib.sha256(Path(path).read_bytes()).hexdigest(),
+                                 "decisions": int(len(keep)), "used": int(keep.sum()),
+                                 "dropped_above_max_seed": int((~keep).sum())})
+    data = {k: np.concatenate([p[k] for p in parts]) for k in need}
+    if not len(data["seeds"]):
+        raise ValueError(f"No decisions with seed <= {max_seed} in {list(paths)}.")
+    summary.update(decisions=int(len(data["seeds"])), candidates=int(data["rewards"].shape[1]),
+                   seeds=[int(data["seeds"].min()), int(data["seeds"].max())],
+                   tasks=sorted({str(t) for t in data["instructions"]}))
+    return data, summary
+
+
+def featurize(data: dict, locator, frames, feature_set: str = "base") -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Frame source -> ((S, n, F) features, (S, n) oracle rewards)."""
+    from sitcom_gym.planning.perceived import perceive, perception_features
+
+    out = {}
+    for source in frames:
+        rewards = data["wm_rewards" if source == "imagined" else "rewards"]
+        feats = np.stack([perception_features(perceive(decision_rollouts(data, i, source), locator), feature_set)
+                          for i in range(len(rewards))])
+        out[source] = (feats, rewards.astype(np.float32))
+    return out
+
+
+def listwise_loss(pred, target, temperature: float):
+    """Cross-entropy between softmax(target / T) and softmax(pred / T) over each set."""
+    import torch
+
+    return -(torch.softmax(target / temperature, -1) * torch.log_softmax(pred / temperature, -1)).sum(-1).mean()
+
+
+def evaluate(model, sets: dict, clear_gap: float) -> dict:
+    """Agreement with the oracle on each frame source's validation sets (``model``: features -> scores)."""
+    import torch
+
+    from sitcom_gym.planning.reward_ranker import agreement_metrics
+
+    metrics = {}
+    with torch.no_grad():
+        for source, (feats, rewards) in sets.items():
+            pred = np.asarray(model(torch.from_numpy(feats)))
+            m = agreement_metrics(rewards, pred, clear_gap)
+            metrics.update({f"val_{source}_{k}": m[k] for k in ("clear", "clear_agreement", "gap_closed", "spearman")})
+    return metrics
+
+
+def main(argv=None) -> dict:
+    cfg = parse_config(RankerTrainConfig, argv)
+    import torch
+
+    from sitcom_gym.planning.perceived import ObjectLocator, feature_names
+    from sitcom_gym.planning.reward_ranker import RankerConfig, RewardRanker
+    from sitcom_gym.trainers.reward_model import pairwise_rank_loss
+
+    seed_everything(cfg.seed)
+    torch.set_num_threads(cfg.threads)
+    run_dir = Path(cfg.run_dir)
+    ckpt_path = run_dir / "checkpoint.pt"
+    started = time.perf_counter()
+
+    data, summary = load_candidate_files(cfg.data, cfg.max_seed, cfg.frames)
+    locator = ObjectLocator.from_policy(cfg.locator)
+    is_val = data["seeds"] % cfg.val_every_nth_seed == cfg.val_every_nth_seed - 1
+    if is_val.all() or not is_val.any():
+        raise ValueError(f"Need episode seeds for both training and validation (every {cfg.val_every_nth_seed}-th); "
+                         f"the data has seeds {summary['seeds']}.")
+    split = {name: {k: v[mask] for k, v in data.items()} for name, mask in (("train", ~is_val), ("val", is_val))}
+    train_sets, val_sets = (featurize(split[name], locator, cfg.frames, cfg.feature_set) for name in ("train", "val"))
+    feats = np.concatenate([f for f, _ in train_sets.values()])
+    rewards = np.concatenate([r for _, r in train_sets.values()])
+    summary.update(train_decisions=int((~is_val).sum()), val_decisions=int(is_val.sum()),
+                   frames=list(cfg.frames), feature_seconds=round(time.perf_counter() - started, 1))
+    # The untrained reference: the perceived task reward (a feature column) on the same validation sets.
+    column = feature_names(cfg.feature_set, locator.model.config.keypoints).index("perceived_reward")
+    reference = {f"perceived_{k}": v for k, v in evaluate(lambda x: x[..., column], val_sets, cfg.clear_gap).items()}
+    summary["perceived_reward_on_validation"] = reference
+    print(f"reward ranker: {len(feats)} train sets ({summary['train_decisions']} decisions x {list(cfg.frames)}), "
+          f"{summary['val_decisions']} validation decisions", file=sys.stderr)
+
+    instructions = tuple(sorted({str(t) for t in data["instructions"]}))
+    model = RewardRanker(RankerConfig(features=feature_names(cfg.feature_set, locator.model.config.keypoints),
+                                      feature_set=cfg.feature_set, instructions=instructions,
+                                      image_size=locator.image_size, hidden=cfg.hidden, layers=cfg.layers,
+                                      set_context=cfg.set_context))
+    flat = feats.reshape(-1, feats.shape[-1])
+    model.feature_mean.copy_(torch.from_numpy(flat.mean(0)))
+    model.feature_std.copy_(torch.from_numpy(np.maximum(flat.std(0), 1e-3)))
+    model.reward_mean.fill_(float(rewards.mean()))
+    optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    schedule = torch.optim.lr_scheduler.LambdaLR(
+        optimizer, lambda s: 0.5 * (1 + math.cos(math.pi * min(s / cfg.steps, 1))))  # cosine decay
+    step, elapsed = 0, 0.0
+    if cfg.resume and ckpt_path.is_file():
+        state = load_checkpoint(ckpt_path, expected_kind=RUN_KIND)
+        changed = config_changes(state["config"], cfg, ignore=("steps", "export_path", "eval_every", "checkpoint_every",
+                                                               "log_every", "threads", "resume"))
+        if changed or state["data"]["files"] != summary["files"]:
+            raise ValueError(f"{ckpt_path} belongs to a run with other settings {changed or ['data']}; "
+                             f"use another run_dir.")
+        model.load_state_dict(state["model"])
+        optimizer.load_state_dict(state["optimizer"])
+        schedule.load_state_dict(state["schedule"])
+        step, elapsed = int(state["step"]), float(state["train_seconds"])
+        print(f"resumed from {ckpt_path} at step {step}", file=sys.stderr)
+    log = MetricsLog(run_dir / "metrics.jsonl", resume_step=step if step else None)
+    t0 = time.perf_counter()
+
+    def save(at_step: int):
+        save_checkpoint(ckpt_path, {"kind": RUN_KIND, "step": at_step, "config": config_dict(cfg), "data": summary,
+                                    "train_seconds": elapsed + time.perf_counter() - t0,
+                                    "model": model.state_dict(), "optimizer": optimizer.state_dict(),
+                                    "schedule": schedule.state_dict()})
+
+    feats_t, rewards_t = torch.from_numpy(feats), torch.from_numpy(rewards)
+    metrics = {}
+    bar = progress(total=cfg.steps, initial=step, desc="reward ranker")
+    model.train()
+    while step < cfg.steps:
+        rng = np.random.default_rng(cfg.seed * 1_000_003 + step)
+        pick = torch.from_numpy(rng.integers(0, len(feats), cfg.sets_per_batch))
+        pred, target = model(feats_t[pick]), rewards_t[pick]
+        loss = listwise_loss(pred, target, cfg.list_temperature)
+        if cfg.pair_weight:
+            loss = loss + cfg.pair_weight * pairwise_rank_loss(pred, target, cfg.pair_scale)
+        if cfg.regression_weight:
+            loss = loss + cfg.regression_weight * torch.nn.functional.smooth_l1_loss(pred, target, beta=0.1)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        schedule.step()
+        step += 1
+        bar.update(1)
+        if step % cfg.log_every == 0:
+            log.log(step=step, loss=loss.item(), lr=schedule.get_last_lr()[0])
+        if step % cfg.eval_every == 0 or step == cfg.steps:
+            model.eval()
+            metrics = evaluate(model, val_sets, cfg.clear_gap)
+            log.log(step=step, **metrics)
+            model.train()
+        if step % cfg.checkpoint_every == 0 or step == cfg.steps:
+            save(step)
+    bar.close()
+    model.eval()
+    if not metrics:
+        metrics = evaluate(model, val_sets, cfg.clear_gap)
+    train_seconds = elapsed + time.perf_counter() - t0
+    final = run_dir / "reward_ranker.pt"
+    save_checkpoint(final, model.checkpoint_state(locator.state_dict(), train_config=config_dict(cfg), data=summary,
+                                                  steps=step, train_seconds=round(train_seconds, 1), metrics=metrics))
+    if cfg.export_path:
+        atomic_write_bytes(cfg.export_path, final.read_bytes())
+    print(f"reward ranker: {step} steps, {train_seconds:.0f} s: {metrics}; perceived reward: {reference}",
+          file=sys.stderr)
+    return metrics
+
+
+if __name__ == "__main__":
+    main()
