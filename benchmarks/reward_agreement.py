@@ -22,7 +22,8 @@ actions, the final frames and proprio states, never the simulator):
 Agreement = the scorer's pick is one of the oracle's best (ties count). Most decisions
 are near-ties, so the rates are given on "clear" decisions (oracle spread >
 ``--clear-gap``), with the fraction of the oracle's best-minus-worst gap the pick closes
-(random: ~0.5) and the mean Spearman correlation over all decisions. Episodes run until
+(random: ~0.5), how often the pick is within ``--clear-gap`` of the oracle's best (a near-tie
+with it) and the mean Spearman correlation over all decisions. Episodes run until
 every task has ``--min-clear`` clear decisions on both kinds of frames (at most
 ``--max-episodes``); each executes EnvSim's oracle-best plan. Cost: milliseconds per
 decision of each scorer, against the world model's imagination time of the same decisions.
@@ -147,8 +148,8 @@ def main(argv=None):
           f"seeds from {args.first_seed}, world model {args.world_model!r}, clear gap {args.clear_gap}, "
           f"commit {commit}, {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.1f}\n")
     print("| frames | task | scorer | decisions | clear | same choice on clear | chance on clear "
-          "| gap closed on clear | mean Spearman | same choice (all) |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          f"| gap closed on clear | within {args.clear_gap} of the best on clear | mean Spearman | same choice (all) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     results = {}
     for kind in kinds:
         for task in list(records) + ["all"]:
@@ -157,7 +158,8 @@ def main(argv=None):
                 m = agreement_metrics([o for o, _ in rows], [s[name] for _, s in rows], args.clear_gap)
                 results[(kind, task, name)] = m
                 print(f"| {kind} | {task} | {name} | {m['decisions']} | {m['clear']} | {m['clear_agreement']:.1%} "
-                      f"| {m['clear_chance']:.1%} | {m['gap_closed']:.2f} | {m['spearman']:.2f} "
+                      f"| {m['clear_chance']:.1%} | {m['gap_closed']:.2f} | {m['clear_near_best']:.1%} "
+                      f"| {m['spearman']:.2f} "
                       f"| {m['agreement']:.1%} |")
     print("\n| scorer | ms per decision (median) | ms (90th percentile) |")
     print("|---|---|---|")

@@ -56,11 +56,14 @@ class RankerTrainConfig:
     hidden: int = 64
     layers: int = 2
     set_context: bool = True
+    dropout: float = 0.0
     list_temperature: float = dataclasses.field(default=0.05, metadata={
         "help": "temperature (reward units) of the oracle's softmax the listwise loss matches"})
     pair_weight: float = 1.0
     pair_scale: float = dataclasses.field(default=0.05, metadata={"help": "reward gap that counts as a clear order"})
     regression_weight: float = dataclasses.field(default=0.1, metadata={"help": "weight of the Huber regression"})
+    grasp_weight: float = dataclasses.field(default=0.0, metadata={
+        "help": "weight of an auxiliary grasped-or-not loss (label: the oracle reward holds a grasp bonus)"})
     clear_gap: float = dataclasses.field(default=0.05, metadata={"help": "oracle spread of a clear decision"})
     eval_every: int = 500
     checkpoint_every: int = 250
@@ -87,7 +90,7 @@ class RankerTrainConfig:
         for name in ("lr", "list_temperature", "pair_scale"):
             if not (getattr(self, name) > 0 and math.isfinite(getattr(self, name))):
                 raise ValueError(f"RankerTrainConfig.{name} must be > 0, got {getattr(self, name)}.")
-        for name in ("pair_weight", "regression_weight", "weight_decay"):
+        for name in ("pair_weight", "regression_weight", "weight_decay", "grasp_weight"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"RankerTrainConfig.{name} must be >= 0, got {getattr(self, name)}.")
 
@@ -154,6 +157,21 @@ def featurize(data: dict, locator, frames, feature_set: str = "base") -> dict[st
     return out
 
 
+def grasp_bonus_of(instructions) -> np.ndarray:
+    """(S,) the grasp bonus of each decision's task."""
+    from sitcom_gym.planning.perceived import task_spec
+
+    return np.array([task_spec(str(t)).grasp_bonus for t in instructions], np.float32)
+
+
+def grasp_labels(rewards, bonus):
+    """1 where an oracle reward holds the grasp bonus: grasped rewards lie in (bonus - 1.5, bonus + 1.5]
+    (the bonus, minus twice a place distance under 0.75 m, plus 1 for a held grasp); ungrasped ones
+    are <= 0 or carry the on-target bonus (>= 8)."""
+    b = bonus[:, None]
+    return ((rewards > b - 1.5) & (rewards <= b + 1.5)).float()
+
+
 def listwise_loss(pred, target, temperature: float):
     """Cross-entropy between softmax(target / T) and softmax(pred / T) over each set."""
     import torch
@@ -213,7 +231,8 @@ def main(argv=None) -> dict:
     model = RewardRanker(RankerConfig(features=feature_names(cfg.feature_set, locator.model.config.keypoints),
                                       feature_set=cfg.feature_set, instructions=instructions,
                                       image_size=locator.image_size, hidden=cfg.hidden, layers=cfg.layers,
-                                      set_context=cfg.set_context))
+                                      set_context=cfg.set_context, dropout=cfg.dropout,
+                                      grasp_head=cfg.grasp_weight > 0))
     flat = feats.reshape(-1, feats.shape[-1])
     model.feature_mean.copy_(torch.from_numpy(flat.mean(0)))
     model.feature_std.copy_(torch.from_numpy(np.maximum(flat.std(0), 1e-3)))
@@ -244,18 +263,24 @@ def main(argv=None) -> dict:
                                     "schedule": schedule.state_dict()})
 
     feats_t, rewards_t = torch.from_numpy(feats), torch.from_numpy(rewards)
+    grasps_t = torch.from_numpy(np.concatenate([grasp_bonus_of(split["train"]["instructions"])] * len(cfg.frames)))
     metrics = {}
     bar = progress(total=cfg.steps, initial=step, desc="reward ranker")
     model.train()
     while step < cfg.steps:
         rng = np.random.default_rng(cfg.seed * 1_000_003 + step)
+        torch.manual_seed(cfg.seed * 1_000_003 + step)  # dropout masks, so a resumed run draws the same
         pick = torch.from_numpy(rng.integers(0, len(feats), cfg.sets_per_batch))
-        pred, target = model(feats_t[pick]), rewards_t[pick]
+        out, target = model.outputs(feats_t[pick]), rewards_t[pick]
+        pred = out[..., 0] + model.reward_mean
         loss = listwise_loss(pred, target, cfg.list_temperature)
         if cfg.pair_weight:
             loss = loss + cfg.pair_weight * pairwise_rank_loss(pred, target, cfg.pair_scale)
         if cfg.regression_weight:
             loss = loss + cfg.regression_weight * torch.nn.functional.smooth_l1_loss(pred, target, beta=0.1)
+        if cfg.grasp_weight:
+            grasped = grasp_labels(target, grasps_t[pick])
+            loss = loss + cfg.grasp_weight * torch.nn.functional.binary_cross_entropy_with_logits(out[..., 1], grasped)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()

@@ -34,6 +34,7 @@ from .base import Rollouts
 CLOSED_ON_NOTHING = 0.15
 GRASP_RADIUS = 0.04  # end effector within this of the estimated source (m) to count as a grasp
 HELD_STEPS = 5  # the env's consecutive-grasp length (envs.base.CONSECUTIVE_GRASP_STEPS)
+MAX_ACTION = np.array([0.05] * 3 + [0.25] * 3 + [1.0])  # the env clips actions to these bounds
 
 
 @dataclasses.dataclass(frozen=True)
@@ -169,6 +170,7 @@ class Perception:
     state_0: np.ndarray  # (7,) proprio state the plan starts from
     state: np.ndarray  # (n, 7) final proprio state
     gripper_commands: np.ndarray  # (n, l) gripper action of every plan step (-1 closed, +1 open)
+    commanded_ee: np.ndarray  # (n, 3) start position plus the plan's summed translations (the arm's target)
     sharpness: np.ndarray  # (n,) final frame's high-frequency energy over the initial frame's
     keypoints_0: np.ndarray  # (2K,) the object head's keypoints on the start frame
     keypoints: np.ndarray  # (n, 2K) and on each final frame
@@ -205,13 +207,14 @@ def perceive(rollouts: Rollouts, locator: ObjectLocator, who: str = "The perceiv
     """
     images, states, state_0, instruction = _check_rollouts(rollouts, who)
     spec = task_spec(instruction)
+    actions = np.clip(np.asarray(rollouts.actions, np.float64), -MAX_ACTION, MAX_ACTION)
     initial_image = np.asarray(rollouts.initial_obs["image"])[None]
     both = np.concatenate([locator.check_frames(initial_image), locator.check_frames(images)])
     located, keypoints = locator.locate_with_keypoints(both, [instruction] * len(both))
     sharp = _sharpness(both)
     return Perception(spec=spec, source_0=located[0, :3], target_0=located[0, 3:], source=located[1:, :3],
                       target=located[1:, 3:], state_0=state_0, state=states,
-                      gripper_commands=np.asarray(rollouts.actions, np.float64)[:, :, 6],
+                      gripper_commands=actions[:, :, 6], commanded_ee=state_0[:3] + actions[:, :, :3].sum(1),
                       sharpness=sharp[1:] / max(float(sharp[0]), 1e-6), keypoints_0=keypoints[0],
                       keypoints=keypoints[1:])
 
@@ -295,6 +298,8 @@ def perception_features(p: Perception, feature_set: str = "base") -> np.ndarray:
         ee - src0, ee - p.source, p.source - src0, p.source - tgt0, ee - tgt0, p.target - tgt0,
         dist(ee, src0), dist(ee, p.source), dist(p.source, src0), dist(p.source, tgt0), dist(p.source, tgt0, True),
         dist(ee, tgt0), dist(ee, tgt0, True),
+        p.commanded_ee, p.commanded_ee - src0, p.commanded_ee - tgt0, dist(p.commanded_ee, src0),
+        dist(p.commanded_ee, tgt0), dist(p.commanded_ee, tgt0, True), dist(p.commanded_ee, ee),
         last_commands, closed.mean(1, keepdims=True), trailing[:, None] / cmds.shape[1],
         p.sharpness[:, None],
         np.stack([terms[k] for k in PERCEIVED_TERMS], 1), np.sum(list(terms.values()), 0)[:, None],
@@ -325,7 +330,11 @@ def feature_names(feature_set: str = "base", keypoints: int = 32) -> tuple[str, 
                                       "source_moved", "source_to_target_0", "ee_to_target_0", "target_moved")
            for a in "xyz"]
         + ["d_ee_source_0", "d_ee_source", "d_source_moved", "d_source_target_0", "d_source_target_0_xy",
-           "d_ee_target_0", "d_ee_target_0_xy", "gripper_command_-3", "gripper_command_-2",
+           "d_ee_target_0", "d_ee_target_0_xy"]
+        + [f"{what}_{a}" for what in ("commanded_ee", "commanded_ee_to_source_0", "commanded_ee_to_target_0")
+           for a in "xyz"]
+        + ["d_commanded_ee_source_0", "d_commanded_ee_target_0", "d_commanded_ee_target_0_xy", "d_commanded_ee_ee",
+           "gripper_command_-3", "gripper_command_-2",
            "gripper_command_-1", "closed_fraction", "trailing_closed",
            "sharpness"]
         + [f"perceived_{k}" for k in PERCEIVED_TERMS] + ["perceived_reward"])

@@ -39,10 +39,14 @@ class RankerConfig:
     hidden: int = 64
     layers: int = 2
     set_context: bool = True  # also read each feature minus its mean over the candidate set
+    dropout: float = 0.0
+    grasp_head: bool = False  # a second output, trained to tell grasped candidates (an auxiliary task)
 
     def validate(self) -> None:
         if not self.features or not self.instructions:
             raise ValueError("RankerConfig needs its feature names and the instructions it was trained on.")
+        if not 0 <= self.dropout < 1:
+            raise ValueError(f"RankerConfig.dropout must be in [0, 1), got {self.dropout}.")
         if self.hidden < 1 or self.layers < 1:
             raise ValueError(f"RankerConfig.hidden and layers must be >= 1, got {self.hidden}, {self.layers}.")
 
@@ -58,17 +62,22 @@ class RewardRanker(nn.Module):
         layers, size = [], width
         for _ in range(config.layers):
             layers += [nn.Linear(size, config.hidden), nn.GELU()]
+            layers += [nn.Dropout(config.dropout)] if config.dropout else []
             size = config.hidden
-        self.mlp = nn.Sequential(*layers, nn.Linear(size, 1))
+        self.mlp = nn.Sequential(*layers, nn.Linear(size, 2 if config.grasp_head else 1))
         self.register_buffer("feature_mean", torch.zeros(len(config.features)))
         self.register_buffer("feature_std", torch.ones(len(config.features)))
         self.register_buffer("reward_mean", torch.zeros(()))
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
+        return self.outputs(features)[..., 0] + self.reward_mean
+
+    def outputs(self, features: torch.Tensor) -> torch.Tensor:
+        """(..., n, 1 or 2): the centred score, and the grasp logit with ``config.grasp_head``."""
         x = (features - self.feature_mean) / self.feature_std
         if self.config.set_context:
             x = torch.cat([x, x - x.mean(-2, keepdim=True)], -1)
-        return self.mlp(x).squeeze(-1) + self.reward_mean
+        return self.mlp(x)
 
     def checkpoint_state(self, locator_state: dict, **extra) -> dict:
         config = dataclasses.asdict(self.config)
@@ -159,7 +168,9 @@ def agreement_metrics(oracle_sets, scored_sets, clear_gap: float = 0.05) -> dict
         ``decisions``, ``agreement`` (the scorer's pick is one of the oracle's best),
         ``chance``, ``clear`` (number of clear decisions) and on those ``clear_agreement``,
         ``clear_chance``, ``gap_closed`` (fraction of the oracle's best-minus-worst gap the
-        pick recovers; random: ~0.5), and ``spearman`` (mean over decisions).
+        pick recovers; random: ~0.5), ``clear_near_best`` (the pick's oracle score is within
+        ``clear_gap`` of the best: the pick is as good as the best up to a near-tie) and
+        ``spearman`` (mean over decisions).
     """
     rows = [(np.asarray(o, np.float64), np.asarray(s, np.float64)) for o, s in zip(oracle_sets, scored_sets)]
 
@@ -176,4 +187,5 @@ def agreement_metrics(oracle_sets, scored_sets, clear_gap: float = 0.05) -> dict
             "clear": len(clear), "clear_agreement": mean([agree(o, s) for o, s in clear]),
             "clear_chance": chance(clear),
             "gap_closed": mean([(o[int(np.argmax(s))] - o.min()) / (o.max() - o.min()) for o, s in clear]),
+            "clear_near_best": mean([o[int(np.argmax(s))] >= o.max() - clear_gap for o, s in clear]),
             "spearman": float(np.nanmean(ranks)) if np.isfinite(ranks).any() else float("nan")}

@@ -117,3 +117,17 @@ def test_shipped_learned_reward_knows_the_four_tasks():
     assert set(reward.model.config.instructions) == set(task_specs())
     _, _, state = load_reward_ranker(reward.checkpoint)
     assert state["data"]["seeds"][1] < 90_000 and state["steps"] > 0 and state["train_seconds"] > 0
+
+
+@pytest.mark.parametrize("feature_set", ["base", "keypoints"])
+def test_feature_names_match_the_feature_columns(scene, feature_set):
+    from sitcom_gym.planning.perceived import ObjectLocator, feature_names, perceive, perception_features
+
+    _, obs, _ = scene
+    locator = ObjectLocator.from_policy("sft")
+    features = perception_features(perceive(_rollouts(obs, np.repeat(obs["state"][None], 2, 0)), locator),
+                                   feature_set)
+    assert features.shape == (2, len(feature_names(feature_set, locator.model.config.keypoints)))
+    assert np.all(np.isfinite(features))
+    with pytest.raises(ValueError, match="Unknown feature set 'pixels'"):
+        feature_names("pixels")

@@ -1,0 +1,30 @@
+# The learned reward shipped as sitcom_gym/checkpoints/reward_ranker.pt (reward="learned"):
+#   python -m sitcom_gym.trainers.reward_ranker --config configs/reward_ranker.yaml
+# Its data: SITCOM-EnvSim decisions of the shipped SFT VLA on training seeds 60000-60059, every
+# decision's candidates rendered (EnvSim) and imagined (shipped world model, oracle replay),
+# a random candidate executed at a quarter of the decisions:
+#   python -m sitcom_gym.trainers.reward_candidates --out outputs/data/rank_train.npz \
+#       --episodes-per-task 60 --first-seed 60000 --explore 0.25
+data: [outputs/data/rank_train.npz]
+run_dir: outputs/runs/reward_ranker
+export_path: sitcom_gym/checkpoints/reward_ranker.pt
+locator: sft
+frames: [rendered, imagined]
+max_seed: 89999
+val_every_nth_seed: 5
+steps: 4000
+sets_per_batch: 64
+lr: 0.003
+weight_decay: 0.05
+dropout: 0.3
+hidden: 64
+layers: 2
+set_context: true
+list_temperature: 0.05
+pair_weight: 1.0
+regression_weight: 0.1
+grasp_weight: 2.0
+eval_every: 500
+checkpoint_every: 250
+seed: 0
+threads: 1
