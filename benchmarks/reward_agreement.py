@@ -74,6 +74,9 @@ def main(argv=None):
     parser.add_argument("--no-world-model", action="store_true")
     parser.add_argument("--min-clear", type=int, default=30, help="clear decisions per task and frame kind")
     parser.add_argument("--max-episodes", type=int, default=30, help="episodes per task at most")
+    parser.add_argument("--episodes", type=int, default=None,
+                        help="exactly this many episodes per task (instead of --min-clear / --max-episodes)")
+    parser.add_argument("--decisions", type=int, default=0, help="planning decisions per episode at most (0: all)")
     parser.add_argument("--num-candidates", type=int, default=5)
     parser.add_argument("--horizon", type=int, default=10)
     parser.add_argument("--temperature", type=float, default=1.0)
@@ -83,6 +86,8 @@ def main(argv=None):
                         help="oracle best-minus-worst reward above which a decision counts as clear")
     parser.add_argument("--save", default=None, help="write every decision's scores to this .npz")
     args = parser.parse_args(argv)
+    if args.episodes is not None:
+        args.max_episodes, args.min_clear = args.episodes, float("inf")
     if args.first_seed >= 100_000:
         print("note: seeds >= 100000 are evaluation seeds; choose nothing on these numbers.")
 
@@ -116,7 +121,8 @@ def main(argv=None):
             obs, _ = env.reset(seed=args.first_seed + episode)
             policy.reset()
             policy.seed(args.first_seed + episode)
-            for _ in range(env.task.max_episode_steps // horizon):
+            decisions = env.task.max_episode_steps // horizon
+            for _ in range(min(decisions, args.decisions) if args.decisions else decisions):
                 first = policy.sample(replicate_observation(obs, n), temperature=args.temperature)
                 sim = envsim.plan(env, obs, first, policy, horizon, return_rollouts=True)
                 views = {"rendered": (sim.scores, robot_view(obs, sim.actions, sim.frames[:, -1],
