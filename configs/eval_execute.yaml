@@ -6,7 +6,7 @@
 tasks: [PutSpoonOnTowel, PutCarrotOnPlate, StackGreenOnYellow, PutEggplantInBasket]
 methods: [sft, sitcom-envsim, sitcom-wm]
 policy: sft
-episodes: 6
+episodes: 4
 seed: 91000  # validation seeds: the k for Table 1's extra row is chosen here, never on evaluation seeds
 num_candidates: [5]
 horizon: [10]
