@@ -312,6 +312,13 @@ class WidowXEnv(gym.Env):
         ep = self._episode
         return ep["target_pos"].copy(), ep["target_mat"].copy(), ep["gripper"]
 
+    @staticmethod
+    def idle_actions(actions: np.ndarray) -> np.ndarray:
+        """'Stay put' versions of (..., 7) actions: no motion, the same gripper command."""
+        held = np.zeros_like(actions)
+        held[..., 6] = actions[..., 6]
+        return held
+
     # ------------------------------------------------------------------ helpers
     def _check_action(self, action) -> np.ndarray:
         arr = np.asarray(action)

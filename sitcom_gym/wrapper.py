@@ -1,72 +1,87 @@
 """SITCOM as a Gymnasium wrapper: every ``step`` plans with rollouts before it acts.
 
-Algorithm 1 of the SITCOM paper around any WidowX env and any policy::
+Algorithm 1 of the SITCOM paper around any env it can roll out (the WidowX tasks,
+Gymnasium's MuJoCo envs, dm_control suite tasks) and any policy::
 
     env = SITCOM(gym.make("WidowX-PutCarrotOnPlate-v0", image_size=64), policy)
     obs, info = env.reset(seed=0)
     obs, reward, terminated, truncated, info = env.step(None)   # or env.step(my_action)
 
 One ``step`` samples ``n`` first actions (the caller's action is one of them), rolls each
-candidate out ``horizon`` steps with the policy acting greedily, scores the final states,
+candidate out ``horizon`` steps with the policy acting greedily, scores the rollouts,
 and executes the best sequence in the real env: all of it (``execute="plan"``) or its
-first ``k`` actions (``execute=k``; the next ``step`` replans).
+first ``k`` actions (``execute=k``; the next ``step`` replans). What planning produced is
+in ``info["sitcom"]``.
 """
 
 from __future__ import annotations
 
+import sys
 import time
 
 import gymnasium as gym
 import numpy as np
 
-PLANNERS = ("envsim", "world_model", "cem", "mppi")
+BACKENDS = ("envsim", "world_model")
+ALGORITHMS = ("sitcom", "cem", "mppi")
+# Shorthands kept from 0.1.0: CEM/MPPI on the world model, scored by the learned reward.
+SHORTHANDS = {"cem": ("world_model", "cem"), "mppi": ("world_model", "mppi")}
+PLANNERS = BACKENDS + tuple(SHORTHANDS)
 
 
 class SITCOM(gym.Wrapper):
     """Plans every step with policy-guided rollouts and executes the best action sequence.
 
     Args:
-        env: a WidowX env (wrapped or not). ``"envsim"`` needs ``get_sim_state``/``set_sim_state``.
+        env: the real env (wrapped or not). ``"envsim"`` needs simulator snapshots: a WidowX
+            task, a Gymnasium ``MujocoEnv`` (``Reacher-v5``, ...) or a dm_control suite task
+            (:class:`~sitcom_gym.envs.dmc.DMControlEnv`).
         policy: a :class:`~sitcom_gym.policies.protocol.Policy`; a shipped VLA name (``"sft"``,
             ``"base"``) or checkpoint path (``load_policy``); a Stable-Baselines3 model
             (``SB3Policy``; fed ``obs["state"]`` when its observation space is the state's);
             or a callable ``obs -> action`` (``CallablePolicy``, candidates drawn with
             Gaussian noise of 10% of the action bounds times ``temperature``).
-        planner: ``"envsim"`` (simulator snapshots), ``"world_model"`` (batched
-            ``WorldModelEnv`` rollouts), ``"cem"``/``"mppi"`` (torchrl's planners on the
-            ``WorldModelEnv`` with the learned reward; they ignore the policy and plan one
-            action per step) or an object with ``plan(...)``
-            (:class:`~sitcom_gym.planning.base.Planner`).
-        num_candidates: ``n``, the number of first actions (>= 1).
+        planner: the rollout backend, ``"envsim"`` (simulator snapshots) or ``"world_model"``
+            (batched ``WorldModelEnv`` rollouts); ``"cem"``/``"mppi"`` are shorthands for
+            that algorithm on the world model with the learned reward; or an object with
+            ``plan(...)`` (:class:`~sitcom_gym.planning.base.Planner`).
+        num_candidates: ``n``, the number of candidates (>= 1; CEM/MPPI: per iteration).
         horizon: ``l``, the rollout length in control steps (>= 1).
         temperature: sampling temperature of the first actions (the paper samples "with
             high temperature"); rollouts after the first action are greedy.
-        reward: ``"task"`` | ``"oracle"`` | ``"learned"`` | an object with ``score(rollouts)``;
-            default: ``"task"`` for EnvSim, ``"oracle"`` for the world model. Ignored when
-            ``planner`` is an object (it carries its own reward).
+        reward: ``"task"`` | ``"oracle"`` | ``"learned"`` | ``"env"`` | an object with
+            ``score(rollouts)``; default: ``"task"`` for EnvSim on a WidowX task, ``"env"``
+            (the env's own reward summed over the rollout) for EnvSim on other envs,
+            ``"oracle"`` for the world model, ``"learned"`` for the ``"cem"``/``"mppi"``
+            shorthands. Ignored when ``planner`` is an object (it carries its own reward).
         execute: ``"plan"`` (run the whole chosen sequence) or an int ``k`` >= 1 (run its
             first ``k`` actions, then the next ``step`` replans).
-        return_rollouts: put every candidate's rolled-out frames in ``info["rollouts"]``.
+        return_rollouts: put every candidate's rolled-out frames in ``info["sitcom"]["rollouts"]``.
         world_model: world-model checkpoint path or name for ``planner="world_model"``
             (default: the shipped one).
         workers: worker processes for EnvSim simulator steps (0: in-process).
+        algorithm: ``"sitcom"`` (Algorithm 1, default), ``"cem"`` or ``"mppi"``
+            (:mod:`sitcom_gym.planning.trajopt`: policy-free, on the same backend).
+        record_timings: put wall-clock timings in ``info["sitcom"]["timings"]``. Off by
+            default, so two identical steps give identical infos (Gymnasium's ``check_env``).
 
     Planners work on ``env.unwrapped``: EnvSim rollouts see the base env's observations,
-    so observation wrappers between SITCOM and the task env are not applied inside rollouts.
+    so observation wrappers between SITCOM and the base env are not applied inside rollouts.
 
-    ``reset(seed=s)`` also reseeds the policy's sampler when it has a ``seed`` method
-    (the compact VLA does), so a seeded episode is reproducible.
+    ``reset(seed=s)`` also reseeds the policy's sampler (and the planner's, for CEM/MPPI)
+    when it has a ``seed`` method (the compact VLA does), so a seeded episode is reproducible.
 
     ``step(action)`` returns the last real observation, the summed real reward, the real
-    ``terminated``/``truncated``, and ``info`` with the last real step's info (success
-    flags) plus ``executed_actions`` (k, 7), ``candidate_actions`` (n, l, 7),
-    ``candidate_scores`` (n,), ``chosen_index``, ``planning_time`` and ``execution_time``
-    in seconds (and ``rollouts`` (n, l + 1, H, W, 3) uint8 when asked).
+    ``terminated``/``truncated``, and ``info``: the last real step's info (success flags)
+    plus ``info["sitcom"]`` with ``executed_actions`` (k, action_dim), ``candidate_actions``
+    (n, l, action_dim), ``candidate_scores`` (n,), ``chosen_index``, ``planner`` (the
+    planner's diagnostics), ``rollouts`` (n, l + 1, H, W, 3) uint8 when asked, and
+    ``timings`` (seconds: ``planning``, ``execution``, ``planner`` parts) when recorded.
     """
 
     def __init__(self, env: gym.Env, policy, planner="envsim", num_candidates: int = 5, horizon: int = 10,
                  temperature: float = 1.0, reward=None, execute="plan", return_rollouts: bool = False,
-                 world_model=None, workers: int = 0):
+                 world_model=None, workers: int = 0, algorithm: str = "sitcom", record_timings: bool = False):
         super().__init__(env)
         self.num_candidates = _positive_int("num_candidates", num_candidates)
         self.horizon = _positive_int("horizon", horizon)
@@ -81,33 +96,34 @@ class SITCOM(gym.Wrapper):
         else:
             raise ValueError(f"execute must be 'plan' or an int >= 1, got {execute!r}.")
         self.return_rollouts = bool(return_rollouts)
+        self.record_timings = bool(record_timings)
         self.policy = _as_policy(policy, env)
         self._action_dim = int(np.prod(env.action_space.shape))
         _check_policy_actions(self.policy, env, self._action_dim)
-        self.planner = _make_planner(planner, env, reward, world_model, workers)
+        self.planner = make_planner(planner, env, reward=reward, world_model=world_model, workers=workers,
+                                    algorithm=algorithm)
         self._obs = None
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         obs, info = self.env.reset(seed=seed, options=options)
         self.policy.reset()
-        if seed is not None and callable(getattr(self.policy, "seed", None)):
-            self.policy.seed(seed)
+        if seed is not None:
+            for part in (self.policy, self.planner):
+                if callable(getattr(part, "seed", None)):
+                    part.seed(seed)
         self._obs = obs
         return obs, info
 
     def step(self, action=None):
         if self._obs is None:
             raise RuntimeError("Call reset() before step().")
-        if getattr(self.planner, "needs_first_actions", True):
-            first_actions = self._first_actions(self._obs, action)
-        else:  # CEM/MPPI sample their own actions: no policy call (a placeholder when none given)
-            first_actions = self._first_actions(self._obs, action, count=0) if action is not None \
-                else np.zeros((1, self._action_dim), np.float32)
+        own = None if action is None else self._check_own_action(action)
         horizon = min(self.horizon, self._remaining_steps())
 
         t0 = time.perf_counter()
-        plan = self.planner.plan(self.env.unwrapped, self._obs, first_actions, self.policy, horizon,
+        plan = self.planner.plan(self.env.unwrapped, self._obs, self.policy, horizon,
+                                 num_candidates=self.num_candidates, temperature=self.temperature, action=own,
                                  return_rollouts=self.return_rollouts)
         planning_time = time.perf_counter() - t0
 
@@ -122,12 +138,14 @@ class SITCOM(gym.Wrapper):
             if terminated or truncated:
                 break
         self._obs = obs
-        info = dict(info, executed_actions=np.stack(executed), candidate_actions=plan.actions,
-                    candidate_scores=plan.scores, chosen_index=chosen, planning_time=planning_time,
-                    execution_time=time.perf_counter() - t0, planner_info=plan.info)
+        out = {"executed_actions": np.stack(executed), "candidate_actions": plan.actions,
+               "candidate_scores": plan.scores, "chosen_index": chosen, "planner": plan.info}
         if self.return_rollouts:
-            info["rollouts"] = plan.frames
-        return obs, total_reward, terminated, truncated, info
+            out["rollouts"] = plan.frames
+        if self.record_timings:
+            out["timings"] = {"planning": planning_time, "execution": time.perf_counter() - t0,
+                              "planner": dict(plan.timings)}
+        return obs, total_reward, terminated, truncated, dict(info, sitcom=out)
 
     def close(self):
         close = getattr(self.planner, "close", None)
@@ -136,26 +154,16 @@ class SITCOM(gym.Wrapper):
         super().close()
 
     # ------------------------------------------------------------------ helpers
-    def _first_actions(self, obs: dict, action, count: int | None = None) -> np.ndarray:
-        """The caller's action (if any) plus ``count`` (default: the rest of ``n``) policy samples."""
-        from sitcom_gym.planning.base import replicate_observation
-        from sitcom_gym.policies.protocol import check_actions
-
-        proposals = []
-        if action is not None:
-            try:
-                own = np.asarray(action, dtype=np.float32)
-            except (TypeError, ValueError):
-                own = None
-            if own is None or own.shape != (self._action_dim,) or not np.all(np.isfinite(own)):
-                raise ValueError(f"step(action) needs a finite action of shape ({self._action_dim},) or None, "
-                                 f"got {np.asarray(action).tolist()!r}.")
-            proposals.append(np.clip(own, self.action_space.low, self.action_space.high)[None])
-        k = self.num_candidates - len(proposals) if count is None else count
-        if k > 0:
-            sampled = self.policy.sample(replicate_observation(obs, k), temperature=self.temperature)
-            proposals.append(check_actions(sampled, (k, self._action_dim), type(self.policy).__name__))
-        return np.concatenate(proposals).astype(np.float32)
+    def _check_own_action(self, action) -> np.ndarray:
+        """The caller's action, validated and clipped into the action space."""
+        try:
+            own = np.asarray(action, dtype=np.float32)
+        except (TypeError, ValueError):
+            own = None
+        if own is None or own.shape != (self._action_dim,) or not np.all(np.isfinite(own)):
+            raise ValueError(f"step(action) needs a finite action of shape ({self._action_dim},) or None, "
+                             f"got {np.asarray(action).tolist()!r}.")
+        return np.clip(own, self.action_space.low, self.action_space.high)
 
     def _remaining_steps(self) -> int:
         """Control steps left before the real env's TimeLimit truncates (large if none)."""
@@ -190,9 +198,11 @@ def _as_policy(policy, env):
                        and model_space.shape == env.observation_space["state"].shape)
         return adapters.SB3Policy(policy, obs_transform=(lambda o: o["state"]) if takes_state else None)
     if callable(policy):
-        # Candidates of a deterministic function differ only by this noise (10% of the bounds).
-        noise = 0.1 * np.asarray(space.high, np.float32)
-        noise[-1] = 0.0
+        # Candidates of a deterministic function differ only by this noise (10% of the bounds;
+        # none on a WidowX gripper command, which is absolute open/closed).
+        noise = 0.1 * np.asarray(space.high, np.float32).reshape(-1)
+        if _is_widowx(env):
+            noise[-1] = 0.0
         return adapters.CallablePolicy(policy, noise_std=noise, action_low=space.low, action_high=space.high)
     raise TypeError(f"policy must be a Policy (act/sample/reset), a policy name such as 'sft', a Stable-Baselines3 "
                     f"model or a callable obs -> action; got {type(policy).__name__}.")
@@ -226,25 +236,52 @@ def _check_policy_actions(policy, env, action_dim: int) -> None:
                          f"observation, but the env expects ({action_dim},).")
 
 
-def _make_planner(planner, env, reward, world_model, workers):
+def _is_widowx(env) -> bool:
+    base = sys.modules.get("sitcom_gym.envs.base")  # not loaded: the env cannot be a WidowX task
+    return base is not None and isinstance(env.unwrapped, base.WidowXEnv)
+
+
+def make_planner(planner, env, reward=None, world_model=None, workers: int = 0, algorithm: str = "sitcom"):
+    """The planner the wrapper uses: ``algorithm`` over the ``planner`` backend (see :class:`SITCOM`).
+
+    Raises:
+        ValueError: an unknown planner, algorithm or reward name.
+        TypeError: ``"envsim"`` on an env that cannot be snapshotted (the message names what is missing).
+    """
     from sitcom_gym.planning.base import Planner
 
     if isinstance(planner, Planner):
         return planner
+    if algorithm not in ALGORITHMS:
+        raise ValueError(f"algorithm must be one of {ALGORITHMS}, got {algorithm!r}.")
+    if planner in SHORTHANDS:
+        if algorithm != "sitcom":
+            raise ValueError(f"planner={planner!r} already names the algorithm; use planner='world_model', "
+                             f"algorithm={algorithm!r}.")
+        planner, algorithm = SHORTHANDS[planner]
+        reward = reward or "learned"
     if planner == "envsim":
-        from sitcom_gym.planning.envsim import EnvSimPlanner, require_sim_state
+        from sitcom_gym.planning.envsim import SimBackend
 
-        require_sim_state(env)
-        return EnvSimPlanner(reward=reward or "task", workers=workers)
-    if planner == "world_model":
-        from sitcom_gym.planning.imagined import WorldModelPlanner
+        backend = SimBackend(workers)
+        backend.check(env)
+        reward = reward or ("task" if _is_widowx(env) else "env")
+    elif planner == "world_model":
+        from sitcom_gym.planning.imagined import WorldModelBackend, check_reward_frames, make_world_model_env
+        from sitcom_gym.planning.rewards import make_reward
 
-        return WorldModelPlanner.for_env(env, world_model=world_model, reward=reward or "oracle")
-    if planner in ("cem", "mppi"):
-        from sitcom_gym.planning.imagined import TorchRLPlanner
+        reward = make_reward(reward or "oracle")
+        check_reward_frames(reward, env)
+        backend = WorldModelBackend(make_world_model_env(env, world_model))
+    else:
+        raise ValueError(f"planner must be one of {PLANNERS} or an object with plan(...), got {planner!r}.")
+    if algorithm == "sitcom":
+        from sitcom_gym.planning.policy_guided import PolicyGuidedPlanner
 
-        return TorchRLPlanner.for_env(env, world_model=world_model, method=planner)
-    raise ValueError(f"planner must be one of {PLANNERS} or an object with plan(...), got {planner!r}.")
+        return PolicyGuidedPlanner(backend, reward)
+    from sitcom_gym.planning.trajopt import SamplingPlanner
+
+    return SamplingPlanner(backend, reward, method=algorithm)
 
 
 def make_sitcom_env(task: str, policy="sft", planner="envsim", num_candidates: int = 5, horizon: int = 10,

@@ -1,14 +1,19 @@
 """What the SITCOM wrapper knows about a planner, and what planners hand to rewards.
 
-A planner turns the real observation and ``n`` first actions into ``n`` action
-sequences of length ``horizon`` with one score each::
+Two small interfaces keep planning algorithms apart from where rollouts happen:
 
-    result = planner.plan(real_env, obs, first_actions, policy, horizon)
-    best = result.actions[np.argmax(result.scores)]
+* a :class:`RolloutBackend` starts ``n`` copies of the real env's current state and steps
+  them all with one batch of actions (simulator snapshots in :mod:`.envsim`, the learned
+  world model in :mod:`.imagined`);
+* a :class:`Planner` turns the real observation into ``n`` scored action sequences::
 
-EnvSim, the world-model planner and the CEM/MPPI planners all fit behind this one
-method. Rewards score a :class:`Rollouts` batch, so any reward works with any planner
-that provides what it reads (privileged infos, final frames, or the real env to replay in).
+      result = planner.plan(real_env, obs, policy, horizon, num_candidates=5, temperature=1.0)
+      best = result.actions[result.best_index]
+
+Algorithm 1 of the paper (:class:`~sitcom_gym.planning.policy_guided.PolicyGuidedPlanner`)
+and CEM/MPPI (:mod:`.trajopt`) are planners over any backend. Rewards score a
+:class:`Rollouts` batch, so any reward works with any backend that provides what it reads
+(privileged infos, final frames, per-step env rewards, or the real env to replay in).
 """
 
 from __future__ import annotations
@@ -25,23 +30,27 @@ class Rollouts:
 
     Attributes:
         initial_obs: the real observation the rollouts start from (single, unbatched).
-        actions: (n, l, 7) float32 action sequences; ``actions[:, 0]`` are the first actions.
-        final_obs: batched final observations (``image`` (n, H, W, 3), ``state``,
-            ``instruction`` list) or ``None`` when the planner has none.
+        actions: (n, l, action_dim) float32 action sequences; ``actions[:, 0]`` are the first actions.
+        final_obs: batched final observations (a dict such as ``image`` (n, H, W, 3),
+            ``state``, ``instruction`` list, or an (n, ...) array) or ``None``.
         final_infos: per-candidate env ``info`` of the final step (privileged state;
             only from a simulator), or ``None`` for imagined rollouts.
         real_env: the unwrapped real env (for rewards that replay in the simulator).
-        start_state: the real env's ``SimState`` when planning began, if it has one.
+        start_state: the real env's snapshot when planning began, if it has one.
         frames: (n, l + 1, H, W, 3) uint8 frames of every rollout step, when recorded.
+        rewards: (n, l) the backend's per-step rewards (0 after a candidate terminated).
+        terminated: (n,) whether each candidate's episode ended inside the rollout.
     """
 
-    initial_obs: dict
+    initial_obs: Any
     actions: np.ndarray
-    final_obs: dict | None = None
+    final_obs: Any = None
     final_infos: list[dict] | None = None
     real_env: Any = None
     start_state: Any = None
     frames: np.ndarray | None = None
+    rewards: np.ndarray | None = None
+    terminated: np.ndarray | None = None
 
     @property
     def num_candidates(self) -> int:
@@ -53,16 +62,18 @@ class PlanResult:
     """What a planner returns: candidate sequences, one score each, and diagnostics.
 
     Attributes:
-        actions: (n, l, 7) float32 candidate action sequences.
-        scores: (n,) float64 reward of each candidate's final state (higher is better).
+        actions: (n, l, action_dim) float32 candidate action sequences.
+        scores: (n,) float64 score of each candidate (higher is better).
         frames: (n, l + 1, H, W, 3) uint8 rolled-out frames when asked for, else ``None``.
-        info: planner-specific diagnostics (e.g. timings).
+        info: planner diagnostics that are a function of the inputs (e.g. final infos).
+        timings: wall-clock seconds of the planner's parts (they differ between identical calls).
     """
 
     actions: np.ndarray
     scores: np.ndarray
     frames: np.ndarray | None = None
     info: dict = dataclasses.field(default_factory=dict)
+    timings: dict = dataclasses.field(default_factory=dict)
 
     @property
     def best_index(self) -> int:
@@ -70,20 +81,62 @@ class PlanResult:
         return int(np.argmax(self.scores))
 
 
+@dataclasses.dataclass
+class BatchStep:
+    """What one step of all ``n`` copies gives (copies that terminated earlier stay as they ended).
+
+    Attributes:
+        obs: the batched observations of every copy (finished copies repeat their last one).
+        rewards: (n,) this step's reward (0 for copies that had already terminated).
+        terminated: (n,) whether each copy's episode has ended (now or earlier).
+        infos: per-copy env ``info`` of its latest step, or ``None`` (imagined rollouts).
+    """
+
+    obs: Any
+    rewards: np.ndarray
+    terminated: np.ndarray
+    infos: list[dict] | None = None
+
+
+@runtime_checkable
+class RolloutBackend(Protocol):
+    """``n`` copies of the real env's current state, stepped together.
+
+    ``start`` must leave the real env as it found it, and ``stop`` (always called, also after
+    an error) must leave it exactly as it was before ``start``.
+    """
+
+    def start(self, real_env, obs, n: int) -> None:
+        """Starts ``n`` copies from the real env's current state (``obs`` is its observation)."""
+
+    def step(self, actions: np.ndarray) -> BatchStep:
+        """Steps every copy that has not terminated with its row of ``actions`` (n, action_dim)."""
+
+    def stop(self) -> None:
+        """Ends the rollouts; the real env is bit-identical to before ``start``."""
+
+    def rollout_context(self) -> dict:
+        """Fields for :class:`Rollouts` beyond the rolled-out data (``real_env``, ``start_state``)."""
+
+    def idle_actions(self, actions: np.ndarray) -> np.ndarray:
+        """What a finished copy records for the steps after its episode ended."""
+
+
 @runtime_checkable
 class Planner(Protocol):
     """The interface the SITCOM wrapper uses.
 
     ``plan`` must leave ``real_env`` exactly as it found it (bit-identical simulator state).
+    ``action`` is the caller's own proposal (one of the candidates), or ``None``.
     """
 
-    def plan(self, real_env, obs: dict, first_actions: np.ndarray, policy, horizon: int,
-             return_rollouts: bool = False) -> PlanResult: ...
+    def plan(self, real_env, obs, policy, horizon: int, *, num_candidates: int, temperature: float,
+             action: np.ndarray | None = None, return_rollouts: bool = False) -> PlanResult: ...
 
 
 @runtime_checkable
 class Reward(Protocol):
-    """Scores the final states of a batch of rollouts: ``score(rollouts) -> (n,)`` floats."""
+    """Scores a batch of rollouts: ``score(rollouts) -> (n,)`` floats."""
 
     def score(self, rollouts: Rollouts) -> np.ndarray: ...
 
@@ -104,6 +157,22 @@ def check_horizon(horizon) -> int:
     return int(horizon)
 
 
-def replicate_observation(obs: dict, n: int) -> dict:
+def check_count(name: str, value) -> int:
+    """An int >= 1 (numbers of candidates, iterations, ...)."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name} must be an int >= 1, got {value!r}.")
+    return int(value)
+
+
+def replicate_observation(obs, n: int):
     """A batch of ``n`` copies of one observation (arrays get a leading axis, texts a list)."""
+    if not isinstance(obs, dict):
+        return np.repeat(np.asarray(obs)[None], n, axis=0)
     return {k: [v] * n if isinstance(v, str) else np.repeat(np.asarray(v)[None], n, axis=0) for k, v in obs.items()}
+
+
+def observation_frames(obs_batch) -> np.ndarray | None:
+    """The (n, H, W, 3) images of a batch of observations, or ``None`` when they have none."""
+    if isinstance(obs_batch, dict) and "image" in obs_batch:
+        return np.asarray(obs_batch["image"])
+    return None

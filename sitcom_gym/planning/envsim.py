@@ -1,166 +1,167 @@
-"""EnvSim planning: roll candidates out in the task simulator itself.
+"""EnvSim: candidates rolled out in copies of the real simulator, kept as snapshots.
 
-Each candidate keeps its own simulator snapshot (``SimState``). A rollout step restores
-a candidate's snapshot, applies its action, and takes the new snapshot: the real env is
-never rebuilt and its history never replayed (the SITCOM authors' copy-by-replay is why
-their planning took 21-160 s). The policy runs once per rollout step on all ``n``
-candidates' observations stacked in one batch. The real state is restored at the end,
-so planning leaves the real env bit-identical.
+:class:`SimBackend` is the rollout backend: each candidate keeps its own simulator snapshot
+(:mod:`.snapshots`: the WidowX tasks, any Gymnasium ``MujocoEnv``, dm_control suite tasks
+through :class:`~sitcom_gym.envs.dmc.DMControlEnv`). A step restores a candidate's snapshot,
+applies its action and takes the new snapshot: the real env is never rebuilt and its history
+never replayed (the SITCOM authors' copy-by-replay is why their planning took 21-160 s).
+The real state is restored at the end, so planning leaves the real env bit-identical.
 
-With ``workers > 0`` the simulator steps run in a pool of worker processes, each holding
-its own copy of the env (built once from the env's constructor arguments); workers
-receive snapshots and actions, never a history.
+With ``workers > 0`` the simulator steps run in a pool of worker processes, each holding its
+own copy of the env (rebuilt once from the env's constructor arguments or Gymnasium spec);
+workers receive snapshots and actions, never a history.
+
+:class:`EnvSimPlanner` is Algorithm 1 (:mod:`.policy_guided`) on this backend.
 """
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
-from sitcom_gym.policies.protocol import check_actions, stack_observations
+from sitcom_gym.policies.protocol import stack_observations
 
-from .base import PlanResult, Rollouts, check_first_actions, check_horizon
+from .base import BatchStep
+from .policy_guided import PolicyGuidedPlanner
+from .snapshots import OwnSnapshots, snapshots_for
 
 
 def require_sim_state(env) -> None:
-    """Raises TypeError unless ``env`` can save and restore its simulator state."""
+    """Raises TypeError unless ``env`` has ``get_sim_state``/``set_sim_state``/``observation`` (WidowX)."""
     base = getattr(env, "unwrapped", env)
     missing = [m for m in ("get_sim_state", "set_sim_state", "observation") if not callable(getattr(base, m, None))]
     if missing:
-        raise TypeError(f"EnvSim planning needs an env with get_sim_state/set_sim_state/observation; "
+        raise TypeError(f"This needs an env with get_sim_state/set_sim_state/observation; "
                         f"{type(base).__name__} lacks {missing}.")
 
 
-def step_from_states(env, states: list, actions: np.ndarray) -> list[tuple]:
+def step_from_states(env, states: list, actions: np.ndarray, snapshots=None) -> list[tuple]:
     """From each snapshot, applies one action: ``[(state', obs, reward, terminated, info), ...]``.
 
     Leaves ``env`` in the last candidate's new state; callers restore what they need.
+    ``snapshots`` defaults to the env's own ``get_sim_state``/``set_sim_state``.
     """
+    snapshots = snapshots or OwnSnapshots()
     out = []
     for state, action in zip(states, actions):
-        env.set_sim_state(state)
+        snapshots.set(env, state)
         obs, reward, terminated, _, info = env.step(action)
-        out.append((env.get_sim_state(), obs, float(reward), bool(terminated), info))
+        out.append((snapshots.get(env), obs, float(reward), bool(terminated), info))
     return out
 
 
-def _env_spec(env) -> dict:
-    """Constructor arguments that rebuild an identical WidowX env in a worker process."""
-    return {"task": env.task.name, "domain": env.domain.name, "image_size": env.image_size,
-            "terminate_on_success": env.terminate_on_success}
+def _env_recipe(env) -> tuple:
+    """What rebuilds an identical env in a worker process.
+
+    Raises:
+        ValueError: the env cannot be rebuilt identically from its arguments.
+    """
+    from sitcom_gym.envs.base import WidowXEnv
+
+    if isinstance(env, WidowXEnv):
+        return ("widowx", {"task": env.task.name, "domain": env.domain.name, "image_size": env.image_size,
+                           "terminate_on_success": env.terminate_on_success})
+    from sitcom_gym.envs.dmc import DMControlEnv
+
+    if not isinstance(env, DMControlEnv) and getattr(env, "spec", None) is not None:
+        return ("gym", env.spec)
+    raise ValueError(f"workers > 0 needs an env that a worker process can rebuild identically (a WidowX task or a "
+                     f"Gymnasium-registered env); {type(env).__name__} is not one (dm_control tasks change their "
+                     f"model at each reset). Use workers=0.")
 
 
-_WORKER_ENV = None
+_WORKER = None  # (env, snapshots) of this worker process
 
 
-def _worker_init(spec: dict) -> None:
-    global _WORKER_ENV
-    from sitcom_gym.envs import WidowXEnv
+def _worker_init(recipe: tuple) -> None:
+    global _WORKER
+    kind, args = recipe
+    if kind == "widowx":
+        from sitcom_gym.envs import WidowXEnv
 
-    _WORKER_ENV = WidowXEnv(**spec)
+        env = WidowXEnv(**args)
+    else:
+        import gymnasium as gym
+
+        import sitcom_gym  # noqa: F401  (registers the project's ids)
+
+        env = gym.make(args).unwrapped
+    _WORKER = (env, snapshots_for(env))
 
 
 def _worker_step(states_and_actions) -> list[tuple]:
     states, actions = states_and_actions
-    return step_from_states(_WORKER_ENV, states, actions)
+    env, snapshots = _WORKER
+    return step_from_states(env, states, actions, snapshots)
 
 
-class EnvSimPlanner:
-    """Policy-guided rollouts in the real simulator via snapshots (Algorithm 1 with ``f_dyn`` = sim).
+class SimBackend:
+    """``n`` copies of the real simulator as snapshots (a :class:`~sitcom_gym.planning.base.RolloutBackend`).
 
     Args:
-        reward: a :class:`~sitcom_gym.planning.base.Reward`, or ``"task"`` (privileged task
-            reward, default) or ``"learned"`` (shipped image reward model).
-        workers: number of worker processes for the simulator steps (0: in-process).
+        workers: worker processes for the simulator steps (0: in-process).
     """
 
-    def __init__(self, reward="task", workers: int = 0):
-        from .rewards import make_reward
-
+    def __init__(self, workers: int = 0):
         if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 0:
             raise ValueError(f"workers must be an int >= 0, got {workers!r}.")
-        self.reward = make_reward(reward)
         self.workers = int(workers)
         self._pool = None
-        self._pool_spec = None
+        self._pool_recipe = None
+        self._env = None
 
-    def plan(self, real_env, obs: dict, first_actions: np.ndarray, policy, horizon: int,
-             return_rollouts: bool = False) -> PlanResult:
-        """Rolls every first action out ``horizon`` steps with the policy acting greedily.
+    def check(self, env) -> None:
+        """Raises a clear error now if ``env`` cannot be snapshotted (or rebuilt in workers)."""
+        base = getattr(env, "unwrapped", env)
+        snapshots_for(base)
+        if self.workers:
+            _env_recipe(base)
 
-        Args:
-            real_env: the (unwrapped) WidowX env; restored bit-identically before returning.
-            obs: the current real observation.
-            first_actions: (n, 7) first actions, one per candidate.
-            policy: a :class:`~sitcom_gym.policies.protocol.Policy`; ``sample(batch, 0.0)``
-                gives its greedy actions.
-            horizon: rollout length ``l`` (the first action counts as step 1).
-            return_rollouts: also return every rolled-out frame.
-        """
-        env = real_env.unwrapped
-        require_sim_state(env)
-        first_actions = check_first_actions(first_actions)
-        horizon = check_horizon(horizon)
-        n = len(first_actions)
-        start = env.get_sim_state()
-        t0 = time.perf_counter()
-        policy_time = 0.0
+    def start(self, real_env, obs, n: int) -> None:
+        env = getattr(real_env, "unwrapped", real_env)
+        self._snapshots = snapshots_for(env)
+        self._env, self._start = env, self._snapshots.get(env)
+        self._states, self._obs, self._infos = [self._start] * n, [obs] * n, [None] * n
+        self._done = np.zeros(n, bool)
 
-        actions = np.zeros((n, horizon, first_actions.shape[1]), np.float32)
-        states = [start] * n
-        final_obs, final_infos = [obs] * n, [None] * n
-        done = np.zeros(n, bool)
-        frames = None
-        if return_rollouts:
-            frames = np.repeat(np.asarray(obs["image"])[None, None], n, axis=0).repeat(horizon + 1, axis=1)
-        step_actions = first_actions
-        try:
-            for t in range(horizon):
-                live = np.flatnonzero(~done)
-                actions[live, t] = step_actions[live]
-                actions[done, t] = _hold(actions[done, t - 1]) if t > 0 else 0.0
-                results = self._step(env, [states[i] for i in live], step_actions[live])
-                for i, (state, o, _, terminated, info) in zip(live, results):
-                    states[i], final_obs[i], final_infos[i] = state, o, info
-                    done[i] = terminated
-                    if frames is not None:
-                        frames[i, t + 1:] = o["image"]
-                if t + 1 < horizon and not done.all():
-                    p0 = time.perf_counter()
-                    greedy = policy.sample(stack_observations(final_obs), temperature=0.0)
-                    policy_time += time.perf_counter() - p0
-                    step_actions = check_actions(greedy, (n, first_actions.shape[1]), type(policy).__name__)
-        finally:
-            env.set_sim_state(start)
+    def step(self, actions: np.ndarray) -> BatchStep:
+        live = np.flatnonzero(~self._done)
+        rewards = np.zeros(len(self._done))
+        for i, (state, obs, reward, terminated, info) in zip(live, self._step([self._states[i] for i in live],
+                                                                               actions[live])):
+            self._states[i], self._obs[i], self._infos[i] = state, obs, info
+            rewards[i], self._done[i] = reward, terminated
+        return BatchStep(stack_observations(self._obs), rewards, self._done.copy(), list(self._infos))
 
-        rollouts = Rollouts(initial_obs=obs, actions=actions, final_obs=stack_observations(final_obs),
-                            final_infos=final_infos, real_env=env, start_state=start, frames=frames)
-        scores = np.asarray(self.reward.score(rollouts), dtype=np.float64)
-        env.set_sim_state(start)  # a replaying reward may have moved the sim
-        info = {"rollout_time": time.perf_counter() - t0, "policy_time": policy_time,
-                "terminated_early": done.copy(), "final_infos": final_infos}
-        return PlanResult(actions=actions, scores=scores, frames=frames, info=info)
+    def stop(self) -> None:
+        """Restores the real env's state from :meth:`start` (safe to call again)."""
+        if self._env is not None:
+            self._snapshots.set(self._env, self._start)
 
-    def _step(self, env, states, actions):
-        if self.workers == 0 or len(states) == 1:
-            return step_from_states(env, states, actions)
-        pool = self._get_pool(env)
+    def rollout_context(self) -> dict:
+        return {"real_env": self._env, "start_state": self._start}
+
+    def idle_actions(self, actions: np.ndarray) -> np.ndarray:
+        return self._snapshots.idle_actions(self._env, actions)
+
+    def _step(self, states, actions):
+        if self.workers == 0 or len(states) <= 1:
+            return step_from_states(self._env, states, actions, self._snapshots)
+        pool = self._get_pool(self._env)
         chunks = [c for c in np.array_split(np.arange(len(states)), self.workers) if len(c)]
         parts = pool.map(_worker_step, [([states[i] for i in c], actions[c]) for c in chunks])
         return [r for part in parts for r in part]
 
     def _get_pool(self, env):
-        spec = _env_spec(env)
-        if self._pool is None or spec != self._pool_spec:
+        recipe = _env_recipe(env)
+        if self._pool is None or recipe != self._pool_recipe:
             import multiprocessing as mp
             from concurrent.futures import ProcessPoolExecutor
 
             self.close()
             # spawn: forking a process that holds a GL context is unsafe.
             self._pool = ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn"),
-                                             initializer=_worker_init, initargs=(spec,))
-            self._pool_spec = spec
+                                             initializer=_worker_init, initargs=(recipe,))
+            self._pool_recipe = recipe
         return self._pool
 
     def close(self) -> None:
@@ -176,8 +177,19 @@ class EnvSimPlanner:
             pass
 
 
-def _hold(actions: np.ndarray) -> np.ndarray:
-    """'Stay put' actions after a candidate's episode ended: no motion, same gripper command."""
-    held = np.zeros_like(actions)
-    held[..., 6] = actions[..., 6]
-    return held
+class EnvSimPlanner(PolicyGuidedPlanner):
+    """SITCOM-EnvSim: Algorithm 1 with rollouts in simulator snapshots.
+
+    Args:
+        reward: a :class:`~sitcom_gym.planning.base.Reward`, or ``"task"`` (privileged task
+            reward, default), ``"env"`` (the env's own reward summed over the rollout) or
+            ``"learned"`` (shipped image reward model).
+        workers: number of worker processes for the simulator steps (0: in-process).
+    """
+
+    def __init__(self, reward="task", workers: int = 0):
+        super().__init__(SimBackend(workers), reward)
+
+    @property
+    def workers(self) -> int:
+        return self.backend.workers

@@ -8,6 +8,9 @@
   :class:`TaskReward`. This is how the SITCOM paper reports its world-model numbers.
 - :class:`LearnedReward`: an image + instruction reward model (``trainers/reward_model.py``),
   so planning needs no simulator at all, as on a real robot.
+- :class:`EnvReward`: the env's own reward summed (optionally discounted) over each rollout,
+  for envs without task reward terms (Gymnasium's MuJoCo envs, dm_control tasks). A candidate
+  whose episode terminated earns nothing after its last step.
 """
 
 from __future__ import annotations
@@ -95,11 +98,32 @@ class LearnedReward:
         return self.model.predict(images, instructions)
 
 
-REWARDS = {"task": TaskReward, "oracle": OracleReward, "learned": LearnedReward}
+class EnvReward:
+    """The env's own per-step rewards of each rollout, summed with discount ``discount``.
+
+    Args:
+        discount: weight ``discount ** t`` of the reward of step ``t`` (0-based), in (0, 1].
+    """
+
+    def __init__(self, discount: float = 1.0):
+        if isinstance(discount, bool) or not isinstance(discount, (int, float, np.number)) \
+                or not 0 < discount <= 1:
+            raise ValueError(f"discount must be a number in (0, 1], got {discount!r}.")
+        self.discount = float(discount)
+
+    def score(self, rollouts: Rollouts) -> np.ndarray:
+        if rollouts.rewards is None:
+            raise ValueError("EnvReward needs the rollouts' per-step rewards; this backend gives none "
+                             "(a WorldModelEnv without a reward_fn).")
+        rewards = np.asarray(rollouts.rewards, dtype=np.float64)
+        return rewards @ self.discount ** np.arange(rewards.shape[1])
+
+
+REWARDS = {"task": TaskReward, "oracle": OracleReward, "learned": LearnedReward, "env": EnvReward}
 
 
 def make_reward(reward) -> Reward:
-    """A reward object from a name (``"task"``, ``"oracle"``, ``"learned"``) or an object with ``score``.
+    """A reward object from a name (``"task"``, ``"oracle"``, ``"learned"``, ``"env"``) or an object with ``score``.
 
     Raises:
         ValueError: unknown name.

@@ -27,9 +27,18 @@ CHECKPOINT_DIR = Path(__file__).resolve().parent.parent / "checkpoints"
 SHIPPED = {"base": "vla_base.pt", "sft": "vla_sft.pt"}
 
 
-def _unbatch(obs_batch: dict, i: int) -> dict:
-    """Observation ``i`` of a batch."""
+def _unbatch(obs_batch, i: int):
+    """Observation ``i`` of a batch (a dict of batches or one array)."""
+    if not isinstance(obs_batch, dict):
+        return np.asarray(obs_batch)[i]
     return {k: (v[i] if isinstance(v, list) else np.asarray(v)[i]) for k, v in obs_batch.items()}
+
+
+def _batch_of_one(obs):
+    """A batch holding one observation."""
+    if not isinstance(obs, dict):
+        return np.asarray(obs)[None]
+    return {k: ([v] if isinstance(v, str) else np.asarray(v)[None]) for k, v in obs.items()}
 
 
 def _check_temperature(temperature) -> float:
@@ -39,55 +48,63 @@ def _check_temperature(temperature) -> float:
     return float(temperature)
 
 
-def _action_bounds(low, high):
+def _action_bounds(low, high, dim: int):
     if low is None and high is None:
         return None, None
-    low = np.broadcast_to(np.asarray(low, np.float32), (ACTION_DIM,)).copy()
-    high = np.broadcast_to(np.asarray(high, np.float32), (ACTION_DIM,)).copy()
+    low = np.broadcast_to(np.asarray(low, np.float32), (dim,)).copy()
+    high = np.broadcast_to(np.asarray(high, np.float32), (dim,)).copy()
     if np.any(high < low):
         raise ValueError(f"action bounds need high >= low, got {low.tolist()} / {high.tolist()}.")
     return low, high
 
 
 class CallablePolicy:
-    """Any function ``obs -> (7,) action`` as a Policy.
+    """Any function ``obs -> action`` as a Policy.
 
     ``sample`` adds Gaussian noise of std ``noise_std * temperature`` around the function's
     action, so temperature 0 gives the function's action for every candidate.
 
     Args:
-        fn: the policy function (one observation dict -> action).
-        noise_std: std of the candidate noise at temperature 1; scalar or per dimension (7,).
+        fn: the policy function (one observation -> action).
+        noise_std: std of the candidate noise at temperature 1; scalar or per dimension.
         action_low, action_high: clip noisy actions into these bounds (e.g. the env's).
+        action_dim: size of an action (default: from the bounds or a per-dimension
+            ``noise_std``, else the WidowX 7).
         reset_fn: called by ``reset`` (for stateful functions such as a scripted expert).
         seed: seed of the noise generator.
         name: how errors refer to this policy.
     """
 
     def __init__(self, fn: Callable[[dict], np.ndarray], noise_std=0.0, action_low=None, action_high=None,
-                 reset_fn: Callable[[], None] | None = None, seed: int | None = None, name: str | None = None):
+                 reset_fn: Callable[[], None] | None = None, seed: int | None = None, name: str | None = None,
+                 action_dim: int | None = None):
         if not callable(fn):
             raise TypeError(f"CallablePolicy needs a callable, got {type(fn).__name__}.")
-        std = np.broadcast_to(np.asarray(noise_std, dtype=np.float32), (ACTION_DIM,)).copy()
+        if action_dim is None:
+            sized = [np.size(v) for v in (action_low, action_high, noise_std) if v is not None and np.size(v) > 1]
+            action_dim = sized[0] if sized else ACTION_DIM
+        self.action_dim = int(action_dim)
+        std = np.broadcast_to(np.asarray(noise_std, dtype=np.float32), (self.action_dim,)).copy()
         if not (np.all(np.isfinite(std)) and np.all(std >= 0)):
             raise ValueError(f"noise_std must be finite and >= 0, got {noise_std!r}.")
         self.fn, self.noise_std, self.reset_fn = fn, std, reset_fn
-        self.action_low, self.action_high = _action_bounds(action_low, action_high)
+        self.action_low, self.action_high = _action_bounds(action_low, action_high, self.action_dim)
         self.rng = np.random.default_rng(seed)
         self.name = name or getattr(fn, "__name__", type(fn).__name__)
 
-    def act(self, obs: dict) -> np.ndarray:
-        return check_actions(self.fn(obs), (ACTION_DIM,), self.name)
+    def act(self, obs) -> np.ndarray:
+        return check_actions(self.fn(obs), (self.action_dim,), self.name)
 
-    def sample(self, obs_batch: dict, temperature: float = 1.0) -> np.ndarray:
+    def sample(self, obs_batch, temperature: float = 1.0) -> np.ndarray:
         temperature = _check_temperature(temperature)
         n = batch_size(obs_batch)
-        actions = np.stack([self.act(_unbatch(obs_batch, i)) for i in range(n)]) if n else np.zeros((0, ACTION_DIM))
+        actions = np.stack([self.act(_unbatch(obs_batch, i)) for i in range(n)]) if n else \
+            np.zeros((0, self.action_dim))
         if temperature > 0 and np.any(self.noise_std > 0):
             actions = actions + self.rng.normal(size=actions.shape) * self.noise_std * temperature
         if self.action_low is not None:
             actions = np.clip(actions, self.action_low, self.action_high)
-        return check_actions(actions, (n, ACTION_DIM), self.name)
+        return check_actions(actions, (n, self.action_dim), self.name)
 
     def reset(self) -> None:
         if self.reset_fn is not None:
@@ -107,26 +124,31 @@ class SB3Policy:
         obs_transform: maps a batch of env observations (dict with a leading batch axis)
             to what the model takes, e.g. ``lambda o: o["state"]``.
         name: how errors refer to this policy.
+        action_dim: size of an action (default: from the model's ``action_space``, else 7).
     """
 
-    def __init__(self, model, obs_transform: Callable[[dict], object] | None = None, name: str | None = None):
+    def __init__(self, model, obs_transform: Callable[[dict], object] | None = None, name: str | None = None,
+                 action_dim: int | None = None):
         if not callable(getattr(model, "predict", None)):
             raise TypeError(f"SB3Policy needs a model with a predict method, got {type(model).__name__}.")
         self.model, self.obs_transform = model, obs_transform
         self.name = name or f"sb3-{type(model).__name__}"
+        if action_dim is None:
+            shape = getattr(getattr(model, "action_space", None), "shape", None)
+            action_dim = int(np.prod(shape)) if shape else ACTION_DIM
+        self.action_dim = int(action_dim)
 
-    def _predict(self, obs_batch: dict, deterministic: bool) -> np.ndarray:
-        n = batch_size(obs_batch)
+    def _predict(self, obs_batch, deterministic: bool) -> np.ndarray:
+        n, dim = batch_size(obs_batch), self.action_dim
         model_obs = self.obs_transform(obs_batch) if self.obs_transform is not None else obs_batch
         actions, _ = self.model.predict(model_obs, deterministic=deterministic)
-        return check_actions(np.asarray(actions).reshape(n, -1) if np.size(actions) == n * ACTION_DIM else actions,
-                             (n, ACTION_DIM), self.name)
+        return check_actions(np.asarray(actions).reshape(n, -1) if np.size(actions) == n * dim else actions,
+                             (n, dim), self.name)
 
-    def act(self, obs: dict) -> np.ndarray:
-        batch = {k: ([v] if isinstance(v, str) else np.asarray(v)[None]) for k, v in obs.items()}
-        return self._predict(batch, deterministic=True)[0]
+    def act(self, obs) -> np.ndarray:
+        return self._predict(_batch_of_one(obs), deterministic=True)[0]
 
-    def sample(self, obs_batch: dict, temperature: float = 1.0) -> np.ndarray:
+    def sample(self, obs_batch, temperature: float = 1.0) -> np.ndarray:
         return self._predict(obs_batch, deterministic=_check_temperature(temperature) == 0)
 
     def reset(self) -> None:

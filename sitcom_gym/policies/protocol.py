@@ -1,8 +1,9 @@
 """The one policy interface every planner uses.
 
-A policy proposes actions for observations of the WidowX envs (dicts with ``image``,
-``instruction`` and ``state``). Planners call ``sample`` once per rollout step with all
-candidates stacked in one batch, so a policy should vectorise over the batch.
+A policy proposes actions for observations of an env: the WidowX envs' dicts with ``image``,
+``instruction`` and ``state``, or plain arrays (Gymnasium's MuJoCo envs, dm_control tasks).
+Planners call ``sample`` once per rollout step with all candidates stacked in one batch,
+so a policy should vectorise over the batch.
 """
 
 from __future__ import annotations
@@ -28,10 +29,16 @@ class Policy(Protocol):
     def reset(self) -> None: ...
 
 
-def stack_observations(observations: Sequence[dict]) -> dict:
-    """Stacks single observations into a batch: arrays gain a leading axis, texts become a list."""
+def stack_observations(observations: Sequence):
+    """Stacks single observations into a batch: arrays gain a leading axis, texts become a list.
+
+    Dict observations give a dict of batches; array observations (e.g. Gymnasium's MuJoCo
+    envs) give one array.
+    """
     if not observations:
         raise ValueError("stack_observations needs at least one observation.")
+    if not isinstance(observations[0], dict):
+        return np.stack([np.asarray(o) for o in observations])
     batch = {}
     for key in observations[0]:
         values = [o[key] for o in observations]
@@ -39,8 +46,10 @@ def stack_observations(observations: Sequence[dict]) -> dict:
     return batch
 
 
-def batch_size(obs_batch: dict) -> int:
-    """Number of observations in a batch (from its first array entry)."""
+def batch_size(obs_batch) -> int:
+    """Number of observations in a batch (from its first array entry, or the array itself)."""
+    if not isinstance(obs_batch, dict):
+        return int(np.asarray(obs_batch).shape[0])
     for value in obs_batch.values():
         if not isinstance(value, (str, list)):
             return int(np.asarray(value).shape[0])

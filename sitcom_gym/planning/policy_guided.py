@@ -1,0 +1,153 @@
+"""Algorithm 1 of the SITCOM paper, once, over any rollout backend.
+
+At each decision the policy proposes ``n`` first actions at a sampling temperature (the
+caller's own action, if any, is one of them); every candidate is rolled out ``horizon``
+steps in ``n`` copies of the real state with the policy acting greedily (one batched
+policy call per step); a reward scores the rollouts; the wrapper executes the best.
+Where the copies live is the backend's business: simulator snapshots
+(:class:`~sitcom_gym.planning.envsim.SimBackend`) or the learned world model
+(:class:`~sitcom_gym.planning.imagined.WorldModelBackend`).
+
+:func:`roll_out` is the shared inner loop: CEM/MPPI (:mod:`.trajopt`) call it with
+open-loop action sequences instead of the policy.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Callable
+
+import numpy as np
+
+from sitcom_gym.policies.protocol import check_actions
+
+from .base import PlanResult, Rollouts, check_count, check_first_actions, check_horizon, observation_frames, \
+    replicate_observation
+
+
+def roll_out(backend, real_env, obs, first_actions: np.ndarray, horizon: int,
+             next_actions: Callable[[int, object], np.ndarray], record_frames: bool = False) -> Rollouts:
+    """Rolls ``n`` candidates out ``horizon`` steps from the real state; the real env is restored.
+
+    Args:
+        backend: a :class:`~sitcom_gym.planning.base.RolloutBackend`.
+        real_env: the unwrapped real env.
+        obs: its current observation.
+        first_actions: (n, action_dim) actions of step 1.
+        horizon: rollout length ``l``.
+        next_actions: ``next_actions(t, batch_obs) -> (n, action_dim)``, the actions of step
+            ``t + 1`` (t = 1 .. l - 1) given the batched observations after step ``t``.
+        record_frames: keep every rolled-out frame (observations with an ``image``).
+
+    Returns:
+        The :class:`Rollouts`; a candidate whose episode ended records
+        ``backend.idle_actions`` for its remaining steps and earns no more reward
+        (``rewards`` is ``None`` when the backend gives none).
+    """
+    n, dim = first_actions.shape
+    actions = np.zeros((n, horizon, dim), np.float32)
+    rewards = np.zeros((n, horizon))
+    done = np.zeros(n, bool)
+    start_frames = observation_frames(replicate_observation(obs, 1)) if record_frames else None
+    frames = None if start_frames is None else np.repeat(start_frames[:, None], n, 0).repeat(horizon + 1, 1)
+    step_actions = first_actions
+    backend.start(real_env, obs, n)
+    try:
+        for t in range(horizon):
+            actions[~done, t] = step_actions[~done]
+            if done.any():
+                actions[done, t] = backend.idle_actions(actions[done, t - 1])
+            out = backend.step(actions[:, t])
+            if out.rewards is None:  # a backend without rewards (a world model with no reward_fn)
+                rewards = None
+            elif rewards is not None:
+                rewards[:, t] = out.rewards
+            done = np.asarray(out.terminated, bool)
+            if frames is not None:
+                frames[:, t + 1] = observation_frames(out.obs)
+            if t + 1 < horizon and not done.all():
+                step_actions = next_actions(t + 1, out.obs)
+    finally:
+        backend.stop()
+    return Rollouts(initial_obs=obs, actions=actions, final_obs=out.obs, final_infos=out.infos, frames=frames,
+                    rewards=rewards, terminated=done, **backend.rollout_context())
+
+
+def propose_first_actions(policy, obs, num_candidates: int, temperature: float, action_dim: int,
+                          action=None) -> np.ndarray:
+    """The caller's action (if any) plus policy samples at ``temperature``: (n, action_dim) float32."""
+    proposals = [] if action is None else [np.asarray(action, np.float32).reshape(1, action_dim)]
+    k = num_candidates - len(proposals)
+    if k > 0:
+        sampled = policy.sample(replicate_observation(obs, k), temperature=temperature)
+        proposals.append(check_actions(sampled, (k, action_dim), type(policy).__name__))
+    return np.concatenate(proposals).astype(np.float32)
+
+
+class PolicyGuidedPlanner:
+    """Algorithm 1: policy-proposed candidates, greedy policy rollouts, scored by a reward.
+
+    Args:
+        backend: where candidates are rolled out (a :class:`~sitcom_gym.planning.base.RolloutBackend`).
+        reward: a :class:`~sitcom_gym.planning.base.Reward` or a registered name
+            (:func:`~sitcom_gym.planning.rewards.make_reward`).
+    """
+
+    def __init__(self, backend, reward):
+        from .rewards import make_reward
+
+        self.backend = backend
+        self.reward = make_reward(reward)
+
+    def plan(self, real_env, obs, policy, horizon: int, *, num_candidates: int, temperature: float,
+             action=None, return_rollouts: bool = False) -> PlanResult:
+        """Proposes ``num_candidates`` first actions, rolls each out ``horizon`` steps and scores them.
+
+        Args:
+            real_env: the unwrapped real env; left bit-identical.
+            obs: its current observation.
+            policy: a :class:`~sitcom_gym.policies.protocol.Policy`; ``sample(batch, 0.0)`` is greedy.
+            horizon: rollout length ``l`` (the first action counts as step 1).
+            num_candidates: ``n``.
+            temperature: sampling temperature of the first actions.
+            action: the caller's own first action (one of the ``n``), or ``None``.
+            return_rollouts: also return every rolled-out frame.
+        """
+        dim = int(np.prod(real_env.action_space.shape))
+        first = propose_first_actions(policy, obs, check_count("num_candidates", num_candidates), temperature, dim,
+                                      action)
+        return self.plan_first_actions(real_env, obs, first, policy, horizon, return_rollouts)
+
+    def plan_first_actions(self, real_env, obs, first_actions, policy, horizon: int,
+                           return_rollouts: bool = False) -> PlanResult:
+        """Algorithm 1 from given first actions (n, action_dim): e.g. the same ones for two backends."""
+        horizon = check_horizon(horizon)
+        first = check_first_actions(first_actions, int(np.prod(real_env.action_space.shape)))
+        n, dim = first.shape
+        policy_time = 0.0
+
+        def greedy(t, batch):
+            nonlocal policy_time
+            p0 = time.perf_counter()
+            out = policy.sample(batch, temperature=0.0)
+            policy_time += time.perf_counter() - p0
+            return check_actions(out, (n, dim), type(policy).__name__)
+
+        t0 = time.perf_counter()
+        rollouts = roll_out(self.backend, real_env, obs, first, horizon, greedy, record_frames=return_rollouts)
+        t1 = time.perf_counter()
+        try:
+            scores = np.asarray(self.reward.score(rollouts), dtype=np.float64)
+        finally:
+            self.backend.stop()  # a reward that replays in the simulator may have moved it
+        info = {"terminated": rollouts.terminated}
+        if rollouts.final_infos is not None:
+            info["final_infos"] = rollouts.final_infos
+        timings = {"rollout": t1 - t0, "policy": policy_time, "score": time.perf_counter() - t1}
+        return PlanResult(actions=rollouts.actions, scores=scores, frames=rollouts.frames, info=info, timings=timings)
+
+    def close(self) -> None:
+        """Releases the backend's resources (EnvSim's worker pool)."""
+        close = getattr(self.backend, "close", None)
+        if callable(close):
+            close()
