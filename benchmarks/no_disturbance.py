@@ -1,20 +1,24 @@
-"""Planning never disturbs the real world: randomized trials of the SITCOM wrapper.
+"""Planning never disturbs the real world: randomized trials of the SITCOM wrapper, every backend.
 
-Each trial draws a task, a reset seed, ``n``, the horizon ``l``, a planner kind
-(EnvSim in-process, EnvSim with 2 worker processes, the world-model planner with oracle
-scoring (which replays candidates in the real simulator), torchrl CEM or MPPI on the world
-model) and an execute mode (``"plan"`` or ``k``), runs a few SITCOM steps from a random
+Each trial draws a planner kind, an env of that kind's family, a reset seed, ``n``, the
+horizon ``l``, an execute mode (``"plan"`` or ``k``), runs a few SITCOM steps from a random
 point of an episode, and checks:
 
-1. planning: the real env's full simulator state (``SimState``: MuJoCo state, task
-   counters, RNG) right after ``plan`` returns, i.e. just before execution, is bit-identical
-   to its state before planning, and so is the rendered observation;
+1. planning: the real env's full simulator snapshot right after ``plan`` returns, i.e. just
+   before execution, is bit-identical to its snapshot before planning (WidowX: ``SimState``,
+   MuJoCo state, task counters, RNG, and the rendered observation; Gymnasium MuJoCo envs:
+   MuJoCo state, derived quantities, the env's attributes and RNG; dm_control: physics, step
+   counter, task RNG);
 2. replay: replaying every executed action on a fresh env reset with the same seed gives
-   exactly the wrapper's returned observation (image and state arrays), rewards, flags
-   and simulator state.
+   exactly the wrapper's returned observation, rewards, flags and simulator snapshot.
 
-A trial "differs" when either check fails anywhere in it. The world models are small and
-randomly initialised: planning quality is irrelevant here, only what planning touches.
+Planner kinds (backend x algorithm): WidowX tasks with Algorithm 1 on simulator snapshots
+(in-process, 2 worker processes), on the world model with oracle scoring (which replays
+candidates in the real simulator), CEM/MPPI on the world model and on the simulator;
+Gymnasium MuJoCo envs (Reacher-v5, Hopper-v5) with Algorithm 1 on snapshots (in-process,
+2 workers) and CEM; dm_control tasks (reacher-easy, cartpole-swingup) with Algorithm 1 and
+MPPI. The world models are small and randomly initialised: planning quality is irrelevant
+here, only what planning touches.
 
     python benchmarks/no_disturbance.py [--trials 1000] [--seed 0]
 """
@@ -29,7 +33,13 @@ import numpy as np
 
 TASK_IDS = ("WidowX-PutCarrotOnPlate-v0", "WidowX-PutSpoonOnTowel-v0", "WidowX-StackGreenOnYellow-v0",
             "WidowX-PutEggplantInBasket-v0")
-PLANNERS = ("envsim", "envsim_workers", "world_model", "cem", "mppi")
+FAMILIES = {"widowx": TASK_IDS, "gym": ("Reacher-v5", "Hopper-v5"),
+            "dmc": ("DMC-reacher-easy-v0", "DMC-cartpole-swingup-v0")}
+# kind -> (env family, probability of being drawn)
+PLANNERS = {"envsim": ("widowx", 0.25), "envsim_workers": ("widowx", 0.08), "world_model": ("widowx", 0.2),
+            "cem_wm": ("widowx", 0.05), "mppi_wm": ("widowx", 0.05), "cem_sim": ("widowx", 0.05),
+            "mppi_sim": ("widowx", 0.04), "gym_envsim": ("gym", 0.09), "gym_envsim_workers": ("gym", 0.03),
+            "gym_cem": ("gym", 0.04), "dmc_envsim": ("dmc", 0.08), "dmc_mppi": ("dmc", 0.04)}
 IMAGE_SIZE = 32
 
 
@@ -63,26 +73,72 @@ class NoisyReach:
         self.rng = np.random.default_rng(seed)
 
 
+class NoisyLinear:
+    """A small Policy for array observations: ``tanh(W obs)`` scaled to the bounds; samples add seeded noise."""
+
+    def __init__(self, obs_dim: int, low, high, seed: int):
+        self.low, self.high = np.asarray(low, np.float32), np.asarray(high, np.float32)
+        self.weights = np.random.default_rng(seed).normal(0, 0.3, (len(self.low), obs_dim))
+        self.rng = np.random.default_rng(seed)
+
+    def _greedy(self, obs):
+        scale = (self.high - self.low) / 2
+        return (np.tanh(np.asarray(obs, np.float64) @ self.weights.T) * scale + (self.high + self.low) / 2
+                ).astype(np.float32)
+
+    def act(self, obs):
+        return self._greedy(np.asarray(obs)[None])[0]
+
+    def sample(self, obs_batch, temperature=1.0):
+        out = self._greedy(obs_batch)
+        if temperature > 0:
+            out += self.rng.normal(0, 0.1 * temperature, out.shape).astype(np.float32) * (self.high - self.low) / 2
+        return np.clip(out, self.low, self.high)
+
+    def reset(self):
+        pass
+
+    def seed(self, seed):
+        self.rng = np.random.default_rng(seed)
+
+
+def snapshot(env):
+    from sitcom_gym.planning.snapshots import snapshots_for
+
+    base = env.unwrapped
+    return snapshots_for(base).get(base)
+
+
 class WatchedPlanner:
     """Wraps a planner; records whether the real env was left bit-identical by each ``plan``."""
 
     def __init__(self, inner):
         self.inner = inner
-        self.needs_first_actions = getattr(inner, "needs_first_actions", True)
+        if callable(getattr(inner, "seed", None)):
+            self.seed = inner.seed
         self.violations: list[str] = []
         self.calls = 0
 
-    def plan(self, real_env, obs, first_actions, policy, horizon, return_rollouts=False):
+    def plan(self, real_env, obs, policy, horizon, **kwargs):
         env = real_env.unwrapped
-        before = env.get_sim_state()
-        image_before = env.observation()["image"]
-        result = self.inner.plan(real_env, obs, first_actions, policy, horizon, return_rollouts=return_rollouts)
+        before = snapshot(env)
+        rendered = callable(getattr(env, "observation", None))  # WidowX: the camera image too
+        image_before = env.observation()["image"] if rendered else None
+        result = self.inner.plan(real_env, obs, policy, horizon, **kwargs)
         self.calls += 1
-        if not env.get_sim_state().equals(before):
+        if not snapshot(env).equals(before):
             self.violations.append(f"plan call {self.calls}: sim state changed")
-        elif not np.array_equal(env.observation()["image"], image_before):
+        elif rendered and not np.array_equal(env.observation()["image"], image_before):
             self.violations.append(f"plan call {self.calls}: rendered observation changed")
         return result
+
+
+class StayNear:
+    """A toy reward on imagined final states: stay near a point (for CEM/MPPI on the world model)."""
+
+    def score(self, rollouts):
+        state = np.asarray(rollouts.final_obs["state"])
+        return -np.linalg.norm(state[:, :3] - np.array([0.3, 0.0, 0.1]), axis=1)
 
 
 class Planners:
@@ -108,25 +164,26 @@ class Planners:
         return self._model
 
     def get(self, kind: str, env):
-        from sitcom_gym.planning.envsim import EnvSimPlanner
-        from sitcom_gym.planning.imagined import TorchRLPlanner, WorldModelPlanner, make_world_model_env
+        from sitcom_gym.planning.envsim import EnvSimPlanner, SimBackend
+        from sitcom_gym.planning.imagined import WorldModelBackend, WorldModelPlanner, make_world_model_env
+        from sitcom_gym.planning.rewards import EnvReward
+        from sitcom_gym.planning.trajopt import SamplingPlanner
 
-        if kind == "envsim":
-            return EnvSimPlanner(reward="task")
-        if kind == "envsim_workers":
-            key = (kind, env.unwrapped.task.name)
+        if kind in ("envsim", "gym_envsim", "dmc_envsim"):
+            return EnvSimPlanner(reward="task" if kind == "envsim" else "env")
+        if kind in ("envsim_workers", "gym_envsim_workers"):
+            key = (kind, env.spec.id)
             if key not in self._cache:
-                self._cache[key] = EnvSimPlanner(reward="task", workers=2)
+                self._cache[key] = EnvSimPlanner(reward="task" if kind == "envsim_workers" else "env", workers=2)
             return self._cache[key]
         if kind == "world_model":
             return WorldModelPlanner.for_env(env, world_model=self.model(), reward="oracle")
-        import torch
-
-        def reward_fn(pixels, state, action):  # imagined reward: stay near a point
-            return -torch.linalg.norm(state[:, :3] - torch.tensor([0.3, 0.0, 0.1]), dim=-1)
-
-        wm = make_world_model_env(env, self.model(), reward_fn=reward_fn)
-        return TorchRLPlanner(wm, method=kind, optim_steps=2, num_candidates=8, top_k=2)
+        method = kind.split("_")[-1] if kind.startswith(("gym_", "dmc_")) else kind.split("_")[0]
+        if kind.endswith("_wm"):
+            backend, reward = WorldModelBackend(make_world_model_env(env, self.model())), StayNear()
+        else:
+            backend, reward = SimBackend(), ("task" if kind.endswith("_sim") else EnvReward(discount=0.95))
+        return SamplingPlanner(backend, reward, method=method, iterations=2, elites=2)
 
     def close(self):
         for planner in self._cache.values():
@@ -136,8 +193,9 @@ class Planners:
 def draw_trial(rng) -> dict:
     horizon = int(rng.integers(1, 7))
     execute = "plan" if rng.random() < 0.5 else int(rng.integers(1, horizon + 1))
-    kind = str(rng.choice(PLANNERS, p=[0.4, 0.1, 0.3, 0.1, 0.1]))
-    return {"env_id": str(rng.choice(TASK_IDS)), "seed": int(rng.integers(0, 2**31 - 1)),
+    kinds = list(PLANNERS)
+    kind = str(rng.choice(kinds, p=[PLANNERS[k][1] for k in kinds]))
+    return {"env_id": str(rng.choice(FAMILIES[PLANNERS[kind][0]])), "seed": int(rng.integers(0, 2**31 - 1)),
             "n": int(rng.integers(1, 7)), "horizon": horizon, "execute": execute, "planner": kind,
             "warmup_steps": int(rng.integers(0, 12)), "sitcom_steps": int(rng.integers(1, 4)),
             "temperature": float(rng.choice([0.0, 0.5, 1.0, 2.0])),
@@ -145,51 +203,76 @@ def draw_trial(rng) -> dict:
             "own_action": bool(rng.random() < 0.3)}
 
 
-def run_trial(trial: dict, planners: Planners) -> list[str]:
-    """Runs one trial; returns the differences found (empty: none)."""
+def make_env(env_id: str):
     import gymnasium as gym
 
-    import sitcom_gym  # noqa: F401
+    import sitcom_gym  # noqa: F401  (registers the ids)
+
+    return gym.make(env_id, image_size=IMAGE_SIZE) if env_id.startswith("WidowX-") else gym.make(env_id)
+
+
+def make_policy(trial: dict, env):
+    if trial["env_id"].startswith("WidowX-"):
+        return NoisyReach(trial["goal"], seed=trial["seed"])
+    space = env.action_space
+    return NoisyLinear(env.observation_space.shape[0], space.low, space.high, seed=trial["seed"])
+
+
+def _same_obs(a, b) -> bool:
+    if isinstance(a, dict):
+        return all(np.array_equal(a[k], b[k]) for k in ("image", "state"))
+    return np.array_equal(a, b)
+
+
+def run_trial(trial: dict, planners: Planners) -> list[str]:
+    """Runs one trial; returns the differences found (empty: none)."""
     from sitcom_gym.wrapper import SITCOM
 
-    env = gym.make(trial["env_id"], image_size=IMAGE_SIZE)
-    policy = NoisyReach(trial["goal"], seed=trial["seed"])
+    env = make_env(trial["env_id"])
+    policy = make_policy(trial, env)
     watched = WatchedPlanner(planners.get(trial["planner"], env))
     wrapped = SITCOM(env, policy, planner=watched, num_candidates=trial["n"], horizon=trial["horizon"],
                      temperature=trial["temperature"], execute=trial["execute"])
     obs, _ = wrapped.reset(seed=trial["seed"])
-    executed, rewards = [], []
+    executed, rewards, ended = [], [], False
     for _ in range(trial["warmup_steps"]):  # start planning from a random point of the episode
         a = policy.act(obs)
         obs, r, term, trunc, _ = env.step(a)
         executed.append(np.asarray(a, np.float32))
         rewards.append(r)
+        if term or trunc:
+            ended = True
+            break
+    n_warm = len(executed)
     wrapped._obs = obs  # the wrapper plans from the real env's latest observation
     info, counts = {}, []
     own_rng = np.random.default_rng(trial["seed"])
-    for _ in range(trial["sitcom_steps"]):
-        own = own_rng.uniform(-0.05, 0.05, 7).astype(np.float32) if trial["own_action"] else None
+    space = env.action_space
+    for _ in range(0 if ended else trial["sitcom_steps"]):
+        own = None
+        if trial["own_action"]:
+            own = (own_rng.uniform(-0.05, 0.05, 7) if trial["env_id"].startswith("WidowX-")
+                   else own_rng.uniform(space.low, space.high) * 0.5).astype(np.float32)
         obs, r, term, trunc, info = wrapped.step(own)
-        executed.extend(np.asarray(a, np.float32) for a in info["executed_actions"])
-        counts.append(len(info["executed_actions"]))
+        executed.extend(np.asarray(a, np.float32) for a in info["sitcom"]["executed_actions"])
+        counts.append(len(info["sitcom"]["executed_actions"]))
         rewards.append(r)
         if term or trunc:
             break
-    final_state = env.unwrapped.get_sim_state()
+    final_state = snapshot(env)
     problems = list(watched.violations)
 
-    fresh = gym.make(trial["env_id"], image_size=IMAGE_SIZE)
+    fresh = make_env(trial["env_id"])
     replay_obs, _ = fresh.reset(seed=trial["seed"])
     replay_rewards, replay_info = [], {}
     for a in executed:
         replay_obs, r, _, _, replay_info = fresh.step(a)
         replay_rewards.append(r)
-    if not (np.array_equal(replay_obs["image"], obs["image"]) and np.array_equal(replay_obs["state"], obs["state"])):
+    if not _same_obs(replay_obs, obs):
         problems.append("replayed observation differs from the wrapper's")
-    if not fresh.unwrapped.get_sim_state().equals(final_state):
+    if not snapshot(fresh).equals(final_state):
         problems.append("replayed sim state differs")
     # Rewards: each warm-up step's, then each SITCOM step's sum over the actions it executed.
-    n_warm = trial["warmup_steps"]
     bounds = np.cumsum([n_warm] + counts)
     replay_grouped = replay_rewards[:n_warm] + [sum(replay_rewards[lo:hi]) for lo, hi in zip(bounds[:-1], bounds[1:])]
     if replay_grouped != rewards:
@@ -198,7 +281,7 @@ def run_trial(trial: dict, planners: Planners) -> list[str]:
         if info and replay_info.get(flag) != info.get(flag):
             problems.append(f"replayed flag {flag} differs")
     fresh.close()
-    wrapped.close() if trial["planner"] != "envsim_workers" else env.close()
+    wrapped.close() if trial["planner"] not in ("envsim_workers", "gym_envsim_workers") else env.close()
     return problems
 
 
@@ -230,7 +313,7 @@ def main(argv=None):
     print(f"no-disturbance trials: {args.trials} run, {differ} differ "
           f"({time.perf_counter() - t0:.0f}s; seed {args.seed})")
     for kind, (count, bad) in sorted(by_kind.items()):
-        print(f"  {kind:15s} {count:5d} trials, {bad} differ")
+        print(f"  {kind:19s} {count:5d} trials, {bad} differ")
     return 0 if differ == 0 else 1
 
 

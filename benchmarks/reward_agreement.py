@@ -81,10 +81,10 @@ def main(argv=None):
             policy.reset()
             for _ in range(args.decisions):
                 first = policy.sample(replicate_observation(obs, n), temperature=args.temperature)
-                sim = envsim.plan(env, obs, first, policy, horizon, return_rollouts=True)
+                sim = envsim.plan_first_actions(env, obs, first, policy, horizon, return_rollouts=True)
                 records["envsim"].append((sim.scores, learned.model.predict(sim.frames[:, -1], obs["instruction"])))
                 if wm_planner is not None:
-                    wm = wm_planner.plan(env, obs, first, policy, horizon, return_rollouts=True)
+                    wm = wm_planner.plan_first_actions(env, obs, first, policy, horizon, return_rollouts=True)
                     records["world_model"].append(
                         (wm.scores, learned.model.predict(wm.frames[:, -1], obs["instruction"])))
                 done = False

@@ -8,7 +8,15 @@ from . import gl as _gl
 
 _gl.select_backend(strict=False)
 
-__all__ = ["WidowXEnv", "SimState"]
+__all__ = ["WidowXEnv", "SimState", "is_widowx"]
+
+
+def is_widowx(env) -> bool:
+    """Whether ``env`` (or what it wraps) is a WidowX task, without importing MuJoCo for other envs."""
+    import sys
+
+    base = sys.modules.get(f"{__name__}.base")  # not imported yet: no WidowX env can exist
+    return base is not None and isinstance(getattr(env, "unwrapped", env), base.WidowXEnv)
 
 
 def __getattr__(name: str):

@@ -26,6 +26,7 @@ from __future__ import annotations
 import dataclasses
 from . import gl
 
+gl.preload_triton()  # before dm_control's renderer loads Mesa: see gl.preload_triton
 gl.select_backend()  # before mujoco is imported
 
 import gymnasium as gym  # noqa: E402
@@ -61,9 +62,8 @@ class DMControlState:
             return False
         if self.physics.shape != other.physics.shape or self.physics.tobytes() != other.physics.tobytes():
             return False
-        (a_kind, a_keys, a_pos, a_gauss, a_cached), (b_kind, b_keys, b_pos, b_gauss, b_cached) = \
-            self.task_rng, other.task_rng
-        return (a_kind, a_pos, a_gauss, a_cached) == (b_kind, b_pos, b_gauss, b_cached) and np.array_equal(a_keys, b_keys)
+        (a_kind, a_keys, *a_rest), (b_kind, b_keys, *b_rest) = self.task_rng, other.task_rng
+        return (a_kind, a_rest) == (b_kind, b_rest) and np.array_equal(a_keys, b_keys)
 
 
 def suite_tasks() -> tuple[tuple[str, str], ...]:
@@ -82,7 +82,8 @@ class DMControlEnv(gym.Env):
         render_mode: ``None`` or ``"rgb_array"`` (``render()`` returns the camera image).
         width, height: rendered image size.
         camera_id: the camera ``render`` uses.
-        environment_kwargs: passed to ``suite.load`` (e.g. ``{"time_limit": 10}``).
+        task_kwargs: passed to ``suite.load`` (e.g. ``{"time_limit": 10}``, in seconds).
+        environment_kwargs: passed to ``suite.load`` (e.g. ``{"flat_observation": False}``).
 
     Raises:
         ValueError: an unknown domain/task pair (the message lists the suite's tasks).
@@ -91,7 +92,8 @@ class DMControlEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
 
     def __init__(self, domain: str, task: str, render_mode: str | None = None, width: int = 240,
-                 height: int = 240, camera_id: int = 0, environment_kwargs: dict | None = None):
+                 height: int = 240, camera_id: int = 0, task_kwargs: dict | None = None,
+                 environment_kwargs: dict | None = None):
         from dm_control import suite
 
         if (domain, task) not in suite.ALL_TASKS:
@@ -101,7 +103,8 @@ class DMControlEnv(gym.Env):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}.")
         self.domain, self.task_name = domain, task
         self.render_mode, self.width, self.height, self.camera_id = render_mode, int(width), int(height), camera_id
-        self.dm_env = suite.load(domain, task, environment_kwargs=dict(environment_kwargs or {}))
+        self.dm_env = suite.load(domain, task, task_kwargs=dict(task_kwargs or {}),
+                                 environment_kwargs=dict(environment_kwargs or {}))
         self.physics = self.dm_env.physics
         obs_spec = self.dm_env.observation_spec()
         self.observation_keys = tuple(obs_spec)

@@ -22,12 +22,25 @@ SITCOM_TASKS = {
 }
 
 
+# dm_control suite tasks registered as DMC-<domain>-<task>-v0 (sitcom_gym.envs.dmc.DMControlEnv; any
+# other suite task: DMControlEnv(domain, task)). The suite's own time limit ends episodes (truncated).
+DM_CONTROL_TASKS = (("reacher", "easy"), ("reacher", "hard"), ("cartpole", "swingup"), ("cartpole", "balance"),
+                    ("cheetah", "run"), ("walker", "walk"))
+
+
+def dm_control_id(domain: str, task: str) -> str:
+    return f"DMC-{domain}-{task}-v0"
+
+
 def widowx_id(suffix: str) -> str:
     return f"WidowX-{suffix}-v0"
 
 
 def register_envs() -> None:
-    """Registers ``WidowX-<Task>-v0`` and ``SITCOM-<Name>-v0`` for the four tasks (idempotent)."""
+    """Registers ``WidowX-<Task>-v0`` and ``SITCOM-<Name>-v0`` for the four tasks and ``DMC-<domain>-<task>-v0``.
+
+    Idempotent; string entry points, so nothing heavy is imported.
+    """
     for suffix, (task, steps) in WIDOWX_TASKS.items():
         env_id = widowx_id(suffix)
         if env_id in gym.registry:
@@ -40,3 +53,8 @@ def register_envs() -> None:
             continue
         # The time limit lives on the inner task env (real control steps), not on SITCOM's steps.
         gym.register(env_id, entry_point="sitcom_gym.wrapper:make_sitcom_env", kwargs={"task": suffix})
+    for domain, task in DM_CONTROL_TASKS:
+        env_id = dm_control_id(domain, task)
+        if env_id not in gym.registry:
+            gym.register(env_id, entry_point="sitcom_gym.envs.dmc:DMControlEnv",
+                         kwargs={"domain": domain, "task": task})

@@ -16,11 +16,12 @@ in ``info["sitcom"]``.
 
 from __future__ import annotations
 
-import sys
 import time
 
 import gymnasium as gym
 import numpy as np
+
+from sitcom_gym.envs import is_widowx
 
 BACKENDS = ("envsim", "world_model")
 ALGORITHMS = ("sitcom", "cem", "mppi")
@@ -201,9 +202,10 @@ def _as_policy(policy, env):
         # Candidates of a deterministic function differ only by this noise (10% of the bounds;
         # none on a WidowX gripper command, which is absolute open/closed).
         noise = 0.1 * np.asarray(space.high, np.float32).reshape(-1)
-        if _is_widowx(env):
+        if is_widowx(env):
             noise[-1] = 0.0
-        return adapters.CallablePolicy(policy, noise_std=noise, action_low=space.low, action_high=space.high)
+        return adapters.CallablePolicy(policy, noise_std=noise, action_low=space.low, action_high=space.high,
+                                       action_dim=noise.size)
     raise TypeError(f"policy must be a Policy (act/sample/reset), a policy name such as 'sft', a Stable-Baselines3 "
                     f"model or a callable obs -> action; got {type(policy).__name__}.")
 
@@ -236,11 +238,6 @@ def _check_policy_actions(policy, env, action_dim: int) -> None:
                          f"observation, but the env expects ({action_dim},).")
 
 
-def _is_widowx(env) -> bool:
-    base = sys.modules.get("sitcom_gym.envs.base")  # not loaded: the env cannot be a WidowX task
-    return base is not None and isinstance(env.unwrapped, base.WidowXEnv)
-
-
 def make_planner(planner, env, reward=None, world_model=None, workers: int = 0, algorithm: str = "sitcom"):
     """The planner the wrapper uses: ``algorithm`` over the ``planner`` backend (see :class:`SITCOM`).
 
@@ -265,7 +262,7 @@ def make_planner(planner, env, reward=None, world_model=None, workers: int = 0, 
 
         backend = SimBackend(workers)
         backend.check(env)
-        reward = reward or ("task" if _is_widowx(env) else "env")
+        reward = reward or ("task" if is_widowx(env) else "env")
     elif planner == "world_model":
         from sitcom_gym.planning.imagined import WorldModelBackend, check_reward_frames, make_world_model_env
         from sitcom_gym.planning.rewards import make_reward
@@ -286,7 +283,8 @@ def make_planner(planner, env, reward=None, world_model=None, workers: int = 0, 
 
 def make_sitcom_env(task: str, policy="sft", planner="envsim", num_candidates: int = 5, horizon: int = 10,
                     image_size=64, domain: str = "sim", task_max_steps: int | None = None,
-                    terminate_on_success: bool = False, **sitcom_kwargs) -> SITCOM:
+                    terminate_on_success: bool = False, render_mode: str | None = "rgb_array",
+                    **sitcom_kwargs) -> SITCOM:
     """Entry point of ``SITCOM-<Name>-v0``: ``WidowX-<task>-v0`` (64 px) wrapped in :class:`SITCOM`.
 
     Every :class:`SITCOM` argument can be overridden through ``gym.make``, e.g.
@@ -295,7 +293,7 @@ def make_sitcom_env(task: str, policy="sft", planner="envsim", num_candidates: i
     Args:
         task: WidowX id suffix (``"PutCarrotOnPlate"``, ...; see ``sitcom_gym.WIDOWX_TASKS``).
         policy: the proposing policy (default: the shipped SFT VLA).
-        image_size, domain, terminate_on_success: passed to the task env.
+        image_size, domain, terminate_on_success, render_mode: passed to the task env.
         task_max_steps: real control steps per episode (default: the task's). ``gym.make``'s
             own ``max_episode_steps`` would instead count SITCOM steps (planning decisions).
     """
@@ -305,5 +303,5 @@ def make_sitcom_env(task: str, policy="sft", planner="envsim", num_candidates: i
         raise ValueError(f"Unknown WidowX task {task!r}; choose one of {sorted(WIDOWX_TASKS)}.")
     extra = {} if task_max_steps is None else {"max_episode_steps": task_max_steps}
     inner = gym.make(widowx_id(task), image_size=image_size, domain=domain,
-                     terminate_on_success=terminate_on_success, **extra)
+                     terminate_on_success=terminate_on_success, render_mode=render_mode, **extra)
     return SITCOM(inner, policy, planner=planner, num_candidates=num_candidates, horizon=horizon, **sitcom_kwargs)

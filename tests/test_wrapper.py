@@ -22,10 +22,10 @@ class RecordingPlanner(EnvSimPlanner):
         super().__init__()
         self.calls = []
 
-    def plan(self, real_env, obs, first_actions, policy, horizon, return_rollouts=False):
+    def plan(self, real_env, obs, policy, horizon, **kwargs):
         before = real_env.get_sim_state()
-        result = super().plan(real_env, obs, first_actions, policy, horizon, return_rollouts)
-        self.calls.append({"first_actions": first_actions.copy(), "horizon": horizon,
+        result = super().plan(real_env, obs, policy, horizon, **kwargs)
+        self.calls.append({"first_actions": result.actions[:, 0].copy(), "horizon": horizon,
                            "unchanged": real_env.get_sim_state().equals(before), "result": result})
         return result
 
@@ -50,11 +50,13 @@ def test_lazy_export_and_cheap_import():
 
 def test_step_plans_and_executes_argmax(env):
     planner = RecordingPlanner()
-    wrapped = sitcom_gym.SITCOM(env, ReachPolicy(), planner=planner, num_candidates=4, horizon=3)
+    wrapped = sitcom_gym.SITCOM(env, ReachPolicy(), planner=planner, num_candidates=4, horizon=3,
+                                record_timings=True)
     wrapped.reset(seed=0)
     start = env.unwrapped.get_sim_state()
     own = np.array([0.02, 0.0, -0.01, 0, 0, 0, 1], np.float32)
     obs, reward, terminated, truncated, info = wrapped.step(own)
+    timings, info = info["sitcom"].pop("timings"), dict(info, **info["sitcom"])
     call = planner.calls[-1]
     assert call["unchanged"]  # planning left the real simulator bit-identical
     np.testing.assert_array_equal(call["first_actions"][0], own)  # the caller's action is a candidate
@@ -63,7 +65,7 @@ def test_step_plans_and_executes_argmax(env):
     assert scores.shape == (4,) and info["chosen_index"] == int(np.argmax(scores))
     np.testing.assert_array_equal(info["executed_actions"], info["candidate_actions"][info["chosen_index"]])
     assert info["executed_actions"].shape == (3, 7)
-    assert info["planning_time"] > 0 and info["execution_time"] > 0
+    assert timings["planning"] > 0 and timings["execution"] > 0 and timings["planner"]["rollout"] > 0
     for flag in ("is_success", "is_grasped", "partial_success"):
         assert flag in info
     # the real env ran the chosen sequence: replaying it from the start reproduces obs and reward
@@ -85,11 +87,11 @@ def test_n1_temperature0_executes_what_the_policy_would(env):
     _, _, _, _, info = wrapped.step(None)
     env.unwrapped.set_sim_state(start)
     o = env.unwrapped.observation()
-    for executed in info["executed_actions"]:
+    for executed in info["sitcom"]["executed_actions"]:
         expected = policy.act(o)
         np.testing.assert_array_equal(executed, expected)
         o, *_ = env.unwrapped.step(expected)
-    assert len(info["executed_actions"]) == 4
+    assert len(info["sitcom"]["executed_actions"]) == 4
 
 
 def test_execute_k_replans_after_k_steps(env):
@@ -97,12 +99,13 @@ def test_execute_k_replans_after_k_steps(env):
     wrapped = sitcom_gym.SITCOM(env, ReachPolicy(), planner=planner, num_candidates=3, horizon=5, execute=2)
     wrapped.reset(seed=1)
     _, _, _, _, info1 = wrapped.step(None)
-    assert len(info1["executed_actions"]) == 2
-    np.testing.assert_array_equal(info1["executed_actions"], info1["candidate_actions"][info1["chosen_index"], :2])
+    out1 = info1["sitcom"]
+    assert len(out1["executed_actions"]) == 2
+    np.testing.assert_array_equal(out1["executed_actions"], out1["candidate_actions"][out1["chosen_index"], :2])
     assert env._elapsed_steps == 2
     _, _, _, _, info2 = wrapped.step(None)
     assert len(planner.calls) == 2 and env._elapsed_steps == 4
-    assert info2["candidate_actions"].shape == (3, 5, 7)
+    assert info2["sitcom"]["candidate_actions"].shape == (3, 5, 7)
 
 
 def test_stops_when_the_real_episode_ends():
@@ -110,9 +113,10 @@ def test_stops_when_the_real_episode_ends():
     wrapped = sitcom_gym.SITCOM(e, ReachPolicy(), num_candidates=2, horizon=3)
     wrapped.reset(seed=0)
     _, _, _, truncated, info = wrapped.step(None)
-    assert not truncated and len(info["executed_actions"]) == 3
+    assert not truncated and len(info["sitcom"]["executed_actions"]) == 3
     _, _, _, truncated, info = wrapped.step(None)  # only 2 steps left: planned and executed 2
-    assert truncated and len(info["executed_actions"]) == 2 and info["candidate_actions"].shape[1] == 2
+    out = info["sitcom"]
+    assert truncated and len(out["executed_actions"]) == 2 and out["candidate_actions"].shape[1] == 2
     e.close()
 
 
@@ -120,11 +124,11 @@ def test_return_rollouts(env):
     wrapped = sitcom_gym.SITCOM(env, ReachPolicy(), num_candidates=2, horizon=2, return_rollouts=True)
     obs, _ = wrapped.reset(seed=0)
     _, _, _, _, info = wrapped.step(None)
-    assert info["rollouts"].shape == (2, 3, 64, 64, 3) and info["rollouts"].dtype == np.uint8
-    np.testing.assert_array_equal(info["rollouts"][:, 0], np.stack([obs["image"]] * 2))
+    assert info["sitcom"]["rollouts"].shape == (2, 3, 64, 64, 3) and info["sitcom"]["rollouts"].dtype == np.uint8
+    np.testing.assert_array_equal(info["sitcom"]["rollouts"][:, 0], np.stack([obs["image"]] * 2))
     wrapped_plain = sitcom_gym.SITCOM(env, ReachPolicy(), num_candidates=2, horizon=2)
     wrapped_plain.reset(seed=0)
-    assert "rollouts" not in wrapped_plain.step(None)[4]
+    assert "rollouts" not in wrapped_plain.step(None)[4]["sitcom"]
 
 
 def test_wraps_a_callable(env):
@@ -137,7 +141,7 @@ def test_wraps_a_callable(env):
     wrapped = sitcom_gym.SITCOM(env, fn, num_candidates=3, horizon=2)
     wrapped.reset(seed=0)
     _, _, _, _, info = wrapped.step(None)
-    first = info["candidate_actions"][:, 0]
+    first = info["sitcom"]["candidate_actions"][:, 0]
     assert len(np.unique(first, axis=0)) == 3  # noise makes the candidates differ
     assert np.all(first >= env.action_space.low) and np.all(first <= env.action_space.high)
 
@@ -154,9 +158,9 @@ def test_wraps_an_sb3_model_trained_on_state():
     wrapped = sitcom_gym.SITCOM(e, model, num_candidates=3, horizon=2)
     wrapped.reset(seed=0)
     _, reward, _, _, info = wrapped.step(None)
-    assert info["candidate_actions"].shape == (3, 2, 7) and np.isfinite(reward)
+    assert info["sitcom"]["candidate_actions"].shape == (3, 2, 7) and np.isfinite(reward)
     # greedy rollout steps are the model's deterministic actions on the rolled-out state
-    assert len(np.unique(info["candidate_actions"][:, 0], axis=0)) == 3
+    assert len(np.unique(info["sitcom"]["candidate_actions"][:, 0], axis=0)) == 3
     e.close()
     train_env.close()
 
@@ -234,11 +238,11 @@ def test_wraps_the_vla_from_a_checkpoint_path(env, tmp_path):
     start = env.unwrapped.get_sim_state()
     _, reward, _, _, info = wrapped.step(None)
     assert type(wrapped.policy).__name__ == "VLAPolicy"
-    assert info["candidate_actions"].shape == (3, 2, 7) and np.isfinite(reward)
+    assert info["sitcom"]["candidate_actions"].shape == (3, 2, 7) and np.isfinite(reward)
     # the second executed action is the VLA's greedy action on the frame after the first
     env.unwrapped.set_sim_state(start)
-    obs1, *_ = env.unwrapped.step(info["executed_actions"][0])
-    np.testing.assert_array_equal(info["executed_actions"][1], wrapped.policy.act(obs1))
+    obs1, *_ = env.unwrapped.step(info["sitcom"]["executed_actions"][0])
+    np.testing.assert_array_equal(info["sitcom"]["executed_actions"][1], wrapped.policy.act(obs1))
     big_env = gym.make("WidowX-PutCarrotOnPlate-v0", image_size=128)
     with pytest.raises(ValueError, match="64x64"):
         sitcom_gym.SITCOM(big_env, str(path))
@@ -250,5 +254,5 @@ def test_seeded_reset_makes_episodes_reproducible(env):
     for _ in range(2):
         wrapped = sitcom_gym.SITCOM(env, _tiny_vla(), num_candidates=3, horizon=2)
         wrapped.reset(seed=7)
-        runs.append(wrapped.step(None)[4]["candidate_actions"])
+        runs.append(wrapped.step(None)[4]["sitcom"]["candidate_actions"])
     np.testing.assert_array_equal(runs[0], runs[1])

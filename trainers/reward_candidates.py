@@ -69,7 +69,7 @@ def main(argv=None) -> dict:
             policy.reset()
             for _ in range(env.task.max_episode_steps // cfg.horizon):
                 first = policy.sample(replicate_observation(obs, cfg.num_candidates), temperature=cfg.temperature)
-                plan = planner.plan(env, obs, first, policy, cfg.horizon, return_rollouts=True)
+                plan = planner.plan_first_actions(env, obs, first, policy, cfg.horizon, return_rollouts=True)
                 frames.append(plan.frames[:, -1])
                 rewards.append(plan.scores.astype(np.float32))
                 instructions.append(obs["instruction"])

@@ -95,12 +95,14 @@ def run_episode(spec: EpisodeSpec) -> tuple[dict, dict[str, bytes]]:
             if agent.act is None:
                 want_rollouts = spec.video and decision in spec.video_decisions
                 agent.env.return_rollouts = want_rollouts
+                agent.env.record_timings = True
                 obs, _, terminated, truncated, info = agent.env.step(None)
-                planning_times.append(float(info["planning_time"]))
-                if want_rollouts and info.get("rollouts") is not None:
-                    candidate_views.append((decision, len(env.frames) - 1 - len(info["executed_actions"]),
-                                            np.asarray(info["rollouts"]), int(info["chosen_index"]),
-                                            np.asarray(info["candidate_scores"], float)))
+                plan = info["sitcom"]
+                planning_times.append(float(plan["timings"]["planning"]))
+                if want_rollouts and plan.get("rollouts") is not None:
+                    candidate_views.append((decision, len(env.frames) - 1 - len(plan["executed_actions"]),
+                                            np.asarray(plan["rollouts"]), int(plan["chosen_index"]),
+                                            np.asarray(plan["candidate_scores"], float)))
             else:
                 obs, _, terminated, truncated, info = agent.env.step(agent.act(obs))
             decision_times.append(time.perf_counter() - t0)

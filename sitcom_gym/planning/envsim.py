@@ -55,9 +55,9 @@ def _env_recipe(env) -> tuple:
     Raises:
         ValueError: the env cannot be rebuilt identically from its arguments.
     """
-    from sitcom_gym.envs.base import WidowXEnv
+    from sitcom_gym.envs import is_widowx
 
-    if isinstance(env, WidowXEnv):
+    if is_widowx(env):
         return ("widowx", {"task": env.task.name, "domain": env.domain.name, "image_size": env.image_size,
                            "terminate_on_success": env.terminate_on_success})
     from sitcom_gym.envs.dmc import DMControlEnv

@@ -55,7 +55,7 @@ def check_reward_frames(reward, env) -> None:
 
 
 class WorldModelBackend:
-    """``n`` imagined copies of the real state in a ``WorldModelEnv`` (a :class:`~sitcom_gym.planning.base.RolloutBackend`).
+    """``n`` imagined copies of the real state in a ``WorldModelEnv`` (a rollout backend).
 
     All copies advance together: one step is one batched forward pass of the dynamics model.
     The real env is only read (its snapshot, when it has one, is handed to rewards that replay

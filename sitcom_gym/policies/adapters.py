@@ -81,7 +81,8 @@ class CallablePolicy:
         if not callable(fn):
             raise TypeError(f"CallablePolicy needs a callable, got {type(fn).__name__}.")
         if action_dim is None:
-            sized = [np.size(v) for v in (action_low, action_high, noise_std) if v is not None and np.size(v) > 1]
+            sized = [np.size(v) for v in (action_low, action_high) if v is not None and np.ndim(v) >= 1]
+            sized += [np.size(noise_std)] if np.ndim(noise_std) >= 1 else []
             action_dim = sized[0] if sized else ACTION_DIM
         self.action_dim = int(action_dim)
         std = np.broadcast_to(np.asarray(noise_std, dtype=np.float32), (self.action_dim,)).copy()

@@ -6,7 +6,7 @@ import torch
 from counting_model import CountingModel
 
 from sitcom_gym.planning.base import Rollouts, replicate_observation
-from sitcom_gym.planning.imagined import TorchRLPlanner, WorldModelPlanner, make_world_model_env
+from sitcom_gym.planning.imagined import WorldModelPlanner, make_world_model_env
 from sitcom_gym.planning.rewards import OracleReward
 
 
@@ -32,7 +32,7 @@ def test_world_model_plan_is_batched_and_oracle_scored(carrot_env, policy, tiny_
     planner = WorldModelPlanner(wm_env, reward="oracle")
     first = policy.sample(replicate_observation(obs, 5), 1.0)
     policy.calls = 0
-    result = planner.plan(env, obs, first, policy, horizon=4, return_rollouts=True)
+    result = planner.plan_first_actions(env, obs, first, policy, horizon=4, return_rollouts=True)
     assert counting.batches == [5, 5, 5, 5]  # horizon batched passes, not n x horizon
     assert policy.calls == 3
     assert result.actions.shape == (5, 4, 7) and result.frames.shape == (5, 5, 64, 64, 3)
@@ -51,8 +51,9 @@ def test_wrapper_world_model_planner(carrot_env, policy, tiny_model):
         carrot_env, tiny_model), num_candidates=3, horizon=2)
     wrapped.reset(seed=0)
     _, _, _, _, info = wrapped.step(None)
-    assert info["chosen_index"] == int(np.argmax(info["candidate_scores"]))
-    assert info["executed_actions"].shape == (2, 7)
+    out = info["sitcom"]
+    assert out["chosen_index"] == int(np.argmax(out["candidate_scores"]))
+    assert out["executed_actions"].shape == (2, 7)
 
 
 def test_frame_size_mismatch_is_rejected(tiny_model):
@@ -66,32 +67,22 @@ def test_frame_size_mismatch_is_rejected(tiny_model):
     env.close()
 
 
-@pytest.mark.parametrize("method", ["cem", "mppi"])
-def test_torchrl_planners_on_the_world_model(carrot_env, tiny_model, method):
-    obs, _ = carrot_env.reset(seed=0)
-
-    def reward_fn(pixels, state, action):  # toy reward: move the end effector up
-        return state[:, 2:3]
-
-    wm_env = make_world_model_env(carrot_env, tiny_model, reward_fn=reward_fn)
-    planner = TorchRLPlanner(wm_env, method=method, optim_steps=2, num_candidates=8, top_k=2)
-    result = planner.plan(carrot_env.unwrapped, obs, None, None, horizon=3)
-    assert result.actions.shape == (1, 1, 7)
-    low, high = carrot_env.action_space.low, carrot_env.action_space.high
-    assert np.all(result.actions >= low - 1e-6) and np.all(result.actions <= high + 1e-6)
-    with pytest.raises(ValueError, match="reward_fn"):
-        TorchRLPlanner(make_world_model_env(carrot_env, tiny_model), method=method)
-    with pytest.raises(ValueError, match="method"):
-        TorchRLPlanner(wm_env, method="random")
-
-
-def test_wrapper_cem_with_the_shipped_learned_reward(carrot_env, policy, tiny_model):
+def test_wrapper_cem_shorthand_plans_with_the_learned_reward_on_the_world_model(carrot_env, policy, tiny_model):
     import sitcom_gym
+    from sitcom_gym.planning.imagined import WorldModelBackend
+    from sitcom_gym.planning.rewards import LearnedReward
+    from sitcom_gym.planning.trajopt import SamplingPlanner
 
-    wrapped = sitcom_gym.SITCOM(carrot_env, policy, planner="cem", world_model=tiny_model, horizon=2)
-    wrapped.planner.planner.num_candidates, wrapped.planner.planner.optim_steps = 4, 1  # keep the test fast
+    wrapped = sitcom_gym.SITCOM(carrot_env, policy, planner="cem", world_model=tiny_model, num_candidates=4,
+                                horizon=2)
+    planner = wrapped.planner
+    assert isinstance(planner, SamplingPlanner) and isinstance(planner.backend, WorldModelBackend)
+    assert isinstance(planner.reward, LearnedReward) and planner.method == "cem"
+    planner.iterations = 1  # keep the test fast
     wrapped.reset(seed=0)
     policy.calls = 0
     _, _, _, _, info = wrapped.step(None)
     assert policy.calls == 0  # CEM samples its own actions
-    assert info["executed_actions"].shape == (1, 7) and np.isnan(info["candidate_scores"]).all()
+    out = info["sitcom"]
+    assert out["candidate_actions"].shape == (4, 2, 7) and np.isfinite(out["candidate_scores"]).all()
+    np.testing.assert_array_equal(out["executed_actions"], out["candidate_actions"][out["chosen_index"]])

@@ -43,7 +43,8 @@ def _planning_trace(workers: int, steps: int = 3):
     trace = []
     for _ in range(steps):
         obs, reward, _, _, info = wrapped.step()
-        trace.append((info["chosen_index"], info["candidate_actions"], info["candidate_scores"], obs["image"], reward))
+        out = info["sitcom"]
+        trace.append((out["chosen_index"], out["candidate_actions"], out["candidate_scores"], obs["image"], reward))
     wrapped.close()
     return trace
 

@@ -1,7 +1,7 @@
 """Planning never disturbs the real env: a sample of the randomized trials of benchmarks/no_disturbance.py.
 
-Also checks that the trial harness is sensitive: planners that leak (step the real env,
-restore only part of its state, or draw from its RNG) are caught.
+Also checks that the trial harness is sensitive, for every kind of simulator snapshot: planners
+that leak (step the real env, restore only part of its state, or draw from its RNG) are caught.
 """
 
 import numpy as np
@@ -30,44 +30,70 @@ def _trials(kinds, count, seed):
     return out
 
 
-@pytest.mark.parametrize("trial", _trials({"envsim", "world_model", "cem", "mppi"}, 6, seed=123),
-                         ids=lambda t: f"{t['planner']}-n{t['n']}-l{t['horizon']}-{t['execute']}")
+def _one_trial_per_kind(seed):
+    rng, trials = np.random.default_rng(seed), {}
+    while len(trials) < len(bench.PLANNERS) - 2:  # the worker-pool kinds have their own test
+        t = bench.draw_trial(rng)
+        if "workers" not in t["planner"]:
+            trials.setdefault(t["planner"], t)
+    return [trials[k] for k in sorted(trials)]
+
+
+@pytest.mark.parametrize("trial", _one_trial_per_kind(seed=123),
+                         ids=lambda t: f"{t['planner']}-{t['env_id']}-n{t['n']}-l{t['horizon']}-{t['execute']}")
 def test_random_trial_leaves_real_env_untouched_and_replays_exactly(trial, planners):
     assert bench.run_trial(trial, planners) == []
 
 
-def test_trial_with_worker_processes(planners):
-    trial = dict(_trials({"envsim"}, 1, seed=5)[0], planner="envsim_workers", n=3, horizon=2, sitcom_steps=1)
+@pytest.mark.parametrize("family", ["widowx", "gym"])
+def test_trial_with_worker_processes(family, planners):
+    kind = {"widowx": "envsim", "gym": "gym_envsim"}[family]
+    trial = dict(_trials({kind}, 1, seed=5)[0], planner=f"{kind}_workers", n=3, horizon=2, sitcom_steps=1)
     assert bench.run_trial(trial, planners) == []
 
 
 class _Leaky:
     """EnvSim that forgets to restore one part of the real env's state."""
 
-    def __init__(self, leak):
+    def __init__(self, leak, reward="task"):
         from sitcom_gym.planning.envsim import EnvSimPlanner
 
-        self.inner, self.leak = EnvSimPlanner(), leak
+        self.inner, self.leak = EnvSimPlanner(reward=reward), leak
 
-    def plan(self, real_env, obs, first_actions, policy, horizon, return_rollouts=False):
+    def plan(self, real_env, obs, policy, horizon, **kwargs):
         env = real_env.unwrapped
-        result = self.inner.plan(real_env, obs, first_actions, policy, horizon)
+        result = self.inner.plan(real_env, obs, policy, horizon, **kwargs)
+        data = env.physics.data if hasattr(env, "physics") else env.data
         if self.leak == "step":
-            env.step(first_actions[0])
+            env.step(result.actions[0, 0])
         elif self.leak == "qvel":  # a restore of qpos only would leave velocities like this
-            env.data.qvel[:] += 1e-12
+            data.qvel[:] += 1e-12
         elif self.leak == "rng":
             env.np_random.random()
         elif self.leak == "counter":
             env._episode = dict(env._episode, grasp_streak=env._episode["grasp_streak"] + 1)
+        elif self.leak == "attribute":  # Reacher-v5 keeps its goal in an attribute too
+            env.goal = env.goal + 1e-12
+        elif self.leak == "derived":  # a body position the env may read before its next step
+            data.xpos[1] += 1e-12
+        elif self.leak == "step_count":
+            env.dm_env._step_count += 1
+        elif self.leak == "task_rng":
+            env.dm_env.task.random.rand()
         return result
 
 
-@pytest.mark.parametrize("leak", ["step", "qvel", "rng", "counter"])
-def test_harness_catches_a_leaky_planner(leak, monkeypatch):
+@pytest.mark.parametrize("kind, leak", [("envsim", "step"), ("envsim", "qvel"), ("envsim", "rng"),
+                                        ("envsim", "counter"), ("gym_envsim", "step"), ("gym_envsim", "qvel"),
+                                        ("gym_envsim", "rng"), ("gym_envsim", "attribute"),
+                                        ("gym_envsim", "derived"), ("dmc_envsim", "qvel"),
+                                        ("dmc_envsim", "step_count"), ("dmc_envsim", "task_rng")])
+def test_harness_catches_a_leaky_planner(kind, leak, monkeypatch):
     planners = bench.Planners()
-    monkeypatch.setattr(planners, "get", lambda kind, env: _Leaky(leak))
-    trial = dict(_trials({"envsim"}, 1, seed=7)[0], n=2, horizon=2, sitcom_steps=1, warmup_steps=2)
+    monkeypatch.setattr(planners, "get", lambda _, env: _Leaky(leak, "task" if kind == "envsim" else "env"))
+    trial = dict(_trials({kind}, 1, seed=7)[0], n=2, horizon=2, sitcom_steps=1, warmup_steps=2)
+    if leak == "attribute":
+        trial["env_id"] = "Reacher-v5"
     problems = bench.run_trial(trial, planners)
     assert any("plan call" in p for p in problems), problems
 
