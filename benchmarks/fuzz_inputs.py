@@ -163,7 +163,7 @@ def gym_make_cases(rng, count: int):
 
     import sitcom_gym  # noqa: F401
 
-    ids = sorted(i for i in gym.registry if i.startswith(("WidowX-", "SITCOM-")))
+    ids = sorted(i for i in gym.registry if i.startswith(("WidowX-", "SITCOM-", "DMC-")))
 
     def zero_policy(obs):
         return np.zeros(7, np.float32)
@@ -184,15 +184,22 @@ def gym_make_cases(rng, count: int):
         ("temperature", [-1.0, float("nan"), float("inf"), "hot", None]),
         ("execute", ["all", 0, -2, 1.5, None, True]),
         ("planner", ["mcts", 3, None]),
+        ("algorithm", ["ilqr", 3, None]),
         ("policy", [5, None, "no_such_policy", "/no/such/checkpoint.pt"]),
         ("reward", ["vibes", 3]),
         ("workers", [-1, 1.5, "2"]),
         ("task_max_steps", [0, -5, "60", 1.5]),
     ]
+    dmc_bad = [
+        ("domain", ["nope", 3, None, "Reacher"]),
+        ("task", ["fly", None, 2]),
+        ("render_mode", ["rgb", "depth"]),  # "human" is legal: gym.make adds HumanRendering
+        ("no_such_kwarg", [1]),
+    ]
     for _ in range(count):
         env_id = _pick(rng, ids)
         is_sitcom = env_id.startswith("SITCOM-")
-        table = env_bad[1:] + sitcom_bad if is_sitcom else env_bad
+        table = dmc_bad if env_id.startswith("DMC-") else env_bad[1:] + sitcom_bad if is_sitcom else env_bad
         key, values = _pick(rng, table)
         if is_sitcom and key == "task":
             continue
@@ -585,6 +592,7 @@ def wrapper_cases(rng, count: int):
         ("temperature", [-0.1, float("nan"), float("-inf"), "warm", [1.0]]),
         ("execute", ["everything", 0, -1, 2.0, None, False]),
         ("planner", ["beam", 0, None]),
+        ("algorithm", ["beam", 0, None]),
         ("reward", ["nonsense", 7]),
         ("workers", [-1, 0.5, "1"]),
         ("policy", [42, None, "no_such_policy"]),

@@ -15,6 +15,11 @@ Prints a Markdown table of the median over ``--repeats`` decisions and the machi
 then the arithmetic floor of the world-model planner: the counted FLOPs of one candidate
 (horizon - 1 policy calls and horizon dynamics steps) times n, over the machine's measured
 matmul throughput. A decision that is compute-bound cannot run faster than that floor.
+
+Then EnvSim's copy method against the one the SITCOM authors' code uses (``--replay-steps``,
+``--only-replay`` for just this): at steps 10 and 50 of one greedy episode, the same decision
+(n=5, same first actions, identical plans checked) planned with simulator snapshots and with
+candidate envs rebuilt and replaying the episode's action history; their ratio per decision.
 """
 
 from __future__ import annotations
@@ -54,9 +59,105 @@ def time_plans(planner, env, obs, policy, n: int, horizon: int, repeats: int) ->
     for _ in range(repeats + 1):  # the first call warms caches up and is not counted
         first = policy.sample(replicate_observation(obs, n), temperature=1.0)
         t0 = time.perf_counter()
-        planner.plan(env, obs, first, policy, horizon)
+        planner.plan_first_actions(env, obs, first, policy, horizon)
         times.append(time.perf_counter() - t0)
     return statistics.median(times[1:])
+
+
+# ---------------------------------------------------------------------- snapshot vs replay copies
+class ReplayCopies:
+    """The copy the SITCOM authors' code uses, as a rollout backend: rebuild and replay.
+
+    Every candidate gets a freshly built env, reset with the episode's seed, that replays
+    the episode's actions so far (``history``) before its rollout starts.
+    """
+
+    def __init__(self, make_env, seed: int):
+        self.make_env, self.seed, self.history = make_env, seed, []
+
+    def start(self, real_env, obs, n: int) -> None:
+        self._envs = []
+        for _ in range(n):
+            env = self.make_env()
+            env.reset(seed=self.seed)
+            for a in self.history:
+                env.step(a)
+            self._envs.append(env)
+        self._obs, self._infos, self._done = [obs] * n, [None] * n, np.zeros(n, bool)
+
+    def step(self, actions):
+        from sitcom_gym.planning.base import BatchStep
+        from sitcom_gym.policies.protocol import stack_observations
+
+        rewards = np.zeros(len(self._envs))
+        for i in np.flatnonzero(~self._done):
+            self._obs[i], rewards[i], self._done[i], _, self._infos[i] = self._envs[i].step(actions[i])
+        return BatchStep(stack_observations(self._obs), rewards, self._done.copy(), list(self._infos))
+
+    def stop(self) -> None:
+        for env in getattr(self, "_envs", []):
+            env.close()
+        self._envs = []
+
+    def rollout_context(self) -> dict:
+        return {"real_env": None, "start_state": None}
+
+    def idle_actions(self, actions):
+        held = np.zeros_like(actions)
+        held[..., 6] = actions[..., 6]
+        return held
+
+
+def snapshot_vs_replay(policy, task: str, seed: int, steps: list[int], n: int, horizon: int, repeats: int) -> dict:
+    """Seconds per decision of EnvSim with snapshots vs with rebuild-and-replay copies, at given episode steps.
+
+    The episode runs greedily with ``policy``; at each step in ``steps`` both planners plan from
+    the same state with the same first actions (checked to give identical plans).
+    """
+    from sitcom_gym.envs import WidowXEnv
+    from sitcom_gym.planning.base import replicate_observation
+    from sitcom_gym.planning.envsim import EnvSimPlanner
+    from sitcom_gym.planning.policy_guided import PolicyGuidedPlanner
+
+    def make_env():
+        return WidowXEnv(task, image_size=64)
+
+    env = make_env()
+    obs, _ = env.reset(seed=seed)
+    replay = ReplayCopies(make_env, seed)
+    snapshot, replayed = EnvSimPlanner(reward="task"), PolicyGuidedPlanner(replay, "task")
+    out = {}
+    for step in range(max(steps) + 1):
+        if step in steps:
+            times = {"snapshot": [], "replay": []}
+            for _ in range(repeats):
+                first = policy.sample(replicate_observation(obs, n), temperature=1.0)
+                results = {}
+                for name, planner in (("snapshot", snapshot), ("replay", replayed)):
+                    t0 = time.perf_counter()
+                    results[name] = planner.plan_first_actions(env, obs, first, policy, horizon)
+                    times[name].append(time.perf_counter() - t0)
+                same = (np.array_equal(results["snapshot"].actions, results["replay"].actions)
+                        and np.array_equal(results["snapshot"].scores, results["replay"].scores))
+                if not same:
+                    raise AssertionError(f"replay copies planned differently from snapshots at step {step}")
+            out[step] = {name: statistics.median(t) for name, t in times.items()}
+            print(f"  step {step:3d}: snapshot {out[step]['snapshot']:.3f} s, replay {out[step]['replay']:.3f} s, "
+                  f"replay / snapshot {out[step]['replay'] / out[step]['snapshot']:.1f}", flush=True)
+        action = policy.act(obs)
+        replay.history.append(np.asarray(action, np.float32))
+        obs, *_ = env.step(action)
+    env.close()
+    return out
+
+
+def print_snapshot_vs_replay(out: dict, n: int, horizon: int, repeats: int) -> None:
+    print(f"\nEnvSim seconds per planning decision by copy method (n={n}, horizon {horizon}, median of {repeats}; "
+          f"identical plans)\n")
+    print("| episode step | snapshots (mj_getState/mj_setState) | rebuild + replay history | replay / snapshot |")
+    print("|---|---|---|---|")
+    for step, row in out.items():
+        print(f"| {step} | {row['snapshot']:.3f} | {row['replay']:.3f} | {row['replay'] / row['snapshot']:.1f} |")
 
 
 def main(argv=None):
@@ -69,6 +170,10 @@ def main(argv=None):
     parser.add_argument("--reward-checkpoint", default=None, help="learned reward checkpoint (default: shipped)")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--skip", default="", help="comma-separated planners to skip: envsim,wm_learned,wm_oracle")
+    parser.add_argument("--replay-steps", default="10,50",
+                        help="episode steps at which EnvSim's snapshot copies are timed against rebuild-and-replay "
+                             "copies (n=5; empty: skip)")
+    parser.add_argument("--only-replay", action="store_true", help="time only the snapshot vs replay comparison")
     args = parser.parse_args(argv)
 
     import torch
@@ -83,6 +188,12 @@ def main(argv=None):
     env = WidowXEnv("put_carrot_on_plate", image_size=64)
     obs, _ = env.reset(seed=100_000)
     policy, policy_name = build_policy(args.policy, env)
+    replay_steps = [int(s) for s in args.replay_steps.split(",") if s]
+    if args.only_replay:
+        comparison = snapshot_vs_replay(policy, "put_carrot_on_plate", 100_000, replay_steps, 5, args.horizon,
+                                        args.repeats)
+        print_snapshot_vs_replay(comparison, 5, args.horizon, args.repeats)
+        return comparison
     model, model_name = build_world_model(args.world_model)
     wm_env = make_world_model_env(env, model)
     planners = {
@@ -153,6 +264,10 @@ def main(argv=None):
               f"{budget:.3f} s: the floor is {'below' if floor < budget else 'above'} that, "
               f"{floor / table['wm_learned'][counts[0]]:.2f} x time(n={counts[0]}) even at 100% of matmul peak")
     env.close()
+    if replay_steps:
+        comparison = snapshot_vs_replay(policy, "put_carrot_on_plate", 100_000, replay_steps, 5, args.horizon,
+                                        args.repeats)
+        print_snapshot_vs_replay(comparison, 5, args.horizon, args.repeats)
     return table
 
 
