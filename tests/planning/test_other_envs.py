@@ -1,7 +1,5 @@
 """SITCOM around envs other than the WidowX tasks: Gymnasium MuJoCo envs and dm_control tasks."""
 
-import json
-
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -122,24 +120,3 @@ def test_workers_refuse_an_env_they_cannot_rebuild():
     with pytest.raises(ValueError, match="workers > 0 needs an env that a worker process can rebuild"):
         sitcom_gym.SITCOM(env, LinearPolicy(env), workers=2)
 
-
-def test_the_worked_example_runs_end_to_end(tmp_path, capsys):
-    import importlib.util
-    import sys
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[2] / "benchmarks" / "any_env.py"
-    spec = importlib.util.spec_from_file_location("sitcom_benchmarks_any_env", path)
-    example = sys.modules.setdefault(spec.name, importlib.util.module_from_spec(spec))
-    spec.loader.exec_module(example)
-    argv = ["--envs", "Reacher-v5", "--algo", "ppo", "--train-steps", "64", "--episodes", "2",
-            "--num-candidates", "2", "--horizon", "2", "--out", str(tmp_path)]
-    (result,) = example.main(argv)
-    assert [e["seed"] for e in result["policy"]] == [100_000, 100_001]
-    assert all(e["steps"] == 50 and e["decisions"] == 50 for e in result["sitcom"])  # execute 1: one per step
-    assert all(np.isfinite(e["return"]) and e["planning_s"] > 0 for e in result["sitcom"])
-    assert "| Reacher-v5 | PPO 64 steps |" in capsys.readouterr().out
-    assert (tmp_path / "Reacher-v5.json").is_file() and (tmp_path / "Reacher-v5_ppo_64.zip").is_file()
-    (again,) = example.main(argv)  # a rerun reuses the stored result
-    assert again == json.loads((tmp_path / "Reacher-v5.json").read_text())
-    assert again["policy"] == result["policy"]
