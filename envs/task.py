@@ -44,7 +44,6 @@ class Task:
         grasp_bonus, on_target_bonus: reward terms after grasp / when on target.
         grasp_height: end-effector height above the source centre for the expert's grasp.
         place_height: end-effector height above the target top for the expert's release.
-        max_episode_steps: SimplerEnv's episode length (read at registration).
     """
 
     name: str = ""
@@ -60,7 +59,13 @@ class Task:
     on_target_bonus: float = 10.0
     grasp_height: float = 0.0
     place_height: float = 0.04
-    max_episode_steps: int = 60
+
+    @property
+    def max_episode_steps(self) -> int:
+        """SimplerEnv's episode length, from the catalog (the registered ids use the same)."""
+        from sitcom_gym.catalog import EPISODE_STEPS
+
+        return EPISODE_STEPS[self.name]
 
     def build(self, world: mujoco.MjsBody) -> None:
         """Adds the task's objects to the scene's world body."""

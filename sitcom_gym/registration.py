@@ -4,28 +4,9 @@ from __future__ import annotations
 
 import gymnasium as gym
 
-# Gymnasium id suffix -> (task module in envs/tasks, SimplerEnv episode length in control steps).
-WIDOWX_TASKS = {
-    "PutCarrotOnPlate": ("put_carrot_on_plate", 60),
-    "PutSpoonOnTowel": ("put_spoon_on_towel", 60),
-    "StackGreenOnYellow": ("stack_green_on_yellow", 60),
-    "PutEggplantInBasket": ("put_eggplant_in_basket", 120),
-}
+from .catalog import DM_CONTROL_TASKS, SITCOM_TASKS, WIDOWX_TASKS
 
-
-# SITCOM-<name>-v0 -> WidowX task suffix: the task env wrapped in SITCOM (sitcom_gym.wrapper.make_sitcom_env).
-SITCOM_TASKS = {
-    "PutCarrot": "PutCarrotOnPlate",
-    "PutSpoon": "PutSpoonOnTowel",
-    "StackBlock": "StackGreenOnYellow",
-    "PutEggplant": "PutEggplantInBasket",
-}
-
-
-# dm_control suite tasks registered as DMC-<domain>-<task>-v0 (sitcom_gym.envs.dmc.DMControlEnv; any
-# other suite task: DMControlEnv(domain, task)). The suite's own time limit ends episodes (truncated).
-DM_CONTROL_TASKS = (("reacher", "easy"), ("reacher", "hard"), ("cartpole", "swingup"), ("cartpole", "balance"),
-                    ("cheetah", "run"), ("walker", "walk"))
+__all__ = ["DM_CONTROL_TASKS", "SITCOM_TASKS", "WIDOWX_TASKS", "dm_control_id", "register_envs", "widowx_id"]
 
 
 def dm_control_id(domain: str, task: str) -> str:

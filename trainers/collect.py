@@ -21,9 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
+from sitcom_gym.catalog import TASK_MODULES
 from sitcom_gym.trainers.common import atomic_write_text, config_dict, load_yaml, parse_config, progress
 
-ALL_TASKS = ("put_carrot_on_plate", "put_spoon_on_towel", "stack_green_on_yellow", "put_eggplant_in_basket")
+ALL_TASKS = TASK_MODULES
 
 
 @dataclasses.dataclass

@@ -17,9 +17,10 @@ import sys
 
 import numpy as np
 
+from sitcom_gym.catalog import TASK_MODULES
 from sitcom_gym.trainers.common import atomic_write_bytes, parse_config, progress, seed_everything
 
-ALL_TASKS = ("put_carrot_on_plate", "put_spoon_on_towel", "stack_green_on_yellow", "put_eggplant_in_basket")
+ALL_TASKS = TASK_MODULES
 
 
 @dataclasses.dataclass

@@ -23,10 +23,11 @@ from pathlib import Path
 
 import numpy as np
 
+from sitcom_gym.catalog import TASK_MODULES
 from sitcom_gym.trainers.common import (MetricsLog, atomic_write_bytes, atomic_write_text, config_changes, config_dict,
                                         load_checkpoint, parse_config, progress, save_checkpoint, seed_everything)
 
-ALL_TASKS = ("put_carrot_on_plate", "put_spoon_on_towel", "stack_green_on_yellow", "put_eggplant_in_basket")
+ALL_TASKS = TASK_MODULES
 RUN_KIND = "vla_sft_run"
 OBJECT_LOSSES = {"smooth_l1": "smooth_l1_loss", "l1": "l1_loss"}  # names in torch.nn.functional
 # Fields a resumed run may change; any other difference means a different run.

@@ -22,7 +22,6 @@ class PutEggplantInBasket(Task):
     on_target_bonus = 8.0
     grasp_height = 0.0
     place_height = 0.065
-    max_episode_steps = 120
 
     def build(self, world):
         free_body(world, "eggplant", mass=0.04, geoms=[

@@ -34,9 +34,10 @@ from typing import Iterator
 
 import numpy as np
 
+from sitcom_gym.catalog import ACTION_DIM, STATE_DIM
+
 from .episodes import Episode, episode_path, write_episode
 
-ACTION_DIM = STATE_DIM = 7
 
 
 def _resize(image: np.ndarray, size: int) -> np.ndarray:

@@ -19,9 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
+from sitcom_gym.catalog import CHECKPOINT_DIR, SHIPPED_REWARD_MODEL
+
 from .base import Reward, Rollouts
 
-DEFAULT_REWARD_MODEL = Path(__file__).resolve().parent.parent / "checkpoints" / "reward_model.pt"
+DEFAULT_REWARD_MODEL = CHECKPOINT_DIR / SHIPPED_REWARD_MODEL
 
 
 def task_reward_of(info: dict) -> float:

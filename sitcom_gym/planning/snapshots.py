@@ -102,9 +102,6 @@ class MujocoEnvSnapshots(OwnSnapshots):
         if state.rng is not None:
             env.np_random.bit_generator.state = state.rng
 
-    def equal(self, a, b) -> bool:
-        return a.equals(b)
-
 
 def _is_plain(value, depth: int = 0) -> bool:
     """Numbers, strings, arrays and small containers of them: state an env may change while stepping."""
@@ -141,8 +138,3 @@ def snapshots_for(env):
         f"{'/'.join(lacks)} and is not a Gymnasium MujocoEnv (model/data) nor a dm_control suite task "
         f"(wrap those in sitcom_gym.envs.dmc.DMControlEnv). Give the env get_sim_state()/set_sim_state(state) "
         f"methods, or plan with planner='world_model'.")
-
-
-def states_equal(a, b) -> bool:
-    """Bit-exact equality of two snapshots of the same env."""
-    return a.equals(b)

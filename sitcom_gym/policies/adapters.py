@@ -20,11 +20,10 @@ from typing import Callable
 
 import numpy as np
 
-from .protocol import batch_size, check_actions
+from sitcom_gym.catalog import ACTION_DIM, CHECKPOINT_DIR
+from sitcom_gym.catalog import SHIPPED_POLICIES as SHIPPED
 
-ACTION_DIM = 7
-CHECKPOINT_DIR = Path(__file__).resolve().parent.parent / "checkpoints"
-SHIPPED = {"base": "vla_base.pt", "sft": "vla_sft.pt"}
+from .protocol import batch_size, check_actions
 
 
 def _unbatch(obs_batch, i: int):

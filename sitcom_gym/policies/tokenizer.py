@@ -12,7 +12,7 @@ import re
 
 import numpy as np
 
-ACTION_DIM = 7
+from sitcom_gym.catalog import ACTION_DIM
 NUM_BINS = 256
 PAD, UNK = "<pad>", "<unk>"
 

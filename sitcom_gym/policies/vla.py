@@ -22,12 +22,13 @@ import numpy as np
 import torch
 from torch import nn
 
+from sitcom_gym.catalog import ACTION_DIM, STATE_DIM
+
 from .protocol import batch_size, check_actions
-from .tokenizer import ACTION_DIM, ActionTokenizer, WordTokenizer
+from .tokenizer import ActionTokenizer, WordTokenizer
 
 CHECKPOINT_KIND = "sitcom_vla"
 FORMAT_VERSION = 1
-STATE_DIM = 7
 OBJECT_DIM = 6  # source xyz, target xyz
 
 
