@@ -2,6 +2,9 @@
 
 Defaults of a dataclass < ``--config file.yaml`` < ``--<field> value``. Used by the
 trainers, the evaluation CLI and the models that store their config in checkpoints.
+
+A field whose type is itself a config dataclass (a trainer's ``model``) is nested: a YAML
+mapping (``model: {d_model: 128}``) and ``--model.d-model 128`` on the command line.
 """
 
 from __future__ import annotations
@@ -92,13 +95,31 @@ def load_yaml(path: str | os.PathLike) -> dict:
     return data
 
 
+def _nested(kind) -> bool:
+    return isinstance(kind, type) and dataclasses.is_dataclass(kind)
+
+
+def _make_nested(kind, value, name: str):
+    if isinstance(value, kind):
+        return value
+    if not isinstance(value, dict):
+        raise ValueError(f"Config field {name!r} expects a mapping of {kind.__name__} fields, got {reprlib.repr(value)}.")
+    try:
+        return make_config(kind, value)
+    except ValueError as err:
+        raise ValueError(f"Config field {name!r}: {err}") from None
+
+
 def make_config(cls: type[C], values: dict) -> C:
     """Builds config dataclass ``cls`` from a dict, rejecting unknown keys and bad types."""
     fields = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(values) - set(fields))
     if unknown:
         raise ValueError(f"Unknown config key(s) {unknown} for {cls.__name__}; valid keys: {sorted(fields)}.")
-    kwargs = {k: _coerce(v, _field_type(cls, fields[k]), k) for k, v in values.items()}
+    kwargs = {}
+    for k, v in values.items():
+        kind = _field_type(cls, fields[k])
+        kwargs[k] = _make_nested(kind, v, k) if _nested(kind) else _coerce(v, kind, k)
     cfg = cls(**kwargs)
     validate = getattr(cfg, "validate", None)
     if callable(validate):
@@ -115,16 +136,49 @@ def parse_config(cls: type[C], argv: Sequence[str] | None = None, description: s
     parser.add_argument("--config", help="YAML file of field: value overrides")
     for f in dataclasses.fields(cls):
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore
+        kind = _field_type(cls, f)
+        if _nested(kind):  # --model.d-model 128
+            for inner in dataclasses.fields(kind):
+                parser.add_argument(f"--{f.name}.{inner.name.replace('_', '-')}", dest=f"{f.name}.{inner.name}",
+                                    default=None, help=f"{kind.__name__}.{inner.name} "
+                                                       f"(default: {getattr(default, inner.name)!r})")
+            continue
         parser.add_argument(f"--{f.name.replace('_', '-')}", dest=f.name, default=None,
                             help=f"{f.metadata.get('help', '')} (default: {default!r})")
     args = vars(parser.parse_args(argv))
     values = load_yaml(args.pop("config")) if args.get("config") else {}
-    values.update({k: v for k, v in args.items() if v is not None})
+    for key, value in args.items():
+        if value is None:
+            continue
+        outer, dot, inner = key.partition(".")
+        if dot:
+            nested = values.get(outer, {})
+            if not isinstance(nested, dict):
+                raise ValueError(f"Config field {outer!r} expects a mapping, got {reprlib.repr(nested)}.")
+            values[outer] = {**nested, inner: value}
+        else:
+            values[key] = value
     return make_config(cls, values)
 
 
 def config_dict(cfg) -> dict:
-    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(cfg).items()}
+    """A config as plain data (tuples as lists, nested configs as dicts)."""
+    def plain(value):
+        if isinstance(value, dict):
+            return {k: plain(v) for k, v in value.items()}
+        return list(value) if isinstance(value, tuple) else value
+
+    return plain(dataclasses.asdict(cfg))
+
+
+def _flat(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
 
 
 def config_changes(saved: dict, cfg, ignore=()) -> list[str]:
@@ -132,8 +186,9 @@ def config_changes(saved: dict, cfg, ignore=()) -> list[str]:
 
     A field missing from ``saved`` counts as its default: a field added to the code since the
     run was started, left at its default, does not stop the run from resuming. (Trainer
-    configs give every field a default, so ``type(cfg)()`` is their defaults.)
+    configs give every field a default, so ``type(cfg)()`` is their defaults.) Nested configs
+    are compared field by field, named ``outer.inner``.
     """
-    before = {**config_dict(type(cfg)()), **saved}
-    now = config_dict(cfg)
+    before = {**_flat(config_dict(type(cfg)())), **_flat(saved)}
+    now = _flat(config_dict(cfg))
     return sorted(k for k in now if k not in ignore and before.get(k) != now[k])
