@@ -54,10 +54,10 @@ def collect_cmd(out: Path, _: Path) -> list[str]:
 
 
 def vla_cmd(out: Path, data: Path) -> list[str]:
-    return _python() + ["-m", "sitcom_gym.trainers.vla_sft", "--data", str(data), "--run-dir", str(out),
-                        "--steps", "60", "--batch-size", "8", "--d-model", "32", "--depth", "1", "--heads", "2",
-                        "--patch-size", "8", "--eval-every", "0", "--checkpoint-every", "5", "--log-every", "5",
-                        "--threads", "1", "--seed", "3", "--warmup-steps", "5"]
+    return _python() + ["-m", "sitcom_gym.trainers.vla_sft", "--data-dirs", str(data), "--out-dir", str(out),
+                        "--steps", "60", "--batch-size", "8", "--model.d-model", "32", "--model.depth", "1",
+                        "--model.heads", "2", "--model.patch-size", "8", "--eval-every", "0", "--checkpoint-every",
+                        "5", "--log-every", "5", "--num-threads", "1", "--seed", "3", "--warmup-steps", "5"]
 
 
 def dynamics_cmd(out: Path, data: Path) -> list[str]:

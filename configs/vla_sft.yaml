@@ -7,8 +7,8 @@
 # No-op transitions are dropped, as OpenVLA drops no-op actions: each episode's idle tail (the expert
 # waiting once the task is done) and the steps where the expert only inches (moves below its own
 # noise level while it tests arrival). Kept, they are a fixed point where the greedy VLA stands still.
-# python -m sitcom_gym.trainers.vla_sft --config configs/vla_sft.yaml   (shipped run: --threads 1, 18 min)
-data: [outputs/data/sim_demos]
+# python -m sitcom_gym.trainers.vla_sft --config configs/vla_sft.yaml   (shipped run: --num-threads 1, 18 min)
+data_dirs: [outputs/data/sim_demos]
 episodes_per_task: 25
 trim_idle_tail: true
 drop_noops: true
@@ -29,20 +29,21 @@ object_loss_weight: 5.0
 # It also learns from the frames of an earlier SFT policy's own rollouts (DAgger for the object
 # head: greedy rollouts visit states the expert never shows, e.g. a gripper hovering beside the
 # object, where the session-3 head was 2-6 cm off). That earlier policy is this recipe without them:
-#   python -m sitcom_gym.trainers.vla_sft --config configs/vla_sft.yaml --threads 1 --object-loss smooth_l1 \
-#       --object-pretrain-steps 0 --object-data outputs/data/sim_scenes,outputs/data/sim_mixed,outputs/data/sim_expert \
-#       --run-dir outputs/runs/vla_sft_round0 --export-path ""
+#   python -m sitcom_gym.trainers.vla_sft --config configs/vla_sft.yaml --num-threads 1 --object-loss smooth_l1 \
+#       --object-pretrain-steps 0 \
+#       --object-data-dirs outputs/data/sim_scenes,outputs/data/sim_mixed,outputs/data/sim_expert \
+#       --out-dir outputs/runs/vla_sft_round0 --export-path ""
 #   python -m sitcom_gym.trainers.collect --out outputs/data/sim_vla_rollouts --domain sim \
 #       --policy outputs/runs/vla_sft_round0/policy.pt --keep-failures true --episodes-per-task 50 \
 #       --max-attempts-per-task 50 --seed 30000
 #   (the same with --temperature 1.0 --seed 31000 --out outputs/data/sim_vla_rollouts_t1)
-object_data: [outputs/data/sim_scenes, outputs/data/sim_mixed, outputs/data/sim_expert, outputs/data/sim_vla_rollouts,
-              outputs/data/sim_vla_rollouts_t1]
+object_data_dirs: [outputs/data/sim_scenes, outputs/data/sim_mixed, outputs/data/sim_expert,
+                   outputs/data/sim_vla_rollouts, outputs/data/sim_vla_rollouts_t1]
 # Localisation to a few millimetres takes far more steps than imitation: the object head is first
 # trained alone (a step of it costs ~1/4 of a full one), with an L1 loss.
 object_pretrain_steps: 12000
 object_loss: l1
-run_dir: outputs/runs/vla_sft
+out_dir: outputs/runs/vla_sft
 export_path: sitcom_gym/checkpoints/vla_sft.pt
 # 6000 steps: same validation success as 3000 (14.1%), partial success 28.1 -> 48.4%.
 steps: 6000
@@ -60,4 +61,4 @@ eval_episodes_per_task: 3
 eval_domain: sim
 checkpoint_every: 250
 seed: 0
-threads: 2
+num_threads: 2

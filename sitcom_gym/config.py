@@ -99,11 +99,16 @@ def _nested(kind) -> bool:
     return isinstance(kind, type) and dataclasses.is_dataclass(kind)
 
 
-def _make_nested(kind, value, name: str):
+def _make_nested(kind, value, field: dataclasses.Field):
+    """A nested config: the given entries override the field's default (not ``kind``'s own defaults)."""
+    name = field.name
     if isinstance(value, kind):
         return value
     if not isinstance(value, dict):
         raise ValueError(f"Config field {name!r} expects a mapping of {kind.__name__} fields, got {reprlib.repr(value)}.")
+    if field.default_factory is not dataclasses.MISSING:  # type: ignore[misc]
+        unknown = sorted(set(value) - {f.name for f in dataclasses.fields(kind)})
+        value = value if unknown else {**dataclasses.asdict(field.default_factory()), **value}  # type: ignore[misc]
     try:
         return make_config(kind, value)
     except ValueError as err:
@@ -119,7 +124,7 @@ def make_config(cls: type[C], values: dict) -> C:
     kwargs = {}
     for k, v in values.items():
         kind = _field_type(cls, fields[k])
-        kwargs[k] = _make_nested(kind, v, k) if _nested(kind) else _coerce(v, kind, k)
+        kwargs[k] = _make_nested(kind, v, fields[k]) if _nested(kind) else _coerce(v, kind, k)
     cfg = cls(**kwargs)
     validate = getattr(cfg, "validate", None)
     if callable(validate):

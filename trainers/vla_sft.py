@@ -6,10 +6,11 @@ The paper's two baselines, one config each::
     python -m sitcom_gym.trainers.vla_sft --config configs/vla_sft.yaml    # base fine-tuned on 100 sim demos
 
 Reads top to bottom: config -> seeding -> data (episodes -> frames, tokenizers, statistics)
--> model (fresh or ``init_from``) -> resume -> train loop (periodic env evaluation, atomic
-checkpoints, metrics log) -> export of the policy checkpoint. A killed run resumes from
-``run_dir/checkpoint.pt``; batches are drawn from ``seed + step`` so a resumed run sees
-the same batches as an uninterrupted one. ``--evaluate-checkpoint X`` only evaluates.
+-> model (fresh from ``model``, or ``init_from``) -> resume -> model inputs -> train loop
+(periodic env evaluation, atomic checkpoints, metrics log) -> export of the policy checkpoint.
+A killed run resumes from ``out_dir/checkpoint.pt``; batches are drawn from ``seed + step`` so
+a resumed run sees the same batches as an uninterrupted one. ``--evaluate-checkpoint X`` only
+evaluates. The architecture is the nested ``model`` config (``--model.d-model 128``).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from sitcom_gym.catalog import TASK_MODULES
+from sitcom_gym.policies.vla import VLAConfig
 from sitcom_gym.trainers.common import (MetricsLog, atomic_write_bytes, atomic_write_text, config_changes, config_dict,
                                         load_checkpoint, parse_config, progress, save_checkpoint, seed_everything)
 
@@ -32,21 +34,30 @@ RUN_KIND = "vla_sft_run"
 OBJECT_LOSSES = {"smooth_l1": "smooth_l1_loss", "l1": "l1_loss"}  # names in torch.nn.functional
 # Fields a resumed run may change; any other difference means a different run.
 RESUMABLE_CHANGES = {"steps", "eval_every", "eval_episodes_per_task", "eval_tasks", "checkpoint_every",
-                     "log_every", "threads", "resume", "export_path", "evaluate_checkpoint", "final_eval_episodes",
+                     "log_every", "num_threads", "resume", "export_path", "evaluate_checkpoint", "final_eval_episodes",
                      "eval_seed"}
+
+
+def _model_defaults() -> VLAConfig:
+    return VLAConfig(max_words=12)
 
 
 @dataclasses.dataclass
 class VLASFTConfig:
     """Train (or fine-tune) the compact VLA on episode folders with cross-entropy over action tokens."""
 
-    data: tuple[str, ...] = dataclasses.field(default=("outputs/data/bridge_expert",),
-                                              metadata={"help": "episode folders (comma-separated)"})
-    run_dir: str = dataclasses.field(default="outputs/runs/vla_base", metadata={"help": "checkpoints and metrics"})
+    # -- what to train on, where to write
+    data_dirs: tuple[str, ...] = dataclasses.field(default=("outputs/data/bridge_expert",),
+                                                   metadata={"help": "episode folders (comma-separated)"})
+    out_dir: str = dataclasses.field(default="outputs/runs/vla_base", metadata={"help": "checkpoints and metrics"})
     export_path: str = dataclasses.field(default="", metadata={"help": "copy the final policy checkpoint here"})
     init_from: str = dataclasses.field(default="", metadata={"help": "policy checkpoint to fine-tune (SFT)"})
     refit_action_stats: bool = dataclasses.field(default=True, metadata={
         "help": "with init_from: recompute the action 1st/99th percentiles on this data (OpenVLA per-dataset stats)"})
+    # -- the model (a fresh policy; image_size, vocab_size and object_head come from the data and object_loss_weight)
+    model: VLAConfig = dataclasses.field(default_factory=_model_defaults, metadata={
+        "help": "architecture of a fresh policy (ignored with init_from)"})
+    # -- which frames
     episodes_per_task: int = dataclasses.field(default=0, metadata={"help": "use at most this many episodes per task (0: all)"})
     drop_noops: bool = dataclasses.field(default=False, metadata={
         "help": "drop no-op transitions (robot still, gripper command unchanged), as OpenVLA filters its data"})
@@ -55,11 +66,12 @@ class VLASFTConfig:
     noop_rotation: float = dataclasses.field(default=1e-2, metadata={
         "help": "with drop_noops: rotation (rad) below which a step counts as still"})
     trim_idle_tail: bool = dataclasses.field(default=False, metadata={
-        "help": "drop each episode's idle tail (after its last move > 1 cm or gripper change): robust to action noise"})
+        "help": "drop each episode's idle tail (after its last move > 1 cm or gripper change)"})
     gripper_lookahead: int = dataclasses.field(default=0, metadata={
         "help": "label each step's gripper with the demonstrator's command this many steps later"})
     max_seed: int = dataclasses.field(default=89_999, metadata={
         "help": "ignore episodes with a seed above this (90000-99999 validate, >= 100000 evaluate)"})
+    # -- optimisation
     steps: int = dataclasses.field(default=3000, metadata={"help": "optimizer steps"})
     batch_size: int = 32
     lr: float = 3e-4
@@ -69,33 +81,21 @@ class VLASFTConfig:
     warmup_steps: int = 100
     grad_clip: float = 1.0
     shift_augment: int = dataclasses.field(default=4, metadata={"help": "random-shift augmentation in pixels"})
-    patch_size: int = 16
-    stem: str = "conv"
-    d_model: int = 128
-    depth: int = 4
-    heads: int = 4
-    use_state: bool = True
-    keypoints: int = dataclasses.field(default=0, metadata={"help": "spatial-softmax keypoints token (0: none)"})
-    keypoint_upsample: int = dataclasses.field(default=1, metadata={
-        "help": "upsample the keypoint logits by this factor before the softmax (sub-cell positions)"})
-    max_words: int = dataclasses.field(default=12, metadata={"help": "instruction length in words (cut/padded)"})
-    dropout: float = 0.0
+    # -- the auxiliary object head
     object_loss_weight: float = dataclasses.field(default=0.0, metadata={
         "help": "weight of the auxiliary loss on the object head (source/target positions from a simulator "
-                "replay of each episode); > 0 adds the head (needs keypoints), 0: no head"})
-    object_data: tuple[str, ...] = dataclasses.field(default=(), metadata={
+                "replay of each episode); > 0 adds the head (needs model.keypoints), 0: no head"})
+    object_data_dirs: tuple[str, ...] = dataclasses.field(default=(), metadata={
         "help": "with object_loss_weight: extra episode folders whose frames train only the object head (their "
-                "actions are not imitated), e.g. policy rollouts: more scenes to learn localisation from"})
-    object_batch_size: int = dataclasses.field(default=32, metadata={"help": "frames of object_data per step"})
+                "actions are not imitated), e.g. policy rollouts"})
+    object_batch_size: int = dataclasses.field(default=32, metadata={"help": "frames of object_data_dirs per step"})
     object_pretrain_steps: int = dataclasses.field(default=0, metadata={
         "help": "with object_loss_weight: first train the object head alone (locate: the two first convolutions, "
-                "keypoints and head) for this many steps of batch_size demo + object_batch_size object_data frames, "
-                "about 4x cheaper than a full step; then the SFT steps"})
+                "keypoints and head) for this many steps of batch_size demo + object_batch_size object_data_dirs "
+                "frames; then the SFT steps"})
     object_loss: str = dataclasses.field(default="smooth_l1", metadata={
-        "help": "'smooth_l1' or 'l1' (in normalised-state units, where errors of a few cm sit in smooth L1's "
-                "quadratic zone and their gradient fades; L1 keeps pulling)"})
-    object_text: bool = dataclasses.field(default=False, metadata={
-        "help": "the object head also reads the instruction (which object is the source)"})
+        "help": "'smooth_l1' or 'l1', in normalised-state units"})
+    # -- evaluation in the env
     eval_every: int = dataclasses.field(default=1000, metadata={"help": "evaluate in the env every N steps (0: never)"})
     eval_episodes_per_task: int = 2
     eval_tasks: tuple[str, ...] = ALL_TASKS
@@ -106,18 +106,19 @@ class VLASFTConfig:
         "help": "first seed of the periodic evaluation during training (90000-99999: validation, so "
                 "choices made while training never see the evaluation seeds)"})
     final_eval_episodes: int = dataclasses.field(default=0, metadata={"help": "episodes per task of a final evaluation"})
+    # -- bookkeeping
     checkpoint_every: int = 250
     log_every: int = 50
     seed: int = 0
-    threads: int = 2
+    num_threads: int = 2
     resume: bool = True
     evaluate_checkpoint: str = dataclasses.field(default="", metadata={
         "help": "only evaluate this policy checkpoint (or 'base'/'sft') for final_eval_episodes per task"})
 
     def validate(self) -> None:
-        if not self.data and not self.evaluate_checkpoint:
-            raise ValueError("VLASFTConfig.data needs at least one episode folder.")
-        for name in ("steps", "batch_size", "threads"):
+        if not self.data_dirs and not self.evaluate_checkpoint:
+            raise ValueError("VLASFTConfig.data_dirs needs at least one episode folder.")
+        for name in ("steps", "batch_size", "num_threads"):
             if getattr(self, name) < 1:
                 raise ValueError(f"VLASFTConfig.{name} must be >= 1, got {getattr(self, name)}.")
         if self.lr <= 0 or not math.isfinite(self.lr):
@@ -133,8 +134,10 @@ class VLASFTConfig:
             raise ValueError(f"VLASFTConfig.object_loss must be one of {sorted(OBJECT_LOSSES)}, got {self.object_loss!r}.")
         if self.object_pretrain_steps and self.object_loss_weight <= 0:
             raise ValueError("object_pretrain_steps trains the object head: set object_loss_weight > 0.")
-        if self.object_data and self.object_loss_weight <= 0:
-            raise ValueError("object_data is only used by the object loss: set object_loss_weight > 0.")
+        if self.object_data_dirs and self.object_loss_weight <= 0:
+            raise ValueError("object_data_dirs is only used by the object loss: set object_loss_weight > 0.")
+        if self.model.object_head:
+            raise ValueError("model.object_head is set from object_loss_weight > 0; leave it unset.")
         if self.max_seed >= 90_000:
             raise ValueError(f"max_seed must be < 90000 (validation and evaluation seeds), got {self.max_seed}.")
 
@@ -298,7 +301,7 @@ def evaluate_policy(policy, tasks=ALL_TASKS, episodes_per_task: int = 24, domain
 def build_policy(cfg: VLASFTConfig, frames: Frames):
     """A fresh policy sized by ``cfg``, or ``cfg.init_from`` with (optionally) refitted action stats."""
     from sitcom_gym.policies.tokenizer import ActionTokenizer, WordTokenizer
-    from sitcom_gym.policies.vla import CompactVLA, VLAConfig, VLAPolicy
+    from sitcom_gym.policies.vla import CompactVLA, VLAPolicy
 
     if cfg.init_from:
         from sitcom_gym.policies.adapters import load_policy
@@ -312,13 +315,11 @@ def build_policy(cfg: VLASFTConfig, frames: Frames):
         return policy
     if frames.images.shape[1] != frames.images.shape[2]:
         raise ValueError(f"The VLA takes square images, the data has {frames.images.shape[1:3]}.")
-    words = WordTokenizer.build(sorted(set(frames.instructions)), max_length=cfg.max_words)
-    config = VLAConfig(image_size=int(frames.images.shape[1]), patch_size=cfg.patch_size, stem=cfg.stem, d_model=cfg.d_model,
-                       depth=cfg.depth, heads=cfg.heads, vocab_size=max(len(words), 2), max_words=words.max_length,
-                       use_state=cfg.use_state, keypoints=cfg.keypoints,
-                       keypoint_upsample=cfg.keypoint_upsample, dropout=cfg.dropout,
-                       object_head=cfg.object_loss_weight > 0, object_text=cfg.object_text)
-    return VLAPolicy(CompactVLA(config), ActionTokenizer.fit(frames.actions), words,
+    words = WordTokenizer.build(sorted(set(frames.instructions)), max_length=cfg.model.max_words)
+    config = dataclasses.replace(cfg.model, image_size=int(frames.images.shape[1]), vocab_size=max(len(words), 2),
+                                 max_words=words.max_length, object_head=cfg.object_loss_weight > 0)
+    config.validate()
+    return VLAPolicy(CompactVLA(config), ActionTokenizer.fit(frames.actions, config.num_bins), words,
                      state_mean=frames.states.mean(0), state_std=frames.states.std(0) + 1e-3, name="compact-vla")
 
 
@@ -353,12 +354,12 @@ def _check_resumable(saved: dict, cfg: VLASFTConfig, path: Path) -> None:
     if changed:
         raise ValueError(f"Run checkpoint {path} was written with a different config ({changed}: "
                          f"{[saved.get(k) for k in changed]} -> {[now[k] for k in changed]}); "
-                         f"use another run_dir or --resume false.")
+                         f"use another out_dir or --resume false.")
 
 
 def object_data_loss(cfg: VLASFTConfig, model, object_data, rng: np.random.Generator, loss_fn):
     """Object-head loss on ``cfg.object_batch_size`` random frames of ``object_data`` ((images,
-    objects, words) of the object_data folders), drawn from ``rng``."""
+    objects, words) of the object_data_dirs folders), drawn from ``rng``."""
     import torch
 
     images, objects, words = object_data
@@ -372,8 +373,8 @@ def pretrain_object_head(cfg: VLASFTConfig, model, images, objects, words, extra
     to a few millimetres needs many more steps than imitation does, and a locate step is cheap.
 
     Each step: ``batch_size`` demo frames plus, when ``extra`` (see :func:`object_data_loss`) is
-    given, ``object_batch_size`` object_data frames, weighted half and half as in the SFT steps. Batches are drawn
-    from ``(seed, 1, step)``. Returns the seconds spent.
+    given, ``object_batch_size`` object_data_dirs frames, weighted half and half as in the SFT steps. Batches are
+    drawn from ``(seed, 1, step)``. Returns the seconds spent.
     """
     import torch
 
@@ -402,116 +403,158 @@ def pretrain_object_head(cfg: VLASFTConfig, model, images, objects, words, extra
     return time.perf_counter() - tick
 
 
-# ---------------------------------------------------------------------- main
-def train(cfg: VLASFTConfig) -> dict:
-    """Runs the training described by ``cfg``; returns a summary (losses, time, evaluation)."""
+# ---------------------------------------------------------------------- training state
+@dataclasses.dataclass
+class Inputs:
+    """Model inputs for every frame, encoded once (images stay uint8 until batched)."""
+
+    words: object
+    states: object
+    targets: object
+    images: object
+    objects: object = None  # normalised source/target positions, with the object loss
+    object_data: tuple | None = None  # (images, objects, words) of the object_data_dirs frames
+
+
+def encode_inputs(cfg: VLASFTConfig, policy, frames: Frames) -> Inputs:
+    """Tokenises the instructions and actions, normalises states and object positions."""
     import torch
 
-    torch.set_num_threads(cfg.threads)
-    seed_everything(cfg.seed)
-    run_dir = Path(cfg.run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    ckpt_path = run_dir / "checkpoint.pt"
+    inputs = Inputs(words=torch.from_numpy(policy.word_tokenizer.encode(frames.instructions)),
+                    states=torch.from_numpy((frames.states - policy.state_mean) / policy.state_std),
+                    targets=torch.from_numpy(policy.action_tokenizer.encode(frames.actions)),
+                    images=torch.from_numpy(frames.images))
+    if frames.objects is not None:  # in the units of the normalised state's xyz (see VLAConfig.object_head)
+        xyz_mean, xyz_std = np.tile(policy.state_mean[:3], 2), np.tile(policy.state_std[:3], 2)
+        inputs.objects = torch.from_numpy(((frames.objects - xyz_mean) / xyz_std).astype(np.float32))
+        if cfg.object_data_dirs:
+            extra = load_frames(cfg.object_data_dirs, max_seed=cfg.max_seed, object_positions=True)
+            inputs.object_data = (torch.from_numpy(extra.images),
+                                  torch.from_numpy(((extra.objects - xyz_mean) / xyz_std).astype(np.float32)),
+                                  torch.from_numpy(policy.word_tokenizer.encode(extra.instructions)))
+    return inputs
 
-    frames = load_frames(cfg.data, cfg.episodes_per_task, cfg.max_seed, cfg.drop_noops, cfg.trim_idle_tail,
-                         cfg.noop_translation, cfg.noop_rotation, cfg.gripper_lookahead,
-                         object_positions=cfg.object_loss_weight > 0)
-    policy = build_policy(cfg, frames)
-    model = policy.model
-    if cfg.object_loss_weight > 0 and model.object_head is None:
-        raise ValueError(f"object_loss_weight {cfg.object_loss_weight} needs a VLA with an object head; "
-                         f"init_from {cfg.init_from!r} has none.")
-    optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
 
-    start_step, train_seconds, losses, object_losses = 0, 0.0, [], []
+@dataclasses.dataclass
+class RunState:
+    """Where a run is: what a checkpoint restores so a resumed run continues as if never stopped."""
+
+    step: int = 0
+    train_seconds: float = 0.0
+    losses: list = dataclasses.field(default_factory=list)  # the losses the next log line averages over
+    object_losses: list = dataclasses.field(default_factory=list)
+    first_loss: float | None = None
+
+
+def resume(cfg: VLASFTConfig, policy, ckpt_path: Path):
+    """``(policy, optimizer, RunState)``: from the run checkpoint when there is one, else fresh."""
+    import torch
+
     if cfg.resume and ckpt_path.exists():
         saved = load_checkpoint(ckpt_path, expected_kind=RUN_KIND)
         _check_resumable(saved["config"], cfg, ckpt_path)
         from sitcom_gym.policies.vla import VLAPolicy
 
         policy = VLAPolicy.from_state_dict(saved["policy"], source=f"Run checkpoint {ckpt_path}")
-        model = policy.model
-        optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+        optimizer = torch.optim.AdamW(policy.model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
         optimizer.load_state_dict(saved["optimizer"])
-        start_step, train_seconds = int(saved["step"]), float(saved["train_seconds"])
-        # The losses the next log line and the summary average over, as if never interrupted.
-        losses = list(saved.get("recent_losses", []))
-        object_losses = list(saved.get("recent_object_losses", []))
-    metrics = MetricsLog(run_dir / "metrics.jsonl", resume_step=start_step if start_step else None)
-    atomic_write_text(run_dir / "config.json", json.dumps(config_dict(cfg), indent=1))
+        state = RunState(int(saved["step"]), float(saved["train_seconds"]), list(saved.get("recent_losses", [])),
+                         list(saved.get("recent_object_losses", [])),
+                         saved.get("first_loss") if int(saved["step"]) else None)
+        return policy, optimizer, state
+    optimizer = torch.optim.AdamW(policy.model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    return policy, optimizer, RunState()
 
-    # Model inputs for the whole dataset (tokenised once; images stay uint8 until batched).
-    words_all = torch.from_numpy(policy.word_tokenizer.encode(frames.instructions))
-    states_all = torch.from_numpy((frames.states - policy.state_mean) / policy.state_std)
-    targets_all = torch.from_numpy(policy.action_tokenizer.encode(frames.actions))
-    images_all = torch.from_numpy(frames.images)
-    if frames.objects is not None:  # in the units of the normalised state's xyz (see VLAConfig.object_head)
-        xyz_mean, xyz_std = np.tile(policy.state_mean[:3], 2), np.tile(policy.state_std[:3], 2)
-        objects_all = torch.from_numpy(((frames.objects - xyz_mean) / xyz_std).astype(np.float32))
-    object_data = None  # (images, objects, words) of the object_data folders' frames
-    if cfg.object_data:
-        extra = load_frames(cfg.object_data, max_seed=cfg.max_seed, object_positions=True)
-        object_data = (torch.from_numpy(extra.images),
-                       torch.from_numpy(((extra.objects - xyz_mean) / xyz_std).astype(np.float32)),
-                       torch.from_numpy(policy.word_tokenizer.encode(extra.instructions)))
+
+def sft_step(cfg: VLASFTConfig, model, inputs: Inputs, optimizer, step: int, object_loss_fn):
+    """One optimizer step on a batch drawn from ``(seed, step)``; returns (loss, object loss or None, logits, batch)."""
+    import torch
+
+    model.train()
+    rng = np.random.default_rng([cfg.seed, step])
+    torch.manual_seed(cfg.seed * 1_000_003 + step)
+    idx = torch.from_numpy(rng.integers(0, len(inputs.targets), size=cfg.batch_size))
+    images = random_shift(inputs.images[idx].permute(0, 3, 1, 2).float().div_(255.0), cfg.shift_augment, rng)
+    state = inputs.states[idx] if model.config.use_state else None
+    object_loss = None
+    if cfg.object_loss_weight > 0:
+        logits, objects = model(images, inputs.words[idx], state, return_objects=True)
+        object_loss = object_loss_fn(objects, inputs.objects[idx])
+        if inputs.object_data is not None:
+            object_loss = 0.5 * (object_loss + object_data_loss(cfg, model, inputs.object_data, rng, object_loss_fn))
+        loss = token_loss(logits, inputs.targets[idx], cfg.label_sigma_bins) + cfg.object_loss_weight * object_loss
+    else:
+        logits = model(images, inputs.words[idx], state)
+        loss = token_loss(logits, inputs.targets[idx], cfg.label_sigma_bins)
+    for group in optimizer.param_groups:
+        group["lr"] = learning_rate(cfg, step)
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
+    optimizer.step()
+    model.eval()
+    return loss.item(), (object_loss.item() if object_loss is not None else None), logits, idx
+
+
+# ---------------------------------------------------------------------- main
+def train(cfg: VLASFTConfig) -> dict:
+    """Runs the training described by ``cfg``; returns a summary (losses, time, evaluation)."""
+    import torch
+
+    torch.set_num_threads(cfg.num_threads)
+    seed_everything(cfg.seed)
+    out_dir = Path(cfg.out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    ckpt_path = out_dir / "checkpoint.pt"
+
+    frames = load_frames(cfg.data_dirs, cfg.episodes_per_task, cfg.max_seed, cfg.drop_noops, cfg.trim_idle_tail,
+                         cfg.noop_translation, cfg.noop_rotation, cfg.gripper_lookahead,
+                         object_positions=cfg.object_loss_weight > 0)
+    policy = build_policy(cfg, frames)
+    if cfg.object_loss_weight > 0 and policy.model.object_head is None:
+        raise ValueError(f"object_loss_weight {cfg.object_loss_weight} needs a VLA with an object head; "
+                         f"init_from {cfg.init_from!r} has none.")
+    policy, optimizer, run = resume(cfg, policy, ckpt_path)
+    model = policy.model
+    metrics = MetricsLog(out_dir / "metrics.jsonl", resume_step=run.step if run.step else None)
+    atomic_write_text(out_dir / "config.json", json.dumps(config_dict(cfg), indent=1))
+    inputs = encode_inputs(cfg, policy, frames)
     object_loss_fn = getattr(torch.nn.functional, OBJECT_LOSSES[cfg.object_loss])
+
+    def meta(step: int) -> dict:
+        return {"name": "compact-vla", "trainer": "vla_sft", "config": config_dict(cfg), "step": step,
+                "train_seconds": round(run.train_seconds, 1), "frames": len(frames.actions),
+                "episodes": frames.num_episodes}
 
     def save(step: int) -> None:
         save_checkpoint(ckpt_path, {"kind": RUN_KIND, "config": config_dict(cfg), "step": step,
-                                    "train_seconds": train_seconds, "policy": policy.state_dict(meta=_meta(step)),
+                                    "train_seconds": run.train_seconds, "policy": policy.state_dict(meta=meta(step)),
                                     "optimizer": optimizer.state_dict(),
-                                    "recent_losses": losses[-cfg.log_every:], "first_loss": first_loss,
-                                    "recent_object_losses": object_losses[-cfg.log_every:]})
+                                    "recent_losses": run.losses[-cfg.log_every:], "first_loss": run.first_loss,
+                                    "recent_object_losses": run.object_losses[-cfg.log_every:]})
 
-    def _meta(step: int) -> dict:
-        return {"name": "compact-vla", "trainer": "vla_sft", "config": config_dict(cfg), "step": step,
-                "train_seconds": round(train_seconds, 1), "frames": len(frames.actions),
-                "episodes": frames.num_episodes}
-
-    first_loss = saved.get("first_loss") if start_step else None
     if cfg.object_pretrain_steps and not ckpt_path.exists():  # a run checkpoint exists only after this phase
-        train_seconds += pretrain_object_head(cfg, model, images_all, objects_all, words_all, object_data,
-                                              object_loss_fn)
+        run.train_seconds += pretrain_object_head(cfg, model, inputs.images, inputs.objects, inputs.words,
+                                                  inputs.object_data, object_loss_fn)
         save(0)
-    bar = progress(range(start_step, cfg.steps), desc=f"vla_sft {run_dir.name}", initial=start_step, total=cfg.steps)
+    bar = progress(range(run.step, cfg.steps), desc=f"vla_sft {out_dir.name}", initial=run.step, total=cfg.steps)
     for step in bar:
         tick = time.perf_counter()
-        model.train()
-        rng = np.random.default_rng([cfg.seed, step])
-        torch.manual_seed(cfg.seed * 1_000_003 + step)
-        idx = torch.from_numpy(rng.integers(0, len(targets_all), size=cfg.batch_size))
-        images = random_shift(images_all[idx].permute(0, 3, 1, 2).float().div_(255.0), cfg.shift_augment, rng)
-        state = states_all[idx] if model.config.use_state else None
-        if cfg.object_loss_weight > 0:
-            logits, objects = model(images, words_all[idx], state, return_objects=True)
-            object_loss = object_loss_fn(objects, objects_all[idx])
-            if cfg.object_data:
-                object_loss = 0.5 * (object_loss + object_data_loss(cfg, model, object_data, rng, object_loss_fn))
-            loss = token_loss(logits, targets_all[idx], cfg.label_sigma_bins) + cfg.object_loss_weight * object_loss
-        else:
-            logits = model(images, words_all[idx], state)
-            object_loss = None
-            loss = token_loss(logits, targets_all[idx], cfg.label_sigma_bins)
-        object_losses.append(object_loss.item() if object_loss is not None else float("nan"))
-        for group in optimizer.param_groups:
-            group["lr"] = learning_rate(cfg, step)
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
-        optimizer.step()
-        model.eval()
-        train_seconds += time.perf_counter() - tick
-        losses.append(loss.item())
+        loss, object_loss, logits, idx = sft_step(cfg, model, inputs, optimizer, step, object_loss_fn)
+        run.train_seconds += time.perf_counter() - tick
+        run.losses.append(loss)
+        run.object_losses.append(object_loss if object_loss is not None else float("nan"))
         if step == 0:
-            first_loss = losses[0]
+            run.first_loss = loss
 
         done = step + 1
         if done % cfg.log_every == 0 or done == cfg.steps:
-            accuracy = float((logits.argmax(-1) == targets_all[idx]).float().mean())
-            extra = {"object_loss": float(np.mean(object_losses[-cfg.log_every:]))} if cfg.object_loss_weight > 0 else {}
-            metrics.log(step=done, loss=float(np.mean(losses[-cfg.log_every:])), token_accuracy=accuracy, **extra,
-                        lr=learning_rate(cfg, step), train_seconds=round(train_seconds, 2))
-            bar.set_postfix(loss=f"{np.mean(losses[-cfg.log_every:]):.3f}")
+            accuracy = float((logits.argmax(-1) == inputs.targets[idx]).float().mean())
+            extra = {"object_loss": float(np.mean(run.object_losses[-cfg.log_every:]))} \
+                if cfg.object_loss_weight > 0 else {}
+            metrics.log(step=done, loss=float(np.mean(run.losses[-cfg.log_every:])), token_accuracy=accuracy,
+                        **extra, lr=learning_rate(cfg, step), train_seconds=round(run.train_seconds, 2))
+            bar.set_postfix(loss=f"{np.mean(run.losses[-cfg.log_every:]):.3f}")
         if cfg.eval_every and (done % cfg.eval_every == 0 or done == cfg.steps) and cfg.eval_episodes_per_task:
             result = evaluate_policy(policy, cfg.eval_tasks, cfg.eval_episodes_per_task, cfg.eval_domain,
                                      cfg.val_seed, show_progress=False)
@@ -522,17 +565,17 @@ def train(cfg: VLASFTConfig) -> dict:
             save(done)
     bar.close()
 
-    policy_path = policy.save(run_dir / "policy.pt", meta=_meta(cfg.steps))
+    policy_path = policy.save(out_dir / "policy.pt", meta=meta(cfg.steps))
     if cfg.export_path:
         atomic_write_bytes(cfg.export_path, policy_path.read_bytes())  # a shipped file is never half-copied
-    summary = {"steps": cfg.steps, "train_seconds": round(train_seconds, 1), "frames": len(frames.actions),
+    summary = {"steps": cfg.steps, "train_seconds": round(run.train_seconds, 1), "frames": len(frames.actions),
                "episodes": frames.num_episodes, "parameters": policy.num_parameters(),
-               "final_loss": float(np.mean(losses[-cfg.log_every:])) if losses else None,
-               "first_loss": first_loss}
+               "final_loss": float(np.mean(run.losses[-cfg.log_every:])) if run.losses else None,
+               "first_loss": run.first_loss}
     if cfg.final_eval_episodes:
         summary["evaluation"] = evaluate_policy(policy, cfg.eval_tasks, cfg.final_eval_episodes, cfg.eval_domain,
                                                 cfg.eval_seed)
-    atomic_write_text(run_dir / "summary.json", json.dumps(summary, indent=1))
+    atomic_write_text(out_dir / "summary.json", json.dumps(summary, indent=1))
     return summary
 
 
@@ -541,7 +584,7 @@ def evaluate_only(cfg: VLASFTConfig) -> dict:
 
     from sitcom_gym.policies.adapters import load_policy
 
-    torch.set_num_threads(cfg.threads)
+    torch.set_num_threads(cfg.num_threads)
     policy = load_policy(cfg.evaluate_checkpoint)
     episodes = cfg.final_eval_episodes or 24
     tick = time.perf_counter()

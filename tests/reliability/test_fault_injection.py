@@ -108,13 +108,14 @@ def test_vla_sft_training_resumes_bit_identically(reference, tmp_path, monkeypat
     from sitcom_gym.trainers import vla_sft
     from sitcom_gym.trainers.common import make_config
 
-    extra = dict(keypoints=4, object_loss_weight=1.0, object_data=[str(reference)], object_batch_size=3) \
+    extra = dict(object_loss_weight=1.0, object_data_dirs=[str(reference)], object_batch_size=3) \
         if object_loss else {}
+    model = dict(d_model=32, depth=1, heads=2, patch_size=8, **({"keypoints": 4} if object_loss else {}))
 
     def cfg(out):
         return make_config(vla_sft.VLASFTConfig, dict(
-            data=[str(reference)], run_dir=str(out), steps=12, batch_size=4, d_model=32, depth=1, heads=2,
-            patch_size=8, eval_every=0, checkpoint_every=4, log_every=3, warmup_steps=2, threads=1, seed=1, **extra))
+            data_dirs=[str(reference)], out_dir=str(out), steps=12, batch_size=4, model=model, eval_every=0,
+            checkpoint_every=4, log_every=3, warmup_steps=2, num_threads=1, seed=1, **extra))
 
     with single_torch_thread():
         vla_sft.train(cfg(tmp_path / "straight"))

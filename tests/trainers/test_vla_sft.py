@@ -1,5 +1,6 @@
 """The VLA SFT trainer on a tiny synthetic dataset: loss goes down, runs resume, bad resumes fail."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -36,9 +37,16 @@ def _write_dataset(folder, episodes_per_task=2, steps=12, seed=0):
 
 
 def _config(tmp_path, data, run="run", **overrides):
-    values = dict(data=[str(data)], run_dir=str(tmp_path / run), steps=30, batch_size=16, lr=3e-3, warmup_steps=5,
-                  patch_size=16, d_model=32, depth=1, heads=2, eval_every=0, checkpoint_every=10, log_every=5,
-                  threads=1, seed=0)
+    """A tiny run's config; architecture overrides (``keypoints=8``) go into the nested ``model``."""
+    import dataclasses
+
+    from sitcom_gym.policies.vla import VLAConfig
+
+    model = dict(patch_size=16, d_model=32, depth=1, heads=2)
+    arch = {f.name for f in dataclasses.fields(VLAConfig)}
+    model.update({k: overrides.pop(k) for k in list(overrides) if k in arch})
+    values = dict(data_dirs=[str(data)], out_dir=str(tmp_path / run), steps=30, batch_size=16, lr=3e-3,
+                  warmup_steps=5, model=model, eval_every=0, checkpoint_every=10, log_every=5, num_threads=1, seed=0)
     values.update(overrides)
     return make_config(vla_sft.VLASFTConfig, values)
 
@@ -128,8 +136,27 @@ def test_shipped_configs_parse():
     root = Path(__file__).resolve().parents[2] / "configs"
     base = parse_config(vla_sft.VLASFTConfig, ["--config", str(root / "vla_base.yaml")])
     sft = parse_config(vla_sft.VLASFTConfig, ["--config", str(root / "vla_sft.yaml")])
-    assert base.data == ("outputs/data/bridge_demos",) and not base.init_from and base.object_loss_weight > 0
+    assert base.data_dirs == ("outputs/data/bridge_demos",) and not base.init_from and base.object_loss_weight > 0
+    assert (base.model.keypoints, base.model.d_model, base.model.max_words, base.model.stem) == (32, 128, 12, "conv")
     assert sft.init_from.endswith("vla_base.pt") and sft.episodes_per_task == 25 and sft.eval_domain == "sim"
+    assert base.out_dir == "outputs/runs/vla_base" and base.num_threads == 2 and len(sft.object_data_dirs) == 5
+
+
+def test_nested_model_config_from_the_command_line():
+    from sitcom_gym.trainers.common import config_changes, config_dict, parse_config
+
+    cfg = parse_config(vla_sft.VLASFTConfig, ["--model.d-model", "48", "--model.keypoints", "4", "--steps", "7"])
+    assert (cfg.model.d_model, cfg.model.keypoints, cfg.model.max_words, cfg.steps) == (48, 4, 12, 7)
+    assert config_dict(cfg)["model"]["d_model"] == 48
+    assert config_changes(config_dict(cfg), dataclasses.replace(cfg, steps=9)) == ["steps"]
+    changed = dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, depth=2))
+    assert config_changes(config_dict(cfg), changed) == ["model.depth"]
+    with pytest.raises(ValueError, match="'model'.*Unknown config key.*'width'"):
+        make_config(vla_sft.VLASFTConfig, {"model": {"width": 3}})
+    with pytest.raises(ValueError, match="'model' expects a mapping of VLAConfig fields"):
+        make_config(vla_sft.VLASFTConfig, {"model": [1, 2]})
+    with pytest.raises(ValueError, match="object_head is set from object_loss_weight"):
+        make_config(vla_sft.VLASFTConfig, {"model": {"object_head": True, "keypoints": 4}})
 
 
 def test_soft_token_loss_prefers_spread_around_the_true_bin():
@@ -244,11 +271,11 @@ def test_object_data_frames_train_the_object_head_only(tmp_path, recorded_datase
 
     monkeypatch.setattr(CompactVLA, "locate", counting_locate)
     cfg = _config(tmp_path, recorded_dataset, steps=6, keypoints=8, object_loss_weight=1.0,
-                  object_data=[str(recorded_dataset)], object_batch_size=5)
+                  object_data_dirs=[str(recorded_dataset)], object_batch_size=5)
     vla_sft.train(cfg)
     assert calls == [5] * 6
-    with pytest.raises(ValueError, match="object_data is only used by the object loss"):
-        make_config(vla_sft.VLASFTConfig, {"object_data": [str(recorded_dataset)]})
+    with pytest.raises(ValueError, match="object_data_dirs is only used by the object loss"):
+        make_config(vla_sft.VLASFTConfig, {"object_data_dirs": [str(recorded_dataset)]})
 
 
 def test_object_pretraining_trains_only_the_object_path_and_is_not_redone_on_resume(tmp_path, recorded_dataset,
