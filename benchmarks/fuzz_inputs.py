@@ -258,6 +258,8 @@ def yaml_config_cases(rng, count: int, workdir: Path):
             text, needles = f"{name}: {bad}\n", (name,)
             if fields[name].type in ("tuple[str, ...]", "list[str]"):
                 text = f"{name}: {{a: 1}}\n"
+            elif name == "model":  # a nested config: a mapping is its type, so {} is legal
+                text = f"{name}: {_pick(rng, ['[1, 2]', '{a: 1}', '7', '{d_model: wide}'])}\n"
         elif kind == 4:
             numeric = [n for n, f in fields.items() if f.type in ("int", "float")]
             name = _pick(rng, numeric)

@@ -7,10 +7,10 @@
 #       --episodes-per-task 60 --max-attempts-per-task 60 --keep-failures true --seed 2000 --expert-max-step 0.05
 #   python -m sitcom_gym.trainers.collect --out outputs/data/sim_expert --domain sim --episodes-per-task 25 \
 #       --seed 0 --expert-max-step 0.05
-data: [outputs/data/sim_mixed, outputs/data/sim_expert]
+data_dirs: [outputs/data/sim_mixed, outputs/data/sim_expert]
 candidate_data: outputs/data/reward_candidates.npz
 init_from: outputs/runs/reward_model/reward_model.pt
-run_dir: outputs/runs/reward_model_rank
+out_dir: outputs/runs/reward_model_rank
 export_path: sitcom_gym/checkpoints/reward_model.pt
 steps: 600
 batch_size: 32
@@ -20,8 +20,10 @@ rank_scale: 0.05
 lr: 0.0003
 blur_prob: 0.5
 huber_beta: 0.05
-channels: 24
+model:
+  channels: 24
+  hidden: 256
 eval_every: 200
 checkpoint_every: 100
 seed: 0
-threads: 1
+num_threads: 1

@@ -6,7 +6,7 @@ Reads top to bottom: config -> seeding -> data (every post-action frame of the e
 folders, labelled by the simulator's task reward; episodes split into train/validation)
 -> model -> resume -> train loop (Huber loss on centred rewards, periodic validation,
 atomic checkpoints, metrics log) -> export. A killed run resumes from
-``run_dir/checkpoint.pt``; batches are drawn from ``seed + step`` so a resumed run sees
+``out_dir/checkpoint.pt``; batches are drawn from ``seed + step`` so a resumed run sees
 the same batches. Frames are blurred at random so imagined (world-model) frames, which
 are smoother than rendered ones, stay in distribution.
 """
@@ -20,20 +20,27 @@ from pathlib import Path
 
 import numpy as np
 
+from sitcom_gym.planning.reward_model import RewardModelConfig
 from sitcom_gym.trainers.common import (MetricsLog, atomic_write_bytes, config_dict, load_checkpoint, parse_config,
                                         progress, save_checkpoint, seed_everything)
 
 RUN_KIND = "reward_model_run"
 
 
+def _model_defaults() -> RewardModelConfig:
+    return RewardModelConfig(channels=24)
+
+
 @dataclasses.dataclass
 class RewardTrainConfig:
     """Train the image + instruction reward model on simulator-labelled frames of collected episodes."""
 
-    data: tuple[str, ...] = dataclasses.field(default=("outputs/data/sim_mixed", "outputs/data/sim_expert"),
-                                              metadata={"help": "episode folders (comma-separated)"})
-    run_dir: str = dataclasses.field(default="outputs/runs/reward_model", metadata={"help": "checkpoints and metrics"})
+    data_dirs: tuple[str, ...] = dataclasses.field(default=("outputs/data/sim_mixed", "outputs/data/sim_expert"),
+                                                   metadata={"help": "episode folders (comma-separated)"})
+    out_dir: str = dataclasses.field(default="outputs/runs/reward_model", metadata={"help": "checkpoints and metrics"})
     export_path: str = dataclasses.field(default="", metadata={"help": "copy the final model checkpoint here"})
+    model: RewardModelConfig = dataclasses.field(default_factory=_model_defaults, metadata={
+        "help": "architecture (image_size comes from the data)"})
     max_seed: int = dataclasses.field(default=99_999, metadata={"help": "ignore episodes with a seed above this"})
     val_every_nth_episode: int = dataclasses.field(default=10, metadata={"help": "every n-th episode is validation"})
     steps: int = 1500
@@ -49,19 +56,17 @@ class RewardTrainConfig:
     init_from: str = dataclasses.field(default="", metadata={"help": "reward-model checkpoint to fine-tune"})
     huber_beta: float = dataclasses.field(default=0.05, metadata={
         "help": "Huber transition in reward units: small, so fine differences before the grasp still count"})
-    channels: int = 24
-    hidden: int = 256
     eval_every: int = 500
     checkpoint_every: int = 250
     log_every: int = 50
     seed: int = 0
-    threads: int = 2
+    num_threads: int = 2
     resume: bool = True
 
     def validate(self) -> None:
-        if not self.data:
-            raise ValueError("RewardTrainConfig.data needs at least one episode folder.")
-        for name in ("steps", "batch_size", "threads", "val_every_nth_episode", "eval_every", "checkpoint_every"):
+        if not self.data_dirs:
+            raise ValueError("RewardTrainConfig.data_dirs needs at least one episode folder.")
+        for name in ("steps", "batch_size", "num_threads", "val_every_nth_episode", "eval_every", "checkpoint_every"):
             if getattr(self, name) < 1:
                 raise ValueError(f"RewardTrainConfig.{name} must be >= 1, got {getattr(self, name)}.")
         if not (self.lr > 0 and math.isfinite(self.lr)):
@@ -181,17 +186,17 @@ def main(argv=None) -> dict:
     cfg = parse_config(RewardTrainConfig, argv)
     import torch
 
-    from sitcom_gym.planning.reward_model import RewardModel, RewardModelConfig, hash_words
+    from sitcom_gym.planning.reward_model import RewardModel, hash_words
 
     seed_everything(cfg.seed)
-    torch.set_num_threads(cfg.threads)
-    run_dir = Path(cfg.run_dir)
+    torch.set_num_threads(cfg.num_threads)
+    run_dir = Path(cfg.out_dir)
     ckpt_path = run_dir / "checkpoint.pt"
 
-    train, val = load_labelled_frames(cfg.data, cfg.max_seed, cfg.val_every_nth_episode)
+    train, val = load_labelled_frames(cfg.data_dirs, cfg.max_seed, cfg.val_every_nth_episode)
     print(f"reward model: {len(train.images)} train / {len(val.images)} val frames", file=sys.stderr)
 
-    model = RewardModel(RewardModelConfig(image_size=train.images.shape[1], channels=cfg.channels, hidden=cfg.hidden))
+    model = RewardModel(dataclasses.replace(cfg.model, image_size=int(train.images.shape[1])))
     # Centred but not rescaled: rescaling by the std (~5, from the on-target bonus) would make the
     # pre-grasp differences (tenths of a unit), which rank most candidates, vanish from the loss.
     model.reward_mean.fill_(float(train.rewards.mean()))
@@ -206,8 +211,9 @@ def main(argv=None) -> dict:
     step = 0
     if cfg.resume and ckpt_path.is_file():
         state = load_checkpoint(ckpt_path, expected_kind=RUN_KIND)
-        if state["config"]["data"] != list(cfg.data) or state["config"]["channels"] != cfg.channels:
-            raise ValueError(f"{ckpt_path} belongs to a run on other data/architecture; use another run_dir.")
+        saved = state["config"]
+        if saved.get("data_dirs") != list(cfg.data_dirs) or saved.get("model") != config_dict(cfg)["model"]:
+            raise ValueError(f"{ckpt_path} belongs to a run on other data/architecture; use another out_dir.")
         model.load_state_dict(state["model"])
         optimizer.load_state_dict(state["optimizer"])
         schedule.load_state_dict(state["schedule"])

@@ -37,8 +37,8 @@ def test_train_resume_export_and_score(tiny_dataset, tmp_path):
     from sitcom_gym.planning.rewards import LearnedReward
     from sitcom_gym.trainers import reward_model as trainer
 
-    common = ["--data", str(tiny_dataset), "--run-dir", str(tmp_path / "run"), "--batch-size", "8",
-              "--val-every-nth-episode", "3", "--eval-every", "2", "--checkpoint-every", "2", "--threads", "1"]
+    common = ["--data-dirs", str(tiny_dataset), "--out-dir", str(tmp_path / "run"), "--batch-size", "8",
+              "--val-every-nth-episode", "3", "--eval-every", "2", "--checkpoint-every", "2", "--num-threads", "1"]
     trainer.main(common + ["--steps", "2"])
     log = (tmp_path / "run" / "metrics.jsonl").read_text()
     assert '"step": 2' in log and "val_mae" in log
@@ -83,10 +83,10 @@ def test_ranking_loss_on_candidate_sets(tiny_dataset, tmp_path):
     rng = np.random.default_rng(0)
     np.savez(tmp_path / "sets.npz", frames=rng.integers(0, 256, (10, 3, 64, 64, 3), dtype=np.uint8),
              rewards=rng.normal(size=(10, 3)).astype(np.float32), instructions=np.array(["put carrot on plate"] * 10))
-    base = ["--data", str(tiny_dataset), "--batch-size", "8", "--val-every-nth-episode", "3", "--threads", "1",
+    base = ["--data-dirs", str(tiny_dataset), "--batch-size", "8", "--val-every-nth-episode", "3", "--num-threads", "1",
             "--eval-every", "2", "--steps", "2"]
-    trainer.main(base + ["--run-dir", str(tmp_path / "a"), "--export-path", str(tmp_path / "a.pt")])
-    metrics = trainer.main(base + ["--run-dir", str(tmp_path / "b"), "--candidate-data", str(tmp_path / "sets.npz"),
+    trainer.main(base + ["--out-dir", str(tmp_path / "a"), "--export-path", str(tmp_path / "a.pt")])
+    metrics = trainer.main(base + ["--out-dir", str(tmp_path / "b"), "--candidate-data", str(tmp_path / "sets.npz"),
                                    "--rank-sets", "4", "--init-from", str(tmp_path / "a.pt")])
     assert 0 <= metrics["val_candidate_agreement"] <= 1
     pred = torch.tensor([[2.0, 1.0, 0.0]], requires_grad=True)
