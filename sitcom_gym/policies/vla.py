@@ -48,9 +48,7 @@ class VLAConfig:
     use_state: bool = True
     keypoints: int = 0  # > 0: add a token of this many spatial-softmax keypoints from the conv stem (x, y each)
     # The keypoint logits come from the quarter-resolution features; > 1 upsamples them bilinearly by
-    # this factor before the softmax. A peaked softmax on the coarse grid snaps each keypoint to a
-    # 4-pixel cell (~2 cm on the table at 64 px); interpolated logits keep sub-cell positions.
-    # Tried at 4 for the shipped recipe: the keypoints stayed diffuse and localisation got worse.
+    # this factor before the softmax, so a peaked softmax can land between the 4-pixel cells.
     keypoint_upsample: int = 1
     pool_text: bool = True  # one instruction token (position-aware mean of word embeddings) instead of one per word
     num_bins: int = 256
@@ -60,10 +58,7 @@ class VLAConfig:
     # the image encoder localise what to reach for. Its prediction, and the offsets from the end
     # effector to both objects, form a token the action queries read.
     object_head: bool = False
-    # The object head also reads the pooled instruction embedding. Without it the head must infer
-    # from keypoint coordinates alone which blob is the source: measured, it confused the green
-    # and the yellow block of the stack task (5.8 cm source error along the line between them).
-    # Tried once for the shipped recipe: worse in the same budget (docs/RESULTS.md, issue 3).
+    # The object head also reads the pooled instruction embedding (which blob is the source).
     object_text: bool = False
 
     def validate(self) -> None:
@@ -115,8 +110,7 @@ class CompactVLA(nn.Module):
         self.object_embed = (nn.Sequential(nn.Linear(2 * OBJECT_DIM, d), nn.GELU(), nn.Linear(d, d))
                              if config.object_head else None)
         # A direct path from (objects, offsets, state, instruction) to the action logits, added to
-        # the transformer's: attention alone learned to use the offsets too slowly on 2 CPU cores
-        # (the policy kept replaying the mean motion past a well-localised object).
+        # the transformer's, so the offsets reach the actions without attention having to learn it.
         self.object_action = (nn.Sequential(nn.Linear(2 * OBJECT_DIM + STATE_DIM + d, 2 * d), nn.GELU(),
                                             nn.Linear(2 * d, ACTION_DIM * config.num_bins))
                               if config.object_head else None)
