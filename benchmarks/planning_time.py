@@ -103,9 +103,9 @@ class ReplayCopies:
         return {"real_env": None, "start_state": None}
 
     def idle_actions(self, actions):
-        held = np.zeros_like(actions)
-        held[..., 6] = actions[..., 6]
-        return held
+        from sitcom_gym.envs import WidowXEnv
+
+        return WidowXEnv.idle_actions(actions)
 
 
 def snapshot_vs_replay(policy, task: str, seed: int, steps: list[int], n: int, horizon: int, repeats: int) -> dict:
