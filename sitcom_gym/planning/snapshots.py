@@ -16,7 +16,6 @@ snapshot is bit-identical (``tests/planning/test_snapshots.py``).
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 from typing import Any
 
@@ -81,12 +80,13 @@ class MujocoEnvSnapshots(OwnSnapshots):
         self._spec = mujoco.mjtState.mjSTATE_INTEGRATION
         self._size = mujoco.mj_stateSize(env.model, self._spec)
         self._derived = tuple(f for f in DERIVED_FIELDS if np.size(getattr(env.data, f, ())) > 0)
+        self._kinds: dict[str, bool] = {}  # attribute name -> plain data (captured) or not
 
     def get(self, env) -> MujocoEnvState:
         physics = np.empty(self._size)
         self._mujoco.mj_getState(env.model, env.data, physics, self._spec)
         derived = {f: getattr(env.data, f).copy() for f in self._derived}
-        attributes = {k: copy.deepcopy(v) for k, v in vars(env).items() if _is_plain(v)}
+        attributes = {k: _copy_plain(v) for k, v in vars(env).items() if self._plain(k, v)}
         rng = env._np_random.bit_generator.state if getattr(env, "_np_random", None) is not None else None
         return MujocoEnvState(physics, derived, attributes, rng)
 
@@ -98,9 +98,29 @@ class MujocoEnvSnapshots(OwnSnapshots):
         for field, value in state.derived.items():
             getattr(env.data, field)[...] = value
         for key, value in state.attributes.items():
-            setattr(env, key, copy.deepcopy(value))  # a fresh copy: the snapshot may be restored again
+            setattr(env, key, _copy_plain(value))  # a fresh copy: the snapshot may be restored again
         if state.rng is not None:
             env.np_random.bit_generator.state = state.rng
+
+
+    def _plain(self, key: str, value) -> bool:
+        kind = self._kinds.get(key)
+        if kind is None:  # classified once per attribute name (an env does not change an attribute's type)
+            kind = self._kinds[key] = _is_plain(value)
+        return kind
+
+
+def _copy_plain(value):
+    """A copy of plain data that shares its immutable parts."""
+    if isinstance(value, np.ndarray):
+        return value.copy()
+    if isinstance(value, list):
+        return [_copy_plain(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _copy_plain(v) for k, v in value.items()}
+    if isinstance(value, tuple) and not all(isinstance(v, _PLAIN) for v in value):
+        return tuple(_copy_plain(v) for v in value)
+    return value
 
 
 def _is_plain(value, depth: int = 0) -> bool:
