@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sitcom_gym.catalog import TASK_MODULES
+from sitcom_gym.catalog import EPISODE_STEPS, TASK_MODULES
 from sitcom_gym.policies.vla import VLAConfig
 from sitcom_gym.trainers.common import (MetricsLog, atomic_write_bytes, atomic_write_text, config_changes, config_dict,
                                         load_checkpoint, parse_config, progress, save_checkpoint, seed_everything)
@@ -258,45 +258,6 @@ def random_shift(images, pad: int, rng: np.random.Generator):
     return torch.stack([padded[i, :, dy[i]:dy[i] + h, dx[i]:dx[i] + w] for i in range(b)])
 
 
-# ---------------------------------------------------------------------- evaluation
-def evaluate_policy(policy, tasks=ALL_TASKS, episodes_per_task: int = 24, domain: str = "sim",
-                    first_seed: int = 100_000, show_progress: bool = True) -> dict:
-    """Greedy rollouts in the WidowX envs; success is read at the final step (SimplerEnv).
-
-    Returns:
-        ``{task: {"success": rate, "partial_success": rate, "episodes": n}}`` plus ``"mean"``.
-    """
-    from sitcom_gym import WIDOWX_TASKS
-    from sitcom_gym.envs import WidowXEnv
-
-    max_steps = {module: steps for module, steps in WIDOWX_TASKS.values()}
-    size = policy.model.config.image_size if hasattr(policy, "model") else 64
-    results = {}
-    bar = progress(total=len(tasks) * episodes_per_task, desc="eval", leave=False) if show_progress else None
-    for task in tasks:
-        env = WidowXEnv(task, domain=domain, image_size=size)
-        success = partial = 0
-        for i in range(episodes_per_task):
-            obs, _ = env.reset(seed=first_seed + i)
-            policy.reset()
-            info = {}
-            for _ in range(max_steps[task]):
-                obs, _, terminated, truncated, info = env.step(policy.act(obs))
-                if terminated or truncated:
-                    break
-            success += bool(info.get("is_success", False))
-            partial += bool(info.get("partial_success", False))
-            if bar is not None:
-                bar.update(1)
-        env.close()
-        results[task] = {"success": success / max(episodes_per_task, 1),
-                         "partial_success": partial / max(episodes_per_task, 1), "episodes": episodes_per_task}
-    if bar is not None:
-        bar.close()
-    results["mean"] = {k: float(np.mean([results[t][k] for t in tasks])) for k in ("success", "partial_success")}
-    return results
-
-
 # ---------------------------------------------------------------------- model
 def build_policy(cfg: VLASFTConfig, frames: Frames):
     """A fresh policy sized by ``cfg``, or ``cfg.init_from`` with (optionally) refitted action stats."""
@@ -494,6 +455,43 @@ def sft_step(cfg: VLASFTConfig, model, inputs: Inputs, optimizer, step: int, obj
     optimizer.step()
     model.eval()
     return loss.item(), (object_loss.item() if object_loss is not None else None), logits, idx
+
+
+# ---------------------------------------------------------------------- evaluation in the env
+def evaluate_policy(policy, tasks=ALL_TASKS, episodes_per_task: int = 24, domain: str = "sim",
+                    first_seed: int = 100_000, show_progress: bool = True) -> dict:
+    """Greedy rollouts in the WidowX envs; success is read at the final step (SimplerEnv).
+
+    Returns:
+        ``{task: {"success": rate, "partial_success": rate, "episodes": n}}`` plus ``"mean"``.
+    """
+    from sitcom_gym.envs import WidowXEnv
+
+    size = policy.model.config.image_size if hasattr(policy, "model") else 64
+    results = {}
+    bar = progress(total=len(tasks) * episodes_per_task, desc="eval", leave=False) if show_progress else None
+    for task in tasks:
+        env = WidowXEnv(task, domain=domain, image_size=size)
+        success = partial = 0
+        for i in range(episodes_per_task):
+            obs, _ = env.reset(seed=first_seed + i)
+            policy.reset()
+            info = {}
+            for _ in range(EPISODE_STEPS[task]):
+                obs, _, terminated, truncated, info = env.step(policy.act(obs))
+                if terminated or truncated:
+                    break
+            success += bool(info.get("is_success", False))
+            partial += bool(info.get("partial_success", False))
+            if bar is not None:
+                bar.update(1)
+        env.close()
+        results[task] = {"success": success / max(episodes_per_task, 1),
+                         "partial_success": partial / max(episodes_per_task, 1), "episodes": episodes_per_task}
+    if bar is not None:
+        bar.close()
+    results["mean"] = {k: float(np.mean([results[t][k] for t in tasks])) for k in ("success", "partial_success")}
+    return results
 
 
 # ---------------------------------------------------------------------- main
