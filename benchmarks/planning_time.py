@@ -112,7 +112,8 @@ def snapshot_vs_replay(policy, task: str, seed: int, steps: list[int], n: int, h
     """Seconds per decision of EnvSim with snapshots vs with rebuild-and-replay copies, at given episode steps.
 
     The episode runs greedily with ``policy``; at each step in ``steps`` both planners plan from
-    the same state with the same first actions (checked to give identical plans).
+    the same state with the same first actions (checked to give identical plans), after one
+    untimed warm-up decision.
     """
     from sitcom_gym.envs import WidowXEnv
     from sitcom_gym.planning.base import replicate_observation
@@ -126,6 +127,8 @@ def snapshot_vs_replay(policy, task: str, seed: int, steps: list[int], n: int, h
     obs, _ = env.reset(seed=seed)
     replay = ReplayCopies(make_env, seed)
     snapshot, replayed = EnvSimPlanner(reward="task"), PolicyGuidedPlanner(replay, "task")
+    snapshot.plan_first_actions(env, obs, policy.sample(replicate_observation(obs, n), temperature=1.0), policy,
+                                horizon)  # warm-up (first policy calls), not timed
     out = {}
     for step in range(max(steps) + 1):
         if step in steps:
