@@ -28,7 +28,7 @@ object_loss_weight: 5.0
 # (sim_mixed and sim_expert: see configs/dynamics_finetune.yaml).
 # It also learns from the frames of an earlier SFT policy's own rollouts (DAgger for the object
 # head: greedy rollouts visit states the expert never shows, e.g. a gripper hovering beside the
-# object, where the session-3 head was 2-6 cm off). That earlier policy is this recipe without them:
+# object, where the head of the 122a6a3 SFT was 2-6 cm off). That earlier policy is this recipe without them:
 #   python -m sitcom_gym.trainers.vla_sft --config configs/vla_sft.yaml --num-threads 1 --object-loss smooth_l1 \
 #       --object-pretrain-steps 0 \
 #       --object-data-dirs outputs/data/sim_scenes,outputs/data/sim_mixed,outputs/data/sim_expert \
@@ -54,7 +54,7 @@ warmup_steps: 100
 # No random-shift augmentation here: the sim camera is fixed, and a shifted frame moves every object
 # by up to ~2 cm in the image while its position label stays put (validation: median source error
 # 2.40 -> 2.03 cm, success 1.6 -> 14.1% on seeds 91000-91015). The base keeps its shift: a base
-# trained without it made a worse starting point (4.7%); see docs/RESULTS.md, issue 3.
+# trained without it made a worse starting point (4.7%); see docs/RESULTS.md, History, Policies.
 shift_augment: 0
 eval_every: 3000
 eval_episodes_per_task: 3

@@ -35,8 +35,10 @@ class Rollouts:
             ``state``, ``instruction`` list, or an (n, ...) array) or ``None``.
         final_infos: per-candidate env ``info`` of the final step (privileged state;
             only from a simulator), or ``None`` for imagined rollouts.
-        real_env: the unwrapped real env (for rewards that replay in the simulator).
-        start_state: the real env's snapshot when planning began, if it has one.
+        real_env: the unwrapped real env, given only to rewards that replay in the simulator
+            (``needs_real_env = True``: :class:`~sitcom_gym.planning.rewards.OracleReward`);
+            ``None`` for every other reward, so they cannot read privileged state.
+        start_state: the real env's snapshot when planning began (with ``real_env`` only).
         frames: (n, l + 1, H, W, 3) uint8 frames of every rollout step, when recorded.
         rewards: (n, l) the backend's per-step rewards (0 after a candidate terminated).
         terminated: (n,) whether each candidate's episode ended inside the rollout.
@@ -116,7 +118,8 @@ class RolloutBackend(Protocol):
         """Ends the rollouts; the real env is bit-identical to before ``start``."""
 
     def rollout_context(self) -> dict:
-        """Fields for :class:`Rollouts` beyond the rolled-out data (``real_env``, ``start_state``)."""
+        """``real_env`` and ``start_state`` for :class:`Rollouts`: asked only for a reward that
+        replays in the simulator (``needs_real_env``), so other rewards cause no simulator call."""
 
     def idle_actions(self, actions: np.ndarray) -> np.ndarray:
         """What a finished copy records for the steps after its episode ended."""

@@ -34,17 +34,23 @@ def require_sim_state(env) -> None:
                         f"{type(base).__name__} lacks {missing}.")
 
 
-def step_from_states(env, states: list, actions: np.ndarray, snapshots=None) -> list[tuple]:
+def step_from_states(env, states: list, actions: np.ndarray, snapshots=None, render: bool = True) -> list[tuple]:
     """From each snapshot, applies one action: ``[(state', obs, reward, terminated, info), ...]``.
 
-    Leaves ``env`` in the last candidate's new state; callers restore what they need.
-    ``snapshots`` defaults to the env's own ``get_sim_state``/``set_sim_state``.
+    With ``render=False`` and an env that can step without observing (``advance``, as the
+    WidowX env), nothing is rendered and ``obs`` is ``None``. Leaves ``env`` in the last
+    candidate's new state; callers restore what they need. ``snapshots`` defaults to the
+    env's own ``get_sim_state``/``set_sim_state``.
     """
     snapshots = snapshots or OwnSnapshots()
+    advance = None if render else getattr(env, "advance", None)
     out = []
     for state, action in zip(states, actions):
         snapshots.set(env, state)
-        obs, reward, terminated, _, info = env.step(action)
+        if advance is not None:
+            obs, (reward, terminated, info) = None, advance(action)
+        else:
+            obs, reward, terminated, _, info = env.step(action)
         out.append((snapshots.get(env), obs, float(reward), bool(terminated), info))
     return out
 

@@ -58,22 +58,21 @@ class WorldModelBackend:
     """``n`` imagined copies of the real state in a ``WorldModelEnv`` (a rollout backend).
 
     All copies advance together: one step is one batched forward pass of the dynamics model.
-    The real env is only read (its snapshot, when it has one, is handed to rewards that replay
-    in the simulator). The world model never ends an episode.
+    The real env is not touched: only a reward that replays in the simulator (the oracle) is
+    handed it and its snapshot (:meth:`rollout_context`). The world model never ends an episode.
 
     Args:
         world_model_env: the ``WorldModelEnv`` (built with ``batch_size=[]``; the copies are
             the batch of the tensordict). Its ``reward_fn``, if any, gives the per-step rewards.
     """
 
+    imagined = True  # a policy acting here sees imagined frames: it must not read the simulator
+
     def __init__(self, world_model_env):
         self.world_model_env = world_model_env
 
     def start(self, real_env, obs: dict, n: int) -> None:
-        env = getattr(real_env, "unwrapped", real_env)
-        getter = getattr(env, "get_sim_state", None)
-        self._start = getter() if callable(getter) else None
-        self._env = env if self._start is not None else None
+        self._real_env = real_env  # not read here: only rollout_context (for the oracle) touches it
         self._instruction = [str(obs["instruction"])] * n
         self._td = self.world_model_env.reset_from_observation(obs, n)
 
@@ -92,7 +91,11 @@ class WorldModelBackend:
         """Nothing to restore: imagination never touches the real env."""
 
     def rollout_context(self) -> dict:
-        return {"real_env": self._env, "start_state": self._start}
+        # Imagination leaves the real env untouched, so its state now is its state at start.
+        env = getattr(self._real_env, "unwrapped", self._real_env)
+        getter = getattr(env, "get_sim_state", None)
+        start = getter() if callable(getter) else None
+        return {"real_env": env if start is not None else None, "start_state": start}
 
     def idle_actions(self, actions: np.ndarray) -> np.ndarray:
         return np.zeros_like(actions)  # never used: imagined episodes do not end

@@ -26,7 +26,8 @@ from .base import PlanResult, Rollouts, check_count, check_first_actions, check_
 
 
 def roll_out(backend, real_env, obs, first_actions: np.ndarray, horizon: int,
-             next_actions: Callable[[int, object], np.ndarray], record_frames: bool = False) -> Rollouts:
+             next_actions: Callable[[int, object], np.ndarray], record_frames: bool = False,
+             with_real_env: bool = False) -> Rollouts:
     """Rolls ``n`` candidates out ``horizon`` steps from the real state; the real env is restored.
 
     Args:
@@ -38,6 +39,8 @@ def roll_out(backend, real_env, obs, first_actions: np.ndarray, horizon: int,
         next_actions: ``next_actions(t, batch_obs) -> (n, action_dim)``, the actions of step
             ``t + 1`` (t = 1 .. l - 1) given the batched observations after step ``t``.
         record_frames: keep every rolled-out frame (observations with an ``image``).
+        with_real_env: put the real env and its start snapshot into the rollouts (only for a
+            reward with ``needs_real_env``, the oracle; every other reward gets ``None``).
 
     Returns:
         The :class:`Rollouts`; a candidate whose episode ended records
@@ -69,8 +72,14 @@ def roll_out(backend, real_env, obs, first_actions: np.ndarray, horizon: int,
                 step_actions = next_actions(t + 1, out.obs)
     finally:
         backend.stop()
+    context = backend.rollout_context() if with_real_env else {}
     return Rollouts(initial_obs=obs, actions=actions, final_obs=out.obs, final_infos=out.infos, frames=frames,
-                    rewards=rewards, terminated=done, **backend.rollout_context())
+                    rewards=rewards, terminated=done, **context)
+
+
+def needs_real_env(reward) -> bool:
+    """Whether ``reward`` replays in the simulator and so is handed the real env (the oracle only)."""
+    return bool(getattr(reward, "needs_real_env", False))
 
 
 def propose_first_actions(policy, obs, num_candidates: int, temperature: float, action_dim: int,
@@ -98,6 +107,11 @@ class PolicyGuidedPlanner:
 
         self.backend = backend
         self.reward = make_reward(reward)
+
+    @property
+    def imagined(self) -> bool:
+        """Whether the policy acts on imagined observations (the wrapper then refuses privileged policies)."""
+        return bool(getattr(self.backend, "imagined", False))
 
     def plan(self, real_env, obs, policy, horizon: int, *, num_candidates: int, temperature: float,
              action=None, return_rollouts: bool = False) -> PlanResult:
@@ -134,7 +148,8 @@ class PolicyGuidedPlanner:
             return check_actions(out, (n, dim), type(policy).__name__)
 
         t0 = time.perf_counter()
-        rollouts = roll_out(self.backend, real_env, obs, first, horizon, greedy, record_frames=return_rollouts)
+        rollouts = roll_out(self.backend, real_env, obs, first, horizon, greedy, record_frames=return_rollouts,
+                            with_real_env=needs_real_env(self.reward))
         t1 = time.perf_counter()
         try:
             scores = np.asarray(self.reward.score(rollouts), dtype=np.float64)

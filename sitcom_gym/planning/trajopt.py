@@ -22,7 +22,7 @@ import time
 import numpy as np
 
 from .base import PlanResult, check_count, check_horizon
-from .policy_guided import roll_out
+from .policy_guided import needs_real_env, roll_out
 
 METHODS = ("cem", "mppi")
 
@@ -36,13 +36,14 @@ class SamplingPlanner:
         method: ``"cem"`` or ``"mppi"``.
         iterations: refits of the sampling distribution per decision (>= 1).
         elites: CEM's number of best sequences refitted to (at most the population).
-        init_std: initial standard deviation, as a fraction of each action dimension's half range.
+        init_std: initial standard deviation, as a fraction of each action dimension's half range
+            (1.0: as wide as the action box, the unit Gaussian of normalised actions).
         mppi_temperature: MPPI's temperature on the scores (> 0).
         seed: seed of the sampling noise (``seed(s)`` reseeds it; the wrapper does so on reset).
     """
 
     def __init__(self, backend, reward, method: str = "cem", iterations: int = 3, elites: int = 4,
-                 init_std: float = 0.5, mppi_temperature: float = 1.0, seed: int | None = 0):
+                 init_std: float = 1.0, mppi_temperature: float = 1.0, seed: int | None = 0):
         from .rewards import make_reward
 
         if method not in METHODS:
@@ -81,7 +82,7 @@ class SamplingPlanner:
             last = it + 1 == self.iterations
             t0 = time.perf_counter()
             rollouts = roll_out(self.backend, real_env, obs, samples[:, 0], horizon, lambda t, _: samples[:, t],
-                                record_frames=return_rollouts and last)
+                                record_frames=return_rollouts and last, with_real_env=needs_real_env(self.reward))
             t1 = time.perf_counter()
             try:
                 scores = np.asarray(self.reward.score(rollouts), dtype=np.float64)

@@ -126,7 +126,7 @@ def test_import_factory_method_runs_greedily(tmp_path):
     (["--methods", "import:nosuchmodule:f"], "Cannot import module 'nosuchmodule'"),
     (["--methods", "missing/policy.pt"], "No policy checkpoint at missing/policy.pt"),
     (["--seed", "42"], "seed 42 is below 90000"),
-    (["--seed", "99990", "--episodes", "24"], "seeds 99990..100013 mix validation and evaluation"),
+    (["--seed", "99990", "--episodes", "24"], "seeds 99990..100013 straddle the validation and evaluation"),
     (["--execute", "all"], "execute must be 'plan' or an int >= 1"),
     (["--num-candidates", "0"], "num_candidates must be a non-empty list of ints >= 1"),
     (["--backend", "dask"], "backend must be 'serial' or 'ray'"),

@@ -1,13 +1,17 @@
 """World-model planning on a tiny (untrained) dynamics model: batching, scoring, errors."""
 
+import types
+
 import numpy as np
 import pytest
 import torch
-from counting_model import CountingModel
+from counting_model import CountingModel, PointMassModel
+from sim_probe import probe_simulator
 
 from sitcom_gym.planning.base import Rollouts, replicate_observation
-from sitcom_gym.planning.imagined import WorldModelPlanner, make_world_model_env
-from sitcom_gym.planning.rewards import OracleReward
+from sitcom_gym.planning.imagined import WorldModelBackend, WorldModelPlanner, make_world_model_env
+from sitcom_gym.planning.rewards import EnvReward, OracleReward, task_reward_of
+from sitcom_gym.planning.trajopt import SamplingPlanner
 
 
 @pytest.fixture(scope="module")
@@ -67,11 +71,141 @@ def test_frame_size_mismatch_is_rejected(tiny_model):
     env.close()
 
 
+def _point_mass_objective(state, target):
+    """Normalised distance of the imagined pose (state[:6]) to a target: the planners' objective."""
+    from sitcom_gym.envs.base import ACTION_HIGH
+
+    return -((state[..., :6] - target) / torch.from_numpy(ACTION_HIGH[:6])).norm(dim=-1)
+
+
+@pytest.mark.parametrize("method", ["cem", pytest.param("mppi", marks=pytest.mark.xfail(
+    strict=True, reason="SamplingPlanner's MPPI (temperature 1 on raw scores, last population) measured -0.68 "
+                        "against random's -0.77: its weights are nearly uniform at this score scale"))])
+def test_sampling_planners_beat_random_sampling_at_the_same_budget(tiny_model, method):
+    """CEM/MPPI on a WorldModelEnv with known dynamics reach a better objective than the best of
+    as many uniformly random actions as they evaluate."""
+    import gymnasium as gym
+
+    from sitcom_gym.envs.base import ACTION_HIGH
+    from sitcom_gym.world_model.env import WorldModelEnv
+
+    iterations, candidates = 3, 32
+    obs = {"image": np.zeros((64, 64, 3), np.uint8), "state": np.zeros(7, np.float32), "instruction": "reach"}
+    # the planner reads only the action space of the real env; the rollouts are all imagined
+    real_env = types.SimpleNamespace(action_space=gym.spaces.Box(-ACTION_HIGH, ACTION_HIGH, dtype=np.float32))
+    rng = np.random.default_rng(0)
+    planned, sampled = [], []
+    for k in range(6):
+        target = torch.from_numpy((rng.uniform(-0.8, 0.8, 6) * ACTION_HIGH[:6]).astype(np.float32))
+        wm_env = WorldModelEnv(PointMassModel(tiny_model), reward_fn=lambda p, s, a: _point_mass_objective(s, target))
+        planner = SamplingPlanner(WorldModelBackend(wm_env), EnvReward(), method=method, iterations=iterations,
+                                  elites=4, seed=k)
+        plan = planner.plan(real_env, obs, None, 1, num_candidates=candidates, temperature=1.0)
+        action = plan.actions[plan.best_index]
+        assert action.shape == (1, 7) and np.all(np.abs(action) <= ACTION_HIGH + 1e-6)
+        planned.append(float(_point_mass_objective(torch.from_numpy(action), target)))
+        random = np.random.default_rng(k).uniform(-ACTION_HIGH, ACTION_HIGH, (iterations * candidates, 7))
+        sampled.append(float(_point_mass_objective(torch.from_numpy(random.astype(np.float32)), target).max()))
+    planned, sampled = np.array(planned), np.array(sampled)
+    # measured (mean objective): CEM -0.29, random -0.77 (CEM with init_std 0.5: -0.42, worse than
+    # random on one target; torchrl's CEM/MPPI in normalised actions gave -0.31 / -0.28)
+    assert planned.mean() > sampled.mean() + 0.35 and (planned > sampled).all(), (planned, sampled)
+
+
+def test_learned_reward_planning_makes_no_simulator_call(carrot_env, policy, tiny_model, monkeypatch):
+    import sitcom_gym
+
+    wrapped = sitcom_gym.SITCOM(carrot_env, policy, planner="world_model", reward="learned", num_candidates=4,
+                                horizon=3, world_model=make_world_model_env(carrot_env, tiny_model))
+    wrapped.reset(seed=0)
+    calls = probe_simulator(carrot_env, monkeypatch)
+    plans = []
+    real_plan = wrapped.planner.plan
+    monkeypatch.setattr(wrapped.planner, "plan", lambda *a, **k: plans.append(dict(calls)) or real_plan(*a, **k))
+    for _ in range(2):
+        _, _, _, _, info = wrapped.step(None)
+        assert np.isfinite(info["sitcom"]["candidate_scores"]).all() and info["sitcom"]["executed_actions"].shape == (3, 7)
+    executed = 6
+    # the real env only ran the executed actions (one step = one advance + one render); planning touched nothing
+    assert calls == {"step": executed, "advance": executed, "_render": executed, "set_sim_state": 0,
+                     "get_sim_state": 0}
+    assert plans == [dict.fromkeys(calls, 0), {**dict.fromkeys(calls, 0), "step": 3, "advance": 3, "_render": 3}]
+
+
+def test_oracle_scoring_makes_exactly_the_documented_replays(carrot_env, policy, tiny_model, monkeypatch):
+    obs, _ = carrot_env.reset(seed=1)
+    env = carrot_env.unwrapped
+    before = env.get_sim_state()
+    planner = WorldModelPlanner(make_world_model_env(carrot_env, tiny_model), reward="oracle")
+    n, horizon = 5, 4
+    first = policy.sample(replicate_observation(obs, n), 1.0)
+    calls = probe_simulator(carrot_env, monkeypatch)
+    result = planner.plan_first_actions(env, obs, first, policy, horizon)
+    # one snapshot of the start, then per candidate and step one restore, one unrendered step, one
+    # snapshot, and a final restore: n x horizon simulator steps, no frame rendered
+    assert calls == {"get_sim_state": 1 + n * horizon, "set_sim_state": n * horizon + 1, "advance": n * horizon,
+                     "step": 0, "_render": 0}
+    assert env.get_sim_state().equals(before)
+    # the scores are the task rewards of the rendered replays (stepping with frames gives the same states)
+    for i in range(n):
+        env.set_sim_state(before)
+        for a in result.actions[i]:
+            *_, info = env.step(a)
+        assert result.scores[i] == task_reward_of(info)
+    env.set_sim_state(before)
+
+
+class RecordingReward:
+    """Scores zero and keeps the rollouts it was given."""
+
+    def __init__(self):
+        self.seen = []
+
+    def score(self, rollouts):
+        self.seen.append(rollouts)
+        return np.zeros(rollouts.num_candidates)
+
+
+class RecordingOracle(OracleReward):
+    def __init__(self):
+        self.seen = []
+
+    def score(self, rollouts):
+        self.seen.append(rollouts)
+        return super().score(rollouts)
+
+
+def test_only_the_oracle_reward_receives_the_real_env(carrot_env, policy, tiny_model):
+    from sitcom_gym.planning.envsim import EnvSimPlanner
+
+    obs, _ = carrot_env.reset(seed=2)
+    env = carrot_env.unwrapped
+    first = policy.sample(replicate_observation(obs, 2), 1.0)
+    wm_env = make_world_model_env(carrot_env, tiny_model)
+    for make_planner in (lambda r: WorldModelPlanner(wm_env, reward=r), lambda r: EnvSimPlanner(reward=r)):
+        other, oracle = RecordingReward(), RecordingOracle()
+        make_planner(other).plan_first_actions(env, obs, first, policy, 2)
+        make_planner(oracle).plan_first_actions(env, obs, first, policy, 2)
+        (given,), (replayed,) = other.seen, oracle.seen
+        assert given.real_env is None and given.start_state is None
+        assert replayed.real_env is env and replayed.start_state is not None
+
+
+def test_a_policy_that_reads_the_simulator_cannot_propose_for_imagination(carrot_env, tiny_model):
+    import sitcom_gym
+    from sitcom_gym.envs.expert import ScriptedExpert
+
+    expert = ScriptedExpert(carrot_env)
+    wm = make_world_model_env(carrot_env, tiny_model)
+    for proposer in (expert, expert.act):
+        with pytest.raises(ValueError, match="reads the simulator's state"):
+            sitcom_gym.SITCOM(carrot_env, proposer, planner="world_model", world_model=wm)
+    sitcom_gym.SITCOM(carrot_env, expert.act, planner="envsim")  # the simulator itself: nothing to leak
+
+
 def test_wrapper_cem_shorthand_plans_with_the_learned_reward_on_the_world_model(carrot_env, policy, tiny_model):
     import sitcom_gym
-    from sitcom_gym.planning.imagined import WorldModelBackend
     from sitcom_gym.planning.rewards import LearnedReward
-    from sitcom_gym.planning.trajopt import SamplingPlanner
 
     wrapped = sitcom_gym.SITCOM(carrot_env, policy, planner="cem", world_model=tiny_model, num_candidates=4,
                                 horizon=2)
