@@ -158,6 +158,8 @@ class PolicyGuidedPlanner:
         info = {"terminated": rollouts.terminated}
         if rollouts.final_infos is not None:
             info["final_infos"] = rollouts.final_infos
+        if rollouts.final_obs is not None and "state" in rollouts.final_obs:
+            info["final_states"] = np.asarray(rollouts.final_obs["state"], np.float32)
         timings = {"rollout": t1 - t0, "policy": policy_time, "score": time.perf_counter() - t1}
         return PlanResult(actions=rollouts.actions, scores=scores, frames=rollouts.frames, info=info, timings=timings)
 
