@@ -19,6 +19,6 @@ def test_envsim_with_the_learned_reward_plans_without_the_task_reward():
         agent.env.reset(seed=spec.seed)
         _, _, _, _, info = agent.env.step(None)
         assert info["sitcom"]["candidate_scores"].shape == (2,) and np.all(np.isfinite(info["sitcom"]["candidate_scores"]))
-        assert len(info["executed_actions"]) == 2
+        assert len(info["sitcom"]["executed_actions"]) == 2
     finally:
         agent.env.close()

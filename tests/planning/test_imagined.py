@@ -205,13 +205,13 @@ def test_a_policy_that_reads_the_simulator_cannot_propose_for_imagination(carrot
 
 def test_wrapper_cem_shorthand_plans_with_the_learned_reward_on_the_world_model(carrot_env, policy, tiny_model):
     import sitcom_gym
-    from sitcom_gym.planning.rewards import LearnedReward
+    from sitcom_gym.planning.reward_ranker import RankerReward
 
     wrapped = sitcom_gym.SITCOM(carrot_env, policy, planner="cem", world_model=tiny_model, num_candidates=4,
                                 horizon=2)
     planner = wrapped.planner
     assert isinstance(planner, SamplingPlanner) and isinstance(planner.backend, WorldModelBackend)
-    assert isinstance(planner.reward, LearnedReward) and planner.method == "cem"
+    assert isinstance(planner.reward, RankerReward) and planner.method == "cem"
     planner.iterations = 1  # keep the test fast
     wrapped.reset(seed=0)
     policy.calls = 0
