@@ -124,12 +124,12 @@ def main(argv=None):
             decisions = env.task.max_episode_steps // horizon
             for _ in range(min(decisions, args.decisions) if args.decisions else decisions):
                 first = policy.sample(replicate_observation(obs, n), temperature=args.temperature)
-                sim = envsim.plan(env, obs, first, policy, horizon, return_rollouts=True)
+                sim = envsim.plan_first_actions(env, obs, first, policy, horizon, return_rollouts=True)
                 views = {"rendered": (sim.scores, robot_view(obs, sim.actions, sim.frames[:, -1],
                                                              envsim.reward.last.final_obs["state"]))}
                 if wm_planner is not None:
-                    wm = wm_planner.plan(env, obs, first, policy, horizon, return_rollouts=True)
-                    imagine_seconds.append(wm.info["imagine_time"])
+                    wm = wm_planner.plan_first_actions(env, obs, first, policy, horizon, return_rollouts=True)
+                    imagine_seconds.append(wm.timings["rollout"])
                     views["imagined"] = (wm.scores, robot_view(obs, wm.actions, wm.frames[:, -1],
                                                                wm.info["final_states"]))
                 for kind, (oracle, rollouts) in views.items():

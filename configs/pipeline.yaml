@@ -93,9 +93,9 @@ stages:
     module: sitcom_gym.trainers.vla_sft
     config: vla_sft.yaml
     config_class: sitcom_gym.trainers.vla_sft:VLASFTConfig
-    args: {init_from: outputs/runs/vla_base/policy.pt, threads: 1, object_loss: smooth_l1, object_pretrain_steps: 0,
-           object_data: [outputs/data/sim_scenes, outputs/data/sim_mixed, outputs/data/sim_expert],
-           run_dir: outputs/runs/vla_sft_round0, export_path: ""}
+    args: {init_from: outputs/runs/vla_base/policy.pt, num_threads: 1, object_loss: smooth_l1, object_pretrain_steps: 0,
+           object_data_dirs: [outputs/data/sim_scenes, outputs/data/sim_mixed, outputs/data/sim_expert],
+           out_dir: outputs/runs/vla_sft_round0, export_path: ""}
     inputs: [outputs/runs/vla_base/policy.pt, outputs/data/sim_demos, outputs/data/sim_scenes, outputs/data/sim_mixed,
              outputs/data/sim_expert]
     outputs: [outputs/runs/vla_sft_round0/policy.pt]

@@ -4,22 +4,13 @@ from __future__ import annotations
 
 import gymnasium as gym
 
-# Gymnasium id suffix -> (task module in envs/tasks, SimplerEnv episode length in control steps).
-WIDOWX_TASKS = {
-    "PutCarrotOnPlate": ("put_carrot_on_plate", 60),
-    "PutSpoonOnTowel": ("put_spoon_on_towel", 60),
-    "StackGreenOnYellow": ("stack_green_on_yellow", 60),
-    "PutEggplantInBasket": ("put_eggplant_in_basket", 120),
-}
+from .catalog import DM_CONTROL_TASKS, SITCOM_TASKS, WIDOWX_TASKS
+
+__all__ = ["DM_CONTROL_TASKS", "SITCOM_TASKS", "WIDOWX_TASKS", "dm_control_id", "register_envs", "widowx_id"]
 
 
-# SITCOM-<name>-v0 -> WidowX task suffix: the task env wrapped in SITCOM (sitcom_gym.wrapper.make_sitcom_env).
-SITCOM_TASKS = {
-    "PutCarrot": "PutCarrotOnPlate",
-    "PutSpoon": "PutSpoonOnTowel",
-    "StackBlock": "StackGreenOnYellow",
-    "PutEggplant": "PutEggplantInBasket",
-}
+def dm_control_id(domain: str, task: str) -> str:
+    return f"DMC-{domain}-{task}-v0"
 
 
 def widowx_id(suffix: str) -> str:
@@ -27,7 +18,10 @@ def widowx_id(suffix: str) -> str:
 
 
 def register_envs() -> None:
-    """Registers ``WidowX-<Task>-v0`` and ``SITCOM-<Name>-v0`` for the four tasks (idempotent)."""
+    """Registers ``WidowX-<Task>-v0`` and ``SITCOM-<Name>-v0`` for the four tasks and ``DMC-<domain>-<task>-v0``.
+
+    Idempotent; string entry points, so nothing heavy is imported.
+    """
     for suffix, (task, steps) in WIDOWX_TASKS.items():
         env_id = widowx_id(suffix)
         if env_id in gym.registry:
@@ -40,3 +34,8 @@ def register_envs() -> None:
             continue
         # The time limit lives on the inner task env (real control steps), not on SITCOM's steps.
         gym.register(env_id, entry_point="sitcom_gym.wrapper:make_sitcom_env", kwargs={"task": suffix})
+    for domain, task in DM_CONTROL_TASKS:
+        env_id = dm_control_id(domain, task)
+        if env_id not in gym.registry:
+            gym.register(env_id, entry_point="sitcom_gym.envs.dmc:DMControlEnv",
+                         kwargs={"domain": domain, "task": task})

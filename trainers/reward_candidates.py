@@ -27,10 +27,10 @@ from pathlib import Path
 
 import numpy as np
 
-from sitcom_gym.catalog import check_training_seeds
+from sitcom_gym.catalog import TASK_MODULES, check_training_seeds
 from sitcom_gym.trainers.common import atomic_write_bytes, config_dict, parse_config, progress, seed_everything
 
-ALL_TASKS = ("put_carrot_on_plate", "put_spoon_on_towel", "stack_green_on_yellow", "put_eggplant_in_basket")
+ALL_TASKS = TASK_MODULES
 # Keys of a candidate file: per decision (S, ...) and per candidate (S, n, ...).
 DECISION_KEYS = ("instructions", "tasks", "seeds", "initial_images", "initial_states")
 CANDIDATE_KEYS = ("frames", "rewards", "final_states", "actions", "wm_frames", "wm_rewards", "wm_states", "wm_actions")
@@ -90,7 +90,7 @@ def collect_episode(cfg: CandidateConfig, env, policy, planner, wm_planner, task
     decisions = env.task.max_episode_steps // cfg.horizon
     for _ in range(min(decisions, cfg.max_decisions) if cfg.max_decisions else decisions):
         first = policy.sample(replicate_observation(obs, cfg.num_candidates), temperature=cfg.temperature)
-        sim = planner.plan(env, obs, first, policy, cfg.horizon, return_rollouts=True)
+        sim = planner.plan_first_actions(env, obs, first, policy, cfg.horizon, return_rollouts=True)
         rows["instructions"].append(obs["instruction"])
         rows["tasks"].append(task)
         rows["seeds"].append(seed)
@@ -101,7 +101,7 @@ def collect_episode(cfg: CandidateConfig, env, policy, planner, wm_planner, task
         rows["final_states"].append(np.asarray(planner.reward.last.final_obs["state"], np.float32))
         rows["actions"].append(sim.actions)
         if wm_planner is not None:
-            wm = wm_planner.plan(env, obs, first, policy, cfg.horizon, return_rollouts=True)
+            wm = wm_planner.plan_first_actions(env, obs, first, policy, cfg.horizon, return_rollouts=True)
             rows["wm_frames"].append(wm.frames[:, -1])
             rows["wm_rewards"].append(wm.scores.astype(np.float32))
             rows["wm_states"].append(wm.info["final_states"].astype(np.float32))

@@ -14,6 +14,9 @@
   those perceived positions, untrained.
 - :class:`LearnedReward` (``reward="learned-frame"``): the earlier frame + instruction CNN
   (``trainers/reward_model.py``). It scores a frame alone, so CEM/MPPI use it per step.
+- :class:`EnvReward`: the env's own reward summed (optionally discounted) over each rollout,
+  for envs without task reward terms (Gymnasium's MuJoCo envs, dm_control tasks). A candidate
+  whose episode terminated earns nothing after its last step.
 """
 
 from __future__ import annotations
@@ -22,9 +25,11 @@ from pathlib import Path
 
 import numpy as np
 
+from sitcom_gym.catalog import CHECKPOINT_DIR, SHIPPED_REWARD_MODEL
+
 from .base import Reward, Rollouts
 
-DEFAULT_REWARD_MODEL = Path(__file__).resolve().parent.parent / "checkpoints" / "reward_model.pt"
+DEFAULT_REWARD_MODEL = CHECKPOINT_DIR / SHIPPED_REWARD_MODEL
 
 
 def task_reward_of(info: dict) -> float:
@@ -105,6 +110,27 @@ class LearnedReward:
         return self.model.predict(images, instructions)
 
 
+class EnvReward:
+    """The env's own per-step rewards of each rollout, summed with discount ``discount``.
+
+    Args:
+        discount: weight ``discount ** t`` of the reward of step ``t`` (0-based), in (0, 1].
+    """
+
+    def __init__(self, discount: float = 1.0):
+        if isinstance(discount, bool) or not isinstance(discount, (int, float, np.number)) \
+                or not 0 < discount <= 1:
+            raise ValueError(f"discount must be a number in (0, 1], got {discount!r}.")
+        self.discount = float(discount)
+
+    def score(self, rollouts: Rollouts) -> np.ndarray:
+        if rollouts.rewards is None:
+            raise ValueError("EnvReward needs the rollouts' per-step rewards; this backend gives none "
+                             "(a WorldModelEnv without a reward_fn).")
+        rewards = np.asarray(rollouts.rewards, dtype=np.float64)
+        return rewards @ self.discount ** np.arange(rewards.shape[1])
+
+
 class RecordingReward:
     """Scores with another reward and keeps the last :class:`Rollouts` it was given (``last``).
 
@@ -114,6 +140,7 @@ class RecordingReward:
 
     def __init__(self, reward="task"):
         self.reward = make_reward(reward)
+        self.needs_real_env = bool(getattr(self.reward, "needs_real_env", False))
         self.last: Rollouts | None = None
 
     def score(self, rollouts: Rollouts) -> np.ndarray:
@@ -134,7 +161,7 @@ def _perceived_reward():
 
 
 REWARDS = {"task": TaskReward, "oracle": OracleReward, "learned": _ranker_reward, "perceived": _perceived_reward,
-           "learned-frame": LearnedReward}
+           "learned-frame": LearnedReward, "env": EnvReward}
 
 
 def make_reward(reward) -> Reward:

@@ -18,7 +18,7 @@ def test_envsim_with_the_learned_reward_plans_without_the_task_reward():
         assert isinstance(agent.env.planner.reward, RankerReward)
         agent.env.reset(seed=spec.seed)
         _, _, _, _, info = agent.env.step(None)
-        assert info["candidate_scores"].shape == (2,) and np.all(np.isfinite(info["candidate_scores"]))
-        assert len(info["executed_actions"]) == 2
+        assert info["sitcom"]["candidate_scores"].shape == (2,) and np.all(np.isfinite(info["sitcom"]["candidate_scores"]))
+        assert len(info["sitcom"]["executed_actions"]) == 2
     finally:
         agent.env.close()

@@ -100,7 +100,7 @@ def test_envsim_with_a_simulator_free_reward_leaves_the_real_env_untouched(name,
     obs, _ = carrot_env.reset(seed=90_001)
     before = env.get_sim_state()
     first = np.tile(policy.act(obs), (3, 1)) + np.linspace(-0.02, 0.02, 3)[:, None] * [1, 1, 0, 0, 0, 0, 0]
-    plan = EnvSimPlanner(reward=Spy()).plan(carrot_env, obs, first.astype(np.float32), policy, 3)
+    plan = EnvSimPlanner(reward=Spy()).plan_first_actions(carrot_env, obs, first.astype(np.float32), policy, 3)
     after = env.get_sim_state()
     np.testing.assert_array_equal(before.physics, after.physics)
     assert plan.scores.shape == (3,) and np.all(np.isfinite(plan.scores))

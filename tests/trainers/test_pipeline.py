@@ -80,8 +80,12 @@ def test_tiny_pipeline_builds_every_checkpoint_and_installs_only_when_asked(tmp_
 
 def test_the_recipe_matches_the_configs_recorded_in_the_shipped_checkpoints(tmp_path):
     diffs = pipeline.compare_with_installed(pipeline.load_pipeline(REPO / "configs/pipeline.yaml", tmp_path))
-    for name in ("vla_base.pt", "vla_sft.pt", "dynamics_base.pt", "reward_model.pt"):
+    for name in ("vla_base.pt", "vla_sft.pt", "dynamics_base.pt"):
         assert diffs[name] == [], (name, diffs[name])
+    # The shipped reward model was trained when max_seed defaulted to 99999; the trainer now refuses
+    # seeds >= 90000. Its data (sim_mixed, sim_expert: collect seeds below 40000) has no episode in
+    # 89999 < seed <= 99999, so both settings select the same episodes.
+    assert diffs["reward_model.pt"] == ["max_seed: shipped 99999, pipeline 89999"], diffs["reward_model.pt"]
     # dynamics_finetuned.pt is not compared: the shipped file is the patch-transformer fine-tune on
     # sim_mixed/sim_expert until the conv model that the pipeline builds is installed in its place.
 

@@ -34,8 +34,8 @@ def tiny_dataset(tmp_path_factory):
 
 
 def _common(data, run_dir):
-    return ["--data", str(data), "--run-dir", str(run_dir), "--batch-size", "8", "--val-every-nth-episode", "3",
-            "--eval-every", "2", "--checkpoint-every", "2", "--log-every", "1", "--threads", "1", "--steps", "4"]
+    return ["--data-dirs", str(data), "--out-dir", str(run_dir), "--batch-size", "8", "--val-every-nth-episode", "3",
+            "--eval-every", "2", "--checkpoint-every", "2", "--log-every", "1", "--num-threads", "1", "--steps", "4"]
 
 
 def test_interrupted_run_resumes_bit_identical_to_an_uninterrupted_one(tiny_dataset, tmp_path, monkeypatch):
@@ -115,10 +115,10 @@ def test_ranking_loss_on_candidate_sets(tiny_dataset, tmp_path):
     rng = np.random.default_rng(0)
     np.savez(tmp_path / "sets.npz", frames=rng.integers(0, 256, (10, 3, 64, 64, 3), dtype=np.uint8),
              rewards=rng.normal(size=(10, 3)).astype(np.float32), instructions=np.array(["put carrot on plate"] * 10))
-    base = ["--data", str(tiny_dataset), "--batch-size", "8", "--val-every-nth-episode", "3", "--threads", "1",
+    base = ["--data-dirs", str(tiny_dataset), "--batch-size", "8", "--val-every-nth-episode", "3", "--num-threads", "1",
             "--eval-every", "2", "--steps", "2"]
-    trainer.main(base + ["--run-dir", str(tmp_path / "a"), "--export-path", str(tmp_path / "a.pt")])
-    metrics = trainer.main(base + ["--run-dir", str(tmp_path / "b"), "--candidate-data", str(tmp_path / "sets.npz"),
+    trainer.main(base + ["--out-dir", str(tmp_path / "a"), "--export-path", str(tmp_path / "a.pt")])
+    metrics = trainer.main(base + ["--out-dir", str(tmp_path / "b"), "--candidate-data", str(tmp_path / "sets.npz"),
                                    "--rank-sets", "4", "--init-from", str(tmp_path / "a.pt"),
                                    "--export-path", str(tmp_path / "b.pt")])
     # agreement is measured on the held-out sets (every 5th: 2 of 10) with the final model

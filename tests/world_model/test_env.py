@@ -1,7 +1,7 @@
 """WorldModelEnv: torchrl specs, batched stepping, reward slot, input checks.
 
-torchrl's CEM/MPPI planning on it is tested in tests/planning/test_imagined.py (TorchRLPlanner beats
-random sampling at the same budget).
+CEM/MPPI planning on it (SamplingPlanner over WorldModelBackend) is tested in
+tests/planning/test_imagined.py (against random sampling at the same budget).
 """
 
 import numpy as np
