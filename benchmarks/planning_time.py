@@ -51,10 +51,10 @@ def build_policy(name: str, env):
 
 
 def build_world_model(name: str):
-    from sitcom_gym.world_model.dynamics import DynamicsConfig, PatchDynamicsModel, load_packaged
+    from sitcom_gym.world_model.dynamics import build_dynamics_model, load_packaged
 
     if name == "untrained":  # same architecture and cost as the shipped model
-        return PatchDynamicsModel(DynamicsConfig()).eval(), "untrained (shipped architecture)"
+        return build_dynamics_model(load_packaged("finetuned").config).eval(), "untrained (shipped architecture)"
     return load_packaged(name), f"shipped {name!r}"
 
 

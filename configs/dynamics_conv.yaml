@@ -25,12 +25,13 @@ mse_weight: 0.0
 perceptual: none
 perceptual_weight: 0.0
 state_weight: 2.0
-arch: conv_film
-image_size: 64
-patch_size: 4
-channels: 48
-encoder_blocks: 1
-middle_blocks: 3
-decoder_blocks: 2
-cond_dim: 128
 checkpoint_every: 250
+model:
+  arch: conv_film
+  image_size: 64
+  patch_size: 4
+  channels: 48
+  encoder_blocks: 1
+  middle_blocks: 3
+  decoder_blocks: 2
+  cond_dim: 128

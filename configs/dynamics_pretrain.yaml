@@ -25,11 +25,12 @@ perceptual_weight: 1.0
 perceptual_batch: 4
 perceptual_every: 8
 state_weight: 2.0
-image_size: 64
-patch_size: 8
-dim: 96
-heads: 4
-encoder_layers: 2
-decoder_layers: 2
-mlp_ratio: 2
-composite: true
+model:
+  image_size: 64
+  patch_size: 8
+  dim: 96
+  heads: 4
+  encoder_layers: 2
+  decoder_layers: 2
+  mlp_ratio: 2
+  composite: true

@@ -31,6 +31,7 @@ import numpy as np
 
 from sitcom_gym.trainers.common import (
     MetricsLog, config_changes, config_dict, load_checkpoint, parse_config, progress, save_checkpoint, seed_everything)
+from sitcom_gym.world_model.dynamics import DynamicsConfig
 
 TRAIN_KIND = "sitcom_dynamics_train"
 
@@ -67,21 +68,9 @@ class DynamicsTrainConfig:
     state_weight: float = 0.5
     motion_weight: float = 0.0  # >0: weight pixel L1 by 1 + w * |true frame change| (see losses.py)
     mse_weight: float = 0.0  # weight of an extra motion-weighted squared pixel error
-    # model (ignored when init_checkpoint is given: its architecture is used)
-    arch: str = "patch_transformer"  # "patch_transformer" or "conv_film" (see world_model/dynamics.py)
-    image_size: int = 64
-    patch_size: int = 8
-    dim: int = 96
-    heads: int = 4
-    encoder_layers: int = 2
-    decoder_layers: int = 2
-    mlp_ratio: int = 2
-    composite: bool = True  # per-pixel mask gating the residual (see world_model/dynamics.py)
-    channels: int = 48  # conv_film widths and depths
-    encoder_blocks: int = 1
-    middle_blocks: int = 3
-    decoder_blocks: int = 2
-    cond_dim: int = 128
+    # the architecture (ignored when init_checkpoint is given: the checkpoint's is used)
+    model: DynamicsConfig = dataclasses.field(default_factory=DynamicsConfig, metadata={
+        "help": "world-model architecture (sitcom_gym.world_model.dynamics.DynamicsConfig), e.g. --model.arch conv_film"})
     # bookkeeping
     checkpoint_every: int = 250
     log_every: int = 25
@@ -145,7 +134,7 @@ def train(cfg: DynamicsTrainConfig) -> dict:
     from sitcom_gym.catalog import check_training_episodes
     from sitcom_gym.data.episodes import read_meta
     from sitcom_gym.world_model.data import dataset_files, load_episodes
-    from sitcom_gym.world_model.dynamics import DynamicsConfig, DynamicsModel, build_dynamics_model, unroll
+    from sitcom_gym.world_model.dynamics import DynamicsModel, build_dynamics_model, unroll
     from sitcom_gym.world_model.losses import DynamicsLoss
 
     torch.set_num_threads(cfg.num_threads)
@@ -155,11 +144,9 @@ def train(cfg: DynamicsTrainConfig) -> dict:
 
     # ---- model: from scratch, from a base checkpoint, or resumed
     if cfg.init_checkpoint:
-        model = DynamicsModel.from_checkpoint(cfg.init_checkpoint, image_size=cfg.image_size).train()
+        model = DynamicsModel.from_checkpoint(cfg.init_checkpoint, image_size=cfg.model.image_size).train()
     else:
-        # The architecture fields share their names with DynamicsConfig's.
-        arch = {f.name: getattr(cfg, f.name) for f in dataclasses.fields(DynamicsConfig)}
-        model = build_dynamics_model(DynamicsConfig(**arch)).train()
+        model = build_dynamics_model(dataclasses.replace(cfg.model)).train()
     memory_format = torch.channels_last if cfg.channels_last else torch.contiguous_format
     model = model.to(memory_format=memory_format)
     loss_fn = DynamicsLoss(cfg.l1_weight, cfg.perceptual_weight, cfg.state_weight, cfg.perceptual,

@@ -42,9 +42,10 @@ def square_data(tmp_path_factory):
     return folder
 
 
-def _cfg(folder, out, **overrides):
+def _cfg(folder, out, model=None, **overrides):
     values = dict(data_dirs=[str(folder)], out_dir=str(out), steps=40, batch_size=16, lr=3e-3, warmup_steps=1,
-                  perceptual_weight=0.0, holdout_every=3, log_every=5, checkpoint_every=10, **TINY_MODEL)
+                  perceptual_weight=0.0, holdout_every=3, log_every=5, checkpoint_every=10,
+                  model={**TINY_MODEL, **(model or {})})
     values.update(overrides)
     return make_config(DynamicsTrainConfig, values)
 
@@ -97,9 +98,9 @@ def test_fine_tune_from_checkpoint_and_size_mismatch(square_data, tmp_path):
     assert fine["steps"] == 3
     with pytest.raises(ValueError, match="trained on 16x16"):
         train(_cfg(square_data, tmp_path / "bad", steps=3, init_checkpoint=str(tmp_path / "base" / "model.pt"),
-                   image_size=32, patch_size=8))
+                   model=dict(image_size=32, patch_size=8)))
     with pytest.raises(ValueError, match="16x16 frames; this model takes 32x32"):
-        train(_cfg(square_data, tmp_path / "bad2", steps=3, image_size=32))
+        train(_cfg(square_data, tmp_path / "bad2", steps=3, model=dict(image_size=32)))
 
 
 def test_config_rejects_bad_values(square_data, tmp_path):
@@ -112,8 +113,8 @@ def test_config_rejects_bad_values(square_data, tmp_path):
 def test_curriculum_runs_its_phases_and_a_killed_run_resumes_bit_identically(square_data, tmp_path, monkeypatch):
     import sitcom_gym.world_model.dynamics as dynamics
 
-    conv = dict(arch="conv_film", patch_size=4, channels=8, encoder_blocks=1, middle_blocks=1, decoder_blocks=1,
-                cond_dim=8, checkpoint_every=2, log_every=2)
+    conv = dict(model=dict(arch="conv_film", patch_size=4, channels=8, encoder_blocks=1, middle_blocks=1,
+                           decoder_blocks=1, cond_dim=8), checkpoint_every=2, log_every=2)
     cfg = _cfg(square_data, tmp_path / "killed", curriculum=["1:8:4", "3:4:4"], **conv)
     assert cfg.total_steps == 8 and cfg.phase_at(3) == (1, 8) and cfg.phase_at(4) == (3, 4)
     real_unroll, calls = dynamics.unroll, []
