@@ -1,5 +1,5 @@
 # Every shipped checkpoint from nothing: data collection, base VLA, SFT with its rollout round, the
-# world models and the reward model, in one resumable command (see trainers/pipeline.py):
+# world models and the learned rewards (candidate ranker, frame reward model), in one resumable command (see trainers/pipeline.py):
 #   python -m sitcom_gym.trainers.pipeline --config configs/pipeline.yaml --dry-run   # plan and time
 #   python -m sitcom_gym.trainers.pipeline --config configs/pipeline.yaml             # run / resume
 #   python -m sitcom_gym.trainers.pipeline --config configs/pipeline.yaml --install   # + copy into sitcom_gym/checkpoints
@@ -20,7 +20,8 @@
 # expected_minutes: the recorded durations of the individual runs that made the shipped
 # checkpoints (their train_seconds, RESULTS.md, file times of the data folders), not of a pipeline
 # run; "estimate" marks stages with no recorded duration. See docs/results/16.md.
-# Summed, ~3.5 hours on the 2-core machine (dynamics_conv alone ~1.7 h); `--dry-run` prints the sum.
+# Summed, ~4.4 hours on the 2-core machine (dynamics_conv alone ~1.7 h, reward_candidates ~0.9 h);
+# `--dry-run` prints the sum.
 state_dir: outputs/pipeline
 runner: subprocess
 heartbeat_s: 120
@@ -29,6 +30,9 @@ heartbeat_s: 120
 digest_ignore: [".*", "__pycache__", "object_positions.npz"]
 # Values that would read the shipped checkpoints: a from-nothing pipeline must not (an error).
 shipped_refs: [sitcom_gym/checkpoints, sft, base, finetuned]
+# Config fields whose values are never checkpoints: the names above are not references there
+# (the ranker's feature_set 'base' is a feature list).
+not_checkpoint_fields: [feature_set]
 
 stages:
   # ---------------------------------------------------------------- data for the VLA
@@ -134,39 +138,6 @@ stages:
     workdirs: [outputs/runs/vla_sft]
     expected_minutes: 23  # train_seconds 1083.2 (2 threads) + replaying the 400 rollouts (estimate)
 
-  # ---------------------------------------------------------------- reward model (swap these stages to change it)
-  - name: reward_candidates
-    description: SITCOM-EnvSim candidate sets of the SFT VLA on training seeds 50000-50007, for the ranking loss
-    module: sitcom_gym.trainers.reward_candidates
-    config_class: sitcom_gym.trainers.reward_candidates:CandidateConfig
-    args: {out: outputs/data/reward_candidates.npz, policy: outputs/runs/vla_sft/policy.pt, episodes_per_task: 8}
-    inputs: [outputs/runs/vla_sft/policy.pt]
-    outputs: [outputs/data/reward_candidates.npz]
-    expected_minutes: 3  # estimate (240 decisions, n=5, l=10)
-
-  - name: reward_regression
-    description: reward model stage 1, frame regression of the task reward
-    module: sitcom_gym.trainers.reward_model
-    config: reward_model.yaml
-    config_class: sitcom_gym.trainers.reward_model:RewardTrainConfig
-    args: {export_path: ""}
-    inputs: [outputs/data/sim_mixed, outputs/data/sim_expert]
-    outputs: [outputs/runs/reward_model/reward_model.pt]
-    workdirs: [outputs/runs/reward_model]
-    expected_minutes: 5  # estimate: no recorded duration
-
-  - name: reward_rank
-    description: reward model stage 2, stage 1 fine-tuned with a pairwise ranking loss on the candidate sets
-    module: sitcom_gym.trainers.reward_model
-    config: reward_model_rank.yaml
-    config_class: sitcom_gym.trainers.reward_model:RewardTrainConfig
-    args: {export_path: ""}
-    inputs: [outputs/data/sim_mixed, outputs/data/sim_expert, outputs/data/reward_candidates.npz,
-             outputs/runs/reward_model/reward_model.pt]
-    outputs: [outputs/runs/reward_model_rank/reward_model.pt]
-    workdirs: [outputs/runs/reward_model_rank]
-    expected_minutes: 3  # estimate: no recorded duration
-
   # ---------------------------------------------------------------- world models
   - name: bridge_expert
     description: bridge-domain 5 cm-step expert episodes for the patch-transformer base world model
@@ -226,6 +197,67 @@ stages:
     workdirs: [outputs/runs/dynamics_conv]
     expected_minutes: 100  # estimate from the 2026-12-15 run's first 4175 steps (1 thread); capped by max_minutes 150
 
+  # ---------------------------------------------------------------- learned rewards (swap these stages to change them)
+  - name: reward_candidates
+    description: SITCOM-EnvSim decisions of the SFT VLA on training seeds 60000-60059, candidates rendered and imagined by the conv world model (oracle replay), a random candidate executed at 1/4 of the decisions; data of the candidate ranker
+    module: sitcom_gym.trainers.reward_candidates
+    config_class: sitcom_gym.trainers.reward_candidates:CandidateConfig
+    args: {out: outputs/data/rank_train.npz, policy: outputs/runs/vla_sft/policy.pt,
+           world_model: outputs/runs/dynamics_conv/model.pt, episodes_per_task: 60, first_seed: 60000, explore: 0.25}
+    inputs: [outputs/runs/vla_sft/policy.pt, outputs/runs/dynamics_conv/model.pt]
+    outputs: [outputs/data/rank_train.npz]
+    workdirs: [outputs/data/rank_train.npz.parts]
+    expected_minutes: 54  # docs/results/14.md: 54 min wall on the shared machine
+
+  - name: reward_ranker
+    description: candidate ranker (reward="learned") on the rendered and imagined candidate sets; the SFT VLA's object head locates the objects
+    module: sitcom_gym.trainers.reward_ranker
+    config: reward_ranker.yaml
+    config_class: sitcom_gym.trainers.reward_ranker:RankerTrainConfig
+    args: {locator: outputs/runs/vla_sft/policy.pt, export_path: ""}
+    inputs: [outputs/data/rank_train.npz, outputs/runs/vla_sft/policy.pt]
+    outputs: [outputs/runs/reward_ranker/reward_ranker.pt]
+    workdirs: [outputs/runs/reward_ranker]
+    expected_minutes: 1  # docs/results/14.md: 22.5 s of training + 17 s of features
+
+  # The frame reward model (reward="learned-frame", also the reward of the CEM/MPPI planners): frame
+  # regression, then a pairwise ranking loss on rendered candidate sets of its own recipe (seeds
+  # 50000-50007, no world model, no exploration; its trainer reads the frames, rewards and
+  # instructions of a candidate file).
+  - name: frame_reward_candidates
+    description: SITCOM-EnvSim candidate sets (rendered only) of the SFT VLA on training seeds 50000-50007, for the frame reward model's ranking loss
+    module: sitcom_gym.trainers.reward_candidates
+    config_class: sitcom_gym.trainers.reward_candidates:CandidateConfig
+    args: {out: outputs/data/reward_candidates.npz, policy: outputs/runs/vla_sft/policy.pt, world_model: "",
+           episodes_per_task: 8}
+    inputs: [outputs/runs/vla_sft/policy.pt]
+    outputs: [outputs/data/reward_candidates.npz]
+    workdirs: [outputs/data/reward_candidates.npz.parts]
+    expected_minutes: 3  # estimate (240 decisions, n=5, l=10)
+
+  - name: reward_regression
+    description: reward model stage 1, frame regression of the task reward
+    module: sitcom_gym.trainers.reward_model
+    config: reward_model.yaml
+    config_class: sitcom_gym.trainers.reward_model:RewardTrainConfig
+    args: {export_path: ""}
+    inputs: [outputs/data/sim_mixed, outputs/data/sim_expert]
+    outputs: [outputs/runs/reward_model/reward_model.pt]
+    workdirs: [outputs/runs/reward_model]
+    expected_minutes: 5  # estimate: no recorded duration
+
+  - name: reward_rank
+    description: reward model stage 2, stage 1 fine-tuned with a pairwise ranking loss on the candidate sets
+    module: sitcom_gym.trainers.reward_model
+    config: reward_model_rank.yaml
+    config_class: sitcom_gym.trainers.reward_model:RewardTrainConfig
+    args: {export_path: ""}
+    inputs: [outputs/data/sim_mixed, outputs/data/sim_expert, outputs/data/reward_candidates.npz,
+             outputs/runs/reward_model/reward_model.pt]
+    outputs: [outputs/runs/reward_model_rank/reward_model.pt]
+    workdirs: [outputs/runs/reward_model_rank]
+    expected_minutes: 3  # estimate: no recorded duration
+
 install:
   # dir: default sitcom_gym/checkpoints (the installed package's checkpoint folder)
   checkpoints:
@@ -247,8 +279,13 @@ install:
       source: outputs/runs/dynamics_conv/model.pt
       loader: sitcom_gym.world_model.dynamics:DynamicsModel.from_checkpoint
       description: Conv (FiLM) world model trained on in-domain sim episodes with a multi-step unroll curriculum.
+    - name: reward_ranker.pt
+      source: outputs/runs/reward_ranker/reward_ranker.pt
+      loader: sitcom_gym.planning.reward_ranker:load_reward_ranker
+      metrics_log: outputs/runs/reward_ranker/metrics.jsonl
+      description: Learned reward (reward="learned"), a candidate ranker on the object head's estimates and the proprio state of each candidate's final state.
     - name: reward_model.pt
       source: outputs/runs/reward_model_rank/reward_model.pt
       loader: sitcom_gym.planning.reward_model:load_reward_model
       metrics_log: outputs/runs/reward_model_rank/metrics.jsonl
-      description: Learned reward (frame + instruction -> task reward), regression then pairwise ranking.
+      description: Frame reward model (reward="learned-frame"; frame + instruction -> task reward), regression then pairwise ranking.

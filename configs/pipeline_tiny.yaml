@@ -19,12 +19,15 @@ overrides:
   sim_vla_rollouts: {args: {tasks: [put_carrot_on_plate], episodes_per_task: 1, max_attempts_per_task: 1}, expected_minutes: 0.02}
   sim_vla_rollouts_t1: {args: {tasks: [put_carrot_on_plate], episodes_per_task: 1, max_attempts_per_task: 1}, expected_minutes: 0.02}
   vla_sft: {args: {steps: 3, batch_size: 4, object_batch_size: 4, object_pretrain_steps: 2, warmup_steps: 1, eval_every: 0, checkpoint_every: 2, log_every: 1, num_threads: 1}, expected_minutes: 0.05}
-  reward_candidates: {args: {tasks: [put_carrot_on_plate], episodes_per_task: 1, num_candidates: 2}, expected_minutes: 0.05}
-  reward_regression: {args: {steps: 3, batch_size: 8, eval_every: 3, checkpoint_every: 3, log_every: 1, val_every_nth_episode: 2, num_threads: 1}, expected_minutes: 0.02}
-  reward_rank: {args: {steps: 2, batch_size: 8, rank_sets: 2, eval_every: 2, checkpoint_every: 2, log_every: 1, val_every_nth_episode: 2}, expected_minutes: 0.02}
   bridge_expert: {args: {tasks: [put_carrot_on_plate], episodes_per_task: 1, max_attempts_per_task: 1, keep_failures: true}, expected_minutes: 0.02}
   dynamics_pretrain: {args: {steps: 2, batch_size: 2, warmup_steps: 1, checkpoint_every: 1, log_every: 1}, expected_minutes: 0.05}
   wm_expert_noisy: {args: {tasks: [put_carrot_on_plate], episodes_per_task: 1, max_attempts_per_task: 1}, expected_minutes: 0.02}
   wm_sft_t1: {args: {tasks: [put_carrot_on_plate], episodes_per_task: 1, max_attempts_per_task: 1}, expected_minutes: 0.02}
   wm_sft_greedy: {args: {tasks: [put_carrot_on_plate], episodes_per_task: 1, max_attempts_per_task: 1}, expected_minutes: 0.02}
   dynamics_conv: {args: {curriculum: ["1:2:2", "3:2:1"], warmup_steps: 1, checkpoint_every: 1, log_every: 1}, expected_minutes: 0.05}
+  # two seeds (60000, 60001) so that the ranker's every-2nd-seed split has a validation episode
+  reward_candidates: {args: {tasks: [put_carrot_on_plate], episodes_per_task: 2, num_candidates: 2, max_decisions: 2}, expected_minutes: 0.05}
+  reward_ranker: {args: {steps: 2, sets_per_batch: 4, val_every_nth_seed: 2, eval_every: 2, checkpoint_every: 1, log_every: 1}, expected_minutes: 0.02}
+  frame_reward_candidates: {args: {tasks: [put_carrot_on_plate], episodes_per_task: 1, num_candidates: 2}, expected_minutes: 0.05}
+  reward_regression: {args: {steps: 3, batch_size: 8, eval_every: 3, checkpoint_every: 3, log_every: 1, val_every_nth_episode: 2, num_threads: 1}, expected_minutes: 0.02}
+  reward_rank: {args: {steps: 2, batch_size: 8, rank_sets: 2, eval_every: 2, checkpoint_every: 2, log_every: 1, val_every_nth_episode: 2}, expected_minutes: 0.02}

@@ -54,11 +54,11 @@ from sitcom_gym.atomic import atomic_write_text
 from sitcom_gym.config import config_dict, load_yaml, make_config
 
 RECORD_VERSION = 1
-TOP_LEVEL_KEYS = {"base", "work_dir", "state_dir", "runner", "digest_ignore", "shipped_refs", "heartbeat_s",
-                  "stages", "overrides", "install"}
+TOP_LEVEL_KEYS = {"base", "work_dir", "state_dir", "runner", "digest_ignore", "shipped_refs", "not_checkpoint_fields",
+                  "heartbeat_s", "stages", "overrides", "install"}
 RUNNERS = ("subprocess", "inprocess")
 # Checkpoint entries copied into a model card when present (top level or under "meta").
-CARD_KEYS = ("step", "trained_steps", "train_seconds", "frames", "episodes", "transitions", "train_frames",
+CARD_KEYS = ("step", "steps", "trained_steps", "train_seconds", "frames", "episodes", "transitions", "train_frames",
              "val_frames", "l_train", "curriculum", "perceptual_loss")
 
 
@@ -119,6 +119,7 @@ class Pipeline:
     runner: str
     digest_ignore: tuple[str, ...]
     shipped_refs: tuple[str, ...]
+    not_checkpoint_fields: tuple[str, ...]  # config fields whose values never name a checkpoint
     heartbeat_s: float
     stages: list[Stage]
     install_dir: Path
@@ -226,10 +227,11 @@ def load_pipeline(path: str | os.PathLike, work_dir: str | os.PathLike | None = 
         heartbeat = float(data.get("heartbeat_s", 60))
         ignore = tuple(str(p) for p in data.get("digest_ignore", [".*", "__pycache__"]))
         refs = tuple(str(p) for p in data.get("shipped_refs", ["sitcom_gym/checkpoints"]))
+        plain = tuple(str(p) for p in data.get("not_checkpoint_fields", []))
     except (TypeError, ValueError) as err:
-        raise PipelineError(f"Pipeline file {path}: heartbeat_s must be a number and digest_ignore, shipped_refs "
-                            f"lists of strings ({err}).") from None
-    return Pipeline(path.resolve(), work, work / state_dir, runner, ignore, refs, heartbeat, stages,
+        raise PipelineError(f"Pipeline file {path}: heartbeat_s must be a number and digest_ignore, shipped_refs, "
+                            f"not_checkpoint_fields lists of strings ({err}).") from None
+    return Pipeline(path.resolve(), work, work / state_dir, runner, ignore, refs, plain, heartbeat, stages,
                     Path(install_dir).resolve(), entries, {s.name: config_paths.get(s.name) for s in stages})
 
 
@@ -299,6 +301,8 @@ def check(pipe: Pipeline) -> dict[str, dict]:
                 raise PipelineError(f"Stage {stage.name!r}: {err}") from None
         for field, text in (pair for key, value in full.items() for pair in _strings(value, key)):
             for ref in pipe.shipped_refs:
+                if field in pipe.not_checkpoint_fields and "/" not in ref:
+                    continue  # a value like feature_set 'base' that only shares a checkpoint's name
                 if text == ref or ("/" in ref and ref in text):
                     raise PipelineError(f"Stage {stage.name!r}: field {field!r} = {text!r} reads the shipped "
                                         f"checkpoints ({ref!r}); a from-nothing pipeline takes it from an earlier "
@@ -895,8 +899,8 @@ def compare_with_installed(pipe: Pipeline) -> dict[str, list[str]]:
     """For each install entry whose installed checkpoint records its trainer config, the fields
     where the stage's config (with the trainer's defaults) differs: a check that the pipeline
     encodes the recipe the shipped checkpoint was made with (checkpoints that record only their
-    ``data_dirs`` are compared on those). Path fields that the pipeline
-    points at its own outputs (run folders, exports, init checkpoints) are not compared."""
+    ``data_dirs`` are compared on those). Path fields that the pipeline points at its own outputs
+    (run folders, exports, init checkpoints, the ranker's locator VLA) are not compared."""
     from sitcom_gym.checkpoint_io import load_checkpoint
 
     configs = check(pipe)
@@ -914,7 +918,7 @@ def compare_with_installed(pipe: Pipeline) -> dict[str, list[str]]:
         if not isinstance(recorded, dict) or not stage.config_class:
             continue
         ours = config_dict(make_config(_import(stage.config_class), configs[stage.name]))
-        ignore = {"run_dir", "out_dir", "export_path", "init_from", "init_checkpoint"}
+        ignore = {"run_dir", "out_dir", "export_path", "init_from", "init_checkpoint", "locator"}
         out[entry.name] = [f"{k}: shipped {recorded.get(k)!r}, pipeline {ours.get(k)!r}" for k in sorted(ours)
                            if k not in ignore and k in recorded and recorded[k] != ours[k]]
     return out

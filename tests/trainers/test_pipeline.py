@@ -40,6 +40,7 @@ def run_cli(*args, env=None, timeout=300):
 # ---------------------------------------------------------------------- the real recipe, tiny
 def test_tiny_pipeline_builds_every_checkpoint_and_installs_only_when_asked(tmp_path):
     from sitcom_gym.planning.reward_model import load_reward_model
+    from sitcom_gym.planning.reward_ranker import load_reward_ranker
     from sitcom_gym.policies.vla import VLAPolicy
     from sitcom_gym.world_model.dynamics import DynamicsModel
 
@@ -48,20 +49,20 @@ def test_tiny_pipeline_builds_every_checkpoint_and_installs_only_when_asked(tmp_
     first = run_cli("--config", TINY, "--work-dir", work, "--quiet")
     assert first.returncode == 0, first.stderr[-3000:]
     records = {p.parent.name: json.loads(p.read_text()) for p in (work / "outputs/pipeline").glob("*/record.json")}
-    assert len(records) == 19 and all(r["status"] == "done" for r in records.values())
+    assert len(records) == 21 and all(r["status"] == "done" for r in records.values())
     assert not installed.exists()  # nothing is installed unless asked
 
     second = run_cli("--config", TINY, "--work-dir", work, "--install", "--install-dir", installed)
     assert second.returncode == 0, second.stderr[-3000:]
     plan_lines = [line for line in second.stderr.splitlines() if line.startswith("pipeline:   ")]
-    assert len(plan_lines) == 19 and all(" skip " in line for line in plan_lines), second.stderr
+    assert len(plan_lines) == 21 and all(" skip " in line for line in plan_lines), second.stderr
     assert "done in" not in second.stderr  # every stage was skipped: nothing ran again
     assert {json.loads(p.read_text())["finished"] for p in (work / "outputs/pipeline").glob("*/record.json")} == {
         r["finished"] for r in records.values()}
 
     manifest = json.loads((installed / "MANIFEST.json").read_text())
     assert set(manifest) == {"vla_base.pt", "vla_sft.pt", "dynamics_base.pt", "dynamics_finetuned.pt",
-                             "reward_model.pt"}
+                             "reward_ranker.pt", "reward_model.pt"}
     for name, entry in manifest.items():
         assert entry["sha256"] == sha256(installed / name)
         assert entry["sha256"] == sha256(work / entry["source"])
@@ -72,6 +73,10 @@ def test_tiny_pipeline_builds_every_checkpoint_and_installs_only_when_asked(tmp_
     assert DynamicsModel.from_checkpoint(installed / "dynamics_finetuned.pt").config.arch == "conv_film"
     assert DynamicsModel.from_checkpoint(installed / "dynamics_base.pt").config.arch == "patch_transformer"
     load_reward_model(installed / "reward_model.pt")
+    _, _, ranker = load_reward_ranker(installed / "reward_ranker.pt")
+    assert ranker["data"]["seeds"] == [60000, 60001] and ranker["data"]["candidates"] == 2
+    assert ranker["data"]["frames"] == ["rendered", "imagined"]  # the candidates were imagined too
+    assert "- steps: 2" in (installed / "reward_ranker.md").read_text()
     assert "val_pair_order_accuracy" in (installed / "reward_model.md").read_text()
     assert "- step: 3" in (installed / "vla_sft.md").read_text()
     assert {p.name: sha256(p) for p in SHIPPED.glob("*.pt")} == shipped_before
@@ -80,14 +85,23 @@ def test_tiny_pipeline_builds_every_checkpoint_and_installs_only_when_asked(tmp_
 
 def test_the_recipe_matches_the_configs_recorded_in_the_shipped_checkpoints(tmp_path):
     diffs = pipeline.compare_with_installed(pipeline.load_pipeline(REPO / "configs/pipeline.yaml", tmp_path))
-    for name in ("vla_base.pt", "vla_sft.pt", "dynamics_base.pt"):
+    for name in ("vla_base.pt", "vla_sft.pt", "dynamics_base.pt", "dynamics_finetuned.pt", "reward_ranker.pt"):
         assert diffs[name] == [], (name, diffs[name])
     # The shipped reward model was trained when max_seed defaulted to 99999; the trainer now refuses
     # seeds >= 90000. Its data (sim_mixed, sim_expert: collect seeds below 40000) has no episode in
     # 89999 < seed <= 99999, so both settings select the same episodes.
     assert diffs["reward_model.pt"] == ["max_seed: shipped 99999, pipeline 89999"], diffs["reward_model.pt"]
-    # dynamics_finetuned.pt is not compared: the shipped file is the patch-transformer fine-tune on
-    # sim_mixed/sim_expert until the conv model that the pipeline builds is installed in its place.
+    # The ranker records its data's seeds and candidate count, not the collection's config: those
+    # are compared with the reward_candidates stage.
+    import torch
+
+    data = torch.load(SHIPPED / "reward_ranker.pt", weights_only=False)["data"]
+    stage = next(s for s in pipeline.load_pipeline(REPO / "configs/pipeline.yaml", tmp_path).stages
+                 if s.name == "reward_candidates")
+    first, count = stage.args["first_seed"], stage.args["episodes_per_task"]
+    assert data["seeds"] == [first, first + count - 1] and data["decisions"] == data["files"][0]["used"]
+    assert data["candidates"] == stage.args.get("num_candidates", 5) and len(data["tasks"]) == 4
+    assert stage.args["out"] == data["files"][0]["path"]
 
 
 def tiny_with(tmp_path, overrides) -> Path:
@@ -109,6 +123,12 @@ def test_config_field_of_the_wrong_type_names_the_stage_and_value(tmp_path):
     bad = tiny_with(tmp_path, {"wm_sft_t1": {"args": {"policy": "sft"}}})  # the shipped SFT by name
     with pytest.raises(PipelineError, match=r"Stage 'wm_sft_t1': field 'policy' = 'sft'"):
         pipeline.run(["--config", bad, "--work-dir", tmp_path, "--dry-run"])
+    bad = tiny_with(tmp_path, {"reward_candidates": {"args": {"world_model": "finetuned"}}})
+    with pytest.raises(PipelineError, match=r"Stage 'reward_candidates': field 'world_model' = 'finetuned'"):
+        pipeline.run(["--config", bad, "--work-dir", tmp_path, "--dry-run"])
+    bad = tiny_with(tmp_path, {"reward_ranker": {"args": {"locator": "sft"}}})
+    with pytest.raises(PipelineError, match=r"Stage 'reward_ranker': field 'locator' = 'sft'"):
+        pipeline.run(["--config", bad, "--work-dir", tmp_path, "--dry-run"])
     bad = tiny_with(tmp_path, {"no_such_stage": {"args": {}}})
     with pytest.raises(PipelineError, match="no_such_stage"):
         pipeline.run(["--config", bad, "--work-dir", tmp_path, "--dry-run"])
@@ -117,7 +137,7 @@ def test_config_field_of_the_wrong_type_names_the_stage_and_value(tmp_path):
 
 def test_dry_run_of_the_real_pipeline_lists_every_stage_with_its_expected_time(tmp_path, capsys):
     actions = pipeline.run(["--config", REPO / "configs/pipeline.yaml", "--work-dir", tmp_path, "--dry-run"])
-    assert len(actions) == 19 and set(actions.values()) == {"run", "wait"}
+    assert len(actions) == 21 and set(actions.values()) == {"run", "wait"}
     err = capsys.readouterr().err
     assert "vla_sft_round0" in err and re.search(r"expected time for the stages to run: ~\d+ h \d+ min", err)
     assert not (tmp_path / "outputs").exists()
