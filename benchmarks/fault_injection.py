@@ -62,8 +62,8 @@ def vla_cmd(out: Path, data: Path) -> list[str]:
 
 def dynamics_cmd(out: Path, data: Path) -> list[str]:
     return _python() + ["-m", "sitcom_gym.trainers.dynamics", "--data-dirs", str(data), "--out-dir", str(out),
-                        "--steps", "60", "--batch-size", "4", "--image-size", "32", "--dim", "32", "--heads", "2",
-                        "--encoder-layers", "1", "--decoder-layers", "1", "--perceptual-weight", "0",
+                        "--steps", "60", "--batch-size", "4", "--model.image-size", "32", "--model.dim", "32",
+                        "--model.heads", "2", "--model.encoder-layers", "1", "--model.decoder-layers", "1", "--perceptual-weight", "0",
                         "--checkpoint-every", "5", "--log-every", "5", "--holdout-every", "1000",
                         "--num-threads", "1", "--seed", "3", "--warmup-steps", "5"]
 

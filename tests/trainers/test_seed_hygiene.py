@@ -50,7 +50,7 @@ def test_dynamics_trainer_refuses_episodes_from_validation_seeds(tmp_path):
         write_episode(tmp_path / "data" / f"episode_{i:06d}.hdf5", _square_episode(seed))
     cfg = make_config(DynamicsTrainConfig, dict(data_dirs=[str(tmp_path / "data")], out_dir=str(tmp_path / "run"),
                                                 steps=1, batch_size=4, perceptual_weight=0.0, holdout_every=0,
-                                                **TINY_MODEL))
+                                                model=TINY_MODEL))
     with pytest.raises(ValueError, match=r"1 episode\(s\) come from validation/evaluation seeds \(e\.g\. seed 95000"):
         train(cfg)
     assert not (tmp_path / "run" / "checkpoint.pt").exists()
