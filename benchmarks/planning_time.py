@@ -184,7 +184,8 @@ def main(argv=None):
     parser.add_argument("--temperature", type=float, default=1.0, help="first-action sampling temperature")
     parser.add_argument("--policy", default="sft", help="'sft', 'base', a checkpoint path, or 'noise'")
     parser.add_argument("--world-model", default="finetuned", help="'finetuned', 'base' or 'untrained'")
-    parser.add_argument("--reward-checkpoint", default=None, help="learned reward checkpoint (default: shipped)")
+    parser.add_argument("--reward-checkpoint", default=None,
+                        help="learned reward (reward_ranker) checkpoint (default: the shipped reward_ranker.pt)")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--skip", default="", help="comma-separated planners to skip: envsim,wm_learned,wm_oracle")
     parser.add_argument("--replay-steps", default="10,50",
@@ -203,7 +204,7 @@ def main(argv=None):
     from sitcom_gym.envs import WidowXEnv
     from sitcom_gym.planning.envsim import EnvSimPlanner
     from sitcom_gym.planning.imagined import WorldModelPlanner, make_world_model_env
-    from sitcom_gym.planning.rewards import LearnedReward
+    from sitcom_gym.planning.reward_ranker import RankerReward
 
     torch.set_num_threads(args.threads)
     env = WidowXEnv("put_carrot_on_plate", image_size=64)
@@ -222,7 +223,7 @@ def main(argv=None):
     wm_env = make_world_model_env(env, model)
     planners = {
         "envsim": EnvSimPlanner(reward="task"),
-        "wm_learned": WorldModelPlanner(wm_env, reward=LearnedReward(args.reward_checkpoint)),
+        "wm_learned": WorldModelPlanner(wm_env, reward=RankerReward(args.reward_checkpoint)),
         "wm_oracle": WorldModelPlanner(wm_env, reward="oracle"),
     }
     for skip in filter(None, args.skip.split(",")):
