@@ -17,7 +17,9 @@ Usage::
 
 The run folder gets ``checkpoint.pt`` (weights + optimizer + step, written atomically
 every ``checkpoint_every`` steps; a rerun with the same ``out_dir`` resumes from it),
-``model.pt`` (weights only, the file to ship) and ``metrics.jsonl``.
+``model.pt`` (weights only, the file to ship) and ``metrics.jsonl``. A resumed run must
+have the same config except ``steps``, ``max_minutes`` and ``curriculum`` (a budget may be
+extended or shortened; the learning-rate schedule then follows the new total).
 """
 
 from __future__ import annotations

@@ -283,8 +283,8 @@ class PatchDynamicsModel(DynamicsModel):
         b = frames.shape[0]
         patches = self._patchify(frames)  # (B, N, 3 p p)
         tokens = self.patch_embed(patches * 2.0 - 1.0) + self.pos_embed
-        act = self.action_embed(action / self.action_scale).unsqueeze(1)  # (B, 1, d)
-        norm_state = (state - self.state_mean) / self.state_std
+        norm_state, norm_action = self._normalised_inputs(state, action)
+        act = self.action_embed(norm_action).unsqueeze(1)  # (B, 1, d)
         st = self.state_embed(norm_state).unsqueeze(1)
         memory = self.encoder(torch.cat([tokens, act + self.type_embed[:, :1], st + self.type_embed[:, 1:]], dim=1))
         queries = torch.cat([tokens + act, self.state_query.expand(b, -1, -1) + act + st], dim=1)
