@@ -18,7 +18,7 @@ from pathlib import Path
 from sitcom_gym.catalog import EVALUATION_SEED_START, VALIDATION_SEED_START, seed_split
 from sitcom_gym.registration import WIDOWX_TASKS
 
-from .methods import DOMAINS, METHODS, EpisodeSpec, check_method, method_plans, task_suffix
+from .methods import DOMAINS, METHODS, TRAJOPT_METHODS, EpisodeSpec, check_method, method_plans, task_suffix
 
 _METHOD_HELP = "; ".join(f"{name}: {m.help}" for name, m in METHODS.items())
 
@@ -42,6 +42,9 @@ class EvalConfig:
         "help": "proposal policy of the SITCOM methods: base, sft, random, import:module:factory or a checkpoint"})
     num_candidates: list[int] = dataclasses.field(default_factory=lambda: [5], metadata={
         "help": "n, candidates per decision (comma-separated values sweep)"})
+    population: list[int] = dataclasses.field(default_factory=list, metadata={
+        "help": f"sequences per iteration of {', '.join(TRAJOPT_METHODS)} (comma-separated values sweep; empty: "
+                f"num_candidates), e.g. to match their planning time to the policy-guided methods'"})
     horizon: list[int] = dataclasses.field(default_factory=lambda: [10], metadata={
         "help": "l, rollout length (comma-separated values sweep)"})
     temperature: float = dataclasses.field(default=1.0, metadata={"help": "sampling temperature of first actions"})
@@ -81,6 +84,8 @@ class EvalConfig:
             values = getattr(self, name)
             if not values or any(v < 1 for v in values):
                 raise ValueError(f"{name} must be a non-empty list of ints >= 1, got {values}.")
+        if any(v < 1 for v in self.population):
+            raise ValueError(f"population must be a list of ints >= 1, got {self.population}.")
         if self.seed < VALIDATION_SEED_START:
             raise ValueError(f"seed {self.seed} is below {VALIDATION_SEED_START}: seeds below it are training seeds "
                              f"(the models learn from them), so evaluation must not use them.")
@@ -105,9 +110,10 @@ def episode_specs(cfg: EvalConfig) -> list[EpisodeSpec]:
     specs = []
     for task, method in itertools.product(cfg.tasks, cfg.methods):
         if method_plans(method):
+            sizes = cfg.population if method in TRAJOPT_METHODS and cfg.population else cfg.num_candidates
             grid = [dict(policy=cfg.policy, num_candidates=n, horizon=h, temperature=cfg.temperature,
                          execute=cfg.execute, world_model=(cfg.world_model or None) if "wm" in method else None)
-                    for n, h in itertools.product(cfg.num_candidates, cfg.horizon)]
+                    for n, h in itertools.product(sizes, cfg.horizon)]
         else:
             grid = [{}]
         for params, i in itertools.product(grid, range(cfg.episodes)):

@@ -276,7 +276,7 @@ def _expert(spec: EpisodeSpec, env) -> Agent:
     return Agent(env=env, act=expert.act, reset=expert.reset)
 
 
-def _sitcom(planner: str, reward: str):
+def _sitcom(planner: str, reward: str, algorithm: str = "sitcom"):
     def build(spec: EpisodeSpec, env) -> Agent:
         from sitcom_gym.wrapper import SITCOM
 
@@ -284,7 +284,8 @@ def _sitcom(planner: str, reward: str):
         execute = "plan" if spec.execute == "plan" else int(spec.execute)
         wrapped = SITCOM(env, policy, planner=planner, num_candidates=spec.num_candidates, horizon=spec.horizon,
                          temperature=spec.temperature, reward=reward, execute=execute,
-                         world_model=spec.world_model or None)  # reset(seed=spec.seed) reseeds the policy
+                         world_model=spec.world_model or None,
+                         algorithm=algorithm)  # reset(seed=spec.seed) reseeds the policy and the sampler
         return Agent(env=wrapped, act=None)
 
     return build
@@ -302,7 +303,16 @@ METHODS: dict[str, Method] = {
                                 "SITCOM, rollouts in the world model, learned reward (no simulator)"),
     "sitcom-envsim-learned": Method(_sitcom("envsim", "learned"), True,
                                     "SITCOM, rollouts in simulator copies, learned reward (no privileged state)"),
+    "sitcom-cem": Method(_sitcom("envsim", "task", "cem"), True,
+                         "CEM over open-loop action sequences (no policy), simulator copies, task reward; "
+                         "num_candidates is the population of each of its iterations"),
+    "sitcom-mppi": Method(_sitcom("envsim", "task", "mppi"), True,
+                          "MPPI over open-loop action sequences (no policy), simulator copies, task reward; "
+                          "num_candidates is the population of each of its iterations"),
 }
+
+
+TRAJOPT_METHODS = ("sitcom-cem", "sitcom-mppi")  # their num_candidates is a population per iteration
 
 
 def method_plans(method: str) -> bool:

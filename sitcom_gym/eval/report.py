@@ -22,9 +22,15 @@ ROW_FIELDS = ("method", "policy", "num_candidates", "horizon", "temperature", "e
 
 
 def row_label(key: dict) -> str:
-    """A short human label of a row, e.g. ``sitcom-envsim n=5 l=10``."""
+    """A short human label of a row, e.g. ``sitcom-envsim n=5 l=10`` or ``sitcom-cem pop=8 l=10``."""
+    from .methods import TRAJOPT_METHODS
+
     label = key["method"]
-    if key.get("num_candidates") is not None:
+    if key["method"] in TRAJOPT_METHODS:  # policy-free: no proposal policy, no sampling temperature
+        label += f" pop={key['num_candidates']} l={key['horizon']}"
+        if key.get("execute") not in (None, "plan"):
+            label += f" k={key['execute']}"
+    elif key.get("num_candidates") is not None:
         label += f" n={key['num_candidates']} l={key['horizon']}"
         if key.get("policy") not in (None, "sft"):
             label += f" [{key['policy']}]"

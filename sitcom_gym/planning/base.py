@@ -108,8 +108,13 @@ class RolloutBackend(Protocol):
     an error) must leave it exactly as it was before ``start``.
     """
 
-    def start(self, real_env, obs, n: int) -> None:
-        """Starts ``n`` copies from the real env's current state (``obs`` is its observation)."""
+    def start(self, real_env, obs, n: int, observe: bool = True) -> None:
+        """Starts ``n`` copies from the real env's current state (``obs`` is its observation).
+
+        With ``observe=False`` the caller needs no observations of the copies (open-loop
+        actions scored from infos or rewards): a backend may then skip rendering and give
+        ``obs=None`` in every :class:`BatchStep`. Callers pass it only when ``False``.
+        """
 
     def step(self, actions: np.ndarray) -> BatchStep:
         """Steps every copy that has not terminated with its row of ``actions`` (n, action_dim)."""

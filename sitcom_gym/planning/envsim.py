@@ -94,10 +94,10 @@ def _worker_init(recipe: tuple) -> None:
     _WORKER = (env, snapshots_for(env))
 
 
-def _worker_step(states_and_actions) -> list[tuple]:
-    states, actions = states_and_actions
+def _worker_step(job) -> list[tuple]:
+    states, actions, observe = job
     env, snapshots = _WORKER
-    return step_from_states(env, states, actions, snapshots)
+    return step_from_states(env, states, actions, snapshots, render=observe)
 
 
 class SimBackend:
@@ -122,12 +122,13 @@ class SimBackend:
         if self.workers:
             _env_recipe(base)
 
-    def start(self, real_env, obs, n: int) -> None:
+    def start(self, real_env, obs, n: int, observe: bool = True) -> None:
         env = getattr(real_env, "unwrapped", real_env)
         self._snapshots = snapshots_for(env)
         self._env, self._start = env, self._snapshots.get(env)
         self._states, self._obs, self._infos = [self._start] * n, [obs] * n, [None] * n
         self._done = np.zeros(n, bool)
+        self._observe = bool(observe)
 
     def step(self, actions: np.ndarray) -> BatchStep:
         live = np.flatnonzero(~self._done)
@@ -136,7 +137,8 @@ class SimBackend:
                                                                                actions[live])):
             self._states[i], self._obs[i], self._infos[i] = state, obs, info
             rewards[i], self._done[i] = reward, terminated
-        return BatchStep(stack_observations(self._obs), rewards, self._done.copy(), list(self._infos))
+        obs = stack_observations(self._obs) if self._observe else None
+        return BatchStep(obs, rewards, self._done.copy(), list(self._infos))
 
     def stop(self) -> None:
         """Restores the real env's state from :meth:`start` (safe to call again)."""
@@ -151,10 +153,10 @@ class SimBackend:
 
     def _step(self, states, actions):
         if self.workers == 0 or len(states) <= 1:
-            return step_from_states(self._env, states, actions, self._snapshots)
+            return step_from_states(self._env, states, actions, self._snapshots, render=self._observe)
         pool = self._get_pool(self._env)
         chunks = [c for c in np.array_split(np.arange(len(states)), self.workers) if len(c)]
-        parts = pool.map(_worker_step, [([states[i] for i in c], actions[c]) for c in chunks])
+        parts = pool.map(_worker_step, [([states[i] for i in c], actions[c], self._observe) for c in chunks])
         return [r for part in parts for r in part]
 
     def _get_pool(self, env):

@@ -71,7 +71,8 @@ class WorldModelBackend:
     def __init__(self, world_model_env):
         self.world_model_env = world_model_env
 
-    def start(self, real_env, obs: dict, n: int) -> None:
+    def start(self, real_env, obs: dict, n: int, observe: bool = True) -> None:
+        """Starts ``n`` imagined copies of ``obs`` (imagination is frames: ``observe`` changes nothing)."""
         self._real_env = real_env  # not read here: only rollout_context (for the oracle) touches it
         self._instruction = [str(obs["instruction"])] * n
         self._td = self.world_model_env.reset_from_observation(obs, n)

@@ -27,7 +27,7 @@ from .base import PlanResult, Rollouts, check_count, check_first_actions, check_
 
 def roll_out(backend, real_env, obs, first_actions: np.ndarray, horizon: int,
              next_actions: Callable[[int, object], np.ndarray], record_frames: bool = False,
-             with_real_env: bool = False) -> Rollouts:
+             with_real_env: bool = False, observe: bool = True) -> Rollouts:
     """Rolls ``n`` candidates out ``horizon`` steps from the real state; the real env is restored.
 
     Args:
@@ -41,6 +41,9 @@ def roll_out(backend, real_env, obs, first_actions: np.ndarray, horizon: int,
         record_frames: keep every rolled-out frame (observations with an ``image``).
         with_real_env: put the real env and its start snapshot into the rollouts (only for a
             reward with ``needs_real_env``, the oracle; every other reward gets ``None``).
+        observe: ``False`` when neither ``next_actions`` nor the reward reads observations
+            (open-loop sequences, a reward of infos or rewards): the backend may skip rendering,
+            and ``next_actions`` and ``final_obs`` may then get ``None``.
 
     Returns:
         The :class:`Rollouts`; a candidate whose episode ended records
@@ -54,7 +57,10 @@ def roll_out(backend, real_env, obs, first_actions: np.ndarray, horizon: int,
     start_frames = observation_frames(replicate_observation(obs, 1)) if record_frames else None
     frames = None if start_frames is None else np.repeat(start_frames[:, None], n, 0).repeat(horizon + 1, 1)
     step_actions = first_actions
-    backend.start(real_env, obs, n)
+    if observe or record_frames:
+        backend.start(real_env, obs, n)
+    else:
+        backend.start(real_env, obs, n, observe=False)
     try:
         for t in range(horizon):
             actions[~done, t] = step_actions[~done]
@@ -80,6 +86,11 @@ def roll_out(backend, real_env, obs, first_actions: np.ndarray, horizon: int,
 def needs_real_env(reward) -> bool:
     """Whether ``reward`` replays in the simulator and so is handed the real env (the oracle only)."""
     return bool(getattr(reward, "needs_real_env", False))
+
+
+def reads_observations(reward) -> bool:
+    """Whether ``reward`` reads the rollouts' observations (unknown rewards are assumed to)."""
+    return bool(getattr(reward, "reads_observations", True))
 
 
 def propose_first_actions(policy, obs, num_candidates: int, temperature: float, action_dim: int,

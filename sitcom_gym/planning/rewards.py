@@ -44,6 +44,8 @@ def task_reward_of(info: dict) -> float:
 class TaskReward:
     """Privileged task reward of each rollout's final simulator state."""
 
+    reads_observations = False  # only the final infos
+
     def score(self, rollouts: Rollouts) -> np.ndarray:
         if rollouts.final_infos is None:
             raise ValueError("TaskReward needs simulator rollouts (final_infos); imagined rollouts have none — "
@@ -62,6 +64,7 @@ class OracleReward:
     """
 
     needs_real_env = True
+    reads_observations = False  # only the actions, replayed
 
     def score(self, rollouts: Rollouts) -> np.ndarray:
         from .envsim import require_sim_state, step_from_states
@@ -117,6 +120,8 @@ class EnvReward:
         discount: weight ``discount ** t`` of the reward of step ``t`` (0-based), in (0, 1].
     """
 
+    reads_observations = False  # only the per-step rewards
+
     def __init__(self, discount: float = 1.0):
         if isinstance(discount, bool) or not isinstance(discount, (int, float, np.number)) \
                 or not 0 < discount <= 1:
@@ -141,6 +146,7 @@ class RecordingReward:
     def __init__(self, reward="task"):
         self.reward = make_reward(reward)
         self.needs_real_env = bool(getattr(self.reward, "needs_real_env", False))
+        self.reads_observations = bool(getattr(self.reward, "reads_observations", True))
         self.last: Rollouts | None = None
 
     def score(self, rollouts: Rollouts) -> np.ndarray:

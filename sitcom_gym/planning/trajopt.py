@@ -10,7 +10,9 @@ model) and scored with the same reward; the Gaussian is refitted ``iterations`` 
 * MPPI: to all sequences weighted by ``exp(score / mppi_temperature)`` (the current mean
   sequence is rolled out as one of the candidates).
 
-The plan is the last population with its scores; the wrapper executes the best one. The
+Open-loop sequences need no observations: with a reward that reads none (task, env or
+oracle reward) the simulator backend does not render. The plan is the last population with
+its scores; the wrapper executes the best one. The
 policy and the wrapper's sampling ``temperature`` are not used; ``num_candidates`` is the
 population of each iteration.
 """
@@ -22,7 +24,7 @@ import time
 import numpy as np
 
 from .base import PlanResult, check_count, check_horizon
-from .policy_guided import needs_real_env, roll_out
+from .policy_guided import needs_real_env, reads_observations, roll_out
 
 METHODS = ("cem", "mppi")
 
@@ -82,7 +84,8 @@ class SamplingPlanner:
             last = it + 1 == self.iterations
             t0 = time.perf_counter()
             rollouts = roll_out(self.backend, real_env, obs, samples[:, 0], horizon, lambda t, _: samples[:, t],
-                                record_frames=return_rollouts and last, with_real_env=needs_real_env(self.reward))
+                                record_frames=return_rollouts and last, with_real_env=needs_real_env(self.reward),
+                                observe=reads_observations(self.reward))
             t1 = time.perf_counter()
             try:
                 scores = np.asarray(self.reward.score(rollouts), dtype=np.float64)

@@ -156,3 +156,22 @@ def test_world_model_method_with_a_given_checkpoint(tmp_path):
     videos = sorted(p.name for p in (out / "videos").rglob("*.mp4"))
     assert len(videos) == 2 and videos[1].endswith("_candidates.mp4")
     assert _frames(out / "videos" / "PutCarrotOnPlate" / videos[1]) == 3  # one decision, horizon 2 + 1 frames
+
+
+def test_trajectory_optimisation_methods_sweep_their_own_population(tmp_path):
+    out = tmp_path / "run"
+    summary = evaluate([*TINY, "--episodes", "1", "--methods", "sitcom-envsim,sitcom-cem,sitcom-mppi",
+                        "--population", "2,3", "--out", str(out)])
+    cells = sorted((r["spec"]["method"], r["spec"]["num_candidates"]) for r in summary["results"])
+    assert cells == [("sitcom-cem", 2), ("sitcom-cem", 3), ("sitcom-envsim", 2), ("sitcom-mppi", 2),
+                     ("sitcom-mppi", 3)]
+    cem = [r for r in summary["results"] if r["spec"]["method"] == "sitcom-cem"]
+    assert all(r["decisions"] == 30 and r["timing"]["planning_per_decision_s"] > 0 for r in cem)
+    labels = {row["label"] for row in summary["rows"]}
+    assert "sitcom-cem pop=3 l=2" in labels and "sitcom-envsim n=2 l=2 [random]" in labels
+    # an episode is a function of its spec: the same CEM episode again gives the same actions' outcome
+    again = evaluate([*TINY, "--episodes", "1", "--methods", "sitcom-cem", "--population", "3",
+                      "--out", str(tmp_path / "again")])
+    first = next(r for r in cem if r["spec"]["num_candidates"] == 3)
+    assert again["results"][0]["partial_success"] == first["partial_success"]
+    assert again["results"][0]["final_reward"] == first["final_reward"]

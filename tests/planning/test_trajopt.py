@@ -79,3 +79,46 @@ def test_bad_settings():
         SamplingPlanner(SimBackend(), "env", iterations=0)
     with pytest.raises(ValueError, match="init_std"):
         SamplingPlanner(SimBackend(), "env", init_std=0.0)
+
+
+class _ReadsObservations:
+    """The task reward, declared as reading observations (so the backend must render)."""
+
+    reads_observations = True
+
+    def __init__(self):
+        from sitcom_gym.planning.rewards import TaskReward
+
+        self.inner = TaskReward()
+
+    def score(self, rollouts):
+        assert rollouts.final_obs is not None and rollouts.final_obs["image"].shape[0] == 6
+        return self.inner.score(rollouts)
+
+
+@pytest.mark.parametrize("workers", [0, 2])
+def test_open_loop_sequences_on_the_task_reward_render_nothing_and_score_the_same(workers, monkeypatch):
+    from sitcom_gym.planning.rewards import TaskReward
+
+    from sim_probe import probe_simulator
+
+    env = gym.make("WidowX-PutCarrotOnPlate-v0", image_size=32)
+    obs, _ = env.reset(seed=3)
+    base = env.unwrapped
+    backend = SimBackend(workers)
+    results = {}
+    try:
+        for name, reward in (("observed", _ReadsObservations()), ("unobserved", TaskReward())):
+            counts = probe_simulator(env, monkeypatch)
+            planner = SamplingPlanner(backend, reward, method="cem", iterations=2, elites=2, seed=5)
+            results[name] = planner.plan(base, obs, None, 3, num_candidates=6, temperature=1.0)
+            results[name + "_renders"] = counts["_render"]
+            monkeypatch.undo()
+    finally:
+        backend.close()
+    assert results["unobserved_renders"] == 0
+    if workers == 0:  # in-process, every observed step renders: 2 iterations x 6 candidates x 3 steps
+        assert results["observed_renders"] == 2 * 6 * 3
+    np.testing.assert_array_equal(results["observed"].actions, results["unobserved"].actions)
+    np.testing.assert_array_equal(results["observed"].scores, results["unobserved"].scores)
+    env.close()
