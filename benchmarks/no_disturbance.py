@@ -20,7 +20,7 @@ Gymnasium MuJoCo envs (Reacher-v5, Hopper-v5) with Algorithm 1 on snapshots (in-
 MPPI. The world models are small and randomly initialised: planning quality is irrelevant
 here, only what planning touches.
 
-    python benchmarks/no_disturbance.py [--trials 1000] [--seed 0]
+    python benchmarks/no_disturbance.py [--trials 1000] [--seed 0] [--kinds cem_sim,gym_cem]
 """
 
 from __future__ import annotations
@@ -190,11 +190,14 @@ class Planners:
             planner.close()
 
 
-def draw_trial(rng) -> dict:
+def draw_trial(rng, kinds=None) -> dict:
+    """One random trial; its planner kind is drawn from ``kinds`` (default all) by their probabilities."""
     horizon = int(rng.integers(1, 7))
     execute = "plan" if rng.random() < 0.5 else int(rng.integers(1, horizon + 1))
-    kinds = list(PLANNERS)
-    kind = str(rng.choice(kinds, p=[PLANNERS[k][1] for k in kinds]))
+    weights = np.array([PLANNERS[k][1] for k in (kinds or PLANNERS)])
+    if kinds:  # renormalised only for a subset, so the default draws stay those of earlier runs
+        weights = weights / weights.sum()
+    kind = str(rng.choice(list(kinds or PLANNERS), p=weights))
     return {"env_id": str(rng.choice(FAMILIES[PLANNERS[kind][0]])), "seed": int(rng.integers(0, 2**31 - 1)),
             "n": int(rng.integers(1, 7)), "horizon": horizon, "execute": execute, "planner": kind,
             "warmup_steps": int(rng.integers(0, 12)), "sitcom_steps": int(rng.integers(1, 4)),
@@ -289,7 +292,13 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--trials", type=int, default=1000)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--kinds", default="", help=f"comma-separated planner kinds to draw from (default all: "
+                                                    f"{', '.join(PLANNERS)})")
     args = parser.parse_args(argv)
+    kinds = [k for k in args.kinds.split(",") if k]
+    unknown = sorted(set(kinds) - set(PLANNERS))
+    if unknown:
+        parser.error(f"unknown planner kinds {unknown}; use some of {list(PLANNERS)}")
     import torch
 
     torch.set_num_threads(1)  # tiny models: a second thread only spins on a shared machine
@@ -298,7 +307,7 @@ def main(argv=None):
     differ, by_kind, t0 = 0, {}, time.perf_counter()
     try:
         for i in range(args.trials):
-            trial = draw_trial(rng)
+            trial = draw_trial(rng, kinds)
             problems = run_trial(trial, planners)
             stats = by_kind.setdefault(trial["planner"], [0, 0])
             stats[0] += 1
@@ -311,7 +320,7 @@ def main(argv=None):
     finally:
         planners.close()
     print(f"no-disturbance trials: {args.trials} run, {differ} differ "
-          f"({time.perf_counter() - t0:.0f}s; seed {args.seed})")
+          f"({time.perf_counter() - t0:.0f}s; seed {args.seed}; kinds {', '.join(kinds) or 'all'})")
     for kind, (count, bad) in sorted(by_kind.items()):
         print(f"  {kind:19s} {count:5d} trials, {bad} differ")
     return 0 if differ == 0 else 1
