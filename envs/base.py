@@ -371,12 +371,16 @@ class WidowXEnv(gym.Env):
         self._renderer.update_scene(self.data, camera=self._camera_id)
         return self._renderer.render().copy()
 
-    def _observation(self) -> dict:
+    def proprio_state(self) -> np.ndarray:
+        """The observation's ``state`` now, without rendering: (7,) [x, y, z, roll, pitch, yaw, opening]."""
         self._sync()
         pos, mat = self._ee_pose()
         opening = (self.data.qpos[self._finger_qpos] - robot.FINGER_CLOSED) / (robot.FINGER_OPEN - robot.FINGER_CLOSED)
         # Orientation relative to the gripper-down ready pose, so it is free of gimbal lock there.
-        state = np.concatenate([pos, robot.mat_to_euler(mat @ DOWN.T), [opening]]).astype(np.float32)
+        return np.concatenate([pos, robot.mat_to_euler(mat @ DOWN.T), [opening]]).astype(np.float32)
+
+    def _observation(self) -> dict:
+        state = self.proprio_state()
         return {"image": self._render(), "instruction": self.task.instruction, "state": state}
 
     def _info(self, m: Measurements) -> dict:

@@ -200,25 +200,26 @@ def gripper_lookahead_actions(actions: np.ndarray, steps: int) -> np.ndarray:
 
 def load_frames(folders, episodes_per_task: int = 0, max_seed: int = 99_999, drop_noops: bool = False,
                 trim_idle_tail: bool = False, noop_translation: float = 1e-3, noop_rotation: float = 1e-2,
-                gripper_lookahead: int = 0, object_positions: bool = False) -> Frames:
+                gripper_lookahead: int = 0, object_positions: bool = False, replay_workers: int = 1) -> Frames:
     """Reads episode folders into frames (the observation before each action).
 
     With ``object_positions`` each frame also gets the objects' positions, replayed in the
-    simulator (:func:`sitcom_gym.data.replay.cached_object_positions`).
+    simulator (:func:`sitcom_gym.data.replay.cached_object_positions`) where the folders'
+    caches lack them, first in ``replay_workers`` processes (:func:`~sitcom_gym.data.replay.fill_caches`).
 
     Raises:
         FileNotFoundError: a folder is missing.
         ValueError: no episodes, or episodes of different image sizes.
     """
     from sitcom_gym.data.episodes import list_episodes, read_episode
-    from sitcom_gym.data.replay import cached_object_positions
+    from sitcom_gym.data.replay import cached_object_positions, fill_caches
 
+    if object_positions:
+        fill_caches(folders, workers=replay_workers)
     images, states, actions, instructions, objects, per_task = [], [], [], [], [], {}
     for folder in folders:
         paths = list_episodes(folder)
-        # Replaying for object positions takes ~10 ms a step the first time (then it is cached).
-        for path in (progress(paths, desc=f"object positions {Path(folder).name}", leave=False)
-                     if object_positions else paths):
+        for path in paths:
             ep = read_episode(path)
             task = ep.meta.get("task", ep.instruction)
             if int(ep.meta.get("seed", 0)) > max_seed:
@@ -389,7 +390,8 @@ def encode_inputs(cfg: VLASFTConfig, policy, frames: Frames) -> Inputs:
         xyz_mean, xyz_std = np.tile(policy.state_mean[:3], 2), np.tile(policy.state_std[:3], 2)
         inputs.objects = torch.from_numpy(((frames.objects - xyz_mean) / xyz_std).astype(np.float32))
         if cfg.object_data_dirs:
-            extra = load_frames(cfg.object_data_dirs, max_seed=cfg.max_seed, object_positions=True)
+            extra = load_frames(cfg.object_data_dirs, max_seed=cfg.max_seed, object_positions=True,
+                                replay_workers=cfg.num_threads)
             inputs.object_data = (torch.from_numpy(extra.images),
                                   torch.from_numpy(((extra.objects - xyz_mean) / xyz_std).astype(np.float32)),
                                   torch.from_numpy(policy.word_tokenizer.encode(extra.instructions)))
@@ -507,7 +509,7 @@ def train(cfg: VLASFTConfig) -> dict:
 
     frames = load_frames(cfg.data_dirs, cfg.episodes_per_task, cfg.max_seed, cfg.drop_noops, cfg.trim_idle_tail,
                          cfg.noop_translation, cfg.noop_rotation, cfg.gripper_lookahead,
-                         object_positions=cfg.object_loss_weight > 0)
+                         object_positions=cfg.object_loss_weight > 0, replay_workers=cfg.num_threads)
     policy = build_policy(cfg, frames)
     if cfg.object_loss_weight > 0 and policy.model.object_head is None:
         raise ValueError(f"object_loss_weight {cfg.object_loss_weight} needs a VLA with an object head; "

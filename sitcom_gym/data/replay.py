@@ -41,9 +41,9 @@ def object_positions(episode) -> np.ndarray:
         positions = [current_object_positions(env)]
         states = [obs["state"]]
         for action in episode.actions:
-            obs, *_ = env.step(action)
+            env.advance(action)  # the state of step(action), without rendering a frame nobody reads
             positions.append(current_object_positions(env))
-            states.append(obs["state"])
+            states.append(env.proprio_state())
     finally:
         env.close()
     error = float(np.max(np.abs(np.stack(states) - episode.states)))
@@ -65,6 +65,27 @@ CACHE_NAME = "object_positions.npz"
 _LOADED_CACHES: dict = {}  # cache file -> (its mtime when read or written, {file name: positions})
 
 
+def _read_cache(cache_path) -> dict:
+    """The cache's entries, read again only when the file changed since this process last saw it."""
+    mtime = cache_path.stat().st_mtime_ns if cache_path.exists() else None
+    loaded_mtime, cache = _LOADED_CACHES.get(cache_path, (None, None))
+    if cache is None or loaded_mtime != mtime:
+        cache = {}
+        if mtime is not None:
+            with np.load(cache_path) as stored:
+                cache = {k: stored[k] for k in stored.files}
+        _LOADED_CACHES[cache_path] = (mtime, cache)
+    return cache
+
+
+def _write_cache(cache_path, cache: dict) -> None:
+    from sitcom_gym.atomic import atomic_path
+
+    with atomic_path(cache_path, suffix=".npz") as tmp:
+        np.savez(tmp, **cache)
+    _LOADED_CACHES[cache_path] = (cache_path.stat().st_mtime_ns, cache)
+
+
 def cached_object_positions(path, episode) -> np.ndarray:
     """:func:`object_positions` of the episode file ``path``, cached beside it.
 
@@ -75,23 +96,88 @@ def cached_object_positions(path, episode) -> np.ndarray:
     """
     from pathlib import Path
 
-    from sitcom_gym.atomic import atomic_path
-
     path = Path(path)
     cache_path = path.parent / CACHE_NAME
-    mtime = cache_path.stat().st_mtime_ns if cache_path.exists() else None
-    loaded_mtime, cache = _LOADED_CACHES.get(cache_path, (None, None))
-    if cache is None or loaded_mtime != mtime:
-        cache = {}
-        if mtime is not None:
-            with np.load(cache_path) as stored:
-                cache = {k: stored[k] for k in stored.files}
-        _LOADED_CACHES[cache_path] = (mtime, cache)
+    cache = _read_cache(cache_path)
     hit = cache.get(path.name)
     if hit is not None and hit.shape == (len(episode) + 1, 6):
         return hit
     cache[path.name] = object_positions(episode)
-    with atomic_path(cache_path, suffix=".npz") as tmp:
-        np.savez(tmp, **cache)
-    _LOADED_CACHES[cache_path] = (cache_path.stat().st_mtime_ns, cache)
+    _write_cache(cache_path, cache)
     return cache[path.name]
+
+
+def _positions_of_file(path) -> np.ndarray:
+    from sitcom_gym.data.episodes import read_episode
+
+    return object_positions(read_episode(path))
+
+
+def fill_caches(folders, workers: int = 1) -> dict[str, int]:
+    """Replays, in ``workers`` processes, every episode of ``folders`` that its folder's cache lacks.
+
+    What :func:`cached_object_positions` would do one episode at a time on first use, ahead of
+    time and in parallel; each folder's cache is written once, after its replays.
+
+    Returns:
+        Folder -> number of episodes replayed.
+
+    Raises:
+        ValueError: ``workers`` < 1, or an episode that does not replay (see :func:`object_positions`).
+        FileNotFoundError: a folder is missing.
+    """
+    from pathlib import Path
+
+    from sitcom_gym.data.episodes import list_episodes
+    from sitcom_gym.trainers.common import progress
+
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be an int >= 1, got {workers!r}.")
+    replayed = {}
+    for folder in map(Path, folders):
+        if not folder.is_dir():
+            raise FileNotFoundError(f"No episode folder at {folder}.")
+        cache_path = folder / CACHE_NAME
+        missing = [p for p in list_episodes(folder) if Path(p).name not in _read_cache(cache_path)]
+        positions = []
+        if missing and workers > 1:
+            import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor
+
+            # spawn: the replays open GL-capable MuJoCo envs, which forked processes must not share.
+            with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
+                positions = list(progress(pool.map(_positions_of_file, missing, chunksize=4), total=len(missing),
+                                          desc=f"object positions {folder.name}"))
+        elif missing:
+            positions = list(progress(map(_positions_of_file, missing), total=len(missing),
+                                      desc=f"object positions {folder.name}"))
+        if missing:
+            cache = dict(_read_cache(cache_path))  # entries another process added meanwhile are kept
+            cache.update({Path(p).name: pos for p, pos in zip(missing, positions)})
+            _write_cache(cache_path, cache)
+        replayed[str(folder)] = len(missing)
+    return replayed
+
+
+def main(argv=None) -> int:
+    """``python -m sitcom_gym.data.replay FOLDER ... [--workers N]``: fill the object-position caches."""
+    import argparse
+    import sys
+
+    parser = argparse.ArgumentParser(description="Replay episode folders once for their object positions "
+                                                 "(the cache the VLA trainer's object head reads).")
+    parser.add_argument("folders", nargs="+")
+    parser.add_argument("--workers", type=int, default=1, help="replay processes")
+    args = parser.parse_args(argv)
+    try:
+        done = fill_caches(args.folders, workers=args.workers)
+    except (ValueError, FileNotFoundError) as err:
+        print(f"replay: error: {err}", file=sys.stderr)
+        return 2
+    for folder, count in done.items():
+        print(f"{folder}: {count} episodes replayed")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

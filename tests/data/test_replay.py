@@ -94,3 +94,39 @@ def test_cache_file_is_read_once_and_reread_after_another_writer(recorded, tmp_p
     monkeypatch.setattr(replay, "object_positions", no_replay)
     np.testing.assert_array_equal(replay.cached_object_positions(other, episode), truth + 1.0)
     assert len(loads) == 2
+
+
+def test_replay_renders_only_the_reset_frame(recorded, monkeypatch):
+    episode, truth = recorded
+    renders = []
+    real_render = WidowXEnv._render
+    monkeypatch.setattr(WidowXEnv, "_render", lambda self: renders.append(1) or real_render(self))
+    np.testing.assert_array_equal(replay.object_positions(episode), truth)
+    assert len(renders) == 1  # reset's observation; the 24 replayed steps render nothing
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_fill_caches_replays_each_missing_episode_once(recorded, tmp_path, monkeypatch, workers):
+    episode, truth = recorded
+    paths = [write_episode(tmp_path / f"episode_{i}.hdf5", episode) for i in range(3)]
+    replay.cached_object_positions(paths[0], episode)  # already cached: not replayed again
+    assert replay.fill_caches([tmp_path], workers=workers) == {str(tmp_path): 2}
+    with np.load(tmp_path / replay.CACHE_NAME) as stored:
+        assert sorted(stored.files) == sorted(p.name for p in paths)
+        for p in paths:
+            np.testing.assert_array_equal(stored[p.name], truth)
+    assert replay.fill_caches([tmp_path], workers=workers) == {str(tmp_path): 0}
+
+    def no_replay(_):
+        raise AssertionError("replayed although filled")
+
+    monkeypatch.setattr(replay, "object_positions", no_replay)
+    np.testing.assert_array_equal(replay.cached_object_positions(paths[2], episode), truth)
+
+
+def test_fill_caches_bad_input(tmp_path):
+    with pytest.raises(ValueError, match="workers must be an int >= 1, got 0"):
+        replay.fill_caches([tmp_path], workers=0)
+    with pytest.raises(FileNotFoundError, match="missing_folder"):
+        replay.fill_caches([tmp_path / "missing_folder"])
+    assert replay.main([str(tmp_path / "missing_folder")]) == 2
