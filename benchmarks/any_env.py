@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-EVAL_SEED_START = 100_000  # evaluation seeds: nothing is chosen on them
+from sitcom_gym.catalog import EVALUATION_SEED_START as EVAL_SEED_START  # evaluation seeds: nothing is chosen on them
 TRAIN_SEED = 0
 
 

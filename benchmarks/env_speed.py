@@ -15,6 +15,8 @@ import argparse
 import numpy as np
 from timing import check_repeats, median_min, repeat_times  # benchmarks/timing.py, beside this script
 
+from sitcom_gym.catalog import ACTION_DIM
+
 
 def measure(task: str, size: int, steps: int, repeats: int = 5, antialias: bool = False) -> dict:
     from sitcom_gym.envs import WidowXEnv
@@ -22,7 +24,7 @@ def measure(task: str, size: int, steps: int, repeats: int = 5, antialias: bool 
     env = WidowXEnv(task, image_size=size, antialias=antialias)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
-    actions = rng.uniform(env.action_space.low, env.action_space.high, (steps, 7)).astype(np.float32) * 0.3
+    actions = rng.uniform(env.action_space.low, env.action_space.high, (steps, ACTION_DIM)).astype(np.float32) * 0.3
     chunk = max(1, steps // repeats)
     render_s = median_min(repeat_times(lambda i: env.render(), repeats, chunk))
     step_s = median_min(repeat_times(lambda i: env.step(actions[i % steps]), repeats, chunk))

@@ -131,7 +131,7 @@ def check_files(folder: Path) -> tuple[list[str], dict]:
 
 # ---------------------------------------------------------------------- comparing outputs
 # Config fields naming the run's own folder: the interrupted runs live in other folders.
-FOLDER_KEYS = {"out", "out_dir", "run_dir", "store"}
+FOLDER_KEYS = {"out", "out_dir", "store"}
 
 
 def _strip(value):

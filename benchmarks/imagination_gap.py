@@ -40,6 +40,8 @@ from pathlib import Path
 
 import numpy as np
 
+from sitcom_gym.catalog import ACTION_DIM, EVALUATION_SEED_START, STATE_DIM, VALIDATION_SEED_START
+
 VALIDATION_SEED = 92_000  # inside the validation range 90000-99999; never evaluation seeds
 
 
@@ -82,8 +84,8 @@ def sim_plans(env, start, first_actions, policy, horizon: int, follow: bool):
 
     base = env.unwrapped
     n = len(first_actions)
-    out = {"actions": np.zeros((n, horizon, 7), np.float32), "reward": np.zeros((n, horizon)),
-           "state": np.zeros((n, horizon, 7), np.float32), "source": np.zeros((n, horizon, 3)),
+    out = {"actions": np.zeros((n, horizon, ACTION_DIM), np.float32), "reward": np.zeros((n, horizon)),
+           "state": np.zeros((n, horizon, STATE_DIM), np.float32), "source": np.zeros((n, horizon, 3)),
            "frames": None}
     frames = []
     for i in range(n):
@@ -112,7 +114,7 @@ def imagined_plans(model, obs, first_actions, policy, horizon: int):
     n = len(first_actions)
     frames = model.frames_to_tensor(np.repeat(np.asarray(obs["image"])[None], n, 0))
     state = torch.from_numpy(np.repeat(np.asarray(obs["state"], np.float32)[None], n, 0))
-    actions = np.zeros((n, horizon, 7), np.float32)
+    actions = np.zeros((n, horizon, ACTION_DIM), np.float32)
     images, states = [], []
     action = np.asarray(first_actions, np.float32)
     with torch.no_grad():
@@ -319,9 +321,9 @@ def main(argv=None) -> dict:
     parser.add_argument("--out", default=None, help="write results.json and results.md here")
     args = parser.parse_args(argv)
     last_seed = args.first_seed + 100 * (len(args.tasks) - 1) + 50 + args.closed_loop_seeds
-    if not (90_000 <= args.first_seed and last_seed < 100_000):
+    if not (VALIDATION_SEED_START <= args.first_seed and last_seed < EVALUATION_SEED_START):
         raise ValueError(f"--first-seed {args.first_seed} must keep every episode in the validation range "
-                         f"90000-99999.")
+                         f"{VALIDATION_SEED_START}-{EVALUATION_SEED_START - 1}.")
     if min(args.states_per_task, args.num_candidates, args.horizon) < 1 or args.closed_loop_seeds < 0:
         raise ValueError("--states-per-task, --num-candidates and --horizon must be >= 1, "
                          "--closed-loop-seeds >= 0.")

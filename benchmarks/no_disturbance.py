@@ -31,8 +31,10 @@ import time
 
 import numpy as np
 
-TASK_IDS = ("WidowX-PutCarrotOnPlate-v0", "WidowX-PutSpoonOnTowel-v0", "WidowX-StackGreenOnYellow-v0",
-            "WidowX-PutEggplantInBasket-v0")
+from sitcom_gym.catalog import ACTION_DIM
+from sitcom_gym.registration import WIDOWX_TASKS, widowx_id
+
+TASK_IDS = tuple(widowx_id(name) for name in WIDOWX_TASKS)
 FAMILIES = {"widowx": TASK_IDS, "gym": ("Reacher-v5", "Hopper-v5"),
             "dmc": ("DMC-reacher-easy-v0", "DMC-cartpole-swingup-v0")}
 # kind -> (env family, probability of being drawn)
@@ -52,7 +54,7 @@ class NoisyReach:
 
     def _greedy(self, states):
         states = np.asarray(states, np.float32)
-        out = np.zeros((len(states), 7), np.float32)
+        out = np.zeros((len(states), ACTION_DIM), np.float32)
         out[:, :3] = np.clip(self.goal - states[:, :3], -0.05, 0.05)
         out[:, 6] = np.where(np.linalg.norm(self.goal - states[:, :3], axis=1) < 0.03, -1.0, 1.0)
         return out
@@ -251,7 +253,7 @@ def run_trial(trial: dict, planners: Planners) -> list[str]:
     for _ in range(0 if ended else trial["sitcom_steps"]):
         own = None
         if trial["own_action"]:
-            own = (own_rng.uniform(-0.05, 0.05, 7) if trial["env_id"].startswith("WidowX-")
+            own = (own_rng.uniform(-0.05, 0.05, ACTION_DIM) if trial["env_id"].startswith("WidowX-")
                    else own_rng.uniform(space.low, space.high) * 0.5).astype(np.float32)
         obs, r, term, trunc, info = wrapped.step(own)
         executed.extend(np.asarray(a, np.float32) for a in info["sitcom"]["executed_actions"])

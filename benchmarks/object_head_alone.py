@@ -22,6 +22,8 @@ import time
 
 import numpy as np
 
+from sitcom_gym.catalog import VALIDATION_SEED_START
+
 FOLDERS = ("outputs/data/sim_scenes", "outputs/data/sim_mixed", "outputs/data/sim_expert", "outputs/data/sim_demos",
            "outputs/data/sim_vla_rollouts", "outputs/data/sim_vla_rollouts_t1")
 NEAR = (0.03, 0.12)  # m, gripper-to-source distance of the approach
@@ -51,7 +53,8 @@ def main(argv=None):
     torch.manual_seed(0)
     policy = load_policy(args.init)
     model = copy.deepcopy(policy.model)
-    frames = load_frames([f for f in args.data.split(",") if f], max_seed=89_999, object_positions=True)
+    frames = load_frames([f for f in args.data.split(",") if f], max_seed=VALIDATION_SEED_START - 1,
+                         object_positions=True)
     n = len(frames.images)
     held_out = (np.arange(n) // 500) % 10 == 0
     train_idx, test_idx = np.flatnonzero(~held_out), np.flatnonzero(held_out)

@@ -37,7 +37,7 @@ import numpy as np
 from flops import count_flops, matmul_gflops  # benchmarks/flops.py, beside this script
 from timing import check_repeats, median_min  # benchmarks/timing.py
 
-from sitcom_gym.catalog import VALIDATION_SEED_START
+from sitcom_gym.catalog import ACTION_DIM, STATE_DIM, VALIDATION_SEED_START
 
 
 def build_policy(name: str, env):
@@ -247,7 +247,7 @@ def main(argv=None):
     # Why the world model's time grows with n: its forward pass is compute-bound on a CPU.
     forward_cpu = {}
     for n in (counts[0], counts[-1]):
-        frames, state, action = torch.rand(n, 3, 64, 64), torch.zeros(n, 7), torch.zeros(n, 7)
+        frames, state, action = torch.rand(n, 3, 64, 64), torch.zeros(n, STATE_DIM), torch.zeros(n, ACTION_DIM)
         with torch.inference_mode():
             model._step(frames, state, action)
             c0 = time.process_time()
@@ -263,7 +263,8 @@ def main(argv=None):
         inputs = policy.encode_observations(replicate_observation(starts[0][1], 1))
         policy_flops = count_flops(policy.model, lambda: policy.model(*inputs))
     s = model.image_size
-    dynamics_flops = count_flops(model, lambda: model._step(torch.rand(1, 3, s, s), torch.zeros(1, 7), torch.zeros(1, 7)))
+    dynamics_flops = count_flops(model, lambda: model._step(torch.rand(1, 3, s, s), torch.zeros(1, STATE_DIM),
+                                                            torch.zeros(1, ACTION_DIM)))
     peak = matmul_gflops() * 1e9
 
     labels = {"envsim": "EnvSim (task reward)", "wm_learned": "World Model + learned reward",

@@ -38,7 +38,9 @@ import time
 
 import numpy as np
 
-ALL_TASKS = "put_carrot_on_plate,put_spoon_on_towel,stack_green_on_yellow,put_eggplant_in_basket"
+from sitcom_gym.catalog import EVALUATION_SEED_START, TASK_MODULES, VALIDATION_SEED_START
+
+ALL_TASKS = ",".join(TASK_MODULES)
 
 
 def robot_view(obs: dict, actions: np.ndarray, final_images: np.ndarray, final_states: np.ndarray):
@@ -80,7 +82,7 @@ def main(argv=None):
     parser.add_argument("--num-candidates", type=int, default=5)
     parser.add_argument("--horizon", type=int, default=10)
     parser.add_argument("--temperature", type=float, default=1.0)
-    parser.add_argument("--first-seed", type=int, default=90_000)
+    parser.add_argument("--first-seed", type=int, default=VALIDATION_SEED_START)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--clear-gap", type=float, default=0.05,
                         help="oracle best-minus-worst reward above which a decision counts as clear")
@@ -88,8 +90,8 @@ def main(argv=None):
     args = parser.parse_args(argv)
     if args.episodes is not None:
         args.max_episodes, args.min_clear = args.episodes, float("inf")
-    if args.first_seed >= 100_000:
-        print("note: seeds >= 100000 are evaluation seeds; choose nothing on these numbers.")
+    if args.first_seed >= EVALUATION_SEED_START:
+        print(f"note: seeds >= {EVALUATION_SEED_START} are evaluation seeds; choose nothing on these numbers.")
 
     import torch
 

@@ -16,7 +16,9 @@ import time
 
 import numpy as np
 
-ALL_TASKS = "PutCarrotOnPlate,PutSpoonOnTowel,StackGreenOnYellow,PutEggplantInBasket"
+from sitcom_gym.catalog import EVALUATION_SEED_START, VALIDATION_SEED_START, WIDOWX_TASKS
+
+ALL_TASKS = ",".join(WIDOWX_TASKS)
 
 
 def main(argv=None):
@@ -24,14 +26,15 @@ def main(argv=None):
     parser.add_argument("--methods", default="sitcom-envsim,sitcom-envsim-learned")
     parser.add_argument("--tasks", default=ALL_TASKS)
     parser.add_argument("--episodes", type=int, default=4, help="episodes per task")
-    parser.add_argument("--first-seed", type=int, default=90_000)
+    parser.add_argument("--first-seed", type=int, default=VALIDATION_SEED_START)
     parser.add_argument("--policy", default="sft")
     parser.add_argument("--num-candidates", type=int, default=5)
     parser.add_argument("--horizon", type=int, default=10)
     parser.add_argument("--world-model", default="", help="world model for sitcom-wm* (empty: shipped)")
     args = parser.parse_args(argv)
-    if not (90_000 <= args.first_seed and args.first_seed + args.episodes <= 100_000):
-        raise SystemExit(f"Use validation seeds (90000-99999), got {args.first_seed}.")
+    if not (VALIDATION_SEED_START <= args.first_seed and args.first_seed + args.episodes <= EVALUATION_SEED_START):
+        raise SystemExit(f"Use validation seeds ({VALIDATION_SEED_START}-{EVALUATION_SEED_START - 1}), "
+                         f"got {args.first_seed}.")
 
     from sitcom_gym.eval.methods import EpisodeSpec, check_method, method_plans, task_suffix
     from sitcom_gym.eval.runner import run_episode

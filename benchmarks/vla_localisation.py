@@ -13,6 +13,8 @@ import argparse
 
 import numpy as np
 
+from sitcom_gym.catalog import VALIDATION_SEED_START
+
 BINS = ((0.10, np.inf, "> 10 cm"), (0.05, 0.10, "5-10 cm"), (0.0, 0.05, "< 5 cm"))
 
 
@@ -20,7 +22,7 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--policy", default="sft")
     parser.add_argument("--episodes", type=int, default=3, help="episodes per task")
-    parser.add_argument("--seed", type=int, default=90_000)
+    parser.add_argument("--seed", type=int, default=VALIDATION_SEED_START)
     args = parser.parse_args(argv)
 
     import torch

@@ -24,10 +24,13 @@ import torch
 from flops import count_flops, matmul_gflops  # benchmarks/flops.py, beside this script
 from timing import check_repeats, median_min, repeat_times  # benchmarks/timing.py
 
+from sitcom_gym.catalog import ACTION_DIM, STATE_DIM
+
 
 def flops_per_frame(model) -> float:
     s = model.image_size
-    return count_flops(model, lambda: model._step(torch.rand(1, 3, s, s), torch.zeros(1, 7), torch.zeros(1, 7)))
+    return count_flops(model, lambda: model._step(torch.rand(1, 3, s, s), torch.zeros(1, STATE_DIM),
+                                                  torch.zeros(1, ACTION_DIM)))
 
 
 def time_call(fn, repeats: int) -> tuple[float, float]:
@@ -61,7 +64,7 @@ def main() -> None:
     print("| batch | ms / step | frames/s | limit frames/s | fraction of limit |")
     print("| --- | --- | --- | --- | --- |")
     for b in (1, 5, 25):
-        frames, state, action = torch.rand(b, 3, s, s), torch.zeros(b, 7), torch.full((b, 7), 0.01)
+        frames, state, action = torch.rand(b, 3, s, s), torch.zeros(b, STATE_DIM), torch.full((b, ACTION_DIM), 0.01)
         with torch.no_grad():
             sec, best = time_call(lambda: model._step(frames, state, action), args.repeats)
         fps = b / sec
@@ -70,10 +73,10 @@ def main() -> None:
               f"{fps / limit:.2f} ({b / best / limit:.2f}) |")
 
     env = WorldModelEnv(model)
-    obs = {"image": np.zeros((s, s, 3), np.uint8), "state": np.zeros(7, np.float32), "instruction": "benchmark"}
+    obs = {"image": np.zeros((s, s, 3), np.uint8), "state": np.zeros(STATE_DIM, np.float32), "instruction": "benchmark"}
     rollout_times = {}
     for n in (1, 5, 25):
-        actions = torch.full((n, 7), 0.01)
+        actions = torch.full((n, ACTION_DIM), 0.01)
 
         def rollout():
             td = env.reset_from_observation(obs, n)

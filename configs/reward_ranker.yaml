@@ -5,8 +5,8 @@
 # a random candidate executed at a quarter of the decisions:
 #   python -m sitcom_gym.trainers.reward_candidates --out outputs/data/rank_train.npz \
 #       --episodes-per-task 60 --first-seed 60000 --explore 0.25
-data: [outputs/data/rank_train.npz]
-run_dir: outputs/runs/reward_ranker
+data_files: [outputs/data/rank_train.npz]
+out_dir: outputs/runs/reward_ranker
 export_path: sitcom_gym/checkpoints/reward_ranker.pt
 locator: sft
 frames: [rendered, imagined]
@@ -27,4 +27,4 @@ grasp_weight: 2.0
 eval_every: 500
 checkpoint_every: 250
 seed: 0
-threads: 1
+num_threads: 1

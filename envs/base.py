@@ -20,6 +20,8 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 from gymnasium import spaces  # noqa: E402
 
+from sitcom_gym.catalog import ACTION_DIM, STATE_DIM  # noqa: E402
+
 from . import robot  # noqa: E402
 from .scene import CAMERA, TABLE_TOP_Z, WORKSPACE_HIGH, WORKSPACE_LOW, get_domain, new_scene
 from .sim_state import SimState
@@ -122,7 +124,7 @@ class WidowXEnv(gym.Env):
         self.observation_space = spaces.Dict({
             "image": spaces.Box(0, 255, (*self.image_size, 3), dtype=np.uint8),
             "instruction": spaces.Text(max_length=128, min_length=1, charset=INSTRUCTION_CHARSET),
-            "state": spaces.Box(-np.inf, np.inf, (7,), dtype=np.float32),
+            "state": spaces.Box(-np.inf, np.inf, (STATE_DIM,), dtype=np.float32),
         })
         self._episode: dict = {}
         self._stale = False
@@ -333,8 +335,8 @@ class WidowXEnv(gym.Env):
         arr = np.asarray(action)
         if arr.dtype.kind not in "fiu":
             raise ValueError(f"Action must be a real numeric array, got dtype {arr.dtype} ({action!r}).")
-        if arr.shape != (7,):
-            raise ValueError(f"Action must have shape (7,) [dx, dy, dz, droll, dpitch, dyaw, gripper], "
+        if arr.shape != (ACTION_DIM,):
+            raise ValueError(f"Action must have shape ({ACTION_DIM},) [dx, dy, dz, droll, dpitch, dyaw, gripper], "
                              f"got shape {arr.shape}.")
         arr = arr.astype(np.float64)
         if not np.all(np.isfinite(arr)):

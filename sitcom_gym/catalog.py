@@ -131,7 +131,8 @@ IMAGE_SIZE = 64  # camera frames of the shipped models (policies, world models, 
 CHECKPOINT_DIR = Path(__file__).resolve().parent / "checkpoints"
 SHIPPED_POLICIES = {"base": "vla_base.pt", "sft": "vla_sft.pt"}  # name -> file in CHECKPOINT_DIR
 SHIPPED_WORLD_MODELS = {"base": "dynamics_base.pt", "finetuned": "dynamics_finetuned.pt"}
-SHIPPED_REWARD_MODEL = "reward_model.pt"
+SHIPPED_REWARD_MODEL = "reward_model.pt"  # reward="learned-frame"
+SHIPPED_REWARD_RANKER = "reward_ranker.pt"  # reward="learned"
 
 
 def shipped_checkpoint(file_name: str) -> Path:

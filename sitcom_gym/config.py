@@ -5,6 +5,11 @@ trainers, the evaluation CLI and the models that store their config in checkpoin
 
 A field whose type is itself a config dataclass (a trainer's ``model``) is nested: a YAML
 mapping (``model: {d_model: 128}``) and ``--model.d-model 128`` on the command line.
+
+A renamed field keeps its old name readable: the dataclass lists it in a ``RENAMED`` class
+variable (old name -> new name), and YAML files, configs recorded in checkpoints and run folders
+with the old name still load (a YAML file or a dict given to :func:`make_config` warns with a
+``DeprecationWarning``). On the command line the old flag is an error naming the new one.
 """
 
 from __future__ import annotations
@@ -13,7 +18,9 @@ import argparse
 import dataclasses
 import os
 import reprlib
+import sys
 import typing
+import warnings
 from pathlib import Path
 from typing import Any, Sequence, TypeVar
 
@@ -115,8 +122,61 @@ def _make_nested(kind, value, field: dataclasses.Field):
         raise ValueError(f"Config field {name!r}: {err}") from None
 
 
+def renamed_fields(cls) -> dict[str, str]:
+    """Old field name -> current name of config dataclass ``cls`` (its ``RENAMED`` class variable)."""
+    return dict(getattr(cls, "RENAMED", None) or {})
+
+
+def _outside_this_module() -> int:
+    """The ``stacklevel`` of the first caller outside this module (whose code holds the old name)."""
+    frame, level = sys._getframe(1), 1
+    while frame is not None and frame.f_globals.get("__name__") == __name__:
+        frame, level = frame.f_back, level + 1
+    return level
+
+
+def upgrade_names(cls, values: dict, source: str = "", warn: bool = True) -> dict:
+    """``values`` with the old names of renamed fields (``cls.RENAMED``) replaced by the current ones.
+
+    Nested configs are upgraded with their own class's ``RENAMED``.
+
+    Args:
+        cls: the config dataclass.
+        values: field name -> value, e.g. a YAML file or a config recorded in a checkpoint.
+        source: where ``values`` come from, for the messages (e.g. the file's path).
+        warn: issue a ``DeprecationWarning`` naming each old and new name (off for records a
+            user does not edit, such as a checkpoint's).
+
+    Raises:
+        ValueError: a field given under both its old and its new name.
+    """
+    renamed = renamed_fields(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    where = f" in {source}" if source else ""
+    out = {}
+    for key, value in values.items():
+        name = renamed.get(key, key)
+        if name != key:
+            if name in values:
+                raise ValueError(f"{cls.__name__} field {key!r} was renamed {name!r}, and both are given{where}: "
+                                 f"keep only {name!r}.")
+            if warn:
+                warnings.warn(f"{cls.__name__} field {key!r} was renamed {name!r}{where}; use {name!r}.",
+                              DeprecationWarning, stacklevel=_outside_this_module())
+        field = fields.get(name)
+        if field is not None and isinstance(value, dict) and _nested(_field_type(cls, field)):
+            value = upgrade_names(_field_type(cls, field), value, source, warn)
+        out[name] = value
+    return out
+
+
 def make_config(cls: type[C], values: dict) -> C:
-    """Builds config dataclass ``cls`` from a dict, rejecting unknown keys and bad types."""
+    """Builds config dataclass ``cls`` from a dict, rejecting unknown keys and bad types.
+
+    Old names of renamed fields (``cls.RENAMED``) are accepted with a ``DeprecationWarning``.
+    """
+    if isinstance(values, dict):
+        values = upgrade_names(cls, values)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(values) - set(fields))
     if unknown:
@@ -135,23 +195,34 @@ def make_config(cls: type[C], values: dict) -> C:
 def parse_config(cls: type[C], argv: Sequence[str] | None = None, description: str | None = None) -> C:
     """Defaults of ``cls``, overridden by ``--config file.yaml``, overridden by ``--<field> value``.
 
-    ``--help`` lists every field with its default and the first line of its doc comment.
+    ``--help`` lists every field with its default and the first line of its doc comment. The flag
+    of a renamed field's old name (``cls.RENAMED``) is an error naming the new flag.
     """
     parser = argparse.ArgumentParser(description=description or (cls.__doc__ or "").strip().splitlines()[0])
     parser.add_argument("--config", help="YAML file of field: value overrides")
+    flag = lambda name, outer="": f"--{outer}{'.' if outer else ''}{name.replace('_', '-')}"  # noqa: E731
+    old_flags = {f"renamed:{flag(old)}": (flag(old), flag(new)) for old, new in renamed_fields(cls).items()}
     for f in dataclasses.fields(cls):
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore
         kind = _field_type(cls, f)
         if _nested(kind):  # --model.d-model 128
             for inner in dataclasses.fields(kind):
-                parser.add_argument(f"--{f.name}.{inner.name.replace('_', '-')}", dest=f"{f.name}.{inner.name}",
+                parser.add_argument(flag(inner.name, f.name), dest=f"{f.name}.{inner.name}",
                                     default=None, help=f"{kind.__name__}.{inner.name} "
                                                        f"(default: {getattr(default, inner.name)!r})")
+            old_flags.update({f"renamed:{flag(old, f.name)}": (flag(old, f.name), flag(new, f.name))
+                              for old, new in renamed_fields(kind).items()})
             continue
-        parser.add_argument(f"--{f.name.replace('_', '-')}", dest=f.name, default=None,
+        parser.add_argument(flag(f.name), dest=f.name, default=None,
                             help=f"{f.metadata.get('help', '')} (default: {default!r})")
+    for dest, (old, _) in old_flags.items():
+        parser.add_argument(old, dest=dest, default=None, help=argparse.SUPPRESS)
     args = vars(parser.parse_args(argv))
-    values = load_yaml(args.pop("config")) if args.get("config") else {}
+    for dest, (old, new) in old_flags.items():
+        if args.pop(dest) is not None:
+            parser.error(f"{old} was renamed {new}.")
+    path = args.pop("config")
+    values = upgrade_names(cls, load_yaml(path), source=str(path)) if path else {}
     for key, value in args.items():
         if value is None:
             continue
@@ -191,9 +262,10 @@ def config_changes(saved: dict, cfg, ignore=()) -> list[str]:
 
     A field missing from ``saved`` counts as its default: a field added to the code since the
     run was started, left at its default, does not stop the run from resuming. (Trainer
-    configs give every field a default, so ``type(cfg)()`` is their defaults.) Nested configs
-    are compared field by field, named ``outer.inner``.
+    configs give every field a default, so ``type(cfg)()`` is their defaults.) A field renamed
+    since (``RENAMED``) is compared under its new name. Nested configs are compared field by
+    field, named ``outer.inner``.
     """
-    before = {**_flat(config_dict(type(cfg)())), **_flat(saved)}
+    before = {**_flat(config_dict(type(cfg)())), **_flat(upgrade_names(type(cfg), saved, warn=False))}
     now = _flat(config_dict(cfg))
     return sorted(k for k in now if k not in ignore and before.get(k) != now[k])

@@ -14,6 +14,7 @@ def main(argv=None) -> dict:
     import gymnasium as gym
 
     import sitcom_gym
+    from sitcom_gym.catalog import EVALUATION_SEED_START
     from sitcom_gym.data.record import record_episode
     from sitcom_gym.envs.expert import ScriptedExpert
     from sitcom_gym.video import write_mp4
@@ -23,7 +24,7 @@ def main(argv=None) -> dict:
     parser.add_argument("--episodes", type=int, default=3)
     parser.add_argument("--domain", default="sim", choices=["sim", "bridge"])
     parser.add_argument("--image-size", type=int, default=128)
-    parser.add_argument("--seed", type=int, default=100000)
+    parser.add_argument("--seed", type=int, default=EVALUATION_SEED_START)
     args = parser.parse_args(argv)
 
     results = {}

@@ -41,3 +41,15 @@ def test_catalog_imports_nothing_heavy():
             "print(sorted(m for m in ('torch', 'mujoco', 'torchrl') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
+
+
+def test_the_catalog_names_every_shipped_checkpoint_the_pipeline_installs():
+    from pathlib import Path
+
+    import yaml
+
+    names = {*catalog.SHIPPED_POLICIES.values(), *catalog.SHIPPED_WORLD_MODELS.values(), catalog.SHIPPED_REWARD_MODEL,
+             catalog.SHIPPED_REWARD_RANKER}
+    assert names == {p.name for p in catalog.CHECKPOINT_DIR.glob("*.pt")}
+    recipe = yaml.safe_load((Path(__file__).resolve().parents[1] / "configs" / "pipeline.yaml").read_text())
+    assert names == {entry["name"] for entry in recipe["install"]["checkpoints"]}

@@ -51,7 +51,7 @@ import time
 from pathlib import Path
 
 from sitcom_gym.atomic import atomic_write_text
-from sitcom_gym.config import config_dict, load_yaml, make_config
+from sitcom_gym.config import config_dict, load_yaml, make_config, upgrade_names
 
 RECORD_VERSION = 1
 TOP_LEVEL_KEYS = {"base", "work_dir", "state_dir", "runner", "digest_ignore", "shipped_refs", "not_checkpoint_fields",
@@ -219,9 +219,9 @@ def load_pipeline(path: str | os.PathLike, work_dir: str | os.PathLike | None = 
         except (ValueError, TypeError) as err:
             raise PipelineError(f"Install entry {raw!r} in {path}: {err}") from None
     if install_dir is None:
-        import sitcom_gym
+        from sitcom_gym.catalog import CHECKPOINT_DIR
 
-        install_dir = install.get("dir") or Path(sitcom_gym.__file__).resolve().parent / "checkpoints"
+        install_dir = install.get("dir") or CHECKPOINT_DIR
         install_dir = path.parent / install_dir if not Path(install_dir).is_absolute() else Path(install_dir)
     try:
         heartbeat = float(data.get("heartbeat_s", 60))
@@ -239,19 +239,29 @@ def _norm(work: Path, p: str | os.PathLike) -> str:
     return os.path.normpath(work / p)
 
 
-def effective_config(pipe: Pipeline, stage: Stage) -> dict:
-    """The stage's config file updated with its ``args``: what the module is given."""
-    values = {}
+def effective_config(pipe: Pipeline, stage: Stage, cls=None) -> dict:
+    """The stage's config file updated with its ``args``: what the module is given. With ``cls``,
+    the stage's config class, old names of renamed fields (``cls.RENAMED``) in either are replaced
+    by the current ones (with a ``DeprecationWarning``)."""
+    values, args = {}, stage.args
     path = pipe.config_paths.get(stage.name)
-    if path is not None:
-        if not path.is_file():
-            raise PipelineError(f"Stage {stage.name!r}: config file {path} does not exist.")
-        try:
-            values = load_yaml(path)
-        except ValueError as err:
-            raise PipelineError(f"Stage {stage.name!r}: {err}") from None
-    values.update(stage.args)
-    return values
+    if path is not None and not path.is_file():
+        raise PipelineError(f"Stage {stage.name!r}: config file {path} does not exist.")
+    try:
+        values = load_yaml(path) if path is not None else {}
+        if cls is not None:
+            values = upgrade_names(cls, values, source=str(path))
+            args = upgrade_names(cls, args, source=f"the args of stage {stage.name!r} in {pipe.path}")
+    except ValueError as err:
+        raise PipelineError(f"Stage {stage.name!r}: {err}") from None
+    return {**values, **args}
+
+
+def _upgraded(stage: Stage, config) -> dict:
+    """A stage config recorded before a field of its config class was renamed, under the current names."""
+    if not stage.config_class or not isinstance(config, dict):
+        return config
+    return upgrade_names(_import(stage.config_class), config, warn=False)
 
 
 def _import(target: str):
@@ -287,14 +297,15 @@ def check(pipe: Pipeline) -> dict[str, dict]:
     configs, made = {}, {}  # made: normalised output path -> stage
     later = {_norm(pipe.work_dir, out): s.name for s in pipe.stages for out in s.outputs}
     for stage in pipe.stages:
-        values = effective_config(pipe, stage)
-        full = values
+        cls = None
         if stage.config_class:
             try:
                 cls = _import(stage.config_class)
             except (ImportError, AttributeError) as err:
                 raise PipelineError(f"Stage {stage.name!r}: config_class {stage.config_class!r} cannot be imported "
                                     f"({err}).") from None
+        values = full = effective_config(pipe, stage, cls)
+        if cls is not None:
             try:
                 full = config_dict(make_config(cls, values))
             except (ValueError, TypeError) as err:
@@ -603,11 +614,13 @@ def _assess(pipe: Pipeline, stage: Stage, config: dict, digests: Digests, rebuil
                                 f"(no record in {pipe.state_dir / stage.name}); move them away, or pass --adopt "
                                 f"{stage.name} to record them as made from the current inputs and config.")
         return "run", "not built yet", inputs
-    if record.get("key") != stage_key(stage, config, inputs):
+    recorded = _upgraded(stage, record.get("config", {}))
+    renamed_only = recorded == config and record.get("key") == stage_key(stage, record.get("config"), inputs)
+    if record.get("key") != stage_key(stage, config, inputs) and not renamed_only:
         before = record.get("inputs", {})
         config_changes = ([f"module: {record.get('module')!r} -> {stage.module!r}"]
                           if record.get("module") != stage.module else [])
-        config_changes += _changes(record.get("config", {}), config, "config field ")
+        config_changes += _changes(recorded, config, "config field ")
         changed = sorted(k for k in set(inputs) | set(before) if before.get(k) != inputs.get(k))
         if not config_changes and all(_norm(pipe.work_dir, k) in rebuilt for k in changed):
             return "rerun", "an input was rebuilt by this run", inputs
@@ -899,8 +912,9 @@ def compare_with_installed(pipe: Pipeline) -> dict[str, list[str]]:
     """For each install entry whose installed checkpoint records its trainer config, the fields
     where the stage's config (with the trainer's defaults) differs: a check that the pipeline
     encodes the recipe the shipped checkpoint was made with (checkpoints that record only their
-    ``data_dirs`` are compared on those). Path fields that the pipeline points at its own outputs
-    (run folders, exports, init checkpoints, the ranker's locator VLA) are not compared."""
+    ``data_dirs`` are compared on those; fields renamed since a checkpoint was made under their
+    new names). Path fields that the pipeline points at its own outputs (run folders, exports,
+    init checkpoints, the ranker's locator VLA) are not compared."""
     from sitcom_gym.checkpoint_io import load_checkpoint
 
     configs = check(pipe)
@@ -917,8 +931,9 @@ def compare_with_installed(pipe: Pipeline) -> dict[str, list[str]]:
             recorded = {"data_dirs": state["data_dirs"]}
         if not isinstance(recorded, dict) or not stage.config_class:
             continue
+        recorded = _upgraded(stage, recorded)
         ours = config_dict(make_config(_import(stage.config_class), configs[stage.name]))
-        ignore = {"run_dir", "out_dir", "export_path", "init_from", "init_checkpoint", "locator"}
+        ignore = {"out_dir", "export_path", "init_from", "init_checkpoint", "locator"}
         out[entry.name] = [f"{k}: shipped {recorded.get(k)!r}, pipeline {ours.get(k)!r}" for k in sorted(ours)
                            if k not in ignore and k in recorded and recorded[k] != ours[k]]
     return out

@@ -24,6 +24,7 @@ import io
 import json
 import sys
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
@@ -40,6 +41,8 @@ CANDIDATE_KEYS = ("frames", "rewards", "final_states", "actions", "wm_frames", "
 class CandidateConfig:
     """Record planning candidate sets (rendered and imagined final states + oracle rewards)."""
 
+    RENAMED: ClassVar[dict[str, str]] = {"threads": "num_threads"}
+
     out: str = "outputs/data/reward_candidates.npz"
     policy: str = dataclasses.field(default="sft", metadata={"help": "proposing policy (name or checkpoint)"})
     world_model: str = dataclasses.field(default="finetuned", metadata={
@@ -55,14 +58,14 @@ class CandidateConfig:
     explore: float = dataclasses.field(default=0.0, metadata={
         "help": "probability of executing a random candidate instead of the oracle's best"})
     seed: int = 0
-    threads: int = 1
+    num_threads: int = 1
 
     def validate(self) -> None:
         check_training_seeds(self.first_seed, self.first_seed + self.episodes_per_task - 1,
                              f"reward_candidates --first-seed {self.first_seed} ({self.episodes_per_task} episodes)")
         if self.max_decisions < 0:
             raise ValueError(f"CandidateConfig.max_decisions must be >= 0, got {self.max_decisions}.")
-        for name in ("episodes_per_task", "num_candidates", "horizon", "threads"):
+        for name in ("episodes_per_task", "num_candidates", "horizon", "num_threads"):
             if getattr(self, name) < 1:
                 raise ValueError(f"CandidateConfig.{name} must be >= 1, got {getattr(self, name)}.")
         if not 0 <= self.explore <= 1:
@@ -122,12 +125,12 @@ def main(argv=None) -> dict:
     from sitcom_gym.policies.adapters import load_policy
 
     seed_everything(cfg.seed)
-    torch.set_num_threads(cfg.threads)
+    torch.set_num_threads(cfg.num_threads)
     policy = load_policy(cfg.policy, seed=cfg.seed)
     planner = EnvSimPlanner(reward=RecordingReward("task"))
     # What an episode file depends on: a resumed run must not mix in episodes of other settings.
-    recipe = json.dumps({k: v for k, v in config_dict(cfg).items()
-                         if k not in ("out", "tasks", "episodes_per_task", "first_seed", "threads")}, sort_keys=True)
+    unrecorded = ("out", "tasks", "episodes_per_task", "first_seed", "num_threads")
+    recipe = json.dumps({k: v for k, v in config_dict(cfg).items() if k not in unrecorded}, sort_keys=True)
     parts = Path(str(cfg.out) + ".parts")
     parts.mkdir(parents=True, exist_ok=True)
     bar = progress(total=len(cfg.tasks) * cfg.episodes_per_task, desc="candidate episodes")

@@ -11,7 +11,7 @@ proprio state, :func:`~sitcom_gym.planning.perceived.perception_features`, compu
 rewards, a pairwise logistic loss on clear pairs and a small Huber regression; periodic
 validation; atomic checkpoints; metrics log) -> export.
 
-A killed run resumes from ``run_dir/checkpoint.pt``; batches are drawn from ``seed + step``,
+A killed run resumes from ``out_dir/checkpoint.pt``; batches are drawn from ``seed + step``,
 so a resumed run ends bit-identical to an uninterrupted one. The checkpoint records the
 data (files, their SHA-256, decisions, seeds), the steps and the training time.
 """
@@ -24,9 +24,11 @@ import math
 import sys
 import time
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
+from sitcom_gym.catalog import VALIDATION_SEED_START
 from sitcom_gym.trainers.common import (MetricsLog, atomic_write_bytes, config_changes, config_dict, load_checkpoint,
                                         parse_config, progress, save_checkpoint, seed_everything)
 
@@ -38,15 +40,17 @@ FRAME_SOURCES = ("rendered", "imagined")
 class RankerTrainConfig:
     """Train the candidate ranker on planning candidate sets (rendered and imagined final states)."""
 
-    data: tuple[str, ...] = dataclasses.field(default=("outputs/data/rank_train.npz",), metadata={
+    RENAMED: ClassVar[dict[str, str]] = {"data": "data_files", "run_dir": "out_dir", "threads": "num_threads"}
+
+    data_files: tuple[str, ...] = dataclasses.field(default=("outputs/data/rank_train.npz",), metadata={
         "help": "candidate-set files of trainers/reward_candidates.py (comma-separated)"})
-    run_dir: str = dataclasses.field(default="outputs/runs/reward_ranker", metadata={"help": "checkpoints and metrics"})
+    out_dir: str = dataclasses.field(default="outputs/runs/reward_ranker", metadata={"help": "checkpoints and metrics"})
     export_path: str = dataclasses.field(default="", metadata={"help": "copy the final ranker checkpoint here"})
     locator: str = dataclasses.field(default="sft", metadata={"help": "VLA whose object head locates the objects"})
     frames: tuple[str, ...] = dataclasses.field(default=FRAME_SOURCES, metadata={
         "help": "which final frames to train on: rendered, imagined (comma-separated)"})
-    max_seed: int = dataclasses.field(default=89_999, metadata={
-        "help": "ignore decisions of episodes seeded above this (validation seeds start at 90000)"})
+    max_seed: int = dataclasses.field(default=VALIDATION_SEED_START - 1, metadata={
+        "help": f"ignore decisions of episodes seeded above this (validation seeds start at {VALIDATION_SEED_START})"})
     val_every_nth_seed: int = dataclasses.field(default=5, metadata={"help": "every n-th episode seed is validation"})
     steps: int = 3000
     sets_per_batch: int = 64
@@ -69,21 +73,21 @@ class RankerTrainConfig:
     checkpoint_every: int = 250
     log_every: int = 100
     seed: int = 0
-    threads: int = 1
+    num_threads: int = 1
     resume: bool = True
 
     def validate(self) -> None:
-        if not self.data:
-            raise ValueError("RankerTrainConfig.data needs at least one candidate-set file.")
+        if not self.data_files:
+            raise ValueError("RankerTrainConfig.data_files needs at least one candidate-set file.")
         if self.feature_set not in ("base", "keypoints"):
             raise ValueError(f"RankerTrainConfig.feature_set must be 'base' or 'keypoints', got {self.feature_set!r}.")
         bad = [f for f in self.frames if f not in FRAME_SOURCES]
         if bad or not self.frames:
             raise ValueError(f"RankerTrainConfig.frames must be some of {FRAME_SOURCES}, got {list(self.frames)}.")
-        if self.max_seed >= 90_000:
-            raise ValueError(f"RankerTrainConfig.max_seed must stay below 90000 (validation and evaluation seeds), "
-                             f"got {self.max_seed}.")
-        for name in ("steps", "sets_per_batch", "threads", "val_every_nth_seed", "eval_every", "checkpoint_every",
+        if self.max_seed >= VALIDATION_SEED_START:
+            raise ValueError(f"RankerTrainConfig.max_seed must stay below {VALIDATION_SEED_START} (validation and "
+                             f"evaluation seeds), got {self.max_seed}.")
+        for name in ("steps", "sets_per_batch", "num_threads", "val_every_nth_seed", "eval_every", "checkpoint_every",
                      "log_every", "hidden", "layers"):
             if getattr(self, name) < 1:
                 raise ValueError(f"RankerTrainConfig.{name} must be >= 1, got {getattr(self, name)}.")
@@ -203,12 +207,12 @@ def main(argv=None) -> dict:
     from sitcom_gym.trainers.reward_model import pairwise_rank_loss
 
     seed_everything(cfg.seed)
-    torch.set_num_threads(cfg.threads)
-    run_dir = Path(cfg.run_dir)
+    torch.set_num_threads(cfg.num_threads)
+    run_dir = Path(cfg.out_dir)
     ckpt_path = run_dir / "checkpoint.pt"
     started = time.perf_counter()
 
-    data, summary = load_candidate_files(cfg.data, cfg.max_seed, cfg.frames)
+    data, summary = load_candidate_files(cfg.data_files, cfg.max_seed, cfg.frames)
     locator = ObjectLocator.from_policy(cfg.locator)
     is_val = data["seeds"] % cfg.val_every_nth_seed == cfg.val_every_nth_seed - 1
     if is_val.all() or not is_val.any():
@@ -244,10 +248,10 @@ def main(argv=None) -> dict:
     if cfg.resume and ckpt_path.is_file():
         state = load_checkpoint(ckpt_path, expected_kind=RUN_KIND)
         changed = config_changes(state["config"], cfg, ignore=("steps", "export_path", "eval_every", "checkpoint_every",
-                                                               "log_every", "threads", "resume"))
+                                                               "log_every", "num_threads", "resume"))
         if changed or state["data"]["files"] != summary["files"]:
             raise ValueError(f"{ckpt_path} belongs to a run with other settings {changed or ['data']}; "
-                             f"use another run_dir.")
+                             f"use another out_dir.")
         model.load_state_dict(state["model"])
         optimizer.load_state_dict(state["optimizer"])
         schedule.load_state_dict(state["schedule"])

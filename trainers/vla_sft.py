@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sitcom_gym.catalog import EPISODE_STEPS, TASK_MODULES
+from sitcom_gym.catalog import EPISODE_STEPS, EVALUATION_SEED_START, TASK_MODULES, VALIDATION_SEED_START
 from sitcom_gym.policies.vla import VLAConfig
 from sitcom_gym.trainers.common import (MetricsLog, atomic_write_bytes, atomic_write_text, config_changes, config_dict,
                                         load_checkpoint, parse_config, progress, save_checkpoint, seed_everything)
@@ -69,8 +69,9 @@ class VLASFTConfig:
         "help": "drop each episode's idle tail (after its last move > 1 cm or gripper change)"})
     gripper_lookahead: int = dataclasses.field(default=0, metadata={
         "help": "label each step's gripper with the demonstrator's command this many steps later"})
-    max_seed: int = dataclasses.field(default=89_999, metadata={
-        "help": "ignore episodes with a seed above this (90000-99999 validate, >= 100000 evaluate)"})
+    max_seed: int = dataclasses.field(default=VALIDATION_SEED_START - 1, metadata={
+        "help": f"ignore episodes with a seed above this ({VALIDATION_SEED_START}-{EVALUATION_SEED_START - 1} "
+                f"validate, >= {EVALUATION_SEED_START} evaluate)"})
     # -- optimisation
     steps: int = dataclasses.field(default=3000, metadata={"help": "optimizer steps"})
     batch_size: int = 32
@@ -100,11 +101,12 @@ class VLASFTConfig:
     eval_episodes_per_task: int = 2
     eval_tasks: tuple[str, ...] = ALL_TASKS
     eval_domain: str = "sim"
-    eval_seed: int = dataclasses.field(default=100_000, metadata={
-        "help": "first seed of the final evaluation (>= 100000, the project's evaluation seeds)"})
-    val_seed: int = dataclasses.field(default=90_000, metadata={
-        "help": "first seed of the periodic evaluation during training (90000-99999: validation, so "
-                "choices made while training never see the evaluation seeds)"})
+    eval_seed: int = dataclasses.field(default=EVALUATION_SEED_START, metadata={
+        "help": f"first seed of the final evaluation (>= {EVALUATION_SEED_START}, the project's evaluation seeds)"})
+    val_seed: int = dataclasses.field(default=VALIDATION_SEED_START, metadata={
+        "help": f"first seed of the periodic evaluation during training ({VALIDATION_SEED_START}-"
+                f"{EVALUATION_SEED_START - 1}: validation, so choices made while training never see the evaluation "
+                f"seeds)"})
     final_eval_episodes: int = dataclasses.field(default=0, metadata={"help": "episodes per task of a final evaluation"})
     # -- bookkeeping
     checkpoint_every: int = 250
@@ -126,10 +128,12 @@ class VLASFTConfig:
         unknown = sorted(set(self.eval_tasks) - set(ALL_TASKS))
         if unknown:
             raise ValueError(f"Unknown eval task(s) {unknown}; choose from {list(ALL_TASKS)}.")
-        if self.eval_seed < 100_000:
-            raise ValueError(f"eval_seed must be >= 100000 (training data uses seeds < 100000), got {self.eval_seed}.")
-        if not 90_000 <= self.val_seed < 100_000 - self.eval_episodes_per_task:
-            raise ValueError(f"val_seed must leave its episodes within 90000-99999, got {self.val_seed}.")
+        if self.eval_seed < EVALUATION_SEED_START:
+            raise ValueError(f"eval_seed must be >= {EVALUATION_SEED_START} (training data uses seeds < "
+                             f"{EVALUATION_SEED_START}), got {self.eval_seed}.")
+        if not VALIDATION_SEED_START <= self.val_seed < EVALUATION_SEED_START - self.eval_episodes_per_task:
+            raise ValueError(f"val_seed must leave its episodes within {VALIDATION_SEED_START}-"
+                             f"{EVALUATION_SEED_START - 1}, got {self.val_seed}.")
         if self.object_loss not in OBJECT_LOSSES:
             raise ValueError(f"VLASFTConfig.object_loss must be one of {sorted(OBJECT_LOSSES)}, got {self.object_loss!r}.")
         if self.object_pretrain_steps and self.object_loss_weight <= 0:
@@ -138,8 +142,9 @@ class VLASFTConfig:
             raise ValueError("object_data_dirs is only used by the object loss: set object_loss_weight > 0.")
         if self.model.object_head:
             raise ValueError("model.object_head is set from object_loss_weight > 0; leave it unset.")
-        if self.max_seed >= 90_000:
-            raise ValueError(f"max_seed must be < 90000 (validation and evaluation seeds), got {self.max_seed}.")
+        if self.max_seed >= VALIDATION_SEED_START:
+            raise ValueError(f"max_seed must be < {VALIDATION_SEED_START} (validation and evaluation seeds), "
+                             f"got {self.max_seed}.")
 
 
 # ---------------------------------------------------------------------- data
@@ -198,9 +203,9 @@ def gripper_lookahead_actions(actions: np.ndarray, steps: int) -> np.ndarray:
     return relabeled
 
 
-def load_frames(folders, episodes_per_task: int = 0, max_seed: int = 99_999, drop_noops: bool = False,
-                trim_idle_tail: bool = False, noop_translation: float = 1e-3, noop_rotation: float = 1e-2,
-                gripper_lookahead: int = 0, object_positions: bool = False) -> Frames:
+def load_frames(folders, episodes_per_task: int = 0, max_seed: int = EVALUATION_SEED_START - 1,
+                drop_noops: bool = False, trim_idle_tail: bool = False, noop_translation: float = 1e-3,
+                noop_rotation: float = 1e-2, gripper_lookahead: int = 0, object_positions: bool = False) -> Frames:
     """Reads episode folders into frames (the observation before each action).
 
     With ``object_positions`` each frame also gets the objects' positions, replayed in the
@@ -459,7 +464,7 @@ def sft_step(cfg: VLASFTConfig, model, inputs: Inputs, optimizer, step: int, obj
 
 # ---------------------------------------------------------------------- evaluation in the env
 def evaluate_policy(policy, tasks=ALL_TASKS, episodes_per_task: int = 24, domain: str = "sim",
-                    first_seed: int = 100_000, show_progress: bool = True) -> dict:
+                    first_seed: int = EVALUATION_SEED_START, show_progress: bool = True) -> dict:
     """Greedy rollouts in the WidowX envs; success is read at the final step (SimplerEnv).
 
     Returns:

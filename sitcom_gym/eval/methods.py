@@ -29,6 +29,7 @@ from typing import Callable
 
 import numpy as np
 
+from sitcom_gym.catalog import SHIPPED_POLICIES, SHIPPED_REWARD_RANKER, SHIPPED_WORLD_MODELS, shipped_checkpoint
 from sitcom_gym.registration import WIDOWX_TASKS
 
 DOMAINS = ("sim", "bridge")
@@ -140,9 +141,9 @@ _VLA_CACHE: dict[tuple, object] = {}  # one loaded network per checkpoint file v
 
 def _vla(name_or_path: str, seed: int):
     """A shipped/checkpoint VLA, loaded once per process (again when its file changes), reseeded per episode."""
-    from sitcom_gym.policies.adapters import CHECKPOINT_DIR, SHIPPED, load_policy
+    from sitcom_gym.policies.adapters import load_policy
 
-    path = CHECKPOINT_DIR / SHIPPED[name_or_path] if name_or_path in SHIPPED else Path(name_or_path)
+    path = _policy_file(name_or_path) or Path(name_or_path)
     try:
         stat = path.stat()
         key = (str(name_or_path), stat.st_mtime_ns, stat.st_size)
@@ -219,13 +220,13 @@ def resolve_policy(name: str, env, seed: int, imagined: bool = False):
             reads the simulator.
         FileNotFoundError: a checkpoint path that does not exist.
     """
-    from sitcom_gym.policies.adapters import SHIPPED, CallablePolicy
+    from sitcom_gym.policies.adapters import CallablePolicy
     from sitcom_gym.policies.protocol import reads_simulator
 
     space = env.action_space
     if name == "random":
         return RandomPolicy(space.low, space.high, seed=seed)
-    if name in SHIPPED:
+    if name in SHIPPED_POLICIES:
         return _vla(name, seed)
     if name.startswith("import:"):
         factory = _import_object(name)
@@ -256,7 +257,7 @@ def resolve_policy(name: str, env, seed: int, imagined: bool = False):
         if not Path(name).is_file():
             raise FileNotFoundError(f"No policy checkpoint at {name}.")
         return _vla(str(Path(name).resolve()), seed)
-    raise ValueError(f"Unknown policy {name!r}; use one of {sorted(SHIPPED) + ['random']}, "
+    raise ValueError(f"Unknown policy {name!r}; use one of {sorted(SHIPPED_POLICIES) + ['random']}, "
                      f"'import:module:factory' or a checkpoint path.")
 
 
@@ -334,23 +335,23 @@ def check_method(method: str) -> str:
                      f"or a checkpoint path.")
 
 
+def _policy_file(name: str) -> Path | None:
+    """The checkpoint file of a shipped policy name or a checkpoint path; ``None`` for anything else."""
+    if name in SHIPPED_POLICIES:
+        return shipped_checkpoint(SHIPPED_POLICIES[name])
+    return Path(name) if is_checkpoint_path(name) else None
+
+
 def model_files(spec: EpisodeSpec) -> list[Path]:
     """The checkpoint files an episode of ``spec`` loads (their contents key resumed results)."""
-    from sitcom_gym.policies.adapters import CHECKPOINT_DIR, SHIPPED
-
-    def policy_file(name):
-        if name in SHIPPED:
-            return CHECKPOINT_DIR / SHIPPED[name]
-        return Path(name) if is_checkpoint_path(name) else None
-
-    files = [policy_file(spec.method)]
+    files = [_policy_file(spec.method)]
     if spec.plans:
-        files.append(policy_file(spec.policy))
+        files.append(_policy_file(spec.policy))
         if spec.method.startswith("sitcom-wm"):
             wm = spec.world_model or "finetuned"
-            files.append(CHECKPOINT_DIR / f"dynamics_{wm}.pt" if wm in ("base", "finetuned") else Path(wm))
+            files.append(shipped_checkpoint(SHIPPED_WORLD_MODELS[wm]) if wm in SHIPPED_WORLD_MODELS else Path(wm))
         if spec.method in ("sitcom-wm-learned", "sitcom-envsim-learned"):
-            files.append(CHECKPOINT_DIR / "reward_ranker.pt")
+            files.append(shipped_checkpoint(SHIPPED_REWARD_RANKER))
     return [f for f in files if f is not None]
 
 

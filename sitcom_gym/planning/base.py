@@ -23,6 +23,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from sitcom_gym.catalog import ACTION_DIM
+
 
 @dataclasses.dataclass
 class Rollouts:
@@ -149,7 +151,7 @@ class Reward(Protocol):
     def score(self, rollouts: Rollouts) -> np.ndarray: ...
 
 
-def check_first_actions(first_actions, action_dim: int = 7) -> np.ndarray:
+def check_first_actions(first_actions, action_dim: int = ACTION_DIM) -> np.ndarray:
     """Validates an (n, action_dim) batch of first actions (finite, n >= 1)."""
     arr = np.asarray(first_actions, dtype=np.float32)
     if arr.ndim != 2 or arr.shape[0] < 1 or arr.shape[1] != action_dim:

@@ -26,6 +26,8 @@ from functools import lru_cache
 import numpy as np
 import torch
 
+from sitcom_gym.catalog import STATE_DIM
+
 from .base import Rollouts
 
 # Gripper opening (proprio state, 1 = open) above which closed fingers hold something: closed
@@ -187,7 +189,7 @@ def _check_rollouts(rollouts: Rollouts, who: str) -> tuple[np.ndarray, np.ndarra
     n = rollouts.num_candidates
     states = np.asarray(final["state"], np.float64)
     images = np.asarray(final["image"])
-    if states.shape != (n, 7) or len(images) != n:
+    if states.shape != (n, STATE_DIM) or len(images) != n:
         raise ValueError(f"{who}: {n} candidates but final states {states.shape} and {len(images)} frames.")
     if not np.all(np.isfinite(states)):
         raise ValueError(f"{who}: final proprio states contain NaN or inf.")

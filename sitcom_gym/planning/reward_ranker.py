@@ -20,12 +20,13 @@ import numpy as np
 import torch
 from torch import nn
 
+from sitcom_gym.catalog import SHIPPED_REWARD_RANKER, shipped_checkpoint
 from sitcom_gym.checkpoint_io import load_checkpoint
 
 from .base import Rollouts
 
 CHECKPOINT_KIND = "sitcom_reward_ranker"
-DEFAULT_RANKER = Path(__file__).resolve().parent.parent / "checkpoints" / "reward_ranker.pt"
+DEFAULT_RANKER = shipped_checkpoint(SHIPPED_REWARD_RANKER)
 
 
 @dataclasses.dataclass

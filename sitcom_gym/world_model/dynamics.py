@@ -37,11 +37,10 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from sitcom_gym.catalog import ACTION_DIM, SHIPPED_WORLD_MODELS, STATE_DIM, shipped_checkpoint
 
 CHECKPOINT_KIND = "sitcom_dynamics"
 ARCHITECTURES = ("patch_transformer", "conv_film")
-STATE_DIM = 7
-ACTION_DIM = 7
 
 
 @dataclasses.dataclass
@@ -423,7 +422,7 @@ def unroll(model: nn.Module, frames: torch.Tensor, state: torch.Tensor, actions:
         flow through the whole unroll.
     """
     if actions.ndim != 3 or actions.shape[0] != frames.shape[0]:
-        raise ValueError(f"actions must be (B={frames.shape[0]}, L, 7), got {tuple(actions.shape)}.")
+        raise ValueError(f"actions must be (B={frames.shape[0]}, L, {ACTION_DIM}), got {tuple(actions.shape)}.")
     out_frames, out_states = [], []
     for t in range(actions.shape[1]):
         frames, state = model(frames, state, actions[:, t])
@@ -436,10 +435,9 @@ def unroll(model: nn.Module, frames: torch.Tensor, state: torch.Tensor, actions:
 
 def load_packaged(name: str = "finetuned") -> DynamicsModel:
     """Loads a shipped checkpoint: ``"base"`` (bridge pretraining) or ``"finetuned"`` (sim)."""
-    if name not in ("base", "finetuned"):
-        raise ValueError(f"Unknown packaged dynamics model {name!r}; choose 'base' or 'finetuned'.")
-    path = Path(__file__).resolve().parent.parent / "checkpoints" / f"dynamics_{name}.pt"
-    return DynamicsModel.from_checkpoint(path)
+    if name not in SHIPPED_WORLD_MODELS:
+        raise ValueError(f"Unknown packaged dynamics model {name!r}; choose one of {sorted(SHIPPED_WORLD_MODELS)}.")
+    return DynamicsModel.from_checkpoint(shipped_checkpoint(SHIPPED_WORLD_MODELS[name]))
 
 
 def _load_file(path: Path) -> dict:

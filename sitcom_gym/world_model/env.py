@@ -27,7 +27,8 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Composite, NonTensor, Unbounded
 from torchrl.envs import EnvBase
 
-from sitcom_gym.world_model.dynamics import ACTION_DIM, STATE_DIM, DynamicsModel
+from sitcom_gym.catalog import ACTION_DIM, STATE_DIM
+from sitcom_gym.world_model.dynamics import DynamicsModel
 
 RewardFn = Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
 

@@ -199,6 +199,32 @@ def test_resume_skips_done_stages_and_a_changed_input_is_an_error_naming_stage_a
         toy.run()
 
 
+def test_a_stage_recorded_before_a_config_field_was_renamed_is_still_done(toy, monkeypatch):
+    import pipeline_toy
+
+    toy.write(b={"steps": 4})
+    assert toy.run() == {"make_a": "run", "make_b": "run"}
+    path = toy.root / "outputs/pipeline/make_b/record.json"
+    record = json.loads(path.read_text())
+    record["config"]["count"] = record["config"].pop("steps")  # as written when the field was called count
+    stage = pipeline.load_pipeline(toy.path, toy.root).stages[1]
+    record["key"] = pipeline.stage_key(stage, record["config"], record["inputs"])
+    path.write_text(json.dumps(record))
+    with pytest.raises(PipelineError, match=r"config field count: 4 -> \(absent\)"):
+        toy.run()  # without the rename declared, a changed config
+
+    monkeypatch.setattr(pipeline_toy.ToyConfig, "RENAMED", {"count": "steps"}, raising=False)
+    assert toy.run() == {"make_a": "skip", "make_b": "skip"}
+    toy.write(b={"count": 4})  # a pipeline file still using the old name
+    with pytest.warns(DeprecationWarning, match="ToyConfig field 'count' was renamed 'steps' in the args of stage"):
+        assert toy.run() == {"make_a": "skip", "make_b": "skip"}
+    toy.write(b={"count": 5})
+    with pytest.warns(DeprecationWarning), pytest.raises(PipelineError, match=r"Stage 'make_b'.*config field steps: "
+                                                                              r"4 -> 5"):
+        toy.run()
+    assert len(toy.starts()) == 2
+
+
 def test_missing_data_folder_and_undeclared_inputs_are_errors_before_anything_runs(toy):
     toy.write(a={"inputs": ["raw/missing_folder"]})
     stages = yaml.safe_load(toy.path.read_text())

@@ -57,7 +57,7 @@ def test_collection_resumes_and_refuses_other_settings(candidates, tmp_path):
 def _train(candidates, run_dir, steps, extra=()):
     from sitcom_gym.trainers import reward_ranker
 
-    return reward_ranker.main(["--data", str(candidates), "--run-dir", str(run_dir), "--val-every-nth-seed", "2",
+    return reward_ranker.main(["--data-files", str(candidates), "--out-dir", str(run_dir), "--val-every-nth-seed", "2",
                                "--sets-per-batch", "4", "--hidden", "8", "--eval-every", "2", "--checkpoint-every",
                                "2", "--steps", str(steps), *extra])
 
@@ -148,3 +148,47 @@ def test_ranker_rejects_bad_inputs(candidates, tmp_path):
         RankerReward(tmp_path / "size.pt")
     with pytest.raises(FileNotFoundError, match="reward_ranker"):
         RankerReward(tmp_path / "missing.pt")
+
+
+def test_old_field_names_read_from_yaml_with_a_warning_and_old_flags_name_the_new_ones(tmp_path, capsys):
+    from sitcom_gym.trainers.common import make_config, parse_config
+    from sitcom_gym.trainers.reward_candidates import CandidateConfig
+    from sitcom_gym.trainers.reward_ranker import RankerTrainConfig
+
+    old = tmp_path / "old.yaml"
+    old.write_text("data: [a.npz, b.npz]\nrun_dir: runs/r\nthreads: 2\nsteps: 7\n")
+    with pytest.warns(DeprecationWarning) as caught:
+        cfg = parse_config(RankerTrainConfig, ["--config", str(old), "--num-threads", "3"])
+    assert (cfg.data_files, cfg.out_dir, cfg.num_threads, cfg.steps) == (("a.npz", "b.npz"), "runs/r", 3, 7)
+    messages = sorted(str(w.message) for w in caught)
+    assert len(messages) == 3 and all(str(old) in m for m in messages)
+    assert "RankerTrainConfig field 'data' was renamed 'data_files'" in messages[0]
+    with pytest.warns(DeprecationWarning, match="'threads' was renamed 'num_threads'"):
+        assert make_config(CandidateConfig, {"threads": 2}).num_threads == 2
+    with pytest.raises(ValueError, match="'data' was renamed 'data_files', and both are given"):
+        make_config(RankerTrainConfig, {"data": ["a.npz"], "data_files": ["b.npz"]})
+    for cls, flag, new in ((RankerTrainConfig, "--run-dir", "--out-dir"), (RankerTrainConfig, "--data", "--data-files"),
+                           (CandidateConfig, "--threads", "--num-threads")):
+        with pytest.raises(SystemExit):
+            parse_config(cls, [flag, "x"])
+        assert f"{flag} was renamed {new}" in capsys.readouterr().err
+
+
+def test_a_run_folder_recorded_with_the_old_field_names_resumes(candidates, tmp_path, capsys):
+    import dataclasses
+
+    from sitcom_gym.trainers.common import config_changes, load_checkpoint, make_config, save_checkpoint
+    from sitcom_gym.trainers.reward_ranker import RankerTrainConfig
+
+    _train(candidates, tmp_path / "run", 2)
+    path = tmp_path / "run" / "checkpoint.pt"
+    state = load_checkpoint(path)
+    cfg = make_config(RankerTrainConfig, state["config"])
+    config = state["config"]
+    for old, new in RankerTrainConfig.RENAMED.items():
+        config[old] = config.pop(new)
+    save_checkpoint(path, state)  # as the trainer wrote it before the rename
+    assert config_changes(config, cfg) == []
+    assert config_changes(config, dataclasses.replace(cfg, num_threads=2, lr=0.1)) == ["lr", "num_threads"]
+    _train(candidates, tmp_path / "run", 3)
+    assert "resumed from" in capsys.readouterr().err and load_checkpoint(path)["step"] == 3
