@@ -17,11 +17,12 @@
 # `init_from: sitcom_gym/checkpoints/vla_base.pt`), the stage reads the output of the stage that
 # makes it instead; `shipped_refs` makes any such reference an error.
 #
-# expected_minutes: the recorded durations of the individual runs that made the shipped
-# checkpoints (their train_seconds, RESULTS.md, file times of the data folders), not of a pipeline
-# run; "estimate" marks stages with no recorded duration. See docs/results/16.md.
-# Summed, ~4.4 hours on the 2-core machine (dynamics_conv alone ~1.7 h, reward_candidates ~0.9 h);
-# `--dry-run` prints the sum.
+# expected_minutes: where "measured", the stage's time in a pipeline run on the 2-core machine
+# (2026-12-16, docs/RESULTS.md); otherwise the recorded durations of the individual runs that made
+# the shipped checkpoints (their train_seconds, RESULTS.md, file times of the data folders);
+# "estimate" marks stages with no recorded duration. See docs/results/16.md.
+# Summed, ~5.9 hours on the 2-core machine (the VLA stages 1-10 ~2.8 h, dynamics_conv ~1.7 h,
+# reward_candidates ~0.9 h); `--dry-run` prints the sum.
 state_dir: outputs/pipeline
 runner: subprocess
 heartbeat_s: 120
@@ -43,7 +44,7 @@ stages:
     args: {out: outputs/data/bridge_demos, domain: bridge, noise: 0.05, episodes_per_task: 100, seed: 5000,
            expert_max_step: 0.02}
     outputs: [outputs/data/bridge_demos]
-    expected_minutes: 3  # estimate: 400 expert episodes at the wm_expert_noisy rate (0.34 s each)
+    expected_minutes: 13.2  # measured 2026-12-16 in a pipeline run: 790 s (1.6-2.0 s an episode)
 
   - name: sim_demos
     description: the 100 SFT demonstrations, sim domain
@@ -52,7 +53,7 @@ stages:
     args: {out: outputs/data/sim_demos, domain: sim, noise: 0.05, episodes_per_task: 25, seed: 20000,
            expert_max_step: 0.02}
     outputs: [outputs/data/sim_demos]
-    expected_minutes: 1  # estimate
+    expected_minutes: 3.4  # measured 2026-12-16 in a pipeline run: 204 s
 
   - name: sim_scenes
     description: noisy-expert sim episodes (failures kept), frames for the VLA's object head
@@ -61,7 +62,7 @@ stages:
     args: {out: outputs/data/sim_scenes, domain: sim, noise: 0.15, keep_failures: true, episodes_per_task: 100,
            max_attempts_per_task: 100, seed: 1000, expert_max_step: 0.02}
     outputs: [outputs/data/sim_scenes]
-    expected_minutes: 2.5  # estimate
+    expected_minutes: 12.6  # measured 2026-12-16 in a pipeline run: 756 s
 
   - name: sim_mixed
     description: noisy 5 cm-step expert sim episodes (failures kept); VLA object head and reward model
@@ -70,7 +71,7 @@ stages:
     args: {out: outputs/data/sim_mixed, domain: sim, noise: 0.15, episodes_per_task: 60, max_attempts_per_task: 60,
            keep_failures: true, seed: 2000, expert_max_step: 0.05}
     outputs: [outputs/data/sim_mixed]
-    expected_minutes: 1.5  # estimate
+    expected_minutes: 5.5  # measured 2026-12-16 in a pipeline run: 328 s
 
   - name: sim_expert
     description: 5 cm-step expert sim episodes; VLA object head and reward model
@@ -78,7 +79,7 @@ stages:
     config_class: sitcom_gym.trainers.collect:CollectConfig
     args: {out: outputs/data/sim_expert, domain: sim, episodes_per_task: 25, seed: 0, expert_max_step: 0.05}
     outputs: [outputs/data/sim_expert]
-    expected_minutes: 1  # estimate
+    expected_minutes: 2.3  # measured 2026-12-16 in a pipeline run: 135 s
 
   # ---------------------------------------------------------------- VLA: base, SFT round 0, its rollouts, SFT
   - name: vla_base
@@ -90,7 +91,7 @@ stages:
     inputs: [outputs/data/bridge_demos]
     outputs: [outputs/runs/vla_base/policy.pt]
     workdirs: [outputs/runs/vla_base]
-    expected_minutes: 12  # train_seconds 445.7 (2 threads) + replaying 394 episodes for object positions (estimate)
+    expected_minutes: 18  # measured 2026-12-16: 832 s with the replays cached + ~4 min of replays (2 workers)
 
   - name: vla_sft_round0
     description: the SFT recipe without the policy's own rollouts (the SFT shipped in 122a6a3, run vla_sft_noshift6k); its rollouts feed vla_sft
@@ -104,7 +105,9 @@ stages:
              outputs/data/sim_expert]
     outputs: [outputs/runs/vla_sft_round0/policy.pt]
     workdirs: [outputs/runs/vla_sft_round0]
-    expected_minutes: 25  # estimate: no recorded train_seconds (6000 steps, 1 thread, + replays of 840 episodes)
+    # 2026-12-16, a pipeline run stopped at step 509: 0.70 s a step on 1 thread with nothing beside it
+    # (0.81 s beside a 1-core eval) x 6000 steps, + ~15 min of replays (1 worker)
+    expected_minutes: 85
 
   - name: sim_vla_rollouts
     description: greedy rollouts of vla_sft_round0 (failures kept), frames for the object head
