@@ -21,7 +21,7 @@
 # (2026-12-16, docs/RESULTS.md); otherwise the recorded durations of the individual runs that made
 # the shipped checkpoints (their train_seconds, RESULTS.md, file times of the data folders);
 # "estimate" marks stages with no recorded duration. See docs/results/16.md.
-# Summed, ~5.9 hours on the 2-core machine (the VLA stages 1-10 ~2.8 h, dynamics_conv ~1.7 h,
+# Summed, ~6.1 hours on the 2-core machine (the VLA stages 1-10 ~2.8 h, dynamics_conv ~1.7 h,
 # reward_candidates ~0.9 h); `--dry-run` prints the sum.
 state_dir: outputs/pipeline
 runner: subprocess
@@ -149,7 +149,7 @@ stages:
     args: {out: outputs/data/bridge_expert, domain: bridge, noise: 0.05, episodes_per_task: 100,
            max_attempts_per_task: 300, seed: 5000, expert_max_step: 0.05}
     outputs: [outputs/data/bridge_expert]
-    expected_minutes: 3  # estimate
+    expected_minutes: 11.7  # measured 2026-12-16 in a pipeline run: 700 s
 
   - name: dynamics_pretrain
     description: patch-transformer world model pretrained on bridge-domain episodes (shipped as dynamics_base.pt)
