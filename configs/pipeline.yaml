@@ -21,7 +21,7 @@
 # (2026-12-16, docs/RESULTS.md); otherwise the recorded durations of the individual runs that made
 # the shipped checkpoints (their train_seconds, RESULTS.md, file times of the data folders);
 # "estimate" marks stages with no recorded duration. See docs/results/16.md.
-# Summed, ~6.1 hours on the 2-core machine (the VLA stages 1-10 ~2.8 h, dynamics_conv ~1.7 h,
+# Summed, ~6.2 hours on the 2-core machine (the VLA stages 1-10 ~2.8 h, dynamics_conv ~1.7 h,
 # reward_candidates ~0.9 h); `--dry-run` prints the sum.
 state_dir: outputs/pipeline
 runner: subprocess
@@ -159,7 +159,7 @@ stages:
     inputs: [outputs/data/bridge_expert]
     outputs: [outputs/runs/dynamics_pretrain/model.pt]
     workdirs: [outputs/runs/dynamics_pretrain]
-    expected_minutes: 14  # train_seconds 783.3 (1 thread); 13.1 min wall in RESULTS
+    expected_minutes: 20.3  # measured 2026-12-16: 1218 s, stopped by max_minutes 20 after 3266 of 4000 steps
 
   - name: wm_expert_noisy
     description: noisy-expert sim episodes (failures kept) for the conv world model
