@@ -138,22 +138,22 @@ def fill_caches(folders, workers: int = 1) -> dict[str, int]:
         if not folder.is_dir():
             raise FileNotFoundError(f"No episode folder at {folder}.")
         cache_path = folder / CACHE_NAME
-        missing = [p for p in list_episodes(folder) if Path(p).name not in _read_cache(cache_path)]
-        positions = []
-        if missing and workers > 1:
+        cached = _read_cache(cache_path)
+        missing = [p for p in list_episodes(folder) if p.name not in cached]
+        if missing:
+            import contextlib
             import multiprocessing as mp
             from concurrent.futures import ProcessPoolExecutor
 
-            # spawn: the replays open GL-capable MuJoCo envs, which forked processes must not share.
-            with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
-                positions = list(progress(pool.map(_positions_of_file, missing, chunksize=4), total=len(missing),
+            with contextlib.ExitStack() as stack:
+                mapper = map
+                if workers > 1:  # spawn: forked processes must not share the replays' GL-capable envs
+                    pool = stack.enter_context(ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")))
+                    mapper = lambda fn, items: pool.map(fn, items, chunksize=4)  # noqa: E731
+                positions = list(progress(mapper(_positions_of_file, missing), total=len(missing),
                                           desc=f"object positions {folder.name}"))
-        elif missing:
-            positions = list(progress(map(_positions_of_file, missing), total=len(missing),
-                                      desc=f"object positions {folder.name}"))
-        if missing:
             cache = dict(_read_cache(cache_path))  # entries another process added meanwhile are kept
-            cache.update({Path(p).name: pos for p, pos in zip(missing, positions)})
+            cache.update({p.name: pos for p, pos in zip(missing, positions)})
             _write_cache(cache_path, cache)
         replayed[str(folder)] = len(missing)
     return replayed
