@@ -70,6 +70,12 @@ class DynamicsTrainConfig:
     state_weight: float = 0.5
     motion_weight: float = 0.0  # >0: weight pixel L1 by 1 + w * |true frame change| (see losses.py)
     mse_weight: float = 0.0  # weight of an extra motion-weighted squared pixel error
+    # policy consistency (losses.PolicyConsistencyLoss): what a frozen VLA reads, imagined vs true frame
+    policy_loss_policy: str = dataclasses.field(default="", metadata={
+        "help": "frozen VLA (name or checkpoint) of the policy-consistency loss; empty: no such loss"})
+    policy_action_weight: float = 0.0  # KL of its action-token distributions
+    policy_object_weight: float = 0.0  # L1 of its object-head estimates
+    policy_loss_frames: int = 16  # frames per step that go through the VLA
     # the architecture (ignored when init_checkpoint is given: the checkpoint's is used)
     model: DynamicsConfig = dataclasses.field(default_factory=DynamicsConfig, metadata={
         "help": "world-model architecture (sitcom_gym.world_model.dynamics.DynamicsConfig), e.g. --model.arch conv_film"})
@@ -85,6 +91,15 @@ class DynamicsTrainConfig:
         if self.lr <= 0:
             raise ValueError(f"lr must be > 0, got {self.lr}.")
         self.phases()  # checks the curriculum entries
+        weights = self.policy_action_weight + self.policy_object_weight
+        if self.policy_action_weight < 0 or self.policy_object_weight < 0 or self.policy_loss_frames < 1:
+            raise ValueError(f"policy_action_weight {self.policy_action_weight} and policy_object_weight "
+                             f"{self.policy_object_weight} must be >= 0 and policy_loss_frames "
+                             f"{self.policy_loss_frames} >= 1.")
+        if bool(self.policy_loss_policy) != (weights > 0):
+            raise ValueError(f"policy_loss_policy {self.policy_loss_policy!r} and the policy loss weights "
+                             f"(action {self.policy_action_weight}, object {self.policy_object_weight}) go "
+                             f"together: give a policy and a positive weight, or neither.")
 
     def phases(self) -> list[tuple[int, int, int]]:
         """(unroll length, batch size, steps) of every training phase, in order."""
@@ -137,7 +152,7 @@ def train(cfg: DynamicsTrainConfig) -> dict:
     from sitcom_gym.data.episodes import read_meta
     from sitcom_gym.world_model.data import dataset_files, load_episodes
     from sitcom_gym.world_model.dynamics import DynamicsModel, build_dynamics_model, unroll
-    from sitcom_gym.world_model.losses import DynamicsLoss
+    from sitcom_gym.world_model.losses import DynamicsLoss, PolicyConsistencyLoss
 
     torch.set_num_threads(cfg.num_threads)
     seed_everything(cfg.seed)
@@ -153,6 +168,12 @@ def train(cfg: DynamicsTrainConfig) -> dict:
     model = model.to(memory_format=memory_format)
     loss_fn = DynamicsLoss(cfg.l1_weight, cfg.perceptual_weight, cfg.state_weight, cfg.perceptual,
                            cfg.perceptual_batch, cfg.perceptual_every, cfg.motion_weight, cfg.mse_weight)
+    policy_loss = None
+    if cfg.policy_loss_policy:
+        from sitcom_gym.policies.adapters import load_policy
+
+        policy_loss = PolicyConsistencyLoss(load_policy(cfg.policy_loss_policy), cfg.policy_action_weight,
+                                            cfg.policy_object_weight, cfg.policy_loss_frames)
 
     # ---- data (the frame size is checked against the model's)
     files = dataset_files(cfg.data_dirs, cfg.holdout_every, "train", cfg.max_episodes)
@@ -210,6 +231,11 @@ def train(cfg: DynamicsTrainConfig) -> dict:
         pred_frames, pred_states = unroll(model, start, states_t[:, 0], actions_t)
         loss, terms = loss_fn(pred_frames, frames[:, 1:], pred_states, states_t[:, 1:], model.state_std,
                               prev_frames=frames[:, :-1])
+        if policy_loss is not None:
+            words = policy_loss.encode_instructions([data.instructions[e] for e, _ in pairs])
+            extra, policy_terms = policy_loss(pred_frames, frames[:, 1:], states_t[:, 1:], words)
+            loss = loss + extra
+            terms = {**terms, **policy_terms, "loss": loss.item()}
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)

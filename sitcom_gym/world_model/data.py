@@ -24,6 +24,7 @@ class EpisodeArrays:
     actions: list[np.ndarray]  # (T, 7) float32
     names: list[str]
     success: list[bool]
+    instructions: list[str] = dataclasses.field(default_factory=list)
 
     def __len__(self) -> int:
         return len(self.actions)
@@ -100,6 +101,7 @@ def load_episodes(files: Sequence[os.PathLike], image_size: int | None = None, m
         out.actions.append(ep.actions.astype(np.float32))
         out.names.append(str(path))
         out.success.append(ep.success)
+        out.instructions.append(ep.instruction)
     if not len(out):
         raise ValueError(f"None of the {len(files)} episodes has at least {min_steps} steps.")
     return out

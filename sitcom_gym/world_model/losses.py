@@ -1,4 +1,5 @@
-"""Training loss of the dynamics model: L1 on pixels + a perceptual (LPIPS) term + L1 on state.
+"""Training losses of the dynamics model: L1 on pixels + a perceptual (LPIPS) term + L1 on state,
+and an optional policy-consistency term (:class:`PolicyConsistencyLoss`).
 
 The paper trains with L1 + LPIPS. The official ``lpips`` package downloads its AlexNet
 backbone at first use, which fails offline; ``stlpips-pytorch`` ships complete
@@ -141,4 +142,86 @@ class DynamicsLoss(nn.Module):
             terms["lpips"] = lp.item()
         self._calls += 1
         terms["loss"] = loss.item()
+        return loss, terms
+
+
+class PolicyConsistencyLoss(nn.Module):
+    """How differently a frozen VLA reads an imagined frame and the true one.
+
+    A SITCOM plan's follow-up actions come from the policy acting on imagined frames, so
+    what matters in a frame is what the policy reads from it, not every pixel. Two terms:
+
+    * ``policy_kl``: KL(policy(true frame) || policy(imagined frame)) of the action-token
+      distributions, summed over the bins, averaged over the 7 action dimensions;
+    * ``object_l1``: L1 between the VLA's object-head estimates (source and target xyz,
+      normalised units) on the two frames.
+
+    Both frames are paired with the *true* proprio state, so the gradient reaches the
+    imagined frame only (the state has its own loss). The VLA is frozen and evaluated on at
+    most ``max_frames`` evenly spaced frames of a batch, which bounds its cost.
+
+    Args:
+        policy: a :class:`~sitcom_gym.policies.vla.VLAPolicy` (its weights are frozen here).
+        action_weight, object_weight: weights of the two terms (>= 0, not both 0).
+        max_frames: frames per call that go through the VLA.
+    """
+
+    def __init__(self, policy, action_weight: float = 1.0, object_weight: float = 1.0, max_frames: int = 16):
+        super().__init__()
+        if action_weight < 0 or object_weight < 0 or action_weight + object_weight == 0:
+            raise ValueError(f"action_weight and object_weight must be >= 0 and not both 0, got "
+                             f"{action_weight}, {object_weight}.")
+        if max_frames < 1:
+            raise ValueError(f"max_frames must be >= 1, got {max_frames}.")
+        if object_weight > 0 and policy.model.object_head is None:
+            raise ValueError(f"object_weight {object_weight} needs a VLA with an object head; "
+                             f"{policy.name} has none.")
+        self.vla = policy.model.eval().requires_grad_(False)
+        self.word_tokenizer = policy.word_tokenizer
+        self.register_buffer("state_mean", torch.as_tensor(policy.state_mean, dtype=torch.float32))
+        self.register_buffer("state_std", torch.as_tensor(policy.state_std, dtype=torch.float32))
+        self.action_weight, self.object_weight, self.max_frames = action_weight, object_weight, max_frames
+
+    def encode_instructions(self, instructions) -> torch.Tensor:
+        """Instructions (list of str) -> (N, max_words) word ids for :meth:`forward`."""
+        import numpy as np
+
+        return torch.from_numpy(np.asarray(self.word_tokenizer.encode(list(instructions))))
+
+    def forward(self, pred_frames, true_frames, true_states, words) -> tuple[torch.Tensor, dict]:
+        """Loss over frames ``(B, L, 3, H, W)`` in [0, 1], raw states ``(B, L, 7)`` and
+        word ids ``(B, max_words)`` (one instruction per window).
+
+        Returns:
+            ``(loss, terms)``; ``terms`` holds ``policy_kl`` and ``object_l1`` as floats.
+        """
+        if pred_frames.shape != true_frames.shape or pred_frames.ndim != 5:
+            raise ValueError(f"Frames must both be (B, L, 3, H, W), got {tuple(pred_frames.shape)} and "
+                             f"{tuple(true_frames.shape)}.")
+        b, length = pred_frames.shape[:2]
+        if true_states.shape[:2] != (b, length) or words.shape[0] != b:
+            raise ValueError(f"States {tuple(true_states.shape)} and words {tuple(words.shape)} do not match "
+                             f"{b} windows of {length} steps.")
+        flat = b * length
+        idx = torch.linspace(0, flat - 1, min(self.max_frames, flat)).round().long()
+        pred = pred_frames.reshape(flat, *pred_frames.shape[2:])[idx]
+        true = true_frames.reshape(flat, *true_frames.shape[2:])[idx]
+        state = ((true_states.reshape(flat, -1)[idx] - self.state_mean) / self.state_std).float() \
+            if self.vla.config.use_state else None
+        words = words.repeat_interleave(length, 0)[idx]
+        with torch.no_grad():
+            true_logits, true_objects = self.vla(true, words, state, return_objects=True) \
+                if self.object_weight > 0 else (self.vla(true, words, state), None)
+        if self.object_weight > 0:
+            pred_logits, pred_objects = self.vla(pred, words, state, return_objects=True)
+        else:
+            pred_logits, pred_objects = self.vla(pred, words, state), None
+        target = torch.log_softmax(true_logits, -1)
+        kl = (target.exp() * (target - torch.log_softmax(pred_logits, -1))).sum(-1).mean()
+        loss = self.action_weight * kl
+        terms = {"policy_kl": kl.item()}
+        if pred_objects is not None:
+            object_l1 = (pred_objects - true_objects).abs().mean()
+            loss = loss + self.object_weight * object_l1
+            terms["object_l1"] = object_l1.item()
         return loss, terms

@@ -146,3 +146,25 @@ def test_curriculum_entries_are_checked(square_data, tmp_path):
     with pytest.raises(ValueError, match="'0:4:10'"):
         _cfg(square_data, tmp_path, curriculum=["0:4:10"])
 
+
+
+def test_policy_consistency_loss_runs_in_the_trainer(square_data, tmp_path):
+    from sitcom_gym.policies.tokenizer import ActionTokenizer, WordTokenizer
+    from sitcom_gym.policies.vla import CompactVLA, VLAConfig, VLAPolicy
+
+    torch.manual_seed(0)
+    words = WordTokenizer.build(["move the square"], max_length=6)
+    vla = VLAPolicy(CompactVLA(VLAConfig(image_size=16, patch_size=8, d_model=32, depth=1, heads=2,
+                                         vocab_size=len(words), max_words=6, keypoints=4, object_head=True)),
+                    ActionTokenizer.fit(np.random.default_rng(0).uniform(-0.05, 0.05, (100, 7))), words)
+    vla_path = vla.save(tmp_path / "vla.pt")
+    out = tmp_path / "run"
+    train(_cfg(square_data, out, steps=10, l_train=2, policy_loss_policy=str(vla_path), policy_action_weight=1.0,
+               policy_object_weight=1.0, policy_loss_frames=4))
+    rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
+    logged = [r for r in rows if "policy_kl" in r]
+    assert logged and all(r["policy_kl"] >= 0 and r["object_l1"] >= 0 for r in logged)
+    with pytest.raises(ValueError, match="go together"):
+        _cfg(square_data, tmp_path / "bad", policy_loss_policy=str(vla_path))
+    with pytest.raises(ValueError, match="go together"):
+        _cfg(square_data, tmp_path / "bad", policy_action_weight=1.0)

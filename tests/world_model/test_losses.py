@@ -75,3 +75,51 @@ def test_mse_term_adds_weighted_squared_error():
     # moved pixels: weight 1 + 2 * 0.5 = 2, squared error 0.25, on 4 of 64 pixels
     assert terms["mse"] == pytest.approx(2 * 0.25 * 4 / 64)
     assert float(loss) == pytest.approx(3 * terms["mse"])
+
+
+def _tiny_vla(image_size=16, object_head=True):
+    import numpy as np
+
+    from sitcom_gym.policies.tokenizer import ActionTokenizer, WordTokenizer
+    from sitcom_gym.policies.vla import CompactVLA, VLAConfig, VLAPolicy
+
+    torch.manual_seed(0)
+    words = WordTokenizer.build(["move the square"], max_length=6)
+    config = VLAConfig(image_size=image_size, patch_size=8, d_model=32, depth=1, heads=2, vocab_size=len(words),
+                       max_words=6, keypoints=4, object_head=object_head)
+    actions = np.random.default_rng(0).uniform(-0.05, 0.05, (200, 7))
+    return VLAPolicy(CompactVLA(config), ActionTokenizer.fit(actions), words, seed=0)
+
+
+def test_policy_consistency_is_zero_on_true_frames_and_trains_the_frames_only():
+    from sitcom_gym.world_model.losses import PolicyConsistencyLoss
+
+    policy = _tiny_vla()
+    loss_fn = PolicyConsistencyLoss(policy, action_weight=1.0, object_weight=2.0, max_frames=4)
+    torch.manual_seed(1)
+    true = torch.rand(2, 3, 3, 16, 16)
+    states = torch.randn(2, 3, 7)
+    words = loss_fn.encode_instructions(["move the square"] * 2)
+    same, terms = loss_fn(true.clone(), true, states, words)
+    assert same.item() == pytest.approx(0.0, abs=1e-6) and terms["object_l1"] == pytest.approx(0.0, abs=1e-6)
+    pred = (true + 0.3 * torch.randn_like(true)).clamp(0, 1).requires_grad_(True)
+    loss, terms = loss_fn(pred, true, states, words)
+    assert terms["policy_kl"] > 0 and terms["object_l1"] > 0
+    assert loss.item() == pytest.approx(terms["policy_kl"] + 2.0 * terms["object_l1"], rel=1e-5)
+    loss.backward()
+    # 4 of the 6 frames go through the VLA (evenly spaced): only those get a gradient
+    touched = (pred.grad.reshape(6, -1).abs().sum(1) > 0).tolist()
+    assert sum(touched) == 4 and touched[0] and touched[-1]
+    assert all(p.grad is None for p in policy.model.parameters())  # the VLA stays frozen
+
+
+def test_policy_consistency_rejects_bad_settings():
+    from sitcom_gym.world_model.losses import PolicyConsistencyLoss
+
+    with pytest.raises(ValueError, match="not both 0"):
+        PolicyConsistencyLoss(_tiny_vla(), action_weight=0.0, object_weight=0.0)
+    with pytest.raises(ValueError, match="object head"):
+        PolicyConsistencyLoss(_tiny_vla(object_head=False), object_weight=1.0)
+    loss_fn = PolicyConsistencyLoss(_tiny_vla(), object_weight=0.0)
+    with pytest.raises(ValueError, match=r"\(B, L, 3, H, W\)"):
+        loss_fn(torch.rand(2, 3, 16, 16), torch.rand(2, 3, 16, 16), torch.zeros(2, 7), torch.zeros(2, 6).long())
