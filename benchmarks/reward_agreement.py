@@ -15,7 +15,9 @@ Fresh decisions of the shipped policy on validation seeds (``--first-seed``, def
 Every scorer sees only what a reward gets on a robot (the start observation, the plan's
 actions, the final frames and proprio states, never the simulator):
 
-* ``learned``: the shipped ranker (``reward="learned"``, ``--ranker``);
+* ``learned``: the shipped ranker (``reward="learned"``, ``--ranker``); ``learned:PATH``
+  adds the ranker checkpoint at PATH as a scorer of its own, to compare two rankers on the
+  same decisions;
 * ``perceived``: the task reward's formula on the SFT VLA's object estimates;
 * ``frame``: the earlier frame + instruction CNN (``--frame-model``).
 
@@ -59,10 +61,11 @@ def build_scorers(names, ranker, frame_model):
 
     make = {"learned": lambda: RankerReward(ranker), "perceived": PerceivedReward,
             "frame": lambda: LearnedReward(frame_model)}
-    unknown = [n for n in names if n not in make]
+    unknown = [n for n in names if n not in make and not n.startswith("learned:")]
     if unknown:
-        raise SystemExit(f"Unknown scorer(s) {unknown}; choose from {sorted(make)}.")
-    return {name: make[name]() for name in names}
+        raise SystemExit(f"Unknown scorer(s) {unknown}; choose from {sorted(make)} or learned:PATH.")
+    return {name: RankerReward(name.split(":", 1)[1]) if name.startswith("learned:") else make[name]()
+            for name in names}
 
 
 def main(argv=None):
