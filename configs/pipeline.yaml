@@ -105,8 +105,8 @@ stages:
              outputs/data/sim_expert]
     outputs: [outputs/runs/vla_sft_round0/policy.pt]
     workdirs: [outputs/runs/vla_sft_round0]
-    # 2026-12-16, a pipeline run stopped at step 509: 0.70 s a step on 1 thread with nothing beside it
-    # (0.81 s beside a 1-core eval) x 6000 steps, + ~15 min of replays (1 worker)
+    # 2026-12-16: 0.70 s a step on 1 thread with nothing beside it, x 6000 steps, + ~15 min of replays
+    # (1 worker); the run that made it (stopped at step 509, resumed) took ~94 min beside one-core jobs
     expected_minutes: 85
 
   - name: sim_vla_rollouts
@@ -117,7 +117,7 @@ stages:
            keep_failures: true, episodes_per_task: 50, max_attempts_per_task: 50, seed: 30000}
     inputs: [outputs/runs/vla_sft_round0/policy.pt]
     outputs: [outputs/data/sim_vla_rollouts]
-    expected_minutes: 2.5  # estimate: 200 episodes at the wm_sft_greedy rate (0.72 s each)
+    expected_minutes: 10  # measured 2026-12-16 in a pipeline run: 595 s, beside a one-core benchmark
 
   - name: sim_vla_rollouts_t1
     description: rollouts of vla_sft_round0 at temperature 1 (failures kept), frames for the object head
@@ -127,7 +127,7 @@ stages:
            temperature: 1.0, keep_failures: true, episodes_per_task: 50, max_attempts_per_task: 50, seed: 31000}
     inputs: [outputs/runs/vla_sft_round0/policy.pt]
     outputs: [outputs/data/sim_vla_rollouts_t1]
-    expected_minutes: 3  # estimate: 200 episodes at the wm_sft_t1 rate (0.94 s each)
+    expected_minutes: 11  # measured 2026-12-16 in a pipeline run: 656 s, beside a one-core evaluation
 
   - name: vla_sft
     description: SFT compact VLA (base + 100 sim demos; object head also on other sim episodes and round-0 rollouts)
@@ -139,7 +139,9 @@ stages:
              outputs/data/sim_expert, outputs/data/sim_vla_rollouts, outputs/data/sim_vla_rollouts_t1]
     outputs: [outputs/runs/vla_sft/policy.pt]
     workdirs: [outputs/runs/vla_sft]
-    expected_minutes: 23  # train_seconds 1083.2 (2 threads) + replaying the 400 rollouts (estimate)
+    # 2026-12-16, a pipeline run: ~5 min of replays, the 12 000 object-head steps in 21.5 min, then
+    # 6000 steps at ~2.5 steps a second (2 threads, nothing beside it)
+    expected_minutes: 67
 
   # ---------------------------------------------------------------- world models
   - name: bridge_expert
