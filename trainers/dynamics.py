@@ -172,8 +172,12 @@ def train(cfg: DynamicsTrainConfig) -> dict:
     if cfg.policy_loss_policy:
         from sitcom_gym.policies.adapters import load_policy
 
-        policy_loss = PolicyConsistencyLoss(load_policy(cfg.policy_loss_policy), cfg.policy_action_weight,
-                                            cfg.policy_object_weight, cfg.policy_loss_frames)
+        vla = load_policy(cfg.policy_loss_policy)
+        if vla.model.config.image_size != model.image_size:
+            raise ValueError(f"policy_loss_policy {cfg.policy_loss_policy!r} reads {vla.model.config.image_size} px "
+                             f"frames but the world model makes {model.image_size} px frames.")
+        policy_loss = PolicyConsistencyLoss(vla, cfg.policy_action_weight, cfg.policy_object_weight,
+                                            cfg.policy_loss_frames)
 
     # ---- data (the frame size is checked against the model's)
     files = dataset_files(cfg.data_dirs, cfg.holdout_every, "train", cfg.max_episodes)

@@ -168,3 +168,6 @@ def test_policy_consistency_loss_runs_in_the_trainer(square_data, tmp_path):
         _cfg(square_data, tmp_path / "bad", policy_loss_policy=str(vla_path))
     with pytest.raises(ValueError, match="go together"):
         _cfg(square_data, tmp_path / "bad", policy_action_weight=1.0)
+    with pytest.raises(ValueError, match="reads 16 px frames but the world model makes 32 px"):
+        train(_cfg(square_data, tmp_path / "bad_size", steps=2, model={"image_size": 32},
+                   policy_loss_policy=str(vla_path), policy_action_weight=1.0))
