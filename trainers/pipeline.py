@@ -3,6 +3,7 @@
     python -m sitcom_gym.trainers.pipeline --config configs/pipeline.yaml            # run, or resume
     python -m sitcom_gym.trainers.pipeline --config configs/pipeline.yaml --dry-run  # what would run, and how long
     python -m sitcom_gym.trainers.pipeline --config configs/pipeline.yaml --install  # then into sitcom_gym/checkpoints
+    python -m sitcom_gym.trainers.pipeline --config configs/pipeline.yaml --only reward_regression  # one stage
 
 The pipeline file lists stages, run in order. A stage is ``{name, module, config, args, inputs,
 outputs}``: ``python -m <module> --config <state_dir>/<name>/config.yaml``, where that file is the
@@ -452,25 +453,30 @@ def fmt_duration(seconds: float) -> str:
 
 class Progress:
     """Per-stage and overall progress, with time left estimated from the stages' expected
-    durations, scaled by how the stages run so far compare with theirs."""
+    durations, scaled by how the stages run so far compare with theirs.
 
-    def __init__(self, stages: list[Stage], quiet: bool = False):
+    The scale is shrunk towards 1 by ``prior_s`` seconds of expected time, so that one short stage
+    that ran 4x slow (a collection beside another job) does not multiply every later stage by 4.
+    """
+
+    def __init__(self, stages: list[Stage], quiet: bool = False, prior_s: float = 3600.0):
         self.expected = {s.name: 60.0 * s.expected_minutes for s in stages}
         self.order = [s.name for s in stages]
         self.finished: set[str] = set()
+        self.spent: dict[str, float] = {}  # seconds a resumed stage ran before this invocation
         self.measured, self.predicted = 0.0, 0.0  # stages run from start to end in this invocation
         self.quiet = quiet
+        self.prior_s = prior_s
 
     def scale(self) -> float:
-        if self.predicted <= 0:
-            return 1.0
-        return min(4.0, max(0.25, self.measured / self.predicted))
+        ratio = (self.measured + self.prior_s) / (self.predicted + self.prior_s)
+        return min(4.0, max(0.25, ratio))
 
     def left(self, current: str | None = None, elapsed: float = 0.0) -> float:
         rest = sum(self.expected[n] for n in self.order if n not in self.finished and n != current)
         if current is not None:
             exp = self.expected[current] * self.scale()
-            rest = rest * self.scale() + max(exp - elapsed, 0.1 * exp)
+            rest = rest * self.scale() + max(exp - self.spent.get(current, 0.0) - elapsed, 0.1 * exp)
             return rest
         return rest * self.scale()
 
@@ -478,7 +484,7 @@ class Progress:
         total = sum(self.expected.values()) or 1.0
         done = sum(self.expected[n] for n in self.finished)
         if current is not None:
-            done += min(elapsed / self.scale(), self.expected[current])
+            done += min((self.spent.get(current, 0.0) + elapsed) / self.scale(), self.expected[current])
         return min(1.0, done / total)
 
     def say(self, text: str) -> None:
@@ -488,7 +494,7 @@ class Progress:
     def status(self, index: int, name: str, text: str, elapsed: float | None = None) -> None:
         overall = (f"overall {100 * self.done_fraction(name if elapsed is not None else None, elapsed or 0):.0f}%, "
                    f"~{fmt_duration(self.left(name if elapsed is not None else None, elapsed or 0))} left")
-        self.say(f"[{index}/{len(self.order)}] {name}: {text}; {overall}")
+        self.say(f"[{self.order.index(name) + 1}/{len(self.order)}] {name}: {text}; {overall}")
 
 
 # ---------------------------------------------------------------------- running a stage
@@ -588,6 +594,7 @@ class Options:
     adopt: tuple[str, ...] = ()
     install: bool = False
     quiet: bool = False
+    only: tuple[str, ...] = ()  # run just these stages (their inputs must exist); the others are left as they are
 
 
 def _assess(pipe: Pipeline, stage: Stage, config: dict, digests: Digests, rebuilt: set, options: Options,
@@ -665,6 +672,8 @@ def plan(pipe: Pipeline, configs: dict, digests: Digests, options: Options, prog
     planned: set[str] = set()  # outputs of the stages that will run
     actions = {}
     for index, stage in enumerate(pipe.stages, 1):
+        if options.only and stage.name not in options.only:
+            continue
         action, reason, _ = _assess(pipe, stage, configs[stage.name], digests, set(), options, planned)
         actions[stage.name] = action
         if action == "skip":
@@ -685,16 +694,22 @@ def run_pipeline(pipe: Pipeline, options: Options) -> dict:
     """Runs (or resumes) the pipeline; returns {stage: action taken} (and ``installed``).
     With ``options.dry_run`` only the plan is made and printed."""
     names = [s.name for s in pipe.stages]
-    for flag, values in (("--rerun", options.rerun), ("--adopt", options.adopt),
+    for flag, values in (("--rerun", options.rerun), ("--adopt", options.adopt), ("--only", options.only),
                          ("--until", (options.until,) if options.until else ())):
         unknown = [v for v in values if v not in names]
         if unknown:
             raise PipelineError(f"{flag} names unknown stage(s) {unknown}; stages: {names}.")
     if options.install and options.until and options.until != names[-1]:
         raise PipelineError("--install installs only after a full run; drop --until.")
+    if options.only and (options.install or options.until):
+        raise PipelineError("--only runs the stages it names and nothing else; drop --install and --until.")
+    if set(options.rerun) - set(options.only or names):
+        raise PipelineError(f"--rerun names stage(s) {sorted(set(options.rerun) - set(options.only))} that --only "
+                            f"leaves out.")
     configs = check(pipe)
     last = names.index(options.until) + 1 if options.until else len(names)
-    progress = Progress(pipe.stages[:last], options.quiet)
+    selected = [s for s in pipe.stages[:last] if not options.only or s.name in options.only]
+    progress = Progress(selected, options.quiet)
     progress.say(f"{pipe.path.name}: {len(names)} stages, work folder {pipe.work_dir}, records {pipe.state_dir}")
     lock = None if options.dry_run else _lock(pipe)
     digests = Digests(pipe.state_dir / "digest_cache.json", pipe.digest_ignore)
@@ -705,11 +720,14 @@ def run_pipeline(pipe: Pipeline, options: Options) -> dict:
         digests.save()
         rebuilt: set[str] = set()  # outputs (re)made by this run
         for index, stage in enumerate(pipe.stages, 1):
+            if options.only and stage.name not in options.only:
+                continue
             config = configs[stage.name]
             action, reason, inputs = _assess(pipe, stage, config, digests, rebuilt, options, set())
             if action == "wait":
                 raise PipelineError(f"Stage {stage.name!r}: input(s) "
-                                    f"{[p for p, d in inputs.items() if d is None]} do not exist.")
+                                    f"{[p for p, d in inputs.items() if d is None]} do not exist"
+                                    + (" (--only runs no other stage to make them)." if options.only else "."))
             planned_action, actions[stage.name] = actions.get(stage.name), action
             if action == "skip":
                 progress.finished.add(stage.name)
@@ -730,7 +748,9 @@ def run_pipeline(pipe: Pipeline, options: Options) -> dict:
             if stage.name == options.until:
                 progress.say(f"stopped after {options.until} (--until).")
                 return actions
-        if options.install:
+        if options.only:
+            progress.say(f"done: {', '.join(options.only)} (--only).")
+        elif options.install:
             actions["installed"] = install(pipe, digests, progress)
         else:
             progress.say(f"all stages done. Nothing was installed; pass --install to copy the checkpoints into "
@@ -764,13 +784,18 @@ def _run_stage(pipe, stage, index, action, reason, config, inputs, digests, prog
               "code": code_digest(stage.module), "started": _now(), "elapsed_s": previous,
               "attempts": int((record or {}).get("attempts", 0)) + 1}
     write_record(pipe, stage.name, record)
-    progress.status(index, stage.name, f"{reason}; expected ~{fmt_duration(progress.expected[stage.name])}"
-                    + (f", {fmt_duration(previous)} spent before" if previous else ""))
+    progress.spent[stage.name] = previous
+    expected = progress.expected[stage.name]
+    progress.status(index, stage.name, f"{reason}; expected ~{fmt_duration(expected)}" + (
+        f", {fmt_duration(previous)} spent before: ~{fmt_duration(max(expected - previous, 0.1 * expected))} to go"
+        if previous else ""), elapsed=0.0)
     stop = threading.Event()
     tick = time.monotonic()
 
-    def heartbeat():
+    def heartbeat():  # also records the time spent, so that a pipeline killed with -9 resumes knowing it
         while not stop.wait(pipe.heartbeat_s):
+            record["elapsed_s"] = previous + time.monotonic() - tick
+            write_record(pipe, stage.name, record)
             progress.status(index, stage.name, f"running for {fmt_duration(time.monotonic() - tick)} (expected "
                             f"~{fmt_duration(progress.expected[stage.name])})", elapsed=time.monotonic() - tick)
 
@@ -783,6 +808,8 @@ def _run_stage(pipe, stage, index, action, reason, config, inputs, digests, prog
             run_inprocess(pipe, stage, config_path)
     finally:
         stop.set()
+        if beat.is_alive():
+            beat.join()
         record["elapsed_s"] = previous + time.monotonic() - tick
         write_record(pipe, stage.name, record)
     elapsed = time.monotonic() - tick
@@ -950,6 +977,9 @@ def run(argv=None) -> dict:
     parser.add_argument("--dry-run", action="store_true",
                         help="print what would run and the expected time; run nothing")
     parser.add_argument("--until", default="", help="stop after this stage")
+    parser.add_argument("--only", action="append", default=[],
+                        help="run just this stage (repeat or comma-separate); its inputs must exist, and no other "
+                             "stage is run or checked")
     parser.add_argument("--rerun", action="append", default=[],
                         help="rebuild this stage from scratch, removing its outputs and workdirs first (repeat or "
                              "comma-separate); to resume an interrupted rebuild, run again without --rerun")
@@ -969,7 +999,8 @@ def run(argv=None) -> dict:
             print(f"{name}: " + ("same recipe" if not lines else "differs:\n  " + "\n  ".join(lines)))
         return diffs
     split = lambda values: tuple(v for value in values for v in value.split(",") if v)  # noqa: E731
-    options = Options(args.dry_run, args.until, split(args.rerun), split(args.adopt), args.install, args.quiet)
+    options = Options(args.dry_run, args.until, split(args.rerun), split(args.adopt), args.install, args.quiet,
+                      split(args.only))
     return run_pipeline(pipe, options)
 
 

@@ -143,6 +143,21 @@ def test_dry_run_of_the_real_pipeline_lists_every_stage_with_its_expected_time(t
     assert not (tmp_path / "outputs").exists()
 
 
+
+def test_time_left_follows_slow_stages_without_one_short_stage_dominating():
+    stages = [pipeline.Stage(name=n, expected_minutes=m) for n, m in [("collect", 2.5), ("train", 60), ("eval", 30)]]
+    progress = pipeline.Progress(stages, quiet=True)
+    assert progress.left() == pytest.approx(92.5 * 60)
+    # A 2.5-minute collection that took 10 minutes (4x) moves the estimate of the rest by ~12%, not 4x.
+    progress.finished.add("collect")
+    progress.measured, progress.predicted = 600.0, 150.0
+    assert 90 * 60 < progress.left() < 1.2 * 90 * 60
+    # A long stage that ran 2x slow does move it: the evidence outweighs the prior.
+    progress.finished.add("train")
+    progress.measured, progress.predicted = 600.0 + 7200.0, 150.0 + 3600.0
+    assert progress.left() > 1.5 * 30 * 60
+
+
 # ---------------------------------------------------------------------- pipeline logic on a toy stage
 @pytest.fixture
 def toy(tmp_path, monkeypatch):
@@ -225,6 +240,21 @@ def test_a_stage_recorded_before_a_config_field_was_renamed_is_still_done(toy, m
     assert len(toy.starts()) == 2
 
 
+def test_only_runs_the_named_stage_and_needs_its_inputs_to_exist(toy):
+    with pytest.raises(PipelineError, match=r"Stage 'make_b': input\(s\) \['a.txt'\] do not exist \(--only runs no "
+                                            r"other stage"):
+        toy.run("--only", "make_b")
+    assert toy.run("--only", "make_a") == {"make_a": "run"}
+    assert not (toy.root / "b.txt").exists()
+    assert toy.run("--only", "make_b") == {"make_b": "run"} and len(toy.starts()) == 2
+    with pytest.raises(PipelineError, match=r"--only names unknown stage\(s\) \['make_c'\]"):
+        toy.run("--only", "make_c")
+    with pytest.raises(PipelineError, match=r"--rerun names stage\(s\) \['make_a'\] that --only leaves out"):
+        toy.run("--only", "make_b", "--rerun", "make_a")
+    with pytest.raises(PipelineError, match=r"--only runs the stages it names and nothing else"):
+        toy.run("--only", "make_b", "--install")
+
+
 def test_missing_data_folder_and_undeclared_inputs_are_errors_before_anything_runs(toy):
     toy.write(a={"inputs": ["raw/missing_folder"]})
     stages = yaml.safe_load(toy.path.read_text())
@@ -281,6 +311,8 @@ def test_a_killed_pipeline_resumes_at_the_stage_and_step_where_it_stopped(toy):
     proc.send_signal(signal.SIGKILL)
     proc.wait(10)
     proc.stderr.close()
+    # The heartbeat had recorded the time spent, which a kill -9 leaves no chance to write at the end.
+    assert json.loads((toy.root / "outputs/pipeline/make_b/record.json").read_text())["elapsed_s"] > 0
     child = next(c["pid"] for c in toy.starts() if c["out"] == "b.txt")
     stopped_at = int(state.read_text())
     time.sleep(0.5)  # the stage dies with the pipeline (PR_SET_PDEATHSIG): it makes no further steps
