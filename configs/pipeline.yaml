@@ -170,7 +170,7 @@ stages:
     args: {out: outputs/data/wm_expert_noisy, domain: sim, noise: 0.15, episodes_per_task: 50,
            max_attempts_per_task: 50, keep_failures: true, seed: 7000, expert_max_step: 0.02}
     outputs: [outputs/data/wm_expert_noisy]
-    expected_minutes: 1.2  # file times of the 2026-12-15 collection: 68 s
+    expected_minutes: 3  # measured 2026-12-16: 151 s for the part left after a stop, beside an evaluation (68 s in all on 2026-12-15)
 
   - name: wm_sft_t1
     description: SFT VLA rollouts at temperature 1 (failures kept) for the conv world model
@@ -180,7 +180,7 @@ stages:
            episodes_per_task: 40, max_attempts_per_task: 40, keep_failures: true, seed: 8000}
     inputs: [outputs/runs/vla_sft/policy.pt]
     outputs: [outputs/data/wm_sft_t1]
-    expected_minutes: 2.5  # file times of the 2026-12-15 collection: 150 s
+    expected_minutes: 7.8  # measured 2026-12-16: 466 s beside an evaluation (150 s on 2026-12-15)
 
   - name: wm_sft_greedy
     description: greedy SFT VLA rollouts (failures kept) for the conv world model
@@ -190,7 +190,7 @@ stages:
            episodes_per_task: 25, max_attempts_per_task: 25, keep_failures: true, seed: 9000}
     inputs: [outputs/runs/vla_sft/policy.pt]
     outputs: [outputs/data/wm_sft_greedy]
-    expected_minutes: 1.2  # file times of the 2026-12-15 collection: 72 s
+    expected_minutes: 4.7  # measured 2026-12-16: 284 s beside an evaluation (72 s on 2026-12-15)
 
   - name: dynamics_conv
     description: conv U-Net world model with FiLM conditioning, from scratch on sim episodes, unroll curriculum 1-3-6-10 (shipped as dynamics_finetuned.pt)
