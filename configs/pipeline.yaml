@@ -200,7 +200,9 @@ stages:
     inputs: [outputs/data/wm_expert_noisy, outputs/data/wm_sft_t1, outputs/data/wm_sft_greedy]
     outputs: [outputs/runs/dynamics_conv/model.pt]
     workdirs: [outputs/runs/dynamics_conv]
-    expected_minutes: 100  # estimate from the 2026-12-15 run's first 4175 steps (1 thread); capped by max_minutes 150
+    # the shipped model (this recipe, 1 thread) recorded train_seconds 3712 for its 7500 steps on 2026-12-15;
+    # the machine ran the same code ~2x slower on 2026-12-16 (estimate); capped by max_minutes 150
+    expected_minutes: 120
 
   # ---------------------------------------------------------------- learned rewards (swap these stages to change them)
   - name: reward_candidates
