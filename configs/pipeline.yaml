@@ -240,7 +240,7 @@ stages:
     inputs: [outputs/runs/vla_sft/policy.pt]
     outputs: [outputs/data/reward_candidates.npz]
     workdirs: [outputs/data/reward_candidates.npz.parts]
-    expected_minutes: 3  # estimate (240 decisions, n=5, l=10)
+    expected_minutes: 5.3  # measured 2026-12-16: 315 s (32 episodes, 240 decisions) beside a 1-thread training
 
   - name: reward_regression
     description: reward model stage 1, frame regression of the task reward
