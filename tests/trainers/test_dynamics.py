@@ -149,21 +149,23 @@ def test_curriculum_entries_are_checked(square_data, tmp_path):
 
 
 def test_policy_consistency_loss_runs_in_the_trainer(square_data, tmp_path):
-    from sitcom_gym.policies.tokenizer import ActionTokenizer, WordTokenizer
-    from sitcom_gym.policies.vla import CompactVLA, VLAConfig, VLAPolicy
+    from tiny_vla import tiny_vla
 
-    torch.manual_seed(0)
-    words = WordTokenizer.build(["move the square"], max_length=6)
-    vla = VLAPolicy(CompactVLA(VLAConfig(image_size=16, patch_size=8, d_model=32, depth=1, heads=2,
-                                         vocab_size=len(words), max_words=6, keypoints=4, object_head=True)),
-                    ActionTokenizer.fit(np.random.default_rng(0).uniform(-0.05, 0.05, (100, 7))), words)
-    vla_path = vla.save(tmp_path / "vla.pt")
+    vla_path = tiny_vla().save(tmp_path / "vla.pt")
     out = tmp_path / "run"
     train(_cfg(square_data, out, steps=10, l_train=2, policy_loss_policy=str(vla_path), policy_action_weight=1.0,
                policy_object_weight=1.0, policy_loss_frames=4))
     rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
     logged = [r for r in rows if "policy_kl" in r]
     assert logged and all(r["policy_kl"] >= 0 and r["object_l1"] >= 0 for r in logged)
+    # The loss reaches the gradient: the same run (same seed, data and policy calls) with a weight of
+    # 1e-12 ends elsewhere.
+    train(_cfg(square_data, tmp_path / "faint", steps=10, l_train=2, policy_loss_policy=str(vla_path),
+               policy_action_weight=1e-12, policy_object_weight=0.0, policy_loss_frames=4))
+    with_loss = torch.load(out / "model.pt", weights_only=False)["model"]
+    without = torch.load(tmp_path / "faint" / "model.pt", weights_only=False)["model"]
+    assert with_loss.keys() == without.keys()
+    assert any(not torch.equal(with_loss[k], without[k]) for k in with_loss)
     with pytest.raises(ValueError, match="go together"):
         _cfg(square_data, tmp_path / "bad", policy_loss_policy=str(vla_path))
     with pytest.raises(ValueError, match="go together"):

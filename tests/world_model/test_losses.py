@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from sitcom_gym.world_model.losses import DynamicsLoss, PerceptualLossUnavailable, make_perceptual_loss
+from tiny_vla import tiny_vla
 
 
 def test_perceptual_loss_unavailable_gives_clear_error(monkeypatch):
@@ -77,24 +78,10 @@ def test_mse_term_adds_weighted_squared_error():
     assert float(loss) == pytest.approx(3 * terms["mse"])
 
 
-def _tiny_vla(image_size=16, object_head=True):
-    import numpy as np
-
-    from sitcom_gym.policies.tokenizer import ActionTokenizer, WordTokenizer
-    from sitcom_gym.policies.vla import CompactVLA, VLAConfig, VLAPolicy
-
-    torch.manual_seed(0)
-    words = WordTokenizer.build(["move the square"], max_length=6)
-    config = VLAConfig(image_size=image_size, patch_size=8, d_model=32, depth=1, heads=2, vocab_size=len(words),
-                       max_words=6, keypoints=4, object_head=object_head)
-    actions = np.random.default_rng(0).uniform(-0.05, 0.05, (200, 7))
-    return VLAPolicy(CompactVLA(config), ActionTokenizer.fit(actions), words, seed=0)
-
-
 def test_policy_consistency_is_zero_on_true_frames_and_trains_the_frames_only():
     from sitcom_gym.world_model.losses import PolicyConsistencyLoss
 
-    policy = _tiny_vla()
+    policy = tiny_vla()
     loss_fn = PolicyConsistencyLoss(policy, action_weight=1.0, object_weight=2.0, max_frames=4)
     torch.manual_seed(1)
     true = torch.rand(2, 3, 3, 16, 16)
@@ -117,9 +104,9 @@ def test_policy_consistency_rejects_bad_settings():
     from sitcom_gym.world_model.losses import PolicyConsistencyLoss
 
     with pytest.raises(ValueError, match="not both 0"):
-        PolicyConsistencyLoss(_tiny_vla(), action_weight=0.0, object_weight=0.0)
+        PolicyConsistencyLoss(tiny_vla(), action_weight=0.0, object_weight=0.0)
     with pytest.raises(ValueError, match="object head"):
-        PolicyConsistencyLoss(_tiny_vla(object_head=False), object_weight=1.0)
-    loss_fn = PolicyConsistencyLoss(_tiny_vla(), object_weight=0.0)
+        PolicyConsistencyLoss(tiny_vla(object_head=False), object_weight=1.0)
+    loss_fn = PolicyConsistencyLoss(tiny_vla(), object_weight=0.0)
     with pytest.raises(ValueError, match=r"\(B, L, 3, H, W\)"):
         loss_fn(torch.rand(2, 3, 16, 16), torch.rand(2, 3, 16, 16), torch.zeros(2, 7), torch.zeros(2, 6).long())
