@@ -217,35 +217,38 @@ def load_frames(folders, episodes_per_task: int = 0, max_seed: int = EVALUATION_
         FileNotFoundError: a folder is missing.
         ValueError: no episodes, or episodes of different image sizes.
     """
-    from sitcom_gym.data.episodes import list_episodes, read_episode
+    from sitcom_gym.data.episodes import list_episodes, read_episode, read_meta
     from sitcom_gym.data.replay import cached_object_positions, fill_caches
 
-    if object_positions:
-        fill_caches(folders, workers=replay_workers)
-    images, states, actions, instructions, objects, per_task = [], [], [], [], [], {}
+    selected, per_task = [], {}
     for folder in folders:
-        paths = list_episodes(folder)
-        for path in paths:
-            ep = read_episode(path)
-            task = ep.meta.get("task", ep.instruction)
-            if int(ep.meta.get("seed", 0)) > max_seed:
+        for path in list_episodes(folder):
+            meta = read_meta(path)
+            task = meta["task"] if "task" in meta else read_episode(path).instruction
+            if int(meta.get("seed", 0)) > max_seed:
                 continue
             if episodes_per_task and per_task.get(task, 0) >= episodes_per_task:
                 continue
             per_task[task] = per_task.get(task, 0) + 1
-            if images and ep.images.shape[1:] != images[0].shape[1:]:
-                raise ValueError(f"Episode {path} has {ep.images.shape[1:]} images, others {images[0].shape[1:]}.")
-            keep = np.ones(len(ep), bool)
-            if drop_noops:
-                keep &= ~noop_mask(ep, noop_translation, noop_rotation)
-            if trim_idle_tail:
-                keep &= ~idle_tail_mask(ep)
-            images.append(ep.images[:-1][keep])
-            states.append(ep.states[:-1][keep])
-            actions.append(gripper_lookahead_actions(ep.actions, gripper_lookahead)[keep])
-            instructions += [ep.instruction] * int(keep.sum())
-            if object_positions:
-                objects.append(cached_object_positions(path, ep)[:-1][keep])
+            selected.append(path)
+    if object_positions:  # only the selected episodes are replayed
+        fill_caches(folders, workers=replay_workers, episodes=selected)
+    images, states, actions, instructions, objects = [], [], [], [], []
+    for path in selected:
+        ep = read_episode(path)
+        if images and ep.images.shape[1:] != images[0].shape[1:]:
+            raise ValueError(f"Episode {path} has {ep.images.shape[1:]} images, others {images[0].shape[1:]}.")
+        keep = np.ones(len(ep), bool)
+        if drop_noops:
+            keep &= ~noop_mask(ep, noop_translation, noop_rotation)
+        if trim_idle_tail:
+            keep &= ~idle_tail_mask(ep)
+        images.append(ep.images[:-1][keep])
+        states.append(ep.states[:-1][keep])
+        actions.append(gripper_lookahead_actions(ep.actions, gripper_lookahead)[keep])
+        instructions += [ep.instruction] * int(keep.sum())
+        if object_positions:
+            objects.append(cached_object_positions(path, ep)[:-1][keep])
     if not images:
         raise ValueError(f"No episodes found in {list(folders)}.")
     return Frames(np.concatenate(images), np.concatenate(states).astype(np.float32),

@@ -113,8 +113,10 @@ def _positions_of_file(path) -> np.ndarray:
     return object_positions(read_episode(path))
 
 
-def fill_caches(folders, workers: int = 1) -> dict[str, int]:
+def fill_caches(folders, workers: int = 1, episodes=None) -> dict[str, int]:
     """Replays, in ``workers`` processes, every episode of ``folders`` that its folder's cache lacks.
+
+    ``episodes``, if given, limits the replays to these episode paths (those a trainer selected).
 
     What :func:`cached_object_positions` would do one episode at a time on first use, ahead of
     time and in parallel; each folder's cache is written once, after its replays.
@@ -133,13 +135,14 @@ def fill_caches(folders, workers: int = 1) -> dict[str, int]:
 
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers must be an int >= 1, got {workers!r}.")
+    wanted = None if episodes is None else {Path(p) for p in episodes}
     replayed = {}
     for folder in map(Path, folders):
         if not folder.is_dir():
             raise FileNotFoundError(f"No episode folder at {folder}.")
         cache_path = folder / CACHE_NAME
         cached = _read_cache(cache_path)
-        missing = [p for p in list_episodes(folder) if p.name not in cached]
+        missing = [p for p in list_episodes(folder) if p.name not in cached and (wanted is None or p in wanted)]
         if missing:
             import contextlib
             import multiprocessing as mp

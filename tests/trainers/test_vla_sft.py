@@ -310,6 +310,21 @@ def test_object_data_frames_train_the_object_head_only(tmp_path, recorded_datase
         make_config(vla_sft.VLASFTConfig, {"object_data_dirs": [str(recorded_dataset)]})
 
 
+def test_load_frames_replays_only_the_episodes_it_selects(tmp_path, recorded_dataset, monkeypatch):
+    import shutil
+
+    from sitcom_gym.data import replay
+
+    folder = tmp_path / "copy"
+    shutil.copytree(recorded_dataset, folder, ignore=shutil.ignore_patterns(replay.CACHE_NAME))
+    replayed = []
+    real = replay._positions_of_file
+    monkeypatch.setattr(replay, "_positions_of_file", lambda path: replayed.append(path.name) or real(path))
+    frames = vla_sft.load_frames([str(folder)], episodes_per_task=1, object_positions=True)
+    assert frames.num_episodes == 2 and sorted(replayed) == ["episode_000000.hdf5", "episode_000001.hdf5"]
+    assert len(frames.objects) == len(frames.images)
+
+
 def test_object_pretraining_trains_only_the_object_path_and_is_not_redone_on_resume(tmp_path, recorded_dataset,
                                                                                      monkeypatch):
     from sitcom_gym.policies.vla import CompactVLA, VLAConfig
