@@ -204,14 +204,26 @@ stages:
     # the machine ran the same code ~2x slower on 2026-12-16 (estimate); capped by max_minutes 150
     expected_minutes: 120
 
+  - name: dynamics_conv_policy
+    description: dynamics_conv fine-tuned over 10-step unrolls with the policy-consistency loss (the SFT VLA reads imagined frames as it reads true ones); shipped as dynamics_finetuned.pt
+    module: sitcom_gym.trainers.dynamics
+    config: dynamics_conv_policy.yaml
+    config_class: sitcom_gym.trainers.dynamics:DynamicsTrainConfig
+    args: {init_checkpoint: outputs/runs/dynamics_conv/model.pt, policy_loss_policy: outputs/runs/vla_sft/policy.pt}
+    inputs: [outputs/data/wm_expert_noisy, outputs/data/wm_sft_t1, outputs/data/wm_sft_greedy,
+             outputs/runs/dynamics_conv/model.pt, outputs/runs/vla_sft/policy.pt]
+    outputs: [outputs/runs/dynamics_conv_policy/model.pt]
+    workdirs: [outputs/runs/dynamics_conv_policy]
+    expected_minutes: 60  # measured 2026-12-16: capped by max_minutes 60 (1 thread)
+
   # ---------------------------------------------------------------- learned rewards (swap these stages to change them)
   - name: reward_candidates
     description: SITCOM-EnvSim decisions of the SFT VLA on training seeds 60000-60059, candidates rendered and imagined by the conv world model (oracle replay), a random candidate executed at 1/4 of the decisions; data of the candidate ranker
     module: sitcom_gym.trainers.reward_candidates
     config_class: sitcom_gym.trainers.reward_candidates:CandidateConfig
     args: {out: outputs/data/rank_train.npz, policy: outputs/runs/vla_sft/policy.pt,
-           world_model: outputs/runs/dynamics_conv/model.pt, episodes_per_task: 60, first_seed: 60000, explore: 0.25}
-    inputs: [outputs/runs/vla_sft/policy.pt, outputs/runs/dynamics_conv/model.pt]
+           world_model: outputs/runs/dynamics_conv_policy/model.pt, episodes_per_task: 60, first_seed: 60000, explore: 0.25}
+    inputs: [outputs/runs/vla_sft/policy.pt, outputs/runs/dynamics_conv_policy/model.pt]
     outputs: [outputs/data/rank_train.npz]
     workdirs: [outputs/data/rank_train.npz.parts]
     expected_minutes: 54  # docs/results/14.md: 54 min wall on the shared machine
@@ -283,9 +295,9 @@ install:
       loader: sitcom_gym.world_model.dynamics:DynamicsModel.from_checkpoint
       description: Patch-transformer world model pretrained on bridge-domain episodes.
     - name: dynamics_finetuned.pt
-      source: outputs/runs/dynamics_conv/model.pt
+      source: outputs/runs/dynamics_conv_policy/model.pt
       loader: sitcom_gym.world_model.dynamics:DynamicsModel.from_checkpoint
-      description: Conv (FiLM) world model trained on in-domain sim episodes with a multi-step unroll curriculum.
+      description: Conv (FiLM) world model trained on in-domain sim episodes with a multi-step unroll curriculum, then fine-tuned with the policy-consistency loss.
     - name: reward_ranker.pt
       source: outputs/runs/reward_ranker/reward_ranker.pt
       loader: sitcom_gym.planning.reward_ranker:load_reward_ranker
