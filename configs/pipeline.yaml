@@ -214,7 +214,7 @@ stages:
              outputs/runs/dynamics_conv/model.pt, outputs/runs/vla_sft/policy.pt]
     outputs: [outputs/runs/dynamics_conv_policy/model.pt]
     workdirs: [outputs/runs/dynamics_conv_policy]
-    expected_minutes: 60  # measured 2026-12-16: capped by max_minutes 60 (1 thread)
+    expected_minutes: 52  # measured 2026-12-16 (the shipped model's run): 3000 steps in 52.1 min, 1 thread, beside one-core jobs
 
   # ---------------------------------------------------------------- learned rewards (swap these stages to change them)
   - name: reward_candidates
