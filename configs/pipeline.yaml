@@ -21,8 +21,8 @@
 # (2026-12-16, docs/RESULTS.md); otherwise the recorded durations of the individual runs that made
 # the shipped checkpoints (their train_seconds, RESULTS.md, file times of the data folders);
 # "estimate" marks stages with no recorded duration. See docs/results/16.md.
-# Summed, ~6.2 hours on the 2-core machine (the VLA stages 1-10 ~2.8 h, dynamics_conv ~1.7 h,
-# reward_candidates ~0.9 h); `--dry-run` prints the sum.
+# Summed, ~8.6 hours on the 2-core machine (the VLA stages 1-10 ~3.8 h, dynamics_conv ~2 h,
+# dynamics_conv_policy ~0.9 h, reward_candidates ~0.9 h); `--dry-run` prints the sum.
 state_dir: outputs/pipeline
 runner: subprocess
 heartbeat_s: 120
