@@ -263,7 +263,7 @@ stages:
     inputs: [outputs/data/sim_mixed, outputs/data/sim_expert]
     outputs: [outputs/runs/reward_model/reward_model.pt]
     workdirs: [outputs/runs/reward_model]
-    expected_minutes: 5  # estimate: no recorded duration
+    expected_minutes: 3  # measured 2026-12-16: 179 s (--only, the machine otherwise idle)
 
   - name: reward_rank
     description: reward model stage 2, stage 1 fine-tuned with a pairwise ranking loss on the candidate sets
@@ -275,7 +275,7 @@ stages:
              outputs/runs/reward_model/reward_model.pt]
     outputs: [outputs/runs/reward_model_rank/reward_model.pt]
     workdirs: [outputs/runs/reward_model_rank]
-    expected_minutes: 3  # estimate: no recorded duration
+    expected_minutes: 2.7  # measured 2026-12-16: 162 s (--only, the machine otherwise idle)
 
 install:
   # dir: default sitcom_gym/checkpoints (the installed package's checkpoint folder)
