@@ -491,7 +491,7 @@ class Progress:
         if not self.quiet:
             print(f"pipeline: {text}", file=sys.stderr, flush=True)
 
-    def status(self, index: int, name: str, text: str, elapsed: float | None = None) -> None:
+    def status(self, name: str, text: str, elapsed: float | None = None) -> None:
         overall = (f"overall {100 * self.done_fraction(name if elapsed is not None else None, elapsed or 0):.0f}%, "
                    f"~{fmt_duration(self.left(name if elapsed is not None else None, elapsed or 0))} left")
         self.say(f"[{self.order.index(name) + 1}/{len(self.order)}] {name}: {text}; {overall}")
@@ -665,15 +665,18 @@ def _lock(pipe: Pipeline):
     return handle
 
 
+def _selected(pipe: Pipeline, options: Options) -> list[tuple[int, Stage]]:
+    """(1-based position, stage) of the stages this run considers: all of them, or those of ``--only``."""
+    return [(i, s) for i, s in enumerate(pipe.stages, 1) if not options.only or s.name in options.only]
+
+
 def plan(pipe: Pipeline, configs: dict, digests: Digests, options: Options, progress: Progress) -> dict:
     """Assesses every stage before anything runs, so that a changed input or config is reported at
     once and the time estimate counts only the stages that will run. Stages that read outputs of
     stages still to run are decided when reached ("later")."""
     planned: set[str] = set()  # outputs of the stages that will run
     actions = {}
-    for index, stage in enumerate(pipe.stages, 1):
-        if options.only and stage.name not in options.only:
-            continue
+    for index, stage in _selected(pipe, options):
         action, reason, _ = _assess(pipe, stage, configs[stage.name], digests, set(), options, planned)
         actions[stage.name] = action
         if action == "skip":
@@ -708,8 +711,7 @@ def run_pipeline(pipe: Pipeline, options: Options) -> dict:
                             f"leaves out.")
     configs = check(pipe)
     last = names.index(options.until) + 1 if options.until else len(names)
-    selected = [s for s in pipe.stages[:last] if not options.only or s.name in options.only]
-    progress = Progress(selected, options.quiet)
+    progress = Progress([s for i, s in _selected(pipe, options) if i <= last], options.quiet)
     progress.say(f"{pipe.path.name}: {len(names)} stages, work folder {pipe.work_dir}, records {pipe.state_dir}")
     lock = None if options.dry_run else _lock(pipe)
     digests = Digests(pipe.state_dir / "digest_cache.json", pipe.digest_ignore)
@@ -719,9 +721,7 @@ def run_pipeline(pipe: Pipeline, options: Options) -> dict:
             return actions
         digests.save()
         rebuilt: set[str] = set()  # outputs (re)made by this run
-        for index, stage in enumerate(pipe.stages, 1):
-            if options.only and stage.name not in options.only:
-                continue
+        for _, stage in _selected(pipe, options):
             config = configs[stage.name]
             action, reason, inputs = _assess(pipe, stage, config, digests, rebuilt, options, set())
             if action == "wait":
@@ -732,7 +732,7 @@ def run_pipeline(pipe: Pipeline, options: Options) -> dict:
             if action == "skip":
                 progress.finished.add(stage.name)
                 if planned_action != "skip":  # the plan already listed it as done
-                    progress.status(index, stage.name, reason)
+                    progress.status(stage.name, reason)
             elif action == "adopt":
                 record = {"version": RECORD_VERSION, "stage": stage.name, "status": "done", "module": stage.module,
                           "key": stage_key(stage, config, inputs), "config": config, "inputs": inputs,
@@ -740,9 +740,9 @@ def run_pipeline(pipe: Pipeline, options: Options) -> dict:
                           "outputs": {p: digests.of(Path(_norm(pipe.work_dir, p))) for p in stage.outputs}}
                 write_record(pipe, stage.name, record)
                 progress.finished.add(stage.name)
-                progress.status(index, stage.name, "adopted its existing outputs as done (--adopt)")
+                progress.status(stage.name, "adopted its existing outputs as done (--adopt)")
             else:
-                _run_stage(pipe, stage, index, action, reason, config, inputs, digests, progress)
+                _run_stage(pipe, stage, action, reason, config, inputs, digests, progress)
                 rebuilt.update(_norm(pipe.work_dir, p) for p in stage.outputs)
             digests.save()
             if stage.name == options.until:
@@ -761,7 +761,7 @@ def run_pipeline(pipe: Pipeline, options: Options) -> dict:
     return actions
 
 
-def _run_stage(pipe, stage, index, action, reason, config, inputs, digests, progress) -> None:
+def _run_stage(pipe, stage, action, reason, config, inputs, digests, progress) -> None:
     stage_dir = pipe.state_dir / stage.name
     if action == "rerun":
         record = None
@@ -786,7 +786,7 @@ def _run_stage(pipe, stage, index, action, reason, config, inputs, digests, prog
     write_record(pipe, stage.name, record)
     progress.spent[stage.name] = previous
     expected = progress.expected[stage.name]
-    progress.status(index, stage.name, f"{reason}; expected ~{fmt_duration(expected)}" + (
+    progress.status(stage.name, f"{reason}; expected ~{fmt_duration(expected)}" + (
         f", {fmt_duration(previous)} spent before: ~{fmt_duration(max(expected - previous, 0.1 * expected))} to go"
         if previous else ""), elapsed=0.0)
     stop = threading.Event()
@@ -796,7 +796,7 @@ def _run_stage(pipe, stage, index, action, reason, config, inputs, digests, prog
         while not stop.wait(pipe.heartbeat_s):
             record["elapsed_s"] = previous + time.monotonic() - tick
             write_record(pipe, stage.name, record)
-            progress.status(index, stage.name, f"running for {fmt_duration(time.monotonic() - tick)} (expected "
+            progress.status(stage.name, f"running for {fmt_duration(time.monotonic() - tick)} (expected "
                             f"~{fmt_duration(progress.expected[stage.name])})", elapsed=time.monotonic() - tick)
 
     beat = threading.Thread(target=heartbeat, daemon=True)
@@ -830,7 +830,7 @@ def _run_stage(pipe, stage, index, action, reason, config, inputs, digests, prog
         progress.measured += elapsed
         progress.predicted += progress.expected[stage.name]
     progress.finished.add(stage.name)
-    progress.status(index, stage.name, f"done in {fmt_duration(elapsed)}")
+    progress.status(stage.name, f"done in {fmt_duration(elapsed)}")
 
 
 # ---------------------------------------------------------------------- installing

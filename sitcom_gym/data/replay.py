@@ -116,10 +116,9 @@ def _positions_of_file(path) -> np.ndarray:
 def fill_caches(folders, workers: int = 1, episodes=None) -> dict[str, int]:
     """Replays, in ``workers`` processes, every episode of ``folders`` that its folder's cache lacks.
 
-    ``episodes``, if given, limits the replays to these episode paths (those a trainer selected).
-
     What :func:`cached_object_positions` would do one episode at a time on first use, ahead of
-    time and in parallel; each folder's cache is written once, after its replays.
+    time and in parallel; each folder's cache is written once, after its replays. ``episodes``, if
+    given, limits the replays to these episode paths (those a trainer selected).
 
     Returns:
         Folder -> number of episodes replayed.
