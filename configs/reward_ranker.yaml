@@ -1,8 +1,9 @@
 # The learned reward shipped as sitcom_gym/checkpoints/reward_ranker.pt (reward="learned"):
 #   python -m sitcom_gym.trainers.reward_ranker --config configs/reward_ranker.yaml
 # Its data: SITCOM-EnvSim decisions of the shipped SFT VLA on training seeds 60000-60059, every
-# decision's candidates rendered (EnvSim) and imagined (the shipped conv world model, oracle
-# replay), a random candidate executed at a quarter of the decisions:
+# decision's candidates rendered (EnvSim) and imagined (oracle replay), a random candidate executed
+# at a quarter of the decisions. The shipped ranker (ef0f0a0) saw the frames of the conv world model
+# shipped before 435bf15 (dynamics_finetuned.pt of 6c18716); the command below now uses the current one:
 #   python -m sitcom_gym.trainers.reward_candidates --out outputs/data/rank_train.npz \
 #       --episodes-per-task 60 --first-seed 60000 --explore 0.25 \
 #       --world-model sitcom_gym/checkpoints/dynamics_finetuned.pt
