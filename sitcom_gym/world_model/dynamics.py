@@ -10,7 +10,9 @@ Two architectures share one interface (:class:`DynamicsModel`), chosen by
   blocks are modulated by that *predicted* state, so where the arm is drawn follows
   where the state says it is. Coordinate channels let the network map a state to a
   place in the frame. Output: a per-pixel change and a per-pixel mask, composited over the
-  input frame (``next = input + mask * change``).
+  input frame (``next = input + mask * change``). With ``flow`` the input frame is first
+  warped by a predicted per-pixel displacement (SV2P/CDNA-style transformation), so a moving
+  arm is carried along with its texture instead of being redrawn.
 * ``"patch_transformer"`` (:class:`PatchDynamicsModel`): an encoder-decoder transformer
   over image patches (paper, Section 3.1). The encoder reads the current frame's patches
   plus one action and one state token; the decoder starts from the patch embeddings,
@@ -67,6 +69,7 @@ class DynamicsConfig:
     middle_blocks: int = 3  # residual blocks at half resolution
     decoder_blocks: int = 2  # residual blocks after upsampling (modulated by the predicted state)
     cond_dim: int = 128  # width of the (state, action) conditioning vector
+    flow: bool = False  # warp the input frame by a predicted displacement before compositing (checkpoints before it: False)
 
     def validate(self) -> None:
         if self.arch not in ARCHITECTURES:
@@ -87,6 +90,8 @@ class DynamicsConfig:
                                  f"(got {self.cond_dim}).")
             if min(self.encoder_blocks, self.middle_blocks, self.decoder_blocks) < 0:
                 raise ValueError("encoder_blocks, middle_blocks and decoder_blocks must be >= 0.")
+        if self.flow and self.arch != "conv_film":
+            raise ValueError(f"flow is a conv_film option; arch is {self.arch!r}.")
 
 
 class DynamicsModel(nn.Module):
@@ -187,7 +192,8 @@ class DynamicsModel(nn.Module):
                 "image_size": self.config.image_size, "model": self.state_dict(), **extra}
 
     @classmethod
-    def from_checkpoint(cls, source: str | Path | dict, image_size: int | None = None) -> "DynamicsModel":
+    def from_checkpoint(cls, source: str | Path | dict, image_size: int | None = None,
+                        add_flow: bool = False) -> "DynamicsModel":
         """Builds a model from a checkpoint path or dict, in eval mode.
 
         The class is the one the checkpoint's ``config.arch`` names, whichever subclass
@@ -197,6 +203,9 @@ class DynamicsModel(nn.Module):
             source: path written by the dynamics trainer, or the loaded dict.
             image_size: when given, the frame size the caller will feed; a checkpoint trained
                 on another size is rejected.
+            add_flow: give a ``conv_film`` checkpoint without ``flow`` a zero-initialised flow
+                head (the model then computes what the checkpoint computed; fine-tuning
+                learns the warp).
 
         Raises:
             FileNotFoundError: no such file. ValueError: not a dynamics checkpoint, or a
@@ -211,6 +220,7 @@ class DynamicsModel(nn.Module):
         saved = dict(state["config"])
         saved.setdefault("composite", False)  # written before the mask existed
         saved.setdefault("arch", "patch_transformer")  # written before the conv architecture existed
+        saved.setdefault("flow", False)  # written before the flow head existed
         unknown = sorted(set(saved) - {f.name for f in dataclasses.fields(DynamicsConfig)})
         if unknown:
             raise ValueError(f"Checkpoint {name} has architecture fields this code does not know: {unknown}.")
@@ -218,8 +228,15 @@ class DynamicsModel(nn.Module):
         if image_size is not None and int(image_size) != config.image_size:
             raise ValueError(f"Checkpoint {name} was trained on {config.image_size}x{config.image_size} frames, "
                              f"but {image_size}x{image_size} frames were requested.")
+        new_flow = add_flow and not config.flow
+        if new_flow:
+            config = dataclasses.replace(config, flow=True)
+            config.validate()
         model = MODEL_CLASSES[config.arch](config)
-        model.load_state_dict(state["model"])
+        missing, unexpected = model.load_state_dict(state["model"], strict=not new_flow)
+        if new_flow and (unexpected or any(not k.startswith("flow_head.") for k in missing)):
+            raise ValueError(f"Checkpoint {name} does not match its architecture: missing {missing}, "
+                             f"unexpected {unexpected}.")
         return model.eval()
 
     # ------------------------------------------------------------------ tensors
@@ -367,6 +384,14 @@ class ConvDynamicsModel(DynamicsModel):
         nn.init.zeros_(self.head.bias)
         with torch.no_grad():
             self.head.bias[3 * p * p:] = -3.0
+        self.flow_head = None
+        if config.flow:  # per pixel: a displacement (dx, dy) in pixels, zero at the start
+            self.flow_head = nn.Conv2d(c, 2 * p * p, 1)
+            nn.init.zeros_(self.flow_head.weight)
+            nn.init.zeros_(self.flow_head.bias)
+            size = config.image_size
+            ys, xs = torch.meshgrid(torch.linspace(-1, 1, size), torch.linspace(-1, 1, size), indexing="ij")
+            self.register_buffer("pixel_grid", torch.stack([xs, ys], dim=-1)[None], persistent=False)
         nn.init.zeros_(self.state_head[-1].weight)
         nn.init.zeros_(self.state_head[-1].bias)
 
@@ -393,9 +418,18 @@ class ConvDynamicsModel(DynamicsModel):
         x = self.merge(torch.cat([x, skip, coords], dim=1))
         for block in self.decoder:
             x = block(x, dec_cond)
-        out = F.pixel_shuffle(self.head(F.silu(self.out_norm(x))), p)  # (B, 4, H, W)
+        features = F.silu(self.out_norm(x))
+        out = F.pixel_shuffle(self.head(features), p)  # (B, 4, H, W)
         change, mask = out[:, :3], torch.sigmoid(out[:, 3:])
+        if self.flow_head is not None:
+            frames = self._warp(frames, F.pixel_shuffle(self.flow_head(features), p))
         return frames + mask * change, next_state
+
+    def _warp(self, frames: torch.Tensor, flow: torch.Tensor) -> torch.Tensor:
+        """Samples ``frames`` at each pixel plus its displacement ``flow`` (B, 2, H, W), in pixels."""
+        scale = 2.0 / (self.config.image_size - 1)  # pixels -> grid_sample's [-1, 1] coordinates
+        grid = self.pixel_grid + flow.permute(0, 2, 3, 1) * scale
+        return F.grid_sample(frames, grid, mode="bilinear", padding_mode="border", align_corners=True)
 
 
 MODEL_CLASSES = {"patch_transformer": PatchDynamicsModel, "conv_film": ConvDynamicsModel}

@@ -235,3 +235,44 @@ def test_bad_architectures_are_named():
     state["config"]["wings"] = 2
     with pytest.raises(ValueError, match="wings"):
         PatchDynamicsModel.from_checkpoint(state)
+
+
+# ---------------------------------------------------------------------- the flow head of conv_film
+def test_flow_head_warps_the_input_frame_by_its_displacement():
+    from sitcom_gym.world_model.dynamics import ConvDynamicsModel
+
+    model = ConvDynamicsModel(DynamicsConfig(**CONV, flow=True)).eval()
+    p = CONV["patch_size"]
+    with torch.no_grad():
+        model.flow_head.bias[: p * p] = 1.0  # dx = +1 px everywhere, dy = 0
+    frames = torch.rand(2, 3, 32, 32)
+    out, _ = model(frames, torch.zeros(2, 7), torch.zeros(2, 7))
+    # each pixel reads its right-hand neighbour (the change is zero and its mask nearly closed)
+    torch.testing.assert_close(out[..., :-1], frames[..., 1:], atol=1e-5, rtol=0)
+    torch.testing.assert_close(out[..., -1], frames[..., -1], atol=1e-5, rtol=0)  # border
+
+
+def test_add_flow_keeps_a_checkpoints_predictions_and_learns_the_warp(frames):
+    from sitcom_gym.world_model.dynamics import DynamicsModel
+
+    model = _moved_conv_model()
+    state = model.checkpoint_state()
+    del state["config"]["flow"]  # written before the field existed
+    assert DynamicsModel.from_checkpoint(state).flow_head is None
+    flowed = DynamicsModel.from_checkpoint(state, add_flow=True)
+    assert flowed.config.flow and flowed.flow_head is not None
+    args = (frames, np.zeros((3, 7)), np.ones((3, 7)) * 0.01)
+    np.testing.assert_allclose(flowed.predict(*args)[0].astype(int), model.predict(*args)[0].astype(int), atol=1)
+    # the zero-initialised flow head gets a gradient from the frame loss
+    x = torch.rand(2, 3, 32, 32)
+    out, _ = flowed.train()(x, torch.zeros(2, 7), torch.full((2, 7), 0.01))
+    (out - torch.roll(x, 1, dims=-1)).abs().mean().backward()
+    assert flowed.flow_head.weight.grad.abs().sum() > 0
+    # a flow checkpoint reloads with its head, with or without add_flow
+    again = DynamicsModel.from_checkpoint(flowed.checkpoint_state(), add_flow=True)
+    torch.testing.assert_close(again.flow_head.weight, flowed.flow_head.weight)
+
+
+def test_flow_is_a_conv_film_option():
+    with pytest.raises(ValueError, match="flow is a conv_film option"):
+        DynamicsConfig(flow=True).validate()
