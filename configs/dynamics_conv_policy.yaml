@@ -1,17 +1,22 @@
-# The shipped world model (dynamics_finetuned.pt since 2026-12-16): the conv world model of
-# configs/dynamics_conv.yaml fine-tuned so that the SFT VLA reads its imagined frames as it reads
-# the rendered ones (issue 13's "policy-aware loss"): the usual pixel and state losses plus the KL
-# between the frozen VLA's action-token distributions on imagined vs true frames and the L1 between
-# its object-head estimates (sitcom_gym.world_model.losses.PolicyConsistencyLoss), over 10-step
-# unrolls on the model's own predictions (the planning horizon).
-# python -m sitcom_gym.trainers.dynamics --config configs/dynamics_conv_policy.yaml
-# Data: the three folders of configs/dynamics_conv.yaml (their collection commands are in its header;
-# the shipped model's were collected by the pipeline, `make checkpoints PIPELINE_ARGS="--until wm_sft_greedy"`,
-# with the rebuilt SFT VLA). In the pipeline (stage dynamics_conv_policy) init_checkpoint and
-# policy_loss_policy point at the dynamics_conv and vla_sft stages' outputs.
+# The shipped world model (dynamics_finetuned.pt): the conv world model of configs/dynamics_conv.yaml
+# fine-tuned so that the SFT VLA reads its imagined frames as it reads the rendered ones (issue 13's
+# "policy-aware loss"): the usual pixel and state losses plus the KL between the frozen VLA's
+# action-token distributions on imagined vs true frames and the L1 between its object-head
+# estimates (sitcom_gym.world_model.losses.PolicyConsistencyLoss), over 10-step unrolls on the
+# model's own predictions (the planning horizon). Two runs of this config, the second resuming the
+# first's weights with a lower learning rate:
+#   python -m sitcom_gym.trainers.dynamics --config configs/dynamics_conv_policy.yaml
+#   python -m sitcom_gym.trainers.dynamics --config configs/dynamics_conv_policy.yaml \
+#       --init-checkpoint outputs/runs/dynamics_conv_policy/model.pt --out-dir outputs/runs/dynamics_conv_policy_long \
+#       --lr 1.5e-4 --warmup-steps 50 --curriculum 10:5:3500 --max-minutes 62
+# (the pipeline's stages dynamics_conv_policy and dynamics_conv_policy_long). Data: the three folders
+# of configs/dynamics_conv.yaml (their collection commands are in its header). In the pipeline,
+# init_checkpoint and policy_loss_policy point at the earlier stages' outputs; the shipped model's
+# first run read the pipeline's collections and its rebuilt SFT VLA, its second run the
+# collections of the shipped SFT VLA and that VLA (docs/RESULTS.md).
 data_dirs: [outputs/data/wm_expert_noisy, outputs/data/wm_sft_t1, outputs/data/wm_sft_greedy]
 out_dir: outputs/runs/dynamics_conv_policy
-init_checkpoint: sitcom_gym/checkpoints/dynamics_finetuned.pt
+init_checkpoint: outputs/runs/dynamics_conv/model.pt
 holdout_every: 10
 seed: 0
 num_threads: 1

@@ -21,8 +21,8 @@
 # (2026-12-16, docs/RESULTS.md); otherwise the recorded durations of the individual runs that made
 # the shipped checkpoints (their train_seconds, RESULTS.md, file times of the data folders);
 # "estimate" marks stages with no recorded duration. See docs/results/16.md.
-# Summed, ~8.6 hours on the 2-core machine (the VLA stages 1-10 ~3.8 h, dynamics_conv ~2 h,
-# dynamics_conv_policy ~0.9 h, reward_candidates ~0.9 h); `--dry-run` prints the sum.
+# Summed, ~9.3 hours on the 2-core machine (the VLA stages 1-10 ~3.8 h, dynamics_conv ~2 h,
+# dynamics_conv_policy and dynamics_conv_policy_long ~1.6 h, reward_candidates ~0.9 h); `--dry-run` prints the sum.
 state_dir: outputs/pipeline
 runner: subprocess
 heartbeat_s: 120
@@ -216,14 +216,28 @@ stages:
     workdirs: [outputs/runs/dynamics_conv_policy]
     expected_minutes: 52  # measured 2026-12-16 (the shipped model's run): 3000 steps in 52.1 min, 1 thread, beside one-core jobs
 
+  - name: dynamics_conv_policy_long
+    description: dynamics_conv_policy fine-tuned 3500 more steps at a lower learning rate (shipped as dynamics_finetuned.pt)
+    module: sitcom_gym.trainers.dynamics
+    config: dynamics_conv_policy.yaml
+    config_class: sitcom_gym.trainers.dynamics:DynamicsTrainConfig
+    args: {init_checkpoint: outputs/runs/dynamics_conv_policy/model.pt, policy_loss_policy: outputs/runs/vla_sft/policy.pt,
+           out_dir: outputs/runs/dynamics_conv_policy_long, lr: 1.5e-4, warmup_steps: 50, curriculum: ["10:5:3500"],
+           max_minutes: 62}
+    inputs: [outputs/data/wm_expert_noisy, outputs/data/wm_sft_t1, outputs/data/wm_sft_greedy,
+             outputs/runs/dynamics_conv_policy/model.pt, outputs/runs/vla_sft/policy.pt]
+    outputs: [outputs/runs/dynamics_conv_policy_long/model.pt]
+    workdirs: [outputs/runs/dynamics_conv_policy_long]
+    expected_minutes: 43  # the shipped model's run on 2026-12-17: 3500 steps in 42.7 min, 1 thread, beside another 1-thread training
+
   # ---------------------------------------------------------------- learned rewards (swap these stages to change them)
   - name: reward_candidates
     description: SITCOM-EnvSim decisions of the SFT VLA on training seeds 60000-60059, candidates rendered and imagined by the conv world model (oracle replay), a random candidate executed at 1/4 of the decisions; data of the candidate ranker
     module: sitcom_gym.trainers.reward_candidates
     config_class: sitcom_gym.trainers.reward_candidates:CandidateConfig
     args: {out: outputs/data/rank_train.npz, policy: outputs/runs/vla_sft/policy.pt,
-           world_model: outputs/runs/dynamics_conv_policy/model.pt, episodes_per_task: 60, first_seed: 60000, explore: 0.25}
-    inputs: [outputs/runs/vla_sft/policy.pt, outputs/runs/dynamics_conv_policy/model.pt]
+           world_model: outputs/runs/dynamics_conv_policy_long/model.pt, episodes_per_task: 60, first_seed: 60000, explore: 0.25}
+    inputs: [outputs/runs/vla_sft/policy.pt, outputs/runs/dynamics_conv_policy_long/model.pt]
     outputs: [outputs/data/rank_train.npz]
     workdirs: [outputs/data/rank_train.npz.parts]
     expected_minutes: 54  # docs/results/14.md: 54 min wall on the shared machine
@@ -295,9 +309,9 @@ install:
       loader: sitcom_gym.world_model.dynamics:DynamicsModel.from_checkpoint
       description: Patch-transformer world model pretrained on bridge-domain episodes.
     - name: dynamics_finetuned.pt
-      source: outputs/runs/dynamics_conv_policy/model.pt
+      source: outputs/runs/dynamics_conv_policy_long/model.pt
       loader: sitcom_gym.world_model.dynamics:DynamicsModel.from_checkpoint
-      description: Conv (FiLM) world model trained on in-domain sim episodes with a multi-step unroll curriculum, then fine-tuned with the policy-consistency loss.
+      description: Conv (FiLM) world model trained on in-domain sim episodes with a multi-step unroll curriculum, then fine-tuned with the policy-consistency loss in two runs.
     - name: reward_ranker.pt
       source: outputs/runs/reward_ranker/reward_ranker.pt
       loader: sitcom_gym.planning.reward_ranker:load_reward_ranker

@@ -676,6 +676,7 @@ def plan(pipe: Pipeline, configs: dict, digests: Digests, options: Options, prog
     stages still to run are decided when reached ("later")."""
     planned: set[str] = set()  # outputs of the stages that will run
     actions = {}
+    width = max(len(s.name) for s in pipe.stages)
     for index, stage in _selected(pipe, options):
         action, reason, _ = _assess(pipe, stage, configs[stage.name], digests, set(), options, planned)
         actions[stage.name] = action
@@ -684,7 +685,7 @@ def plan(pipe: Pipeline, configs: dict, digests: Digests, options: Options, prog
         else:
             planned.update(_norm(pipe.work_dir, p) for p in stage.outputs)
         shown = "later" if action == "wait" else action
-        progress.say(f"  {index:2d} {stage.name:24s} {shown:7s} ~{fmt_duration(progress.expected[stage.name]):>13s}"
+        progress.say(f"  {index:2d} {stage.name:{width}s} {shown:7s} ~{fmt_duration(progress.expected[stage.name]):>13s}"
                      f"  ({reason})")
         if stage.name == options.until:
             break
