@@ -2,8 +2,8 @@
 #   python -m sitcom_gym.trainers.reward_ranker --config configs/reward_ranker.yaml
 # Its data: SITCOM-EnvSim decisions of the shipped SFT VLA on training seeds 60000-60059, every
 # decision's candidates rendered (EnvSim) and imagined (oracle replay), a random candidate executed
-# at a quarter of the decisions. The shipped ranker (ef0f0a0) saw the frames of the conv world model
-# shipped before 435bf15 (dynamics_finetuned.pt of 6c18716); the command below now uses the current one:
+# at a quarter of the decisions, imagined by the shipped world model (the ranker of 046d1fa: the
+# world model of 6233cbc; the pipeline's reward_candidates stage reads its own world model):
 #   python -m sitcom_gym.trainers.reward_candidates --out outputs/data/rank_train.npz \
 #       --episodes-per-task 60 --first-seed 60000 --explore 0.25 \
 #       --world-model sitcom_gym/checkpoints/dynamics_finetuned.pt
@@ -29,4 +29,4 @@ grasp_weight: 2.0
 eval_every: 500
 checkpoint_every: 250
 seed: 0
-num_threads: 1
+num_threads: 2  # the shipped ranker (046d1fa) was trained on 2 threads (17 s)
