@@ -90,8 +90,6 @@ class DynamicsConfig:
                                  f"(got {self.cond_dim}).")
             if min(self.encoder_blocks, self.middle_blocks, self.decoder_blocks) < 0:
                 raise ValueError("encoder_blocks, middle_blocks and decoder_blocks must be >= 0.")
-        if self.flow and self.arch != "conv_film":
-            raise ValueError(f"flow is a conv_film option; arch is {self.arch!r}.")
 
 
 class DynamicsModel(nn.Module):
@@ -231,7 +229,6 @@ class DynamicsModel(nn.Module):
         new_flow = add_flow and not config.flow
         if new_flow:
             config = dataclasses.replace(config, flow=True)
-            config.validate()
         model = MODEL_CLASSES[config.arch](config)
         missing, unexpected = model.load_state_dict(state["model"], strict=not new_flow)
         if new_flow and (unexpected or any(not k.startswith("flow_head.") for k in missing)):
@@ -264,6 +261,8 @@ class PatchDynamicsModel(DynamicsModel):
         super().__init__(config, action_scale, state_mean, state_std)
         if config.arch != "patch_transformer":
             raise ValueError(f"PatchDynamicsModel needs arch 'patch_transformer', got {config.arch!r}.")
+        if config.flow:
+            raise ValueError("flow is a conv_film option; the patch transformer has no flow head.")
         p, d = config.patch_size, config.dim
         self.grid = config.image_size // p
         self.num_patches = self.grid * self.grid
@@ -330,6 +329,12 @@ class PatchDynamicsModel(DynamicsModel):
 
 
 
+def _unit_grid(size: int) -> torch.Tensor:
+    """``(size, size, 2)`` pixel-centre coordinates (x, y) spanning [-1, 1] (grid_sample's convention)."""
+    ys, xs = torch.meshgrid(torch.linspace(-1, 1, size), torch.linspace(-1, 1, size), indexing="ij")
+    return torch.stack([xs, ys], dim=-1)
+
+
 class _FiLMBlock(nn.Module):
     """Pre-norm residual conv block whose second norm is scaled and shifted by a condition."""
 
@@ -363,9 +368,8 @@ class ConvDynamicsModel(DynamicsModel):
         if config.arch != "conv_film":
             raise ValueError(f"ConvDynamicsModel needs arch 'conv_film', got {config.arch!r}.")
         p, c, k = config.patch_size, config.channels, config.cond_dim
-        grid = config.image_size // p
-        ys, xs = torch.meshgrid(torch.linspace(-1, 1, grid), torch.linspace(-1, 1, grid), indexing="ij")
-        self.register_buffer("coords", torch.stack([xs, ys])[None], persistent=False)  # (1, 2, g, g)
+        self.register_buffer("coords", _unit_grid(config.image_size // p).permute(2, 0, 1)[None],
+                             persistent=False)  # (1, 2, g, g)
         self.cond = nn.Sequential(nn.Linear(STATE_DIM + ACTION_DIM, k), nn.SiLU(), nn.Linear(k, k))
         self.stem = nn.Conv2d(3 * p * p + 2, c, 3, padding=1)
         self.encoder = nn.ModuleList(_FiLMBlock(c, k) for _ in range(config.encoder_blocks))
@@ -389,9 +393,7 @@ class ConvDynamicsModel(DynamicsModel):
             self.flow_head = nn.Conv2d(c, 2 * p * p, 1)
             nn.init.zeros_(self.flow_head.weight)
             nn.init.zeros_(self.flow_head.bias)
-            size = config.image_size
-            ys, xs = torch.meshgrid(torch.linspace(-1, 1, size), torch.linspace(-1, 1, size), indexing="ij")
-            self.register_buffer("pixel_grid", torch.stack([xs, ys], dim=-1)[None], persistent=False)
+            self.register_buffer("pixel_grid", _unit_grid(config.image_size)[None], persistent=False)  # (1, H, W, 2)
         nn.init.zeros_(self.state_head[-1].weight)
         nn.init.zeros_(self.state_head[-1].bias)
 

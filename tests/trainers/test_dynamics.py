@@ -173,3 +173,19 @@ def test_policy_consistency_loss_runs_in_the_trainer(square_data, tmp_path):
     with pytest.raises(ValueError, match="reads 16 px frames but the world model makes 32 px"):
         train(_cfg(square_data, tmp_path / "bad_size", steps=2, model={"image_size": 32},
                    policy_loss_policy=str(vla_path), policy_action_weight=1.0))
+
+
+def test_fine_tune_adds_a_flow_head_that_learns(square_data, tmp_path):
+    conv = dict(arch="conv_film", patch_size=4, channels=8, encoder_blocks=1, middle_blocks=1, decoder_blocks=1,
+                cond_dim=16)
+    train(_cfg(square_data, tmp_path / "base", steps=3, model=conv))
+    base = str(tmp_path / "base" / "model.pt")
+    train(_cfg(square_data, tmp_path / "flow", steps=5, init_checkpoint=base, model=dict(flow=True)))
+    ckpt = torch.load(tmp_path / "flow" / "model.pt", weights_only=False)
+    assert ckpt["config"]["flow"] is True
+    assert ckpt["model"]["flow_head.weight"].abs().sum() > 0  # moved away from its zero start
+    # the patch transformer has no flow head: a clear error, not a silent plain fine-tune
+    train(_cfg(square_data, tmp_path / "patch", steps=2))
+    with pytest.raises(ValueError, match="flow is a conv_film option"):
+        train(_cfg(square_data, tmp_path / "bad", steps=2, init_checkpoint=str(tmp_path / "patch" / "model.pt"),
+                   model=dict(flow=True)))

@@ -274,5 +274,7 @@ def test_add_flow_keeps_a_checkpoints_predictions_and_learns_the_warp(frames):
 
 
 def test_flow_is_a_conv_film_option():
+    from sitcom_gym.world_model.dynamics import build_dynamics_model
+
     with pytest.raises(ValueError, match="flow is a conv_film option"):
-        DynamicsConfig(flow=True).validate()
+        build_dynamics_model(DynamicsConfig(image_size=32, patch_size=8, dim=32, heads=2, flow=True))
