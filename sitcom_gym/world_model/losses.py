@@ -145,6 +145,21 @@ class DynamicsLoss(nn.Module):
         return loss, terms
 
 
+def action_kl(target_logits: torch.Tensor, logits: torch.Tensor) -> torch.Tensor:
+    """KL(softmax(target_logits) || softmax(logits)) over the last (bin) axis, averaged over the rest.
+
+    Args:
+        target_logits: ``(..., num_bins)`` logits of the reference distribution (not differentiated
+            through by callers that pass a detached teacher).
+        logits: logits of the same shape.
+    """
+    if target_logits.shape != logits.shape:
+        raise ValueError(f"Logits must have the same shape, got {tuple(target_logits.shape)} and "
+                         f"{tuple(logits.shape)}.")
+    target = torch.log_softmax(target_logits, -1)
+    return (target.exp() * (target - torch.log_softmax(logits, -1))).sum(-1).mean()
+
+
 class PolicyConsistencyLoss(nn.Module):
     """How differently a frozen VLA reads an imagined frame and the true one.
 
@@ -216,8 +231,7 @@ class PolicyConsistencyLoss(nn.Module):
             pred_logits, pred_objects = self.vla(pred, words, state, return_objects=True)
         else:
             pred_logits, pred_objects = self.vla(pred, words, state), None
-        target = torch.log_softmax(true_logits, -1)
-        kl = (target.exp() * (target - torch.log_softmax(pred_logits, -1))).sum(-1).mean()
+        kl = action_kl(true_logits, pred_logits)
         loss = self.action_weight * kl
         terms = {"policy_kl": kl.item()}
         if pred_objects is not None:
