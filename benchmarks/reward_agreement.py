@@ -159,8 +159,10 @@ def main(argv=None):
           f"seeds from {args.first_seed}, world model {args.world_model!r}, clear gap {args.clear_gap}, "
           f"commit {commit}, {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.1f}\n")
     print("| frames | task | scorer | decisions | clear | same choice on clear | chance on clear "
-          f"| gap closed on clear | within {args.clear_gap} of the best on clear | mean Spearman | same choice (all) |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+          f"| gap closed on clear | within {args.clear_gap} of the best on clear | decisive "
+          f"(best leads the runner-up by > {args.clear_gap}) | same choice on decisive | mean Spearman "
+          f"| same choice (all) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     results = {}
     for kind in kinds:
         for task in list(records) + ["all"]:
@@ -170,7 +172,7 @@ def main(argv=None):
                 results[(kind, task, name)] = m
                 print(f"| {kind} | {task} | {name} | {m['decisions']} | {m['clear']} | {m['clear_agreement']:.1%} "
                       f"| {m['clear_chance']:.1%} | {m['gap_closed']:.2f} | {m['clear_near_best']:.1%} "
-                      f"| {m['spearman']:.2f} "
+                      f"| {m['decisive']} | {m['decisive_agreement']:.1%} | {m['spearman']:.2f} "
                       f"| {m['agreement']:.1%} |")
     print("\n| scorer | ms per decision (median) | ms (90th percentile) |")
     print("|---|---|---|")

@@ -170,8 +170,9 @@ def agreement_metrics(oracle_sets, scored_sets, clear_gap: float = 0.05) -> dict
         ``chance``, ``clear`` (number of clear decisions) and on those ``clear_agreement``,
         ``clear_chance``, ``gap_closed`` (fraction of the oracle's best-minus-worst gap the
         pick recovers; random: ~0.5), ``clear_near_best`` (the pick's oracle score is within
-        ``clear_gap`` of the best: the pick is as good as the best up to a near-tie) and
-        ``spearman`` (mean over decisions).
+        ``clear_gap`` of the best: the pick is as good as the best up to a near-tie),
+        ``decisive`` (the clear decisions whose oracle best leads the runner-up by more than
+        ``clear_gap``) with ``decisive_agreement`` on those, and ``spearman`` (mean over decisions).
     """
     rows = [(np.asarray(o, np.float64), np.asarray(s, np.float64)) for o, s in zip(oracle_sets, scored_sets)]
 
@@ -182,6 +183,7 @@ def agreement_metrics(oracle_sets, scored_sets, clear_gap: float = 0.05) -> dict
         return float(np.mean([np.mean(o >= o.max() - 1e-9) for o, _ in rs])) if rs else float("nan")
 
     clear = [(o, s) for o, s in rows if o.max() - o.min() > clear_gap]
+    decisive = [(o, s) for o, s in clear if len(o) > 1 and o.max() - np.sort(o)[-2] > clear_gap]
     mean = (lambda xs: float(np.mean(xs)) if len(xs) else float("nan"))
     ranks = [spearman(o, s) for o, s in rows]
     return {"decisions": len(rows), "agreement": mean([agree(o, s) for o, s in rows]), "chance": chance(rows),
@@ -189,4 +191,5 @@ def agreement_metrics(oracle_sets, scored_sets, clear_gap: float = 0.05) -> dict
             "clear_chance": chance(clear),
             "gap_closed": mean([(o[int(np.argmax(s))] - o.min()) / (o.max() - o.min()) for o, s in clear]),
             "clear_near_best": mean([o[int(np.argmax(s))] >= o.max() - clear_gap for o, s in clear]),
+            "decisive": len(decisive), "decisive_agreement": mean([agree(o, s) for o, s in decisive]),
             "spearman": float(np.nanmean(ranks)) if np.isfinite(ranks).any() else float("nan")}

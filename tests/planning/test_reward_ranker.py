@@ -1,0 +1,18 @@
+"""Agreement figures of a candidate scorer against the oracle."""
+
+import numpy as np
+
+
+def test_agreement_metrics_count_decisive_decisions_apart_from_near_ties():
+    from sitcom_gym.planning.reward_ranker import agreement_metrics
+
+    oracle = [np.array([1.0, 0.99, 0.0]),  # clear (spread 1) but a near-tie at the top
+              np.array([1.0, 0.5, 0.0]),  # decisive: the best leads by 0.5
+              np.array([0.0, 0.01, 0.02])]  # not clear
+    scored = [np.array([0.0, 1.0, 0.0]),  # picks the runner-up of the near-tie
+              np.array([1.0, 0.0, 0.0]),  # picks the decisive best
+              np.array([1.0, 0.0, 0.0])]
+    m = agreement_metrics(oracle, scored, clear_gap=0.05)
+    assert (m["clear"], m["decisive"]) == (2, 1)
+    assert m["clear_agreement"] == 0.5 and m["decisive_agreement"] == 1.0
+    assert m["clear_near_best"] == 1.0  # the near-tie pick is within 0.05 of the best
