@@ -3,6 +3,7 @@
     python benchmarks/reward_agreement.py                       # validation seeds, shipped models
     python benchmarks/reward_agreement.py --world-model outputs/runs/dynamics/dynamics.pt
     python benchmarks/reward_agreement.py --min-clear 5 --max-episodes 1 --no-world-model   # quick look
+    python benchmarks/reward_agreement.py --from-saved outputs/agreement_val.npz    # a --save file's table again
 
 Fresh decisions of the shipped policy on validation seeds (``--first-seed``, default
 90000; the rewards train on seeds < 90000). At every SITCOM decision the policy samples
@@ -25,7 +26,8 @@ Agreement = the scorer's pick is one of the oracle's best (ties count). Most dec
 are near-ties, so the rates are given on "clear" decisions (oracle spread >
 ``--clear-gap``), with the fraction of the oracle's best-minus-worst gap the pick closes
 (random: ~0.5), how often the pick is within ``--clear-gap`` of the oracle's best (a near-tie
-with it) and the mean Spearman correlation over all decisions. Episodes run until
+with it), the agreement on the "decisive" clear decisions (the oracle's best leads its
+runner-up by more than ``--clear-gap``) and the mean Spearman correlation over all decisions. Episodes run until
 every task has ``--min-clear`` clear decisions on both kinds of frames (at most
 ``--max-episodes``); each executes EnvSim's oracle-best plan. Cost: milliseconds per
 decision of each scorer, against the world model's imagination time of the same decisions.
@@ -68,6 +70,66 @@ def build_scorers(names, ranker, frame_model):
             for name in names}
 
 
+def agreement_table(records: dict, clear_gap: float) -> dict:
+    """Prints the agreement table of ``records[task][kind]`` = list of ``(oracle scores, {scorer: scores})``
+    per task and pooled; returns ``{(kind, task, scorer): metrics}``."""
+    from sitcom_gym.planning.reward_ranker import agreement_metrics
+
+    kinds = list(next(iter(records.values())))
+    scorers = list(next(r for t in records for k in kinds for r in records[t][k])[1])
+    print("| frames | task | scorer | decisions | clear | same choice on clear | chance on clear "
+          f"| gap closed on clear | within {clear_gap} of the best on clear | decisive "
+          f"(best leads the runner-up by > {clear_gap}) | same choice on decisive | mean Spearman "
+          f"| same choice (all) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    results = {}
+    for kind in kinds:
+        for task in list(records) + ["all"]:
+            rows = [r for t in records for r in records[t][kind]] if task == "all" else records[task][kind]
+            for name in scorers:
+                m = agreement_metrics([o for o, _ in rows], [s[name] for _, s in rows], clear_gap)
+                results[(kind, task, name)] = m
+                print(f"| {kind} | {task} | {name} | {m['decisions']} | {m['clear']} | {m['clear_agreement']:.1%} "
+                      f"| {m['clear_chance']:.1%} | {m['gap_closed']:.2f} | {m['clear_near_best']:.1%} "
+                      f"| {m['decisive']} | {m['decisive_agreement']:.1%} | {m['spearman']:.2f} "
+                      f"| {m['agreement']:.1%} |")
+    return results
+
+
+def save_records(path, records: dict) -> None:
+    """Writes every decision's oracle and scorer scores to ``path`` (.npz, atomically): keys
+    ``task/kind/oracle`` and ``task/kind/scorer``, one row per decision."""
+    import io
+
+    from sitcom_gym.atomic import atomic_write_bytes
+
+    arrays = {}
+    for task, kinds in records.items():
+        for kind, rows in kinds.items():
+            arrays[f"{task}/{kind}/oracle"] = np.array([o for o, _ in rows])
+            for name in (rows[0][1] if rows else {}):
+                arrays[f"{task}/{kind}/{name}"] = np.array([s[name] for _, s in rows])
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **arrays)
+    atomic_write_bytes(path, buffer.getvalue())
+
+
+def load_records(path) -> dict:
+    """The ``records`` of a :func:`save_records` file (scorer names may contain ``/``, as ``learned:PATH``)."""
+    records: dict = {}
+    with np.load(path) as data:
+        oracles = [k for k in data.files if k.endswith("/oracle")]
+        for key in oracles:
+            task, kind = key.split("/")[:2]
+            prefix = f"{task}/{kind}/"
+            names = [k[len(prefix):] for k in data.files if k.startswith(prefix) and k != key]
+            records.setdefault(task, {})[kind] = [
+                (data[key][i], {name: data[prefix + name][i] for name in names}) for i in range(len(data[key]))]
+    if not records:
+        raise ValueError(f"{path} holds no decisions (no 'task/kind/oracle' arrays).")
+    return records
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--policy", default="sft")
@@ -90,7 +152,13 @@ def main(argv=None):
     parser.add_argument("--clear-gap", type=float, default=0.05,
                         help="oracle best-minus-worst reward above which a decision counts as clear")
     parser.add_argument("--save", default=None, help="write every decision's scores to this .npz")
+    parser.add_argument("--from-saved", default=None,
+                        help="print the agreement table of a --save file (no episodes run, no timings)")
     args = parser.parse_args(argv)
+    if args.from_saved:
+        records = load_records(args.from_saved)
+        print(f"Scorers vs oracle, decisions of {args.from_saved}, clear gap {args.clear_gap}\n")
+        return agreement_table(records, args.clear_gap)
     if args.episodes is not None:
         args.max_episodes, args.min_clear = args.episodes, float("inf")
     if args.first_seed >= EVALUATION_SEED_START:
@@ -102,7 +170,6 @@ def main(argv=None):
     from sitcom_gym.planning.base import replicate_observation
     from sitcom_gym.planning.envsim import EnvSimPlanner
     from sitcom_gym.planning.imagined import WorldModelPlanner, make_world_model_env
-    from sitcom_gym.planning.reward_ranker import agreement_metrics
     from sitcom_gym.planning.rewards import RecordingReward
     from sitcom_gym.policies.adapters import load_policy
 
@@ -158,22 +225,7 @@ def main(argv=None):
     print(f"\nScorers vs oracle: policy {args.policy!r}, n={n}, horizon={horizon}, temperature={args.temperature}, "
           f"seeds from {args.first_seed}, world model {args.world_model!r}, clear gap {args.clear_gap}, "
           f"commit {commit}, {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.1f}\n")
-    print("| frames | task | scorer | decisions | clear | same choice on clear | chance on clear "
-          f"| gap closed on clear | within {args.clear_gap} of the best on clear | decisive "
-          f"(best leads the runner-up by > {args.clear_gap}) | same choice on decisive | mean Spearman "
-          f"| same choice (all) |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
-    results = {}
-    for kind in kinds:
-        for task in list(records) + ["all"]:
-            rows = [r for t in records for r in records[t][kind]] if task == "all" else records[task][kind]
-            for name in scorers:
-                m = agreement_metrics([o for o, _ in rows], [s[name] for _, s in rows], args.clear_gap)
-                results[(kind, task, name)] = m
-                print(f"| {kind} | {task} | {name} | {m['decisions']} | {m['clear']} | {m['clear_agreement']:.1%} "
-                      f"| {m['clear_chance']:.1%} | {m['gap_closed']:.2f} | {m['clear_near_best']:.1%} "
-                      f"| {m['decisive']} | {m['decisive_agreement']:.1%} | {m['spearman']:.2f} "
-                      f"| {m['agreement']:.1%} |")
+    results = agreement_table(records, args.clear_gap)
     print("\n| scorer | ms per decision (median) | ms (90th percentile) |")
     print("|---|---|---|")
     for name, ts in seconds.items():
@@ -182,18 +234,7 @@ def main(argv=None):
         print(f"| (world-model imagination of the same decisions) | {1000 * np.median(imagine_seconds):.0f} "
               f"| {1000 * np.percentile(imagine_seconds, 90):.0f} |")
     if args.save:
-        from sitcom_gym.atomic import atomic_write_bytes
-        import io
-
-        arrays = {}
-        for task in records:
-            for kind in kinds:
-                arrays[f"{task}/{kind}/oracle"] = np.array([o for o, _ in records[task][kind]])
-                for name in scorers:
-                    arrays[f"{task}/{kind}/{name}"] = np.array([s[name] for _, s in records[task][kind]])
-        buffer = io.BytesIO()
-        np.savez_compressed(buffer, **arrays)
-        atomic_write_bytes(args.save, buffer.getvalue())
+        save_records(args.save, records)
     return results
 
 

@@ -15,9 +15,9 @@ action-token distribution and object estimate on the rendered frame with the tru
 The student meets it twice: on the imagined frame with the imagined state (what planning
 feeds it), and on the rendered frame with the true state (so acting in the real env stays as
 it was). Held-out episodes (the dynamics trainer's split) give the validation figures logged
-every ``eval_every`` steps. A killed run resumes from ``out_dir/checkpoint.pt``; the imagined
-frames are recomputed (the world model is deterministic) and batches are drawn from
-``(seed, step)``.
+every ``eval_every`` steps (none when the folders are too small to hold one out). A killed
+run resumes from ``out_dir/checkpoint.pt``; the imagined frames are recomputed (the world
+model is deterministic) and batches are drawn from ``(seed, step)``.
 """
 
 from __future__ import annotations
@@ -259,9 +259,16 @@ def train(cfg: VLAImaginationConfig) -> dict:
 
     size = teacher.config.image_size
     train_eps = load_episodes(dataset_files(cfg.data_dirs, cfg.holdout_every, "train"), size, min_steps=cfg.horizon)
-    held_eps = load_episodes(dataset_files(cfg.data_dirs, cfg.holdout_every, "heldout"), size, min_steps=cfg.horizon)
     pairs = imagine_pairs(world_model, teacher_policy, train_eps, cfg.horizon, cfg.window_stride)
-    held = imagine_pairs(world_model, teacher_policy, held_eps, cfg.horizon, cfg.window_stride, desc="imagine held-out")
+    held_files = dataset_files(cfg.data_dirs, cfg.holdout_every, "heldout")
+    held = None  # folders of fewer than holdout_every episodes hold none out: no validation figures
+    if held_files:
+        held = imagine_pairs(world_model, teacher_policy, load_episodes(held_files, size, min_steps=cfg.horizon),
+                             cfg.horizon, cfg.window_stride, desc="imagine held-out")
+
+    def validate(at: int) -> None:
+        if held is not None:
+            metrics.log(step=at, **validation_figures(teacher, student, teacher_policy, held))
 
     def meta(at: int) -> dict:
         return {"name": "compact-vla", "trainer": "vla_imagination", "config": config_dict(cfg), "step": at,
@@ -273,7 +280,7 @@ def train(cfg: VLAImaginationConfig) -> dict:
                                     "optimizer": optimizer.state_dict(), "recent": recent[-cfg.log_every:]})
 
     if step == 0:
-        metrics.log(step=0, **validation_figures(teacher, student, teacher_policy, held))
+        validate(0)
     bar = progress(range(step, cfg.steps), desc=f"vla_imagination {out_dir.name}", initial=step, total=cfg.steps)
     for step in bar:
         tick = time.perf_counter()
@@ -298,7 +305,7 @@ def train(cfg: VLAImaginationConfig) -> dict:
             metrics.log(step=done, **means, lr=learning_rate(cfg, step), train_seconds=round(train_seconds, 2))
             bar.set_postfix(imagined_kl=f"{means['imagined_kl']:.3f}", rendered_kl=f"{means['rendered_kl']:.3f}")
         if (cfg.eval_every and done % cfg.eval_every == 0) or done == cfg.steps:
-            metrics.log(step=done, **validation_figures(teacher, student, teacher_policy, held))
+            validate(done)
         if done % cfg.checkpoint_every == 0 or done == cfg.steps:
             save(done)
     bar.close()
@@ -308,8 +315,9 @@ def train(cfg: VLAImaginationConfig) -> dict:
         atomic_write_bytes(cfg.export_path, policy_path.read_bytes())
     validation = [r for r in metrics.read() if "student_imagined_kl" in r]
     summary = {"steps": cfg.steps, "train_seconds": round(train_seconds, 1), "pairs": len(pairs.words),
-               "held_out_pairs": len(held.words), "episodes": len(train_eps),
-               "validation_before": validation[0], "validation_after": validation[-1]}
+               "held_out_pairs": len(held.words) if held is not None else 0, "episodes": len(train_eps),
+               "validation_before": validation[0] if validation else None,
+               "validation_after": validation[-1] if validation else None}
     atomic_write_text(out_dir / "summary.json", json.dumps(summary, indent=1))
     return summary
 
