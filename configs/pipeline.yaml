@@ -230,6 +230,18 @@ stages:
     workdirs: [outputs/runs/dynamics_conv_policy_long]
     expected_minutes: 43  # the shipped model's run on 2026-12-17: 3500 steps in 42.7 min, 1 thread, beside another 1-thread training
 
+  - name: vla_imagination
+    description: the SFT VLA fine-tuned to act on dynamics_conv_policy_long's imagined frames as on rendered ones (self-distillation; shipped as vla_sft.pt)
+    module: sitcom_gym.trainers.vla_imagination
+    config: vla_imagination.yaml
+    config_class: sitcom_gym.trainers.vla_imagination:VLAImaginationConfig
+    args: {policy: outputs/runs/vla_sft/policy.pt, world_model: outputs/runs/dynamics_conv_policy_long/model.pt}
+    inputs: [outputs/data/wm_expert_noisy, outputs/data/wm_sft_t1, outputs/data/wm_sft_greedy,
+             outputs/runs/vla_sft/policy.pt, outputs/runs/dynamics_conv_policy_long/model.pt]
+    outputs: [outputs/runs/vla_imagination/policy.pt]
+    workdirs: [outputs/runs/vla_imagination]
+    expected_minutes: 20  # the shipped policy's run on 2026-12-17: 04:27-04:47 UTC, 793 s of training (2 threads) + ~6 min imagining and validating
+
   # ---------------------------------------------------------------- learned rewards (swap these stages to change them)
   - name: reward_candidates
     description: SITCOM-EnvSim decisions of the SFT VLA on training seeds 60000-60059, candidates rendered and imagined by the conv world model (oracle replay), a random candidate executed at 1/4 of the decisions; data of the candidate ranker
@@ -300,10 +312,10 @@ install:
       metrics_log: outputs/runs/vla_base/metrics.jsonl
       description: Base compact VLA (1.7 M parameters), trained on bridge-domain expert demonstrations only.
     - name: vla_sft.pt
-      source: outputs/runs/vla_sft/policy.pt
+      source: outputs/runs/vla_imagination/policy.pt
       loader: sitcom_gym.policies.vla:VLAPolicy.load
-      metrics_log: outputs/runs/vla_sft/metrics.jsonl
-      description: SFT compact VLA, the base fine-tuned on 100 sim demonstrations.
+      metrics_log: outputs/runs/vla_imagination/metrics.jsonl
+      description: SFT compact VLA, the base fine-tuned on 100 sim demonstrations, then distilled onto the world model's imagined frames.
     - name: dynamics_base.pt
       source: outputs/runs/dynamics_pretrain/model.pt
       loader: sitcom_gym.world_model.dynamics:DynamicsModel.from_checkpoint
