@@ -42,6 +42,20 @@ def seed_everything(seed: int, deterministic_torch: bool = True) -> None:
         torch.use_deterministic_algorithms(True, warn_only=True)
 
 
+# ---------------------------------------------------------------------- optimisation
+def optimizer_step(optimizer, loss, parameters, lr: float, grad_clip: float) -> None:
+    """Sets ``lr`` on every parameter group, back-propagates ``loss``, clips the gradient norm of
+    ``parameters`` to ``grad_clip`` and steps ``optimizer``."""
+    import torch
+
+    for group in optimizer.param_groups:
+        group["lr"] = lr
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    torch.nn.utils.clip_grad_norm_(parameters, grad_clip)
+    optimizer.step()
+
+
 # ---------------------------------------------------------------------- metrics and progress
 class MetricsLog:
     """Append-only JSON-lines log. On resume, lines past the checkpoint's step are dropped."""

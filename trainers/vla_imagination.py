@@ -32,7 +32,8 @@ from pathlib import Path
 import numpy as np
 
 from sitcom_gym.trainers.common import (MetricsLog, atomic_write_bytes, atomic_write_text, config_changes, config_dict,
-                                        load_checkpoint, parse_config, progress, save_checkpoint, seed_everything)
+                                        load_checkpoint, optimizer_step, parse_config, progress, save_checkpoint,
+                                        seed_everything)
 from sitcom_gym.trainers.vla_sft import learning_rate  # warm-up, then cosine decay (the SFT schedule)
 
 RUN_KIND = "vla_imagination_run"
@@ -288,12 +289,7 @@ def train(cfg: VLAImaginationConfig) -> dict:
         rng = np.random.default_rng([cfg.seed, step])
         idx = torch.from_numpy(rng.integers(0, len(pairs.words), size=cfg.batch_size))
         loss, terms = distillation_loss(cfg, teacher, student, pairs, idx)
-        for group in optimizer.param_groups:
-            group["lr"] = learning_rate(cfg, step)
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(student.parameters(), cfg.grad_clip)
-        optimizer.step()
+        optimizer_step(optimizer, loss, student.parameters(), learning_rate(cfg, step), cfg.grad_clip)
         student.eval()
         train_seconds += time.perf_counter() - tick
         recent.append({"loss": loss.item(), **terms})

@@ -27,7 +27,8 @@ import numpy as np
 from sitcom_gym.catalog import EPISODE_STEPS, EVALUATION_SEED_START, TASK_MODULES, VALIDATION_SEED_START
 from sitcom_gym.policies.vla import VLAConfig
 from sitcom_gym.trainers.common import (MetricsLog, atomic_write_bytes, atomic_write_text, config_changes, config_dict,
-                                        load_checkpoint, parse_config, progress, save_checkpoint, seed_everything)
+                                        load_checkpoint, optimizer_step, parse_config, progress, save_checkpoint,
+                                        seed_everything)
 
 ALL_TASKS = TASK_MODULES
 RUN_KIND = "vla_sft_run"
@@ -362,12 +363,7 @@ def pretrain_object_head(cfg: VLASFTConfig, model, images, objects, words, extra
         loss = loss_fn(model.locate(batch, words[idx]), objects[idx])
         if extra is not None:
             loss = 0.5 * (loss + object_data_loss(cfg, model, extra, rng, loss_fn))
-        for group in optimizer.param_groups:
-            group["lr"] = learning_rate(schedule, step)
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip)
-        optimizer.step()
+        optimizer_step(optimizer, loss, params, learning_rate(schedule, step), cfg.grad_clip)
         if step % cfg.log_every == 0:
             bar.set_postfix(object_loss=f"{loss.item():.4f}")
     model.eval()
@@ -458,12 +454,7 @@ def sft_step(cfg: VLASFTConfig, model, inputs: Inputs, optimizer, step: int, obj
     else:
         logits = model(images, inputs.words[idx], state)
         loss = token_loss(logits, inputs.targets[idx], cfg.label_sigma_bins)
-    for group in optimizer.param_groups:
-        group["lr"] = learning_rate(cfg, step)
-    optimizer.zero_grad(set_to_none=True)
-    loss.backward()
-    torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
-    optimizer.step()
+    optimizer_step(optimizer, loss, model.parameters(), learning_rate(cfg, step), cfg.grad_clip)
     model.eval()
     return loss.item(), (object_loss.item() if object_loss is not None else None), logits, idx
 
