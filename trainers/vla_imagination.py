@@ -101,7 +101,6 @@ class FramePairs:
     rendered: object  # (N, H, W, 3) uint8 tensor
     true_states: object  # (N, 7) normalised for the policy
     words: object  # (N, max_words) word ids
-    steps_ahead: np.ndarray  # (N,) how many imagined steps from the window's rendered start (1..horizon)
 
 
 def imagine_pairs(world_model, policy, episodes, horizon: int, stride: int, batch: int = 128,
@@ -116,8 +115,7 @@ def imagine_pairs(world_model, policy, episodes, horizon: int, stride: int, batc
     from sitcom_gym.world_model.dynamics import unroll
 
     windows = episodes.windows(horizon)
-    windows = np.concatenate([windows[windows[:, 0] == e][::stride] for e in np.unique(windows[:, 0])]) \
-        if len(windows) else windows
+    windows = windows[windows[:, 1] % stride == 0]  # every stride-th start of each episode
     if not len(windows):
         raise ValueError(f"No episode has {horizon} steps to imagine.")
     imagined, imagined_states, rendered, true_states, words = [], [], [], [], []
@@ -138,8 +136,7 @@ def imagine_pairs(world_model, policy, episodes, horizon: int, stride: int, batc
 
     return FramePairs(torch.from_numpy(np.concatenate(imagined)), normalise(imagined_states),
                       torch.from_numpy(np.concatenate(rendered)), normalise(true_states),
-                      torch.from_numpy(policy.word_tokenizer.encode(words)),
-                      np.tile(np.arange(1, horizon + 1), len(windows)))
+                      torch.from_numpy(policy.word_tokenizer.encode(words)))
 
 
 def as_input(images):
