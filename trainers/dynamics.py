@@ -76,7 +76,8 @@ class DynamicsTrainConfig:
     policy_action_weight: float = 0.0  # KL of its action-token distributions
     policy_object_weight: float = 0.0  # L1 of its object-head estimates
     policy_loss_frames: int = 16  # frames per step that go through the VLA
-    # the architecture (with init_checkpoint the checkpoint's is used; model.flow then adds a flow head)
+    # the architecture (with init_checkpoint the checkpoint's is used; model.flow then adds a flow head,
+    # model.paint_arm turns arm painting on)
     model: DynamicsConfig = dataclasses.field(default_factory=DynamicsConfig, metadata={
         "help": "world-model architecture (sitcom_gym.world_model.dynamics.DynamicsConfig), e.g. --model.arch conv_film"})
     # bookkeeping
@@ -162,7 +163,8 @@ def train(cfg: DynamicsTrainConfig) -> dict:
     # ---- model: from scratch, from a base checkpoint, or resumed
     if cfg.init_checkpoint:
         model = DynamicsModel.from_checkpoint(cfg.init_checkpoint, image_size=cfg.model.image_size,
-                                              add_flow=cfg.model.flow).train()
+                                              add_flow=cfg.model.flow,
+                                              paint_arm=cfg.model.paint_arm or None).train()
     else:
         model = build_dynamics_model(dataclasses.replace(cfg.model)).train()
     memory_format = torch.channels_last if cfg.channels_last else torch.contiguous_format

@@ -19,6 +19,10 @@ Two architectures share one interface (:class:`DynamicsModel`), chosen by
   cross-attends to the encoder memory and predicts a per-patch residual (gated by a
   per-pixel mask when ``composite``) and a state delta.
 
+Either can paint the arm instead of learning to draw it (``paint_arm``): the arm is rendered
+at the predicted proprio state from its kinematic model and the camera (``envs.arm_painter``)
+and pasted over the learned frame, so the network only predicts the rest of the scene.
+
 Only a few percent of the pixels change per step, so both predict a change over the
 input frame that starts at zero: an untrained model copies its input.
 
@@ -43,6 +47,7 @@ from sitcom_gym.catalog import ACTION_DIM, SHIPPED_WORLD_MODELS, STATE_DIM, ship
 
 CHECKPOINT_KIND = "sitcom_dynamics"
 ARCHITECTURES = ("patch_transformer", "conv_film")
+ARM_DOMAINS = ("sim", "bridge")  # envs.scene.DOMAINS, named here so a config validates without MuJoCo
 
 
 @dataclasses.dataclass
@@ -70,12 +75,17 @@ class DynamicsConfig:
     decoder_blocks: int = 2  # residual blocks after upsampling (modulated by the predicted state)
     cond_dim: int = 128  # width of the (state, action) conditioning vector
     flow: bool = False  # warp the input frame by a predicted displacement before compositing (checkpoints before it: False)
+    # both: the visual domain ("sim") whose arm is rendered at each predicted state, from the arm's
+    # kinematic model and camera, and pasted over the learned frame; "" = the arm is learned too
+    paint_arm: str = ""
 
     def validate(self) -> None:
         if self.arch not in ARCHITECTURES:
             raise ValueError(f"Unknown dynamics architecture {self.arch!r}; choose one of {ARCHITECTURES}.")
         if self.image_size <= 0 or self.patch_size <= 0 or self.image_size % self.patch_size:
             raise ValueError(f"image_size {self.image_size} must be a positive multiple of patch_size {self.patch_size}.")
+        if self.paint_arm and self.paint_arm not in ARM_DOMAINS:
+            raise ValueError(f"paint_arm must be '' or a visual domain of {ARM_DOMAINS}, got {self.paint_arm!r}.")
         if self.arch == "patch_transformer":
             if self.dim % self.heads:
                 raise ValueError(f"dim {self.dim} must be divisible by heads {self.heads}.")
@@ -95,7 +105,7 @@ class DynamicsConfig:
 class DynamicsModel(nn.Module):
     """What every dynamics model shares: normalisation buffers, uint8 I/O, checkpoints.
 
-    Subclasses implement ``forward(frames, state, action) -> (next_frames, next_state)`` on
+    Subclasses implement ``learned_step(frames, state, action) -> (next_frames, next_state)`` on
     float frames ``(B, 3, H, W)`` in [0, 1], unclamped.
 
     Args:
@@ -114,6 +124,7 @@ class DynamicsModel(nn.Module):
             from sitcom_gym.envs.base import ACTION_HIGH
 
             action_scale = ACTION_HIGH
+        self._arm_painter = None  # built at the first step when config.paint_arm (envs.arm_painter)
         self.register_buffer("action_scale", torch.as_tensor(np.asarray(action_scale, np.float32)))
         self.register_buffer("state_mean", torch.as_tensor(np.asarray(
             state_mean if state_mean is not None else np.zeros(STATE_DIM), np.float32)))
@@ -191,7 +202,7 @@ class DynamicsModel(nn.Module):
 
     @classmethod
     def from_checkpoint(cls, source: str | Path | dict, image_size: int | None = None,
-                        add_flow: bool = False) -> "DynamicsModel":
+                        add_flow: bool = False, paint_arm: str | None = None) -> "DynamicsModel":
         """Builds a model from a checkpoint path or dict, in eval mode.
 
         The class is the one the checkpoint's ``config.arch`` names, whichever subclass
@@ -204,6 +215,8 @@ class DynamicsModel(nn.Module):
             add_flow: give a ``conv_film`` checkpoint without ``flow`` a zero-initialised flow
                 head (the model then computes what the checkpoint computed; fine-tuning
                 learns the warp).
+            paint_arm: when given, replaces the checkpoint's ``paint_arm`` (the weights are the
+                same either way), e.g. to fine-tune a model that learned the arm to paint it.
 
         Raises:
             FileNotFoundError: no such file. ValueError: not a dynamics checkpoint, or a
@@ -219,6 +232,7 @@ class DynamicsModel(nn.Module):
         saved.setdefault("composite", False)  # written before the mask existed
         saved.setdefault("arch", "patch_transformer")  # written before the conv architecture existed
         saved.setdefault("flow", False)  # written before the flow head existed
+        saved.setdefault("paint_arm", "")  # written before arm painting existed
         unknown = sorted(set(saved) - {f.name for f in dataclasses.fields(DynamicsConfig)})
         if unknown:
             raise ValueError(f"Checkpoint {name} has architecture fields this code does not know: {unknown}.")
@@ -226,6 +240,9 @@ class DynamicsModel(nn.Module):
         if image_size is not None and int(image_size) != config.image_size:
             raise ValueError(f"Checkpoint {name} was trained on {config.image_size}x{config.image_size} frames, "
                              f"but {image_size}x{image_size} frames were requested.")
+        if paint_arm is not None:
+            config = dataclasses.replace(config, paint_arm=paint_arm)
+            config.validate()
         new_flow = add_flow and not config.flow
         if new_flow:
             config = dataclasses.replace(config, flow=True)
@@ -238,8 +255,29 @@ class DynamicsModel(nn.Module):
 
     # ------------------------------------------------------------------ tensors
     def forward(self, frames: torch.Tensor, state: torch.Tensor, action: torch.Tensor):
-        """One step on float frames ``(B, 3, H, W)`` in [0, 1]; returns unclamped predictions."""
+        """One step on float frames ``(B, 3, H, W)`` in [0, 1]; returns unclamped predictions.
+
+        With ``config.paint_arm`` the arm pixels of the learned frame are replaced by the arm
+        rendered at the predicted state (no gradient flows through them).
+        """
+        next_frames, next_state = self.learned_step(frames, state, action)
+        if not self.config.paint_arm:
+            return next_frames, next_state
+        if self._arm_painter is None:
+            from sitcom_gym.envs.arm_painter import ArmPainter
+
+            self._arm_painter = ArmPainter(self.config.paint_arm, self.config.image_size)
+        rgb, mask = self._arm_painter.paint(next_state.detach().cpu().numpy())
+        arm = torch.from_numpy(rgb).to(next_frames).permute(0, 3, 1, 2).div_(255.0)
+        mask = torch.from_numpy(mask).to(next_frames).unsqueeze(1)
+        return next_frames * (1.0 - mask) + arm * mask, next_state
+
+    def learned_step(self, frames: torch.Tensor, state: torch.Tensor, action: torch.Tensor):
+        """The network's own prediction, before any arm painting (same arguments as ``forward``)."""
         raise NotImplementedError
+
+    def __getstate__(self):  # the painter holds a GL context: copies and pickles build their own
+        return {**self.__dict__, "_arm_painter": None}
 
     def _step(self, frames: torch.Tensor, state: torch.Tensor, action: torch.Tensor, clamp: bool = True):
         next_frames, next_state = self(frames, state, action)
@@ -293,8 +331,7 @@ class PatchDynamicsModel(DynamicsModel):
         if self.mask_head is not None:
             nn.init.constant_(self.mask_head.bias, -3.0)  # mostly closed at the start (m ~ 0.05)
 
-    def forward(self, frames: torch.Tensor, state: torch.Tensor, action: torch.Tensor):
-        """One step on float frames ``(B, 3, H, W)`` in [0, 1]; returns unclamped predictions."""
+    def learned_step(self, frames: torch.Tensor, state: torch.Tensor, action: torch.Tensor):
         b = frames.shape[0]
         patches = self._patchify(frames)  # (B, N, 3 p p)
         tokens = self.patch_embed(patches * 2.0 - 1.0) + self.pos_embed
@@ -397,8 +434,7 @@ class ConvDynamicsModel(DynamicsModel):
         nn.init.zeros_(self.state_head[-1].weight)
         nn.init.zeros_(self.state_head[-1].bias)
 
-    def forward(self, frames: torch.Tensor, state: torch.Tensor, action: torch.Tensor):
-        """One step on float frames ``(B, 3, H, W)`` in [0, 1]; returns unclamped predictions."""
+    def learned_step(self, frames: torch.Tensor, state: torch.Tensor, action: torch.Tensor):
         b, _, h, w = frames.shape
         if h != self.config.image_size or w != self.config.image_size:
             raise ValueError(f"Frames are {h}x{w}, this model takes {self.config.image_size}x{self.config.image_size}.")
