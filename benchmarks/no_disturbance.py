@@ -14,7 +14,8 @@ point of an episode, and checks:
 
 Planner kinds (backend x algorithm): WidowX tasks with Algorithm 1 on simulator snapshots
 (in-process, 2 worker processes), on the world model with oracle scoring (which replays
-candidates in the real simulator), CEM/MPPI on the world model and on the simulator;
+candidates in the real simulator; with and without painting the arm, which renders a model
+of its own), CEM/MPPI on the world model and on the simulator;
 Gymnasium MuJoCo envs (Reacher-v5, Hopper-v5) with Algorithm 1 on snapshots (in-process,
 2 workers) and CEM; dm_control tasks (reacher-easy, cartpole-swingup) with Algorithm 1 and
 MPPI. The world models are small and randomly initialised: planning quality is irrelevant
@@ -38,7 +39,8 @@ TASK_IDS = tuple(widowx_id(name) for name in WIDOWX_TASKS)
 FAMILIES = {"widowx": TASK_IDS, "gym": ("Reacher-v5", "Hopper-v5"),
             "dmc": ("DMC-reacher-easy-v0", "DMC-cartpole-swingup-v0")}
 # kind -> (env family, probability of being drawn)
-PLANNERS = {"envsim": ("widowx", 0.25), "envsim_workers": ("widowx", 0.08), "world_model": ("widowx", 0.2),
+PLANNERS = {"envsim": ("widowx", 0.25), "envsim_workers": ("widowx", 0.08), "world_model": ("widowx", 0.12),
+            "world_model_painted": ("widowx", 0.08),
             "cem_wm": ("widowx", 0.05), "mppi_wm": ("widowx", 0.05), "cem_sim": ("widowx", 0.05),
             "mppi_sim": ("widowx", 0.04), "gym_envsim": ("gym", 0.09), "gym_envsim_workers": ("gym", 0.03),
             "gym_cem": ("gym", 0.04), "dmc_envsim": ("dmc", 0.08), "dmc_mppi": ("dmc", 0.04)}
@@ -148,22 +150,24 @@ class Planners:
 
     def __init__(self):
         self._cache = {}
-        self._model = None
+        self._models = {}
 
-    def model(self):
-        if self._model is None:
+    def model(self, paint_arm: str = ""):
+        if paint_arm not in self._models:
             import torch
 
             from sitcom_gym.world_model.dynamics import DynamicsConfig, PatchDynamicsModel
 
             torch.manual_seed(0)
-            self._model = PatchDynamicsModel(DynamicsConfig(image_size=IMAGE_SIZE, patch_size=8, dim=32, heads=2,
-                                                            encoder_layers=1, decoder_layers=1, mlp_ratio=2)).eval()
+            model = PatchDynamicsModel(DynamicsConfig(image_size=IMAGE_SIZE, patch_size=8, dim=32, heads=2,
+                                                      encoder_layers=1, decoder_layers=1, mlp_ratio=2,
+                                                      paint_arm=paint_arm)).eval()
             # Non-zero heads, so imagined frames move and candidates differ.
             with torch.no_grad():
-                for head in (self._model.patch_head, self._model.state_head):
+                for head in (model.patch_head, model.state_head):
                     head.weight.normal_(0, 0.02)
-        return self._model
+            self._models[paint_arm] = model
+        return self._models[paint_arm]
 
     def get(self, kind: str, env):
         from sitcom_gym.planning.envsim import EnvSimPlanner, SimBackend
@@ -178,8 +182,9 @@ class Planners:
             if key not in self._cache:
                 self._cache[key] = EnvSimPlanner(reward="task" if kind == "envsim_workers" else "env", workers=2)
             return self._cache[key]
-        if kind == "world_model":
-            return WorldModelPlanner.for_env(env, world_model=self.model(), reward="oracle")
+        if kind in ("world_model", "world_model_painted"):
+            model = self.model(paint_arm="sim" if kind == "world_model_painted" else "")
+            return WorldModelPlanner.for_env(env, world_model=model, reward="oracle")
         method = kind.split("_")[-1] if kind.startswith(("gym_", "dmc_")) else kind.split("_")[0]
         if kind.endswith("_wm"):
             backend, reward = WorldModelBackend(make_world_model_env(env, self.model())), StayNear()

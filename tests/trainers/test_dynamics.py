@@ -189,3 +189,16 @@ def test_fine_tune_adds_a_flow_head_that_learns(square_data, tmp_path):
     with pytest.raises(ValueError, match="flow is a conv_film option"):
         train(_cfg(square_data, tmp_path / "bad", steps=2, init_checkpoint=str(tmp_path / "patch" / "model.pt"),
                    model=dict(flow=True)))
+
+
+def test_fine_tune_turns_arm_painting_on(square_data, tmp_path):
+    conv = dict(arch="conv_film", patch_size=4, channels=8, encoder_blocks=1, middle_blocks=1, decoder_blocks=1,
+                cond_dim=16)
+    train(_cfg(square_data, tmp_path / "base", steps=2, model=conv))
+    base = tmp_path / "base" / "model.pt"
+    summary = train(_cfg(square_data, tmp_path / "painted", steps=3, l_train=2, batch_size=4,
+                         init_checkpoint=str(base), model=dict(paint_arm="sim")))
+    assert summary["steps"] == 3 and np.isfinite(summary["final_loss"])
+    painted = torch.load(tmp_path / "painted" / "model.pt", weights_only=False)
+    assert painted["config"]["paint_arm"] == "sim"
+    assert torch.load(base, weights_only=False)["config"]["paint_arm"] == ""

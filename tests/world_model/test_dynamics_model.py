@@ -278,3 +278,57 @@ def test_flow_is_a_conv_film_option():
 
     with pytest.raises(ValueError, match="flow is a conv_film option"):
         build_dynamics_model(DynamicsConfig(image_size=32, patch_size=8, dim=32, heads=2, flow=True))
+
+
+# ---------------------------------------------------------------------- painting the arm
+ARM_STATES = np.array([[0.25, 0.0, 0.16, 0, 0, 0, 1.0], [0.35, 0.1, 0.05, 0, 0, 0.4, 0.2],
+                       [0.2, -0.1, 0.1, 0, 0, 0, 0.6]], np.float32)
+
+
+def test_painting_model_pastes_the_arm_at_the_predicted_state_over_the_learned_frame(frames):
+    import copy
+
+    from sitcom_gym.envs.arm_painter import ArmPainter
+
+    learned = _moved_conv_model()
+    painted = copy.deepcopy(learned)
+    painted.config = DynamicsConfig(**CONV, paint_arm="sim")
+    actions = np.full((3, 7), 0.01, np.float32)
+    img, state = painted.predict(frames, ARM_STATES, actions)
+    plain_img, plain_state = learned.predict(frames, ARM_STATES, actions)
+    np.testing.assert_array_equal(state, plain_state)  # painting never changes the predicted state
+    rgb, mask = ArmPainter("sim", 32).paint(state)
+    assert mask.any() and (~mask).any()
+    np.testing.assert_array_equal(img[mask], rgb[mask])
+    np.testing.assert_array_equal(img[~mask], plain_img[~mask])
+    # The painter is not pickled with the model: a copy builds its own and paints the same.
+    np.testing.assert_array_equal(copy.deepcopy(painted).predict(frames, ARM_STATES, actions)[0], img)
+
+
+def test_painted_pixels_carry_no_gradient(frames):
+    model = _moved_conv_model().train()
+    model.config = DynamicsConfig(**CONV, paint_arm="sim")
+    x, state = model.frames_to_tensor(frames), torch.from_numpy(ARM_STATES)
+    out, next_state = model(x, state, torch.zeros(3, 7))
+    _, mask = model._arm_painter.paint(next_state.detach().numpy())  # the pixels forward painted
+    arm = torch.from_numpy(mask).unsqueeze(1).expand_as(out)
+    (out * arm).sum().backward(retain_graph=True)
+    assert all(p.grad is None or not p.grad.any() for p in model.parameters())
+    (out * ~arm).sum().backward()
+    assert model.head.weight.grad.abs().sum() > 0
+
+
+def test_paint_arm_is_validated_saved_and_overridable(frames, tmp_path):
+    from sitcom_gym.checkpoint_io import save_checkpoint
+    from sitcom_gym.world_model.dynamics import DynamicsModel
+
+    with pytest.raises(ValueError, match="paint_arm.*'mars'"):
+        DynamicsConfig(**CONV, paint_arm="mars").validate()
+    model = _moved_conv_model()
+    save_checkpoint(tmp_path / "learned.pt", model.checkpoint_state())
+    assert DynamicsModel.from_checkpoint(tmp_path / "learned.pt").config.paint_arm == ""
+    turned_on = DynamicsModel.from_checkpoint(tmp_path / "learned.pt", paint_arm="sim")
+    save_checkpoint(tmp_path / "painted.pt", turned_on.checkpoint_state())
+    assert DynamicsModel.from_checkpoint(tmp_path / "painted.pt").config.paint_arm == "sim"
+    with pytest.raises(ValueError, match="'mars'"):
+        DynamicsModel.from_checkpoint(tmp_path / "learned.pt", paint_arm="mars")
