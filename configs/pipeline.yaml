@@ -242,18 +242,6 @@ stages:
     workdirs: [outputs/runs/vla_imagination]
     expected_minutes: 20  # the shipped policy's run on 2026-12-17: 04:27-04:47 UTC, 793 s of training (2 threads) + ~6 min imagining and validating
 
-  - name: dynamics_paint_arm
-    description: dynamics_conv_policy_long fine-tuned to paint the arm (rendered at each predicted state from the arm's kinematic model and camera) and predict the rest of the scene, with the policy-consistency loss of vla_imagination's VLA (shipped as dynamics_finetuned.pt)
-    module: sitcom_gym.trainers.dynamics
-    config: dynamics_paint_arm.yaml
-    config_class: sitcom_gym.trainers.dynamics:DynamicsTrainConfig
-    args: {init_checkpoint: outputs/runs/dynamics_conv_policy_long/model.pt, policy_loss_policy: outputs/runs/vla_imagination/policy.pt}
-    inputs: [outputs/data/wm_expert_noisy, outputs/data/wm_sft_t1, outputs/data/wm_sft_greedy,
-             outputs/runs/dynamics_conv_policy_long/model.pt, outputs/runs/vla_imagination/policy.pt]
-    outputs: [outputs/runs/dynamics_paint_arm/model.pt]
-    workdirs: [outputs/runs/dynamics_paint_arm]
-    expected_minutes: 60  # the shipped model's run on 2026-12-17: capped by max_minutes 60, 2 threads
-
   # ---------------------------------------------------------------- learned rewards (swap these stages to change them)
   - name: reward_candidates
     description: SITCOM-EnvSim decisions of the SFT VLA on training seeds 60000-60059, candidates rendered and imagined by the conv world model (oracle replay), a random candidate executed at 1/4 of the decisions; data of the candidate ranker
@@ -333,9 +321,9 @@ install:
       loader: sitcom_gym.world_model.dynamics:DynamicsModel.from_checkpoint
       description: Patch-transformer world model pretrained on bridge-domain episodes.
     - name: dynamics_finetuned.pt
-      source: outputs/runs/dynamics_paint_arm/model.pt
+      source: outputs/runs/dynamics_conv_policy_long/model.pt
       loader: sitcom_gym.world_model.dynamics:DynamicsModel.from_checkpoint
-      description: Conv (FiLM) world model trained on in-domain sim episodes with a multi-step unroll curriculum, fine-tuned with the policy-consistency loss in two runs, then fine-tuned to paint the arm at its predicted state and predict the rest of the scene.
+      description: Conv (FiLM) world model trained on in-domain sim episodes with a multi-step unroll curriculum, then fine-tuned with the policy-consistency loss in two runs.
     - name: reward_ranker.pt
       source: outputs/runs/reward_ranker/reward_ranker.pt
       loader: sitcom_gym.planning.reward_ranker:load_reward_ranker
