@@ -5,8 +5,7 @@ what a robot owner has: the arm's kinematic model and the calibrated camera. The
 builds the arm on the bare table with the domain's camera and lights (no task objects,
 no simulator state), solves inverse kinematics for the end-effector pose of each state,
 sets the finger opening and renders one frame; the arm's pixels are those that differ from
-the bare table's render. Nothing here
-steps physics or reads a task env.
+the bare table's render. Nothing here steps physics or reads a task env.
 """
 
 from __future__ import annotations
