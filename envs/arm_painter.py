@@ -29,6 +29,8 @@ class ArmPainter:
 
     The arm pixels match the task env's render exactly (same model, camera and lights,
     no shadows or anti-aliasing), except where a task object would hide part of the arm.
+    The camera is the domain's home pose: the per-episode jitter of the "bridge" domain
+    is not reproduced. One render per state (~3.5 ms at 64 px on a 2-core CPU).
     """
 
     def __init__(self, domain: str = "sim", image_size: int = 64):
@@ -39,7 +41,7 @@ class ArmPainter:
         self.model = new_scene(self.domain, (self.image_size, self.image_size)).compile()
         self.data = mujoco.MjData(self.model)
         self.kinematics = robot.ArmKinematics(self.model, iterations=_IK_ITERATIONS)
-        self._fingers = [self.model.joint(name).qposadr[0] for name in ("left_finger", "right_finger")]
+        self._fingers = [self.model.joint(name).qposadr[0] for name in (robot.FINGER_JOINT, "right_finger")]
         home = self.model.key("home").qpos[self.kinematics.qpos_adr]
         self._ready_q = self.kinematics.solve(home, READY_POS, DOWN)
         self._renderer = None
