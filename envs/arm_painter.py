@@ -30,7 +30,7 @@ class ArmPainter:
     The arm pixels match the task env's render exactly (same model, camera and lights,
     no shadows or anti-aliasing), except where a task object would hide part of the arm.
     The camera is the domain's home pose: the per-episode jitter of the "bridge" domain
-    is not reproduced. One render per state (~3.5 ms at 64 px on a 2-core CPU).
+    is not reproduced. One render per state.
     """
 
     def __init__(self, domain: str = "sim", image_size: int = 64):
