@@ -21,8 +21,9 @@
 # (2026-12-16, docs/RESULTS.md); otherwise the recorded durations of the individual runs that made
 # the shipped checkpoints (their train_seconds, RESULTS.md, file times of the data folders);
 # "estimate" marks stages with no recorded duration. See docs/results/16.md.
-# Summed, ~9.3 hours on the 2-core machine (the VLA stages 1-10 ~3.8 h, dynamics_conv ~2 h,
-# dynamics_conv_policy and dynamics_conv_policy_long ~1.6 h, reward_candidates ~0.9 h); `--dry-run` prints the sum.
+# Summed, ~10.5 hours on the 2-core machine (the VLA stages 1-10 ~3.8 h, dynamics_conv ~2 h,
+# dynamics_conv_policy and dynamics_conv_policy_long ~1.6 h, the two reward_candidates stages ~1.8 h);
+# `--dry-run` prints the sum.
 state_dir: outputs/pipeline
 runner: subprocess
 heartbeat_s: 120
@@ -254,16 +255,28 @@ stages:
     workdirs: [outputs/data/rank_train.npz.parts]
     expected_minutes: 54  # docs/results/14.md: 54 min wall on the shared machine
 
+  - name: reward_candidates_imagination
+    description: the same decisions with the imagination-tolerant SFT VLA (vla_imagination) proposing, training seeds 61000-61059; the ranker trains on both candidate files
+    module: sitcom_gym.trainers.reward_candidates
+    config_class: sitcom_gym.trainers.reward_candidates:CandidateConfig
+    args: {out: outputs/data/rank_train_imagination.npz, policy: outputs/runs/vla_imagination/policy.pt,
+           world_model: outputs/runs/dynamics_conv_policy_long/model.pt, episodes_per_task: 60, first_seed: 61000, explore: 0.25,
+           num_threads: 2}
+    inputs: [outputs/runs/vla_imagination/policy.pt, outputs/runs/dynamics_conv_policy_long/model.pt]
+    outputs: [outputs/data/rank_train_imagination.npz]
+    workdirs: [outputs/data/rank_train_imagination.npz.parts]
+    expected_minutes: 52  # the shipped ranker's data on 2026-12-17: 10:09-11:01 UTC, 2 threads
+
   - name: reward_ranker
     description: candidate ranker (reward="learned") on the rendered and imagined candidate sets; the SFT VLA's object head locates the objects
     module: sitcom_gym.trainers.reward_ranker
     config: reward_ranker.yaml
     config_class: sitcom_gym.trainers.reward_ranker:RankerTrainConfig
-    args: {locator: outputs/runs/vla_sft/policy.pt, export_path: ""}
-    inputs: [outputs/data/rank_train.npz, outputs/runs/vla_sft/policy.pt]
+    args: {locator: outputs/runs/vla_imagination/policy.pt, export_path: ""}
+    inputs: [outputs/data/rank_train.npz, outputs/data/rank_train_imagination.npz, outputs/runs/vla_imagination/policy.pt]
     outputs: [outputs/runs/reward_ranker/reward_ranker.pt]
     workdirs: [outputs/runs/reward_ranker]
-    expected_minutes: 1  # docs/results/14.md: 22.5 s of training + 17 s of features
+    expected_minutes: 1.6  # the shipped ranker on 2026-12-17: 38 s of training + 46 s of features, 2 threads
 
   # The frame reward model (reward="learned-frame", also the reward of the CEM/MPPI planners): frame
   # regression, then a pairwise ranking loss on rendered candidate sets of its own recipe (seeds

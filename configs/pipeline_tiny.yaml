@@ -30,6 +30,7 @@ overrides:
   vla_imagination: {args: {horizon: 2, window_stride: 4, steps: 2, batch_size: 4, warmup_steps: 1, eval_every: 0, checkpoint_every: 1, log_every: 1, num_threads: 1}, expected_minutes: 0.05}
   # two seeds (60000, 60001) so that the ranker's every-2nd-seed split has a validation episode
   reward_candidates: {args: {tasks: [put_carrot_on_plate], episodes_per_task: 2, num_candidates: 2, max_decisions: 2}, expected_minutes: 0.05}
+  reward_candidates_imagination: {args: {tasks: [put_carrot_on_plate], episodes_per_task: 2, num_candidates: 2, max_decisions: 2}, expected_minutes: 0.05}
   reward_ranker: {args: {steps: 2, sets_per_batch: 4, val_every_nth_seed: 2, eval_every: 2, checkpoint_every: 1, log_every: 1}, expected_minutes: 0.02}
   frame_reward_candidates: {args: {tasks: [put_carrot_on_plate], episodes_per_task: 1, num_candidates: 2}, expected_minutes: 0.05}
   reward_regression: {args: {steps: 3, batch_size: 8, eval_every: 3, checkpoint_every: 3, log_every: 1, val_every_nth_episode: 2, num_threads: 1}, expected_minutes: 0.02}

@@ -49,13 +49,13 @@ def test_tiny_pipeline_builds_every_checkpoint_and_installs_only_when_asked(tmp_
     first = run_cli("--config", TINY, "--work-dir", work, "--quiet")
     assert first.returncode == 0, first.stderr[-3000:]
     records = {p.parent.name: json.loads(p.read_text()) for p in (work / "outputs/pipeline").glob("*/record.json")}
-    assert len(records) == 24 and all(r["status"] == "done" for r in records.values())
+    assert len(records) == 25 and all(r["status"] == "done" for r in records.values())
     assert not installed.exists()  # nothing is installed unless asked
 
     second = run_cli("--config", TINY, "--work-dir", work, "--install", "--install-dir", installed)
     assert second.returncode == 0, second.stderr[-3000:]
     plan_lines = [line for line in second.stderr.splitlines() if line.startswith("pipeline:   ")]
-    assert len(plan_lines) == 24 and all(" skip " in line for line in plan_lines), second.stderr
+    assert len(plan_lines) == 25 and all(" skip " in line for line in plan_lines), second.stderr
     assert "done in" not in second.stderr  # every stage was skipped: nothing ran again
     assert {json.loads(p.read_text())["finished"] for p in (work / "outputs/pipeline").glob("*/record.json")} == {
         r["finished"] for r in records.values()}
@@ -74,7 +74,9 @@ def test_tiny_pipeline_builds_every_checkpoint_and_installs_only_when_asked(tmp_
     assert DynamicsModel.from_checkpoint(installed / "dynamics_base.pt").config.arch == "patch_transformer"
     load_reward_model(installed / "reward_model.pt")
     _, _, ranker = load_reward_ranker(installed / "reward_ranker.pt")
-    assert ranker["data"]["seeds"] == [60000, 60001] and ranker["data"]["candidates"] == 2
+    # the ranker reads the candidate sets of both proposal policies (seeds 60000+ and 61000+)
+    assert ranker["data"]["seeds"] == [60000, 61001] and ranker["data"]["candidates"] == 2
+    assert [Path(f["path"]).name for f in ranker["data"]["files"]] == ["rank_train.npz", "rank_train_imagination.npz"]
     assert ranker["data"]["frames"] == ["rendered", "imagined"]  # the candidates were imagined too
     assert "- steps: 2" in (installed / "reward_ranker.md").read_text()
     assert "val_pair_order_accuracy" in (installed / "reward_model.md").read_text()
@@ -97,12 +99,14 @@ def test_the_recipe_matches_the_configs_recorded_in_the_shipped_checkpoints(tmp_
     import torch
 
     data = torch.load(SHIPPED / "reward_ranker.pt", weights_only=False)["data"]
-    stage = next(s for s in pipeline.load_pipeline(REPO / "configs/pipeline.yaml", tmp_path).stages
-                 if s.name == "reward_candidates")
-    first, count = stage.args["first_seed"], stage.args["episodes_per_task"]
-    assert data["seeds"] == [first, first + count - 1] and data["decisions"] == data["files"][0]["used"]
-    assert data["candidates"] == stage.args.get("num_candidates", 5) and len(data["tasks"]) == 4
-    assert stage.args["out"] == data["files"][0]["path"]
+    stages = [s for s in pipeline.load_pipeline(REPO / "configs/pipeline.yaml", tmp_path).stages
+              if s.name in ("reward_candidates", "reward_candidates_imagination")]
+    assert [s.args["out"] for s in stages] == [f["path"] for f in data["files"]]
+    assert all(f["used"] == f["decisions"] for f in data["files"]) and data["decisions"] == sum(
+        f["used"] for f in data["files"])
+    seeds = [(s.args["first_seed"], s.args["first_seed"] + s.args["episodes_per_task"] - 1) for s in stages]
+    assert data["seeds"] == [min(a for a, _ in seeds), max(b for _, b in seeds)]
+    assert {s.args.get("num_candidates", 5) for s in stages} == {data["candidates"]} and len(data["tasks"]) == 4
 
 
 def tiny_with(tmp_path, overrides) -> Path:
@@ -138,7 +142,7 @@ def test_config_field_of_the_wrong_type_names_the_stage_and_value(tmp_path):
 
 def test_dry_run_of_the_real_pipeline_lists_every_stage_with_its_expected_time(tmp_path, capsys):
     actions = pipeline.run(["--config", REPO / "configs/pipeline.yaml", "--work-dir", tmp_path, "--dry-run"])
-    assert len(actions) == 24 and set(actions.values()) == {"run", "wait"}
+    assert len(actions) == 25 and set(actions.values()) == {"run", "wait"}
     err = capsys.readouterr().err
     assert "vla_sft_round0" in err and re.search(r"expected time for the stages to run: ~\d+ h \d+ min", err)
     assert not (tmp_path / "outputs").exists()
