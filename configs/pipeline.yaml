@@ -268,7 +268,7 @@ stages:
     expected_minutes: 52  # the shipped ranker's data on 2026-12-17: 10:09-11:01 UTC, 2 threads
 
   - name: reward_ranker
-    description: candidate ranker (reward="learned") on the rendered and imagined candidate sets; the SFT VLA's object head locates the objects
+    description: candidate ranker (reward="learned") on the rendered and imagined candidate sets of both reward_candidates stages; the object head of vla_imagination's VLA locates the objects
     module: sitcom_gym.trainers.reward_ranker
     config: reward_ranker.yaml
     config_class: sitcom_gym.trainers.reward_ranker:RankerTrainConfig

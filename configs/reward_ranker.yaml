@@ -5,8 +5,9 @@
 # of the decisions. Two proposal policies, so the ranker sees the candidates of both:
 # SFT@8c730a2 on seeds 60000-60059 and the imagination-tolerant SFT of b1c80a9 on seeds 61000-61059
 # (the world model of 6233cbc in both; the pipeline's reward_candidates stages read their own models):
+#   git show 8c730a2:sitcom_gym/checkpoints/vla_sft.pt > outputs/vla_sft_8c730a2.pt  # SFT@8c730a2
 #   python -m sitcom_gym.trainers.reward_candidates --out outputs/data/rank_train.npz \
-#       --episodes-per-task 60 --first-seed 60000 --explore 0.25 --policy <SFT@8c730a2> \
+#       --episodes-per-task 60 --first-seed 60000 --explore 0.25 --policy outputs/vla_sft_8c730a2.pt \
 #       --world-model sitcom_gym/checkpoints/dynamics_finetuned.pt
 #   python -m sitcom_gym.trainers.reward_candidates --out outputs/data/rank_train_imagination.npz \
 #       --episodes-per-task 60 --first-seed 61000 --explore 0.25 --policy sitcom_gym/checkpoints/vla_sft.pt \
