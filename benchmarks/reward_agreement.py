@@ -47,13 +47,16 @@ from sitcom_gym.catalog import EVALUATION_SEED_START, TASK_MODULES, VALIDATION_S
 ALL_TASKS = ",".join(TASK_MODULES)
 
 
-def robot_view(obs: dict, actions: np.ndarray, final_images: np.ndarray, final_states: np.ndarray):
-    """The rollouts as a reward sees them without a simulator (no real_env, no final_infos)."""
+def robot_view(rollouts):
+    """The rollouts as a reward sees them without a simulator: the start observation, the plan's
+    actions, the final frames and every step's proprio state (no real_env, no final_infos)."""
     from sitcom_gym.planning.base import Rollouts
 
-    n = len(final_images)
-    return Rollouts(initial_obs=obs, actions=actions, final_obs={
-        "image": final_images, "state": np.asarray(final_states, np.float32), "instruction": [obs["instruction"]] * n})
+    obs, final = rollouts.initial_obs, rollouts.final_obs
+    n = rollouts.num_candidates
+    return Rollouts(initial_obs=obs, actions=rollouts.actions, states=rollouts.states, final_obs={
+        "image": np.asarray(final["image"]), "state": np.asarray(final["state"], np.float32),
+        "instruction": [obs["instruction"]] * n})
 
 
 def build_scorers(names, ranker, frame_model):
@@ -130,6 +133,78 @@ def load_records(path) -> dict:
     return records
 
 
+def score_all(scorers: dict, rollouts, seconds: dict) -> dict:
+    """``{scorer: (n,) scores}`` of one decision; appends each scorer's time to ``seconds[scorer]``."""
+    scores = {}
+    for name, scorer in scorers.items():
+        t0 = time.perf_counter()
+        scores[name] = np.asarray(scorer.score(rollouts), np.float64)
+        seconds[name].append(time.perf_counter() - t0)
+    return scores
+
+
+DECISION_FIELDS = ("initial_image", "initial_state", "actions", "final_images", "final_states", "states")
+TRUTH_FIELDS = ("ee_pos", "source_pos", "target_pos", "is_grasped", "is_success")
+
+
+def truth_of(infos: list[dict]) -> dict:
+    """The simulator's truth of each candidate's final state (diagnostics only; no scorer reads it)."""
+    return {f: np.array([info[f] for info in infos]) for f in TRUTH_FIELDS}
+
+
+def save_decisions(path, decisions: dict) -> None:
+    """Writes ``decisions[task][kind]`` = list of ``(oracle scores, robot_view rollouts, truth)`` to ``path``
+    (.npz, atomically): keys ``task/kind/FIELD``, one row per decision, so scorers can be compared
+    on the same decisions later (``--from-decisions``) without running episodes."""
+    import io
+
+    from sitcom_gym.atomic import atomic_write_bytes
+
+    arrays = {}
+    for task, kinds in decisions.items():
+        for kind, rows in kinds.items():
+            if not rows:
+                continue
+            values = {"oracle": [o for o, _, _ in rows],
+                      "instruction": [r.initial_obs["instruction"] for _, r, _ in rows],
+                      "initial_image": [r.initial_obs["image"] for _, r, _ in rows],
+                      "initial_state": [r.initial_obs["state"] for _, r, _ in rows],
+                      "actions": [r.actions for _, r, _ in rows],
+                      "final_images": [r.final_obs["image"] for _, r, _ in rows],
+                      "final_states": [r.final_obs["state"] for _, r, _ in rows],
+                      "states": [r.states for _, r, _ in rows]}
+            values.update({f"truth_{f}": [t[f] for _, _, t in rows] for f in TRUTH_FIELDS})
+            for field, value in values.items():
+                arrays[f"{task}/{kind}/{field}"] = np.stack([np.asarray(v) for v in value])
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **arrays)
+    atomic_write_bytes(path, buffer.getvalue())
+
+
+def load_decisions(path) -> dict:
+    """The decisions of a :func:`save_decisions` file: ``[task][kind]`` = list of ``(oracle, rollouts, truth)``."""
+    from sitcom_gym.planning.base import Rollouts
+
+    decisions: dict = {}
+    with np.load(path) as data:
+        for key in [k for k in data.files if k.endswith("/oracle")]:
+            task, kind = key.split("/")[:2]
+            fields = DECISION_FIELDS + ("oracle", "instruction") + tuple(f"truth_{f}" for f in TRUTH_FIELDS)
+            get = {f: data[f"{task}/{kind}/{f}"] for f in fields}
+            rows = []
+            for i in range(len(get["oracle"])):
+                obs = {"image": get["initial_image"][i], "state": get["initial_state"][i],
+                       "instruction": str(get["instruction"][i])}
+                rows.append((get["oracle"][i], robot_view(Rollouts(
+                    initial_obs=obs, actions=get["actions"][i], states=get["states"][i],
+                    final_obs={"image": get["final_images"][i], "state": get["final_states"][i]})),
+                             {f: get[f"truth_{f}"][i] for f in TRUTH_FIELDS}))
+            decisions.setdefault(task, {})[kind] = rows
+    if not decisions:
+        raise ValueError(f"{path} holds no decisions (no 'task/kind/oracle' arrays).")
+    return decisions
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--policy", default="sft")
@@ -154,11 +229,25 @@ def main(argv=None):
     parser.add_argument("--save", default=None, help="write every decision's scores to this .npz")
     parser.add_argument("--from-saved", default=None,
                         help="print the agreement table of a --save file (no episodes run, no timings)")
+    parser.add_argument("--save-decisions", default=None,
+                        help="write every decision as a reward sees it (frames, states, actions, oracle) to this .npz")
+    parser.add_argument("--from-decisions", default=None,
+                        help="score the decisions of a --save-decisions file with --scorers (no episodes run)")
     args = parser.parse_args(argv)
     if args.from_saved:
         records = load_records(args.from_saved)
         print(f"Scorers vs oracle, decisions of {args.from_saved}, clear gap {args.clear_gap}\n")
         return agreement_table(records, args.clear_gap)
+    if args.from_decisions:
+        scorers = build_scorers(args.scorers.split(","), args.ranker, args.frame_model)
+        seconds = {name: [] for name in scorers}
+        records = {task: {kind: [(oracle, score_all(scorers, rollouts, seconds)) for oracle, rollouts, _ in rows]
+                          for kind, rows in kinds.items()} for task, kinds in load_decisions(args.from_decisions).items()}
+        print(f"Scorers vs oracle, decisions of {args.from_decisions}, clear gap {args.clear_gap}\n")
+        results = agreement_table(records, args.clear_gap)
+        if args.save:
+            save_records(args.save, records)
+        return results
     if args.episodes is not None:
         args.max_episodes, args.min_clear = args.episodes, float("inf")
     if args.first_seed >= EVALUATION_SEED_START:
@@ -170,7 +259,7 @@ def main(argv=None):
     from sitcom_gym.planning.base import replicate_observation
     from sitcom_gym.planning.envsim import EnvSimPlanner
     from sitcom_gym.planning.imagined import WorldModelPlanner, make_world_model_env
-    from sitcom_gym.planning.rewards import RecordingReward
+    from sitcom_gym.planning.rewards import OracleReward, RecordingReward
     from sitcom_gym.policies.adapters import load_policy
 
     torch.set_num_threads(args.threads)
@@ -183,10 +272,11 @@ def main(argv=None):
     records = {t: {k: [] for k in kinds} for t in args.tasks.split(",")}
     seconds = {name: [] for name in scorers}
     imagine_seconds, episodes = [], {}
+    decisions_out = {t: {k: [] for k in kinds} for t in records} if args.save_decisions else None
     for task, rows in records.items():
         env = WidowXEnv(task, image_size=64)
         wm_planner = None if args.no_world_model else WorldModelPlanner(
-            make_world_model_env(env, args.world_model), reward="oracle")
+            make_world_model_env(env, args.world_model), reward=RecordingReward("oracle"))
         episode = 0
         while episode < args.max_episodes and min(
                 sum(o.max() - o.min() > args.clear_gap for o, _ in rows[k]) for k in kinds) < args.min_clear:
@@ -197,20 +287,20 @@ def main(argv=None):
             for _ in range(min(decisions, args.decisions) if args.decisions else decisions):
                 first = policy.sample(replicate_observation(obs, n), temperature=args.temperature)
                 sim = envsim.plan_first_actions(env, obs, first, policy, horizon, return_rollouts=True)
-                views = {"rendered": (sim.scores, robot_view(obs, sim.actions, sim.frames[:, -1],
-                                                             envsim.reward.last.final_obs["state"]))}
+                views = {"rendered": (sim.scores, robot_view(envsim.reward.last))}
                 if wm_planner is not None:
                     wm = wm_planner.plan_first_actions(env, obs, first, policy, horizon, return_rollouts=True)
                     imagine_seconds.append(wm.timings["rollout"])
-                    views["imagined"] = (wm.scores, robot_view(obs, wm.actions, wm.frames[:, -1],
-                                                               wm.info["final_states"]))
+                    views["imagined"] = (wm.scores, robot_view(wm_planner.reward.last))
                 for kind, (oracle, rollouts) in views.items():
-                    scores = {}
-                    for name, scorer in scorers.items():
-                        t0 = time.perf_counter()
-                        scores[name] = np.asarray(scorer.score(rollouts), np.float64)
-                        seconds[name].append(time.perf_counter() - t0)
-                    rows[kind].append((np.asarray(oracle, np.float64), scores))
+                    rows[kind].append((np.asarray(oracle, np.float64), score_all(scorers, rollouts, seconds)))
+                if decisions_out is not None:  # with the simulator's truth of every final state
+                    truths = {"rendered": envsim.reward.last.final_infos}
+                    if wm_planner is not None:
+                        truths["imagined"] = OracleReward().replay(wm_planner.reward.last)
+                    for kind, (oracle, rollouts) in views.items():
+                        decisions_out[task][kind].append((np.asarray(oracle, np.float64), rollouts,
+                                                          truth_of(truths[kind])))
                 for a in sim.actions[sim.best_index]:
                     obs, *_ = env.step(a)
             episode += 1
@@ -235,6 +325,8 @@ def main(argv=None):
               f"| {1000 * np.percentile(imagine_seconds, 90):.0f} |")
     if args.save:
         save_records(args.save, records)
+    if args.save_decisions:
+        save_decisions(args.save_decisions, decisions_out)
     return results
 
 

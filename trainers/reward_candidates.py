@@ -9,7 +9,8 @@ also rolled out in imagination and each imagined plan is scored by replaying it 
 simulator (the oracle), so a reward can be trained on the imagined frames it will score.
 
 Every decision stores the real observation it starts from, and per candidate its action
-sequence, final frame, final proprio state and task reward, rendered and imagined. The
+sequence, final frame, the proprio state of every plan step and the task reward, rendered
+and imagined. The
 episode then executes the oracle-best rendered candidate (a random one with probability
 ``explore``, so the data also covers states a weaker scorer leads to).
 
@@ -34,7 +35,8 @@ from sitcom_gym.trainers.common import atomic_write_bytes, config_dict, parse_co
 ALL_TASKS = TASK_MODULES
 # Keys of a candidate file: per decision (S, ...) and per candidate (S, n, ...).
 DECISION_KEYS = ("instructions", "tasks", "seeds", "initial_images", "initial_states")
-CANDIDATE_KEYS = ("frames", "rewards", "final_states", "actions", "wm_frames", "wm_rewards", "wm_states", "wm_actions")
+CANDIDATE_KEYS = ("frames", "rewards", "final_states", "state_trajectories", "actions", "wm_frames", "wm_rewards",
+                  "wm_states", "wm_state_trajectories", "wm_actions")
 
 
 @dataclasses.dataclass
@@ -102,12 +104,14 @@ def collect_episode(cfg: CandidateConfig, env, policy, planner, wm_planner, task
         rows["frames"].append(sim.frames[:, -1])
         rows["rewards"].append(sim.scores.astype(np.float32))
         rows["final_states"].append(np.asarray(planner.reward.last.final_obs["state"], np.float32))
+        rows["state_trajectories"].append(planner.reward.last.states)
         rows["actions"].append(sim.actions)
         if wm_planner is not None:
             wm = wm_planner.plan_first_actions(env, obs, first, policy, cfg.horizon, return_rollouts=True)
             rows["wm_frames"].append(wm.frames[:, -1])
             rows["wm_rewards"].append(wm.scores.astype(np.float32))
             rows["wm_states"].append(wm.info["final_states"].astype(np.float32))
+            rows["wm_state_trajectories"].append(wm_planner.reward.last.states)
             rows["wm_actions"].append(wm.actions)
         chosen = int(rng.integers(cfg.num_candidates)) if rng.random() < cfg.explore else sim.best_index
         for a in sim.actions[chosen]:
@@ -151,7 +155,8 @@ def main(argv=None) -> dict:
                 if cfg.world_model and wm_planner is None:
                     from sitcom_gym.planning.imagined import WorldModelPlanner, make_world_model_env
 
-                    wm_planner = WorldModelPlanner(make_world_model_env(env, cfg.world_model), reward="oracle")
+                    wm_planner = WorldModelPlanner(make_world_model_env(env, cfg.world_model),
+                                                   reward=RecordingReward("oracle"))
                 episode = collect_episode(cfg, env, policy, planner, wm_planner, task, seed)
                 save_npz(path, dict(episode, config=np.array(recipe)))
             bar.update(1)

@@ -56,7 +56,8 @@ class RankerTrainConfig:
     sets_per_batch: int = 64
     lr: float = 3e-3
     weight_decay: float = 1e-4
-    feature_set: str = dataclasses.field(default="base", metadata={"help": "base or keypoints (perceived.py)"})
+    feature_set: str = dataclasses.field(default="base", metadata={
+        "help": "base, keypoints or tracked (perceived.py; tracked needs candidate files with state trajectories)"})
     hidden: int = 64
     layers: int = 2
     set_context: bool = True
@@ -79,8 +80,10 @@ class RankerTrainConfig:
     def validate(self) -> None:
         if not self.data_files:
             raise ValueError("RankerTrainConfig.data_files needs at least one candidate-set file.")
-        if self.feature_set not in ("base", "keypoints"):
-            raise ValueError(f"RankerTrainConfig.feature_set must be 'base' or 'keypoints', got {self.feature_set!r}.")
+        from sitcom_gym.planning.perceived import FEATURE_SETS
+
+        if self.feature_set not in FEATURE_SETS:
+            raise ValueError(f"RankerTrainConfig.feature_set must be one of {FEATURE_SETS}, got {self.feature_set!r}.")
         bad = [f for f in self.frames if f not in FRAME_SOURCES]
         if bad or not self.frames:
             raise ValueError(f"RankerTrainConfig.frames must be some of {FRAME_SOURCES}, got {list(self.frames)}.")
@@ -108,15 +111,18 @@ def decision_rollouts(data: dict, i: int, source: str):
     prefix = "wm_" if source == "imagined" else ""
     frames = data[f"{prefix}frames"][i]
     instruction = str(data["instructions"][i])
+    trajectories = data.get(f"{prefix}state_trajectories")
     return Rollouts(initial_obs={"image": data["initial_images"][i], "state": data["initial_states"][i],
                                  "instruction": instruction},
-                    actions=data[f"{prefix}actions"][i],
+                    actions=data[f"{prefix}actions"][i], states=None if trajectories is None else trajectories[i],
                     final_obs={"image": frames, "state": data["wm_states" if prefix else "final_states"][i],
                                "instruction": [instruction] * len(frames)})
 
 
-def load_candidate_files(paths, max_seed: int, frames) -> tuple[dict, dict]:
+def load_candidate_files(paths, max_seed: int, frames, trajectories: bool = False) -> tuple[dict, dict]:
     """Candidate files -> (arrays of the decisions with seed <= max_seed, a summary of the data).
+
+    With ``trajectories`` the files must also hold every plan step's proprio state.
 
     Raises:
         FileNotFoundError: a file is missing. ValueError: a file lacks what ``frames`` needs,
@@ -124,6 +130,8 @@ def load_candidate_files(paths, max_seed: int, frames) -> tuple[dict, dict]:
     """
     need = ["instructions", "seeds", "initial_images", "initial_states", "rewards", "frames", "final_states",
             "actions"] + (["wm_frames", "wm_rewards", "wm_states", "wm_actions"] if "imagined" in frames else [])
+    if trajectories:
+        need += ["state_trajectories"] + (["wm_state_trajectories"] if "imagined" in frames else [])
     parts, summary = [], {"files": []}
     for path in paths:
         if not Path(path).is_file():
@@ -212,7 +220,7 @@ def main(argv=None) -> dict:
     ckpt_path = run_dir / "checkpoint.pt"
     started = time.perf_counter()
 
-    data, summary = load_candidate_files(cfg.data_files, cfg.max_seed, cfg.frames)
+    data, summary = load_candidate_files(cfg.data_files, cfg.max_seed, cfg.frames, cfg.feature_set == "tracked")
     locator = ObjectLocator.from_policy(cfg.locator)
     is_val = data["seeds"] % cfg.val_every_nth_seed == cfg.val_every_nth_seed - 1
     if is_val.all() or not is_val.any():

@@ -42,6 +42,9 @@ class Rollouts:
             ``None`` for every other reward, so they cannot read privileged state.
         start_state: the real env's snapshot when planning began (with ``real_env`` only).
         frames: (n, l + 1, H, W, 3) uint8 frames of every rollout step, when recorded.
+        states: (n, l + 1, state_dim) float32 proprio state of every rollout step (the start
+            state first), when the observations carry a ``state``; imagined rollouts give the
+            world model's predicted states.
         rewards: (n, l) the backend's per-step rewards (0 after a candidate terminated).
         terminated: (n,) whether each candidate's episode ended inside the rollout.
     """
@@ -53,6 +56,7 @@ class Rollouts:
     real_env: Any = None
     start_state: Any = None
     frames: np.ndarray | None = None
+    states: np.ndarray | None = None
     rewards: np.ndarray | None = None
     terminated: np.ndarray | None = None
 

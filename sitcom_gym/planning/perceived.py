@@ -176,6 +176,7 @@ class Perception:
     sharpness: np.ndarray  # (n,) final frame's high-frequency energy over the initial frame's
     keypoints_0: np.ndarray  # (2K,) the object head's keypoints on the start frame
     keypoints: np.ndarray  # (n, 2K) and on each final frame
+    states: np.ndarray | None = None  # (n, l + 1, 7) proprio state of every plan step, when the rollouts have it
 
 
 def _check_rollouts(rollouts: Rollouts, who: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
@@ -202,6 +203,18 @@ def _sharpness(images: np.ndarray) -> np.ndarray:
     return (np.abs(np.diff(x, axis=1)).mean((1, 2, 3)) + np.abs(np.diff(x, axis=2)).mean((1, 2, 3)))
 
 
+def _state_trajectory(rollouts: Rollouts, final_states: np.ndarray) -> np.ndarray | None:
+    """The rollouts' (n, l + 1, 7) proprio states, or ``None`` when they were not recorded."""
+    if rollouts.states is None:
+        return None
+    states = np.asarray(rollouts.states, np.float64)
+    n, horizon = rollouts.actions.shape[:2]
+    if states.shape != (n, horizon + 1, STATE_DIM) or not np.all(np.isfinite(states)):
+        raise ValueError(f"Rollouts.states must be finite with shape {(n, horizon + 1, STATE_DIM)}, got "
+                         f"{states.shape}.")
+    return states
+
+
 def perceive(rollouts: Rollouts, locator: ObjectLocator, who: str = "The perceived reward") -> Perception:
     """Reads a decision's candidates from frames, proprio states, instruction and actions only.
 
@@ -218,10 +231,64 @@ def perceive(rollouts: Rollouts, locator: ObjectLocator, who: str = "The perceiv
                       target=located[1:, 3:], state_0=state_0, state=states,
                       gripper_commands=actions[:, :, 6], commanded_ee=state_0[:3] + actions[:, :, :3].sum(1),
                       sharpness=sharp[1:] / max(float(sharp[0]), 1e-6), keypoints_0=keypoints[0],
-                      keypoints=keypoints[1:])
+                      keypoints=keypoints[1:], states=_state_trajectory(rollouts, states))
 
 
-def perceived_terms(p: Perception) -> dict[str, np.ndarray]:
+@dataclasses.dataclass
+class SourceTrack:
+    """Where the source went along each plan, from the proprio states and gripper commands."""
+
+    source: np.ndarray  # (n, 3) the source at the end of the plan
+    holding: np.ndarray  # (n,) the fingers hold it at the end
+    captured: np.ndarray  # (n,) they held it at some step of the plan
+
+
+def track_source(p: Perception) -> SourceTrack:
+    """Follows the source through each plan without reading the frames after the start one.
+
+    The source rests at its start-frame estimate until a stretch of "close" commands begins
+    with the end effector within ``GRASP_RADIUS`` of it and ends (or the plan ends) with the
+    fingers stopped on something (opening > ``CLOSED_ON_NOTHING``). During such a stretch it
+    moves with the end effector, keeping its offset from the moment the fingers closed; when
+    the gripper opens again it stays where it was let go, at its start height. Imagined final
+    frames blur a carried object; the predicted proprio states do not.
+
+    Raises:
+        ValueError: the perception has no state trajectory (``Rollouts.states``).
+    """
+    if p.states is None:
+        raise ValueError("Tracking the source needs the proprio state of every plan step (Rollouts.states).")
+    ee, opening = p.states[:, :, :3], p.states[:, :, 6]
+    closing = p.gripper_commands < 0
+    n, horizon = closing.shape
+    source = np.repeat(p.source_0[None], n, 0).astype(np.float64)
+    holding, captured = np.zeros(n, bool), np.zeros(n, bool)
+    offset = np.zeros((n, 3))
+    for i in range(n):
+        t = 0
+        while t < horizon:
+            if not closing[i, t]:
+                if holding[i]:  # let go: it stays where the fingers opened, on the table
+                    source[i] = np.append(ee[i, t, :2] + offset[i, :2], p.source_0[2])
+                    holding[i] = False
+                t += 1
+                continue
+            end = t
+            while end + 1 < horizon and closing[i, end + 1]:
+                end += 1
+            near = np.linalg.norm(ee[i, t:t + 2] - source[i], axis=1).min() < GRASP_RADIUS
+            if (holding[i] or near) and opening[i, end + 1] > CLOSED_ON_NOTHING:
+                if not holding[i]:
+                    offset[i] = source[i] - ee[i, t]
+                holding[i] = captured[i] = True
+                source[i] = ee[i, end + 1] + offset[i]
+            else:
+                holding[i] = False
+            t = end + 1
+    return SourceTrack(source=source, holding=holding, captured=captured)
+
+
+def perceived_terms(p: Perception, tracked: bool = False) -> dict[str, np.ndarray]:
     """The task reward's terms, computed from a :class:`Perception`: name -> (n,).
 
     "Grasped": the plan's last gripper command is "close", the fingers did not close on
@@ -232,15 +299,20 @@ def perceived_terms(p: Perception) -> dict[str, np.ndarray]:
     """
     ee, opening = p.state[:, :3], p.state[:, 6]
     n = len(ee)
-    near_source = np.minimum(np.linalg.norm(ee - p.source, axis=1), np.linalg.norm(ee - p.source_0, axis=1))
     closing = p.gripper_commands[:, -1] < 0
-    grasped = closing & (opening > CLOSED_ON_NOTHING) & (near_source < GRASP_RADIUS)
-    held = grasped & np.all(p.gripper_commands[:, -HELD_STEPS:] < 0, axis=1)
     target = np.broadcast_to(p.target_0, (n, 3))
+    if tracked:
+        track = track_source(p)
+        grasped, source_end, resting = track.holding, track.source, track.source
+    else:
+        near_source = np.minimum(np.linalg.norm(ee - p.source, axis=1), np.linalg.norm(ee - p.source_0, axis=1))
+        grasped = closing & (opening > CLOSED_ON_NOTHING) & (near_source < GRASP_RADIUS)
+        source_end, resting = p.source, np.broadcast_to(p.source_0, (n, 3))
+    held = grasped & np.all(p.gripper_commands[:, -HELD_STEPS:] < 0, axis=1)
     delta = ee - target  # a grasped source sits between the fingers
     distance = np.linalg.norm(delta[:, :2] if p.spec.xy_target_distance else delta, axis=1)
-    on_target = ~grasped & ~closing & (np.linalg.norm((p.source - target)[:, :2], axis=1) < p.spec.half_extent)
-    return {"reach": np.where(grasped, 0.0, -2.0 * np.linalg.norm(ee - p.source_0, axis=1)),
+    on_target = ~grasped & ~closing & (np.linalg.norm((source_end - target)[:, :2], axis=1) < p.spec.half_extent)
+    return {"reach": np.where(grasped, 0.0, -2.0 * np.linalg.norm(ee - resting, axis=1)),
             "grasp": grasped * p.spec.grasp_bonus,
             "place": np.where(grasped, -2.0 * distance, 0.0),
             "consecutive_grasp": held * 1.0,
@@ -267,7 +339,7 @@ class PerceivedReward:
         return np.sum(list(terms.values()), axis=0).astype(np.float64)
 
 
-FEATURE_SETS = ("base", "keypoints")
+FEATURE_SETS = ("base", "keypoints", "tracked")
 
 
 def perception_features(p: Perception, feature_set: str = "base") -> np.ndarray:
@@ -275,7 +347,9 @@ def perception_features(p: Perception, feature_set: str = "base") -> np.ndarray:
 
     ``"base"``: positions, distances, proprio state, gripper commands, sharpness and the
     perceived reward's terms; ``"keypoints"`` adds the object head's keypoints on the final
-    frame and their motion since the start frame.
+    frame and their motion since the start frame; ``"tracked"`` adds the source as
+    :func:`track_source` follows it along the plan's proprio states, the perceived reward's
+    terms on that track and the gripper's opening along the plan (it needs ``Rollouts.states``).
     """
     _check_feature_set(feature_set)
     terms = perceived_terms(p)
@@ -308,10 +382,29 @@ def perception_features(p: Perception, feature_set: str = "base") -> np.ndarray:
     ]
     if feature_set == "keypoints":
         columns += [p.keypoints, p.keypoints - p.keypoints_0]
+    if feature_set == "tracked":
+        columns += _tracked_columns(p, ee, tgt0, src0, dist)
     return np.concatenate([np.asarray(c, np.float64).reshape(n, -1) for c in columns], 1).astype(np.float32)
 
 
 PERCEIVED_TERMS = ("reach", "grasp", "place", "consecutive_grasp", "on_target")
+
+
+def _tracked_columns(p: Perception, ee, tgt0, src0, dist) -> list:
+    """The ``"tracked"`` feature set's extra columns (named in :func:`feature_names`)."""
+    track = track_source(p)
+    terms = perceived_terms(p, tracked=True)
+    opening, path = p.states[:, :, 6], p.states[:, :, :3]
+    closing = p.gripper_commands < 0
+    first_close = np.where(closing.any(1), closing.argmax(1), closing.shape[1])  # first "close" step (l: none)
+    at_close = np.take_along_axis(path, np.minimum(first_close, closing.shape[1])[:, None, None], 1)[:, 0]
+    averaged = (p.source + src0) / 2  # two looks at a resting source: the start and the final frame
+    return [track.source, ee - track.source, dist(ee, track.source), track.source - tgt0,
+            dist(track.source, tgt0), dist(track.source, tgt0, True), track.holding, track.captured,
+            np.stack([terms[k] for k in PERCEIVED_TERMS], 1), np.sum(list(terms.values()), 0)[:, None],
+            opening.min(1), opening[:, -1] - opening[:, -2], np.linalg.norm(at_close - src0, axis=1),
+            first_close / closing.shape[1], path[:, :, 2].min(1), path[:, :, 2].max(1) - path[:, 0, 2],
+            averaged, dist(ee, averaged), dist(averaged, tgt0, True)]
 
 
 def _check_feature_set(feature_set: str) -> None:
@@ -322,8 +415,19 @@ def _check_feature_set(feature_set: str) -> None:
 def feature_names(feature_set: str = "base", keypoints: int = 32) -> tuple[str, ...]:
     """Names of the columns of :func:`perception_features` (``keypoints``: the head's K)."""
     _check_feature_set(feature_set)
-    extra = () if feature_set == "base" else tuple(
-        f"{what}_{i}_{a}" for what in ("keypoint", "keypoint_moved") for i in range(keypoints) for a in "xy")
+    extra = ()
+    if feature_set == "keypoints":
+        extra = tuple(f"{what}_{i}_{a}" for what in ("keypoint", "keypoint_moved") for i in range(keypoints)
+                      for a in "xy")
+    if feature_set == "tracked":
+        extra = tuple(
+            [f"tracked_source_{a}" for a in "xyz"] + [f"ee_to_tracked_source_{a}" for a in "xyz"]
+            + ["d_ee_tracked_source"] + [f"tracked_source_to_target_0_{a}" for a in "xyz"]
+            + ["d_tracked_source_target_0", "d_tracked_source_target_0_xy", "tracked_holding", "tracked_captured"]
+            + [f"tracked_{k}" for k in PERCEIVED_TERMS] + ["tracked_reward", "min_opening", "last_opening_change",
+                                                           "d_source_0_at_first_close", "first_close_step",
+                                                           "min_ee_z", "ee_rise"]
+            + [f"averaged_source_{a}" for a in "xyz"] + ["d_ee_averaged_source", "d_averaged_source_target_0_xy"])
     base = tuple(
         [f"task_{spec.name}" for spec in sorted(task_specs().values(), key=lambda s: s.index)]
         + ["ee_x", "ee_y", "ee_z", "opening", "roll", "pitch", "yaw"]

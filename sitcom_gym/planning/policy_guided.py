@@ -56,6 +56,9 @@ def roll_out(backend, real_env, obs, first_actions: np.ndarray, horizon: int,
     done = np.zeros(n, bool)
     start_frames = observation_frames(replicate_observation(obs, 1)) if record_frames else None
     frames = None if start_frames is None else np.repeat(start_frames[:, None], n, 0).repeat(horizon + 1, 1)
+    start_state = obs.get("state") if isinstance(obs, dict) else None
+    states = None if start_state is None else np.repeat(
+        np.asarray(start_state, np.float32)[None, None], n, 0).repeat(horizon + 1, 1)
     step_actions = first_actions
     if observe or record_frames:
         backend.start(real_env, obs, n)
@@ -74,13 +77,18 @@ def roll_out(backend, real_env, obs, first_actions: np.ndarray, horizon: int,
             done = np.asarray(out.terminated, bool)
             if frames is not None:
                 frames[:, t + 1] = observation_frames(out.obs)
+            if states is not None:
+                if isinstance(out.obs, dict) and "state" in out.obs:
+                    states[:, t + 1] = out.obs["state"]
+                else:  # a backend that skipped observations (observe=False)
+                    states = None
             if t + 1 < horizon and not done.all():
                 step_actions = next_actions(t + 1, out.obs)
     finally:
         backend.stop()
     context = backend.rollout_context() if with_real_env else {}
     return Rollouts(initial_obs=obs, actions=actions, final_obs=out.obs, final_infos=out.infos, frames=frames,
-                    rewards=rewards, terminated=done, **context)
+                    states=states, rewards=rewards, terminated=done, **context)
 
 
 def needs_real_env(reward) -> bool:

@@ -67,6 +67,10 @@ class OracleReward:
     reads_observations = False  # only the actions, replayed
 
     def score(self, rollouts: Rollouts) -> np.ndarray:
+        return np.array([task_reward_of(info) for info in self.replay(rollouts)])
+
+    def replay(self, rollouts: Rollouts) -> list[dict]:
+        """Each candidate's env ``info`` at the end of its replayed plan (the real env is restored)."""
         from .envsim import require_sim_state, step_from_states
 
         env = rollouts.real_env
@@ -87,7 +91,7 @@ class OracleReward:
                     states[i], infos[i], done[i] = state, info, terminated
         finally:
             env.set_sim_state(start)
-        return np.array([task_reward_of(info) for info in infos])
+        return infos
 
 
 class LearnedReward:

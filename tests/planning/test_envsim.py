@@ -29,16 +29,22 @@ def test_rollout_equals_real_execution(carrot_env, policy):
     obs, _ = carrot_env.reset(seed=2)
     env = carrot_env.unwrapped
     start = env.get_sim_state()
-    result = EnvSimPlanner().plan_first_actions(env, obs, _first_actions(policy, obs, 3), policy, horizon=4,
-                                  return_rollouts=True)
+    from sitcom_gym.planning.rewards import RecordingReward
+
+    planner = EnvSimPlanner(reward=RecordingReward("task"))
+    result = planner.plan_first_actions(env, obs, _first_actions(policy, obs, 3), policy, horizon=4,
+                                        return_rollouts=True)
     assert result.frames.shape == (3, 5, 64, 64, 3)
+    assert planner.reward.last.states.shape == (3, 5, 7)
     for i in range(3):
         env.set_sim_state(start)
-        frames = [obs["image"]]
+        frames, states = [obs["image"]], [obs["state"]]
         for a in result.actions[i]:
             o, r, *_ = env.step(a)
             frames.append(o["image"])
+            states.append(o["state"])
         np.testing.assert_array_equal(np.stack(frames), result.frames[i])
+        np.testing.assert_array_equal(np.stack(states), planner.reward.last.states[i])  # every step's proprio state
         assert r == pytest.approx(result.scores[i], abs=0)  # final task reward = the env's reward
     env.set_sim_state(start)
 

@@ -33,11 +33,17 @@ def test_world_model_plan_is_batched_and_oracle_scored(carrot_env, policy, tiny_
     wm_env = make_world_model_env(carrot_env, tiny_model)
     counting = CountingModel(tiny_model)
     wm_env.model = counting
-    planner = WorldModelPlanner(wm_env, reward="oracle")
+    from sitcom_gym.planning.rewards import RecordingReward
+
+    planner = WorldModelPlanner(wm_env, reward=RecordingReward("oracle"))
     first = policy.sample(replicate_observation(obs, 5), 1.0)
     policy.calls = 0
     result = planner.plan_first_actions(env, obs, first, policy, horizon=4, return_rollouts=True)
     assert counting.batches == [5, 5, 5, 5]  # horizon batched passes, not n x horizon
+    states = planner.reward.last.states  # the predicted proprio state of every imagined step
+    assert states.shape == (5, 5, 7)
+    np.testing.assert_array_equal(states[:, 0], np.repeat(obs["state"][None], 5, 0))
+    np.testing.assert_array_equal(states[:, -1], result.info["final_states"])
     assert policy.calls == 3
     assert result.actions.shape == (5, 4, 7) and result.frames.shape == (5, 5, 64, 64, 3)
     np.testing.assert_array_equal(result.actions[:, 0], first)

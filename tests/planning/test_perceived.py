@@ -16,13 +16,13 @@ def scene():
     env.close()
 
 
-def _rollouts(obs, final_states, gripper=1.0, images=None):
+def _rollouts(obs, final_states, gripper=1.0, images=None, states=None):
     from sitcom_gym.planning.base import Rollouts
 
     n = len(final_states)
     actions = np.zeros((n, 10, 7), np.float32)
     actions[:, :, 6] = gripper
-    return Rollouts(initial_obs=obs, actions=actions, final_obs={
+    return Rollouts(initial_obs=obs, actions=actions, states=states, final_obs={
         "image": np.repeat(obs["image"][None], n, 0) if images is None else images,
         "state": np.asarray(final_states, np.float32), "instruction": [obs["instruction"]] * n})
 
@@ -119,15 +119,65 @@ def test_shipped_learned_reward_knows_the_four_tasks():
     assert state["data"]["seeds"][1] < 90_000 and state["steps"] > 0 and state["train_seconds"] > 0
 
 
-@pytest.mark.parametrize("feature_set", ["base", "keypoints"])
+@pytest.mark.parametrize("feature_set", ["base", "keypoints", "tracked"])
 def test_feature_names_match_the_feature_columns(scene, feature_set):
     from sitcom_gym.planning.perceived import ObjectLocator, feature_names, perceive, perception_features
 
     _, obs, _ = scene
     locator = ObjectLocator.from_policy("sft")
-    features = perception_features(perceive(_rollouts(obs, np.repeat(obs["state"][None], 2, 0)), locator),
-                                   feature_set)
+    states = np.repeat(obs["state"][None, None], 2, 0).repeat(11, 1)
+    features = perception_features(perceive(_rollouts(obs, states[:, -1], states=states), locator), feature_set)
     assert features.shape == (2, len(feature_names(feature_set, locator.model.config.keypoints)))
     assert np.all(np.isfinite(features))
     with pytest.raises(ValueError, match="Unknown feature set 'pixels'"):
         feature_names("pixels")
+
+
+def _plan(source, moves, gripper, opening, start=(0.0, 0.0, 0.05)):
+    """A Perception of one plan: the end effector starts at ``source + start`` and moves by ``moves``
+    (l, 3); ``gripper`` (l,) commands, ``opening`` (l + 1,) the fingers' opening along the plan."""
+    from sitcom_gym.planning.perceived import Perception, task_spec
+
+    ee = np.asarray(source) + np.asarray(start) + np.concatenate([np.zeros((1, 3)), np.cumsum(moves, 0)])
+    states = np.zeros((1, len(ee), 7))
+    states[0, :, :3], states[0, :, 6] = ee, opening
+    k = np.zeros(8)
+    return Perception(spec=task_spec("put carrot on plate"), source_0=np.asarray(source, float),
+                      target_0=np.array([0.3, 0.1, 0.0]), source=np.zeros((1, 3)), target=np.zeros((1, 3)),
+                      state_0=states[0, 0], state=states[:, -1], gripper_commands=np.asarray(gripper, float)[None],
+                      commanded_ee=ee[-1:], sharpness=np.ones(1), keypoints_0=k, keypoints=k[None], states=states)
+
+
+def test_track_source_carries_what_the_fingers_closed_on():
+    from sitcom_gym.planning.perceived import track_source
+
+    source = np.array([0.3, -0.1, 0.02])
+    down = [[0, 0, -0.025]] * 2 + [[0, 0, 0]] * 2 + [[0, 0.04, 0.03]] * 6  # descend, close, carry 24 cm in y
+    close = [1, 1, -1, -1, -1, -1, -1, -1, -1, -1]
+    held = track_source(_plan(source, down, close, [1, 1, 1, 0.6] + [0.55] * 7))
+    assert held.holding[0] and held.captured[0]
+    np.testing.assert_allclose(held.source[0], source + [0, 0.24, 0.18], atol=1e-9)  # moved with the fingers
+
+    missed = track_source(_plan(source, down, close, [1, 1, 1, 0.6] + [0.0] * 7))  # closed on nothing
+    assert not missed.holding[0] and not missed.captured[0]
+    np.testing.assert_array_equal(missed.source[0], source)
+
+    far = track_source(_plan(source, down, close, [1, 1, 1, 0.6] + [0.55] * 7, start=(0.06, 0, 0.05)))
+    assert not far.captured[0]  # closed 6 cm beside it
+
+    released = track_source(_plan(source, down, close[:8] + [1, 1], [1, 1, 1, 0.6] + [0.55] * 5 + [1, 1]))
+    assert released.captured[0] and not released.holding[0]
+    np.testing.assert_allclose(released.source[0], [0.3, -0.1 + 0.16, 0.02], atol=1e-9)  # let go, on the table
+
+
+def test_tracked_terms_need_the_state_trajectory(scene):
+    from sitcom_gym.planning.perceived import ObjectLocator, perceive, perceived_terms
+
+    _, obs, _ = scene
+    locator = ObjectLocator.from_policy("sft")
+    p = perceive(_rollouts(obs, np.repeat(obs["state"][None], 2, 0)), locator)
+    assert set(perceived_terms(p)) == {"reach", "grasp", "place", "consecutive_grasp", "on_target"}
+    with pytest.raises(ValueError, match="proprio state of every plan step"):
+        perceived_terms(p, tracked=True)
+    with pytest.raises(ValueError, match=r"Rollouts.states must be finite with shape \(2, 11, 7\)"):
+        perceive(_rollouts(obs, np.repeat(obs["state"][None], 2, 0), states=np.zeros((2, 10, 7))), locator)

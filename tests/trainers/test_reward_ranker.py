@@ -22,6 +22,9 @@ def test_candidate_sets_hold_what_the_simulator_gives(candidates):
     d = np.load(candidates)
     assert d["frames"].shape == d["wm_frames"].shape == (8, 3, 64, 64, 3)
     assert d["actions"].shape == d["wm_actions"].shape == (8, 3, 3, 7)
+    assert d["state_trajectories"].shape == d["wm_state_trajectories"].shape == (8, 3, 4, 7)
+    np.testing.assert_array_equal(d["state_trajectories"][:, :, -1], d["final_states"])
+    np.testing.assert_array_equal(d["wm_state_trajectories"][:, :, -1], d["wm_states"])
     assert d["seeds"].tolist() == [100, 100, 101, 101, 102, 102, 103, 103]
     env = WidowXEnv("put_carrot_on_plate", image_size=64)
     for prefix, states in (("", "final_states"), ("wm_", "wm_states")):
@@ -192,3 +195,21 @@ def test_a_run_folder_recorded_with_the_old_field_names_resumes(candidates, tmp_
     assert config_changes(config, dataclasses.replace(cfg, num_threads=2, lr=0.1)) == ["lr", "num_threads"]
     _train(candidates, tmp_path / "run", 3)
     assert "resumed from" in capsys.readouterr().err and load_checkpoint(path)["step"] == 3
+
+
+def test_ranker_on_tracked_features_reads_the_state_trajectories(candidates, tmp_path):
+    from sitcom_gym.planning.perceived import feature_names
+    from sitcom_gym.planning.reward_ranker import RankerReward
+    from sitcom_gym.trainers.reward_ranker import decision_rollouts
+
+    _train(candidates, tmp_path / "run", 2, ["--feature-set", "tracked", "--export-path", str(tmp_path / "t.pt")])
+    reward = RankerReward(tmp_path / "t.pt")
+    assert reward.model.config.features == feature_names("tracked")
+    data = dict(np.load(candidates))
+    rollouts = decision_rollouts(data, 0, "imagined")
+    np.testing.assert_array_equal(rollouts.states, data["wm_state_trajectories"][0])
+    assert np.all(np.isfinite(reward.score(rollouts)))
+    old = {k: v for k, v in data.items() if "trajectories" not in k}  # a file of the earlier collector
+    np.savez(tmp_path / "old.npz", **old)
+    with pytest.raises(ValueError, match=r"lacks \['state_trajectories', 'wm_state_trajectories'\]"):
+        _train(tmp_path / "old.npz", tmp_path / "old_run", 2, ["--feature-set", "tracked"])
