@@ -34,3 +34,40 @@ def test_saved_decisions_print_the_same_table_again(tmp_path, capsys):
     np.savez(tmp_path / "empty.npz", nothing=np.zeros(1))
     with pytest.raises(ValueError, match="holds no decisions"):
         bench.main(["--from-saved", str(tmp_path / "empty.npz")])
+
+
+def test_saved_decisions_are_scored_again_as_a_reward_sees_them(tmp_path, capsys):
+    import numpy as np
+
+    from sitcom_gym.planning.base import Rollouts
+
+    bench = load_benchmark("reward_agreement")
+    rng = np.random.default_rng(1)
+
+    def decision():
+        n, horizon = 5, 3
+        obs = {"image": rng.integers(0, 255, (64, 64, 3), np.uint8), "state": rng.random(7).astype(np.float32),
+               "instruction": "put carrot on plate"}
+        states = rng.random((n, horizon + 1, 7)).astype(np.float32)
+        rollouts = Rollouts(initial_obs=obs, actions=rng.random((n, horizon, 7)).astype(np.float32), states=states,
+                            final_obs={"image": rng.integers(0, 255, (n, 64, 64, 3), np.uint8), "state": states[:, -1]},
+                            real_env=object(), final_infos=[{}] * n)
+        truth = {"ee_pos": rng.random((n, 3)), "source_pos": rng.random((n, 3)), "target_pos": rng.random((n, 3)),
+                 "is_grasped": rng.random(n) > 0.5, "is_success": np.zeros(n, bool)}
+        return rng.random(n), bench.robot_view(rollouts), truth
+
+    decisions = {"put_carrot_on_plate": {kind: [decision() for _ in range(3)] for kind in ("rendered", "imagined")}}
+    bench.save_decisions(tmp_path / "decisions.npz", decisions)
+    loaded = bench.load_decisions(tmp_path / "decisions.npz")
+    for kind, rows in decisions["put_carrot_on_plate"].items():
+        for (oracle, view, truth), (oracle2, view2, truth2) in zip(rows, loaded["put_carrot_on_plate"][kind]):
+            assert view.real_env is None and view.final_infos is None  # what a reward may read, nothing else
+            np.testing.assert_array_equal(oracle, oracle2)
+            for a, b in ((view.states, view2.states), (view.actions, view2.actions),
+                         (view.final_obs["image"], view2.final_obs["image"]),
+                         (view.initial_obs["image"], view2.initial_obs["image"]), (truth["is_grasped"], truth2["is_grasped"])):
+                np.testing.assert_array_equal(a, b)
+            assert view2.final_obs["instruction"] == ["put carrot on plate"] * 5
+    capsys.readouterr()
+    results = bench.main(["--from-decisions", str(tmp_path / "decisions.npz"), "--scorers", "perceived"])
+    assert results[("rendered", "all", "perceived")]["decisions"] == 3
