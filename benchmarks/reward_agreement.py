@@ -4,6 +4,8 @@
     python benchmarks/reward_agreement.py --world-model outputs/runs/dynamics/dynamics.pt
     python benchmarks/reward_agreement.py --min-clear 5 --max-episodes 1 --no-world-model   # quick look
     python benchmarks/reward_agreement.py --from-saved outputs/agreement_val.npz    # a --save file's table again
+    python benchmarks/reward_agreement.py --save-decisions outputs/decisions_val.npz   # keep the decisions too
+    python benchmarks/reward_agreement.py --from-decisions outputs/decisions_val.npz --scorers learned:PATH
 
 Fresh decisions of the shipped policy on validation seeds (``--first-seed``, default
 90000; the rewards train on seeds < 90000). At every SITCOM decision the policy samples
@@ -31,6 +33,12 @@ runner-up by more than ``--clear-gap``) and the mean Spearman correlation over a
 every task has ``--min-clear`` clear decisions on both kinds of frames (at most
 ``--max-episodes``); each executes EnvSim's oracle-best plan. Cost: milliseconds per
 decision of each scorer, against the world model's imagination time of the same decisions.
+
+``--save-decisions`` keeps every decision as a reward sees it (start observation, actions, final
+frames, every step's proprio state) with its oracle scores and, for diagnostics only, the
+simulator's truth of each final state (end effector, source and target positions, grasp,
+success; for imagined plans, of their replay). ``--from-decisions`` scores such a file's
+decisions with ``--scorers``, so scorers compare on the same decisions without running episodes.
 """
 
 from __future__ import annotations
@@ -241,8 +249,9 @@ def main(argv=None):
     if args.from_decisions:
         scorers = build_scorers(args.scorers.split(","), args.ranker, args.frame_model)
         seconds = {name: [] for name in scorers}
+        decisions = load_decisions(args.from_decisions)
         records = {task: {kind: [(oracle, score_all(scorers, rollouts, seconds)) for oracle, rollouts, _ in rows]
-                          for kind, rows in kinds.items()} for task, kinds in load_decisions(args.from_decisions).items()}
+                          for kind, rows in kinds.items()} for task, kinds in decisions.items()}
         print(f"Scorers vs oracle, decisions of {args.from_decisions}, clear gap {args.clear_gap}\n")
         results = agreement_table(records, args.clear_gap)
         if args.save:

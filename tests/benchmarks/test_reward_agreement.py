@@ -65,7 +65,8 @@ def test_saved_decisions_are_scored_again_as_a_reward_sees_them(tmp_path, capsys
             np.testing.assert_array_equal(oracle, oracle2)
             for a, b in ((view.states, view2.states), (view.actions, view2.actions),
                          (view.final_obs["image"], view2.final_obs["image"]),
-                         (view.initial_obs["image"], view2.initial_obs["image"]), (truth["is_grasped"], truth2["is_grasped"])):
+                         (view.initial_obs["image"], view2.initial_obs["image"]),
+                         (truth["is_grasped"], truth2["is_grasped"])):
                 np.testing.assert_array_equal(a, b)
             assert view2.final_obs["instruction"] == ["put carrot on plate"] * 5
     capsys.readouterr()
