@@ -288,13 +288,39 @@ def track_source(p: Perception) -> SourceTrack:
     return SourceTrack(source=source, holding=holding, captured=captured)
 
 
-def perceived_terms(p: Perception, tracked: bool = False) -> dict[str, np.ndarray]:
-    """The task reward's terms, computed from a :class:`Perception`: name -> (n,).
+@dataclasses.dataclass
+class TaskState:
+    """What the task reward reads of each candidate's final state (n candidates)."""
+
+    ee: np.ndarray  # (n, 3) end effector
+    source: np.ndarray  # (n, 3) source object
+    target: np.ndarray  # (n, 3) target object
+    grasped: np.ndarray  # (n,) the fingers hold the source
+    held: np.ndarray  # (n,) and have held it for the task's consecutive-grasp length
+    on_target: np.ndarray  # (n,) the source rests on the target
+
+
+def task_terms(spec: TaskSpec, s: TaskState) -> dict[str, np.ndarray]:
+    """The task reward's terms (``envs/task.py``) of a :class:`TaskState`: name -> (n,)."""
+    delta = s.source - s.target
+    distance = np.linalg.norm(delta[:, :2] if spec.xy_target_distance else delta, axis=1)
+    return {"reach": np.where(s.grasped, 0.0, -2.0 * np.linalg.norm(s.ee - s.source, axis=1)),
+            "grasp": s.grasped * spec.grasp_bonus,
+            "place": np.where(s.grasped, -2.0 * distance, 0.0),
+            "consecutive_grasp": s.held * 1.0,
+            "on_target": s.on_target * spec.on_target_bonus}
+
+
+def perceived_state(p: Perception, tracked: bool = False) -> TaskState:
+    """The :class:`TaskState` a robot perceives.
 
     "Grasped": the plan's last gripper command is "close", the fingers did not close on
     nothing (opening > ``CLOSED_ON_NOTHING``) and the end effector is within
-    ``GRASP_RADIUS`` of the source (as seen at the start or at the end). "On target": not
-    grasped, and the source seen on the final frame lies over the target (xy) within the
+    ``GRASP_RADIUS`` of the source (as seen at the start or at the end); with ``tracked``,
+    :func:`track_source` decides instead, from every plan step. A grasped source sits
+    between the fingers (the end effector stands in for it); one not grasped rests where the
+    start frame (or the track) has it. "On target": not grasped, not closing, and the source
+    seen on the final frame (or at the end of the track) lies over the target (xy) within the
     target's smaller half extent.
     """
     ee, opening = p.state[:, :3], p.state[:, 6]
@@ -309,14 +335,14 @@ def perceived_terms(p: Perception, tracked: bool = False) -> dict[str, np.ndarra
         grasped = closing & (opening > CLOSED_ON_NOTHING) & (near_source < GRASP_RADIUS)
         source_end, resting = p.source, np.broadcast_to(p.source_0, (n, 3))
     held = grasped & np.all(p.gripper_commands[:, -HELD_STEPS:] < 0, axis=1)
-    delta = ee - target  # a grasped source sits between the fingers
-    distance = np.linalg.norm(delta[:, :2] if p.spec.xy_target_distance else delta, axis=1)
     on_target = ~grasped & ~closing & (np.linalg.norm((source_end - target)[:, :2], axis=1) < p.spec.half_extent)
-    return {"reach": np.where(grasped, 0.0, -2.0 * np.linalg.norm(ee - resting, axis=1)),
-            "grasp": grasped * p.spec.grasp_bonus,
-            "place": np.where(grasped, -2.0 * distance, 0.0),
-            "consecutive_grasp": held * 1.0,
-            "on_target": on_target * p.spec.on_target_bonus}
+    return TaskState(ee=ee, source=np.where(grasped[:, None], ee, resting), target=target, grasped=grasped,
+                     held=held, on_target=on_target)
+
+
+def perceived_terms(p: Perception, tracked: bool = False) -> dict[str, np.ndarray]:
+    """The task reward's terms on the perceived state (:func:`perceived_state`): name -> (n,)."""
+    return task_terms(p.spec, perceived_state(p, tracked))
 
 
 class PerceivedReward:

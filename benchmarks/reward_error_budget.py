@@ -1,0 +1,90 @@
+"""Where simulator-free scoring loses agreement with the oracle, quantity by quantity.
+
+    python benchmarks/reward_agreement.py --first-seed 62000 --save-decisions outputs/decisions_dev62000.npz
+    python benchmarks/reward_error_budget.py outputs/decisions_dev62000.npz
+
+Reads the decisions of a ``reward_agreement.py --save-decisions`` file (with the simulator's
+truth of every final state: for imagined plans, of their replay) and scores them with the task
+reward's formula (:func:`~sitcom_gym.planning.perceived.task_terms`) on the perceived state
+(:func:`~sitcom_gym.planning.perceived.perceived_state`), then with one perceived quantity
+replaced by the truth, and with every quantity true but one. The quantities: the end
+effector (the proprio state; on imagined frames the world model's prediction), the source
+and target positions, the grasp and the on-target flags. The consecutive-grasp flag stays
+perceived in every row (the files hold no grasp streak), so "all true" stays below 100%.
+Prints agreement on clear decisions and gap closed, per frame kind, for the start-frame
+perception and for the source tracked along the plan (``tracked``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import sys
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+QUANTITIES = ("ee", "source", "target", "grasped", "on_target")
+TRUTH_OF = {"ee": "ee_pos", "source": "source_pos", "target": "target_pos", "grasped": "is_grasped",
+            "on_target": "is_success"}
+
+
+def substituted(state, truth: dict, quantities) -> object:
+    """``state`` with the given quantities replaced by the simulator's truth."""
+    return dataclasses.replace(state, **{q: np.asarray(truth[TRUTH_OF[q]]) for q in quantities})
+
+
+def budget(decisions: dict, locator, kind: str, tracked: bool, clear_gap: float) -> dict[str, dict]:
+    """Row name -> agreement metrics of the formula over every decision of one frame kind."""
+    from sitcom_gym.planning.perceived import perceive, perceived_state, task_terms
+    from sitcom_gym.planning.reward_ranker import agreement_metrics
+
+    rows = {"perceived": ()}
+    rows.update({f"true {q}": (q,) for q in QUANTITIES})
+    rows.update({f"all true but {q}": tuple(x for x in QUANTITIES if x != q) for q in QUANTITIES})
+    rows["all true"] = QUANTITIES
+    oracle, scores = [], {name: [] for name in rows}
+    for task_rows in decisions.values():
+        for o, rollouts, truth in task_rows.get(kind, []):
+            p = perceive(rollouts, locator)
+            state = perceived_state(p, tracked)
+            oracle.append(o)
+            for name, quantities in rows.items():
+                terms = task_terms(p.spec, substituted(state, truth, quantities))
+                scores[name].append(np.sum(list(terms.values()), axis=0))
+    return {name: agreement_metrics(oracle, s, clear_gap) for name, s in scores.items()}
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("decisions", help="a reward_agreement.py --save-decisions file")
+    parser.add_argument("--locator", default="sft", help="VLA whose object head perceives the objects")
+    parser.add_argument("--clear-gap", type=float, default=0.05)
+    args = parser.parse_args(argv)
+
+    from reward_agreement import load_decisions
+
+    from sitcom_gym.planning.perceived import ObjectLocator
+
+    decisions = load_decisions(args.decisions)
+    locator = ObjectLocator.from_policy(args.locator)
+    kinds = sorted({kind for rows in decisions.values() for kind in rows}, reverse=True)  # rendered, imagined
+    results = {}
+    print(f"The task reward's formula on perceived vs true quantities, decisions of {args.decisions}, "
+          f"clear gap {args.clear_gap}\n")
+    print("| frames | perception | scored with | clear | same choice on clear | gap closed |")
+    print("|---|---|---|---:|---:|---:|")
+    for kind in kinds:
+        for tracked in (False, True):
+            perception = "tracked along the plan" if tracked else "start and final frame"
+            for name, m in budget(decisions, locator, kind, tracked, args.clear_gap).items():
+                results[(kind, tracked, name)] = m
+                print(f"| {kind} | {perception} | {name} | {m['clear']} | {m['clear_agreement']:.1%} "
+                      f"| {m['gap_closed']:.2f} |")
+    return results
+
+
+if __name__ == "__main__":
+    main()

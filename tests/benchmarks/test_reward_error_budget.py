@@ -1,0 +1,36 @@
+"""benchmarks/reward_error_budget.py: the formula on the true state agrees with an oracle of that formula."""
+
+import numpy as np
+
+from benchmark_loader import load_benchmark
+
+
+def test_all_true_quantities_recover_an_oracle_of_the_same_formula():
+    from sitcom_gym.envs import WidowXEnv
+    from sitcom_gym.planning.base import Rollouts
+    from sitcom_gym.planning.perceived import ObjectLocator, TaskState, task_spec, task_terms
+
+    bench = load_benchmark("reward_error_budget")
+    env = WidowXEnv("put_carrot_on_plate", image_size=64)
+    obs, info = env.reset(seed=90_321)
+    env.close()
+    spec, rng, n = task_spec(obs["instruction"]), np.random.default_rng(0), 5
+    rows = []
+    for _ in range(8):
+        truth = {"ee_pos": info["source_pos"] + rng.normal(0, 0.05, (n, 3)),
+                 "source_pos": info["source_pos"] + rng.normal(0, 0.02, (n, 3)),
+                 "target_pos": np.repeat(info["target_pos"][None], n, 0),
+                 "is_grasped": rng.random(n) < 0.4, "is_success": rng.random(n) < 0.2}
+        state = TaskState(ee=truth["ee_pos"], source=truth["source_pos"], target=truth["target_pos"],
+                          grasped=truth["is_grasped"], held=np.zeros(n, bool), on_target=truth["is_success"])
+        oracle = np.sum(list(task_terms(spec, state).values()), axis=0)  # gripper open: never "held"
+        states = np.repeat(obs["state"][None, None], n, 0).repeat(4, 1)
+        states[:, -1, :3] = truth["ee_pos"] + rng.normal(0, 0.02, (n, 3))  # the perceived end effector is off
+        rollouts = Rollouts(initial_obs=obs, actions=np.ones((n, 3, 7), np.float32), states=states,
+                            final_obs={"image": np.repeat(obs["image"][None], n, 0), "state": states[:, -1]})
+        rows.append((oracle, rollouts, truth))
+    results = bench.budget({"put_carrot_on_plate": {"rendered": rows}}, ObjectLocator.from_policy("sft"),
+                           "rendered", False, 0.05)
+    assert results["all true"]["clear"] == 8 and results["all true"]["clear_agreement"] == 1.0
+    assert results["all true"]["gap_closed"] == 1.0
+    assert results["perceived"]["gap_closed"] < 1.0  # the perceived end effector and grasps are not the truth
