@@ -22,6 +22,7 @@ actions, the final frames and proprio states, never the simulator):
   adds the ranker checkpoint at PATH as a scorer of its own, to compare two rankers on the
   same decisions;
 * ``perceived``: the task reward's formula on the SFT VLA's object estimates;
+  ``perceived-pooled`` reads a resting source from every frame of the decision;
 * ``frame``: the earlier frame + instruction CNN (``--frame-model``).
 
 Agreement = the scorer's pick is one of the oracle's best (ties count). Most decisions
@@ -73,6 +74,7 @@ def build_scorers(names, ranker, frame_model):
     from sitcom_gym.planning.rewards import LearnedReward
 
     make = {"learned": lambda: RankerReward(ranker), "perceived": PerceivedReward,
+            "perceived-pooled": lambda: PerceivedReward(pooled=True),
             "frame": lambda: LearnedReward(frame_model)}
     unknown = [n for n in names if n not in make and not n.startswith("learned:")]
     if unknown:

@@ -11,8 +11,9 @@ replaced by the truth, and with every quantity true but one. The quantities: the
 effector (the proprio state; on imagined frames the world model's prediction), the source
 and target positions, the grasp and the on-target flags. The consecutive-grasp flag stays
 perceived in every row (the files hold no grasp streak), so "all true" stays below 100%.
-Prints agreement on clear decisions and gap closed, per frame kind, for the start-frame
-perception and for the source tracked along the plan (``tracked``).
+Prints agreement on clear decisions and gap closed, per frame kind, for three perceptions of
+the source: the start-frame estimate at rest (the default), the source tracked along the plan
+(``tracked``) and a resting source pooled over the decision's frames (``pooled``).
 """
 
 from __future__ import annotations
@@ -36,8 +37,13 @@ def substituted(state, truth: dict, quantities) -> object:
     return dataclasses.replace(state, **{q: np.asarray(truth[TRUTH_OF[q]]) for q in quantities})
 
 
-def budget(decisions: dict, locator, kind: str, tracked: bool, clear_gap: float) -> dict[str, dict]:
-    """Row name -> agreement metrics of the formula over every decision of one frame kind."""
+PERCEPTIONS = {"start and final frame": {}, "tracked along the plan": {"tracked": True},
+               "pooled over the frames": {"pooled": True}}
+
+
+def budget(decisions: dict, locator, kind: str, perception: dict, clear_gap: float) -> dict[str, dict]:
+    """Row name -> agreement metrics of the formula over every decision of one frame kind
+    (``perception``: the keyword arguments of :func:`~sitcom_gym.planning.perceived.perceived_state`)."""
     from sitcom_gym.planning.perceived import perceive, perceived_state, task_terms
     from sitcom_gym.planning.reward_ranker import agreement_metrics
 
@@ -49,7 +55,7 @@ def budget(decisions: dict, locator, kind: str, tracked: bool, clear_gap: float)
     for task_rows in decisions.values():
         for o, rollouts, truth in task_rows.get(kind, []):
             p = perceive(rollouts, locator)
-            state = perceived_state(p, tracked)
+            state = perceived_state(p, **perception)
             oracle.append(o)
             for name, quantities in rows.items():
                 terms = task_terms(p.spec, substituted(state, truth, quantities))
@@ -77,10 +83,9 @@ def main(argv=None):
     print("| frames | perception | scored with | clear | same choice on clear | gap closed |")
     print("|---|---|---|---:|---:|---:|")
     for kind in kinds:
-        for tracked in (False, True):
-            perception = "tracked along the plan" if tracked else "start and final frame"
-            for name, m in budget(decisions, locator, kind, tracked, args.clear_gap).items():
-                results[(kind, tracked, name)] = m
+        for perception, options in PERCEPTIONS.items():
+            for name, m in budget(decisions, locator, kind, options, args.clear_gap).items():
+                results[(kind, perception, name)] = m
                 print(f"| {kind} | {perception} | {name} | {m['clear']} | {m['clear_agreement']:.1%} "
                       f"| {m['gap_closed']:.2f} |")
     return results

@@ -311,7 +311,24 @@ def task_terms(spec: TaskSpec, s: TaskState) -> dict[str, np.ndarray]:
             "on_target": s.on_target * spec.on_target_bonus}
 
 
-def perceived_state(p: Perception, tracked: bool = False) -> TaskState:
+POOL_RADIUS = 0.02  # final-frame source estimates this close to the start frame's are looks at a resting source (m)
+
+
+def pooled_resting_source(p: Perception, grasped: np.ndarray) -> np.ndarray:
+    """(n, 3) where each candidate's source rests, from every frame of the decision.
+
+    The start frame and the final frames of the candidates that did not grasp it all look at
+    the same resting source, each with the arm elsewhere: the mean of the start frame's
+    estimate and of those final-frame estimates within ``POOL_RADIUS`` of it is a steadier
+    estimate than one frame's. A candidate whose own final estimate lies farther from the start
+    one moved the source (a push): its own estimate stands.
+    """
+    at_rest = (np.linalg.norm(p.source - p.source_0, axis=1) < POOL_RADIUS) & ~grasped
+    pooled = np.concatenate([p.source_0[None], p.source[at_rest]]).mean(0)
+    return np.where(at_rest[:, None] | grasped[:, None], pooled, p.source)
+
+
+def perceived_state(p: Perception, tracked: bool = False, pooled: bool = False) -> TaskState:
     """The :class:`TaskState` a robot perceives.
 
     "Grasped": the plan's last gripper command is "close", the fingers did not close on
@@ -321,7 +338,8 @@ def perceived_state(p: Perception, tracked: bool = False) -> TaskState:
     between the fingers (the end effector stands in for it); one not grasped rests where the
     start frame (or the track) has it. "On target": not grasped, not closing, and the source
     seen on the final frame (or at the end of the track) lies over the target (xy) within the
-    target's smaller half extent.
+    target's smaller half extent. With ``pooled``, a source at rest is read from every frame
+    of the decision (:func:`pooled_resting_source`).
     """
     ee, opening = p.state[:, :3], p.state[:, 6]
     n = len(ee)
@@ -334,15 +352,17 @@ def perceived_state(p: Perception, tracked: bool = False) -> TaskState:
         near_source = np.minimum(np.linalg.norm(ee - p.source, axis=1), np.linalg.norm(ee - p.source_0, axis=1))
         grasped = closing & (opening > CLOSED_ON_NOTHING) & (near_source < GRASP_RADIUS)
         source_end, resting = p.source, np.broadcast_to(p.source_0, (n, 3))
+    if pooled:
+        resting = np.where(grasped[:, None], resting, pooled_resting_source(p, grasped))
     held = grasped & np.all(p.gripper_commands[:, -HELD_STEPS:] < 0, axis=1)
     on_target = ~grasped & ~closing & (np.linalg.norm((source_end - target)[:, :2], axis=1) < p.spec.half_extent)
     return TaskState(ee=ee, source=np.where(grasped[:, None], ee, resting), target=target, grasped=grasped,
                      held=held, on_target=on_target)
 
 
-def perceived_terms(p: Perception, tracked: bool = False) -> dict[str, np.ndarray]:
+def perceived_terms(p: Perception, tracked: bool = False, pooled: bool = False) -> dict[str, np.ndarray]:
     """The task reward's terms on the perceived state (:func:`perceived_state`): name -> (n,)."""
-    return task_terms(p.spec, perceived_state(p, tracked))
+    return task_terms(p.spec, perceived_state(p, tracked, pooled))
 
 
 class PerceivedReward:
@@ -354,14 +374,17 @@ class PerceivedReward:
     Args:
         locator: an :class:`ObjectLocator`, or the name / checkpoint path of a VLA with an
             object head (default: the shipped SFT VLA).
+        pooled: read a resting source from every frame of the decision, not the start frame
+            alone (:func:`pooled_resting_source`).
     """
 
-    def __init__(self, locator="sft"):
+    def __init__(self, locator="sft", pooled: bool = False):
         self.locator = locator if isinstance(locator, ObjectLocator) else ObjectLocator.from_policy(locator)
         self.image_size = self.locator.image_size
+        self.pooled = bool(pooled)
 
     def score(self, rollouts: Rollouts) -> np.ndarray:
-        terms = perceived_terms(perceive(rollouts, self.locator))
+        terms = perceived_terms(perceive(rollouts, self.locator), pooled=self.pooled)
         return np.sum(list(terms.values()), axis=0).astype(np.float64)
 
 
@@ -374,8 +397,9 @@ def perception_features(p: Perception, feature_set: str = "base") -> np.ndarray:
     ``"base"``: positions, distances, proprio state, gripper commands, sharpness and the
     perceived reward's terms; ``"keypoints"`` adds the object head's keypoints on the final
     frame and their motion since the start frame; ``"tracked"`` adds the source as
-    :func:`track_source` follows it along the plan's proprio states, the perceived reward's
-    terms on that track and the gripper's opening along the plan (it needs ``Rollouts.states``).
+    :func:`track_source` follows it along the plan's proprio states, the resting source pooled
+    over the decision's frames (:func:`pooled_resting_source`), the perceived reward's terms on
+    both and the gripper's opening along the plan (it needs ``Rollouts.states``).
     """
     _check_feature_set(feature_set)
     terms = perceived_terms(p)
@@ -424,13 +448,15 @@ def _tracked_columns(p: Perception, ee, tgt0, src0, dist) -> list:
     closing = p.gripper_commands < 0
     first_close = np.where(closing.any(1), closing.argmax(1), closing.shape[1])  # first "close" step (l: none)
     at_close = np.take_along_axis(path, np.minimum(first_close, closing.shape[1])[:, None, None], 1)[:, 0]
-    averaged = (p.source + src0) / 2  # two looks at a resting source: the start and the final frame
+    pooled_terms = perceived_terms(p, pooled=True)
+    resting = pooled_resting_source(p, perceived_state(p).grasped)
     return [track.source, ee - track.source, dist(ee, track.source), track.source - tgt0,
             dist(track.source, tgt0), dist(track.source, tgt0, True), track.holding, track.captured,
             np.stack([terms[k] for k in PERCEIVED_TERMS], 1), np.sum(list(terms.values()), 0)[:, None],
             opening.min(1), opening[:, -1] - opening[:, -2], np.linalg.norm(at_close - src0, axis=1),
             first_close / closing.shape[1], path[:, :, 2].min(1), path[:, :, 2].max(1) - path[:, 0, 2],
-            averaged, dist(ee, averaged), dist(averaged, tgt0, True)]
+            resting, dist(ee, resting), dist(resting, tgt0, True),
+            np.stack([pooled_terms[k] for k in PERCEIVED_TERMS], 1), np.sum(list(pooled_terms.values()), 0)[:, None]]
 
 
 def _check_feature_set(feature_set: str) -> None:
@@ -453,7 +479,8 @@ def feature_names(feature_set: str = "base", keypoints: int = 32) -> tuple[str, 
             + [f"tracked_{k}" for k in PERCEIVED_TERMS] + ["tracked_reward", "min_opening", "last_opening_change",
                                                            "d_source_0_at_first_close", "first_close_step",
                                                            "min_ee_z", "ee_rise"]
-            + [f"averaged_source_{a}" for a in "xyz"] + ["d_ee_averaged_source", "d_averaged_source_target_0_xy"])
+            + [f"pooled_source_{a}" for a in "xyz"] + ["d_ee_pooled_source", "d_pooled_source_target_0_xy"]
+            + [f"pooled_{k}" for k in PERCEIVED_TERMS] + ["pooled_reward"])
     base = tuple(
         [f"task_{spec.name}" for spec in sorted(task_specs().values(), key=lambda s: s.index)]
         + ["ee_x", "ee_y", "ee_z", "opening", "roll", "pitch", "yaw"]

@@ -30,7 +30,7 @@ def test_all_true_quantities_recover_an_oracle_of_the_same_formula():
                             final_obs={"image": np.repeat(obs["image"][None], n, 0), "state": states[:, -1]})
         rows.append((oracle, rollouts, truth))
     results = bench.budget({"put_carrot_on_plate": {"rendered": rows}}, ObjectLocator.from_policy("sft"),
-                           "rendered", False, 0.05)
+                           "rendered", {}, 0.05)
     assert results["all true"]["clear"] == 8 and results["all true"]["clear_agreement"] == 1.0
     assert results["all true"]["gap_closed"] == 1.0
     assert results["perceived"]["gap_closed"] < 1.0  # the perceived end effector and grasps are not the truth

@@ -181,3 +181,18 @@ def test_tracked_terms_need_the_state_trajectory(scene):
         perceived_terms(p, tracked=True)
     with pytest.raises(ValueError, match=r"Rollouts.states must be finite with shape \(2, 11, 7\)"):
         perceive(_rollouts(obs, np.repeat(obs["state"][None], 2, 0), states=np.zeros((2, 10, 7))), locator)
+
+
+def test_a_resting_source_is_pooled_over_the_frames_that_see_it_at_rest():
+    from sitcom_gym.planning.perceived import pooled_resting_source
+
+    p = _plan([0.3, -0.1, 0.02], np.zeros((3, 3)), [1, 1, 1], [1, 1, 1, 1])
+    looks = np.array([[0.31, -0.1, 0.02], [0.29, -0.11, 0.02], [0.3, 0.0, 0.02], [0.305, -0.095, 0.03]])
+    p = dataclasses.replace(p, source=looks, state=np.repeat(p.state, 4, 0))
+    grasped = np.array([False, False, False, True])
+    rest = pooled_resting_source(p, grasped)
+    pooled = np.mean([[0.3, -0.1, 0.02], looks[0], looks[1]], 0)  # the start frame and the two close looks
+    np.testing.assert_allclose(rest[[0, 1, 3]], np.repeat(pooled[None], 3, 0))
+    np.testing.assert_array_equal(rest[2], looks[2])  # 10 cm away: pushed, its own frame says where
+    # the grasped candidate's final look is within 2 cm too, but it is not a look at a resting source
+    assert not np.allclose(pooled, np.mean([[0.3, -0.1, 0.02], *looks[[0, 1, 3]]], 0))
