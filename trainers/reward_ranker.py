@@ -67,6 +67,8 @@ class RankerTrainConfig:
     pair_weight: float = 1.0
     pair_scale: float = dataclasses.field(default=0.05, metadata={"help": "reward gap that counts as a clear order"})
     regression_weight: float = dataclasses.field(default=0.1, metadata={"help": "weight of the Huber regression"})
+    residual: str = dataclasses.field(default="", metadata={
+        "help": "a feature the MLP corrects instead of scoring from scratch (e.g. pooled_reward); empty: none"})
     grasp_weight: float = dataclasses.field(default=0.0, metadata={
         "help": "weight of an auxiliary grasped-or-not loss (label: the oracle reward holds a grasp bonus)"})
     clear_gap: float = dataclasses.field(default=0.05, metadata={"help": "oracle spread of a clear decision"})
@@ -244,7 +246,7 @@ def main(argv=None) -> dict:
                                       feature_set=cfg.feature_set, instructions=instructions,
                                       image_size=locator.image_size, hidden=cfg.hidden, layers=cfg.layers,
                                       set_context=cfg.set_context, dropout=cfg.dropout,
-                                      grasp_head=cfg.grasp_weight > 0))
+                                      grasp_head=cfg.grasp_weight > 0, residual=cfg.residual))
     flat = feats.reshape(-1, feats.shape[-1])
     model.feature_mean.copy_(torch.from_numpy(flat.mean(0)))
     model.feature_std.copy_(torch.from_numpy(np.maximum(flat.std(0), 1e-3)))

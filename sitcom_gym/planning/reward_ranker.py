@@ -42,6 +42,11 @@ class RankerConfig:
     set_context: bool = True  # also read each feature minus its mean over the candidate set
     dropout: float = 0.0
     grasp_head: bool = False  # a second output, trained to tell grasped candidates (an auxiliary task)
+    residual: str = ""  # a feature (a perceived reward) the MLP corrects: its output starts at zero
+
+    def residual_index(self) -> int | None:
+        """The column of :attr:`residual` in :attr:`features`, or ``None``."""
+        return self.features.index(self.residual) if self.residual else None
 
     def validate(self) -> None:
         if not self.features or not self.instructions:
@@ -50,6 +55,8 @@ class RankerConfig:
             raise ValueError(f"RankerConfig.dropout must be in [0, 1), got {self.dropout}.")
         if self.hidden < 1 or self.layers < 1:
             raise ValueError(f"RankerConfig.hidden and layers must be >= 1, got {self.hidden}, {self.layers}.")
+        if self.residual and self.residual not in self.features:
+            raise ValueError(f"RankerConfig.residual {self.residual!r} is not one of the features.")
 
 
 class RewardRanker(nn.Module):
@@ -66,6 +73,9 @@ class RewardRanker(nn.Module):
             layers += [nn.Dropout(config.dropout)] if config.dropout else []
             size = config.hidden
         self.mlp = nn.Sequential(*layers, nn.Linear(size, 2 if config.grasp_head else 1))
+        if config.residual:  # the untrained ranker scores as the residual's feature does
+            nn.init.zeros_(self.mlp[-1].weight)
+            nn.init.zeros_(self.mlp[-1].bias)
         self.register_buffer("feature_mean", torch.zeros(len(config.features)))
         self.register_buffer("feature_std", torch.ones(len(config.features)))
         self.register_buffer("reward_mean", torch.zeros(()))
@@ -78,7 +88,12 @@ class RewardRanker(nn.Module):
         x = (features - self.feature_mean) / self.feature_std
         if self.config.set_context:
             x = torch.cat([x, x - x.mean(-2, keepdim=True)], -1)
-        return self.mlp(x)
+        out = self.mlp(x)
+        index = self.config.residual_index()
+        if index is not None:  # the MLP corrects a perceived reward (centred like the oracle's rewards)
+            base = features[..., index:index + 1] - self.reward_mean
+            out = torch.cat([out[..., :1] + base, out[..., 1:]], -1)
+        return out
 
     def checkpoint_state(self, locator_state: dict, **extra) -> dict:
         config = dataclasses.asdict(self.config)

@@ -1,6 +1,7 @@
 """Agreement figures of a candidate scorer against the oracle."""
 
 import numpy as np
+import pytest
 
 
 def test_agreement_metrics_count_decisive_decisions_apart_from_near_ties():
@@ -16,3 +17,17 @@ def test_agreement_metrics_count_decisive_decisions_apart_from_near_ties():
     assert (m["clear"], m["decisive"]) == (2, 1)
     assert m["clear_agreement"] == 0.5 and m["decisive_agreement"] == 1.0
     assert m["clear_near_best"] == 1.0  # the near-tie pick is within 0.05 of the best
+
+
+def test_a_residual_ranker_starts_as_the_feature_it_corrects():
+    import torch
+
+    from sitcom_gym.planning.reward_ranker import RankerConfig, RewardRanker
+
+    features = ("ee_x", "perceived_reward", "pooled_reward")
+    model = RewardRanker(RankerConfig(features=features, instructions=("put carrot on plate",), residual="pooled_reward"))
+    model.reward_mean.fill_(1.5)
+    x = torch.randn(4, 5, 3)
+    torch.testing.assert_close(model(x), x[..., 2])  # untrained: the perceived reward itself
+    with pytest.raises(ValueError, match="residual 'reward' is not one of the features"):
+        RewardRanker(RankerConfig(features=features, instructions=("put carrot on plate",), residual="reward"))
