@@ -25,7 +25,8 @@ def test_a_residual_ranker_starts_as_the_feature_it_corrects():
     from sitcom_gym.planning.reward_ranker import RankerConfig, RewardRanker
 
     features = ("ee_x", "perceived_reward", "pooled_reward")
-    model = RewardRanker(RankerConfig(features=features, instructions=("put carrot on plate",), residual="pooled_reward"))
+    config = RankerConfig(features=features, instructions=("put carrot on plate",), residual="pooled_reward")
+    model = RewardRanker(config)
     model.reward_mean.fill_(1.5)
     x = torch.randn(4, 5, 3)
     torch.testing.assert_close(model(x), x[..., 2])  # untrained: the perceived reward itself
