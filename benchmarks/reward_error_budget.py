@@ -13,7 +13,8 @@ and target positions, the grasp and the on-target flags. The consecutive-grasp f
 perceived in every row (the files hold no grasp streak), so "all true" stays below 100%.
 Prints agreement on clear decisions and gap closed, per frame kind, for three perceptions of
 the source: the start-frame estimate at rest (the default), the source tracked along the plan
-(``tracked``) and a resting source pooled over the decision's frames (``pooled``).
+(``tracked``) and a resting source pooled over the decision's frames (``pooled``); then how
+often each perception's grasp flag is right and how far its source position is from the truth.
 """
 
 from __future__ import annotations
@@ -39,6 +40,25 @@ def substituted(state, truth: dict, quantities) -> object:
 
 PERCEPTIONS = {"start and final frame": {}, "tracked along the plan": {"tracked": True},
                "pooled over the frames": {"pooled": True}}
+
+
+def perception_errors(decisions: dict, locator, kind: str, perception: dict) -> dict[str, float]:
+    """How the perceived state compares with the truth over every candidate of one frame kind:
+    ``grasp_accuracy`` (the grasp flag), ``source_error_cm`` (median distance of the formula's
+    source position) and ``source_error_at_rest_cm`` (the same over candidates that hold nothing)."""
+    from sitcom_gym.planning.perceived import perceive, perceived_state
+
+    same, error, at_rest = [], [], []
+    for task_rows in decisions.values():
+        for _, rollouts, truth in task_rows.get(kind, []):
+            state = perceived_state(perceive(rollouts, locator), **perception)
+            same.append(state.grasped == np.asarray(truth["is_grasped"], bool))
+            distance = np.linalg.norm(state.source - truth["source_pos"], axis=1) * 100
+            error.append(distance)
+            at_rest.append(distance[~np.asarray(truth["is_grasped"], bool)])
+    return {"grasp_accuracy": float(np.mean(np.concatenate(same))),
+            "source_error_cm": float(np.median(np.concatenate(error))),
+            "source_error_at_rest_cm": float(np.median(np.concatenate(at_rest)))}
 
 
 def budget(decisions: dict, locator, kind: str, perception: dict, clear_gap: float) -> dict[str, dict]:
@@ -88,6 +108,14 @@ def main(argv=None):
                 results[(kind, perception, name)] = m
                 print(f"| {kind} | {perception} | {name} | {m['clear']} | {m['clear_agreement']:.1%} "
                       f"| {m['gap_closed']:.2f} |")
+    print("\nThe perceived state against the truth, over every candidate\n")
+    print("| frames | perception | grasp flag right | source error, median cm | the same, holding nothing |")
+    print("|---|---|---:|---:|---:|")
+    for kind in kinds:
+        for perception, options in PERCEPTIONS.items():
+            e = results[(kind, perception, "errors")] = perception_errors(decisions, locator, kind, options)
+            print(f"| {kind} | {perception} | {e['grasp_accuracy']:.1%} | {e['source_error_cm']:.2f} "
+                  f"| {e['source_error_at_rest_cm']:.2f} |")
     return results
 
 
