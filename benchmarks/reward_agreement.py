@@ -112,9 +112,7 @@ def agreement_table(records: dict, clear_gap: float) -> dict:
 def save_records(path, records: dict) -> None:
     """Writes every decision's oracle and scorer scores to ``path`` (.npz, atomically): keys
     ``task/kind/oracle`` and ``task/kind/scorer``, one row per decision."""
-    import io
-
-    from sitcom_gym.atomic import atomic_write_bytes
+    from sitcom_gym.atomic import atomic_save_npz
 
     arrays = {}
     for task, kinds in records.items():
@@ -122,9 +120,7 @@ def save_records(path, records: dict) -> None:
             arrays[f"{task}/{kind}/oracle"] = np.array([o for o, _ in rows])
             for name in (rows[0][1] if rows else {}):
                 arrays[f"{task}/{kind}/{name}"] = np.array([s[name] for _, s in rows])
-    buffer = io.BytesIO()
-    np.savez_compressed(buffer, **arrays)
-    atomic_write_bytes(path, buffer.getvalue())
+    atomic_save_npz(path, arrays)
 
 
 def load_records(path) -> dict:
@@ -166,9 +162,7 @@ def save_decisions(path, decisions: dict) -> None:
     """Writes ``decisions[task][kind]`` = list of ``(oracle scores, robot_view rollouts, truth)`` to ``path``
     (.npz, atomically): keys ``task/kind/FIELD``, one row per decision, so scorers can be compared
     on the same decisions later (``--from-decisions``) without running episodes."""
-    import io
-
-    from sitcom_gym.atomic import atomic_write_bytes
+    from sitcom_gym.atomic import atomic_save_npz
 
     arrays = {}
     for task, kinds in decisions.items():
@@ -186,9 +180,7 @@ def save_decisions(path, decisions: dict) -> None:
             values.update({f"truth_{f}": [t[f] for _, _, t in rows] for f in TRUTH_FIELDS})
             for field, value in values.items():
                 arrays[f"{task}/{kind}/{field}"] = np.stack([np.asarray(v) for v in value])
-    buffer = io.BytesIO()
-    np.savez_compressed(buffer, **arrays)
-    atomic_write_bytes(path, buffer.getvalue())
+    atomic_save_npz(path, arrays)
 
 
 def load_decisions(path) -> dict:

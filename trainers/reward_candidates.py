@@ -21,7 +21,6 @@ run resumes by skipping the episodes already written. The parts are merged into 
 from __future__ import annotations
 
 import dataclasses
-import io
 import json
 import sys
 from pathlib import Path
@@ -30,7 +29,8 @@ from typing import ClassVar
 import numpy as np
 
 from sitcom_gym.catalog import TASK_MODULES, check_training_seeds
-from sitcom_gym.trainers.common import atomic_write_bytes, config_dict, parse_config, progress, seed_everything
+from sitcom_gym.atomic import atomic_save_npz
+from sitcom_gym.trainers.common import config_dict, parse_config, progress, seed_everything
 
 ALL_TASKS = TASK_MODULES
 # Keys of a candidate file: per decision (S, ...) and per candidate (S, n, ...).
@@ -75,12 +75,6 @@ class CandidateConfig:
         unknown = [t for t in self.tasks if t not in ALL_TASKS]
         if unknown or not self.tasks:
             raise ValueError(f"CandidateConfig.tasks must name some of {ALL_TASKS}, got {list(self.tasks)}.")
-
-
-def save_npz(path, arrays: dict) -> None:
-    buffer = io.BytesIO()
-    np.savez_compressed(buffer, **arrays)
-    atomic_write_bytes(path, buffer.getvalue())
 
 
 def collect_episode(cfg: CandidateConfig, env, policy, planner, wm_planner, task: str, seed: int) -> dict:
@@ -158,12 +152,12 @@ def main(argv=None) -> dict:
                     wm_planner = WorldModelPlanner(make_world_model_env(env, cfg.world_model),
                                                    reward=RecordingReward("oracle"))
                 episode = collect_episode(cfg, env, policy, planner, wm_planner, task, seed)
-                save_npz(path, dict(episode, config=np.array(recipe)))
+                atomic_save_npz(path, dict(episode, config=np.array(recipe)))
             bar.update(1)
         env.close()
     bar.close()
     merged = merge_parts(files)
-    save_npz(cfg.out, dict(merged, config=np.array(recipe)))
+    atomic_save_npz(cfg.out, dict(merged, config=np.array(recipe)))
     print(f"{len(merged['rewards'])} candidate sets of {cfg.num_candidates} -> {cfg.out}", file=sys.stderr)
     return {"sets": len(merged["rewards"])}
 
