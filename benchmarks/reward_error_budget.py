@@ -9,8 +9,9 @@ reward's formula (:func:`~sitcom_gym.planning.perceived.task_terms`) on the perc
 (:func:`~sitcom_gym.planning.perceived.perceived_state`), then with one perceived quantity
 replaced by the truth, and with every quantity true but one. The quantities: the end
 effector (the proprio state; on imagined frames the world model's prediction), the source
-and target positions, the grasp and the on-target flags. The consecutive-grasp flag stays
-perceived in every row (the files hold no grasp streak), so "all true" stays below 100%.
+and target positions, the grasp and the on-target flags. A true grasp flag also decides where
+the formula puts the source (in the fingers or at rest) and its consecutive-grasp flag (the
+last five commands closed, as perceived), so "all true" can stay below 100%.
 Prints agreement on clear decisions and gap closed, per frame kind, for three perceptions of
 the source: the start-frame estimate at rest (the default), the source tracked along the plan
 (``tracked``) and a resting source pooled over the decision's frames (``pooled``); then how
@@ -75,10 +76,12 @@ def budget(decisions: dict, locator, kind: str, perception: dict, clear_gap: flo
     for task_rows in decisions.values():
         for o, rollouts, truth in task_rows.get(kind, []):
             p = perceive(rollouts, locator)
-            state = perceived_state(p, **perception)
             oracle.append(o)
             for name, quantities in rows.items():
-                terms = task_terms(p.spec, substituted(state, truth, quantities))
+                # a true grasp flag also moves the source into the fingers and sets "held" and "on target"
+                grasped = np.asarray(truth["is_grasped"], bool) if "grasped" in quantities else None
+                state = perceived_state(p, grasped=grasped, **perception)
+                terms = task_terms(p.spec, substituted(state, truth, [q for q in quantities if q != "grasped"]))
                 scores[name].append(np.sum(list(terms.values()), axis=0))
     return {name: agreement_metrics(oracle, s, clear_gap) for name, s in scores.items()}
 

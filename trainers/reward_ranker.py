@@ -82,10 +82,13 @@ class RankerTrainConfig:
     def validate(self) -> None:
         if not self.data_files:
             raise ValueError("RankerTrainConfig.data_files needs at least one candidate-set file.")
-        from sitcom_gym.planning.perceived import FEATURE_SETS
+        from sitcom_gym.planning.perceived import FEATURE_SETS, feature_names
 
         if self.feature_set not in FEATURE_SETS:
             raise ValueError(f"RankerTrainConfig.feature_set must be one of {FEATURE_SETS}, got {self.feature_set!r}.")
+        if self.residual and self.residual not in feature_names(self.feature_set):
+            raise ValueError(f"RankerTrainConfig.residual {self.residual!r} is not a feature of the feature set "
+                             f"{self.feature_set!r}.")
         bad = [f for f in self.frames if f not in FRAME_SOURCES]
         if bad or not self.frames:
             raise ValueError(f"RankerTrainConfig.frames must be some of {FRAME_SOURCES}, got {list(self.frames)}.")

@@ -44,7 +44,8 @@ class Rollouts:
         frames: (n, l + 1, H, W, 3) uint8 frames of every rollout step, when recorded.
         states: (n, l + 1, state_dim) float32 proprio state of every rollout step (the start
             state first), when the observations carry a ``state``; imagined rollouts give the
-            world model's predicted states.
+            world model's predicted states. ``None`` when the observations have no ``state``
+            or the backend skipped them (``observe=False``).
         rewards: (n, l) the backend's per-step rewards (0 after a candidate terminated).
         terminated: (n,) whether each candidate's episode ended inside the rollout.
     """

@@ -203,8 +203,13 @@ def _sharpness(images: np.ndarray) -> np.ndarray:
     return (np.abs(np.diff(x, axis=1)).mean((1, 2, 3)) + np.abs(np.diff(x, axis=2)).mean((1, 2, 3)))
 
 
-def _state_trajectory(rollouts: Rollouts, final_states: np.ndarray) -> np.ndarray | None:
-    """The rollouts' (n, l + 1, 7) proprio states, or ``None`` when they were not recorded."""
+def _state_trajectory(rollouts: Rollouts, final_states: np.ndarray, state_0: np.ndarray) -> np.ndarray | None:
+    """The rollouts' (n, l + 1, 7) proprio states, or ``None`` when they were not recorded.
+
+    Raises:
+        ValueError: a trajectory of the wrong shape, not finite, or one that does not start at
+            the start state and end at the final states (it belongs to other rollouts).
+    """
     if rollouts.states is None:
         return None
     states = np.asarray(rollouts.states, np.float64)
@@ -212,6 +217,9 @@ def _state_trajectory(rollouts: Rollouts, final_states: np.ndarray) -> np.ndarra
     if states.shape != (n, horizon + 1, STATE_DIM) or not np.all(np.isfinite(states)):
         raise ValueError(f"Rollouts.states must be finite with shape {(n, horizon + 1, STATE_DIM)}, got "
                          f"{states.shape}.")
+    if not (np.allclose(states[:, -1], final_states, atol=1e-5) and np.allclose(states[:, 0], state_0, atol=1e-5)):
+        raise ValueError("Rollouts.states must start at the start state and end at the final states "
+                         "(final_obs['state']); these belong to other rollouts.")
     return states
 
 
@@ -231,77 +239,108 @@ def perceive(rollouts: Rollouts, locator: ObjectLocator, who: str = "The perceiv
                       target=located[1:, 3:], state_0=state_0, state=states,
                       gripper_commands=actions[:, :, 6], commanded_ee=state_0[:3] + actions[:, :, :3].sum(1),
                       sharpness=sharp[1:] / max(float(sharp[0]), 1e-6), keypoints_0=keypoints[0],
-                      keypoints=keypoints[1:], states=_state_trajectory(rollouts, states))
+                      keypoints=keypoints[1:], states=_state_trajectory(rollouts, states, state_0))
 
 
 @dataclasses.dataclass
 class SourceTrack:
-    """Where the source went along each plan, from the proprio states and gripper commands."""
+    """Where the source went along each of ``n`` plans (:func:`track_source`).
 
-    source: np.ndarray  # (n, 3) the source at the end of the plan
-    holding: np.ndarray  # (n,) the fingers hold it at the end
-    captured: np.ndarray  # (n,) they held it at some step of the plan
+    Attributes:
+        source: (n, 3) the source at the end of the plan.
+        holding: (n,) the fingers hold it at the end.
+        captured: (n,) they held it at some step of the plan.
+    """
+
+    source: np.ndarray
+    holding: np.ndarray
+    captured: np.ndarray
+
+
+def _closes_on_something(opening) -> np.ndarray:
+    """Whether fingers told to close stopped on something: closed on nothing they read ~0."""
+    return np.asarray(opening) > CLOSED_ON_NOTHING
 
 
 def track_source(p: Perception) -> SourceTrack:
     """Follows the source through each plan without reading the frames after the start one.
 
     The source rests at its start-frame estimate until a stretch of "close" commands begins
-    with the end effector within ``GRASP_RADIUS`` of it and ends (or the plan ends) with the
-    fingers stopped on something (opening > ``CLOSED_ON_NOTHING``). During such a stretch it
-    moves with the end effector, keeping its offset from the moment the fingers closed; when
-    the gripper opens again it stays where it was let go, at its start height. Imagined final
-    frames blur a carried object; the predicted proprio states do not.
+    with the end effector within ``GRASP_RADIUS`` of it (in the state before the stretch's
+    first action or after it) and ends, or the plan ends, with the fingers stopped on
+    something. During the stretch it moves with the end effector, at the offset it had from
+    the end effector when the stretch began; when the gripper opens again it stays where it
+    was let go, back at its start height. Imagined final frames blur a carried object; the
+    predicted proprio states do not.
+
+    Args:
+        p: a decision's perception with its state trajectory (``p.states``).
+
+    Returns:
+        The :class:`SourceTrack` of its ``n`` plans.
 
     Raises:
         ValueError: the perception has no state trajectory (``Rollouts.states``).
     """
     if p.states is None:
         raise ValueError("Tracking the source needs the proprio state of every plan step (Rollouts.states).")
-    ee, opening = p.states[:, :, :3], p.states[:, :, 6]
+    ee, opening = p.states[:, :, :3], p.states[:, :, 6]  # index t: the state before action t
     closing = p.gripper_commands < 0
     n, horizon = closing.shape
     source = np.repeat(p.source_0[None], n, 0).astype(np.float64)
     holding, captured = np.zeros(n, bool), np.zeros(n, bool)
-    offset = np.zeros((n, 3))
     for i in range(n):
         t = 0
         while t < horizon:
             if not closing[i, t]:
-                if holding[i]:  # let go: it stays where the fingers opened, on the table
-                    source[i] = np.append(ee[i, t, :2] + offset[i, :2], p.source_0[2])
-                    holding[i] = False
                 t += 1
                 continue
-            end = t
+            end = t  # the stretch of "close" actions t..end; the fingers' state after it is end + 1
             while end + 1 < horizon and closing[i, end + 1]:
                 end += 1
             near = np.linalg.norm(ee[i, t:t + 2] - source[i], axis=1).min() < GRASP_RADIUS
-            if (holding[i] or near) and opening[i, end + 1] > CLOSED_ON_NOTHING:
-                if not holding[i]:
-                    offset[i] = source[i] - ee[i, t]
-                holding[i] = captured[i] = True
-                source[i] = ee[i, end + 1] + offset[i]
-            else:
-                holding[i] = False
+            if near and _closes_on_something(opening[i, end + 1]):
+                offset = source[i] - ee[i, t]
+                captured[i] = True
+                source[i] = ee[i, end + 1] + offset
+                holding[i] = end + 1 == horizon
+                if not holding[i]:  # let go after the stretch: it stays there, on the table
+                    source[i, 2] = p.source_0[2]
             t = end + 1
     return SourceTrack(source=source, holding=holding, captured=captured)
 
 
 @dataclasses.dataclass
 class TaskState:
-    """What the task reward reads of each candidate's final state (n candidates)."""
+    """What the task reward reads of each of ``n`` candidates' final states.
 
-    ee: np.ndarray  # (n, 3) end effector
-    source: np.ndarray  # (n, 3) source object
-    target: np.ndarray  # (n, 3) target object
-    grasped: np.ndarray  # (n,) the fingers hold the source
-    held: np.ndarray  # (n,) and have held it for the task's consecutive-grasp length
-    on_target: np.ndarray  # (n,) the source rests on the target
+    Attributes:
+        ee: (n, 3) end effector.
+        source: (n, 3) source object.
+        target: (n, 3) target object.
+        grasped: (n,) the fingers hold the source.
+        held: (n,) and have held it for the task's consecutive-grasp length.
+        on_target: (n,) the source rests on the target.
+    """
+
+    ee: np.ndarray
+    source: np.ndarray
+    target: np.ndarray
+    grasped: np.ndarray
+    held: np.ndarray
+    on_target: np.ndarray
 
 
 def task_terms(spec: TaskSpec, s: TaskState) -> dict[str, np.ndarray]:
-    """The task reward's terms (``envs/task.py``) of a :class:`TaskState`: name -> (n,)."""
+    """The task reward's terms (``envs/task.py``) of a state.
+
+    Args:
+        spec: the task's reward constants.
+        s: the candidates' final states.
+
+    Returns:
+        Term name -> (n,) values, as the env's ``info["reward_terms"]`` names them.
+    """
     delta = s.source - s.target
     distance = np.linalg.norm(delta[:, :2] if spec.xy_target_distance else delta, axis=1)
     return {"reach": np.where(s.grasped, 0.0, -2.0 * np.linalg.norm(s.ee - s.source, axis=1)),
@@ -315,45 +354,69 @@ POOL_RADIUS = 0.02  # final-frame source estimates this close to the start frame
 
 
 def pooled_resting_source(p: Perception, grasped: np.ndarray) -> np.ndarray:
-    """(n, 3) where each candidate's source rests, from every frame of the decision.
+    """Where the source rests, from every frame of the decision that sees it at rest.
 
-    The start frame and the final frames of the candidates that did not grasp it all look at
-    the same resting source, each with the arm elsewhere: the mean of the start frame's
-    estimate and of those final-frame estimates within ``POOL_RADIUS`` of it is a steadier
-    estimate than one frame's. A candidate whose own final estimate lies farther from the start
-    one moved the source (a push): its own estimate stands.
+    The start frame and the final frames of the candidates that do not hold it (by ``grasped``)
+    look at the same resting source, each with the arm elsewhere: the mean of the start
+    frame's estimate and of those final-frame estimates within ``POOL_RADIUS`` of it is a
+    steadier estimate than one frame's.
+
+    Args:
+        p: a decision's perception.
+        grasped: (n,) which candidates hold the source at the end.
+
+    Returns:
+        (n, 3): the pooled estimate, except for a candidate that holds nothing and whose own
+        final estimate lies farther than ``POOL_RADIUS`` from the start one: it moved the
+        source (a push), so its own estimate. Candidates that hold the source get the pooled
+        estimate (where it rested).
     """
     at_rest = (np.linalg.norm(p.source - p.source_0, axis=1) < POOL_RADIUS) & ~grasped
     pooled = np.concatenate([p.source_0[None], p.source[at_rest]]).mean(0)
     return np.where(at_rest[:, None] | grasped[:, None], pooled, p.source)
 
 
-def perceived_state(p: Perception, tracked: bool = False, pooled: bool = False) -> TaskState:
+def perceived_state(p: Perception, tracked: bool = False, pooled: bool = False,
+                    grasped: np.ndarray | None = None) -> TaskState:
     """The :class:`TaskState` a robot perceives.
 
     "Grasped": the plan's last gripper command is "close", the fingers did not close on
     nothing (opening > ``CLOSED_ON_NOTHING``) and the end effector is within
-    ``GRASP_RADIUS`` of the source (as seen at the start or at the end); with ``tracked``,
-    :func:`track_source` decides instead, from every plan step. A grasped source sits
-    between the fingers (the end effector stands in for it); one not grasped rests where the
-    start frame (or the track) has it. "On target": not grasped, not closing, and the source
-    seen on the final frame (or at the end of the track) lies over the target (xy) within the
-    target's smaller half extent. With ``pooled``, a source at rest is read from every frame
-    of the decision (:func:`pooled_resting_source`).
+    ``GRASP_RADIUS`` of the source (as seen at the start or at the end). A grasped source
+    sits between the fingers (the end effector stands in for it); one not grasped rests
+    where the start frame has it. "Held": grasped, and the last ``HELD_STEPS`` commands
+    closed. "On target": not grasped, not closing, and the source seen on the final frame
+    lies over the target (xy) within the target's smaller half extent.
+
+    Args:
+        p: a decision's perception.
+        tracked: :func:`track_source` decides the grasp and where the source is, from every
+            plan step.
+        pooled: a source at rest is read from every frame of the decision
+            (:func:`pooled_resting_source`); a pushed one from its own final frame.
+        grasped: (n,) a grasp flag to use instead of the perceived one (the error budget's
+            "true grasp"); the source, "held" and "on target" then follow from it.
+
+    Raises:
+        ValueError: ``tracked`` and ``pooled`` together (the track already places a released
+            source), or no state trajectory with ``tracked``.
     """
+    if tracked and pooled:
+        raise ValueError("perceived_state: choose tracked or pooled, not both.")
     ee, opening = p.state[:, :3], p.state[:, 6]
     n = len(ee)
     closing = p.gripper_commands[:, -1] < 0
     target = np.broadcast_to(p.target_0, (n, 3))
     if tracked:
         track = track_source(p)
-        grasped, source_end, resting = track.holding, track.source, track.source
+        perceived_grasp, source_end, resting = track.holding, track.source, track.source
     else:
         near_source = np.minimum(np.linalg.norm(ee - p.source, axis=1), np.linalg.norm(ee - p.source_0, axis=1))
-        grasped = closing & (opening > CLOSED_ON_NOTHING) & (near_source < GRASP_RADIUS)
+        perceived_grasp = closing & _closes_on_something(opening) & (near_source < GRASP_RADIUS)
         source_end, resting = p.source, np.broadcast_to(p.source_0, (n, 3))
+    grasped = perceived_grasp if grasped is None else np.asarray(grasped, bool)
     if pooled:
-        resting = np.where(grasped[:, None], resting, pooled_resting_source(p, grasped))
+        resting = pooled_resting_source(p, grasped)
     held = grasped & np.all(p.gripper_commands[:, -HELD_STEPS:] < 0, axis=1)
     on_target = ~grasped & ~closing & (np.linalg.norm((source_end - target)[:, :2], axis=1) < p.spec.half_extent)
     return TaskState(ee=ee, source=np.where(grasped[:, None], ee, resting), target=target, grasped=grasped,
@@ -361,7 +424,15 @@ def perceived_state(p: Perception, tracked: bool = False, pooled: bool = False) 
 
 
 def perceived_terms(p: Perception, tracked: bool = False, pooled: bool = False) -> dict[str, np.ndarray]:
-    """The task reward's terms on the perceived state (:func:`perceived_state`): name -> (n,)."""
+    """The task reward's terms on the perceived state.
+
+    Args:
+        p: a decision's perception.
+        tracked, pooled: as in :func:`perceived_state`.
+
+    Returns:
+        Term name -> (n,) values (:func:`task_terms`).
+    """
     return task_terms(p.spec, perceived_state(p, tracked, pooled))
 
 
@@ -402,7 +473,7 @@ def perception_features(p: Perception, feature_set: str = "base") -> np.ndarray:
     both and the gripper's opening along the plan (it needs ``Rollouts.states``).
     """
     _check_feature_set(feature_set)
-    terms = perceived_terms(p)
+    state = perceived_state(p)
     n = len(p.state)
     ee, opening = p.state[:, :3], p.state[:, 6:7]
     tgt0 = np.broadcast_to(p.target_0, (n, 3))
@@ -427,36 +498,38 @@ def perception_features(p: Perception, feature_set: str = "base") -> np.ndarray:
         p.commanded_ee, p.commanded_ee - src0, p.commanded_ee - tgt0, dist(p.commanded_ee, src0),
         dist(p.commanded_ee, tgt0), dist(p.commanded_ee, tgt0, True), dist(p.commanded_ee, ee),
         last_commands, closed.mean(1, keepdims=True), trailing[:, None] / cmds.shape[1],
-        p.sharpness[:, None],
-        np.stack([terms[k] for k in PERCEIVED_TERMS], 1), np.sum(list(terms.values()), 0)[:, None],
+        p.sharpness[:, None], *_term_columns(task_terms(p.spec, state)),
     ]
     if feature_set == "keypoints":
         columns += [p.keypoints, p.keypoints - p.keypoints_0]
     if feature_set == "tracked":
-        columns += _tracked_columns(p, ee, tgt0, src0, dist)
+        columns += _tracked_columns(p, state.grasped, ee, tgt0, src0, dist)
     return np.concatenate([np.asarray(c, np.float64).reshape(n, -1) for c in columns], 1).astype(np.float32)
 
 
 PERCEIVED_TERMS = ("reach", "grasp", "place", "consecutive_grasp", "on_target")
 
 
-def _tracked_columns(p: Perception, ee, tgt0, src0, dist) -> list:
-    """The ``"tracked"`` feature set's extra columns (named in :func:`feature_names`)."""
+def _term_columns(terms: dict) -> list:
+    """The columns of a formula's terms: (n, 5) in ``PERCEIVED_TERMS`` order, then (n, 1) their sum."""
+    return [np.stack([terms[k] for k in PERCEIVED_TERMS], 1), np.sum(list(terms.values()), 0)[:, None]]
+
+
+def _tracked_columns(p: Perception, grasped, ee, tgt0, src0, dist) -> list:
+    """The ``"tracked"`` feature set's extra columns (named in :func:`feature_names`); ``grasped``:
+    the perceived grasp of :func:`perceived_state`."""
     track = track_source(p)
-    terms = perceived_terms(p, tracked=True)
     opening, path = p.states[:, :, 6], p.states[:, :, :3]
     closing = p.gripper_commands < 0
     first_close = np.where(closing.any(1), closing.argmax(1), closing.shape[1])  # first "close" step (l: none)
     at_close = np.take_along_axis(path, np.minimum(first_close, closing.shape[1])[:, None, None], 1)[:, 0]
-    pooled_terms = perceived_terms(p, pooled=True)
-    resting = pooled_resting_source(p, perceived_state(p).grasped)
+    resting = pooled_resting_source(p, grasped)
     return [track.source, ee - track.source, dist(ee, track.source), track.source - tgt0,
             dist(track.source, tgt0), dist(track.source, tgt0, True), track.holding, track.captured,
-            np.stack([terms[k] for k in PERCEIVED_TERMS], 1), np.sum(list(terms.values()), 0)[:, None],
+            *_term_columns(perceived_terms(p, tracked=True)),
             opening.min(1), opening[:, -1] - opening[:, -2], np.linalg.norm(at_close - src0, axis=1),
             first_close / closing.shape[1], path[:, :, 2].min(1), path[:, :, 2].max(1) - path[:, 0, 2],
-            resting, dist(ee, resting), dist(resting, tgt0, True),
-            np.stack([pooled_terms[k] for k in PERCEIVED_TERMS], 1), np.sum(list(pooled_terms.values()), 0)[:, None]]
+            resting, dist(ee, resting), dist(resting, tgt0, True), *_term_columns(perceived_terms(p, pooled=True))]
 
 
 def _check_feature_set(feature_set: str) -> None:

@@ -48,7 +48,9 @@ def roll_out(backend, real_env, obs, first_actions: np.ndarray, horizon: int,
     Returns:
         The :class:`Rollouts`; a candidate whose episode ended records
         ``backend.idle_actions`` for its remaining steps and earns no more reward
-        (``rewards`` is ``None`` when the backend gives none).
+        (``rewards`` is ``None`` when the backend gives none). ``states`` holds every step's
+        proprio state when the observations carry one (else ``None``); a finished candidate
+        repeats its last.
     """
     n, dim = first_actions.shape
     actions = np.zeros((n, horizon, dim), np.float32)

@@ -70,7 +70,18 @@ class OracleReward:
         return np.array([task_reward_of(info) for info in self.replay(rollouts)])
 
     def replay(self, rollouts: Rollouts) -> list[dict]:
-        """Each candidate's env ``info`` at the end of its replayed plan (the real env is restored)."""
+        """Replays each candidate's actions from the start snapshot; the real env is restored.
+
+        Args:
+            rollouts: with ``real_env`` (and ``start_state``, else the env's current state).
+
+        Returns:
+            Each candidate's env ``info`` after its last step (or the step its episode ended).
+
+        Raises:
+            ValueError: no real env in the rollouts.
+            TypeError: an env without simulator snapshots (``get_sim_state``/``set_sim_state``).
+        """
         from .envsim import require_sim_state, step_from_states
 
         env = rollouts.real_env

@@ -40,6 +40,7 @@ def test_saved_decisions_are_scored_again_as_a_reward_sees_them(tmp_path, capsys
     import numpy as np
 
     from sitcom_gym.planning.base import Rollouts
+    from sitcom_gym.planning.perceived import PerceivedReward
 
     bench = load_benchmark("reward_agreement")
     rng = np.random.default_rng(1)
@@ -49,6 +50,7 @@ def test_saved_decisions_are_scored_again_as_a_reward_sees_them(tmp_path, capsys
         obs = {"image": rng.integers(0, 255, (64, 64, 3), np.uint8), "state": rng.random(7).astype(np.float32),
                "instruction": "put carrot on plate"}
         states = rng.random((n, horizon + 1, 7)).astype(np.float32)
+        states[:, 0] = obs["state"]
         rollouts = Rollouts(initial_obs=obs, actions=rng.random((n, horizon, 7)).astype(np.float32), states=states,
                             final_obs={"image": rng.integers(0, 255, (n, 64, 64, 3), np.uint8), "state": states[:, -1]},
                             real_env=object(), final_infos=[{}] * n)
@@ -65,10 +67,15 @@ def test_saved_decisions_are_scored_again_as_a_reward_sees_them(tmp_path, capsys
             np.testing.assert_array_equal(oracle, oracle2)
             for a, b in ((view.states, view2.states), (view.actions, view2.actions),
                          (view.final_obs["image"], view2.final_obs["image"]),
+                         (view.final_obs["state"], view2.final_obs["state"]),
                          (view.initial_obs["image"], view2.initial_obs["image"]),
-                         (truth["is_grasped"], truth2["is_grasped"])):
+                         (view.initial_obs["state"], view2.initial_obs["state"]),
+                         *((truth[f], truth2[f]) for f in bench.TRUTH_FIELDS)):
                 np.testing.assert_array_equal(a, b)
             assert view2.final_obs["instruction"] == ["put carrot on plate"] * 5
     capsys.readouterr()
     results = bench.main(["--from-decisions", str(tmp_path / "decisions.npz"), "--scorers", "perceived"])
-    assert results[("rendered", "all", "perceived")]["decisions"] == 3
+    expected = bench.agreement_table({"put_carrot_on_plate": {kind: [
+        (oracle, {"perceived": PerceivedReward().score(view)}) for oracle, view, _ in rows]
+        for kind, rows in decisions["put_carrot_on_plate"].items()}}, 0.05)
+    assert results == expected  # the loaded decisions score as the originals do

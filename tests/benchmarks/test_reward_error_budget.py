@@ -5,7 +5,7 @@ import numpy as np
 from benchmark_loader import load_benchmark
 
 
-def test_all_true_quantities_recover_an_oracle_of_the_same_formula():
+def test_all_true_quantities_recover_an_oracle_of_the_same_formula(tmp_path):
     from sitcom_gym.envs import WidowXEnv
     from sitcom_gym.planning.base import Rollouts
     from sitcom_gym.planning.perceived import ObjectLocator, TaskState, task_spec, task_terms
@@ -34,3 +34,13 @@ def test_all_true_quantities_recover_an_oracle_of_the_same_formula():
     assert results["all true"]["clear"] == 8 and results["all true"]["clear_agreement"] == 1.0
     assert results["all true"]["gap_closed"] == 1.0
     assert results["perceived"]["gap_closed"] < 1.0  # the perceived end effector and grasps are not the truth
+
+    # the script, on a saved decisions file: every perception, and the perception-error table
+    agreement = load_benchmark("reward_agreement")
+    agreement.save_decisions(tmp_path / "decisions.npz", {"put_carrot_on_plate": {"rendered": rows}})
+    printed = bench.main([str(tmp_path / "decisions.npz")])
+    for perception in bench.PERCEPTIONS:
+        assert printed[("rendered", perception, "all true")]["clear_agreement"] == 1.0
+        errors = printed[("rendered", perception, "errors")]
+        assert 0 <= errors["grasp_accuracy"] < 1  # no grasp is closed on: the true grasps are missed
+        assert errors["source_error_cm"] > 0

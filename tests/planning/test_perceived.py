@@ -165,9 +165,25 @@ def test_track_source_carries_what_the_fingers_closed_on():
     far = track_source(_plan(source, down, close, [1, 1, 1, 0.6] + [0.55] * 7, start=(0.06, 0, 0.05)))
     assert not far.captured[0]  # closed 6 cm beside it
 
+    # closing 2 cm beside it: the source keeps that offset from the fingers while carried
+    beside = track_source(_plan(source, down, close, [1, 1, 1, 0.6] + [0.55] * 7, start=(0.02, 0, 0.05)))
+    np.testing.assert_allclose(beside.source[0], source + [0, 0.24, 0.18], atol=1e-9)
+
+    # only the state after the first "close" action is near it (the arm was still coming down)
+    late = [[0, 0, -0.025], [0, 0, -0.025], [0, 0, -0.03]] + [[0, 0, 0]] + [[0, 0.04, 0.03]] * 6
+    reached = track_source(_plan(source, late, [1, 1, -1] + [-1] * 7, [1, 1, 1, 1, 0.6] + [0.55] * 6,
+                                 start=(0.0, 0.0, 0.10)))  # 5 cm above it when the close begins, 2 cm after
+    assert reached.holding[0]
+
     released = track_source(_plan(source, down, close[:8] + [1, 1], [1, 1, 1, 0.6] + [0.55] * 5 + [1, 1]))
     assert released.captured[0] and not released.holding[0]
     np.testing.assert_allclose(released.source[0], [0.3, -0.1 + 0.16, 0.02], atol=1e-9)  # let go, on the table
+
+    # let go, then closed again ~10 cm above and beside where it was dropped: not a grasp of it
+    opening = [1, 1, 1, 0.6] + [0.55] * 3 + [1] + [0.55] * 3
+    regrasp = track_source(_plan(source, down, close[:6] + [1, -1, -1, -1], opening))
+    assert regrasp.captured[0] and not regrasp.holding[0]
+    np.testing.assert_allclose(regrasp.source[0], [0.3, -0.1 + 0.08, 0.02], atol=1e-9)
 
 
 def test_tracked_terms_need_the_state_trajectory(scene):
@@ -194,5 +210,27 @@ def test_a_resting_source_is_pooled_over_the_frames_that_see_it_at_rest():
     pooled = np.mean([[0.3, -0.1, 0.02], looks[0], looks[1]], 0)  # the start frame and the two close looks
     np.testing.assert_allclose(rest[[0, 1, 3]], np.repeat(pooled[None], 3, 0))
     np.testing.assert_array_equal(rest[2], looks[2])  # 10 cm away: pushed, its own frame says where
-    # the grasped candidate's final look is within 2 cm too, but it is not a look at a resting source
-    assert not np.allclose(pooled, np.mean([[0.3, -0.1, 0.02], *looks[[0, 1, 3]]], 0))
+    # (the grasped candidate's look, within 2 cm too, is not a look at a resting source: not pooled)
+
+
+def test_perceived_state_options(scene):
+    from sitcom_gym.planning.perceived import ObjectLocator, perceive, perceived_state, task_terms
+
+    _, obs, info = scene
+    states = np.repeat(obs["state"][None, None], 3, 0).repeat(11, 1)
+    states[:, 1:, :3] = info["source_pos"]
+    states[:, 1:, 6] = 0.8  # fingers stopped on something
+    p = perceive(_rollouts(obs, states[:, -1], gripper=-1.0, states=states), ObjectLocator.from_policy("sft"))
+    assert perceived_state(p).grasped.all() and perceived_state(p, tracked=True).grasped.all()
+    told = perceived_state(p, grasped=np.array([True, False, False]))  # a grasp flag from elsewhere
+    assert told.grasped.tolist() == [True, False, False] and told.held.tolist() == [True, False, False]
+    np.testing.assert_array_equal(told.source[0], told.ee[0])  # grasped: the source is in the fingers
+    np.testing.assert_array_equal(told.source[1], p.source_0)  # not: it rests where the start frame saw it
+    terms = task_terms(p.spec, told)
+    assert terms["grasp"][0] == p.spec.grasp_bonus and terms["grasp"][1] == 0 and terms["reach"][1] < 0
+    with pytest.raises(ValueError, match="tracked or pooled, not both"):
+        perceived_state(p, tracked=True, pooled=True)
+    other = states.copy()
+    other[:, -1, 0] += 0.1  # a trajectory that does not end at the final states
+    with pytest.raises(ValueError, match="belong to other rollouts"):
+        perceive(_rollouts(obs, states[:, -1], states=other), ObjectLocator.from_policy("sft"))

@@ -124,6 +124,8 @@ def test_ranker_rejects_bad_inputs(candidates, tmp_path):
         make_config(RankerTrainConfig, {"max_seed": 95_000})
     with pytest.raises(ValueError, match="frames"):
         make_config(RankerTrainConfig, {"frames": ["depth"]})
+    with pytest.raises(ValueError, match="residual 'pooled_reward' is not a feature of the feature set 'base'"):
+        make_config(RankerTrainConfig, {"residual": "pooled_reward"})
 
     reward = RankerReward(tmp_path / "r.pt")
     rollouts = decision_rollouts(dict(np.load(candidates)), 0, "rendered")
@@ -202,9 +204,11 @@ def test_ranker_on_tracked_features_reads_the_state_trajectories(candidates, tmp
     from sitcom_gym.planning.reward_ranker import RankerReward
     from sitcom_gym.trainers.reward_ranker import decision_rollouts
 
-    _train(candidates, tmp_path / "run", 2, ["--feature-set", "tracked", "--export-path", str(tmp_path / "t.pt")])
+    _train(candidates, tmp_path / "run", 2, ["--feature-set", "tracked", "--residual", "pooled_reward",
+                                             "--export-path", str(tmp_path / "t.pt")])
     reward = RankerReward(tmp_path / "t.pt")
     assert reward.model.config.features == feature_names("tracked")
+    assert reward.model.config.residual == "pooled_reward"  # the residual ranker, as trained and loaded
     data = dict(np.load(candidates))
     rollouts = decision_rollouts(data, 0, "imagined")
     np.testing.assert_array_equal(rollouts.states, data["wm_state_trajectories"][0])
