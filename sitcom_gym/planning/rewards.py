@@ -11,7 +11,8 @@
   estimates of the VLA's object head on the start and final frames, the proprio state, the
   instruction and the plan's gripper commands. No simulator at plan time, as on a real robot.
 - ``reward="perceived"`` (:class:`~.perceived.PerceivedReward`): the task reward's formula on
-  those perceived positions, untrained.
+  those perceived positions, untrained; ``reward="perceived-pooled"`` reads a resting source
+  from every frame of the decision (:func:`~.perceived.pooled_resting_source`).
 - :class:`LearnedReward` (``reward="learned-frame"``): the earlier frame + instruction CNN
   (``trainers/reward_model.py``). It scores a frame alone, so CEM/MPPI use it per step.
 - :class:`EnvReward`: the env's own reward summed (optionally discounted) over each rollout,
@@ -175,14 +176,15 @@ def _ranker_reward():
     return RankerReward()
 
 
-def _perceived_reward():
+def _perceived_reward(pooled: bool = False):
     from .perceived import PerceivedReward
 
-    return PerceivedReward()
+    return PerceivedReward(pooled=pooled)
 
 
 REWARDS = {"task": TaskReward, "oracle": OracleReward, "learned": _ranker_reward, "perceived": _perceived_reward,
-           "learned-frame": LearnedReward, "env": EnvReward}
+           "perceived-pooled": lambda: _perceived_reward(pooled=True), "learned-frame": LearnedReward,
+           "env": EnvReward}
 
 
 def make_reward(reward) -> Reward:

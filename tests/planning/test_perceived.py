@@ -83,12 +83,13 @@ def test_simulator_free_rewards_reject_what_they_cannot_read(scene):
         reward.score(dataclasses.replace(rollouts, final_obs={"image": rollouts.final_obs["image"]}))
 
 
-@pytest.mark.parametrize("name", ["learned", "perceived"])
+@pytest.mark.parametrize("name", ["learned", "perceived", "perceived-pooled"])
 def test_envsim_with_a_simulator_free_reward_leaves_the_real_env_untouched(name, carrot_env, policy):
     from sitcom_gym.planning.envsim import EnvSimPlanner
     from sitcom_gym.planning.rewards import make_reward
 
     reward = make_reward(name)
+    assert getattr(reward, "pooled", False) == (name == "perceived-pooled")
     seen = []
 
     class Spy:  # what the planner hands the reward, and the reward's scores
