@@ -69,12 +69,11 @@ def robot_view(rollouts):
 
 
 def build_scorers(names, ranker, frame_model):
-    from sitcom_gym.planning.perceived import PerceivedReward
     from sitcom_gym.planning.reward_ranker import RankerReward
-    from sitcom_gym.planning.rewards import LearnedReward
+    from sitcom_gym.planning.rewards import LearnedReward, make_reward
 
-    make = {"learned": lambda: RankerReward(ranker), "perceived": PerceivedReward,
-            "perceived-pooled": lambda: PerceivedReward(pooled=True),
+    make = {"learned": lambda: RankerReward(ranker), "perceived": lambda: make_reward("perceived"),
+            "perceived-pooled": lambda: make_reward("perceived-pooled"),
             "frame": lambda: LearnedReward(frame_model)}
     unknown = [n for n in names if n not in make and not n.startswith("learned:")]
     if unknown:
@@ -151,6 +150,19 @@ def score_all(scorers: dict, rollouts, seconds: dict) -> dict:
 
 DECISION_FIELDS = ("initial_image", "initial_state", "actions", "final_images", "final_states", "states")
 TRUTH_FIELDS = ("ee_pos", "source_pos", "target_pos", "is_grasped", "is_success")
+
+
+def replaying_oracle():
+    """The oracle reward of imagined plans, keeping its last rollouts and replayed infos (``last``,
+    ``last_infos``): the truth of each imagined plan without a second replay."""
+    from sitcom_gym.planning.rewards import OracleReward, task_reward_of
+
+    class ReplayingOracle(OracleReward):
+        def score(self, rollouts):
+            self.last, self.last_infos = rollouts, self.replay(rollouts)
+            return np.array([task_reward_of(info) for info in self.last_infos])
+
+    return ReplayingOracle()
 
 
 def truth_of(infos: list[dict]) -> dict:
@@ -262,7 +274,7 @@ def main(argv=None):
     from sitcom_gym.planning.base import replicate_observation
     from sitcom_gym.planning.envsim import EnvSimPlanner
     from sitcom_gym.planning.imagined import WorldModelPlanner, make_world_model_env
-    from sitcom_gym.planning.rewards import OracleReward, RecordingReward
+    from sitcom_gym.planning.rewards import RecordingReward
     from sitcom_gym.policies.adapters import load_policy
 
     torch.set_num_threads(args.threads)
@@ -279,7 +291,7 @@ def main(argv=None):
     for task, rows in records.items():
         env = WidowXEnv(task, image_size=64)
         wm_planner = None if args.no_world_model else WorldModelPlanner(
-            make_world_model_env(env, args.world_model), reward=RecordingReward("oracle"))
+            make_world_model_env(env, args.world_model), reward=replaying_oracle())
         episode = 0
         while episode < args.max_episodes and min(
                 sum(o.max() - o.min() > args.clear_gap for o, _ in rows[k]) for k in kinds) < args.min_clear:
@@ -300,7 +312,7 @@ def main(argv=None):
                 if decisions_out is not None:  # with the simulator's truth of every final state
                     truths = {"rendered": envsim.reward.last.final_infos}
                     if wm_planner is not None:
-                        truths["imagined"] = OracleReward().replay(wm_planner.reward.last)
+                        truths["imagined"] = wm_planner.reward.last_infos
                     for kind, (oracle, rollouts) in views.items():
                         decisions_out[task][kind].append((np.asarray(oracle, np.float64), rollouts,
                                                           truth_of(truths[kind])))

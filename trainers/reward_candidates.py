@@ -10,9 +10,8 @@ simulator (the oracle), so a reward can be trained on the imagined frames it wil
 
 Every decision stores the real observation it starts from, and per candidate its action
 sequence, final frame, the proprio state of every plan step and the task reward, rendered
-and imagined. The
-episode then executes the oracle-best rendered candidate (a random one with probability
-``explore``, so the data also covers states a weaker scorer leads to).
+and imagined. The episode then executes the oracle-best rendered candidate (a random one
+with probability ``explore``, so the data also covers states a weaker scorer leads to).
 
 Each episode is written to its own file under ``<out>.parts/`` as soon as it ends; a killed
 run resumes by skipping the episodes already written. The parts are merged into ``out``.

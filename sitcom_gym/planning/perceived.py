@@ -522,7 +522,7 @@ def _tracked_columns(p: Perception, grasped, ee, tgt0, src0, dist) -> list:
     opening, path = p.states[:, :, 6], p.states[:, :, :3]
     closing = p.gripper_commands < 0
     first_close = np.where(closing.any(1), closing.argmax(1), closing.shape[1])  # first "close" step (l: none)
-    at_close = np.take_along_axis(path, np.minimum(first_close, closing.shape[1])[:, None, None], 1)[:, 0]
+    at_close = np.take_along_axis(path, first_close[:, None, None], 1)[:, 0]  # the state before it (or the last)
     resting = pooled_resting_source(p, grasped)
     return [track.source, ee - track.source, dist(ee, track.source), track.source - tgt0,
             dist(track.source, tgt0), dist(track.source, tgt0, True), track.holding, track.captured,
