@@ -204,6 +204,10 @@ def load_decisions(path) -> dict:
         for key in [k for k in data.files if k.endswith("/oracle")]:
             task, kind = key.split("/")[:2]
             fields = DECISION_FIELDS + ("oracle", "instruction") + tuple(f"truth_{f}" for f in TRUTH_FIELDS)
+            missing = [f for f in fields if f"{task}/{kind}/{f}" not in data.files]
+            if missing:
+                raise ValueError(f"{path} is not a --save-decisions file of this code: {task}/{kind} lacks "
+                                 f"{missing}.")
             get = {f: data[f"{task}/{kind}/{f}"] for f in fields}
             rows = []
             for i in range(len(get["oracle"])):
