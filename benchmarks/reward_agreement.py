@@ -18,9 +18,10 @@ Fresh decisions of the shipped policy on validation seeds (``--first-seed``, def
 Every scorer sees only what a reward gets on a robot (the start observation, the plan's
 actions, the final frames and proprio states, never the simulator):
 
-* ``learned``: the shipped ranker (``reward="learned"``, ``--ranker``); ``learned:PATH``
-  adds the ranker checkpoint at PATH as a scorer of its own, to compare two rankers on the
-  same decisions;
+* ``learned``: the shipped ranker (``reward="learned"``, ``--ranker``): the task reward's
+  formula with its grasp head's flag; ``learned-mlp``: the same ranker's own score;
+  ``learned:PATH`` and ``learned-mlp:PATH`` add the ranker checkpoint at PATH as a scorer of
+  its own, to compare two rankers on the same decisions;
 * ``perceived``: the task reward's formula on the SFT VLA's object estimates;
   ``perceived-pooled`` reads a resting source from every frame of the decision;
 * ``frame``: the earlier frame + instruction CNN (``--frame-model``).
@@ -72,14 +73,19 @@ def build_scorers(names, ranker, frame_model):
     from sitcom_gym.planning.reward_ranker import RankerReward
     from sitcom_gym.planning.rewards import LearnedReward, make_reward
 
-    make = {"learned": lambda: RankerReward(ranker), "perceived": lambda: make_reward("perceived"),
+    make = {"learned": lambda: RankerReward(ranker), "learned-mlp": lambda: RankerReward(ranker, scoring="mlp"),
+            "perceived": lambda: make_reward("perceived"),
             "perceived-pooled": lambda: make_reward("perceived-pooled"),
             "frame": lambda: LearnedReward(frame_model)}
-    unknown = [n for n in names if n not in make and not n.startswith("learned:")]
+    def ranker_at(name):  # learned:PATH or learned-mlp:PATH
+        kind, path = name.split(":", 1)
+        return RankerReward(path, scoring="mlp" if kind == "learned-mlp" else "formula")
+
+    unknown = [n for n in names if n not in make and n.split(":", 1)[0] not in ("learned", "learned-mlp")]
     if unknown:
-        raise SystemExit(f"Unknown scorer(s) {unknown}; choose from {sorted(make)} or learned:PATH.")
-    return {name: RankerReward(name.split(":", 1)[1]) if name.startswith("learned:") else make[name]()
-            for name in names}
+        raise SystemExit(f"Unknown scorer(s) {unknown}; choose from {sorted(make)}, learned:PATH or "
+                         f"learned-mlp:PATH.")
+    return {name: ranker_at(name) if ":" in name else make[name]() for name in names}
 
 
 def agreement_table(records: dict, clear_gap: float) -> dict:

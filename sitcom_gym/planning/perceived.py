@@ -31,9 +31,9 @@ from sitcom_gym.catalog import STATE_DIM
 from .base import Rollouts
 
 # Gripper opening (proprio state, 1 = open) above which closed fingers hold something: closed
-# on nothing they read ~0.0. Closed on the thick objects the fingers stop at 0.3-1.0, so the
-# opening alone cannot tell a grasp from an open gripper; the plan's gripper command can.
-CLOSED_ON_NOTHING = 0.15
+# on nothing they read 0.0-0.09, on the thin spoon 0.14-0.16, on the thick objects 0.3-1.0, so
+# the opening alone cannot tell a grasp from an open gripper; the plan's gripper command can.
+CLOSED_ON_NOTHING = 0.10
 GRASP_RADIUS = 0.04  # end effector within this of the estimated source (m) to count as a grasp
 HELD_STEPS = 5  # the env's consecutive-grasp length (envs.base.CONSECUTIVE_GRASP_STEPS)
 MAX_ACTION = np.array([0.05] * 3 + [0.25] * 3 + [1.0])  # the env clips actions to these bounds
@@ -262,6 +262,13 @@ def _closes_on_something(opening) -> np.ndarray:
     return np.asarray(opening) > CLOSED_ON_NOTHING
 
 
+def trailing_closed(gripper_commands) -> np.ndarray:
+    """(n,) how many of each plan's last gripper commands are "close" in a row."""
+    closed = np.asarray(gripper_commands) < 0
+    opened_last = closed.shape[1] - 1 - np.argmax(~closed[:, ::-1], axis=1)
+    return np.where(closed.all(1), closed.shape[1], closed.shape[1] - 1 - opened_last)
+
+
 def track_source(p: Perception) -> SourceTrack:
     """Follows the source through each plan without reading the frames after the start one.
 
@@ -382,7 +389,9 @@ def perceived_state(p: Perception, tracked: bool = False, pooled: bool = False,
 
     "Grasped": the plan's last gripper command is "close", the fingers did not close on
     nothing (opening > ``CLOSED_ON_NOTHING``) and the end effector is within
-    ``GRASP_RADIUS`` of the source (as seen at the start or at the end). A grasped source
+    ``GRASP_RADIUS`` of the source as seen at the start or at the end, or (with a state
+    trajectory) was within it of the start-frame source when the final stretch of "close"
+    commands began: a carried source is often hidden by the fingers on the final frame. A grasped source
     sits between the fingers (the end effector stands in for it); one not grasped rests
     where the start frame has it. "Held": grasped, and the last ``HELD_STEPS`` commands
     closed. "On target": not grasped, not closing, and the source seen on the final frame
@@ -412,6 +421,10 @@ def perceived_state(p: Perception, tracked: bool = False, pooled: bool = False,
         perceived_grasp, source_end, resting = track.holding, track.source, track.source
     else:
         near_source = np.minimum(np.linalg.norm(ee - p.source, axis=1), np.linalg.norm(ee - p.source_0, axis=1))
+        if p.states is not None:
+            stretch_start = p.gripper_commands.shape[1] - trailing_closed(p.gripper_commands)
+            ee_closing = p.states[np.arange(n), stretch_start, :3]
+            near_source = np.minimum(near_source, np.linalg.norm(ee_closing - p.source_0, axis=1))
         perceived_grasp = closing & _closes_on_something(opening) & (near_source < GRASP_RADIUS)
         source_end, resting = p.source, np.broadcast_to(p.source_0, (n, 3))
     grasped = perceived_grasp if grasped is None else np.asarray(grasped, bool)
@@ -488,7 +501,7 @@ def perception_features(p: Perception, feature_set: str = "base") -> np.ndarray:
     cmds = p.gripper_commands
     last_commands = np.concatenate([np.repeat(cmds[:, :1], max(0, 3 - cmds.shape[1]), 1), cmds], 1)[:, -3:]
     closed = cmds < 0
-    trailing = np.array([len(row) - (np.flatnonzero(~row)[-1] + 1) if (~row).any() else len(row) for row in closed])
+    trailing = trailing_closed(cmds)
     columns = [
         onehot, ee, opening, p.state[:, 3:6], ee - p.state_0[:3], np.broadcast_to(p.state_0[[2, 6]], (n, 2)),
         p.source, p.target, src0, tgt0,

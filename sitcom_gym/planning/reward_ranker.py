@@ -3,9 +3,12 @@
 Per candidate it reads :func:`~sitcom_gym.planning.perceived.perception_features` (the
 object head's source and target estimates on the start and final frames, the final
 proprio state, the plan's gripper commands, the frame's sharpness and the perceived task
-reward's terms) and outputs one score, in the units of the task reward. A small MLP,
-trained (``python -m sitcom_gym.trainers.reward_ranker``) on planning candidate sets of the
-shipped policy, rendered and imagined, to order each set like the simulator's task reward.
+reward's terms) and outputs one score, in the units of the task reward, and the logit that the
+candidate holds the source. A small MLP, trained (``python -m sitcom_gym.trainers.reward_ranker``)
+on planning candidate sets of the shipped policy, rendered and imagined, to order each set like
+the simulator's task reward. ``reward="learned"`` scores with the task reward's formula on the
+perceived state and the grasp head's flag (:class:`RankerReward`, ``scoring="formula"``);
+``reward="learned-mlp"`` with the MLP's score.
 
 The checkpoint is self-contained: it holds the object head's weights it was trained with,
 the feature names, the frame size and the instructions it knows.
@@ -132,6 +135,9 @@ def load_reward_ranker(path: str | Path):
     return model.eval(), locator, state
 
 
+RANKER_SCORINGS = ("formula", "mlp")
+
+
 class RankerReward:
     """``reward="learned"``: scores candidates with a trained :class:`RewardRanker`.
 
@@ -141,27 +147,51 @@ class RankerReward:
 
     Args:
         checkpoint: a ``reward_ranker`` checkpoint (default: the shipped one).
+        scoring: ``"formula"``: the task reward's formula on the perceived state (the resting
+            source pooled over the decision's frames, :func:`~.perceived.pooled_resting_source`),
+            with the ranker's grasp head telling which candidates hold the source; ``"mlp"``:
+            the ranker's own score (``reward="learned-mlp"``).
+
+    Raises:
+        ValueError: an unknown ``scoring``, or ``"formula"`` with a ranker that has no grasp head.
     """
 
-    def __init__(self, checkpoint: str | Path | None = None):
+    def __init__(self, checkpoint: str | Path | None = None, scoring: str = "formula"):
+        if scoring not in RANKER_SCORINGS:
+            raise ValueError(f"RankerReward scoring must be one of {RANKER_SCORINGS}, got {scoring!r}.")
         self.checkpoint = Path(checkpoint) if checkpoint is not None else DEFAULT_RANKER
         self.model, self.locator, _ = load_reward_ranker(self.checkpoint)
+        if scoring == "formula" and not self.model.config.grasp_head:
+            raise ValueError(f"The ranker {self.checkpoint} has no grasp head (RankerConfig.grasp_head) for "
+                             f"scoring='formula'; use scoring='mlp'.")
+        self.scoring = scoring
         self.image_size = self.model.config.image_size
 
-    def features(self, rollouts: Rollouts) -> np.ndarray:
+    def perceive(self, rollouts: Rollouts):
+        """The decision's :class:`~.perceived.Perception` and its (n, F) feature rows."""
         from .perceived import perceive, perception_features
 
         instruction = rollouts.initial_obs.get("instruction") if isinstance(rollouts.initial_obs, dict) else None
         if instruction not in self.model.config.instructions:
             raise ValueError(f"The learned reward ({self.checkpoint.name}) was trained on the instructions "
                              f"{list(self.model.config.instructions)}, not {instruction!r}.")
-        return perception_features(perceive(rollouts, self.locator, who="The learned reward"),
-                                   self.model.config.feature_set)
+        p = perceive(rollouts, self.locator, who="The learned reward")
+        return p, perception_features(p, self.model.config.feature_set)
+
+    def features(self, rollouts: Rollouts) -> np.ndarray:
+        """(n, F) the ranker's input rows of a decision's candidates."""
+        return self.perceive(rollouts)[1]
 
     @torch.no_grad()
     def score(self, rollouts: Rollouts) -> np.ndarray:
-        feats = torch.from_numpy(self.features(rollouts))[None]
-        return self.model(feats)[0].double().numpy()
+        p, features = self.perceive(rollouts)
+        out = self.model.outputs(torch.from_numpy(features)[None])[0].double()
+        if self.scoring == "mlp":
+            return (out[:, 0] + self.model.reward_mean.double()).numpy()
+        from .perceived import perceived_state, task_terms
+
+        terms = task_terms(p.spec, perceived_state(p, pooled=True, grasped=(out[:, 1] > 0).numpy()))
+        return np.sum(list(terms.values()), axis=0).astype(np.float64)
 
 
 # ---------------------------------------------------------------------- how a scorer ranks candidate sets

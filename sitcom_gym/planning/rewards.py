@@ -10,6 +10,8 @@
   candidate sets (``trainers/reward_ranker.py``) that reads what a robot has: the object
   estimates of the VLA's object head on the start and final frames, the proprio state, the
   instruction and the plan's gripper commands. No simulator at plan time, as on a real robot.
+  Its grasp head decides which candidates hold the source, and the task reward's formula scores
+  the perceived state; ``reward="learned-mlp"`` takes the ranker's own score instead.
 - ``reward="perceived"`` (:class:`~.perceived.PerceivedReward`): the task reward's formula on
   those perceived positions, untrained; ``reward="perceived-pooled"`` reads a resting source
   from every frame of the decision (:func:`~.perceived.pooled_resting_source`).
@@ -170,10 +172,10 @@ class RecordingReward:
         return self.reward.score(rollouts)
 
 
-def _ranker_reward():
+def _ranker_reward(scoring: str = "formula"):
     from .reward_ranker import RankerReward
 
-    return RankerReward()
+    return RankerReward(scoring=scoring)
 
 
 def _perceived_reward(pooled: bool = False):
@@ -182,7 +184,8 @@ def _perceived_reward(pooled: bool = False):
     return PerceivedReward(pooled=pooled)
 
 
-REWARDS = {"task": TaskReward, "oracle": OracleReward, "learned": _ranker_reward, "perceived": _perceived_reward,
+REWARDS = {"task": TaskReward, "oracle": OracleReward, "learned": _ranker_reward,
+           "learned-mlp": lambda: _ranker_reward(scoring="mlp"), "perceived": _perceived_reward,
            "perceived-pooled": lambda: _perceived_reward(pooled=True), "learned-frame": LearnedReward,
            "env": EnvReward}
 

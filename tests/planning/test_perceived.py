@@ -83,7 +83,7 @@ def test_simulator_free_rewards_reject_what_they_cannot_read(scene):
         reward.score(dataclasses.replace(rollouts, final_obs={"image": rollouts.final_obs["image"]}))
 
 
-@pytest.mark.parametrize("name", ["learned", "perceived", "perceived-pooled"])
+@pytest.mark.parametrize("name", ["learned", "learned-mlp", "perceived", "perceived-pooled"])
 def test_envsim_with_a_simulator_free_reward_leaves_the_real_env_untouched(name, carrot_env, policy):
     from sitcom_gym.planning.envsim import EnvSimPlanner
     from sitcom_gym.planning.rewards import make_reward
@@ -115,6 +115,7 @@ def test_shipped_learned_reward_knows_the_four_tasks():
     from sitcom_gym.planning.rewards import make_reward
 
     reward = make_reward("learned")
+    assert reward.scoring == "formula" and make_reward("learned-mlp").scoring == "mlp"
     assert set(reward.model.config.instructions) == set(task_specs())
     _, _, state = load_reward_ranker(reward.checkpoint)
     assert state["data"]["seeds"][1] < 90_000 and state["steps"] > 0 and state["train_seconds"] > 0
@@ -235,3 +236,22 @@ def test_perceived_state_options(scene):
     other[:, -1, 0] += 0.1  # a trajectory that does not end at the final states
     with pytest.raises(ValueError, match="belong to other rollouts"):
         perceive(_rollouts(obs, states[:, -1], states=other), ObjectLocator.from_policy("sft"))
+
+
+def test_the_grasp_rule_knows_the_thin_spoon_and_where_the_close_began():
+    from sitcom_gym.planning.perceived import perceived_state, trailing_closed
+
+    source = np.array([0.3, -0.1, 0.02])
+    carry = [[0, 0, 0]] * 4 + [[0, 0.04, 0.03]] * 6  # at the source, close, carry it 24 cm in y
+    close = [1, 1, -1, -1, -1, -1, -1, -1, -1, -1]
+    assert trailing_closed(np.array([close, [1] * 10, [-1] * 10, [-1] * 9 + [1]])).tolist() == [8, 0, 10, 0]
+    spoon = _plan(source, carry, close, [1, 1, 1, 0.4] + [0.13] * 7, start=(0, 0, 0))  # closed on ~0.15 of spoon
+    assert perceived_state(spoon).grasped[0]
+    nothing = _plan(source, carry, close, [1, 1, 1, 0.4] + [0.02] * 7, start=(0, 0, 0))
+    assert not perceived_state(nothing).grasped[0]
+    # the final frame does not see the carried source (its estimate reads 0, 0, 0) and the fingers
+    # ended 30 cm from where it rested: only the state where the close began puts them at it
+    assert np.linalg.norm(spoon.state[0, :3] - source) > 0.2
+    assert not perceived_state(dataclasses.replace(spoon, states=None)).grasped[0]
+    beside = _plan(source, carry, close, [1, 1, 1, 0.4] + [0.5] * 7, start=(0.06, 0, 0))
+    assert not perceived_state(beside).grasped[0]  # closed 6 cm beside it

@@ -75,7 +75,8 @@ def test_ranker_trains_resumes_bit_identical_and_scores(candidates, tmp_path, mo
     from sitcom_gym.trainers.common import load_checkpoint
     from sitcom_gym.trainers.reward_ranker import decision_rollouts
 
-    metrics = _train(candidates, tmp_path / "a", 4, ["--export-path", str(tmp_path / "a.pt")])
+    grasp = ["--grasp-weight", "1"]
+    metrics = _train(candidates, tmp_path / "a", 4, ["--export-path", str(tmp_path / "a.pt"), *grasp])
     assert 0 <= metrics["val_rendered_clear_agreement"] <= 1 or np.isnan(metrics["val_rendered_clear_agreement"])
     save = reward_ranker.save_checkpoint
 
@@ -86,9 +87,9 @@ def test_ranker_trains_resumes_bit_identical_and_scores(candidates, tmp_path, mo
 
     monkeypatch.setattr(reward_ranker, "save_checkpoint", save_then_die)
     with pytest.raises(KeyboardInterrupt):
-        _train(candidates, tmp_path / "b", 4)
+        _train(candidates, tmp_path / "b", 4, grasp)
     monkeypatch.setattr(reward_ranker, "save_checkpoint", save)
-    _train(candidates, tmp_path / "b", 4, ["--export-path", str(tmp_path / "b.pt")])
+    _train(candidates, tmp_path / "b", 4, ["--export-path", str(tmp_path / "b.pt"), *grasp])
     assert "at step 2" in capsys.readouterr().err
     a, b = load_checkpoint(tmp_path / "a.pt"), load_checkpoint(tmp_path / "b.pt")
     assert a["model"].keys() == b["model"].keys()
@@ -99,13 +100,30 @@ def test_ranker_trains_resumes_bit_identical_and_scores(candidates, tmp_path, mo
     assert run["data"]["files"][0]["used"] == 8 and len(run["data"]["files"][0]["sha256"]) == 64
     assert a["steps"] == 4 and a["data"]["train_decisions"] == 4 and a["data"]["val_decisions"] == 4
 
-    reward = RankerReward(tmp_path / "a.pt")
+    reward = RankerReward(tmp_path / "a.pt", scoring="mlp")
     rollouts = decision_rollouts(dict(np.load(candidates)), 0, "imagined")
     scores = reward.score(rollouts)
     assert scores.shape == (3,) and np.all(np.isfinite(scores))
+    p = perceive(rollouts, reward.locator)
     with torch.no_grad():
-        expected = reward.model(torch.from_numpy(perception_features(perceive(rollouts, reward.locator)))[None])[0]
+        out = reward.model.outputs(torch.from_numpy(perception_features(p))[None])[0]
+        expected = reward.model(torch.from_numpy(perception_features(p))[None])[0]
     np.testing.assert_allclose(scores, expected.numpy(), rtol=1e-6)
+
+    # scoring="formula" (reward="learned"): the task reward's formula on the perceived state, with
+    # the grasp head telling which candidates hold the source
+    from sitcom_gym.planning.perceived import perceived_state, task_terms
+
+    def formula_of(grasped):
+        return np.sum(list(task_terms(p.spec, perceived_state(p, pooled=True, grasped=grasped)).values()), 0)
+
+    formula = RankerReward(tmp_path / "a.pt")
+    np.testing.assert_allclose(formula.score(rollouts), formula_of((out[:, 1] > 0).numpy()), rtol=1e-9)
+    with torch.no_grad():  # a head sure that every candidate holds the source
+        formula.model.mlp[-1].weight[1].zero_()
+        formula.model.mlp[-1].bias[1] = 50.0
+    np.testing.assert_allclose(formula.score(rollouts), formula_of(np.ones(3, bool)), rtol=1e-9)
+    assert not np.allclose(formula_of(np.ones(3, bool)), formula_of(np.zeros(3, bool)))
 
 
 def test_ranker_rejects_bad_inputs(candidates, tmp_path):
@@ -127,7 +145,11 @@ def test_ranker_rejects_bad_inputs(candidates, tmp_path):
     with pytest.raises(ValueError, match="residual 'pooled_reward' is not a feature of the feature set 'base'"):
         make_config(RankerTrainConfig, {"residual": "pooled_reward"})
 
-    reward = RankerReward(tmp_path / "r.pt")
+    with pytest.raises(ValueError, match="has no grasp head"):
+        RankerReward(tmp_path / "r.pt")  # trained without --grasp-weight: only its own score
+    with pytest.raises(ValueError, match="scoring must be one of"):
+        RankerReward(tmp_path / "r.pt", scoring="mean")
+    reward = RankerReward(tmp_path / "r.pt", scoring="mlp")
     rollouts = decision_rollouts(dict(np.load(candidates)), 0, "rendered")
     other = dataclasses.replace(rollouts, initial_obs=dict(rollouts.initial_obs, instruction="put the cup on the mug"))
     with pytest.raises(ValueError, match="not 'put the cup on the mug'"):
@@ -206,7 +228,7 @@ def test_ranker_on_tracked_features_reads_the_state_trajectories(candidates, tmp
 
     _train(candidates, tmp_path / "run", 2, ["--feature-set", "tracked", "--residual", "pooled_reward",
                                              "--export-path", str(tmp_path / "t.pt")])
-    reward = RankerReward(tmp_path / "t.pt")
+    reward = RankerReward(tmp_path / "t.pt", scoring="mlp")
     assert reward.model.config.features == feature_names("tracked")
     assert reward.model.config.residual == "pooled_reward"  # the residual ranker, as trained and loaded
     data = dict(np.load(candidates))
