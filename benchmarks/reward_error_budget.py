@@ -12,10 +12,11 @@ effector (the proprio state; on imagined frames the world model's prediction), t
 and target positions, the grasp and the on-target flags. A true grasp flag also decides where
 the formula puts the source (in the fingers or at rest) and its consecutive-grasp flag (the
 last five commands closed, as perceived), so "all true" can stay below 100%.
-Prints agreement on clear decisions and gap closed, per frame kind, for three perceptions of
-the source: the start-frame estimate at rest (the default), the source tracked along the plan
-(``tracked``) and a resting source pooled over the decision's frames (``pooled``); then how
-often each perception's grasp flag is right and how far its source position is from the truth.
+Prints agreement on clear decisions and gap closed, per frame kind, for four perceptions: the
+source's start-frame estimate at rest (the default), the source tracked along the plan
+(``tracked``), a resting source pooled over the decision's frames (``pooled``), and the pooled
+source with the grasp told by the ranker's grasp head (``reward="learned"``, ``--ranker``); then
+how often each perception's grasp flag is right and how far its source position is from the truth.
 """
 
 from __future__ import annotations
@@ -40,19 +41,38 @@ def substituted(state, truth: dict, quantities) -> object:
 
 
 PERCEPTIONS = {"start and final frame": {}, "tracked along the plan": {"tracked": True},
-               "pooled over the frames": {"pooled": True}}
+               "pooled over the frames": {"pooled": True},
+               "pooled, the ranker's grasp head": {"pooled": True, "grasp_head": True}}
 
 
-def perception_errors(decisions: dict, locator, kind: str, perception: dict) -> dict[str, float]:
+def perceived_task_state(rollouts, locator, perception: dict, ranker=None, grasped=None):
+    """A decision's :class:`~sitcom_gym.planning.perceived.Perception` and perceived state:
+    ``perception`` holds :func:`~sitcom_gym.planning.perceived.perceived_state`'s options, and
+    ``grasp_head`` (the ranker's grasp head tells the grasp, as ``reward="learned"`` does);
+    ``grasped`` overrides the grasp flag (the truth)."""
+    from sitcom_gym.planning.perceived import perceive, perceived_state
+
+    options = dict(perception)
+    if options.pop("grasp_head", False):
+        p, features = ranker.perceive(rollouts)
+        if grasped is None:
+            import torch
+
+            with torch.no_grad():
+                grasped = (ranker.model.outputs(torch.from_numpy(features)[None])[0][:, 1] > 0).numpy()
+    else:
+        p = perceive(rollouts, locator)
+    return p, perceived_state(p, grasped=grasped, **options)
+
+
+def perception_errors(decisions: dict, locator, kind: str, perception: dict, ranker=None) -> dict[str, float]:
     """How the perceived state compares with the truth over every candidate of one frame kind:
     ``grasp_accuracy`` (the grasp flag), ``source_error_cm`` (median distance of the formula's
     source position) and ``source_error_at_rest_cm`` (the same over candidates that hold nothing)."""
-    from sitcom_gym.planning.perceived import perceive, perceived_state
-
     same, error, at_rest = [], [], []
     for task_rows in decisions.values():
         for _, rollouts, truth in task_rows.get(kind, []):
-            state = perceived_state(perceive(rollouts, locator), **perception)
+            state = perceived_task_state(rollouts, locator, perception, ranker)[1]
             same.append(state.grasped == np.asarray(truth["is_grasped"], bool))
             distance = np.linalg.norm(state.source - truth["source_pos"], axis=1) * 100
             error.append(distance)
@@ -62,10 +82,10 @@ def perception_errors(decisions: dict, locator, kind: str, perception: dict) -> 
             "source_error_at_rest_cm": float(np.median(np.concatenate(at_rest)))}
 
 
-def budget(decisions: dict, locator, kind: str, perception: dict, clear_gap: float) -> dict[str, dict]:
+def budget(decisions: dict, locator, kind: str, perception: dict, clear_gap: float, ranker=None) -> dict[str, dict]:
     """Row name -> agreement metrics of the formula over every decision of one frame kind
-    (``perception``: the keyword arguments of :func:`~sitcom_gym.planning.perceived.perceived_state`)."""
-    from sitcom_gym.planning.perceived import perceive, perceived_state, task_terms
+    (``perception``: as in :func:`perceived_task_state`, ``ranker`` its grasp head)."""
+    from sitcom_gym.planning.perceived import task_terms
     from sitcom_gym.planning.reward_ranker import agreement_metrics
 
     rows = {"perceived": ()}
@@ -75,12 +95,11 @@ def budget(decisions: dict, locator, kind: str, perception: dict, clear_gap: flo
     oracle, scores = [], {name: [] for name in rows}
     for task_rows in decisions.values():
         for o, rollouts, truth in task_rows.get(kind, []):
-            p = perceive(rollouts, locator)
             oracle.append(o)
             for name, quantities in rows.items():
                 # a true grasp flag also moves the source into the fingers and sets "held" and "on target"
                 grasped = np.asarray(truth["is_grasped"], bool) if "grasped" in quantities else None
-                state = perceived_state(p, grasped=grasped, **perception)
+                p, state = perceived_task_state(rollouts, locator, perception, ranker, grasped)
                 terms = task_terms(p.spec, substituted(state, truth, [q for q in quantities if q != "grasped"]))
                 scores[name].append(np.sum(list(terms.values()), axis=0))
     return {name: agreement_metrics(oracle, s, clear_gap) for name, s in scores.items()}
@@ -90,15 +109,19 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("decisions", help="a reward_agreement.py --save-decisions file")
     parser.add_argument("--locator", default="sft", help="VLA whose object head perceives the objects")
+    parser.add_argument("--ranker", default=None, help="ranker checkpoint whose grasp head is a perception "
+                                                        "(default: the shipped one, reward=\"learned\")")
     parser.add_argument("--clear-gap", type=float, default=0.05)
     args = parser.parse_args(argv)
 
     from reward_agreement import load_decisions
 
     from sitcom_gym.planning.perceived import ObjectLocator
+    from sitcom_gym.planning.reward_ranker import RankerReward
 
     decisions = load_decisions(args.decisions)
     locator = ObjectLocator.from_policy(args.locator)
+    ranker = RankerReward(args.ranker)
     kinds = sorted({kind for rows in decisions.values() for kind in rows}, reverse=True)  # rendered, imagined
     results = {}
     print(f"The task reward's formula on perceived vs true quantities, decisions of {args.decisions}, "
@@ -107,7 +130,7 @@ def main(argv=None):
     print("|---|---|---|---:|---:|---:|")
     for kind in kinds:
         for perception, options in PERCEPTIONS.items():
-            for name, m in budget(decisions, locator, kind, options, args.clear_gap).items():
+            for name, m in budget(decisions, locator, kind, options, args.clear_gap, ranker).items():
                 results[(kind, perception, name)] = m
                 print(f"| {kind} | {perception} | {name} | {m['clear']} | {m['clear_agreement']:.1%} "
                       f"| {m['gap_closed']:.2f} |")
@@ -116,7 +139,7 @@ def main(argv=None):
     print("|---|---|---:|---:|---:|")
     for kind in kinds:
         for perception, options in PERCEPTIONS.items():
-            e = results[(kind, perception, "errors")] = perception_errors(decisions, locator, kind, options)
+            e = results[(kind, perception, "errors")] = perception_errors(decisions, locator, kind, options, ranker)
             print(f"| {kind} | {perception} | {e['grasp_accuracy']:.1%} | {e['source_error_cm']:.2f} "
                   f"| {e['source_error_at_rest_cm']:.2f} |")
     return results
