@@ -154,6 +154,14 @@ def score_all(scorers: dict, rollouts, seconds: dict) -> dict:
     return scores
 
 
+def print_costs(seconds: dict) -> None:
+    """Each scorer's time per decision: the median and the 90th percentile, in ms."""
+    print("\n| scorer | ms per decision (median) | ms (90th percentile) |")
+    print("|---|---|---|")
+    for name, ts in seconds.items():
+        print(f"| {name} | {1000 * np.median(ts):.1f} | {1000 * np.percentile(ts, 90):.1f} |")
+
+
 DECISION_FIELDS = ("initial_image", "initial_state", "actions", "final_images", "final_states", "states")
 TRUTH_FIELDS = ("ee_pos", "source_pos", "target_pos", "is_grasped", "is_success")
 
@@ -270,6 +278,7 @@ def main(argv=None):
                           for kind, rows in kinds.items()} for task, kinds in decisions.items()}
         print(f"Scorers vs oracle, decisions of {args.from_decisions}, clear gap {args.clear_gap}\n")
         results = agreement_table(records, args.clear_gap)
+        print_costs(seconds)
         if args.save:
             save_records(args.save, records)
         return results
@@ -341,10 +350,7 @@ def main(argv=None):
           f"seeds from {args.first_seed}, world model {args.world_model!r}, clear gap {args.clear_gap}, "
           f"commit {commit}, {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.1f}\n")
     results = agreement_table(records, args.clear_gap)
-    print("\n| scorer | ms per decision (median) | ms (90th percentile) |")
-    print("|---|---|---|")
-    for name, ts in seconds.items():
-        print(f"| {name} | {1000 * np.median(ts):.1f} | {1000 * np.percentile(ts, 90):.1f} |")
+    print_costs(seconds)
     if imagine_seconds:
         print(f"| (world-model imagination of the same decisions) | {1000 * np.median(imagine_seconds):.0f} "
               f"| {1000 * np.percentile(imagine_seconds, 90):.0f} |")
