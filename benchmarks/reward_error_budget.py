@@ -45,34 +45,38 @@ PERCEPTIONS = {"start and final frame": {}, "tracked along the plan": {"tracked"
                "pooled, the ranker's grasp head": {"pooled": True, "grasp_head": True}}
 
 
-def perceived_task_state(rollouts, locator, perception: dict, ranker=None, grasped=None):
-    """A decision's :class:`~sitcom_gym.planning.perceived.Perception` and perceived state:
-    ``perception`` holds :func:`~sitcom_gym.planning.perceived.perceived_state`'s options, and
-    ``grasp_head`` (the ranker's grasp head tells the grasp, as ``reward="learned"`` does);
-    ``grasped`` overrides the grasp flag (the truth)."""
-    from sitcom_gym.planning.perceived import perceive, perceived_state
+def perceive_decision(rollouts, locator, perception: dict, ranker=None):
+    """A decision as one perception sees it: its
+    :class:`~sitcom_gym.planning.perceived.Perception`, the keyword arguments of
+    :func:`~sitcom_gym.planning.perceived.perceived_state` and the perceived grasp flag to use
+    (``None``: the formula's rule; with ``grasp_head`` in ``perception``, the ranker's grasp head
+    as ``reward="learned"`` reads it, on the ranker's own object head).
+
+    Raises:
+        ValueError: ``grasp_head`` without a ranker.
+    """
+    from sitcom_gym.planning.perceived import perceive
 
     options = dict(perception)
-    if options.pop("grasp_head", False):
-        p, features = ranker.perceive(rollouts)
-        if grasped is None:
-            import torch
-
-            with torch.no_grad():
-                grasped = (ranker.model.outputs(torch.from_numpy(features)[None])[0][:, 1] > 0).numpy()
-    else:
-        p = perceive(rollouts, locator)
-    return p, perceived_state(p, grasped=grasped, **options)
+    if not options.pop("grasp_head", False):
+        return perceive(rollouts, locator), options, None
+    if ranker is None:
+        raise ValueError("The grasp-head perception needs a ranker (RankerReward) with a grasp head.")
+    p, features = ranker.perceive(rollouts)
+    return p, options, ranker.grasp_flags(features)
 
 
 def perception_errors(decisions: dict, locator, kind: str, perception: dict, ranker=None) -> dict[str, float]:
     """How the perceived state compares with the truth over every candidate of one frame kind:
     ``grasp_accuracy`` (the grasp flag), ``source_error_cm`` (median distance of the formula's
     source position) and ``source_error_at_rest_cm`` (the same over candidates that hold nothing)."""
+    from sitcom_gym.planning.perceived import perceived_state
+
     same, error, at_rest = [], [], []
     for task_rows in decisions.values():
         for _, rollouts, truth in task_rows.get(kind, []):
-            state = perceived_task_state(rollouts, locator, perception, ranker)[1]
+            p, options, grasped = perceive_decision(rollouts, locator, perception, ranker)
+            state = perceived_state(p, grasped=grasped, **options)
             same.append(state.grasped == np.asarray(truth["is_grasped"], bool))
             distance = np.linalg.norm(state.source - truth["source_pos"], axis=1) * 100
             error.append(distance)
@@ -84,8 +88,8 @@ def perception_errors(decisions: dict, locator, kind: str, perception: dict, ran
 
 def budget(decisions: dict, locator, kind: str, perception: dict, clear_gap: float, ranker=None) -> dict[str, dict]:
     """Row name -> agreement metrics of the formula over every decision of one frame kind
-    (``perception``: as in :func:`perceived_task_state`, ``ranker`` its grasp head)."""
-    from sitcom_gym.planning.perceived import task_terms
+    (``perception`` and ``ranker``: as in :func:`perceive_decision`)."""
+    from sitcom_gym.planning.perceived import formula_score, perceived_state
     from sitcom_gym.planning.reward_ranker import agreement_metrics
 
     rows = {"perceived": ()}
@@ -96,12 +100,13 @@ def budget(decisions: dict, locator, kind: str, perception: dict, clear_gap: flo
     for task_rows in decisions.values():
         for o, rollouts, truth in task_rows.get(kind, []):
             oracle.append(o)
+            p, options, perceived_grasp = perceive_decision(rollouts, locator, perception, ranker)
             for name, quantities in rows.items():
                 # a true grasp flag also moves the source into the fingers and sets "held" and "on target"
-                grasped = np.asarray(truth["is_grasped"], bool) if "grasped" in quantities else None
-                p, state = perceived_task_state(rollouts, locator, perception, ranker, grasped)
-                terms = task_terms(p.spec, substituted(state, truth, [q for q in quantities if q != "grasped"]))
-                scores[name].append(np.sum(list(terms.values()), axis=0))
+                grasped = np.asarray(truth["is_grasped"], bool) if "grasped" in quantities else perceived_grasp
+                state = perceived_state(p, grasped=grasped, **options)
+                scores[name].append(formula_score(p.spec, substituted(state, truth, [q for q in quantities
+                                                                                    if q != "grasped"])))
     return {name: agreement_metrics(oracle, s, clear_gap) for name, s in scores.items()}
 
 
@@ -109,8 +114,9 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("decisions", help="a reward_agreement.py --save-decisions file")
     parser.add_argument("--locator", default="sft", help="VLA whose object head perceives the objects")
-    parser.add_argument("--ranker", default=None, help="ranker checkpoint whose grasp head is a perception "
-                                                        "(default: the shipped one, reward=\"learned\")")
+    parser.add_argument("--ranker", default=None, help="ranker checkpoint whose grasp head (and object head) "
+                                                        "make the fourth perception (default: the shipped one, "
+                                                        "reward=\"learned\")")
     parser.add_argument("--clear-gap", type=float, default=0.05)
     args = parser.parse_args(argv)
 
@@ -121,7 +127,7 @@ def main(argv=None):
 
     decisions = load_decisions(args.decisions)
     locator = ObjectLocator.from_policy(args.locator)
-    ranker = RankerReward(args.ranker)
+    ranker = RankerReward(args.ranker, scoring="mlp")  # only its heads are read here
     kinds = sorted({kind for rows in decisions.values() for kind in rows}, reverse=True)  # rendered, imagined
     results = {}
     print(f"The task reward's formula on perceived vs true quantities, decisions of {args.decisions}, "

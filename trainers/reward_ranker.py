@@ -14,6 +14,11 @@ validation; atomic checkpoints; metrics log) -> export.
 A killed run resumes from ``out_dir/checkpoint.pt``; batches are drawn from ``seed + step``,
 so a resumed run ends bit-identical to an uninterrupted one. The checkpoint records the
 data (files, their SHA-256, decisions, seeds), the steps and the training time.
+
+``reward="learned"`` scores with the task reward's formula and this ranker's grasp head
+(``grasp_weight > 0``, as in ``configs/reward_ranker.yaml``); the validation metrics here are
+those of the MLP's own score (``reward="learned-mlp"``); ``benchmarks/reward_agreement.py``
+measures both.
 """
 
 from __future__ import annotations
@@ -70,7 +75,8 @@ class RankerTrainConfig:
     residual: str = dataclasses.field(default="", metadata={
         "help": "a feature the MLP corrects instead of scoring from scratch (e.g. pooled_reward); empty: none"})
     grasp_weight: float = dataclasses.field(default=0.0, metadata={
-        "help": "weight of an auxiliary grasped-or-not loss (label: the oracle reward holds a grasp bonus)"})
+        "help": "weight of an auxiliary grasped-or-not loss (label: the oracle reward holds a grasp bonus); "
+                "reward=\"learned\" needs it > 0 (its grasp head)"})
     clear_gap: float = dataclasses.field(default=0.05, metadata={"help": "oracle spread of a clear decision"})
     eval_every: int = 500
     checkpoint_every: int = 250

@@ -190,8 +190,9 @@ class EnvSimPlanner(PolicyGuidedPlanner):
 
     Args:
         reward: a :class:`~sitcom_gym.planning.base.Reward`, or ``"task"`` (privileged task
-            reward, default), ``"env"`` (the env's own reward summed over the rollout) or
-            ``"learned"`` (shipped image reward model).
+            reward, default), ``"env"`` (the env's own reward summed over the rollout),
+            ``"learned"`` (the shipped ranker's simulator-free reward) or any name of
+            :data:`~sitcom_gym.planning.rewards.REWARDS`.
         workers: number of worker processes for the simulator steps (0: in-process).
     """
 

@@ -263,10 +263,16 @@ def _closes_on_something(opening) -> np.ndarray:
 
 
 def trailing_closed(gripper_commands) -> np.ndarray:
-    """(n,) how many of each plan's last gripper commands are "close" in a row."""
+    """How many of each plan's last gripper commands are "close" in a row.
+
+    Args:
+        gripper_commands: (n, l) gripper actions, l >= 1 (negative: close).
+
+    Returns:
+        (n,) int counts in [0, l].
+    """
     closed = np.asarray(gripper_commands) < 0
-    opened_last = closed.shape[1] - 1 - np.argmax(~closed[:, ::-1], axis=1)
-    return np.where(closed.all(1), closed.shape[1], closed.shape[1] - 1 - opened_last)
+    return np.where(closed.all(1), closed.shape[1], np.argmax(~closed[:, ::-1], axis=1))
 
 
 def track_source(p: Perception) -> SourceTrack:
@@ -336,6 +342,11 @@ class TaskState:
     grasped: np.ndarray
     held: np.ndarray
     on_target: np.ndarray
+
+
+def formula_score(spec: TaskSpec, s: TaskState) -> np.ndarray:
+    """(n,) float64 the task reward's formula on a state: the sum of :func:`task_terms`."""
+    return np.sum(list(task_terms(spec, s).values()), axis=0).astype(np.float64)
 
 
 def task_terms(spec: TaskSpec, s: TaskState) -> dict[str, np.ndarray]:
@@ -468,8 +479,8 @@ class PerceivedReward:
         self.pooled = bool(pooled)
 
     def score(self, rollouts: Rollouts) -> np.ndarray:
-        terms = perceived_terms(perceive(rollouts, self.locator), pooled=self.pooled)
-        return np.sum(list(terms.values()), axis=0).astype(np.float64)
+        p = perceive(rollouts, self.locator)
+        return formula_score(p.spec, perceived_state(p, pooled=self.pooled))
 
 
 FEATURE_SETS = ("base", "keypoints", "tracked")

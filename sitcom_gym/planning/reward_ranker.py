@@ -183,15 +183,24 @@ class RankerReward:
         return self.perceive(rollouts)[1]
 
     @torch.no_grad()
+    def grasp_flags(self, features: np.ndarray) -> np.ndarray:
+        """(n,) bool: the grasp head's call on each candidate of (n, F) feature rows (logit > 0).
+
+        Raises:
+            ValueError: the ranker has no grasp head.
+        """
+        if not self.model.config.grasp_head:
+            raise ValueError(f"The ranker {self.checkpoint} has no grasp head (RankerConfig.grasp_head).")
+        return (self.model.outputs(torch.from_numpy(features)[None])[0][:, 1] > 0).numpy()
+
+    @torch.no_grad()
     def score(self, rollouts: Rollouts) -> np.ndarray:
         p, features = self.perceive(rollouts)
-        out = self.model.outputs(torch.from_numpy(features)[None])[0].double()
         if self.scoring == "mlp":
-            return (out[:, 0] + self.model.reward_mean.double()).numpy()
-        from .perceived import perceived_state, task_terms
+            return self.model(torch.from_numpy(features)[None])[0].double().numpy()
+        from .perceived import formula_score, perceived_state
 
-        terms = task_terms(p.spec, perceived_state(p, pooled=True, grasped=(out[:, 1] > 0).numpy()))
-        return np.sum(list(terms.values()), axis=0).astype(np.float64)
+        return formula_score(p.spec, perceived_state(p, pooled=True, grasped=self.grasp_flags(features)))
 
 
 # ---------------------------------------------------------------------- how a scorer ranks candidate sets

@@ -1,6 +1,7 @@
 """benchmarks/reward_error_budget.py: the formula on the true state agrees with an oracle of that formula."""
 
 import numpy as np
+import pytest
 
 from benchmark_loader import load_benchmark
 
@@ -34,6 +35,9 @@ def test_all_true_quantities_recover_an_oracle_of_the_same_formula(tmp_path):
     assert results["all true"]["clear"] == 8 and results["all true"]["clear_agreement"] == 1.0
     assert results["all true"]["gap_closed"] == 1.0
     assert results["perceived"]["gap_closed"] < 1.0  # the perceived end effector and grasps are not the truth
+    with pytest.raises(ValueError, match="needs a ranker"):
+        bench.budget({"put_carrot_on_plate": {"rendered": rows}}, ObjectLocator.from_policy("sft"), "rendered",
+                     bench.PERCEPTIONS["pooled, the ranker's grasp head"], 0.05)
 
     # the script, on a saved decisions file: every perception, and the perception-error table
     agreement = load_benchmark("reward_agreement")

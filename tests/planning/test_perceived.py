@@ -242,16 +242,20 @@ def test_the_grasp_rule_knows_the_thin_spoon_and_where_the_close_began():
     from sitcom_gym.planning.perceived import perceived_state, trailing_closed
 
     source = np.array([0.3, -0.1, 0.02])
-    carry = [[0, 0, 0]] * 4 + [[0, 0.04, 0.03]] * 6  # at the source, close, carry it 24 cm in y
+    # 10 cm away, two steps onto the source, then close and carry it away at once (5 cm a step)
+    carry = [[-0.05, 0, 0]] * 2 + [[0, 0.04, 0.03]] * 8
     close = [1, 1, -1, -1, -1, -1, -1, -1, -1, -1]
     assert trailing_closed(np.array([close, [1] * 10, [-1] * 10, [-1] * 9 + [1]])).tolist() == [8, 0, 10, 0]
-    spoon = _plan(source, carry, close, [1, 1, 1, 0.4] + [0.13] * 7, start=(0, 0, 0))  # closed on ~0.15 of spoon
+    spoon = _plan(source, carry, close, [1, 1, 1, 0.4] + [0.13] * 7, start=(0.1, 0, 0))  # the spoon stops them at ~0.13
+    # only the state before the first "close" action (index 2) is within 4 cm: its neighbours are 5 cm away
+    distances = np.linalg.norm(spoon.states[0, :, :3] - source, axis=1)
+    assert distances[2] < 1e-9 and distances[1] > 0.04 and distances[3] > 0.04
     assert perceived_state(spoon).grasped[0]
-    nothing = _plan(source, carry, close, [1, 1, 1, 0.4] + [0.02] * 7, start=(0, 0, 0))
+    nothing = _plan(source, carry, close, [1, 1, 1, 0.4] + [0.02] * 7, start=(0.1, 0, 0))
     assert not perceived_state(nothing).grasped[0]
     # the final frame does not see the carried source (its estimate reads 0, 0, 0) and the fingers
-    # ended 30 cm from where it rested: only the state where the close began puts them at it
-    assert np.linalg.norm(spoon.state[0, :3] - source) > 0.2
+    # ended 40 cm from where it rested: only the state where the close began puts them at it
+    assert distances[-1] > 0.2
     assert not perceived_state(dataclasses.replace(spoon, states=None)).grasped[0]
-    beside = _plan(source, carry, close, [1, 1, 1, 0.4] + [0.5] * 7, start=(0.06, 0, 0))
-    assert not perceived_state(beside).grasped[0]  # closed 6 cm beside it
+    late = _plan(source, carry, [1, 1, 1] + [-1] * 7, [1, 1, 1, 1, 0.4] + [0.5] * 6, start=(0.1, 0, 0))
+    assert not perceived_state(late).grasped[0]  # the close began one step after it passed the source
