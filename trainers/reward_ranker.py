@@ -16,9 +16,9 @@ so a resumed run ends bit-identical to an uninterrupted one. The checkpoint reco
 data (files, their SHA-256, decisions, seeds), the steps and the training time.
 
 ``reward="learned"`` scores with the task reward's formula and this ranker's grasp head
-(``grasp_weight > 0``, as in ``configs/reward_ranker.yaml``); the validation metrics here are
-those of the MLP's own score (``reward="learned-mlp"``); ``benchmarks/reward_agreement.py``
-measures both.
+(``grasp_weight > 0``, as in ``configs/reward_ranker.yaml``): its validation metrics are
+``val_SOURCE_formula_*``; ``val_SOURCE_*`` are those of the MLP's own score
+(``reward="learned-mlp"``).
 """
 
 from __future__ import annotations
@@ -167,16 +167,19 @@ def load_candidate_files(paths, max_seed: int, frames, trajectories: bool = Fals
     return data, summary
 
 
-def featurize(data: dict, locator, frames, feature_set: str = "base") -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """Frame source -> ((S, n, F) features, (S, n) oracle rewards)."""
+def featurize(data: dict, locator, frames, feature_set: str = "base", perceptions: dict | None = None
+              ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Frame source -> ((S, n, F) features, (S, n) oracle rewards); ``perceptions``, when given, gets
+    each source's list of S :class:`~sitcom_gym.planning.perceived.Perception` (for :func:`evaluate`)."""
     from sitcom_gym.planning.perceived import perceive, perception_features
 
     out = {}
     for source in frames:
         rewards = data["wm_rewards" if source == "imagined" else "rewards"]
-        feats = np.stack([perception_features(perceive(decision_rollouts(data, i, source), locator), feature_set)
-                          for i in range(len(rewards))])
-        out[source] = (feats, rewards.astype(np.float32))
+        seen = [perceive(decision_rollouts(data, i, source), locator) for i in range(len(rewards))]
+        out[source] = (np.stack([perception_features(p, feature_set) for p in seen]), rewards.astype(np.float32))
+        if perceptions is not None:
+            perceptions[source] = seen
     return out
 
 
@@ -202,18 +205,27 @@ def listwise_loss(pred, target, temperature: float):
     return -(torch.softmax(target / temperature, -1) * torch.log_softmax(pred / temperature, -1)).sum(-1).mean()
 
 
-def evaluate(model, sets: dict, clear_gap: float) -> dict:
-    """Agreement with the oracle on each frame source's validation sets (``model``: features -> scores)."""
+def evaluate(model, sets: dict, clear_gap: float, perceptions: dict | None = None) -> dict:
+    """Agreement with the oracle on each frame source's validation sets (``model``: features -> scores).
+
+    With ``perceptions`` (of :func:`featurize`) and a ranker with a grasp head, also the agreement
+    of ``reward="learned"``'s scoring (``val_SOURCE_formula_*``: the formula with the grasp head).
+    """
     import torch
 
-    from sitcom_gym.planning.reward_ranker import agreement_metrics
+    from sitcom_gym.planning.reward_ranker import agreement_metrics, formula_scores
 
-    metrics = {}
+    metrics, keys = {}, ("clear", "clear_agreement", "gap_closed", "spearman")
     with torch.no_grad():
         for source, (feats, rewards) in sets.items():
             pred = np.asarray(model(torch.from_numpy(feats)))
             m = agreement_metrics(rewards, pred, clear_gap)
-            metrics.update({f"val_{source}_{k}": m[k] for k in ("clear", "clear_agreement", "gap_closed", "spearman")})
+            metrics.update({f"val_{source}_{k}": m[k] for k in keys})
+            if perceptions is not None and getattr(getattr(model, "config", None), "grasp_head", False):
+                logits = model.outputs(torch.from_numpy(feats))[..., 1].numpy()
+                scores = [formula_scores(p, g) for p, g in zip(perceptions[source], logits)]
+                m = agreement_metrics(rewards, scores, clear_gap)
+                metrics.update({f"val_{source}_formula_{k}": m[k] for k in keys})
     return metrics
 
 
@@ -238,7 +250,9 @@ def main(argv=None) -> dict:
         raise ValueError(f"Need episode seeds for both training and validation (every {cfg.val_every_nth_seed}-th); "
                          f"the data has seeds {summary['seeds']}.")
     split = {name: {k: v[mask] for k, v in data.items()} for name, mask in (("train", ~is_val), ("val", is_val))}
-    train_sets, val_sets = (featurize(split[name], locator, cfg.frames, cfg.feature_set) for name in ("train", "val"))
+    val_perceptions: dict = {}
+    train_sets = featurize(split["train"], locator, cfg.frames, cfg.feature_set)
+    val_sets = featurize(split["val"], locator, cfg.frames, cfg.feature_set, val_perceptions)
     feats = np.concatenate([f for f, _ in train_sets.values()])
     rewards = np.concatenate([r for _, r in train_sets.values()])
     summary.update(train_decisions=int((~is_val).sum()), val_decisions=int(is_val.sum()),
@@ -314,7 +328,7 @@ def main(argv=None) -> dict:
             log.log(step=step, loss=loss.item(), lr=schedule.get_last_lr()[0])
         if step % cfg.eval_every == 0 or step == cfg.steps:
             model.eval()
-            metrics = evaluate(model, val_sets, cfg.clear_gap)
+            metrics = evaluate(model, val_sets, cfg.clear_gap, val_perceptions)
             log.log(step=step, **metrics)
             model.train()
         if step % cfg.checkpoint_every == 0 or step == cfg.steps:
@@ -322,7 +336,7 @@ def main(argv=None) -> dict:
     bar.close()
     model.eval()
     if not metrics:
-        metrics = evaluate(model, val_sets, cfg.clear_gap)
+        metrics = evaluate(model, val_sets, cfg.clear_gap, val_perceptions)
     train_seconds = elapsed + time.perf_counter() - t0
     final = run_dir / "reward_ranker.pt"
     save_checkpoint(final, model.checkpoint_state(locator.state_dict(), train_config=config_dict(cfg), data=summary,

@@ -138,6 +138,23 @@ def load_reward_ranker(path: str | Path):
 RANKER_SCORINGS = ("formula", "mlp")
 
 
+def formula_scores(p, grasp_logits) -> np.ndarray:
+    """``scoring="formula"``: the task reward's formula on a decision's perceived state (the resting
+    source pooled over its frames), with the candidates whose grasp logit is above 0 holding the
+    source.
+
+    Args:
+        p: the decision's :class:`~.perceived.Perception`.
+        grasp_logits: (n,) the ranker's grasp-head outputs.
+
+    Returns:
+        (n,) float64 scores.
+    """
+    from .perceived import formula_score, perceived_state
+
+    return formula_score(p.spec, perceived_state(p, pooled=True, grasped=np.asarray(grasp_logits) > 0))
+
+
 class RankerReward:
     """``reward="learned"``: scores candidates with a trained :class:`RewardRanker`.
 
@@ -189,18 +206,25 @@ class RankerReward:
         Raises:
             ValueError: the ranker has no grasp head.
         """
+        return self.grasp_logits(features) > 0
+
+    @torch.no_grad()
+    def grasp_logits(self, features: np.ndarray) -> np.ndarray:
+        """(n,) the grasp head's logits for (n, F) feature rows.
+
+        Raises:
+            ValueError: the ranker has no grasp head.
+        """
         if not self.model.config.grasp_head:
             raise ValueError(f"The ranker {self.checkpoint} has no grasp head (RankerConfig.grasp_head).")
-        return (self.model.outputs(torch.from_numpy(features)[None])[0][:, 1] > 0).numpy()
+        return self.model.outputs(torch.from_numpy(features)[None])[0][:, 1].numpy()
 
     @torch.no_grad()
     def score(self, rollouts: Rollouts) -> np.ndarray:
         p, features = self.perceive(rollouts)
         if self.scoring == "mlp":
             return self.model(torch.from_numpy(features)[None])[0].double().numpy()
-        from .perceived import formula_score, perceived_state
-
-        return formula_score(p.spec, perceived_state(p, pooled=True, grasped=self.grasp_flags(features)))
+        return formula_scores(p, self.grasp_logits(features))
 
 
 # ---------------------------------------------------------------------- how a scorer ranks candidate sets

@@ -119,6 +119,17 @@ def test_ranker_trains_resumes_bit_identical_and_scores(candidates, tmp_path, mo
 
     formula = RankerReward(tmp_path / "a.pt")
     np.testing.assert_allclose(formula.score(rollouts), formula_of((out[:, 1] > 0).numpy()), rtol=1e-9)
+    # the trainer's val_*_formula_* figures are this scoring's agreement on its validation decisions
+    from sitcom_gym.planning.reward_ranker import agreement_metrics
+
+    data = dict(np.load(candidates))
+    val = np.flatnonzero(data["seeds"] % 2 == 1)
+    for source, rewards in (("rendered", data["rewards"]), ("imagined", data["wm_rewards"])):
+        m = agreement_metrics(rewards[val].astype(np.float32),
+                              [formula.score(decision_rollouts(data, i, source)) for i in val], 0.05)
+        for key in ("clear", "clear_agreement", "gap_closed", "spearman"):
+            assert metrics[f"val_{source}_formula_{key}"] == pytest.approx(m[key], nan_ok=True), (source, key)
+        assert np.isfinite(metrics[f"val_{source}_formula_spearman"])
     with torch.no_grad():  # a head sure that every candidate holds the source
         formula.model.mlp[-1].weight[1].zero_()
         formula.model.mlp[-1].bias[1] = 50.0
