@@ -237,6 +237,29 @@ def load_decisions(path) -> dict:
     return decisions
 
 
+def load_candidate_sets(paths) -> dict:
+    """The candidate sets of ``trainers/reward_candidates.py`` files as decisions:
+    ``[task][kind]`` = list of ``(oracle, rollouts, None)`` (no simulator truth), both frame kinds.
+
+    Raises:
+        FileNotFoundError: a file is missing. ValueError: a file without imagined candidates.
+    """
+    from sitcom_gym.trainers.reward_ranker import decision_rollouts
+
+    decisions: dict = {}
+    for path in paths:
+        if not os.path.isfile(path):
+            raise FileNotFoundError(f"No candidate file at {path}.")
+        data = dict(np.load(path))
+        if "wm_rewards" not in data:
+            raise ValueError(f"{path} has no imagined candidates (collect it with --world-model).")
+        for i, task in enumerate(data["tasks"]):
+            for kind, oracle in (("rendered", data["rewards"][i]), ("imagined", data["wm_rewards"][i])):
+                decisions.setdefault(str(task), {}).setdefault(kind, []).append(
+                    (np.asarray(oracle, np.float64), robot_view(decision_rollouts(data, i, kind)), None))
+    return decisions
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--policy", default="sft")
@@ -265,18 +288,22 @@ def main(argv=None):
                         help="write every decision as a reward sees it (frames, states, actions, oracle) to this .npz")
     parser.add_argument("--from-decisions", default=None,
                         help="score the decisions of a --save-decisions file with --scorers (no episodes run)")
+    parser.add_argument("--from-candidates", default=None,
+                        help="score the candidate sets of trainers/reward_candidates.py files (comma-separated) "
+                             "with --scorers: decisions on training seeds, fresh only to a reward not trained on them")
     args = parser.parse_args(argv)
     if args.from_saved:
         records = load_records(args.from_saved)
         print(f"Scorers vs oracle, decisions of {args.from_saved}, clear gap {args.clear_gap}\n")
         return agreement_table(records, args.clear_gap)
-    if args.from_decisions:
+    if args.from_decisions or args.from_candidates:
         scorers = build_scorers(args.scorers.split(","), args.ranker, args.frame_model)
         seconds = {name: [] for name in scorers}
-        decisions = load_decisions(args.from_decisions)
+        source = args.from_decisions or args.from_candidates
+        decisions = (load_decisions(source) if args.from_decisions else load_candidate_sets(source.split(",")))
         records = {task: {kind: [(oracle, score_all(scorers, rollouts, seconds)) for oracle, rollouts, _ in rows]
                           for kind, rows in kinds.items()} for task, kinds in decisions.items()}
-        print(f"Scorers vs oracle, decisions of {args.from_decisions}, clear gap {args.clear_gap}\n")
+        print(f"Scorers vs oracle, decisions of {source}, clear gap {args.clear_gap}\n")
         results = agreement_table(records, args.clear_gap)
         print_costs(seconds)
         if args.save:
