@@ -83,3 +83,40 @@ def test_saved_decisions_are_scored_again_as_a_reward_sees_them(tmp_path, capsys
         (np.zeros(5), {"perceived": np.zeros(5)})]}})  # a --save file, not a --save-decisions one
     with pytest.raises(ValueError, match=r"not a --save-decisions file.*lacks \['initial_image'"):
         bench.load_decisions(tmp_path / "scores.npz")
+
+
+def test_candidate_files_are_scored_as_decisions_of_both_frame_kinds(tmp_path):
+    import numpy as np
+
+    from sitcom_gym.envs import WidowXEnv
+    from sitcom_gym.planning.rewards import make_reward
+
+    bench = load_benchmark("reward_agreement")
+    env = WidowXEnv("put_carrot_on_plate", image_size=64)
+    obs, _ = env.reset(seed=90_456)
+    env.close()
+    n, rng = 3, np.random.default_rng(1)
+    sets = {"tasks": np.array(["put_carrot_on_plate"] * 2), "instructions": np.array([obs["instruction"]] * 2),
+            "initial_images": np.stack([obs["image"]] * 2), "initial_states": np.stack([obs["state"]] * 2)}
+    for prefix in ("", "wm_"):
+        states = np.repeat(obs["state"][None, None, None], 2, 0).repeat(n, 1).repeat(4, 2)
+        states[:, :, -1, :3] += rng.normal(0, 0.05, (2, n, 3))
+        sets.update({f"{prefix}frames": np.repeat(obs["image"][None, None], 2, 0).repeat(n, 1),
+                     f"{prefix}actions": np.full((2, n, 3, 7), -1.0 if prefix else 1.0, np.float32),
+                     f"{prefix}state_trajectories": states,
+                     f"{prefix}rewards": rng.normal(0, 1, (2, n)).astype(np.float32)})
+    sets["final_states"], sets["wm_states"] = sets["state_trajectories"][:, :, -1], sets["wm_state_trajectories"][:, :, -1]
+    np.savez(tmp_path / "sets.npz", **sets)
+    results = bench.main(["--from-candidates", str(tmp_path / "sets.npz"), "--scorers", "perceived"])
+    assert results[("rendered", "all", "perceived")]["decisions"] == 2
+    assert results[("imagined", "all", "perceived")]["decisions"] == 2
+    decisions = bench.load_candidate_sets([str(tmp_path / "sets.npz")])
+    oracle, rollouts, _ = decisions["put_carrot_on_plate"]["imagined"][1]
+    np.testing.assert_array_equal(oracle, sets["wm_rewards"][1])  # the imagined plans' oracle scores
+    np.testing.assert_array_equal(rollouts.final_obs["state"], sets["wm_states"][1])
+    np.testing.assert_array_equal(rollouts.actions, sets["wm_actions"][1])
+    np.testing.assert_array_equal(rollouts.states, sets["wm_state_trajectories"][1])
+    assert rollouts.real_env is None and rollouts.final_infos is None  # as a reward sees them
+    assert np.all(np.isfinite(make_reward("perceived").score(rollouts)))
+    with pytest.raises(FileNotFoundError, match="No candidate file"):
+        bench.load_candidate_sets([str(tmp_path / "missing.npz")])
