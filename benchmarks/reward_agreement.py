@@ -237,12 +237,17 @@ def load_decisions(path) -> dict:
     return decisions
 
 
+CANDIDATE_FIELDS = ("tasks", "instructions", "initial_images", "initial_states", "frames", "actions", "final_states",
+                    "rewards", "wm_frames", "wm_actions", "wm_states", "wm_rewards")
+
+
 def load_candidate_sets(paths) -> dict:
     """The candidate sets of ``trainers/reward_candidates.py`` files as decisions:
     ``[task][kind]`` = list of ``(oracle, rollouts, None)`` (no simulator truth), both frame kinds.
 
     Raises:
-        FileNotFoundError: a file is missing. ValueError: a file without imagined candidates.
+        FileNotFoundError: a file is missing. ValueError: a file that is not a candidate file with
+            imagined candidates (the missing arrays are named).
     """
     from sitcom_gym.trainers.reward_ranker import decision_rollouts
 
@@ -250,9 +255,12 @@ def load_candidate_sets(paths) -> dict:
     for path in paths:
         if not os.path.isfile(path):
             raise FileNotFoundError(f"No candidate file at {path}.")
-        data = dict(np.load(path))
-        if "wm_rewards" not in data:
-            raise ValueError(f"{path} has no imagined candidates (collect it with --world-model).")
+        with np.load(path) as f:
+            missing = [k for k in CANDIDATE_FIELDS if k not in f.files]
+            if missing:
+                raise ValueError(f"{path} is not a reward_candidates file with imagined candidates: it lacks "
+                                 f"{missing} (imagined ones need --world-model).")
+            data = {k: f[k] for k in f.files if k != "config"}
         for i, task in enumerate(data["tasks"]):
             for kind, oracle in (("rendered", data["rewards"][i]), ("imagined", data["wm_rewards"][i])):
                 decisions.setdefault(str(task), {}).setdefault(kind, []).append(
@@ -292,6 +300,10 @@ def main(argv=None):
                         help="score the candidate sets of trainers/reward_candidates.py files (comma-separated) "
                              "with --scorers: decisions on training seeds, fresh only to a reward not trained on them")
     args = parser.parse_args(argv)
+    given = [flag for flag, value in (("--from-saved", args.from_saved), ("--from-decisions", args.from_decisions),
+                                      ("--from-candidates", args.from_candidates)) if value]
+    if len(given) > 1:
+        parser.error(f"choose one of {given}")
     if args.from_saved:
         records = load_records(args.from_saved)
         print(f"Scorers vs oracle, decisions of {args.from_saved}, clear gap {args.clear_gap}\n")

@@ -215,17 +215,21 @@ def evaluate(model, sets: dict, clear_gap: float, perceptions: dict | None = Non
 
     from sitcom_gym.planning.reward_ranker import agreement_metrics, formula_scores
 
+    formula = perceptions is not None and getattr(getattr(model, "config", None), "grasp_head", False)
     metrics, keys = {}, ("clear", "clear_agreement", "gap_closed", "spearman")
     with torch.no_grad():
         for source, (feats, rewards) in sets.items():
-            pred = np.asarray(model(torch.from_numpy(feats)))
+            if formula:  # one pass: the score and the grasp logit
+                out = model.outputs(torch.from_numpy(feats))
+                pred, logits = (out[..., 0] + model.reward_mean).numpy(), out[..., 1].numpy()
+            else:
+                pred = np.asarray(model(torch.from_numpy(feats)))
             m = agreement_metrics(rewards, pred, clear_gap)
             metrics.update({f"val_{source}_{k}": m[k] for k in keys})
-            if perceptions is not None and getattr(getattr(model, "config", None), "grasp_head", False):
-                logits = model.outputs(torch.from_numpy(feats))[..., 1].numpy()
-                scores = [formula_scores(p, g) for p, g in zip(perceptions[source], logits)]
+            if formula:
+                scores = [formula_scores(p, g) for p, g in zip(perceptions[source], logits, strict=True)]
                 m = agreement_metrics(rewards, scores, clear_gap)
-                metrics.update({f"val_{source}_formula_{k}": m[k] for k in keys})
+                metrics.update({f"val_{source}_formula_{k}": m[k] for k in keys[1:]})  # "clear" is the oracle's
     return metrics
 
 

@@ -118,5 +118,13 @@ def test_candidate_files_are_scored_as_decisions_of_both_frame_kinds(tmp_path):
     np.testing.assert_array_equal(rollouts.states, sets["wm_state_trajectories"][1])
     assert rollouts.real_env is None and rollouts.final_infos is None  # as a reward sees them
     assert np.all(np.isfinite(make_reward("perceived").score(rollouts)))
+    oracle, rollouts, _ = decisions["put_carrot_on_plate"]["rendered"][0]
+    np.testing.assert_array_equal(oracle, sets["rewards"][0])
+    np.testing.assert_array_equal(rollouts.actions, sets["actions"][0])
     with pytest.raises(FileNotFoundError, match="No candidate file"):
         bench.load_candidate_sets([str(tmp_path / "missing.npz")])
+    np.savez(tmp_path / "rendered_only.npz", **{k: v for k, v in sets.items() if not k.startswith("wm_")})
+    with pytest.raises(ValueError, match=r"rendered_only.npz is not a reward_candidates file.*'wm_frames'"):
+        bench.load_candidate_sets([str(tmp_path / "rendered_only.npz")])
+    with pytest.raises(SystemExit):
+        bench.main(["--from-candidates", str(tmp_path / "sets.npz"), "--from-saved", str(tmp_path / "sets.npz")])

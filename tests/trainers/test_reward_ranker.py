@@ -75,7 +75,7 @@ def test_ranker_trains_resumes_bit_identical_and_scores(candidates, tmp_path, mo
     from sitcom_gym.trainers.common import load_checkpoint
     from sitcom_gym.trainers.reward_ranker import decision_rollouts
 
-    grasp = ["--grasp-weight", "1"]
+    grasp = ["--grasp-weight", "1", "--clear-gap", "0"]  # every decision with a spread is clear
     metrics = _train(candidates, tmp_path / "a", 4, ["--export-path", str(tmp_path / "a.pt"), *grasp])
     assert 0 <= metrics["val_rendered_clear_agreement"] <= 1 or np.isnan(metrics["val_rendered_clear_agreement"])
     save = reward_ranker.save_checkpoint
@@ -126,10 +126,10 @@ def test_ranker_trains_resumes_bit_identical_and_scores(candidates, tmp_path, mo
     val = np.flatnonzero(data["seeds"] % 2 == 1)
     for source, rewards in (("rendered", data["rewards"]), ("imagined", data["wm_rewards"])):
         m = agreement_metrics(rewards[val].astype(np.float32),
-                              [formula.score(decision_rollouts(data, i, source)) for i in val], 0.05)
-        for key in ("clear", "clear_agreement", "gap_closed", "spearman"):
-            assert metrics[f"val_{source}_formula_{key}"] == pytest.approx(m[key], nan_ok=True), (source, key)
-        assert np.isfinite(metrics[f"val_{source}_formula_spearman"])
+                              [formula.score(decision_rollouts(data, i, source)) for i in val], 0.0)
+        assert m["clear"] > 0 and metrics[f"val_{source}_clear"] == m["clear"]
+        for key in ("clear_agreement", "gap_closed", "spearman"):
+            assert metrics[f"val_{source}_formula_{key}"] == pytest.approx(m[key]), (source, key)
     with torch.no_grad():  # a head sure that every candidate holds the source
         formula.model.mlp[-1].weight[1].zero_()
         formula.model.mlp[-1].bias[1] = 50.0
