@@ -237,34 +237,25 @@ def load_decisions(path) -> dict:
     return decisions
 
 
-CANDIDATE_FIELDS = ("tasks", "instructions", "initial_images", "initial_states", "frames", "actions", "final_states",
-                    "rewards", "wm_frames", "wm_actions", "wm_states", "wm_rewards")
-
-
 def load_candidate_sets(paths) -> dict:
     """The candidate sets of ``trainers/reward_candidates.py`` files as decisions:
     ``[task][kind]`` = list of ``(oracle, rollouts, None)`` (no simulator truth), both frame kinds.
 
     Raises:
-        FileNotFoundError: a file is missing. ValueError: a file that is not a candidate file with
-            imagined candidates (the missing arrays are named).
+        FileNotFoundError: a file is missing. ValueError: a file without imagined candidates or
+            state trajectories (the trainer's :func:`load_candidate_files` names what it lacks).
     """
-    from sitcom_gym.trainers.reward_ranker import decision_rollouts
+    import sys
 
+    from sitcom_gym.planning.perceived import task_spec
+    from sitcom_gym.trainers.reward_ranker import decision_rollouts, load_candidate_files
+
+    data, _ = load_candidate_files(paths, sys.maxsize, ("rendered", "imagined"), trajectories=True)
     decisions: dict = {}
-    for path in paths:
-        if not os.path.isfile(path):
-            raise FileNotFoundError(f"No candidate file at {path}.")
-        with np.load(path) as f:
-            missing = [k for k in CANDIDATE_FIELDS if k not in f.files]
-            if missing:
-                raise ValueError(f"{path} is not a reward_candidates file with imagined candidates: it lacks "
-                                 f"{missing} (imagined ones need --world-model).")
-            data = {k: f[k] for k in f.files if k != "config"}
-        for i, task in enumerate(data["tasks"]):
-            for kind, oracle in (("rendered", data["rewards"][i]), ("imagined", data["wm_rewards"][i])):
-                decisions.setdefault(str(task), {}).setdefault(kind, []).append(
-                    (np.asarray(oracle, np.float64), robot_view(decision_rollouts(data, i, kind)), None))
+    for i, instruction in enumerate(data["instructions"]):
+        for kind, oracle in (("rendered", data["rewards"][i]), ("imagined", data["wm_rewards"][i])):
+            decisions.setdefault(task_spec(str(instruction)).name, {}).setdefault(kind, []).append(
+                (np.asarray(oracle, np.float64), robot_view(decision_rollouts(data, i, kind)), None))
     return decisions
 
 

@@ -215,7 +215,7 @@ def evaluate(model, sets: dict, clear_gap: float, perceptions: dict | None = Non
 
     from sitcom_gym.planning.reward_ranker import agreement_metrics, formula_scores
 
-    formula = perceptions is not None and getattr(getattr(model, "config", None), "grasp_head", False)
+    formula = perceptions is not None and model.config.grasp_head  # (the perceived reference passes none)
     metrics, keys = {}, ("clear", "clear_agreement", "gap_closed", "spearman")
     with torch.no_grad():
         for source, (feats, rewards) in sets.items():

@@ -346,7 +346,11 @@ class TaskState:
 
 def formula_score(spec: TaskSpec, s: TaskState) -> np.ndarray:
     """(n,) float64 the task reward's formula on a state: the sum of :func:`task_terms`."""
-    return np.sum(list(task_terms(spec, s).values()), axis=0).astype(np.float64)
+    return _terms_total(task_terms(spec, s))
+
+
+def _terms_total(terms: dict) -> np.ndarray:
+    return np.sum(list(terms.values()), axis=0).astype(np.float64)
 
 
 def task_terms(spec: TaskSpec, s: TaskState) -> dict[str, np.ndarray]:
@@ -536,7 +540,7 @@ PERCEIVED_TERMS = ("reach", "grasp", "place", "consecutive_grasp", "on_target")
 
 def _term_columns(terms: dict) -> list:
     """The columns of a formula's terms: (n, 5) in ``PERCEIVED_TERMS`` order, then (n, 1) their sum."""
-    return [np.stack([terms[k] for k in PERCEIVED_TERMS], 1), np.sum(list(terms.values()), 0)[:, None]]
+    return [np.stack([terms[k] for k in PERCEIVED_TERMS], 1), _terms_total(terms)[:, None]]
 
 
 def _tracked_columns(p: Perception, grasped, ee, tgt0, src0, dist) -> list:

@@ -199,7 +199,6 @@ class RankerReward:
         """(n, F) the ranker's input rows of a decision's candidates."""
         return self.perceive(rollouts)[1]
 
-    @torch.no_grad()
     def grasp_flags(self, features: np.ndarray) -> np.ndarray:
         """(n,) bool: the grasp head's call on each candidate of (n, F) feature rows (logit > 0).
 

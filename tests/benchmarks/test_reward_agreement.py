@@ -96,7 +96,7 @@ def test_candidate_files_are_scored_as_decisions_of_both_frame_kinds(tmp_path):
     obs, _ = env.reset(seed=90_456)
     env.close()
     n, rng = 3, np.random.default_rng(1)
-    sets = {"tasks": np.array(["put_carrot_on_plate"] * 2), "instructions": np.array([obs["instruction"]] * 2),
+    sets = {"seeds": np.array([90, 91]), "instructions": np.array([obs["instruction"]] * 2),
             "initial_images": np.stack([obs["image"]] * 2), "initial_states": np.stack([obs["state"]] * 2)}
     for prefix in ("", "wm_"):
         states = np.repeat(obs["state"][None, None, None], 2, 0).repeat(n, 1).repeat(4, 2)
@@ -121,10 +121,10 @@ def test_candidate_files_are_scored_as_decisions_of_both_frame_kinds(tmp_path):
     oracle, rollouts, _ = decisions["put_carrot_on_plate"]["rendered"][0]
     np.testing.assert_array_equal(oracle, sets["rewards"][0])
     np.testing.assert_array_equal(rollouts.actions, sets["actions"][0])
-    with pytest.raises(FileNotFoundError, match="No candidate file"):
+    with pytest.raises(FileNotFoundError, match="missing.npz does not exist"):
         bench.load_candidate_sets([str(tmp_path / "missing.npz")])
     np.savez(tmp_path / "rendered_only.npz", **{k: v for k, v in sets.items() if not k.startswith("wm_")})
-    with pytest.raises(ValueError, match=r"rendered_only.npz is not a reward_candidates file.*'wm_frames'"):
+    with pytest.raises(ValueError, match=r"rendered_only.npz lacks \['wm_frames'"):
         bench.load_candidate_sets([str(tmp_path / "rendered_only.npz")])
     with pytest.raises(SystemExit):
         bench.main(["--from-candidates", str(tmp_path / "sets.npz"), "--from-saved", str(tmp_path / "sets.npz")])
