@@ -154,6 +154,13 @@ def score_all(scorers: dict, rollouts, seconds: dict) -> dict:
     return scores
 
 
+def bar_over(bar, rows):
+    """Yields ``rows``, advancing the progress ``bar`` by one each."""
+    for row in rows:
+        yield row
+        bar.update(1)
+
+
 def print_costs(seconds: dict) -> None:
     """Each scorer's time per decision: the median and the 90th percentile, in ms."""
     print("\n| scorer | ms per decision (median) | ms (90th percentile) |")
@@ -304,8 +311,16 @@ def main(argv=None):
         seconds = {name: [] for name in scorers}
         source = args.from_decisions or args.from_candidates
         decisions = (load_decisions(source) if args.from_decisions else load_candidate_sets(source.split(",")))
-        records = {task: {kind: [(oracle, score_all(scorers, rollouts, seconds)) for oracle, rollouts, _ in rows]
-                          for kind, rows in kinds.items()} for task, kinds in decisions.items()}
+        from sitcom_gym.trainers.common import progress
+
+        bar = progress(total=sum(len(rows) for kinds in decisions.values() for rows in kinds.values()),
+                       desc="scoring decisions")
+        records = {}
+        for task, kinds in decisions.items():
+            for kind, rows in kinds.items():
+                records.setdefault(task, {})[kind] = [(oracle, score_all(scorers, rollouts, seconds))
+                                                      for oracle, rollouts, _ in bar_over(bar, rows)]
+        bar.close()
         print(f"Scorers vs oracle, decisions of {source}, clear gap {args.clear_gap}\n")
         results = agreement_table(records, args.clear_gap)
         print_costs(seconds)
