@@ -70,6 +70,7 @@ class DynamicsTrainConfig:
     state_weight: float = 0.5
     motion_weight: float = 0.0  # >0: weight pixel L1 by 1 + w * |true frame change| (see losses.py)
     mse_weight: float = 0.0  # weight of an extra motion-weighted squared pixel error
+    opening_weight: float = 0.0  # >0: weight the finger opening's L1 by 1 + w * |true opening change|
     # policy consistency (losses.PolicyConsistencyLoss): what a frozen VLA reads, imagined vs true frame
     policy_loss_policy: str = dataclasses.field(default="", metadata={
         "help": "frozen VLA (name or checkpoint) of the policy-consistency loss; empty: no such loss"})
@@ -170,7 +171,8 @@ def train(cfg: DynamicsTrainConfig) -> dict:
     memory_format = torch.channels_last if cfg.channels_last else torch.contiguous_format
     model = model.to(memory_format=memory_format)
     loss_fn = DynamicsLoss(cfg.l1_weight, cfg.perceptual_weight, cfg.state_weight, cfg.perceptual,
-                           cfg.perceptual_batch, cfg.perceptual_every, cfg.motion_weight, cfg.mse_weight)
+                           cfg.perceptual_batch, cfg.perceptual_every, cfg.motion_weight, cfg.mse_weight,
+                           cfg.opening_weight)
     policy_loss = None
     if cfg.policy_loss_policy:
         from sitcom_gym.policies.adapters import load_policy
@@ -237,7 +239,7 @@ def train(cfg: DynamicsTrainConfig) -> dict:
         start = frames[:, 0].contiguous(memory_format=memory_format)
         pred_frames, pred_states = unroll(model, start, states_t[:, 0], actions_t)
         loss, terms = loss_fn(pred_frames, frames[:, 1:], pred_states, states_t[:, 1:], model.state_std,
-                              prev_frames=frames[:, :-1])
+                              prev_frames=frames[:, :-1], prev_state=states_t[:, :-1])
         if policy_loss is not None:
             words = policy_loss.encode_instructions([data.instructions[e] for e, _ in pairs])
             extra, policy_terms = policy_loss(pred_frames, frames[:, 1:], states_t[:, 1:], words)

@@ -26,7 +26,7 @@ from functools import lru_cache
 import numpy as np
 import torch
 
-from sitcom_gym.catalog import STATE_DIM
+from sitcom_gym.catalog import OPENING, STATE_DIM
 
 from .base import Rollouts
 
@@ -257,7 +257,7 @@ class SourceTrack:
     captured: np.ndarray
 
 
-def _closes_on_something(opening) -> np.ndarray:
+def closes_on_something(opening) -> np.ndarray:
     """Whether fingers told to close stopped on something: closed on nothing they read ~0."""
     return np.asarray(opening) > CLOSED_ON_NOTHING
 
@@ -312,7 +312,7 @@ def track_source(p: Perception) -> SourceTrack:
             while end + 1 < horizon and closing[i, end + 1]:
                 end += 1
             near = np.linalg.norm(ee[i, t:t + 2] - source[i], axis=1).min() < GRASP_RADIUS
-            if near and _closes_on_something(opening[i, end + 1]):
+            if near and closes_on_something(opening[i, end + 1]):
                 offset = source[i] - ee[i, t]
                 captured[i] = True
                 source[i] = ee[i, end + 1] + offset
@@ -427,7 +427,7 @@ def perceived_state(p: Perception, tracked: bool = False, pooled: bool = False,
     """
     if tracked and pooled:
         raise ValueError("perceived_state: choose tracked or pooled, not both.")
-    ee, opening = p.state[:, :3], p.state[:, 6]
+    ee, opening = p.state[:, :3], p.state[:, OPENING]
     n = len(ee)
     closing = p.gripper_commands[:, -1] < 0
     target = np.broadcast_to(p.target_0, (n, 3))
@@ -440,7 +440,7 @@ def perceived_state(p: Perception, tracked: bool = False, pooled: bool = False,
             stretch_start = p.gripper_commands.shape[1] - trailing_closed(p.gripper_commands)
             ee_closing = p.states[np.arange(n), stretch_start, :3]
             near_source = np.minimum(near_source, np.linalg.norm(ee_closing - p.source_0, axis=1))
-        perceived_grasp = closing & _closes_on_something(opening) & (near_source < GRASP_RADIUS)
+        perceived_grasp = closing & closes_on_something(opening) & (near_source < GRASP_RADIUS)
         source_end, resting = p.source, np.broadcast_to(p.source_0, (n, 3))
     grasped = perceived_grasp if grasped is None else np.asarray(grasped, bool)
     if pooled:

@@ -17,6 +17,13 @@ Writes to ``--out``: ``results.json``, ``results.md`` (Table 2 + drift table), `
 * **Drift**: mean absolute pixel error (0-255) at step l = 1..``--horizon`` of open-loop
   rollouts (the model fed its own predictions and the recorded actions) from
   ``--drift-windows`` held-out windows.
+* **Grasp resolution**: at every held-out step where the gripper command turns from open to
+  close, each model is unrolled from that step's true frame along the recorded actions. At
+  each of the next ``--grasp-steps`` steps its predicted finger opening says "closed on
+  something" or "closed on nothing" (the perceived reward's rule,
+  ``planning.perceived.closes_on_something``), and so does the recorded opening. Whether an
+  imagined grasp holds is what both the planner's follow-up actions and the learned reward
+  hinge on.
 
 Held-out episodes follow the trainer's rule (every ``--holdout-every``-th file of each folder).
 """
@@ -118,6 +125,40 @@ def drift(models: dict, data, horizon: int, n_windows: int, rng) -> tuple[dict, 
     return {"windows": len(pairs), "horizon": horizon, "per_step_l1_255": errors}, rollouts
 
 
+@torch.no_grad()
+def grasp_resolution(models: dict, data, steps: int) -> dict:
+    """How often each model's imagined opening agrees with the recorded one after the gripper closes.
+
+    Args:
+        models: name -> dynamics model.
+        data: held-out :class:`~sitcom_gym.world_model.data.EpisodeArrays`.
+        steps: steps after each close command that are compared (the close's own result is step 0).
+
+    Returns:
+        ``{"events", "holds" (per step, the recorded share closed on something), "rows": {name:
+        {"agreement", "false_grasp", "missed_grasp"}}}``, each a list over the steps.
+    """
+    from sitcom_gym.catalog import OPENING
+    from sitcom_gym.planning.perceived import closes_on_something
+
+    events = [(e, t) for e, a in enumerate(data.actions) for t in range(1, len(a) - steps)
+              if a[t, OPENING] < 0 <= a[t - 1, OPENING]]
+    if not events:
+        raise ValueError(f"No held-out episode closes its gripper with {steps} steps left to compare.")
+    imgs = np.stack([data.images[e][t] for e, t in events])
+    states0 = np.stack([data.states[e][t] for e, t in events]).astype(np.float32)
+    actions = np.stack([data.actions[e][t:t + steps + 1] for e, t in events]).astype(np.float32)
+    held = closes_on_something(np.stack([data.states[e][t + 1:t + steps + 2, OPENING] for e, t in events]))
+    rows = {}
+    for name, model in models.items():
+        _, states = unroll(model, _frames(imgs), torch.from_numpy(states0), torch.from_numpy(actions))
+        imagined = closes_on_something(states[..., OPENING].numpy())
+        rows[name] = {"agreement": (imagined == held).mean(0).tolist(),
+                      "false_grasp": (imagined & ~held).mean(0).tolist(),
+                      "missed_grasp": (~imagined & held).mean(0).tolist()}
+    return {"events": len(events), "holds": held.mean(0).tolist(), "rows": rows}
+
+
 def save_drift_plot(result: dict, path: Path) -> None:
     import matplotlib
 
@@ -173,6 +214,17 @@ def to_markdown(result: dict) -> str:
               "| l | " + " | ".join(names) + " |", "| --- |" + " --- |" * len(names)]
     for step in range(d["horizon"]):
         lines.append(f"| {step + 1} | " + " | ".join(f"{d['per_step_l1_255'][n][step]:.2f}" for n in names) + " |")
+    g = result.get("grasp")
+    if g:
+        names = list(g["rows"])
+        lines += ["", f"Grasp resolution: imagined vs recorded 'closed on something' after {g['events']} held-out "
+                  f"close commands (agreement / false grasps / missed grasps)", "",
+                  "| steps after the close | recorded holds | " + " | ".join(names) + " |",
+                  "| --- | --- |" + " --- |" * len(names)]
+        for step, holds in enumerate(g["holds"]):
+            cells = [f"{r['agreement'][step]:.3f} / {r['false_grasp'][step]:.3f} / {r['missed_grasp'][step]:.3f}"
+                     for r in g["rows"].values()]
+            lines.append(f"| {step} | {holds:.3f} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -184,11 +236,15 @@ def main(argv=None) -> dict:
     parser.add_argument("--transitions", type=int, default=256, help="held-out transitions for Table 2")
     parser.add_argument("--horizon", type=int, default=20, help="drift rollout length")
     parser.add_argument("--drift-windows", type=int, default=48)
+    parser.add_argument("--grasp-steps", type=int, default=8,
+                        help="steps after each held-out close command compared for grasp resolution (0: skip)")
     parser.add_argument("--strip-model", default=None, help="only this model in the strip (default: all)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--out", default="outputs/eval/world_model")
     args = parser.parse_args(argv)
+    if args.grasp_steps < 0:
+        parser.error(f"--grasp-steps must be >= 0, got {args.grasp_steps}.")
     torch.set_num_threads(args.threads)
 
     paths = _parse_models(args.model)
@@ -206,6 +262,8 @@ def main(argv=None) -> dict:
               "data_dirs": args.data_dirs, "seed": args.seed}
     result["table2"] = table2(models, data, args.transitions, rng)
     result["drift"], rollouts = drift(models, data, args.horizon, args.drift_windows, rng)
+    if args.grasp_steps > 0:
+        result["grasp"] = grasp_resolution(models, data, args.grasp_steps)
     result["seconds"] = time.perf_counter() - t0
     save_drift_plot(result["drift"], out / "drift.png")
     strip_rollouts = rollouts if args.strip_model is None else \

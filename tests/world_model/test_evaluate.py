@@ -2,9 +2,11 @@
 
 import numpy as np
 import pytest
+import torch
 
 from sitcom_gym.world_model.data import EpisodeArrays, split_files
-from sitcom_gym.world_model.evaluate import COPY, _parse_models, drift, save_drift_plot, save_strip, to_markdown
+from sitcom_gym.world_model.evaluate import (
+    COPY, _parse_models, drift, grasp_resolution, main, save_drift_plot, save_strip, to_markdown)
 
 
 def _data(n_eps=3, steps=8, size=32):
@@ -43,3 +45,45 @@ def test_split_and_model_args():
     assert _parse_models(["a=x.pt", "b=y.pt"]) == {"a": "x.pt", "b": "y.pt"}
     with pytest.raises(ValueError, match="name=path"):
         _parse_models(["x.pt"])
+
+
+class _OpeningModel(torch.nn.Module):
+    """Copies the frame; the opening becomes ``closed_at`` when told to close, else stays."""
+
+    def __init__(self, closed_at: float):
+        super().__init__()
+        self.closed_at = closed_at
+
+    def forward(self, frames, state, action):
+        state = state.clone()
+        state[:, 6] = torch.where(action[:, 6] < 0, torch.full_like(state[:, 6], self.closed_at), state[:, 6])
+        return frames, state
+
+
+def test_grasp_resolution_compares_imagined_and_recorded_openings():
+    data = _data(n_eps=2, steps=8)
+    for e, opening_after in enumerate(([0.4, 0.4, 0.02, 0.02], [0.01, 0.01, 0.01, 0.01])):
+        data.actions[e][:, 6] = 1.0
+        data.actions[e][3:, 6] = -1.0  # close at step 3
+        data.states[e][:, 6] = 1.0
+        data.states[e][4:8, 6] = opening_after  # ep 0 grasps, then the object slips out; ep 1 closes on nothing
+        data.states[e][8, 6] = opening_after[-1]
+    models = {"holds": _OpeningModel(0.5), "empty": _OpeningModel(0.0)}
+    result = grasp_resolution(models, data, steps=3)
+    assert result["events"] == 2
+    assert result["holds"] == [0.5, 0.5, 0.0, 0.0]
+    assert result["rows"]["holds"]["agreement"] == [0.5, 0.5, 0.0, 0.0]
+    assert result["rows"]["holds"]["false_grasp"] == [0.5, 0.5, 1.0, 1.0]
+    assert result["rows"]["empty"]["agreement"] == [0.5, 0.5, 1.0, 1.0]
+    assert result["rows"]["empty"]["missed_grasp"] == [0.5, 0.5, 0.0, 0.0]
+    md = to_markdown({"table2": {"transitions": 0, "rows": {}}, "drift": {"windows": 0, "horizon": 0,
+                      "per_step_l1_255": {}}, "grasp": result})
+    assert "| 2 | 0.000 | 0.000 / 1.000 / 0.000 | 1.000 / 0.000 / 0.000 |" in md
+    with pytest.raises(ValueError, match="closes its gripper with 5 steps"):
+        grasp_resolution(models, data, steps=5)
+
+
+def test_negative_grasp_steps_are_refused(capsys):
+    with pytest.raises(SystemExit):
+        main(["--model", "a=x.pt", "--grasp-steps", "-1"])
+    assert "--grasp-steps must be >= 0, got -1" in capsys.readouterr().err
