@@ -169,7 +169,11 @@ def print_costs(seconds: dict) -> None:
         print(f"| {name} | {1000 * np.median(ts):.1f} | {1000 * np.percentile(ts, 90):.1f} |")
 
 
-DECISION_FIELDS = ("initial_image", "initial_state", "actions", "final_images", "final_states", "states")
+# A saved decision's arrays and where each lives in its Rollouts: (attribute, observation key or None).
+DECISION_FIELDS = {"instruction": ("initial_obs", "instruction"), "initial_image": ("initial_obs", "image"),
+                   "initial_state": ("initial_obs", "state"), "actions": ("actions", None),
+                   "final_images": ("final_obs", "image"), "final_states": ("final_obs", "state"),
+                   "states": ("states", None)}
 TRUTH_FIELDS = ("ee_pos", "source_pos", "target_pos", "is_grasped", "is_success")
 
 
@@ -202,14 +206,10 @@ def save_decisions(path, decisions: dict) -> None:
         for kind, rows in kinds.items():
             if not rows:
                 continue
-            values = {"oracle": [o for o, _, _ in rows],
-                      "instruction": [r.initial_obs["instruction"] for _, r, _ in rows],
-                      "initial_image": [r.initial_obs["image"] for _, r, _ in rows],
-                      "initial_state": [r.initial_obs["state"] for _, r, _ in rows],
-                      "actions": [r.actions for _, r, _ in rows],
-                      "final_images": [r.final_obs["image"] for _, r, _ in rows],
-                      "final_states": [r.final_obs["state"] for _, r, _ in rows],
-                      "states": [r.states for _, r, _ in rows]}
+            values = {"oracle": [o for o, _, _ in rows]}
+            for field, (attribute, key) in DECISION_FIELDS.items():
+                values[field] = [getattr(r, attribute) if key is None else getattr(r, attribute)[key]
+                                 for _, r, _ in rows]
             values.update({f"truth_{f}": [t[f] for _, _, t in rows] for f in TRUTH_FIELDS})
             for field, value in values.items():
                 arrays[f"{task}/{kind}/{field}"] = np.stack([np.asarray(v) for v in value])
@@ -224,7 +224,7 @@ def load_decisions(path) -> dict:
     with np.load(path) as data:
         for key in [k for k in data.files if k.endswith("/oracle")]:
             task, kind = key.split("/")[:2]
-            fields = DECISION_FIELDS + ("oracle", "instruction") + tuple(f"truth_{f}" for f in TRUTH_FIELDS)
+            fields = ("oracle", *DECISION_FIELDS, *(f"truth_{f}" for f in TRUTH_FIELDS))
             missing = [f for f in fields if f"{task}/{kind}/{f}" not in data.files]
             if missing:
                 raise ValueError(f"{path} is not a --save-decisions file of this code: {task}/{kind} lacks "
@@ -232,11 +232,14 @@ def load_decisions(path) -> dict:
             get = {f: data[f"{task}/{kind}/{f}"] for f in fields}
             rows = []
             for i in range(len(get["oracle"])):
-                obs = {"image": get["initial_image"][i], "state": get["initial_state"][i],
-                       "instruction": str(get["instruction"][i])}
-                rows.append((get["oracle"][i], robot_view(Rollouts(
-                    initial_obs=obs, actions=get["actions"][i], states=get["states"][i],
-                    final_obs={"image": get["final_images"][i], "state": get["final_states"][i]})),
+                parts: dict = {"initial_obs": {}, "final_obs": {}}
+                for field, (attribute, key) in DECISION_FIELDS.items():
+                    value = str(get[field][i]) if field == "instruction" else get[field][i]
+                    if key is None:
+                        parts[attribute] = value
+                    else:
+                        parts[attribute][key] = value
+                rows.append((get["oracle"][i], robot_view(Rollouts(**parts)),
                              {f: get[f"truth_{f}"][i] for f in TRUTH_FIELDS}))
             decisions.setdefault(task, {})[kind] = rows
     if not decisions:

@@ -167,20 +167,24 @@ def load_candidate_files(paths, max_seed: int, frames, trajectories: bool = Fals
     return data, summary
 
 
-def featurize(data: dict, locator, frames, feature_set: str = "base", perceptions: dict | None = None
-              ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """Frame source -> ((S, n, F) features, (S, n) oracle rewards); ``perceptions``, when given, gets
-    each source's list of S :class:`~sitcom_gym.planning.perceived.Perception` (for :func:`evaluate`)."""
+def featurize(data: dict, locator, frames, feature_set: str = "base"
+              ) -> tuple[dict[str, tuple[np.ndarray, np.ndarray]], dict[str, list]]:
+    """The decisions' features and perceptions, by frame source.
+
+    Returns:
+        ``(sets, perceptions)``: source -> ((S, n, F) features, (S, n) oracle rewards), and source
+        -> the S :class:`~sitcom_gym.planning.perceived.Perception` they were computed from (for
+        :func:`evaluate`).
+    """
     from sitcom_gym.planning.perceived import perceive, perception_features
 
-    out = {}
+    sets, perceptions = {}, {}
     for source in frames:
         rewards = data["wm_rewards" if source == "imagined" else "rewards"]
         seen = [perceive(decision_rollouts(data, i, source), locator) for i in range(len(rewards))]
-        out[source] = (np.stack([perception_features(p, feature_set) for p in seen]), rewards.astype(np.float32))
-        if perceptions is not None:
-            perceptions[source] = seen
-    return out
+        sets[source] = (np.stack([perception_features(p, feature_set) for p in seen]), rewards.astype(np.float32))
+        perceptions[source] = seen
+    return sets, perceptions
 
 
 def grasp_bonus_of(instructions) -> np.ndarray:
@@ -254,9 +258,8 @@ def main(argv=None) -> dict:
         raise ValueError(f"Need episode seeds for both training and validation (every {cfg.val_every_nth_seed}-th); "
                          f"the data has seeds {summary['seeds']}.")
     split = {name: {k: v[mask] for k, v in data.items()} for name, mask in (("train", ~is_val), ("val", is_val))}
-    val_perceptions: dict = {}
-    train_sets = featurize(split["train"], locator, cfg.frames, cfg.feature_set)
-    val_sets = featurize(split["val"], locator, cfg.frames, cfg.feature_set, val_perceptions)
+    train_sets, _ = featurize(split["train"], locator, cfg.frames, cfg.feature_set)
+    val_sets, val_perceptions = featurize(split["val"], locator, cfg.frames, cfg.feature_set)
     feats = np.concatenate([f for f, _ in train_sets.values()])
     rewards = np.concatenate([r for _, r in train_sets.values()])
     summary.update(train_decisions=int((~is_val).sum()), val_decisions=int(is_val.sum()),

@@ -399,7 +399,7 @@ def pooled_resting_source(p: Perception, grasped: np.ndarray) -> np.ndarray:
 
 
 def perceived_state(p: Perception, tracked: bool = False, pooled: bool = False,
-                    grasped: np.ndarray | None = None) -> TaskState:
+                    grasped: np.ndarray | None = None, track: SourceTrack | None = None) -> TaskState:
     """The :class:`TaskState` a robot perceives.
 
     "Grasped": the plan's last gripper command is "close", the fingers did not close on
@@ -420,6 +420,7 @@ def perceived_state(p: Perception, tracked: bool = False, pooled: bool = False,
             (:func:`pooled_resting_source`); a pushed one from its own final frame.
         grasped: (n,) a grasp flag to use instead of the perceived one (the error budget's
             "true grasp"); the source, "held" and "on target" then follow from it.
+        track: with ``tracked``, ``track_source(p)`` when the caller has it already.
 
     Raises:
         ValueError: ``tracked`` and ``pooled`` together (the track already places a released
@@ -432,7 +433,7 @@ def perceived_state(p: Perception, tracked: bool = False, pooled: bool = False,
     closing = p.gripper_commands[:, -1] < 0
     target = np.broadcast_to(p.target_0, (n, 3))
     if tracked:
-        track = track_source(p)
+        track = track_source(p) if track is None else track
         perceived_grasp, source_end, resting = track.holding, track.source, track.source
     else:
         near_source = np.minimum(np.linalg.norm(ee - p.source, axis=1), np.linalg.norm(ee - p.source_0, axis=1))
@@ -547,14 +548,14 @@ def _tracked_columns(p: Perception, grasped, ee, tgt0, src0, dist) -> list:
     """The ``"tracked"`` feature set's extra columns (named in :func:`feature_names`); ``grasped``:
     the perceived grasp of :func:`perceived_state`."""
     track = track_source(p)
-    opening, path = p.states[:, :, 6], p.states[:, :, :3]
+    opening, path = p.states[:, :, OPENING], p.states[:, :, :3]
     closing = p.gripper_commands < 0
     first_close = np.where(closing.any(1), closing.argmax(1), closing.shape[1])  # first "close" step (l: none)
     at_close = np.take_along_axis(path, first_close[:, None, None], 1)[:, 0]  # the state before it (or the last)
     resting = pooled_resting_source(p, grasped)
     return [track.source, ee - track.source, dist(ee, track.source), track.source - tgt0,
             dist(track.source, tgt0), dist(track.source, tgt0, True), track.holding, track.captured,
-            *_term_columns(perceived_terms(p, tracked=True)),
+            *_term_columns(task_terms(p.spec, perceived_state(p, tracked=True, track=track))),
             opening.min(1), opening[:, -1] - opening[:, -2], np.linalg.norm(at_close - src0, axis=1),
             first_close / closing.shape[1], path[:, :, 2].min(1), path[:, :, 2].max(1) - path[:, 0, 2],
             resting, dist(ee, resting), dist(resting, tgt0, True), *_term_columns(perceived_terms(p, pooled=True))]

@@ -81,7 +81,7 @@ def test_saved_decisions_are_scored_again_as_a_reward_sees_them(tmp_path, capsys
     assert results == expected  # the loaded decisions score as the originals do
     bench.save_records(tmp_path / "scores.npz", {"put_carrot_on_plate": {"rendered": [
         (np.zeros(5), {"perceived": np.zeros(5)})]}})  # a --save file, not a --save-decisions one
-    with pytest.raises(ValueError, match=r"not a --save-decisions file.*lacks \['initial_image'"):
+    with pytest.raises(ValueError, match=r"not a --save-decisions file.*lacks \['instruction', 'initial_image'"):
         bench.load_decisions(tmp_path / "scores.npz")
 
 
