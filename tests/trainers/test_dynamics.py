@@ -202,3 +202,12 @@ def test_fine_tune_turns_arm_painting_on(square_data, tmp_path):
     painted = torch.load(tmp_path / "painted" / "model.pt", weights_only=False)
     assert painted["config"]["paint_arm"] == "sim"
     assert torch.load(base, weights_only=False)["config"]["paint_arm"] == ""
+
+
+def test_opening_weight_is_used_and_checked(square_data, tmp_path):
+    train(_cfg(square_data, tmp_path / "opening", steps=5, opening_weight=5.0))
+    lines = [json.loads(x) for x in (tmp_path / "opening" / "metrics.jsonl").read_text().splitlines()]
+    assert lines[0]["config"]["opening_weight"] == 5.0
+    assert all("opening_l1" in line for line in lines if "loss" in line)
+    with pytest.raises(ValueError, match="opening_weight must be >= 0, got -1.0"):
+        train(_cfg(square_data, tmp_path / "bad", steps=1, opening_weight=-1.0))
