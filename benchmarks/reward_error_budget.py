@@ -125,10 +125,13 @@ def main(argv=None):
     from sitcom_gym.planning.perceived import ObjectLocator
     from sitcom_gym.planning.reward_ranker import RankerReward
 
+    from sitcom_gym.trainers.common import progress
+
     decisions = load_decisions(args.decisions)
     locator = ObjectLocator.from_policy(args.locator)
     ranker = RankerReward(args.ranker, scoring="mlp")  # only its heads are read here
     kinds = sorted({kind for rows in decisions.values() for kind in rows}, reverse=True)  # rendered, imagined
+    bar = progress(total=2 * len(kinds) * len(PERCEPTIONS), desc="error budget")  # two passes of every perception
     results = {}
     print(f"The task reward's formula on perceived vs true quantities, decisions of {args.decisions}, "
           f"clear gap {args.clear_gap}\n")
@@ -140,6 +143,7 @@ def main(argv=None):
                 results[(kind, perception, name)] = m
                 print(f"| {kind} | {perception} | {name} | {m['clear']} | {m['clear_agreement']:.1%} "
                       f"| {m['gap_closed']:.2f} |")
+            bar.update(1)
     print("\nThe perceived state against the truth, over every candidate\n")
     print("| frames | perception | grasp flag right | source error, median cm | the same, holding nothing |")
     print("|---|---|---:|---:|---:|")
@@ -148,6 +152,8 @@ def main(argv=None):
             e = results[(kind, perception, "errors")] = perception_errors(decisions, locator, kind, options, ranker)
             print(f"| {kind} | {perception} | {e['grasp_accuracy']:.1%} | {e['source_error_cm']:.2f} "
                   f"| {e['source_error_at_rest_cm']:.2f} |")
+            bar.update(1)
+    bar.close()
     return results
 
 
