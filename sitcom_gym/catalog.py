@@ -126,6 +126,7 @@ DM_CONTROL_TASKS = (("reacher", "easy"), ("reacher", "hard"), ("cartpole", "swin
 ACTION_DIM = 7  # WidowX action: [dx, dy, dz, droll, dpitch, dyaw, gripper]
 STATE_DIM = 7  # WidowX proprio state: [x, y, z, roll, pitch, yaw, gripper_opening]
 OPENING = 6  # index of the finger opening (0 closed .. 1 open) in the proprio state
+GRIPPER = 6  # index of the gripper command (negative: close) in an action
 IMAGE_SIZE = 64  # camera frames of the shipped models (policies, world models, reward model)
 
 # ---------------------------------------------------------------------- shipped checkpoints

@@ -223,9 +223,8 @@ def evaluate(model, sets: dict, clear_gap: float, perceptions: dict | None = Non
     metrics, keys = {}, ("clear", "clear_agreement", "gap_closed", "spearman")
     with torch.no_grad():
         for source, (feats, rewards) in sets.items():
-            if formula:  # one pass: the score and the grasp logit
-                out = model.outputs(torch.from_numpy(feats))
-                pred, logits = (out[..., 0] + model.reward_mean).numpy(), out[..., 1].numpy()
+            if formula:
+                pred, logits = (t.numpy() for t in model.scores_and_grasp_logits(torch.from_numpy(feats)))
             else:
                 pred = np.asarray(model(torch.from_numpy(feats)))
             m = agreement_metrics(rewards, pred, clear_gap)

@@ -26,7 +26,7 @@ from functools import lru_cache
 import numpy as np
 import torch
 
-from sitcom_gym.catalog import OPENING, STATE_DIM
+from sitcom_gym.catalog import GRIPPER, OPENING, STATE_DIM
 
 from .base import Rollouts
 
@@ -237,7 +237,7 @@ def perceive(rollouts: Rollouts, locator: ObjectLocator, who: str = "The perceiv
     sharp = _sharpness(both)
     return Perception(spec=spec, source_0=located[0, :3], target_0=located[0, 3:], source=located[1:, :3],
                       target=located[1:, 3:], state_0=state_0, state=states,
-                      gripper_commands=actions[:, :, 6], commanded_ee=state_0[:3] + actions[:, :, :3].sum(1),
+                      gripper_commands=actions[:, :, GRIPPER], commanded_ee=state_0[:3] + actions[:, :, :3].sum(1),
                       sharpness=sharp[1:] / max(float(sharp[0]), 1e-6), keypoints_0=keypoints[0],
                       keypoints=keypoints[1:], states=_state_trajectory(rollouts, states, state_0))
 
@@ -297,7 +297,7 @@ def track_source(p: Perception) -> SourceTrack:
     """
     if p.states is None:
         raise ValueError("Tracking the source needs the proprio state of every plan step (Rollouts.states).")
-    ee, opening = p.states[:, :, :3], p.states[:, :, 6]  # index t: the state before action t
+    ee, opening = p.states[:, :, :3], p.states[:, :, OPENING]  # index t: the state before action t
     closing = p.gripper_commands < 0
     n, horizon = closing.shape
     source = np.repeat(p.source_0[None], n, 0).astype(np.float64)
@@ -504,7 +504,7 @@ def perception_features(p: Perception, feature_set: str = "base") -> np.ndarray:
     _check_feature_set(feature_set)
     state = perceived_state(p)
     n = len(p.state)
-    ee, opening = p.state[:, :3], p.state[:, 6:7]
+    ee, opening = p.state[:, :3], p.state[:, OPENING:OPENING + 1]
     tgt0 = np.broadcast_to(p.target_0, (n, 3))
     src0 = np.broadcast_to(p.source_0, (n, 3))
     onehot = np.zeros((n, len(task_specs())))

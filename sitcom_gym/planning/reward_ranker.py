@@ -84,7 +84,21 @@ class RewardRanker(nn.Module):
         self.register_buffer("reward_mean", torch.zeros(()))
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
-        return self.outputs(features)[..., 0] + self.reward_mean
+        return self._score(self.outputs(features))
+
+    def scores_and_grasp_logits(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """One pass: the (..., n) scores of :meth:`forward` and the (..., n) grasp logits.
+
+        Raises:
+            ValueError: the ranker has no grasp head.
+        """
+        if not self.config.grasp_head:
+            raise ValueError("This ranker has no grasp head (RankerConfig.grasp_head).")
+        out = self.outputs(features)
+        return self._score(out), out[..., 1]
+
+    def _score(self, out: torch.Tensor) -> torch.Tensor:
+        return out[..., 0] + self.reward_mean
 
     def outputs(self, features: torch.Tensor) -> torch.Tensor:
         """(..., n, 1 or 2): the centred score, and the grasp logit with ``config.grasp_head``."""
@@ -216,7 +230,7 @@ class RankerReward:
         """
         if not self.model.config.grasp_head:
             raise ValueError(f"The ranker {self.checkpoint} has no grasp head (RankerConfig.grasp_head).")
-        return self.model.outputs(torch.from_numpy(features)[None])[0][:, 1].numpy()
+        return self.model.scores_and_grasp_logits(torch.from_numpy(features)[None])[1][0].numpy()
 
     @torch.no_grad()
     def score(self, rollouts: Rollouts) -> np.ndarray:

@@ -138,11 +138,11 @@ def grasp_resolution(models: dict, data, steps: int) -> dict:
         ``{"events", "holds" (per step, the recorded share closed on something), "rows": {name:
         {"agreement", "false_grasp", "missed_grasp"}}}``, each a list over the steps.
     """
-    from sitcom_gym.catalog import OPENING
+    from sitcom_gym.catalog import GRIPPER, OPENING
     from sitcom_gym.planning.perceived import closes_on_something
 
     events = [(e, t) for e, a in enumerate(data.actions) for t in range(1, len(a) - steps)
-              if a[t, OPENING] < 0 <= a[t - 1, OPENING]]
+              if a[t, GRIPPER] < 0 <= a[t - 1, GRIPPER]]
     if not events:
         raise ValueError(f"No held-out episode closes its gripper with {steps} steps left to compare.")
     imgs = np.stack([data.images[e][t] for e, t in events])

@@ -32,3 +32,22 @@ def test_a_residual_ranker_starts_as_the_feature_it_corrects():
     torch.testing.assert_close(model(x), x[..., 2])  # untrained: the perceived reward itself
     with pytest.raises(ValueError, match="residual 'reward' is not one of the features"):
         RewardRanker(RankerConfig(features=features, instructions=("put carrot on plate",), residual="reward"))
+
+
+def test_scores_and_grasp_logits_are_one_pass_of_forward_and_the_grasp_head():
+    import torch
+
+    from sitcom_gym.planning.reward_ranker import RankerConfig, RewardRanker
+
+    torch.manual_seed(0)
+    features = ("ee_x", "perceived_reward")
+    model = RewardRanker(RankerConfig(features=features, instructions=("put carrot on plate",), grasp_head=True))
+    model.reward_mean.fill_(2.0)
+    x = torch.randn(3, 5, 2)
+    scores, logits = model.scores_and_grasp_logits(x)
+    torch.testing.assert_close(scores, model(x))
+    torch.testing.assert_close(logits, model.outputs(x)[..., 1])
+    assert scores.shape == logits.shape == (3, 5)
+    without = RewardRanker(RankerConfig(features=features, instructions=("put carrot on plate",)))
+    with pytest.raises(ValueError, match="no grasp head"):
+        without.scores_and_grasp_logits(x)
