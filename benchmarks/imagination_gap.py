@@ -17,7 +17,12 @@ imagined step has a rendered twin. Per task and per step ``l = 1..horizon``:
   head's source estimate on the imagined frame vs on the rendered frame, and the rendered
   frame's estimate vs the true source position (how good the reading itself is);
 * **action disagreement (mm)**: the policy's greedy translation on the imagined frame vs on
-  the rendered frame of the same step.
+  the rendered frame of the same step;
+* **noisy-simulator controls** (``--noisy-sim``): the EnvSim plan again, its follow-up policy
+  reading the rendered frames with i.i.d. Gaussian pixel noise of each given sigma (0-255
+  units). Their regret and same-pick rate against the clean EnvSim plan are the ceiling of a
+  world model whose frames are that close to the rendered ones: how much of the gap the
+  policy's own sensitivity to its frames explains.
 
 Closed loop (as WorldGym reports it): the SFT policy acts for a whole episode inside the
 world model from the reset observation; its actions are replayed in the simulator, and the
@@ -73,12 +78,23 @@ def start_states(env, policy, seed: int, count: int, temperature: float, rng) ->
     return [visited[i] for i in sorted(picks)]
 
 
-def sim_plans(env, start, first_actions, policy, horizon: int, follow: bool):
+def noisy_frames(sigma: float, rng):
+    """An observation transform adding i.i.d. Gaussian pixel noise (``sigma`` in 0-255 units)."""
+
+    def perceive(obs: dict) -> dict:
+        image = np.asarray(obs["image"], np.float32) + rng.normal(0.0, sigma, np.shape(obs["image"]))
+        return {**obs, "image": np.clip(np.rint(image), 0, 255).astype(np.uint8)}
+
+    return perceive
+
+
+def sim_plans(env, start, first_actions, policy, horizon: int, follow: bool, perceive=None):
     """Rolls each candidate in the simulator from ``start``.
 
     With ``follow`` the candidate's later actions come from the greedy policy on the rendered
-    frames (the EnvSim plan); without, ``first_actions`` is a full ``(n, horizon, 7)`` plan to
-    replay. Returns actions, per-step rewards, states, frames and true source positions.
+    frames (the EnvSim plan), passed through ``perceive`` when given (a noisy control); without,
+    ``first_actions`` is a full ``(n, horizon, 7)`` plan to replay. Returns actions, per-step
+    rewards, states, frames and true source positions.
     """
     from sitcom_gym.data.replay import current_object_positions
 
@@ -100,7 +116,10 @@ def sim_plans(env, start, first_actions, policy, horizon: int, follow: bool):
             out["source"][i, t] = current_object_positions(base)[:3]
             row.append(obs["image"])
             if t + 1 < horizon:
-                action = policy.act(obs) if follow else first_actions[i, t + 1]
+                if not follow:
+                    action = first_actions[i, t + 1]
+                else:
+                    action = policy.act(perceive(obs) if perceive is not None else obs)
         frames.append(np.stack(row))
     base.set_sim_state(start)
     out["frames"] = np.stack(frames)  # (n, horizon, H, W, 3)
@@ -142,8 +161,20 @@ def greedy_translation(policy, frames, states, instruction: str) -> np.ndarray:
     return policy.sample(_batch(frames, states, instruction), temperature=0.0)[:, :3]
 
 
-def decision_metrics(env, model, policy, start, obs, first_actions, horizon: int) -> dict:
-    """Every per-step figure of one decision (arrays of length ``horizon``)."""
+def _pick_figures(r_env: np.ndarray, r_other: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Decision regret and same-pick of the plans scored ``r_other`` against EnvSim's ``r_env``."""
+    horizon = r_env.shape[1]
+    regret = r_env.max(0) - r_other[r_other.argmax(0), np.arange(horizon)]
+    return regret, (r_other.argmax(0) == r_env.argmax(0)).astype(float)
+
+
+def decision_metrics(env, model, policy, start, obs, first_actions, horizon: int,
+                     noisy_sim: tuple = (), noise_rng=None) -> dict:
+    """Every per-step figure of one decision (arrays of length ``horizon``).
+
+    ``noisy_sim`` lists the pixel-noise sigmas of the noisy-simulator controls, drawn from
+    ``noise_rng``.
+    """
     envsim = sim_plans(env, start, first_actions, policy, horizon, follow=True)
     imagined = imagined_plans(model, obs, first_actions, policy, horizon)
     replay = sim_plans(env, start, imagined["actions"], policy, horizon, follow=False)
@@ -155,11 +186,18 @@ def decision_metrics(env, model, policy, start, obs, first_actions, horizon: int
     act_imagined = greedy_translation(policy, flat(imagined["frames"]), flat(imagined["state"]), instruction)
     act_rendered = greedy_translation(policy, flat(replay["frames"]), flat(replay["state"]), instruction)
     r_env, r_wm = envsim["reward"], replay["reward"]
+    decision_regret, same_pick = _pick_figures(r_env, r_wm)
+    controls = {}
+    for sigma in noisy_sim:
+        plans = sim_plans(env, start, first_actions, policy, horizon, follow=True, perceive=noisy_frames(sigma, noise_rng))
+        controls[f"noisy{sigma:g}_decision_regret"], controls[f"noisy{sigma:g}_same_pick"] = _pick_figures(
+            r_env, plans["reward"])
     return {
         "candidate_regret": (r_env - r_wm).mean(0),
-        "decision_regret": r_env.max(0) - r_wm[r_wm.argmax(0), np.arange(horizon)],
+        "decision_regret": decision_regret,
         "spread": r_env.max(0) - r_env.min(0),
-        "same_pick": (r_wm.argmax(0) == r_env.argmax(0)).astype(float),
+        "same_pick": same_pick,
+        **controls,
         "ee_cm": 100 * np.linalg.norm(imagined["state"][..., :3] - replay["state"][..., :3], axis=-1).mean(0),
         "source_imagined_vs_rendered_cm": 100 * np.linalg.norm(src_imagined - src_rendered, axis=-1).mean(0),
         "source_rendered_vs_true_cm": 100 * np.linalg.norm(src_rendered - replay["source"], axis=-1).mean(0),
@@ -212,8 +250,10 @@ def run(args) -> dict:
     model = load_world_model(args.world_model)
     policy = load_policy(args.policy, seed=args.seed)
     rng = np.random.default_rng(args.seed)
+    noise_rng = np.random.default_rng([args.seed, 1])  # own stream: the decisions match a run without controls
     report = {"world_model": args.world_model, "policy": args.policy, "num_candidates": args.num_candidates,
-              "horizon": args.horizon, "temperature": args.temperature, "clear": args.clear, "tasks": {}}
+              "horizon": args.horizon, "temperature": args.temperature, "clear": args.clear,
+              "noisy_sim": list(args.noisy_sim), "tasks": {}}
     t0 = time.perf_counter()
     for k, suffix in enumerate(args.tasks):
         env = gym.make(sitcom_gym.widowx_id(suffix), image_size=model.image_size)
@@ -225,7 +265,8 @@ def run(args) -> dict:
             for start, obs in start_states(env, policy, seed, count, temperature, rng):
                 policy.seed(int(rng.integers(2**31)))
                 first = policy.sample(replicate_observation(obs, args.num_candidates), args.temperature)
-                decisions.append(decision_metrics(env, model, policy, start, obs, first, args.horizon))
+                decisions.append(decision_metrics(env, model, policy, start, obs, first, args.horizon,
+                                                  args.noisy_sim, noise_rng))
         loops = [closed_loop(env, model, policy, args.first_seed + 100 * k + 50 + i)
                  for i in range(args.closed_loop_seeds)]
         env.close()
@@ -237,18 +278,28 @@ def run(args) -> dict:
     return report
 
 
+def _pick_keys(decision: dict) -> list[str]:
+    return [k for k in decision if k.endswith("same_pick")]
+
+
+def _same_pick_clear(picks: np.ndarray, clear: np.ndarray) -> list[float]:
+    return [float(picks[clear[:, t], t].mean()) if clear[:, t].any() else float("nan") for t in range(picks.shape[1])]
+
+
 def summarise(decisions: list[dict], loops: list[dict], clear: float) -> dict:
-    keys = [k for k in decisions[0] if k != "same_pick"]
+    pick_keys = _pick_keys(decisions[0])
+    keys = [k for k in decisions[0] if k not in pick_keys]
     out = {k: np.mean([d[k] for d in decisions], 0).tolist() for k in keys}
     spread = np.stack([d["spread"] for d in decisions])
-    picks = np.stack([d["same_pick"] for d in decisions])
     clear_mask = spread > clear
     out["clear_decisions"] = clear_mask.sum(0).tolist()
-    out["same_pick_clear"] = [float(picks[clear_mask[:, t], t].mean()) if clear_mask[:, t].any() else float("nan")
-                              for t in range(picks.shape[1])]
     out["decisions"] = len(decisions)
     out["_raw"] = {"decision_regret": np.stack([d["decision_regret"] for d in decisions]).tolist(),
-                   "spread": spread.tolist(), "same_pick": picks.tolist()}
+                   "spread": spread.tolist()}
+    for key in pick_keys:
+        picks = np.stack([d[key] for d in decisions])
+        out[f"{key}_clear"] = _same_pick_clear(picks, clear_mask)
+        out["_raw"][key] = picks.tolist()
     real = np.array([r["real_reward"] for r in loops])
     imagined = np.array([r["imagined_reward"] for r in loops])
     out["closed_loop"] = {
@@ -264,19 +315,20 @@ def summarise(decisions: list[dict], loops: list[dict], clear: float) -> dict:
 
 
 def summarise_tasks(tasks: dict, clear_spread: float) -> dict:
-    """All tasks pooled: per-step means over every decision and the clear-decision pick rate."""
-    raw = {k: np.concatenate([np.asarray(t["_raw"][k]) for t in tasks.values()]) for k in
-           ("decision_regret", "spread", "same_pick")}
+    """All tasks pooled: per-step means over every decision and the clear-decision pick rates."""
+    first = next(iter(tasks.values()))
+    raw = {k: np.concatenate([np.asarray(t["_raw"][k]) for t in tasks.values()]) for k in first["_raw"]}
     weights = np.array([t["decisions"] for t in tasks.values()], float)
-    pooled = {k: np.average([t[k] for t in tasks.values()], axis=0, weights=weights).tolist()
-              for k in ("candidate_regret", "decision_regret", "spread", "ee_cm", "source_imagined_vs_rendered_cm",
-                        "source_rendered_vs_true_cm", "action_mm")}
+    means = [k for k, v in first.items() if isinstance(v, list) and k != "clear_decisions" and not k.endswith("_clear")]
+    pooled = {k: np.average([t[k] for t in tasks.values()], axis=0, weights=weights).tolist() for k in means}
     clear = raw["spread"] > clear_spread
-    pooled["same_pick_clear"] = [float(raw["same_pick"][clear[:, t], t].mean()) if clear[:, t].any() else float("nan")
-                                 for t in range(clear.shape[1])]
+    for key in (k for k in raw if k.endswith("same_pick")):
+        pooled[f"{key}_clear"] = _same_pick_clear(raw[key], clear)
     pooled["clear_decisions"] = clear.sum(0).tolist()
-    pooled["regret_over_spread"] = (np.asarray(pooled["decision_regret"]) / np.maximum(
-        np.asarray(pooled["spread"]), 1e-9)).tolist()
+    for prefix in [""] + [k[:-len("decision_regret")] for k in means if k.startswith("noisy")
+                          and k.endswith("decision_regret")]:
+        pooled[f"{prefix}regret_over_spread"] = (np.asarray(pooled[f"{prefix}decision_regret"]) / np.maximum(
+            np.asarray(pooled["spread"]), 1e-9)).tolist()
     return pooled
 
 
@@ -285,6 +337,9 @@ def to_markdown(report: dict) -> str:
              f"l=1..{report['horizon']}, clear spread > {report['clear']}", ""]
     cols = ["l", "cand. regret", "dec. regret", "spread", "dec. regret / spread", "same pick (clear)",
             "EE cm", "src img-vs-rend cm", "src rend-vs-true cm", "action mm"]
+    sigmas = [f"{sigma:g}" for sigma in report.get("noisy_sim", [])]
+    for sigma in sigmas:
+        cols += [f"noisy sim {sigma}/255: dec. regret / spread", f"noisy sim {sigma}/255: same pick (clear)"]
     for name, t in list(report["tasks"].items()) + [("all tasks", report["all"])]:
         lines += [f"### {name}", "", "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
         for i in range(report["horizon"]):
@@ -293,7 +348,9 @@ def to_markdown(report: dict) -> str:
                          f"{t['spread'][i]:.3f} | {ratio:.2f} | {t['same_pick_clear'][i]:.2f} "
                          f"({t['clear_decisions'][i]}) | {t['ee_cm'][i]:.2f} | "
                          f"{t['source_imagined_vs_rendered_cm'][i]:.2f} | {t['source_rendered_vs_true_cm'][i]:.2f} | "
-                         f"{t['action_mm'][i]:.2f} |")
+                         f"{t['action_mm'][i]:.2f} |"
+                         + "".join(f" {t[f'noisy{sigma}_decision_regret'][i] / max(t['spread'][i], 1e-9):.2f} | "
+                                   f"{t[f'noisy{sigma}_same_pick_clear'][i]:.2f} |" for sigma in sigmas))
         if "closed_loop" in t:
             c = t["closed_loop"]
             lines += ["", f"closed loop: {c['episodes']} episodes, real success {c['real_success']:.2f}, imagined "
@@ -317,9 +374,15 @@ def main(argv=None) -> dict:
     parser.add_argument("--closed-loop-seeds", type=int, default=8, help="closed-loop episodes per task")
     parser.add_argument("--first-seed", type=int, default=VALIDATION_SEED)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--noisy-sim", type=float, nargs="*", default=[], metavar="SIGMA",
+                        help="pixel-noise sigmas (0-255) of noisy-simulator controls: EnvSim plans whose follow-up "
+                             "policy reads noisy rendered frames, scored against the clean EnvSim plan")
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--out", default=None, help="write results.json and results.md here")
     args = parser.parse_args(argv)
+    bad = [sigma for sigma in args.noisy_sim if not 0 <= sigma <= 255]
+    if bad:
+        raise ValueError(f"--noisy-sim {bad[0]:g} is not a pixel-noise sigma in 0-255.")
     last_seed = args.first_seed + 100 * (len(args.tasks) - 1) + 50 + args.closed_loop_seeds
     if not (VALIDATION_SEED_START <= args.first_seed and last_seed < EVALUATION_SEED_START):
         raise ValueError(f"--first-seed {args.first_seed} must keep every episode in the validation range "

@@ -41,9 +41,36 @@ def test_gap_on_a_copying_model(copy_model_path, tmp_path):
     assert "| 3 |" in (tmp_path / "results.md").read_text()
 
 
+def test_noisy_simulator_controls(copy_model_path):
+    gap = load_benchmark("imagination_gap")
+    with torch.inference_mode(False):
+        report = gap.main(["--world-model", str(copy_model_path), "--tasks", "PutCarrotOnPlate",
+                           "--states-per-task", "2", "--num-candidates", "3", "--horizon", "3",
+                           "--closed-loop-seeds", "0", "--noisy-sim", "0", "60"])
+    task, pooled = report["tasks"]["PutCarrotOnPlate"], report["all"]
+    # Sigma 0 repeats the EnvSim plan exactly: no regret, the same pick at every step.
+    assert task["noisy0_decision_regret"] == [0.0, 0.0, 0.0]
+    assert np.all(np.asarray(task["_raw"]["noisy0_same_pick"]) == 1.0)
+    assert pooled["noisy0_regret_over_spread"] == [0.0, 0.0, 0.0]
+    # The first action is shared, so even heavy noise changes nothing at step 1.
+    assert task["noisy60_decision_regret"][0] == 0.0
+    assert len(pooled["noisy60_same_pick_clear"]) == 3
+    assert all(np.isfinite(pooled["noisy60_regret_over_spread"]))
+
+
+def test_noisy_frames_keep_the_image_type():
+    gap = load_benchmark("imagination_gap")
+    image = np.full((4, 4, 3), 250, np.uint8)
+    noisy = gap.noisy_frames(20.0, np.random.default_rng(0))({"image": image, "state": np.zeros(7)})["image"]
+    assert noisy.dtype == np.uint8 and noisy.shape == image.shape
+    assert noisy.max() == 255 and not np.array_equal(noisy, image)
+
+
 def test_gap_refuses_seeds_outside_validation():
     gap = load_benchmark("imagination_gap")
     with pytest.raises(ValueError, match="validation range"):
         gap.main(["--first-seed", "100000"])
     with pytest.raises(ValueError, match="validation range"):
         gap.main(["--first-seed", "89000"])
+    with pytest.raises(ValueError, match="--noisy-sim -1"):
+        gap.main(["--noisy-sim", "-1"])
