@@ -329,7 +329,38 @@ def summarise_tasks(tasks: dict, clear_spread: float) -> dict:
                           and k.endswith("decision_regret")]:
         pooled[f"{prefix}regret_over_spread"] = (np.asarray(pooled[f"{prefix}decision_regret"]) / np.maximum(
             np.asarray(pooled["spread"]), 1e-9)).tolist()
+    pooled["ci95"] = bootstrap_intervals(raw, clear_spread)
     return pooled
+
+
+def bootstrap_intervals(raw: dict, clear_spread: float, resamples: int = 2000, seed: int = 0) -> dict:
+    """95% percentile intervals of the pooled figures at each step, decisions resampled with replacement.
+
+    ``raw`` holds per-decision ``(decisions, horizon)`` arrays: ``spread``, ``decision_regret``
+    and, for every plan set, its ``*decision_regret`` and ``*same_pick``. Returns, per figure,
+    a ``[low, high]`` pair for each step: ``*regret_over_spread`` (the pooled mean regret over
+    the pooled mean spread) and ``*same_pick_clear``.
+    """
+    spread = np.asarray(raw["spread"], float)
+    rng = np.random.default_rng(seed)
+    draws = rng.integers(len(spread), size=(resamples, len(spread)))
+    clear = spread > clear_spread
+    intervals = {}
+    for key, values in raw.items():
+        values = np.asarray(values, float)
+        if key.endswith("decision_regret"):
+            ratios = values[draws].mean(1) / np.maximum(spread[draws].mean(1), 1e-9)
+            name = key[:-len("decision_regret")] + "regret_over_spread"
+        elif key.endswith("same_pick"):
+            mask = clear[draws]
+            ratios = (values[draws] * mask).sum(1) / np.maximum(mask.sum(1), 1)
+            ratios[mask.sum(1) == 0] = np.nan
+            name = key + "_clear"
+        else:
+            continue
+        intervals[name] = [np.nanpercentile(column, [2.5, 97.5]).tolist() if np.isfinite(column).any()
+                           else [float("nan")] * 2 for column in ratios.T]
+    return intervals
 
 
 def to_markdown(report: dict) -> str:
@@ -351,6 +382,11 @@ def to_markdown(report: dict) -> str:
                          f"{t['action_mm'][i]:.2f} |"
                          + "".join(f" {t[f'noisy{sigma}_decision_regret'][i] / max(t['spread'][i], 1e-9):.2f} | "
                                    f"{t[f'noisy{sigma}_same_pick_clear'][i]:.2f} |" for sigma in sigmas))
+        if "ci95" in t:
+            last = report["horizon"] - 1
+            lines += ["", f"95% bootstrap intervals over decisions at l={report['horizon']}: " + "; ".join(
+                f"{key} [{low:.2f}, {high:.2f}]" for key, (low, high) in
+                ((k, v[last]) for k, v in t["ci95"].items()))]
         if "closed_loop" in t:
             c = t["closed_loop"]
             lines += ["", f"closed loop: {c['episodes']} episodes, real success {c['real_success']:.2f}, imagined "

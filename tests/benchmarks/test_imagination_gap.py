@@ -56,6 +56,29 @@ def test_noisy_simulator_controls(copy_model_path):
     assert task["noisy60_decision_regret"][0] == 0.0
     assert len(pooled["noisy60_same_pick_clear"]) == 3
     assert all(np.isfinite(pooled["noisy60_regret_over_spread"]))
+    assert set(pooled["ci95"]) == {"regret_over_spread", "same_pick_clear", "noisy0_regret_over_spread",
+                                   "noisy0_same_pick_clear", "noisy60_regret_over_spread", "noisy60_same_pick_clear"}
+    assert pooled["ci95"]["noisy0_regret_over_spread"] == [[0.0, 0.0]] * 3
+
+
+def test_bootstrap_intervals_bracket_the_pooled_figures():
+    gap = load_benchmark("imagination_gap")
+    rng = np.random.default_rng(1)
+    spread = rng.uniform(0.0, 1.0, (40, 2))
+    spread[:, 0] = 0.0  # no clear decision at step 1
+    raw = {"spread": spread, "decision_regret": rng.uniform(0.0, 0.5, (40, 2)),
+           "same_pick": rng.integers(0, 2, (40, 2)).astype(float)}
+    ci = gap.bootstrap_intervals(raw, clear_spread=0.05)
+    ratio = raw["decision_regret"][:, 1].mean() / spread[:, 1].mean()
+    low, high = ci["regret_over_spread"][1]
+    assert low < ratio < high
+    clear = spread[:, 1] > 0.05
+    low, high = ci["same_pick_clear"][1]
+    assert low < raw["same_pick"][clear, 1].mean() < high
+    assert np.isnan(ci["same_pick_clear"][0]).all()
+    # Identical decisions leave nothing to resample: the interval collapses onto the figure.
+    flat = {k: np.ones((10, 2)) for k in ("spread", "decision_regret", "same_pick")}
+    assert gap.bootstrap_intervals(flat, 0.05)["regret_over_spread"] == [[1.0, 1.0], [1.0, 1.0]]
 
 
 def test_noisy_frames_keep_the_image_type():
