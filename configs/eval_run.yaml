@@ -1,12 +1,16 @@
-# `make run`: a short SITCOM evaluation with the shipped checkpoints (a few minutes on 2 CPU cores):
-# SFT greedy vs SITCOM-EnvSim vs SITCOM-World-Model on two tasks, printing the table, one video each.
+# `make run`: a short SITCOM evaluation with the shipped checkpoints (~2-3 minutes on 2 CPU cores):
+# SFT greedy vs SITCOM-EnvSim vs SITCOM-World-Model, printing the table, each SITCOM row's gap to
+# SFT with its paired standard error, and one video per method.
 #   python -m sitcom_gym.eval --config configs/eval_run.yaml
-# Tasks: the two where both SITCOM rows led SFT most clearly on the validation seeds of
-# configs/eval_execute.yaml (execute: plan); the episodes themselves are evaluation seeds 100000+.
-tasks: [StackGreenOnYellow, PutEggplantInBasket]
+# Task: the one where both SITCOM rows led SFT most clearly on validation seeds 96000-96015 of
+# configs/eval_execute.yaml (execute: plan; docs/RESULTS.md, "make run"); the episodes themselves are
+# evaluation seeds 100000+. Episodes: as many as fit the 3-minute budget, timed on validation seeds.
+tasks: [StackGreenOnYellow]
 methods: [sft, sitcom-envsim, sitcom-wm]
 policy: sft
-episodes: 5
+episodes: 40
 num_candidates: [5]
 horizon: [10]
+backend: ray
+num_cpus: 2
 out: outputs/eval/run

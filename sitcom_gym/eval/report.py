@@ -83,6 +83,44 @@ def aggregate(results: list[dict], tasks: list[str] | None = None) -> list[dict]
     return rows
 
 
+def paired_gaps(results: list[dict], baseline: str = "sft") -> list[dict]:
+    """Each row's success minus ``baseline``'s on the same episodes, with its paired standard error.
+
+    Every method of a run plays the same (task, seed) episodes, so a row is compared with the
+    baseline seed by seed: the gap is the mean of the per-episode success differences (pooled over
+    tasks) and its standard error is their standard deviation over the square root of the pairs.
+
+    Args:
+        results: episode results, as :func:`aggregate` takes them.
+        baseline: the method every other row is compared with.
+
+    Returns:
+        One dict per row with paired episodes (``label``, ``baseline``, ``pairs``, ``gap`` and
+        ``stderr`` as fractions); empty when the baseline did not run.
+    """
+    base = {(r["spec"]["task"], r["spec"]["seed"]): float(r["success"]) for r in results
+            if r["spec"]["method"] == baseline}
+    groups: dict[tuple, list[float]] = {}
+    for r in results:
+        spec = r["spec"]
+        pair = (spec["task"], spec["seed"])
+        if spec["method"] != baseline and pair in base:
+            groups.setdefault(tuple(spec[f] for f in ROW_FIELDS), []).append(float(r["success"]) - base[pair])
+    gaps = []
+    for key, diffs in groups.items():
+        d = np.asarray(diffs)
+        gaps.append({"label": row_label(dict(zip(ROW_FIELDS, key))), "baseline": baseline, "pairs": len(d),
+                     "gap": float(d.mean()), "stderr": float(d.std(ddof=1) / np.sqrt(len(d))) if len(d) > 1
+                     else float("nan")})
+    return gaps
+
+
+def format_gaps(gaps: list[dict]) -> str:
+    """One line per row: its gap to the baseline in points, with the paired standard error."""
+    return "".join(f"{g['label']} - {g['baseline']}: {100 * g['gap']:+.1f} points, paired standard error "
+                   f"{100 * g['stderr']:.1f} ({g['pairs']} episodes)\n" for g in gaps)
+
+
 def _short_commits(commits: str) -> str:
     """``"<40-hex sha>[+dirty], ..."`` -> 12-character shas (``"unknown"`` stays)."""
     return ", ".join(c[:12] + ("+dirty" if c.endswith("+dirty") else "") if c != "unknown" else c
@@ -153,10 +191,11 @@ def write_reports(out: str | os.PathLike, rows: list[dict], results: list[dict],
     out = Path(out)
     paths = {"table": out / "table.txt", "csv": out / "results.csv", "markdown": out / "results.md",
              "json": out / "results.json"}
-    _atomic_write(paths["table"], format_table(rows, tasks).encode())
+    gaps = paired_gaps(results)
+    _atomic_write(paths["table"], (format_table(rows, tasks) + "\n" + format_gaps(gaps)).encode())
     _atomic_write(paths["csv"], csv_text(rows).encode())
-    _atomic_write(paths["markdown"], format_markdown(rows, tasks).encode())
-    payload = {"config": config, "tasks": tasks, "rows": rows, "episodes": results}
+    _atomic_write(paths["markdown"], (format_markdown(rows, tasks) + "\n" + format_gaps(gaps)).encode())
+    payload = {"config": config, "tasks": tasks, "rows": rows, "gaps": gaps, "episodes": results}
     _atomic_write(paths["json"], json.dumps(payload, indent=1, default=float).encode())
     if plots:
         paths.update(plot_sweeps(rows, out / "plots"))

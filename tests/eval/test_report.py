@@ -40,6 +40,20 @@ def test_aggregate_rates_per_task_and_average():
     assert lines[0].endswith(",commit") and lines[1].endswith(",0123456789abcdef0123456789abcdef01234567")
 
 
+def test_paired_gaps_compare_each_row_with_sft_seed_by_seed():
+    outcomes = {"sft": [1, 0, 0, 0], "sitcom-envsim": [1, 1, 1, 0]}
+    results = [fake(task, method, 100000 + i, bool(ok), True, **({} if method == "sft" else dict(n=5, horizon=10)))
+               for task in ("PutCarrotOnPlate", "PutSpoonOnTowel")
+               for method, row in outcomes.items() for i, ok in enumerate(row)]
+    results.append(fake("PutCarrotOnPlate", "sitcom-envsim", 100009, True, True, n=5, horizon=10))  # sft lacks it
+    (gap,) = report.paired_gaps(results)
+    # Differences per episode: 0, 1, 1, 0 on each task -> mean 0.5, sd 0.5345 over 8 pairs.
+    assert gap["label"] == "sitcom-envsim n=5 l=10" and gap["baseline"] == "sft" and gap["pairs"] == 8
+    assert gap["gap"] == 0.5 and gap["stderr"] == pytest.approx(np.std([0, 1, 1, 0] * 2, ddof=1) / np.sqrt(8))
+    assert report.format_gaps([gap]) == "sitcom-envsim n=5 l=10 - sft: +50.0 points, paired standard error 18.9 (8 episodes)\n"
+    assert report.paired_gaps([r for r in results if r["spec"]["method"] != "sft"]) == []
+
+
 def test_a_row_names_every_commit_its_episodes_ran_on():
     results = [fake("PutCarrotOnPlate", "sft", 100000, True, True, commit="a" * 40 + "+dirty"),
                fake("PutCarrotOnPlate", "sft", 100001, True, True, commit="b" * 40),
