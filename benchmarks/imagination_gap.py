@@ -18,6 +18,8 @@ imagined step has a rendered twin. Per task and per step ``l = 1..horizon``:
   frame's estimate vs the true source position (how good the reading itself is);
 * **action disagreement (mm)**: the policy's greedy translation on the imagined frame vs on
   the rendered frame of the same step;
+* **frame error**: the mean absolute pixel difference (0-255) of the imagined frame and its
+  rendered twin (i.i.d. Gaussian noise of sigma s has 0.8 s);
 * **noisy-simulator controls** (``--noisy-sim``): the EnvSim plan again, its follow-up policy
   reading the rendered frames with i.i.d. Gaussian pixel noise of each given sigma (0-255
   units). Their regret and same-pick rate against the clean EnvSim plan are the ceiling of a
@@ -202,6 +204,7 @@ def decision_metrics(env, model, policy, start, obs, first_actions, horizon: int
         "source_imagined_vs_rendered_cm": 100 * np.linalg.norm(src_imagined - src_rendered, axis=-1).mean(0),
         "source_rendered_vs_true_cm": 100 * np.linalg.norm(src_rendered - replay["source"], axis=-1).mean(0),
         "action_mm": 1000 * np.linalg.norm(act_imagined - act_rendered, axis=-1).reshape(n, horizon).mean(0),
+        "frame_mae": np.abs(imagined["frames"].astype(np.float32) - replay["frames"]).mean((0, 2, 3, 4)),
     }
 
 
@@ -294,8 +297,8 @@ def summarise(decisions: list[dict], loops: list[dict], clear: float) -> dict:
     clear_mask = spread > clear
     out["clear_decisions"] = clear_mask.sum(0).tolist()
     out["decisions"] = len(decisions)
-    out["_raw"] = {"decision_regret": np.stack([d["decision_regret"] for d in decisions]).tolist(),
-                   "spread": spread.tolist()}
+    out["_raw"] = {k: np.stack([d[k] for d in decisions]).tolist() for k in keys if k.endswith("decision_regret")}
+    out["_raw"]["spread"] = spread.tolist()
     for key in pick_keys:
         picks = np.stack([d[key] for d in decisions])
         out[f"{key}_clear"] = _same_pick_clear(picks, clear_mask)
@@ -367,7 +370,7 @@ def to_markdown(report: dict) -> str:
     lines = [f"world model {report['world_model']}, policy {report['policy']}, n={report['num_candidates']}, "
              f"l=1..{report['horizon']}, clear spread > {report['clear']}", ""]
     cols = ["l", "cand. regret", "dec. regret", "spread", "dec. regret / spread", "same pick (clear)",
-            "EE cm", "src img-vs-rend cm", "src rend-vs-true cm", "action mm"]
+            "EE cm", "src img-vs-rend cm", "src rend-vs-true cm", "action mm", "frame MAE"]
     sigmas = [f"{sigma:g}" for sigma in report.get("noisy_sim", [])]
     for sigma in sigmas:
         cols += [f"noisy sim {sigma}/255: dec. regret / spread", f"noisy sim {sigma}/255: same pick (clear)"]
@@ -379,7 +382,7 @@ def to_markdown(report: dict) -> str:
                          f"{t['spread'][i]:.3f} | {ratio:.2f} | {t['same_pick_clear'][i]:.2f} "
                          f"({t['clear_decisions'][i]}) | {t['ee_cm'][i]:.2f} | "
                          f"{t['source_imagined_vs_rendered_cm'][i]:.2f} | {t['source_rendered_vs_true_cm'][i]:.2f} | "
-                         f"{t['action_mm'][i]:.2f} |"
+                         f"{t['action_mm'][i]:.2f} | {t['frame_mae'][i]:.2f} |"
                          + "".join(f" {t[f'noisy{sigma}_decision_regret'][i] / max(t['spread'][i], 1e-9):.2f} | "
                                    f"{t[f'noisy{sigma}_same_pick_clear'][i]:.2f} |" for sigma in sigmas))
         if "ci95" in t:

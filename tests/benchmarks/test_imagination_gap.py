@@ -35,6 +35,8 @@ def test_gap_on_a_copying_model(copy_model_path, tmp_path):
     assert np.all(np.asarray(task["_raw"]["same_pick"])[:, 0] == 1.0)
     # The untrained model keeps the start frame and state, so its end-effector lags the real one.
     assert task["ee_cm"][0] > 0.0 and all(np.isfinite(task["ee_cm"]))
+    # ... and so its frames differ from the rendered ones, by a mean pixel error within 0-255.
+    assert len(task["frame_mae"]) == 3 and all(0.0 < e < 255.0 for e in task["frame_mae"])
     assert len(task["action_mm"]) == 3 and task["closed_loop"]["episodes"] == 1
     saved = json.loads((tmp_path / "results.json").read_text())
     assert saved["tasks"]["PutCarrotOnPlate"]["decisions"] == 2
