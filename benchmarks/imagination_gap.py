@@ -399,6 +399,50 @@ def to_markdown(report: dict) -> str:
     return "\n".join(lines)
 
 
+def plot_noise_ceiling(report: dict, path: str | Path) -> Path:
+    """Same-pick rate at the last step against frame error: the noisy simulators and the world model.
+
+    A noisy simulator's frame error is that of its noise, 0.8 sigma (the mean absolute value of a
+    Gaussian); the world model's is the measured one. Error bars are the 95% bootstrap intervals.
+    """
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from sitcom_gym.atomic import atomic_write_bytes
+
+    pooled, last = report["all"], report["horizon"] - 1
+
+    def point(key: str) -> tuple[float, list[float]]:
+        value = 100 * pooled[f"{key}_clear"][last]
+        low, high = (100 * v for v in pooled["ci95"][f"{key}_clear"][last])
+        return value, [value - low, high - value]
+
+    fig, ax = plt.subplots(figsize=(5, 3.4))
+    sigmas = sorted(report.get("noisy_sim", []))
+    if sigmas:
+        picks = [point(f"noisy{sigma:g}_same_pick") for sigma in sigmas]
+        ax.errorbar([0.8 * sigma for sigma in sigmas], [v for v, _ in picks], yerr=np.array([e for _, e in picks]).T,
+                    marker="o", capsize=3, label="simulator, follow-ups on noisy frames")
+    value, err = point("same_pick")
+    ax.errorbar([pooled["frame_mae"][last]], [value], yerr=np.array([err]).T, marker="s", color="C3", capsize=3,
+                label="world model")
+    ax.axhline(60, color="grey", ls="--", lw=1, label="issue 13's target")
+    ax.set_xlabel(f"mean absolute frame error at l={report['horizon']} (0-255)")
+    ax.set_ylabel("picks EnvSim's candidate (%)")
+    ax.set_ylim(0, 100)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=120)
+    plt.close(fig)
+    return atomic_write_bytes(path, buffer.getvalue())
+
+
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--world-model", default=None, help="checkpoint path, 'base' or 'finetuned' (default: shipped)")
@@ -417,7 +461,8 @@ def main(argv=None) -> dict:
                         help="pixel-noise sigmas (0-255) of noisy-simulator controls: EnvSim plans whose follow-up "
                              "policy reads noisy rendered frames, scored against the clean EnvSim plan")
     parser.add_argument("--threads", type=int, default=1)
-    parser.add_argument("--out", default=None, help="write results.json and results.md here")
+    parser.add_argument("--out", default=None, help="write results.json, results.md (and, with --noisy-sim, "
+                                                    "noise_ceiling.png) here")
     args = parser.parse_args(argv)
     bad = [sigma for sigma in args.noisy_sim if not 0 <= sigma <= 255]
     if bad:
@@ -439,6 +484,8 @@ def main(argv=None) -> dict:
         out.mkdir(parents=True, exist_ok=True)
         atomic_write_text(out / "results.json", json.dumps(report, indent=1))
         atomic_write_text(out / "results.md", text)
+        if args.noisy_sim:
+            plot_noise_ceiling(report, out / "noise_ceiling.png")
     return report
 
 

@@ -43,12 +43,13 @@ def test_gap_on_a_copying_model(copy_model_path, tmp_path):
     assert "| 3 |" in (tmp_path / "results.md").read_text()
 
 
-def test_noisy_simulator_controls(copy_model_path):
+def test_noisy_simulator_controls(copy_model_path, tmp_path):
     gap = load_benchmark("imagination_gap")
     with torch.inference_mode(False):
         report = gap.main(["--world-model", str(copy_model_path), "--tasks", "PutCarrotOnPlate",
                            "--states-per-task", "2", "--num-candidates", "3", "--horizon", "3",
-                           "--closed-loop-seeds", "0", "--noisy-sim", "0", "60"])
+                           "--closed-loop-seeds", "0", "--noisy-sim", "0", "60", "--out", str(tmp_path)])
+    assert (tmp_path / "noise_ceiling.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     task, pooled = report["tasks"]["PutCarrotOnPlate"], report["all"]
     # Sigma 0 repeats the EnvSim plan exactly: no regret, the same pick at every step.
     assert task["noisy0_decision_regret"] == [0.0, 0.0, 0.0]
