@@ -19,12 +19,15 @@ imagined step has a rendered twin. Per task and per step ``l = 1..horizon``:
 * **action disagreement (mm)**: the policy's greedy translation on the imagined frame vs on
   the rendered frame of the same step;
 * **frame error**: the mean absolute pixel difference (0-255) of the imagined frame and its
-  rendered twin (i.i.d. Gaussian noise of sigma s has 0.8 s);
+  rendered twin;
 * **noisy-simulator controls** (``--noisy-sim``): the EnvSim plan again, its follow-up policy
   reading the rendered frames with i.i.d. Gaussian pixel noise of each given sigma (0-255
-  units). Their regret and same-pick rate against the clean EnvSim plan are the ceiling of a
-  world model whose frames are that close to the rendered ones: how much of the gap the
-  policy's own sensitivity to its frames explains.
+  units). Their frame error (measured, about 0.8 sigma), regret and same-pick rate against the
+  clean EnvSim plan are the ceiling of a world model whose frames are that close to the rendered
+  ones, errors spread evenly: how much of the gap the policy's own sensitivity to its frames
+  explains.
+
+Pooled figures carry 95% bootstrap intervals over decisions.
 
 Closed loop (as WorldGym reports it): the SFT policy acts for a whole episode inside the
 world model from the reset observation; its actions are replayed in the simulator, and the
@@ -50,6 +53,7 @@ import numpy as np
 from sitcom_gym.catalog import ACTION_DIM, EVALUATION_SEED_START, STATE_DIM, VALIDATION_SEED_START
 
 VALIDATION_SEED = 92_000  # inside the validation range 90000-99999; never evaluation seeds
+SAME_PICK_TARGET = 0.60  # issue 13: pick EnvSim's candidate in >= 60% of the clear decisions
 
 
 def _task_reward(info: dict) -> float:
@@ -80,8 +84,17 @@ def start_states(env, policy, seed: int, count: int, temperature: float, rng) ->
     return [visited[i] for i in sorted(picks)]
 
 
-def noisy_frames(sigma: float, rng):
-    """An observation transform adding i.i.d. Gaussian pixel noise (``sigma`` in 0-255 units)."""
+def noisy_frames(sigma: float, rng: np.random.Generator):
+    """An observation transform that adds i.i.d. Gaussian pixel noise to the frame.
+
+    Args:
+        sigma: the noise's standard deviation, in 0-255 units; the noisy frame is rounded and
+            clipped back to uint8.
+        rng: where the noise is drawn from.
+
+    Returns:
+        ``perceive(obs) -> obs`` with a noisy copy of ``obs["image"]`` (the rest unchanged).
+    """
 
     def perceive(obs: dict) -> dict:
         image = np.asarray(obs["image"], np.float32) + rng.normal(0.0, sigma, np.shape(obs["image"]))
@@ -96,7 +109,8 @@ def sim_plans(env, start, first_actions, policy, horizon: int, follow: bool, per
     With ``follow`` the candidate's later actions come from the greedy policy on the rendered
     frames (the EnvSim plan), passed through ``perceive`` when given (a noisy control); without,
     ``first_actions`` is a full ``(n, horizon, 7)`` plan to replay. Returns actions, per-step
-    rewards, states, frames and true source positions.
+    rewards, states, frames and true source positions; with ``perceive`` also ``perceived_mae``,
+    the per-step mean absolute difference of the perceived and the rendered frames.
     """
     from sitcom_gym.data.replay import current_object_positions
 
@@ -105,6 +119,7 @@ def sim_plans(env, start, first_actions, policy, horizon: int, follow: bool, per
     out = {"actions": np.zeros((n, horizon, ACTION_DIM), np.float32), "reward": np.zeros((n, horizon)),
            "state": np.zeros((n, horizon, STATE_DIM), np.float32), "source": np.zeros((n, horizon, 3)),
            "frames": None}
+    perceived_error = np.zeros((n, horizon))
     frames = []
     for i in range(n):
         base.set_sim_state(start)
@@ -117,14 +132,17 @@ def sim_plans(env, start, first_actions, policy, horizon: int, follow: bool, per
             out["state"][i, t] = obs["state"]
             out["source"][i, t] = current_object_positions(base)[:3]
             row.append(obs["image"])
+            seen = obs
+            if follow and perceive is not None:
+                seen = perceive(obs)
+                perceived_error[i, t] = np.abs(seen["image"].astype(np.float32) - obs["image"]).mean()
             if t + 1 < horizon:
-                if not follow:
-                    action = first_actions[i, t + 1]
-                else:
-                    action = policy.act(perceive(obs) if perceive is not None else obs)
+                action = policy.act(seen) if follow else first_actions[i, t + 1]
         frames.append(np.stack(row))
     base.set_sim_state(start)
     out["frames"] = np.stack(frames)  # (n, horizon, H, W, 3)
+    if perceive is not None:
+        out["perceived_mae"] = perceived_error.mean(0)
     return out
 
 
@@ -171,11 +189,22 @@ def _pick_figures(r_env: np.ndarray, r_other: np.ndarray) -> tuple[np.ndarray, n
 
 
 def decision_metrics(env, model, policy, start, obs, first_actions, horizon: int,
-                     noisy_sim: tuple = (), noise_rng=None) -> dict:
-    """Every per-step figure of one decision (arrays of length ``horizon``).
+                     noise_streams: dict | None = None) -> dict:
+    """Every per-step figure of one decision.
 
-    ``noisy_sim`` lists the pixel-noise sigmas of the noisy-simulator controls, drawn from
-    ``noise_rng``.
+    Args:
+        env: the task env; its simulator state is restored to ``start`` afterwards.
+        model: the world model.
+        policy: the greedy follow-up policy.
+        start: the simulator state of the decision.
+        obs: the observation at ``start``.
+        first_actions: ``(n, 7)`` candidate first actions.
+        horizon: plan length l.
+        noise_streams: ``{sigma: rng}``, one noisy-simulator control per pixel-noise sigma.
+
+    Returns:
+        Arrays of length ``horizon``: the world model's figures, and for each control
+        ``noisy{sigma}_decision_regret``, ``noisy{sigma}_same_pick`` and ``noisy{sigma}_frame_mae``.
     """
     envsim = sim_plans(env, start, first_actions, policy, horizon, follow=True)
     imagined = imagined_plans(model, obs, first_actions, policy, horizon)
@@ -190,10 +219,12 @@ def decision_metrics(env, model, policy, start, obs, first_actions, horizon: int
     r_env, r_wm = envsim["reward"], replay["reward"]
     decision_regret, same_pick = _pick_figures(r_env, r_wm)
     controls = {}
-    for sigma in noisy_sim:
-        plans = sim_plans(env, start, first_actions, policy, horizon, follow=True, perceive=noisy_frames(sigma, noise_rng))
-        controls[f"noisy{sigma:g}_decision_regret"], controls[f"noisy{sigma:g}_same_pick"] = _pick_figures(
-            r_env, plans["reward"])
+    for sigma, stream in (noise_streams or {}).items():
+        plans = sim_plans(env, start, first_actions, policy, horizon, follow=True,
+                          perceive=noisy_frames(sigma, stream))
+        name = f"noisy{sigma:g}_"
+        controls[name + "decision_regret"], controls[name + "same_pick"] = _pick_figures(r_env, plans["reward"])
+        controls[name + "frame_mae"] = plans["perceived_mae"]
     return {
         "candidate_regret": (r_env - r_wm).mean(0),
         "decision_regret": decision_regret,
@@ -253,7 +284,8 @@ def run(args) -> dict:
     model = load_world_model(args.world_model)
     policy = load_policy(args.policy, seed=args.seed)
     rng = np.random.default_rng(args.seed)
-    noise_rng = np.random.default_rng([args.seed, 1])  # own stream: the decisions match a run without controls
+    # One stream per control, apart from rng: the decisions match those of a run without controls.
+    noise_streams = {sigma: np.random.default_rng([args.seed, 1, i]) for i, sigma in enumerate(args.noisy_sim)}
     report = {"world_model": args.world_model, "policy": args.policy, "num_candidates": args.num_candidates,
               "horizon": args.horizon, "temperature": args.temperature, "clear": args.clear,
               "noisy_sim": list(args.noisy_sim), "tasks": {}}
@@ -269,7 +301,7 @@ def run(args) -> dict:
                 policy.seed(int(rng.integers(2**31)))
                 first = policy.sample(replicate_observation(obs, args.num_candidates), args.temperature)
                 decisions.append(decision_metrics(env, model, policy, start, obs, first, args.horizon,
-                                                  args.noisy_sim, noise_rng))
+                                                  noise_streams))
         loops = [closed_loop(env, model, policy, args.first_seed + 100 * k + 50 + i)
                  for i in range(args.closed_loop_seeds)]
         env.close()
@@ -281,28 +313,41 @@ def run(args) -> dict:
     return report
 
 
-def _pick_keys(decision: dict) -> list[str]:
-    return [k for k in decision if k.endswith("same_pick")]
+def _plan_sets(figures) -> list[str]:
+    """The prefixes of the plan sets scored against EnvSim: ``""`` (the world model) and ``noisy{sigma}_``."""
+    return [k[:-len("same_pick")] for k in figures if k.endswith("same_pick")]
+
+
+def _sigma_label(prefix: str) -> str:
+    return prefix[len("noisy"):-1]
 
 
 def _same_pick_clear(picks: np.ndarray, clear: np.ndarray) -> list[float]:
     return [float(picks[clear[:, t], t].mean()) if clear[:, t].any() else float("nan") for t in range(picks.shape[1])]
 
 
+def _add_regret_over_spread(summary: dict, plan_sets: list[str]) -> None:
+    for prefix in plan_sets:
+        summary[f"{prefix}regret_over_spread"] = (np.asarray(summary[f"{prefix}decision_regret"]) / np.maximum(
+            np.asarray(summary["spread"]), 1e-9)).tolist()
+
+
 def summarise(decisions: list[dict], loops: list[dict], clear: float) -> dict:
-    pick_keys = _pick_keys(decisions[0])
-    keys = [k for k in decisions[0] if k not in pick_keys]
-    out = {k: np.mean([d[k] for d in decisions], 0).tolist() for k in keys}
+    plan_sets = _plan_sets(decisions[0])
+    pick_keys = [f"{prefix}same_pick" for prefix in plan_sets]
+    out = {"per_step_means": [k for k in decisions[0] if k not in pick_keys], "plan_sets": plan_sets}
+    out.update({k: np.mean([d[k] for d in decisions], 0).tolist() for k in out["per_step_means"]})
     spread = np.stack([d["spread"] for d in decisions])
     clear_mask = spread > clear
     out["clear_decisions"] = clear_mask.sum(0).tolist()
     out["decisions"] = len(decisions)
-    out["_raw"] = {k: np.stack([d[k] for d in decisions]).tolist() for k in keys if k.endswith("decision_regret")}
-    out["_raw"]["spread"] = spread.tolist()
-    for key in pick_keys:
-        picks = np.stack([d[key] for d in decisions])
-        out[f"{key}_clear"] = _same_pick_clear(picks, clear_mask)
-        out["_raw"][key] = picks.tolist()
+    out["_raw"] = {"spread": spread.tolist()}
+    for prefix in plan_sets:
+        out["_raw"][f"{prefix}decision_regret"] = np.stack([d[f"{prefix}decision_regret"] for d in decisions]).tolist()
+        picks = np.stack([d[f"{prefix}same_pick"] for d in decisions])
+        out[f"{prefix}same_pick_clear"] = _same_pick_clear(picks, clear_mask)
+        out["_raw"][f"{prefix}same_pick"] = picks.tolist()
+    _add_regret_over_spread(out, plan_sets)
     real = np.array([r["real_reward"] for r in loops])
     imagined = np.array([r["imagined_reward"] for r in loops])
     out["closed_loop"] = {
@@ -322,47 +367,52 @@ def summarise_tasks(tasks: dict, clear_spread: float) -> dict:
     first = next(iter(tasks.values()))
     raw = {k: np.concatenate([np.asarray(t["_raw"][k]) for t in tasks.values()]) for k in first["_raw"]}
     weights = np.array([t["decisions"] for t in tasks.values()], float)
-    means = [k for k, v in first.items() if isinstance(v, list) and k != "clear_decisions" and not k.endswith("_clear")]
-    pooled = {k: np.average([t[k] for t in tasks.values()], axis=0, weights=weights).tolist() for k in means}
+    pooled = {k: np.average([t[k] for t in tasks.values()], axis=0, weights=weights).tolist()
+              for k in first["per_step_means"]}
+    pooled["plan_sets"] = first["plan_sets"]
     clear = raw["spread"] > clear_spread
-    for key in (k for k in raw if k.endswith("same_pick")):
-        pooled[f"{key}_clear"] = _same_pick_clear(raw[key], clear)
+    for prefix in first["plan_sets"]:
+        pooled[f"{prefix}same_pick_clear"] = _same_pick_clear(raw[f"{prefix}same_pick"], clear)
     pooled["clear_decisions"] = clear.sum(0).tolist()
-    for prefix in [""] + [k[:-len("decision_regret")] for k in means if k.startswith("noisy")
-                          and k.endswith("decision_regret")]:
-        pooled[f"{prefix}regret_over_spread"] = (np.asarray(pooled[f"{prefix}decision_regret"]) / np.maximum(
-            np.asarray(pooled["spread"]), 1e-9)).tolist()
-    pooled["ci95"] = bootstrap_intervals(raw, clear_spread)
+    _add_regret_over_spread(pooled, first["plan_sets"])
+    pooled["ci95"] = bootstrap_intervals(raw, clear_spread, first["plan_sets"])
     return pooled
 
 
-def bootstrap_intervals(raw: dict, clear_spread: float, resamples: int = 2000, seed: int = 0) -> dict:
+def bootstrap_intervals(raw: dict, clear_spread: float, plan_sets: list[str], resamples: int = 2000,
+                        seed: int = 0) -> dict:
     """95% percentile intervals of the pooled figures at each step, decisions resampled with replacement.
 
-    ``raw`` holds per-decision ``(decisions, horizon)`` arrays: ``spread``, ``decision_regret``
-    and, for every plan set, its ``*decision_regret`` and ``*same_pick``. Returns, per figure,
-    a ``[low, high]`` pair for each step: ``*regret_over_spread`` (the pooled mean regret over
-    the pooled mean spread) and ``*same_pick_clear``.
+    The decisions are treated as independent. A task's start states come from two episodes, so
+    decisions of one episode are related and these intervals are, if anything, too narrow.
+
+    Args:
+        raw: per-decision ``(decisions, horizon)`` arrays: ``spread`` and, for each plan set,
+            ``{prefix}decision_regret`` and ``{prefix}same_pick``.
+        clear_spread: the EnvSim spread above which a decision is clear.
+        plan_sets: the plan sets' prefixes (``""`` for the world model, ``noisy{sigma}_``).
+        resamples: bootstrap resamples.
+        seed: the resampling seed.
+
+    Returns:
+        ``{prefix}regret_over_spread`` (the pooled mean regret over the pooled mean spread) and
+        ``{prefix}same_pick_clear``, each a ``[low, high]`` pair per step (NaN where a step has no
+        clear decision).
     """
     spread = np.asarray(raw["spread"], float)
-    rng = np.random.default_rng(seed)
-    draws = rng.integers(len(spread), size=(resamples, len(spread)))
-    clear = spread > clear_spread
+    draws = np.random.default_rng(seed).integers(len(spread), size=(resamples, len(spread)))
+    clear = spread[draws] > clear_spread
+    mean_spread = np.maximum(spread[draws].mean(1), 1e-9)
     intervals = {}
-    for key, values in raw.items():
-        values = np.asarray(values, float)
-        if key.endswith("decision_regret"):
-            ratios = values[draws].mean(1) / np.maximum(spread[draws].mean(1), 1e-9)
-            name = key[:-len("decision_regret")] + "regret_over_spread"
-        elif key.endswith("same_pick"):
-            mask = clear[draws]
-            ratios = (values[draws] * mask).sum(1) / np.maximum(mask.sum(1), 1)
-            ratios[mask.sum(1) == 0] = np.nan
-            name = key + "_clear"
-        else:
-            continue
-        intervals[name] = [np.nanpercentile(column, [2.5, 97.5]).tolist() if np.isfinite(column).any()
-                           else [float("nan")] * 2 for column in ratios.T]
+    for prefix in plan_sets:
+        regret = np.asarray(raw[f"{prefix}decision_regret"], float)[draws]
+        picks = np.asarray(raw[f"{prefix}same_pick"], float)[draws]
+        clear_count = clear.sum(1)
+        pick_rate = np.where(clear_count > 0, (picks * clear).sum(1) / np.maximum(clear_count, 1), np.nan)
+        for name, samples in ((f"{prefix}regret_over_spread", regret.mean(1) / mean_spread),
+                              (f"{prefix}same_pick_clear", pick_rate)):
+            intervals[name] = [np.nanpercentile(column, [2.5, 97.5]).tolist() if np.isfinite(column).any()
+                               else [float("nan")] * 2 for column in samples.T]
     return intervals
 
 
@@ -371,25 +421,24 @@ def to_markdown(report: dict) -> str:
              f"l=1..{report['horizon']}, clear spread > {report['clear']}", ""]
     cols = ["l", "cand. regret", "dec. regret", "spread", "dec. regret / spread", "same pick (clear)",
             "EE cm", "src img-vs-rend cm", "src rend-vs-true cm", "action mm", "frame MAE"]
-    sigmas = [f"{sigma:g}" for sigma in report.get("noisy_sim", [])]
-    for sigma in sigmas:
-        cols += [f"noisy sim {sigma}/255: dec. regret / spread", f"noisy sim {sigma}/255: same pick (clear)"]
+    controls = [prefix for prefix in report["all"]["plan_sets"] if prefix]
+    for prefix in controls:
+        cols += [f"noisy sim {_sigma_label(prefix)}/255: {figure}"
+                 for figure in ("frame MAE", "dec. regret / spread", "same pick (clear)")]
     for name, t in list(report["tasks"].items()) + [("all tasks", report["all"])]:
         lines += [f"### {name}", "", "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
         for i in range(report["horizon"]):
-            ratio = t["decision_regret"][i] / max(t["spread"][i], 1e-9)
             lines.append(f"| {i + 1} | {t['candidate_regret'][i]:.3f} | {t['decision_regret'][i]:.3f} | "
-                         f"{t['spread'][i]:.3f} | {ratio:.2f} | {t['same_pick_clear'][i]:.2f} "
+                         f"{t['spread'][i]:.3f} | {t['regret_over_spread'][i]:.2f} | {t['same_pick_clear'][i]:.2f} "
                          f"({t['clear_decisions'][i]}) | {t['ee_cm'][i]:.2f} | "
                          f"{t['source_imagined_vs_rendered_cm'][i]:.2f} | {t['source_rendered_vs_true_cm'][i]:.2f} | "
                          f"{t['action_mm'][i]:.2f} | {t['frame_mae'][i]:.2f} |"
-                         + "".join(f" {t[f'noisy{sigma}_decision_regret'][i] / max(t['spread'][i], 1e-9):.2f} | "
-                                   f"{t[f'noisy{sigma}_same_pick_clear'][i]:.2f} |" for sigma in sigmas))
+                         + "".join(f" {t[prefix + 'frame_mae'][i]:.2f} | {t[prefix + 'regret_over_spread'][i]:.2f} | "
+                                   f"{t[prefix + 'same_pick_clear'][i]:.2f} |" for prefix in controls))
         if "ci95" in t:
             last = report["horizon"] - 1
-            lines += ["", f"95% bootstrap intervals over decisions at l={report['horizon']}: " + "; ".join(
-                f"{key} [{low:.2f}, {high:.2f}]" for key, (low, high) in
-                ((k, v[last]) for k, v in t["ci95"].items()))]
+            lines += ["", f"95% bootstrap intervals over decisions (taken as independent) at l={report['horizon']}: "
+                      + "; ".join(f"{key} [{v[last][0]:.2f}, {v[last][1]:.2f}]" for key, v in t["ci95"].items())]
         if "closed_loop" in t:
             c = t["closed_loop"]
             lines += ["", f"closed loop: {c['episodes']} episodes, real success {c['real_success']:.2f}, imagined "
@@ -400,10 +449,18 @@ def to_markdown(report: dict) -> str:
 
 
 def plot_noise_ceiling(report: dict, path: str | Path) -> Path:
-    """Same-pick rate at the last step against frame error: the noisy simulators and the world model.
+    """Plots the same-pick rate at the last step against the frame error there, per plan set.
 
-    A noisy simulator's frame error is that of its noise, 0.8 sigma (the mean absolute value of a
-    Gaussian); the world model's is the measured one. Error bars are the 95% bootstrap intervals.
+    A noisy simulator's frame error is the measured mean absolute difference of the noisy and the
+    rendered frames; the world model's that of its imagined and rendered frames. Error bars are
+    the 95% bootstrap intervals.
+
+    Args:
+        report: the benchmark's report (as ``results.json`` holds it).
+        path: the PNG to write (atomically).
+
+    Returns:
+        ``path``.
     """
     import io
 
@@ -416,21 +473,20 @@ def plot_noise_ceiling(report: dict, path: str | Path) -> Path:
 
     pooled, last = report["all"], report["horizon"] - 1
 
-    def point(key: str) -> tuple[float, list[float]]:
-        value = 100 * pooled[f"{key}_clear"][last]
-        low, high = (100 * v for v in pooled["ci95"][f"{key}_clear"][last])
-        return value, [value - low, high - value]
+    def points(prefixes: list[str]) -> tuple[list[float], list[float], np.ndarray]:
+        errors = [pooled[f"{prefix}frame_mae"][last] for prefix in prefixes]
+        picks = [100 * pooled[f"{prefix}same_pick_clear"][last] for prefix in prefixes]
+        bounds = np.array([[100 * v for v in pooled["ci95"][f"{prefix}same_pick_clear"][last]] for prefix in prefixes])
+        return errors, picks, np.abs(bounds.T - np.array(picks))
 
     fig, ax = plt.subplots(figsize=(5, 3.4))
-    sigmas = sorted(report.get("noisy_sim", []))
-    if sigmas:
-        picks = [point(f"noisy{sigma:g}_same_pick") for sigma in sigmas]
-        ax.errorbar([0.8 * sigma for sigma in sigmas], [v for v, _ in picks], yerr=np.array([e for _, e in picks]).T,
-                    marker="o", capsize=3, label="simulator, follow-ups on noisy frames")
-    value, err = point("same_pick")
-    ax.errorbar([pooled["frame_mae"][last]], [value], yerr=np.array([err]).T, marker="s", color="C3", capsize=3,
-                label="world model")
-    ax.axhline(60, color="grey", ls="--", lw=1, label="issue 13's target")
+    controls = sorted((prefix for prefix in pooled["plan_sets"] if prefix), key=lambda p: float(_sigma_label(p)))
+    if controls:
+        x, y, yerr = points(controls)
+        ax.errorbar(x, y, yerr=yerr, marker="o", capsize=3, label="simulator, follow-ups on noisy frames")
+    x, y, yerr = points([""])
+    ax.errorbar(x, y, yerr=yerr, marker="s", color="C3", capsize=3, label="world model")
+    ax.axhline(100 * SAME_PICK_TARGET, color="grey", ls="--", lw=1, label="issue 13's target")
     ax.set_xlabel(f"mean absolute frame error at l={report['horizon']} (0-255)")
     ax.set_ylabel("picks EnvSim's candidate (%)")
     ax.set_ylim(0, 100)
@@ -467,6 +523,10 @@ def main(argv=None) -> dict:
     bad = [sigma for sigma in args.noisy_sim if not 0 <= sigma <= 255]
     if bad:
         raise ValueError(f"--noisy-sim {bad[0]:g} is not a pixel-noise sigma in 0-255.")
+    labels = [f"{sigma:g}" for sigma in args.noisy_sim]
+    repeated = [label for i, label in enumerate(labels) if label in labels[:i]]
+    if repeated:
+        raise ValueError(f"--noisy-sim {repeated[0]} is given twice.")
     last_seed = args.first_seed + 100 * (len(args.tasks) - 1) + 50 + args.closed_loop_seeds
     if not (VALIDATION_SEED_START <= args.first_seed and last_seed < EVALUATION_SEED_START):
         raise ValueError(f"--first-seed {args.first_seed} must keep every episode in the validation range "

@@ -83,42 +83,65 @@ def aggregate(results: list[dict], tasks: list[str] | None = None) -> list[dict]
     return rows
 
 
+PAIR_FIELDS = ("task", "seed", "domain", "image_size")  # what makes two methods' episodes the same episode
+
+
 def paired_gaps(results: list[dict], baseline: str = "sft") -> list[dict]:
     """Each row's success minus ``baseline``'s on the same episodes, with its paired standard error.
 
-    Every method of a run plays the same (task, seed) episodes, so a row is compared with the
-    baseline seed by seed: the gap is the mean of the per-episode success differences (pooled over
-    tasks) and its standard error is their standard deviation over the square root of the pairs.
+    Every method of a run plays the same episodes (task, seed, domain, image size), so a row is
+    compared with the baseline episode by episode: the gap is the mean of the per-episode success
+    differences (pooled over tasks) and its standard error is their standard deviation over the
+    square root of the number of pairs.
 
     Args:
         results: episode results, as :func:`aggregate` takes them.
         baseline: the method every other row is compared with.
 
     Returns:
-        One dict per row with paired episodes (``label``, ``baseline``, ``pairs``, ``gap`` and
-        ``stderr`` as fractions); empty when the baseline did not run.
+        One dict per row with paired episodes: ``label``, ``baseline``, ``pairs``, and ``gap`` and
+        ``stderr`` as fractions (``stderr`` is None for a single pair). Empty when the baseline
+        did not run.
+
+    Raises:
+        ValueError: the baseline played one episode twice (results of two configurations mixed).
     """
-    base = {(r["spec"]["task"], r["spec"]["seed"]): float(r["success"]) for r in results
-            if r["spec"]["method"] == baseline}
+    base: dict[tuple, float] = {}
+    for r in results:
+        if r["spec"]["method"] == baseline:
+            episode = tuple(r["spec"].get(f) for f in PAIR_FIELDS)
+            if episode in base:
+                raise ValueError(f"{baseline} played episode {dict(zip(PAIR_FIELDS, episode))} twice: "
+                                 f"pass the results of one configuration.")
+            base[episode] = float(r["success"])
     groups: dict[tuple, list[float]] = {}
     for r in results:
         spec = r["spec"]
-        pair = (spec["task"], spec["seed"])
-        if spec["method"] != baseline and pair in base:
-            groups.setdefault(tuple(spec[f] for f in ROW_FIELDS), []).append(float(r["success"]) - base[pair])
+        episode = tuple(spec.get(f) for f in PAIR_FIELDS)
+        if spec["method"] != baseline and episode in base:
+            groups.setdefault(tuple(spec[f] for f in ROW_FIELDS), []).append(float(r["success"]) - base[episode])
     gaps = []
     for key, diffs in groups.items():
         d = np.asarray(diffs)
         gaps.append({"label": row_label(dict(zip(ROW_FIELDS, key))), "baseline": baseline, "pairs": len(d),
-                     "gap": float(d.mean()), "stderr": float(d.std(ddof=1) / np.sqrt(len(d))) if len(d) > 1
-                     else float("nan")})
+                     "gap": float(d.mean()),
+                     "stderr": float(d.std(ddof=1) / np.sqrt(len(d))) if len(d) > 1 else None})
     return gaps
 
 
-def format_gaps(gaps: list[dict]) -> str:
+def format_gaps(gaps: list[dict], bullet: str = "") -> str:
     """One line per row: its gap to the baseline in points, with the paired standard error."""
-    return "".join(f"{g['label']} - {g['baseline']}: {100 * g['gap']:+.1f} points, paired standard error "
-                   f"{100 * g['stderr']:.1f} ({g['pairs']} episodes)\n" for g in gaps)
+    lines = []
+    for g in gaps:
+        error = "n/a" if g["stderr"] is None else f"{100 * g['stderr']:.1f}"
+        lines.append(f"{bullet}{g['label']} - {g['baseline']}: {100 * g['gap']:+.1f} points, paired standard "
+                     f"error {error} ({g['pairs']} episodes)\n")
+    return "".join(lines)
+
+
+def summary_text(rows: list[dict], results: list[dict], tasks: list[str]) -> str:
+    """The text table followed by each row's paired gap to SFT (what ``table.txt`` holds)."""
+    return format_table(rows, tasks) + "\n" + format_gaps(paired_gaps(results))
 
 
 def _short_commits(commits: str) -> str:
@@ -192,9 +215,9 @@ def write_reports(out: str | os.PathLike, rows: list[dict], results: list[dict],
     paths = {"table": out / "table.txt", "csv": out / "results.csv", "markdown": out / "results.md",
              "json": out / "results.json"}
     gaps = paired_gaps(results)
-    _atomic_write(paths["table"], (format_table(rows, tasks) + "\n" + format_gaps(gaps)).encode())
+    _atomic_write(paths["table"], summary_text(rows, results, tasks).encode())
     _atomic_write(paths["csv"], csv_text(rows).encode())
-    _atomic_write(paths["markdown"], (format_markdown(rows, tasks) + "\n" + format_gaps(gaps)).encode())
+    _atomic_write(paths["markdown"], (format_markdown(rows, tasks) + "\n" + format_gaps(gaps, bullet="- ")).encode())
     payload = {"config": config, "tasks": tasks, "rows": rows, "gaps": gaps, "episodes": results}
     _atomic_write(paths["json"], json.dumps(payload, indent=1, default=float).encode())
     if plots:

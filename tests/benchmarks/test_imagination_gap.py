@@ -43,25 +43,54 @@ def test_gap_on_a_copying_model(copy_model_path, tmp_path):
     assert "| 3 |" in (tmp_path / "results.md").read_text()
 
 
+SMALL_RUN = ["--tasks", "PutCarrotOnPlate", "--states-per-task", "2", "--num-candidates", "3", "--horizon", "3",
+             "--closed-loop-seeds", "0"]
+
+
 def test_noisy_simulator_controls(copy_model_path, tmp_path):
     gap = load_benchmark("imagination_gap")
     with torch.inference_mode(False):
-        report = gap.main(["--world-model", str(copy_model_path), "--tasks", "PutCarrotOnPlate",
-                           "--states-per-task", "2", "--num-candidates", "3", "--horizon", "3",
-                           "--closed-loop-seeds", "0", "--noisy-sim", "0", "60", "--out", str(tmp_path)])
-    assert (tmp_path / "noise_ceiling.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        plain = gap.main(["--world-model", str(copy_model_path), *SMALL_RUN])
+        report = gap.main(["--world-model", str(copy_model_path), *SMALL_RUN, "--noisy-sim", "0", "60",
+                           "--out", str(tmp_path)])
     task, pooled = report["tasks"]["PutCarrotOnPlate"], report["all"]
-    # Sigma 0 repeats the EnvSim plan exactly: no regret, the same pick at every step.
-    assert task["noisy0_decision_regret"] == [0.0, 0.0, 0.0]
+    # The controls draw from their own streams: the decisions are those of a run without them.
+    for key in ("decision_regret", "same_pick", "spread"):
+        assert task["_raw"][key] == plain["tasks"]["PutCarrotOnPlate"]["_raw"][key]
+    assert task["frame_mae"] == plain["tasks"]["PutCarrotOnPlate"]["frame_mae"]
+    # Sigma 0 repeats the EnvSim plan exactly: no regret, the same pick at every step, clean frames.
+    assert task["noisy0_decision_regret"] == [0.0, 0.0, 0.0] and task["noisy0_frame_mae"] == [0.0, 0.0, 0.0]
     assert np.all(np.asarray(task["_raw"]["noisy0_same_pick"]) == 1.0)
     assert pooled["noisy0_regret_over_spread"] == [0.0, 0.0, 0.0]
-    # The first action is shared, so even heavy noise changes nothing at step 1.
-    assert task["noisy60_decision_regret"][0] == 0.0
-    assert len(pooled["noisy60_same_pick_clear"]) == 3
-    assert all(np.isfinite(pooled["noisy60_regret_over_spread"]))
-    assert set(pooled["ci95"]) == {"regret_over_spread", "same_pick_clear", "noisy0_regret_over_spread",
-                                   "noisy0_same_pick_clear", "noisy60_regret_over_spread", "noisy60_same_pick_clear"}
     assert pooled["ci95"]["noisy0_regret_over_spread"] == [[0.0, 0.0]] * 3
+    # Sigma 60 perturbs every frame the follow-up policy reads (the first action is shared).
+    assert all(40.0 < e < 60.0 for e in task["noisy60_frame_mae"])
+    assert task["noisy60_decision_regret"][0] == 0.0
+    assert set(pooled["ci95"]) == {f"{p}{f}" for p in ("", "noisy0_", "noisy60_")
+                                   for f in ("regret_over_spread", "same_pick_clear")}
+    text = (tmp_path / "results.md").read_text()
+    assert "noisy sim 60/255: frame MAE" in text and "noisy sim 0/255: same pick (clear)" in text
+    assert (tmp_path / "noise_ceiling.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_noisy_follow_up_policy_reads_the_noisy_frames():
+    import gymnasium as gym
+
+    import sitcom_gym
+    from sitcom_gym.policies import load_policy
+
+    gap = load_benchmark("imagination_gap")
+    env = gym.make(sitcom_gym.widowx_id("PutCarrotOnPlate"), image_size=64)
+    env.reset(seed=90_000)
+    start, policy = env.unwrapped.get_sim_state(), load_policy("sft", seed=0)
+    first = np.zeros((2, 7), np.float32)
+    clean = gap.sim_plans(env, start, first, policy, 4, follow=True)
+    noisy = gap.sim_plans(env, start, first, policy, 4, follow=True,
+                          perceive=gap.noisy_frames(60.0, np.random.default_rng(0)))
+    assert np.array_equal(clean["actions"][:, 0], noisy["actions"][:, 0])
+    assert not np.allclose(clean["actions"][:, 1:], noisy["actions"][:, 1:])
+    assert "perceived_mae" not in clean and noisy["perceived_mae"].shape == (4,)
+    env.close()
 
 
 def test_bootstrap_intervals_bracket_the_pooled_figures():
@@ -71,7 +100,7 @@ def test_bootstrap_intervals_bracket_the_pooled_figures():
     spread[:, 0] = 0.0  # no clear decision at step 1
     raw = {"spread": spread, "decision_regret": rng.uniform(0.0, 0.5, (40, 2)),
            "same_pick": rng.integers(0, 2, (40, 2)).astype(float)}
-    ci = gap.bootstrap_intervals(raw, clear_spread=0.05)
+    ci = gap.bootstrap_intervals(raw, clear_spread=0.05, plan_sets=[""])
     ratio = raw["decision_regret"][:, 1].mean() / spread[:, 1].mean()
     low, high = ci["regret_over_spread"][1]
     assert low < ratio < high
@@ -81,7 +110,7 @@ def test_bootstrap_intervals_bracket_the_pooled_figures():
     assert np.isnan(ci["same_pick_clear"][0]).all()
     # Identical decisions leave nothing to resample: the interval collapses onto the figure.
     flat = {k: np.ones((10, 2)) for k in ("spread", "decision_regret", "same_pick")}
-    assert gap.bootstrap_intervals(flat, 0.05)["regret_over_spread"] == [[1.0, 1.0], [1.0, 1.0]]
+    assert gap.bootstrap_intervals(flat, 0.05, [""])["regret_over_spread"] == [[1.0, 1.0], [1.0, 1.0]]
 
 
 def test_noisy_frames_keep_the_image_type():
@@ -100,3 +129,5 @@ def test_gap_refuses_seeds_outside_validation():
         gap.main(["--first-seed", "89000"])
     with pytest.raises(ValueError, match="--noisy-sim -1"):
         gap.main(["--noisy-sim", "-1"])
+    with pytest.raises(ValueError, match="--noisy-sim 4 is given twice"):
+        gap.main(["--noisy-sim", "4", "2", "4.0"])

@@ -46,12 +46,18 @@ def test_paired_gaps_compare_each_row_with_sft_seed_by_seed():
                for task in ("PutCarrotOnPlate", "PutSpoonOnTowel")
                for method, row in outcomes.items() for i, ok in enumerate(row)]
     results.append(fake("PutCarrotOnPlate", "sitcom-envsim", 100009, True, True, n=5, horizon=10))  # sft lacks it
-    (gap,) = report.paired_gaps(results)
+    results.append(fake("PutCarrotOnPlate", "sitcom-envsim", 100001, False, True, n=3, horizon=10))  # its own row
+    envsim, envsim_n3 = report.paired_gaps(results)
     # Differences per episode: 0, 1, 1, 0 on each task -> mean 0.5, sd 0.5345 over 8 pairs.
-    assert gap["label"] == "sitcom-envsim n=5 l=10" and gap["baseline"] == "sft" and gap["pairs"] == 8
-    assert gap["gap"] == 0.5 and gap["stderr"] == pytest.approx(np.std([0, 1, 1, 0] * 2, ddof=1) / np.sqrt(8))
-    assert report.format_gaps([gap]) == "sitcom-envsim n=5 l=10 - sft: +50.0 points, paired standard error 18.9 (8 episodes)\n"
+    assert envsim["label"] == "sitcom-envsim n=5 l=10" and envsim["baseline"] == "sft" and envsim["pairs"] == 8
+    assert envsim["gap"] == 0.5 and envsim["stderr"] == pytest.approx(np.std([0, 1, 1, 0] * 2, ddof=1) / np.sqrt(8))
+    assert envsim_n3 == {"label": "sitcom-envsim n=3 l=10", "baseline": "sft", "pairs": 1, "gap": 0.0, "stderr": None}
+    assert report.format_gaps([envsim, envsim_n3], bullet="- ") == (
+        "- sitcom-envsim n=5 l=10 - sft: +50.0 points, paired standard error 18.9 (8 episodes)\n"
+        "- sitcom-envsim n=3 l=10 - sft: +0.0 points, paired standard error n/a (1 episodes)\n")
     assert report.paired_gaps([r for r in results if r["spec"]["method"] != "sft"]) == []
+    with pytest.raises(ValueError, match="sft played episode .*'seed': 100000.* twice"):
+        report.paired_gaps(results + [fake("PutCarrotOnPlate", "sft", 100000, True, True)])
 
 
 def test_a_row_names_every_commit_its_episodes_ran_on():
