@@ -28,7 +28,7 @@ import numpy as np
 
 from .methods import EpisodeSpec, build_agent, model_files
 
-RESULT_VERSION = 2  # 2: results carry the code digest and the commit
+RESULT_VERSION = 3  # 2: results carry the code digest and the commit; 3: and grasp statistics
 _DIGESTS: dict[tuple, str] = {}
 _COMMITS: dict[str, str] = {}
 
@@ -146,6 +146,26 @@ def _set_torch_threads(threads: int) -> None:
         torch.set_num_threads(threads)
 
 
+def grasp_statistics(infos: list[dict], actions: np.ndarray) -> dict:
+    """How an episode held its source object: from the real steps' infos and actions.
+
+    Args:
+        infos: each real step's info (``is_grasped``, as the WidowX tasks give it).
+        actions: ``(steps, action_dim)`` executed actions.
+
+    Returns:
+        ``ever_grasped``; ``steps_held`` (steps with the source grasped); ``releases`` (grasped
+        steps followed by one without); ``gripper_flips`` (sign changes of the gripper command
+        between consecutive actions).
+    """
+    from sitcom_gym.catalog import GRIPPER
+
+    held = np.array([bool(info["is_grasped"]) for info in infos])
+    grip = np.sign(np.asarray(actions, np.float32)[:, GRIPPER])
+    return {"ever_grasped": bool(held.any()), "steps_held": int(held.sum()),
+            "releases": int(np.sum(held[:-1] & ~held[1:])), "gripper_flips": int(np.sum(grip[1:] != grip[:-1]))}
+
+
 def run_episode(spec: EpisodeSpec) -> tuple[dict, dict[str, bytes]]:
     """Runs one episode of ``spec``.
 
@@ -212,6 +232,7 @@ def run_episode(spec: EpisodeSpec) -> tuple[dict, dict[str, bytes]]:
         "return": float(np.sum(env.rewards)),
         "final_reward": float(env.rewards[-1]),
         "actions_sha1": hashlib.sha1(actions.tobytes()).hexdigest(),
+        "grasp": grasp_statistics(env.infos, actions),
         "videos": sorted(files),
         # Wall-clock figures vary between runs; everything above is a function of the spec.
         "timing": {

@@ -60,6 +60,17 @@ def test_paired_gaps_compare_each_row_with_sft_seed_by_seed():
         report.paired_gaps(results + [fake("PutCarrotOnPlate", "sft", 100000, True, True)])
 
 
+def test_grasp_statistics_of_an_episode():
+    from sitcom_gym.eval.runner import grasp_statistics
+
+    held = [False, True, True, False, True, False]
+    actions = np.zeros((6, 7), np.float32)
+    actions[:, 6] = [1, -1, -1, 1, -1, -1]  # close, open, close: three sign changes
+    stats = grasp_statistics([{"is_grasped": h} for h in held], actions)
+    assert stats == {"ever_grasped": True, "steps_held": 3, "releases": 2, "gripper_flips": 3}
+    assert grasp_statistics([{"is_grasped": False}], actions[:1])["ever_grasped"] is False
+
+
 def test_a_row_names_every_commit_its_episodes_ran_on():
     results = [fake("PutCarrotOnPlate", "sft", 100000, True, True, commit="a" * 40 + "+dirty"),
                fake("PutCarrotOnPlate", "sft", 100001, True, True, commit="b" * 40),
