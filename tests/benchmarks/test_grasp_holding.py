@@ -19,14 +19,12 @@ def test_summary_of_hand_made_results():
     assert np.isnan(holding.summarise(results[2:])["steps_held_when_grasped"])
 
 
-def test_bad_arguments_are_named():
-    holding = load_benchmark("grasp_holding")
-    with pytest.raises(ValueError, match="--first-seed 100000"):
-        holding.main(["--first-seed", "100000"])
-    with pytest.raises(ValueError, match="--execute '0'"):
-        holding.main(["--execute", "5,0"])
-    with pytest.raises(ValueError, match="--methods 'sft' does not plan"):
-        holding.main(["--methods", "sft"])
+@pytest.mark.parametrize("argv, message", [(["--first-seed", "100000"], "--first-seed 100000"),
+                                           (["--execute", "5,0"], "--execute '0'"),
+                                           (["--methods", "sft"], "--methods 'sft' does not plan")])
+def test_bad_arguments_are_named(argv, message):
+    with pytest.raises(ValueError, match=message):
+        load_benchmark("grasp_holding").main(argv)
 
 
 def test_one_short_world_model_episode():
