@@ -20,12 +20,12 @@ imagined step has a rendered twin. Per task and per step ``l = 1..horizon``:
   the rendered frame of the same step;
 * **frame error**: the mean absolute pixel difference (0-255) of the imagined frame and its
   rendered twin;
-* **noisy-simulator controls** (``--noisy-sim``): the EnvSim plan again, its follow-up policy
-  reading the rendered frames with i.i.d. Gaussian pixel noise of each given sigma (0-255
-  units). Their frame error (measured, about 0.8 sigma), regret and same-pick rate against the
-  clean EnvSim plan are the ceiling of a world model whose frames are that close to the rendered
-  ones, errors spread evenly: how much of the gap the policy's own sensitivity to its frames
-  explains.
+* **degraded-simulator controls** (``--noisy-sim``, ``--blurred-sim``): the EnvSim plan again,
+  its follow-up policy reading the rendered frames with i.i.d. Gaussian pixel noise of each given
+  sigma (0-255 units), or blurred by a Gaussian of each given sigma (pixels). Their frame error
+  (measured), regret and same-pick rate against the clean EnvSim plan are the ceiling of a world
+  model whose frames are that close to the rendered ones, with errors of that kind: how much of
+  the gap the policy's own sensitivity to its frames explains.
 
 Pooled figures carry 95% bootstrap intervals over decisions.
 
@@ -101,6 +101,34 @@ def noisy_frames(sigma: float, rng: np.random.Generator):
         return {**obs, "image": np.clip(np.rint(image), 0, 255).astype(np.uint8)}
 
     return perceive
+
+
+def blurred_frames(sigma: float):
+    """An observation transform that blurs the frame with a Gaussian of ``sigma`` pixels.
+
+    Args:
+        sigma: the blur's standard deviation, in pixels (> 0).
+
+    Returns:
+        ``perceive(obs) -> obs`` with a blurred copy of ``obs["image"]`` (the rest unchanged).
+    """
+    import cv2
+
+    def perceive(obs: dict) -> dict:
+        return {**obs, "image": cv2.GaussianBlur(np.ascontiguousarray(obs["image"]), (0, 0), sigma)}
+
+    return perceive
+
+
+CONTROL_KINDS = {"noisy": ("noise", "/255"), "blurred": ("blur", " px")}  # prefix -> (what, unit)
+
+
+def control_label(prefix: str) -> str:
+    """``"noisy4_"`` -> ``"noise 4/255"``, ``"blurred0.5_"`` -> ``"blur 0.5 px"``."""
+    for kind, (what, unit) in CONTROL_KINDS.items():
+        if prefix.startswith(kind):
+            return f"{what} {prefix[len(kind):-1]}{unit}"
+    raise ValueError(f"{prefix!r} is not a control's prefix.")
 
 
 def sim_plans(env, start, first_actions, policy, horizon: int, follow: bool, perceive=None):
@@ -189,7 +217,7 @@ def _pick_figures(r_env: np.ndarray, r_other: np.ndarray) -> tuple[np.ndarray, n
 
 
 def decision_metrics(env, model, policy, start, obs, first_actions, horizon: int,
-                     noise_streams: dict | None = None) -> dict:
+                     controls: dict | None = None) -> dict:
     """Every per-step figure of one decision.
 
     Args:
@@ -200,11 +228,12 @@ def decision_metrics(env, model, policy, start, obs, first_actions, horizon: int
         obs: the observation at ``start``.
         first_actions: ``(n, 7)`` candidate first actions.
         horizon: plan length l.
-        noise_streams: ``{sigma: rng}``, one noisy-simulator control per pixel-noise sigma.
+        controls: ``{prefix: perceive}``, the degraded-simulator controls (``noisy{sigma}_``,
+            ``blurred{sigma}_``) and the frame transforms their follow-up policy reads through.
 
     Returns:
         Arrays of length ``horizon``: the world model's figures, and for each control
-        ``noisy{sigma}_decision_regret``, ``noisy{sigma}_same_pick`` and ``noisy{sigma}_frame_mae``.
+        ``{prefix}decision_regret``, ``{prefix}same_pick`` and ``{prefix}frame_mae``.
     """
     envsim = sim_plans(env, start, first_actions, policy, horizon, follow=True)
     imagined = imagined_plans(model, obs, first_actions, policy, horizon)
@@ -218,19 +247,17 @@ def decision_metrics(env, model, policy, start, obs, first_actions, horizon: int
     act_rendered = greedy_translation(policy, flat(replay["frames"]), flat(replay["state"]), instruction)
     r_env, r_wm = envsim["reward"], replay["reward"]
     decision_regret, same_pick = _pick_figures(r_env, r_wm)
-    controls = {}
-    for sigma, stream in (noise_streams or {}).items():
-        plans = sim_plans(env, start, first_actions, policy, horizon, follow=True,
-                          perceive=noisy_frames(sigma, stream))
-        name = f"noisy{sigma:g}_"
-        controls[name + "decision_regret"], controls[name + "same_pick"] = _pick_figures(r_env, plans["reward"])
-        controls[name + "frame_mae"] = plans["perceived_mae"]
+    figures = {}
+    for name, perceive in (controls or {}).items():
+        plans = sim_plans(env, start, first_actions, policy, horizon, follow=True, perceive=perceive)
+        figures[name + "decision_regret"], figures[name + "same_pick"] = _pick_figures(r_env, plans["reward"])
+        figures[name + "frame_mae"] = plans["perceived_mae"]
     return {
         "candidate_regret": (r_env - r_wm).mean(0),
         "decision_regret": decision_regret,
         "spread": r_env.max(0) - r_env.min(0),
         "same_pick": same_pick,
-        **controls,
+        **figures,
         "ee_cm": 100 * np.linalg.norm(imagined["state"][..., :3] - replay["state"][..., :3], axis=-1).mean(0),
         "source_imagined_vs_rendered_cm": 100 * np.linalg.norm(src_imagined - src_rendered, axis=-1).mean(0),
         "source_rendered_vs_true_cm": 100 * np.linalg.norm(src_rendered - replay["source"], axis=-1).mean(0),
@@ -285,10 +312,12 @@ def run(args) -> dict:
     policy = load_policy(args.policy, seed=args.seed)
     rng = np.random.default_rng(args.seed)
     # One stream per control, apart from rng: the decisions match those of a run without controls.
-    noise_streams = {sigma: np.random.default_rng([args.seed, 1, i]) for i, sigma in enumerate(args.noisy_sim)}
+    controls = {f"noisy{sigma:g}_": noisy_frames(sigma, np.random.default_rng([args.seed, 1, i]))
+                for i, sigma in enumerate(args.noisy_sim)}
+    controls.update({f"blurred{sigma:g}_": blurred_frames(sigma) for sigma in args.blurred_sim})
     report = {"world_model": args.world_model, "policy": args.policy, "num_candidates": args.num_candidates,
               "horizon": args.horizon, "temperature": args.temperature, "clear": args.clear,
-              "noisy_sim": list(args.noisy_sim), "tasks": {}}
+              "noisy_sim": list(args.noisy_sim), "blurred_sim": list(args.blurred_sim), "tasks": {}}
     t0 = time.perf_counter()
     for k, suffix in enumerate(args.tasks):
         env = gym.make(sitcom_gym.widowx_id(suffix), image_size=model.image_size)
@@ -301,7 +330,7 @@ def run(args) -> dict:
                 policy.seed(int(rng.integers(2**31)))
                 first = policy.sample(replicate_observation(obs, args.num_candidates), args.temperature)
                 decisions.append(decision_metrics(env, model, policy, start, obs, first, args.horizon,
-                                                  noise_streams))
+                                                  controls))
         loops = [closed_loop(env, model, policy, args.first_seed + 100 * k + 50 + i)
                  for i in range(args.closed_loop_seeds)]
         env.close()
@@ -314,12 +343,8 @@ def run(args) -> dict:
 
 
 def _plan_sets(figures) -> list[str]:
-    """The prefixes of the plan sets scored against EnvSim: ``""`` (the world model) and ``noisy{sigma}_``."""
+    """The prefixes of the plan sets scored against EnvSim: ``""`` (the world model) and the controls'."""
     return [k[:-len("same_pick")] for k in figures if k.endswith("same_pick")]
-
-
-def _sigma_label(prefix: str) -> str:
-    return prefix[len("noisy"):-1]
 
 
 def _same_pick_clear(picks: np.ndarray, clear: np.ndarray) -> list[float]:
@@ -390,7 +415,7 @@ def bootstrap_intervals(raw: dict, clear_spread: float, plan_sets: list[str], re
         raw: per-decision ``(decisions, horizon)`` arrays: ``spread`` and, for each plan set,
             ``{prefix}decision_regret`` and ``{prefix}same_pick``.
         clear_spread: the EnvSim spread above which a decision is clear.
-        plan_sets: the plan sets' prefixes (``""`` for the world model, ``noisy{sigma}_``).
+        plan_sets: the plan sets' prefixes (``""`` for the world model, then the controls').
         resamples: bootstrap resamples.
         seed: the resampling seed.
 
@@ -423,7 +448,7 @@ def to_markdown(report: dict) -> str:
             "EE cm", "src img-vs-rend cm", "src rend-vs-true cm", "action mm", "frame MAE"]
     controls = [prefix for prefix in report["all"]["plan_sets"] if prefix]
     for prefix in controls:
-        cols += [f"noisy sim {_sigma_label(prefix)}/255: {figure}"
+        cols += [f"sim, {control_label(prefix)}: {figure}"
                  for figure in ("frame MAE", "dec. regret / spread", "same pick (clear)")]
     for name, t in list(report["tasks"].items()) + [("all tasks", report["all"])]:
         lines += [f"### {name}", "", "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
@@ -451,8 +476,8 @@ def to_markdown(report: dict) -> str:
 def plot_noise_ceiling(report: dict, path: str | Path) -> Path:
     """Plots the same-pick rate at the last step against the frame error there, per plan set.
 
-    A noisy simulator's frame error is the measured mean absolute difference of the noisy and the
-    rendered frames; the world model's that of its imagined and rendered frames. Error bars are
+    A degraded simulator's frame error is the measured mean absolute difference of the frames
+    its follow-up policy read and the rendered ones; the world model's that of its imagined and rendered frames. Error bars are
     the 95% bootstrap intervals.
 
     Args:
@@ -480,10 +505,12 @@ def plot_noise_ceiling(report: dict, path: str | Path) -> Path:
         return errors, picks, np.abs(bounds.T - np.array(picks))
 
     fig, ax = plt.subplots(figsize=(5, 3.4))
-    controls = sorted((prefix for prefix in pooled["plan_sets"] if prefix), key=lambda p: float(_sigma_label(p)))
-    if controls:
-        x, y, yerr = points(controls)
-        ax.errorbar(x, y, yerr=yerr, marker="o", capsize=3, label="simulator, follow-ups on noisy frames")
+    for kind, marker in zip(CONTROL_KINDS, "o^"):
+        controls = sorted((p for p in pooled["plan_sets"] if p.startswith(kind)), key=lambda p: float(p[len(kind):-1]))
+        if controls:
+            x, y, yerr = points(controls)
+            ax.errorbar(x, y, yerr=yerr, marker=marker, capsize=3,
+                        label=f"simulator, follow-ups on {kind} frames")
     x, y, yerr = points([""])
     ax.errorbar(x, y, yerr=yerr, marker="s", color="C3", capsize=3, label="world model")
     ax.axhline(100 * SAME_PICK_TARGET, color="grey", ls="--", lw=1, label="issue 13's target")
@@ -516,17 +543,23 @@ def main(argv=None) -> dict:
     parser.add_argument("--noisy-sim", type=float, nargs="*", default=[], metavar="SIGMA",
                         help="pixel-noise sigmas (0-255) of noisy-simulator controls: EnvSim plans whose follow-up "
                              "policy reads noisy rendered frames, scored against the clean EnvSim plan")
+    parser.add_argument("--blurred-sim", type=float, nargs="*", default=[], metavar="SIGMA",
+                        help="blur sigmas (pixels) of blurred-simulator controls, as --noisy-sim")
     parser.add_argument("--threads", type=int, default=1)
-    parser.add_argument("--out", default=None, help="write results.json, results.md (and, with --noisy-sim, "
+    parser.add_argument("--out", default=None, help="write results.json, results.md (and, with controls, "
                                                     "noise_ceiling.png) here")
     args = parser.parse_args(argv)
     bad = [sigma for sigma in args.noisy_sim if not 0 <= sigma <= 255]
     if bad:
         raise ValueError(f"--noisy-sim {bad[0]:g} is not a pixel-noise sigma in 0-255.")
-    labels = [f"{sigma:g}" for sigma in args.noisy_sim]
-    repeated = [label for i, label in enumerate(labels) if label in labels[:i]]
-    if repeated:
-        raise ValueError(f"--noisy-sim {repeated[0]} is given twice.")
+    bad = [sigma for sigma in args.blurred_sim if not 0 < sigma <= 64]
+    if bad:
+        raise ValueError(f"--blurred-sim {bad[0]:g} is not a blur sigma in (0, 64] pixels.")
+    for flag, sigmas in (("--noisy-sim", args.noisy_sim), ("--blurred-sim", args.blurred_sim)):
+        labels = [f"{sigma:g}" for sigma in sigmas]
+        repeated = [label for i, label in enumerate(labels) if label in labels[:i]]
+        if repeated:
+            raise ValueError(f"{flag} {repeated[0]} is given twice.")
     last_seed = args.first_seed + 100 * (len(args.tasks) - 1) + 50 + args.closed_loop_seeds
     if not (VALIDATION_SEED_START <= args.first_seed and last_seed < EVALUATION_SEED_START):
         raise ValueError(f"--first-seed {args.first_seed} must keep every episode in the validation range "
@@ -544,7 +577,7 @@ def main(argv=None) -> dict:
         out.mkdir(parents=True, exist_ok=True)
         atomic_write_text(out / "results.json", json.dumps(report, indent=1))
         atomic_write_text(out / "results.md", text)
-        if args.noisy_sim:
+        if args.noisy_sim or args.blurred_sim:
             plot_noise_ceiling(report, out / "noise_ceiling.png")
     return report
 

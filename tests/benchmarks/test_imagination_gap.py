@@ -52,7 +52,7 @@ def test_noisy_simulator_controls(copy_model_path, tmp_path):
     with torch.inference_mode(False):
         plain = gap.main(["--world-model", str(copy_model_path), *SMALL_RUN])
         report = gap.main(["--world-model", str(copy_model_path), *SMALL_RUN, "--noisy-sim", "0", "60",
-                           "--out", str(tmp_path)])
+                           "--blurred-sim", "1.5", "--out", str(tmp_path)])
     task, pooled = report["tasks"]["PutCarrotOnPlate"], report["all"]
     # The controls draw from their own streams: the decisions are those of a run without them.
     for key in ("decision_regret", "same_pick", "spread"):
@@ -66,10 +66,13 @@ def test_noisy_simulator_controls(copy_model_path, tmp_path):
     # Sigma 60 perturbs every frame the follow-up policy reads (the first action is shared).
     assert all(40.0 < e < 60.0 for e in task["noisy60_frame_mae"])
     assert task["noisy60_decision_regret"][0] == 0.0
-    assert set(pooled["ci95"]) == {f"{p}{f}" for p in ("", "noisy0_", "noisy60_")
+    # A blur changes the frame too, by less than heavy noise.
+    assert all(0.0 < e < 40.0 for e in task["blurred1.5_frame_mae"])
+    assert set(pooled["ci95"]) == {f"{p}{f}" for p in ("", "noisy0_", "noisy60_", "blurred1.5_")
                                    for f in ("regret_over_spread", "same_pick_clear")}
     text = (tmp_path / "results.md").read_text()
-    assert "noisy sim 60/255: frame MAE" in text and "noisy sim 0/255: same pick (clear)" in text
+    assert "sim, noise 60/255: frame MAE" in text and "sim, noise 0/255: same pick (clear)" in text
+    assert "sim, blur 1.5 px: dec. regret / spread" in text
     assert (tmp_path / "noise_ceiling.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
@@ -113,6 +116,23 @@ def test_bootstrap_intervals_bracket_the_pooled_figures():
     assert gap.bootstrap_intervals(flat, 0.05, [""])["regret_over_spread"] == [[1.0, 1.0], [1.0, 1.0]]
 
 
+def test_control_labels():
+    gap = load_benchmark("imagination_gap")
+    assert gap.control_label("noisy4_") == "noise 4/255" and gap.control_label("blurred0.5_") == "blur 0.5 px"
+    with pytest.raises(ValueError, match="'rotated2_' is not a control's prefix"):
+        gap.control_label("rotated2_")
+
+
+def test_blurred_frames_smooth_an_edge():
+    gap = load_benchmark("imagination_gap")
+    image = np.zeros((8, 8, 3), np.uint8)
+    image[:, 4:] = 200
+    blurred = gap.blurred_frames(1.0)({"image": image})["image"]
+    assert blurred.dtype == np.uint8 and blurred.shape == image.shape
+    assert 0 < blurred[0, 3, 0] < 100 < blurred[0, 4, 0] < 200  # the edge is softened on both sides
+    assert blurred[0, 0, 0] == 0 and blurred[0, 7, 0] == 200
+
+
 def test_noisy_frames_keep_the_image_type():
     gap = load_benchmark("imagination_gap")
     image = np.full((4, 4, 3), 250, np.uint8)
@@ -131,3 +151,5 @@ def test_gap_refuses_seeds_outside_validation():
         gap.main(["--noisy-sim", "-1"])
     with pytest.raises(ValueError, match="--noisy-sim 4 is given twice"):
         gap.main(["--noisy-sim", "4", "2", "4.0"])
+    with pytest.raises(ValueError, match="--blurred-sim 0 is not a blur sigma"):
+        gap.main(["--blurred-sim", "0"])
