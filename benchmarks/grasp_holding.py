@@ -58,16 +58,24 @@ def main(argv=None) -> dict:
     not_planning = [m for m in methods if not method_plans(m)]
     if not_planning:
         raise ValueError(f"--methods {not_planning[0]!r} does not plan, so it has no receding horizon.")
+    from sitcom_gym.trainers.common import progress
+
     tasks = [task_suffix(t) for t in args.tasks.split(",")]
+    bar = progress(total=len(methods) * len(executes) * len(tasks) * args.episodes, desc="grasp holding", unit="ep")
     rows = {}
     for method in methods:
         for k in executes:
-            results = [run_episode(EpisodeSpec(task=task, method=method, seed=args.first_seed + i, policy="sft",
-                                               num_candidates=args.num_candidates, horizon=args.horizon,
-                                               temperature=1.0, execute=k))[0]
-                       for task in tasks for i in range(args.episodes)]
+            results = []
+            for task in tasks:
+                for i in range(args.episodes):
+                    spec = EpisodeSpec(task=task, method=method, seed=args.first_seed + i, policy="sft",
+                                       num_candidates=args.num_candidates, horizon=args.horizon, temperature=1.0,
+                                       execute=k)
+                    results.append(run_episode(spec)[0])
+                    bar.update(1)
             rows[(method, k)] = summarise(results)
             print(f"  {method} k={k}: {rows[(method, k)]}", flush=True)
+    bar.close()
     print(f"\nValidation seeds {args.first_seed}..{args.first_seed + args.episodes - 1}, {len(tasks)} tasks, "
           f"n={args.num_candidates}, l={args.horizon}\n")
     print("| method | k | success | ever grasped | steps held (grasped episodes) | releases | gripper flips |")

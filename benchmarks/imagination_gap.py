@@ -123,12 +123,19 @@ def blurred_frames(sigma: float):
 CONTROL_KINDS = {"noisy": ("noise", "/255"), "blurred": ("blur", " px")}  # prefix -> (what, unit)
 
 
+def control_kind(prefix: str) -> tuple[str, str]:
+    """``"noisy4_"`` -> ``("noisy", "4")``: a control's kind and its sigma as written."""
+    for kind in CONTROL_KINDS:
+        if prefix.startswith(kind) and prefix.endswith("_"):
+            return kind, prefix[len(kind):-1]
+    raise ValueError(f"{prefix!r} is not a control's prefix.")
+
+
 def control_label(prefix: str) -> str:
     """``"noisy4_"`` -> ``"noise 4/255"``, ``"blurred0.5_"`` -> ``"blur 0.5 px"``."""
-    for kind, (what, unit) in CONTROL_KINDS.items():
-        if prefix.startswith(kind):
-            return f"{what} {prefix[len(kind):-1]}{unit}"
-    raise ValueError(f"{prefix!r} is not a control's prefix.")
+    kind, sigma = control_kind(prefix)
+    what, unit = CONTROL_KINDS[kind]
+    return f"{what} {sigma}{unit}"
 
 
 def sim_plans(env, start, first_actions, policy, horizon: int, follow: bool, perceive=None):
@@ -477,8 +484,8 @@ def plot_noise_ceiling(report: dict, path: str | Path) -> Path:
     """Plots the same-pick rate at the last step against the frame error there, per plan set.
 
     A degraded simulator's frame error is the measured mean absolute difference of the frames
-    its follow-up policy read and the rendered ones; the world model's that of its imagined and rendered frames. Error bars are
-    the 95% bootstrap intervals.
+    its follow-up policy read and the rendered ones; the world model's, that of its imagined and
+    rendered frames. Error bars are the 95% bootstrap intervals.
 
     Args:
         report: the benchmark's report (as ``results.json`` holds it).
@@ -505,10 +512,11 @@ def plot_noise_ceiling(report: dict, path: str | Path) -> Path:
         return errors, picks, np.abs(bounds.T - np.array(picks))
 
     fig, ax = plt.subplots(figsize=(5, 3.4))
+    controls = [p for p in pooled["plan_sets"] if p]
     for kind, marker in zip(CONTROL_KINDS, "o^"):
-        controls = sorted((p for p in pooled["plan_sets"] if p.startswith(kind)), key=lambda p: float(p[len(kind):-1]))
-        if controls:
-            x, y, yerr = points(controls)
+        of_kind = sorted((p for p in controls if control_kind(p)[0] == kind), key=lambda p: float(control_kind(p)[1]))
+        if of_kind:
+            x, y, yerr = points(of_kind)
             ax.errorbar(x, y, yerr=yerr, marker=marker, capsize=3,
                         label=f"simulator, follow-ups on {kind} frames")
     x, y, yerr = points([""])

@@ -141,7 +141,7 @@ def run(cfg: EvalConfig) -> dict:
                         num_cpus=cfg.num_cpus or None, limit=cfg.limit or None)
     rows = report.aggregate(results, tasks=cfg.tasks)
     paths = report.write_reports(out, rows, results, cfg.tasks, config=config_dict(cfg), plots=cfg.plots)
-    table = report.summary_text(rows, results, cfg.tasks)
+    table = paths["table"].read_text()
     pending = len(specs) - len(results)
     print(table)
     if pending:

@@ -139,9 +139,9 @@ def format_gaps(gaps: list[dict], bullet: str = "") -> str:
     return "".join(lines)
 
 
-def summary_text(rows: list[dict], results: list[dict], tasks: list[str]) -> str:
-    """The text table followed by each row's paired gap to SFT (what ``table.txt`` holds)."""
-    return format_table(rows, tasks) + "\n" + format_gaps(paired_gaps(results))
+def summary_text(rows: list[dict], gaps: list[dict], tasks: list[str]) -> str:
+    """The text table followed by each row's paired gap (:func:`paired_gaps`): what ``table.txt`` holds."""
+    return format_table(rows, tasks) + "\n" + format_gaps(gaps)
 
 
 def _short_commits(commits: str) -> str:
@@ -215,7 +215,7 @@ def write_reports(out: str | os.PathLike, rows: list[dict], results: list[dict],
     paths = {"table": out / "table.txt", "csv": out / "results.csv", "markdown": out / "results.md",
              "json": out / "results.json"}
     gaps = paired_gaps(results)
-    _atomic_write(paths["table"], summary_text(rows, results, tasks).encode())
+    _atomic_write(paths["table"], summary_text(rows, gaps, tasks).encode())
     _atomic_write(paths["csv"], csv_text(rows).encode())
     _atomic_write(paths["markdown"], (format_markdown(rows, tasks) + "\n" + format_gaps(gaps, bullet="- ")).encode())
     payload = {"config": config, "tasks": tasks, "rows": rows, "gaps": gaps, "episodes": results}

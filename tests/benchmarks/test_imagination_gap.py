@@ -119,6 +119,7 @@ def test_bootstrap_intervals_bracket_the_pooled_figures():
 def test_control_labels():
     gap = load_benchmark("imagination_gap")
     assert gap.control_label("noisy4_") == "noise 4/255" and gap.control_label("blurred0.5_") == "blur 0.5 px"
+    assert gap.control_kind("blurred0.5_") == ("blurred", "0.5")
     with pytest.raises(ValueError, match="'rotated2_' is not a control's prefix"):
         gap.control_label("rotated2_")
 
