@@ -8,7 +8,8 @@ Gymnasium's MuJoCo envs, dm_control suite tasks) and any policy::
     obs, reward, terminated, truncated, info = env.step(None)   # or env.step(my_action)
 
 One ``step`` samples ``n`` first actions (the caller's action is one of them), rolls each
-candidate out ``horizon`` steps with the policy acting greedily, scores the rollouts,
+candidate out ``horizon`` steps with the policy acting greedily (or sampled at
+``rollout_temperature``), scores the rollouts,
 and executes the best sequence in the real env: all of it (``execute="plan"``) or its
 first ``k`` actions (``execute=k``; the next ``step`` replans). What planning produced is
 in ``info["sitcom"]``.
@@ -52,7 +53,7 @@ class SITCOM(gym.Wrapper):
         num_candidates: ``n``, the number of candidates (>= 1; CEM/MPPI: per iteration).
         horizon: ``l``, the rollout length in control steps (>= 1).
         temperature: sampling temperature of the first actions (the paper samples "with
-            high temperature"); rollouts after the first action are greedy.
+            high temperature").
         reward: ``"task"`` | ``"oracle"`` | ``"learned"`` | ``"env"`` | an object with
             ``score(rollouts)``; default: ``"task"`` for EnvSim on a WidowX task, ``"env"``
             (the env's own reward summed over the rollout) for EnvSim on other envs,
@@ -68,6 +69,9 @@ class SITCOM(gym.Wrapper):
             (:mod:`sitcom_gym.planning.trajopt`: policy-free, on the same backend).
         record_timings: put wall-clock timings in ``info["sitcom"]["timings"]``. Off by
             default, so two identical steps give identical infos (Gymnasium's ``check_env``).
+        rollout_temperature: sampling temperature of the policy's actions after the first
+            one in each rollout: 0 (default) is greedy, the paper's Algorithm 1; its text
+            samples them. Only for ``algorithm="sitcom"`` over a named backend.
 
     Planners work on ``env.unwrapped``: EnvSim rollouts see the base env's observations,
     so observation wrappers between SITCOM and the base env are not applied inside rollouts.
@@ -85,14 +89,15 @@ class SITCOM(gym.Wrapper):
 
     def __init__(self, env: gym.Env, policy, planner="envsim", num_candidates: int = 5, horizon: int = 10,
                  temperature: float = 1.0, reward=None, execute="plan", return_rollouts: bool = False,
-                 world_model=None, workers: int = 0, algorithm: str = "sitcom", record_timings: bool = False):
+                 world_model=None, workers: int = 0, algorithm: str = "sitcom", record_timings: bool = False,
+                 rollout_temperature: float = 0.0):
+        from sitcom_gym.planning.policy_guided import check_temperature
+
         super().__init__(env)
         self.num_candidates = _positive_int("num_candidates", num_candidates)
         self.horizon = _positive_int("horizon", horizon)
-        if isinstance(temperature, bool) or not isinstance(temperature, (int, float, np.number)) \
-                or not np.isfinite(temperature) or temperature < 0:
-            raise ValueError(f"temperature must be a finite number >= 0, got {temperature!r}.")
-        self.temperature = float(temperature)
+        self.temperature = check_temperature("temperature", temperature)
+        rollout_temperature = check_temperature("rollout_temperature", rollout_temperature)
         if execute == "plan":
             self.execute = None
         elif isinstance(execute, (int, np.integer)) and not isinstance(execute, bool) and execute >= 1:
@@ -105,7 +110,7 @@ class SITCOM(gym.Wrapper):
         self._action_dim = int(np.prod(env.action_space.shape))
         _check_policy_actions(self.policy, env, self._action_dim)
         self.planner = make_planner(planner, env, reward=reward, world_model=world_model, workers=workers,
-                                    algorithm=algorithm)
+                                    algorithm=algorithm, rollout_temperature=rollout_temperature)
         if getattr(self.planner, "imagined", False):
             from sitcom_gym.policies.protocol import reads_simulator
 
@@ -248,16 +253,21 @@ def _check_policy_actions(policy, env, action_dim: int) -> None:
                          f"observation, but the env expects ({action_dim},).")
 
 
-def make_planner(planner, env, reward=None, world_model=None, workers: int = 0, algorithm: str = "sitcom"):
+def make_planner(planner, env, reward=None, world_model=None, workers: int = 0, algorithm: str = "sitcom",
+                 rollout_temperature: float = 0.0):
     """The planner the wrapper uses: ``algorithm`` over the ``planner`` backend (see :class:`SITCOM`).
 
     Raises:
-        ValueError: an unknown planner, algorithm or reward name.
+        ValueError: an unknown planner, algorithm or reward name, or a ``rollout_temperature``
+            for a planner that does not roll the policy out.
         TypeError: ``"envsim"`` on an env that cannot be snapshotted (the message names what is missing).
     """
     from sitcom_gym.planning.base import Planner
 
     if isinstance(planner, Planner):
+        if rollout_temperature:
+            raise ValueError(f"rollout_temperature={rollout_temperature!r} applies to a named backend; a planner "
+                             f"object ({type(planner).__name__}) carries its own settings.")
         return planner
     if algorithm not in ALGORITHMS:
         raise ValueError(f"algorithm must be one of {ALGORITHMS}, got {algorithm!r}.")
@@ -267,6 +277,9 @@ def make_planner(planner, env, reward=None, world_model=None, workers: int = 0, 
                              f"algorithm={algorithm!r}.")
         planner, algorithm = SHORTHANDS[planner]
         reward = reward or "learned"
+    if rollout_temperature and algorithm != "sitcom":
+        raise ValueError(f"rollout_temperature={rollout_temperature!r} needs algorithm='sitcom': {algorithm} "
+                         f"rolls out action sequences, not the policy.")
     if planner == "envsim":
         from sitcom_gym.planning.envsim import SimBackend
 
@@ -285,7 +298,7 @@ def make_planner(planner, env, reward=None, world_model=None, workers: int = 0, 
     if algorithm == "sitcom":
         from sitcom_gym.planning.policy_guided import PolicyGuidedPlanner
 
-        return PolicyGuidedPlanner(backend, reward)
+        return PolicyGuidedPlanner(backend, reward, rollout_temperature=rollout_temperature)
     from sitcom_gym.planning.trajopt import SamplingPlanner
 
     return SamplingPlanner(backend, reward, method=algorithm)

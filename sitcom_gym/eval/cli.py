@@ -48,6 +48,9 @@ class EvalConfig:
     horizon: list[int] = dataclasses.field(default_factory=lambda: [10], metadata={
         "help": "l, rollout length (comma-separated values sweep)"})
     temperature: float = dataclasses.field(default=1.0, metadata={"help": "sampling temperature of first actions"})
+    rollout_temperature: float = dataclasses.field(default=0.0, metadata={
+        "help": "sampling temperature of the policy-guided methods' actions after each rollout's first one (0: "
+                "greedy, the paper's Algorithm 1)"})
     execute: str = dataclasses.field(default="plan", metadata={
         "help": "'plan' (execute the whole chosen sequence) or k (its first k actions, then replan)"})
     domain: str = dataclasses.field(default="sim", metadata={"help": f"env domain: {', '.join(DOMAINS)}"})
@@ -93,8 +96,9 @@ class EvalConfig:
         if seed_split(self.seed) != seed_split(last):
             raise ValueError(f"seeds {self.seed}..{last} straddle the validation and evaluation splits (evaluation "
                              f"starts at {EVALUATION_SEED_START}); keep one run within one split.")
-        if not (self.temperature >= 0 and self.temperature < float("inf")):
-            raise ValueError(f"temperature must be a finite number >= 0, got {self.temperature}.")
+        for name in ("temperature", "rollout_temperature"):
+            if not (getattr(self, name) >= 0 and getattr(self, name) < float("inf")):
+                raise ValueError(f"{name} must be a finite number >= 0, got {getattr(self, name)}.")
         if self.execute != "plan" and not (self.execute.isdigit() and int(self.execute) >= 1):
             raise ValueError(f"execute must be 'plan' or an int >= 1, got {self.execute!r}.")
         if self.domain not in DOMAINS:
@@ -111,8 +115,10 @@ def episode_specs(cfg: EvalConfig) -> list[EpisodeSpec]:
     for task, method in itertools.product(cfg.tasks, cfg.methods):
         if method_plans(method):
             sizes = cfg.population if method in TRAJOPT_METHODS and cfg.population else cfg.num_candidates
+            rollout_temperature = None if method in TRAJOPT_METHODS else cfg.rollout_temperature
             grid = [dict(policy=cfg.policy, num_candidates=n, horizon=h, temperature=cfg.temperature,
-                         execute=cfg.execute, world_model=(cfg.world_model or None) if "wm" in method else None)
+                         execute=cfg.execute, world_model=(cfg.world_model or None) if "wm" in method else None,
+                         rollout_temperature=rollout_temperature)
                     for n, h in itertools.product(sizes, cfg.horizon)]
         else:
             grid = [{}]

@@ -40,7 +40,8 @@ class EpisodeSpec:
     """Everything one evaluation episode depends on (it travels to Ray workers as a dict).
 
     Planning fields (``policy``, ``num_candidates``, ``horizon``, ``temperature``,
-    ``execute``, ``world_model``) are ``None`` for methods that do not plan.
+    ``execute``, ``world_model``, ``rollout_temperature``) are ``None`` for methods that do
+    not plan (``rollout_temperature`` also for the policy-free ones).
     """
 
     task: str  # Gymnasium id suffix, e.g. "PutCarrotOnPlate"
@@ -54,6 +55,7 @@ class EpisodeSpec:
     temperature: float | None = None
     execute: str | None = None  # "plan" or a number of actions, as text
     world_model: str | None = None
+    rollout_temperature: float | None = None  # sampling temperature after each rollout's first action
     torch_threads: int = 1
     video: bool = False
     video_decisions: tuple = (0,)  # decisions whose candidate rollouts go in the video
@@ -65,7 +67,8 @@ class EpisodeSpec:
     def cell(self) -> dict:
         """The fields that define a table cell (everything but the seed and video options)."""
         return {k: getattr(self, k) for k in ("task", "method", "domain", "image_size", "policy", "num_candidates",
-                                              "horizon", "temperature", "execute", "world_model")}
+                                              "horizon", "temperature", "execute", "world_model",
+                                              "rollout_temperature")}
 
     def cell_slug(self) -> str:
         """A file-system-safe name of the cell without the task (unique per cell)."""
@@ -73,6 +76,8 @@ class EpisodeSpec:
         if self.plans:
             parts += [f"p-{self.policy}", f"n{self.num_candidates}", f"l{self.horizon}",
                       f"t{self.temperature:g}", f"x{self.execute}"]
+            if self.rollout_temperature:
+                parts.append(f"rt{self.rollout_temperature:g}")
             if self.world_model:
                 parts.append(f"wm-{self.world_model}")
         if self.domain != "sim":
@@ -285,7 +290,7 @@ def _sitcom(planner: str, reward: str, algorithm: str = "sitcom"):
         execute = "plan" if spec.execute == "plan" else int(spec.execute)
         wrapped = SITCOM(env, policy, planner=planner, num_candidates=spec.num_candidates, horizon=spec.horizon,
                          temperature=spec.temperature, reward=reward, execute=execute,
-                         world_model=spec.world_model or None,
+                         world_model=spec.world_model or None, rollout_temperature=spec.rollout_temperature or 0.0,
                          algorithm=algorithm)  # reset(seed=spec.seed) reseeds the policy and the sampler
         return Agent(env=wrapped, act=None)
 

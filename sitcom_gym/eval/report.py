@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-ROW_FIELDS = ("method", "policy", "num_candidates", "horizon", "temperature", "execute", "world_model", "domain",
-              "image_size")
+ROW_FIELDS = ("method", "policy", "num_candidates", "horizon", "temperature", "execute", "world_model",
+              "rollout_temperature", "domain", "image_size")
 
 
 def row_label(key: dict) -> str:
@@ -36,6 +36,8 @@ def row_label(key: dict) -> str:
             label += f" [{key['policy']}]"
         if key.get("temperature") not in (None, 1.0):
             label += f" T={key['temperature']:g}"
+        if key.get("rollout_temperature"):
+            label += f" rollout T={key['rollout_temperature']:g}"
         if key.get("execute") not in (None, "plan"):
             label += f" k={key['execute']}"
     if key.get("domain", "sim") != "sim":

@@ -2,7 +2,8 @@
 
 At each decision the policy proposes ``n`` first actions at a sampling temperature (the
 caller's own action, if any, is one of them); every candidate is rolled out ``horizon``
-steps in ``n`` copies of the real state with the policy acting greedily (one batched
+steps in ``n`` copies of the real state with the policy acting greedily, as in the paper's
+Algorithm 1, or sampled at a rollout temperature, as its text describes (one batched
 policy call per step); a reward scores the rollouts; the wrapper executes the best.
 Where the copies live is the backend's business: simulator snapshots
 (:class:`~sitcom_gym.planning.envsim.SimBackend`) or the learned world model
@@ -114,20 +115,32 @@ def propose_first_actions(policy, obs, num_candidates: int, temperature: float, 
     return np.concatenate(proposals).astype(np.float32)
 
 
+def check_temperature(name: str, value) -> float:
+    """``value`` as a float if it is a finite number >= 0, else a ``ValueError`` naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.number)) or not np.isfinite(value) \
+            or value < 0:
+        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}.")
+    return float(value)
+
+
 class PolicyGuidedPlanner:
-    """Algorithm 1: policy-proposed candidates, greedy policy rollouts, scored by a reward.
+    """Algorithm 1: policy-proposed candidates, policy rollouts, scored by a reward.
 
     Args:
         backend: where candidates are rolled out (a :class:`~sitcom_gym.planning.base.RolloutBackend`).
         reward: a :class:`~sitcom_gym.planning.base.Reward` or a registered name
             (:func:`~sitcom_gym.planning.rewards.make_reward`).
+        rollout_temperature: sampling temperature of the policy's actions after the first one;
+            0 (default) is greedy, as in the paper's Algorithm 1. Sampled rollouts make the
+            ``n`` plans differ beyond their first actions.
     """
 
-    def __init__(self, backend, reward):
+    def __init__(self, backend, reward, rollout_temperature: float = 0.0):
         from .rewards import make_reward
 
         self.backend = backend
         self.reward = make_reward(reward)
+        self.rollout_temperature = check_temperature("rollout_temperature", rollout_temperature)
 
     @property
     def imagined(self) -> bool:
@@ -161,15 +174,15 @@ class PolicyGuidedPlanner:
         n, dim = first.shape
         policy_time = 0.0
 
-        def greedy(t, batch):
+        def follow(t, batch):
             nonlocal policy_time
             p0 = time.perf_counter()
-            out = policy.sample(batch, temperature=0.0)
+            out = policy.sample(batch, temperature=self.rollout_temperature)
             policy_time += time.perf_counter() - p0
             return check_actions(out, (n, dim), type(policy).__name__)
 
         t0 = time.perf_counter()
-        rollouts = roll_out(self.backend, real_env, obs, first, horizon, greedy, record_frames=return_rollouts,
+        rollouts = roll_out(self.backend, real_env, obs, first, horizon, follow, record_frames=return_rollouts,
                             with_real_env=needs_real_env(self.reward))
         t1 = time.perf_counter()
         try:
