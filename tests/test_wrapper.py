@@ -120,6 +120,39 @@ def test_n1_temperature0_executes_what_the_policy_would(env):
     assert len(info["sitcom"]["executed_actions"]) == 4
 
 
+def test_rollout_temperature_samples_the_actions_after_the_first(env):
+    from sitcom_gym.wrapper import make_planner
+
+    own = np.array([0.02, 0.0, -0.01, 0, 0, 0, 1], np.float32)
+    plans = {}
+    for rollout_temperature in (0.0, 1.0):
+        policy = ReachPolicy(seed=1)
+        planner = make_planner("envsim", env, rollout_temperature=rollout_temperature)
+        obs, _ = env.reset(seed=4)
+        before = env.unwrapped.get_sim_state()
+        plans[rollout_temperature] = planner.plan(env.unwrapped, obs, policy, 4, num_candidates=1, temperature=1.0,
+                                                  action=own).actions[0]
+        assert env.unwrapped.get_sim_state().equals(before)  # planning left the real simulator bit-identical
+    # greedy follow-ups are the policy's act along the plan (Algorithm 1); sampled ones are not
+    o, *_ = env.unwrapped.step(own)
+    for planned in plans[0.0][1:]:
+        np.testing.assert_array_equal(planned, policy.act(o))
+        o, *_ = env.unwrapped.step(planned)
+    np.testing.assert_array_equal(plans[1.0][0], own)
+    assert np.abs(plans[1.0][1:] - plans[0.0][1:]).max() > 1e-3
+
+
+def test_rollout_temperature_errors(env):
+    policy = ReachPolicy()
+    for bad in (-0.5, float("inf"), "hot"):
+        with pytest.raises(ValueError, match="rollout_temperature"):
+            sitcom_gym.SITCOM(env, policy, rollout_temperature=bad)
+    with pytest.raises(ValueError, match="algorithm='sitcom'"):
+        sitcom_gym.SITCOM(env, policy, planner="world_model", algorithm="cem", rollout_temperature=0.5)
+    with pytest.raises(ValueError, match="EnvSimPlanner"):
+        sitcom_gym.SITCOM(env, policy, planner=EnvSimPlanner(), rollout_temperature=0.5)
+
+
 def test_execute_k_replans_after_k_steps(env):
     planner = RecordingPlanner()
     wrapped = sitcom_gym.SITCOM(env, ReachPolicy(), planner=planner, num_candidates=3, horizon=5, execute=2)

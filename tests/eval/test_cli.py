@@ -175,3 +175,20 @@ def test_trajectory_optimisation_methods_sweep_their_own_population(tmp_path):
     first = next(r for r in cem if r["spec"]["num_candidates"] == 3)
     assert again["results"][0]["partial_success"] == first["partial_success"]
     assert again["results"][0]["final_reward"] == first["final_reward"]
+
+
+def test_rollout_temperature_reaches_the_policy_guided_cells_only(capsys):
+    from sitcom_gym.eval.report import row_label
+
+    specs = cli.episode_specs(cli.parse_args([*TINY, "--episodes", "1", "--methods", "sft,sitcom-envsim,sitcom-cem",
+                                              "--rollout-temperature", "0.5"]))
+    by_method = {s.method: s for s in specs}
+    assert by_method["sitcom-envsim"].rollout_temperature == 0.5
+    assert by_method["sitcom-cem"].rollout_temperature is None and by_method["sft"].rollout_temperature is None
+    assert "rt0.5" in by_method["sitcom-envsim"].cell_slug()
+    assert row_label(by_method["sitcom-envsim"].cell()) == "sitcom-envsim n=2 l=2 [random] rollout T=0.5"
+    greedy = cli.episode_specs(cli.parse_args([*TINY, "--episodes", "1", "--methods", "sitcom-envsim"]))[0]
+    assert greedy.rollout_temperature == 0.0 and "rt" not in greedy.cell_slug()
+    with pytest.raises(SystemExit):
+        cli.parse_args([*TINY, "--rollout-temperature", "-1"])
+    assert "rollout_temperature must be a finite number >= 0, got -1.0" in capsys.readouterr().err
