@@ -1,7 +1,7 @@
 """What planning needs from a world model: imagined plans against simulated ones, step by step.
 
-Start states come from the SFT policy's *own* episodes (greedy and at temperature 1) on
-validation seeds, where planning starts. From each, the same ``n`` first actions (drawn
+Start states come from the SFT policy's *own* episodes (``--start-episodes`` per task, half
+greedy and half at temperature 1) on validation seeds, where planning starts. From each, the same ``n`` first actions (drawn
 at the planner's temperature) are rolled out ``l`` steps twice with the same greedy
 follow-up policy: in the simulator (the EnvSim plan) and in the world model (the
 imagined plan). The imagined plan's actions are then replayed in the simulator, so every
@@ -27,7 +27,8 @@ imagined step has a rendered twin. Per task and per step ``l = 1..horizon``:
   model whose frames are that close to the rendered ones, with errors of that kind: how much of
   the gap the policy's own sensitivity to its frames explains.
 
-Pooled figures carry 95% bootstrap intervals over decisions.
+Pooled figures carry 95% bootstrap intervals that resample the start episodes within each task
+(decisions of one episode are related, so they are drawn together).
 
 Closed loop (as WorldGym reports it): the SFT policy acts for a whole episode inside the
 world model from the reset observation; its actions are replayed in the simulator, and the
@@ -82,6 +83,16 @@ def start_states(env, policy, seed: int, count: int, temperature: float, rng) ->
         visited.append((env.unwrapped.get_sim_state(), obs))
     picks = rng.choice(len(visited), size=min(count, len(visited)), replace=False)
     return [visited[i] for i in sorted(picks)]
+
+
+def start_episodes(episodes: int, states: int) -> list[tuple[float, int]]:
+    """(temperature, start states) of each start episode of a task: the first half (rounded up)
+    greedy, the rest at temperature 1.
+
+    The states are shared out as evenly as the count allows, the later episodes taking the extra ones.
+    """
+    counts = [len(part) for part in np.array_split(np.arange(states), episodes)][::-1]
+    return [(0.0 if j < (episodes + 1) // 2 else 1.0, count) for j, count in enumerate(counts)]
 
 
 def noisy_frames(sigma: float, rng: np.random.Generator):
@@ -324,24 +335,24 @@ def run(args) -> dict:
     controls.update({f"blurred{sigma:g}_": blurred_frames(sigma) for sigma in args.blurred_sim})
     report = {"world_model": args.world_model, "policy": args.policy, "num_candidates": args.num_candidates,
               "horizon": args.horizon, "temperature": args.temperature, "clear": args.clear,
+              "states_per_task": args.states_per_task, "start_episodes": args.start_episodes,
               "noisy_sim": list(args.noisy_sim), "blurred_sim": list(args.blurred_sim), "tasks": {}}
     t0 = time.perf_counter()
     for k, suffix in enumerate(args.tasks):
         env = gym.make(sitcom_gym.widowx_id(suffix), image_size=model.image_size)
-        decisions = []
-        half = args.states_per_task // 2
-        for j, temperature in enumerate((0.0, 1.0)):
-            count = half if j == 0 else args.states_per_task - half
+        decisions, episodes = [], []
+        for j, (temperature, count) in enumerate(start_episodes(args.start_episodes, args.states_per_task)):
             seed = args.first_seed + 100 * k + j
             for start, obs in start_states(env, policy, seed, count, temperature, rng):
                 policy.seed(int(rng.integers(2**31)))
                 first = policy.sample(replicate_observation(obs, args.num_candidates), args.temperature)
                 decisions.append(decision_metrics(env, model, policy, start, obs, first, args.horizon,
                                                   controls))
+                episodes.append(j)
         loops = [closed_loop(env, model, policy, args.first_seed + 100 * k + 50 + i)
                  for i in range(args.closed_loop_seeds)]
         env.close()
-        report["tasks"][suffix] = summarise(decisions, loops, args.clear)
+        report["tasks"][suffix] = summarise(decisions, loops, args.clear, episodes)
         print(f"{suffix}: {len(decisions)} decisions, {len(loops)} closed-loop episodes "
               f"({time.perf_counter() - t0:.0f} s)", file=sys.stderr)
     report["all"] = summarise_tasks(report["tasks"], args.clear)
@@ -364,7 +375,8 @@ def _add_regret_over_spread(summary: dict, plan_sets: list[str]) -> None:
             np.asarray(summary["spread"]), 1e-9)).tolist()
 
 
-def summarise(decisions: list[dict], loops: list[dict], clear: float) -> dict:
+def summarise(decisions: list[dict], loops: list[dict], clear: float, episodes: list[int] | None = None) -> dict:
+    """One task's figures; ``episodes`` gives each decision's start episode (default: all from one)."""
     plan_sets = _plan_sets(decisions[0])
     pick_keys = [f"{prefix}same_pick" for prefix in plan_sets]
     out = {"per_step_means": [k for k in decisions[0] if k not in pick_keys], "plan_sets": plan_sets}
@@ -373,7 +385,7 @@ def summarise(decisions: list[dict], loops: list[dict], clear: float) -> dict:
     clear_mask = spread > clear
     out["clear_decisions"] = clear_mask.sum(0).tolist()
     out["decisions"] = len(decisions)
-    out["_raw"] = {"spread": spread.tolist()}
+    out["_raw"] = {"spread": spread.tolist(), "episode": list(episodes or [0] * len(decisions))}
     for prefix in plan_sets:
         out["_raw"][f"{prefix}decision_regret"] = np.stack([d[f"{prefix}decision_regret"] for d in decisions]).tolist()
         picks = np.stack([d[f"{prefix}same_pick"] for d in decisions])
@@ -398,6 +410,7 @@ def summarise_tasks(tasks: dict, clear_spread: float) -> dict:
     """All tasks pooled: per-step means over every decision and the clear-decision pick rates."""
     first = next(iter(tasks.values()))
     raw = {k: np.concatenate([np.asarray(t["_raw"][k]) for t in tasks.values()]) for k in first["_raw"]}
+    raw["task"] = np.concatenate([[i] * len(t["_raw"]["spread"]) for i, t in enumerate(tasks.values())])
     weights = np.array([t["decisions"] for t in tasks.values()], float)
     pooled = {k: np.average([t[k] for t in tasks.values()], axis=0, weights=weights).tolist()
               for k in first["per_step_means"]}
@@ -413,14 +426,16 @@ def summarise_tasks(tasks: dict, clear_spread: float) -> dict:
 
 def bootstrap_intervals(raw: dict, clear_spread: float, plan_sets: list[str], resamples: int = 2000,
                         seed: int = 0) -> dict:
-    """95% percentile intervals of the pooled figures at each step, decisions resampled with replacement.
+    """95% percentile intervals of the pooled figures at each step, start episodes resampled.
 
-    The decisions are treated as independent. A task's start states come from two episodes, so
-    decisions of one episode are related and these intervals are, if anything, too narrow.
+    Each resample draws, within every task, as many start episodes as it has, with
+    replacement, and takes all of their decisions: decisions of one episode share its
+    states, so drawing them one by one would make the intervals too narrow.
 
     Args:
         raw: per-decision ``(decisions, horizon)`` arrays: ``spread`` and, for each plan set,
-            ``{prefix}decision_regret`` and ``{prefix}same_pick``.
+            ``{prefix}decision_regret`` and ``{prefix}same_pick``; optional per-decision ``task``
+            and ``episode`` ids (without them every decision is its own episode).
         clear_spread: the EnvSim spread above which a decision is clear.
         plan_sets: the plan sets' prefixes (``""`` for the world model, then the controls').
         resamples: bootstrap resamples.
@@ -432,19 +447,33 @@ def bootstrap_intervals(raw: dict, clear_spread: float, plan_sets: list[str], re
         clear decision).
     """
     spread = np.asarray(raw["spread"], float)
-    draws = np.random.default_rng(seed).integers(len(spread), size=(resamples, len(spread)))
-    clear = spread[draws] > clear_spread
-    mean_spread = np.maximum(spread[draws].mean(1), 1e-9)
+    count = len(spread)
+    task = np.asarray(raw.get("task", np.zeros(count)))
+    episode = np.asarray(raw.get("episode", np.arange(count)))
+    clusters = {}
+    for i, key in enumerate(zip(task.tolist(), episode.tolist())):
+        clusters.setdefault(key, []).append(i)
+    by_task = {}
+    for (t, _), members in clusters.items():
+        by_task.setdefault(t, []).append(np.asarray(members))
+    rng = np.random.default_rng(seed)
+    draws = [np.concatenate([members[j] for members in by_task.values()
+                             for j in rng.integers(len(members), size=len(members))]) for _ in range(resamples)]
+    figures = {f"{prefix}{name}": [] for prefix in plan_sets for name in ("regret_over_spread", "same_pick_clear")}
+    for rows in draws:
+        clear = spread[rows] > clear_spread
+        clear_count = clear.sum(0)
+        mean_spread = np.maximum(spread[rows].mean(0), 1e-9)
+        for prefix in plan_sets:
+            picks = np.asarray(raw[f"{prefix}same_pick"], float)[rows]
+            figures[f"{prefix}regret_over_spread"].append(
+                np.asarray(raw[f"{prefix}decision_regret"], float)[rows].mean(0) / mean_spread)
+            figures[f"{prefix}same_pick_clear"].append(
+                np.where(clear_count > 0, (picks * clear).sum(0) / np.maximum(clear_count, 1), np.nan))
     intervals = {}
-    for prefix in plan_sets:
-        regret = np.asarray(raw[f"{prefix}decision_regret"], float)[draws]
-        picks = np.asarray(raw[f"{prefix}same_pick"], float)[draws]
-        clear_count = clear.sum(1)
-        pick_rate = np.where(clear_count > 0, (picks * clear).sum(1) / np.maximum(clear_count, 1), np.nan)
-        for name, samples in ((f"{prefix}regret_over_spread", regret.mean(1) / mean_spread),
-                              (f"{prefix}same_pick_clear", pick_rate)):
-            intervals[name] = [np.nanpercentile(column, [2.5, 97.5]).tolist() if np.isfinite(column).any()
-                               else [float("nan")] * 2 for column in samples.T]
+    for name, samples in figures.items():
+        intervals[name] = [np.nanpercentile(column, [2.5, 97.5]).tolist() if np.isfinite(column).any()
+                           else [float("nan")] * 2 for column in np.asarray(samples).T]
     return intervals
 
 
@@ -469,7 +498,7 @@ def to_markdown(report: dict) -> str:
                                    f"{t[prefix + 'same_pick_clear'][i]:.2f} |" for prefix in controls))
         if "ci95" in t:
             last = report["horizon"] - 1
-            lines += ["", f"95% bootstrap intervals over decisions (taken as independent) at l={report['horizon']}: "
+            lines += ["", f"95% bootstrap intervals over start episodes at l={report['horizon']}: "
                       + "; ".join(f"{key} [{v[last][0]:.2f}, {v[last][1]:.2f}]" for key, v in t["ci95"].items())]
         if "closed_loop" in t:
             c = t["closed_loop"]
@@ -540,7 +569,9 @@ def main(argv=None) -> dict:
     parser.add_argument("--policy", default="sft")
     parser.add_argument("--tasks", nargs="+", default=["PutSpoonOnTowel", "PutCarrotOnPlate", "StackGreenOnYellow",
                                                        "PutEggplantInBasket"])
-    parser.add_argument("--states-per-task", type=int, default=16, help="half from greedy, half from T=1 episodes")
+    parser.add_argument("--states-per-task", type=int, default=16, help="start states (decisions) per task")
+    parser.add_argument("--start-episodes", type=int, default=2,
+                        help="episodes per task the start states come from: the first half greedy, the rest at T=1")
     parser.add_argument("--num-candidates", type=int, default=5)
     parser.add_argument("--horizon", type=int, default=10)
     parser.add_argument("--temperature", type=float, default=1.0, help="first-action temperature")
@@ -568,6 +599,10 @@ def main(argv=None) -> dict:
         repeated = [label for i, label in enumerate(labels) if label in labels[:i]]
         if repeated:
             raise ValueError(f"{flag} {repeated[0]} is given twice.")
+    if not 1 <= args.start_episodes <= min(50, args.states_per_task):
+        raise ValueError(f"--start-episodes {args.start_episodes} must be 1-50 and at most --states-per-task "
+                         f"({args.states_per_task}): each episode gives at least one start state, and seeds from "
+                         f"+50 on are the closed loop's.")
     last_seed = args.first_seed + 100 * (len(args.tasks) - 1) + 50 + args.closed_loop_seeds
     if not (VALIDATION_SEED_START <= args.first_seed and last_seed < EVALUATION_SEED_START):
         raise ValueError(f"--first-seed {args.first_seed} must keep every episode in the validation range "

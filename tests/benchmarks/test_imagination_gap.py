@@ -116,6 +116,31 @@ def test_bootstrap_intervals_bracket_the_pooled_figures():
     assert gap.bootstrap_intervals(flat, 0.05, [""])["regret_over_spread"] == [[1.0, 1.0], [1.0, 1.0]]
 
 
+def test_bootstrap_resamples_whole_start_episodes():
+    gap = load_benchmark("imagination_gap")
+    # 4 episodes of one task, each with 10 identical decisions: only 4 independent figures.
+    picks = np.repeat([1.0, 0.0, 1.0, 1.0], 10)[:, None]
+    raw = {"spread": np.ones((40, 1)), "decision_regret": np.repeat([0.1, 0.6, 0.2, 0.3], 10)[:, None],
+           "same_pick": picks}
+    independent = gap.bootstrap_intervals(raw, 0.05, [""])
+    clustered = gap.bootstrap_intervals({**raw, "task": np.zeros(40), "episode": np.repeat(np.arange(4), 10)},
+                                        0.05, [""])
+    for name in ("regret_over_spread", "same_pick_clear"):
+        (low_i, high_i), (low_c, high_c) = independent[name][0], clustered[name][0]
+        assert high_c - low_c > 1.5 * (high_i - low_i), name
+    # drawn within tasks: a task whose episodes agree keeps its figure in every resample
+    two_tasks = {"spread": np.ones((8, 1)), "decision_regret": np.array([[0.0]] * 4 + [[1.0]] * 4),
+                 "same_pick": np.ones((8, 1)), "task": np.repeat([0, 1], 4), "episode": np.tile([0, 0, 1, 1], 2)}
+    assert gap.bootstrap_intervals(two_tasks, 0.05, [""])["regret_over_spread"][0] == [0.5, 0.5]
+
+
+def test_start_episodes_share_the_states_greedy_first():
+    gap = load_benchmark("imagination_gap")
+    assert gap.start_episodes(2, 5) == [(0.0, 2), (1.0, 3)]  # as the two-episode default always did
+    assert gap.start_episodes(4, 18) == [(0.0, 4), (0.0, 4), (1.0, 5), (1.0, 5)]
+    assert gap.start_episodes(1, 3) == [(0.0, 3)]
+
+
 def test_control_labels():
     gap = load_benchmark("imagination_gap")
     assert gap.control_label("noisy4_") == "noise 4/255" and gap.control_label("blurred0.5_") == "blur 0.5 px"
@@ -154,3 +179,9 @@ def test_gap_refuses_seeds_outside_validation():
         gap.main(["--noisy-sim", "4", "2", "4.0"])
     with pytest.raises(ValueError, match="--blurred-sim 0 is not a blur sigma"):
         gap.main(["--blurred-sim", "0"])
+
+
+def test_gap_refuses_more_start_episodes_than_states():
+    gap = load_benchmark("imagination_gap")
+    with pytest.raises(ValueError, match="--start-episodes 5 must be 1-50 and at most --states-per-task \\(4\\)"):
+        gap.main(["--states-per-task", "4", "--start-episodes", "5"])
