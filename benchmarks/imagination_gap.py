@@ -1,7 +1,8 @@
 """What planning needs from a world model: imagined plans against simulated ones, step by step.
 
-Start states come from the SFT policy's *own* episodes (``--start-episodes`` per task, half
-greedy and half at temperature 1) on validation seeds, where planning starts. From each, the same ``n`` first actions (drawn
+Start states come from the SFT policy's *own* episodes (``--start-episodes`` per task, the
+first half, rounded up, greedy and the rest at temperature 1) on validation seeds, where
+planning starts. From each, the same ``n`` first actions (drawn
 at the planner's temperature) are rolled out ``l`` steps twice with the same greedy
 follow-up policy: in the simulator (the EnvSim plan) and in the world model (the
 imagined plan). The imagined plan's actions are then replayed in the simulator, so every
@@ -27,8 +28,8 @@ imagined step has a rendered twin. Per task and per step ``l = 1..horizon``:
   model whose frames are that close to the rendered ones, with errors of that kind: how much of
   the gap the policy's own sensitivity to its frames explains.
 
-Pooled figures carry 95% bootstrap intervals that resample the start episodes within each task
-(decisions of one episode are related, so they are drawn together).
+Pooled figures carry 95% bootstrap intervals that resample whole start episodes within each
+task and start temperature (decisions of one episode are related, so they are drawn together).
 
 Closed loop (as WorldGym reports it): the SFT policy acts for a whole episode inside the
 world model from the reset observation; its actions are replayed in the simulator, and the
@@ -86,10 +87,15 @@ def start_states(env, policy, seed: int, count: int, temperature: float, rng) ->
 
 
 def start_episodes(episodes: int, states: int) -> list[tuple[float, int]]:
-    """(temperature, start states) of each start episode of a task: the first half (rounded up)
-    greedy, the rest at temperature 1.
+    """The start episodes of a task: the first half (rounded up) greedy, the rest at temperature 1.
 
-    The states are shared out as evenly as the count allows, the later episodes taking the extra ones.
+    Args:
+        episodes: how many episodes.
+        states: how many start states in all, shared out as evenly as the count allows, the
+            later episodes taking the extra ones (an episode may get none).
+
+    Returns:
+        ``(temperature, start states)`` per episode.
     """
     counts = [len(part) for part in np.array_split(np.arange(states), episodes)][::-1]
     return [(0.0 if j < (episodes + 1) // 2 else 1.0, count) for j, count in enumerate(counts)]
@@ -340,7 +346,7 @@ def run(args) -> dict:
     t0 = time.perf_counter()
     for k, suffix in enumerate(args.tasks):
         env = gym.make(sitcom_gym.widowx_id(suffix), image_size=model.image_size)
-        decisions, episodes = [], []
+        decisions, episodes, temperatures = [], [], []
         for j, (temperature, count) in enumerate(start_episodes(args.start_episodes, args.states_per_task)):
             seed = args.first_seed + 100 * k + j
             for start, obs in start_states(env, policy, seed, count, temperature, rng):
@@ -349,10 +355,11 @@ def run(args) -> dict:
                 decisions.append(decision_metrics(env, model, policy, start, obs, first, args.horizon,
                                                   controls))
                 episodes.append(j)
+                temperatures.append(temperature)
         loops = [closed_loop(env, model, policy, args.first_seed + 100 * k + 50 + i)
                  for i in range(args.closed_loop_seeds)]
         env.close()
-        report["tasks"][suffix] = summarise(decisions, loops, args.clear, episodes)
+        report["tasks"][suffix] = summarise(decisions, loops, args.clear, episodes, temperatures)
         print(f"{suffix}: {len(decisions)} decisions, {len(loops)} closed-loop episodes "
               f"({time.perf_counter() - t0:.0f} s)", file=sys.stderr)
     report["all"] = summarise_tasks(report["tasks"], args.clear)
@@ -375,8 +382,21 @@ def _add_regret_over_spread(summary: dict, plan_sets: list[str]) -> None:
             np.asarray(summary["spread"]), 1e-9)).tolist()
 
 
-def summarise(decisions: list[dict], loops: list[dict], clear: float, episodes: list[int] | None = None) -> dict:
-    """One task's figures; ``episodes`` gives each decision's start episode (default: all from one)."""
+def summarise(decisions: list[dict], loops: list[dict], clear: float, episodes: list[int] | None = None,
+              temperatures: list[float] | None = None) -> dict:
+    """One task's figures.
+
+    Args:
+        decisions: :func:`decision_metrics` of each decision.
+        loops: :func:`closed_loop` of each closed-loop episode.
+        clear: the EnvSim spread above which a decision is clear.
+        episodes: each decision's start episode (default: all from one).
+        temperatures: the temperature of each decision's start episode (default: all 0).
+
+    Returns:
+        Per-step means, pick rates on clear decisions, the closed-loop figures and, under
+        ``_raw``, the per-decision arrays the pooled figures and intervals are made from.
+    """
     plan_sets = _plan_sets(decisions[0])
     pick_keys = [f"{prefix}same_pick" for prefix in plan_sets]
     out = {"per_step_means": [k for k in decisions[0] if k not in pick_keys], "plan_sets": plan_sets}
@@ -385,7 +405,8 @@ def summarise(decisions: list[dict], loops: list[dict], clear: float, episodes: 
     clear_mask = spread > clear
     out["clear_decisions"] = clear_mask.sum(0).tolist()
     out["decisions"] = len(decisions)
-    out["_raw"] = {"spread": spread.tolist(), "episode": list(episodes or [0] * len(decisions))}
+    out["_raw"] = {"spread": spread.tolist(), "episode": list(episodes or [0] * len(decisions)),
+                   "start_temperature": list(temperatures or [0.0] * len(decisions))}
     for prefix in plan_sets:
         out["_raw"][f"{prefix}decision_regret"] = np.stack([d[f"{prefix}decision_regret"] for d in decisions]).tolist()
         picks = np.stack([d[f"{prefix}same_pick"] for d in decisions])
@@ -421,6 +442,7 @@ def summarise_tasks(tasks: dict, clear_spread: float) -> dict:
     pooled["clear_decisions"] = clear.sum(0).tolist()
     _add_regret_over_spread(pooled, first["plan_sets"])
     pooled["ci95"] = bootstrap_intervals(raw, clear_spread, first["plan_sets"])
+    pooled["ci95_min_episodes"] = min(len(episodes) for episodes in episode_strata(raw).values())
     return pooled
 
 
@@ -428,14 +450,17 @@ def bootstrap_intervals(raw: dict, clear_spread: float, plan_sets: list[str], re
                         seed: int = 0) -> dict:
     """95% percentile intervals of the pooled figures at each step, start episodes resampled.
 
-    Each resample draws, within every task, as many start episodes as it has, with
-    replacement, and takes all of their decisions: decisions of one episode share its
-    states, so drawing them one by one would make the intervals too narrow.
+    Each resample draws, within every stratum (a task and a start temperature), as many start
+    episodes as it has, with replacement, and takes all of their decisions: decisions of one
+    episode share its states, so drawing them one by one would make the intervals too narrow.
+    With few episodes per stratum the intervals are too narrow all the same (with 2 there are
+    3 distinct draws); :func:`episode_strata` says how many each stratum has.
 
     Args:
         raw: per-decision ``(decisions, horizon)`` arrays: ``spread`` and, for each plan set,
-            ``{prefix}decision_regret`` and ``{prefix}same_pick``; optional per-decision ``task``
-            and ``episode`` ids (without them every decision is its own episode).
+            ``{prefix}decision_regret`` and ``{prefix}same_pick``; optional per-decision ``task``,
+            ``start_temperature`` and ``episode`` ids (without an ``episode`` every decision is
+            its own episode).
         clear_spread: the EnvSim spread above which a decision is clear.
         plan_sets: the plan sets' prefixes (``""`` for the world model, then the controls').
         resamples: bootstrap resamples.
@@ -447,34 +472,46 @@ def bootstrap_intervals(raw: dict, clear_spread: float, plan_sets: list[str], re
         clear decision).
     """
     spread = np.asarray(raw["spread"], float)
-    count = len(spread)
-    task = np.asarray(raw.get("task", np.zeros(count)))
-    episode = np.asarray(raw.get("episode", np.arange(count)))
-    clusters = {}
-    for i, key in enumerate(zip(task.tolist(), episode.tolist())):
-        clusters.setdefault(key, []).append(i)
-    by_task = {}
-    for (t, _), members in clusters.items():
-        by_task.setdefault(t, []).append(np.asarray(members))
+    episodes_of_stratum = episode_strata(raw)
+    regret = {prefix: np.asarray(raw[f"{prefix}decision_regret"], float) for prefix in plan_sets}
+    picks = {prefix: np.asarray(raw[f"{prefix}same_pick"], float) for prefix in plan_sets}
     rng = np.random.default_rng(seed)
-    draws = [np.concatenate([members[j] for members in by_task.values()
-                             for j in rng.integers(len(members), size=len(members))]) for _ in range(resamples)]
     figures = {f"{prefix}{name}": [] for prefix in plan_sets for name in ("regret_over_spread", "same_pick_clear")}
-    for rows in draws:
+    for _ in range(resamples):
+        rows = np.concatenate([episodes[j] for episodes in episodes_of_stratum.values()
+                               for j in rng.integers(len(episodes), size=len(episodes))])
         clear = spread[rows] > clear_spread
         clear_count = clear.sum(0)
         mean_spread = np.maximum(spread[rows].mean(0), 1e-9)
         for prefix in plan_sets:
-            picks = np.asarray(raw[f"{prefix}same_pick"], float)[rows]
-            figures[f"{prefix}regret_over_spread"].append(
-                np.asarray(raw[f"{prefix}decision_regret"], float)[rows].mean(0) / mean_spread)
+            figures[f"{prefix}regret_over_spread"].append(regret[prefix][rows].mean(0) / mean_spread)
             figures[f"{prefix}same_pick_clear"].append(
-                np.where(clear_count > 0, (picks * clear).sum(0) / np.maximum(clear_count, 1), np.nan))
-    intervals = {}
-    for name, samples in figures.items():
-        intervals[name] = [np.nanpercentile(column, [2.5, 97.5]).tolist() if np.isfinite(column).any()
-                           else [float("nan")] * 2 for column in np.asarray(samples).T]
-    return intervals
+                np.where(clear_count > 0, (picks[prefix][rows] * clear).sum(0) / np.maximum(clear_count, 1), np.nan))
+    return {name: [np.nanpercentile(column, [2.5, 97.5]).tolist() if np.isfinite(column).any()
+                   else [float("nan")] * 2 for column in np.asarray(samples).T]
+            for name, samples in figures.items()}
+
+
+def episode_strata(raw: dict) -> dict:
+    """The decisions' rows grouped by start episode within each stratum (task, start temperature).
+
+    Args:
+        raw: per-decision arrays; optional ``task``, ``start_temperature`` and ``episode`` ids
+            (without an ``episode`` every decision is its own episode).
+
+    Returns:
+        ``{(task, start temperature): [rows of one episode, ...]}``.
+    """
+    count = len(raw["spread"])
+    strata = zip(np.asarray(raw.get("task", np.zeros(count))).tolist(),
+                 np.asarray(raw.get("start_temperature", np.zeros(count))).tolist())
+    rows_of_episode = {}
+    for i, (stratum, episode) in enumerate(zip(strata, np.asarray(raw.get("episode", np.arange(count))).tolist())):
+        rows_of_episode.setdefault((stratum, episode), []).append(i)
+    episodes_of_stratum = {}
+    for (stratum, _), rows in rows_of_episode.items():
+        episodes_of_stratum.setdefault(stratum, []).append(np.asarray(rows))
+    return episodes_of_stratum
 
 
 def to_markdown(report: dict) -> str:
@@ -497,8 +534,9 @@ def to_markdown(report: dict) -> str:
                          + "".join(f" {t[prefix + 'frame_mae'][i]:.2f} | {t[prefix + 'regret_over_spread'][i]:.2f} | "
                                    f"{t[prefix + 'same_pick_clear'][i]:.2f} |" for prefix in controls))
         if "ci95" in t:
-            last = report["horizon"] - 1
-            lines += ["", f"95% bootstrap intervals over start episodes at l={report['horizon']}: "
+            last, fewest = report["horizon"] - 1, t["ci95_min_episodes"]
+            caveat = f" (only {fewest} episodes in a task's greedy or T=1 half: too narrow)" if fewest < 5 else ""
+            lines += ["", f"95% bootstrap intervals over start episodes at l={report['horizon']}{caveat}: "
                       + "; ".join(f"{key} [{v[last][0]:.2f}, {v[last][1]:.2f}]" for key, v in t["ci95"].items())]
         if "closed_loop" in t:
             c = t["closed_loop"]
@@ -571,7 +609,8 @@ def main(argv=None) -> dict:
                                                        "PutEggplantInBasket"])
     parser.add_argument("--states-per-task", type=int, default=16, help="start states (decisions) per task")
     parser.add_argument("--start-episodes", type=int, default=2,
-                        help="episodes per task the start states come from: the first half greedy, the rest at T=1")
+                        help="episodes per task the start states come from: the first half (rounded up) greedy, "
+                             "the rest at T=1")
     parser.add_argument("--num-candidates", type=int, default=5)
     parser.add_argument("--horizon", type=int, default=10)
     parser.add_argument("--temperature", type=float, default=1.0, help="first-action temperature")
@@ -599,10 +638,9 @@ def main(argv=None) -> dict:
         repeated = [label for i, label in enumerate(labels) if label in labels[:i]]
         if repeated:
             raise ValueError(f"{flag} {repeated[0]} is given twice.")
-    if not 1 <= args.start_episodes <= min(50, args.states_per_task):
-        raise ValueError(f"--start-episodes {args.start_episodes} must be 1-50 and at most --states-per-task "
-                         f"({args.states_per_task}): each episode gives at least one start state, and seeds from "
-                         f"+50 on are the closed loop's.")
+    if not 1 <= args.start_episodes <= 50:
+        raise ValueError(f"--start-episodes {args.start_episodes} must be 1-50: a task's seeds from +50 on are the "
+                         f"closed loop's.")
     last_seed = args.first_seed + 100 * (len(args.tasks) - 1) + 50 + args.closed_loop_seeds
     if not (VALIDATION_SEED_START <= args.first_seed and last_seed < EVALUATION_SEED_START):
         raise ValueError(f"--first-seed {args.first_seed} must keep every episode in the validation range "

@@ -71,7 +71,8 @@ class SITCOM(gym.Wrapper):
             default, so two identical steps give identical infos (Gymnasium's ``check_env``).
         rollout_temperature: sampling temperature of the policy's actions after the first
             one in each rollout: 0 (default) is greedy, the paper's Algorithm 1; its text
-            samples them. Only for ``algorithm="sitcom"`` over a named backend.
+            samples them. Only for ``algorithm="sitcom"`` over a named backend; a planner
+            object takes its own (``EnvSimPlanner(rollout_temperature=...)``).
 
     Planners work on ``env.unwrapped``: EnvSim rollouts see the base env's observations,
     so observation wrappers between SITCOM and the base env are not applied inside rollouts.
@@ -91,13 +92,12 @@ class SITCOM(gym.Wrapper):
                  temperature: float = 1.0, reward=None, execute="plan", return_rollouts: bool = False,
                  world_model=None, workers: int = 0, algorithm: str = "sitcom", record_timings: bool = False,
                  rollout_temperature: float = 0.0):
-        from sitcom_gym.planning.policy_guided import check_temperature
+        from sitcom_gym.policies.protocol import check_temperature
 
         super().__init__(env)
         self.num_candidates = _positive_int("num_candidates", num_candidates)
         self.horizon = _positive_int("horizon", horizon)
-        self.temperature = check_temperature("temperature", temperature)
-        rollout_temperature = check_temperature("rollout_temperature", rollout_temperature)
+        self.temperature = check_temperature(temperature)
         if execute == "plan":
             self.execute = None
         elif isinstance(execute, (int, np.integer)) and not isinstance(execute, bool) and execute >= 1:
@@ -257,17 +257,31 @@ def make_planner(planner, env, reward=None, world_model=None, workers: int = 0, 
                  rollout_temperature: float = 0.0):
     """The planner the wrapper uses: ``algorithm`` over the ``planner`` backend (see :class:`SITCOM`).
 
+    Args:
+        planner: ``"envsim"``, ``"world_model"``, a shorthand (``"cem"``, ``"mppi"``) or a
+            :class:`~sitcom_gym.planning.base.Planner` object (returned as it is).
+        env: the real env.
+        reward: the reward's name or object (default: the backend's, as in :class:`SITCOM`).
+        world_model: the world model's checkpoint path or name (``"world_model"`` only).
+        workers: EnvSim's worker processes (0: in-process).
+        algorithm: ``"sitcom"``, ``"cem"`` or ``"mppi"``.
+        rollout_temperature: the policy's sampling temperature after each rollout's first
+            action (``"sitcom"`` only; 0 is greedy).
+
     Raises:
-        ValueError: an unknown planner, algorithm or reward name, or a ``rollout_temperature``
-            for a planner that does not roll the policy out.
+        ValueError: an unknown planner, algorithm or reward name, a bad ``rollout_temperature``,
+            or a non-zero one for a planner that does not roll the policy out.
         TypeError: ``"envsim"`` on an env that cannot be snapshotted (the message names what is missing).
     """
     from sitcom_gym.planning.base import Planner
+    from sitcom_gym.policies.protocol import check_temperature
 
+    rollout_temperature = check_temperature(rollout_temperature, "rollout_temperature")
     if isinstance(planner, Planner):
         if rollout_temperature:
             raise ValueError(f"rollout_temperature={rollout_temperature!r} applies to a named backend; a planner "
-                             f"object ({type(planner).__name__}) carries its own settings.")
+                             f"object ({type(planner).__name__}) takes its own (e.g. EnvSimPlanner("
+                             f"rollout_temperature=...)).")
         return planner
     if algorithm not in ALGORITHMS:
         raise ValueError(f"algorithm must be one of {ALGORITHMS}, got {algorithm!r}.")
@@ -278,8 +292,8 @@ def make_planner(planner, env, reward=None, world_model=None, workers: int = 0, 
         planner, algorithm = SHORTHANDS[planner]
         reward = reward or "learned"
     if rollout_temperature and algorithm != "sitcom":
-        raise ValueError(f"rollout_temperature={rollout_temperature!r} needs algorithm='sitcom': {algorithm} "
-                         f"rolls out action sequences, not the policy.")
+        raise ValueError(f"rollout_temperature={rollout_temperature!r} applies to the policy-guided algorithm "
+                         f"('sitcom'); {algorithm.upper()} rolls out action sequences, not the policy.")
     if planner == "envsim":
         from sitcom_gym.planning.envsim import SimBackend
 

@@ -140,6 +140,14 @@ def test_rollout_temperature_samples_the_actions_after_the_first(env):
         o, *_ = env.unwrapped.step(planned)
     np.testing.assert_array_equal(plans[1.0][0], own)
     assert np.abs(plans[1.0][1:] - plans[0.0][1:]).max() > 1e-3
+    # the first actions follow `temperature` alone: greedy first actions, sampled rollouts
+    wrapped = sitcom_gym.SITCOM(env, ReachPolicy(seed=2), num_candidates=3, horizon=4, temperature=0.0,
+                                rollout_temperature=1.0)
+    assert wrapped.planner.rollout_temperature == 1.0
+    wrapped.reset(seed=4)
+    candidates = wrapped.step(None)[4]["sitcom"]["candidate_actions"]
+    assert np.array_equal(candidates[0, 0], candidates[1, 0]) and np.array_equal(candidates[0, 0], candidates[2, 0])
+    assert np.abs(candidates[0, 1:] - candidates[1, 1:]).max() > 1e-3
 
 
 def test_rollout_temperature_errors(env):
@@ -147,10 +155,13 @@ def test_rollout_temperature_errors(env):
     for bad in (-0.5, float("inf"), "hot"):
         with pytest.raises(ValueError, match="rollout_temperature"):
             sitcom_gym.SITCOM(env, policy, rollout_temperature=bad)
-    with pytest.raises(ValueError, match="algorithm='sitcom'"):
+    with pytest.raises(ValueError, match="applies to the policy-guided algorithm \\('sitcom'\\); CEM rolls out"):
         sitcom_gym.SITCOM(env, policy, planner="world_model", algorithm="cem", rollout_temperature=0.5)
-    with pytest.raises(ValueError, match="EnvSimPlanner"):
+    with pytest.raises(ValueError, match="applies to a named backend; a planner object \\(EnvSimPlanner\\)"):
         sitcom_gym.SITCOM(env, policy, planner=EnvSimPlanner(), rollout_temperature=0.5)
+    # a planner object takes its own
+    assert sitcom_gym.SITCOM(env, policy, planner=EnvSimPlanner(rollout_temperature=0.5)).planner.rollout_temperature \
+        == 0.5
 
 
 def test_execute_k_replans_after_k_steps(env):

@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 from sitcom_gym.catalog import EVALUATION_SEED_START, VALIDATION_SEED_START, seed_split
+from sitcom_gym.policies.protocol import check_temperature
 from sitcom_gym.registration import WIDOWX_TASKS
 
 from .methods import DOMAINS, METHODS, TRAJOPT_METHODS, EpisodeSpec, check_method, method_plans, task_suffix
@@ -97,8 +98,10 @@ class EvalConfig:
             raise ValueError(f"seeds {self.seed}..{last} straddle the validation and evaluation splits (evaluation "
                              f"starts at {EVALUATION_SEED_START}); keep one run within one split.")
         for name in ("temperature", "rollout_temperature"):
-            if not (getattr(self, name) >= 0 and getattr(self, name) < float("inf")):
-                raise ValueError(f"{name} must be a finite number >= 0, got {getattr(self, name)}.")
+            check_temperature(getattr(self, name), name)
+        if self.rollout_temperature and not any(method_plans(m) and m not in TRAJOPT_METHODS for m in self.methods):
+            raise ValueError(f"rollout_temperature {self.rollout_temperature:g} applies to the policy-guided SITCOM "
+                             f"methods, and none of {self.methods} is one.")
         if self.execute != "plan" and not (self.execute.isdigit() and int(self.execute) >= 1):
             raise ValueError(f"execute must be 'plan' or an int >= 1, got {self.execute!r}.")
         if self.domain not in DOMAINS:
@@ -115,7 +118,8 @@ def episode_specs(cfg: EvalConfig) -> list[EpisodeSpec]:
     for task, method in itertools.product(cfg.tasks, cfg.methods):
         if method_plans(method):
             sizes = cfg.population if method in TRAJOPT_METHODS and cfg.population else cfg.num_candidates
-            rollout_temperature = None if method in TRAJOPT_METHODS else cfg.rollout_temperature
+            # greedy rollouts are None, as in specs built directly: one spec, one result file
+            rollout_temperature = None if method in TRAJOPT_METHODS else cfg.rollout_temperature or None
             grid = [dict(policy=cfg.policy, num_candidates=n, horizon=h, temperature=cfg.temperature,
                          execute=cfg.execute, world_model=(cfg.world_model or None) if "wm" in method else None,
                          rollout_temperature=rollout_temperature)

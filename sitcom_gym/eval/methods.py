@@ -55,7 +55,7 @@ class EpisodeSpec:
     temperature: float | None = None
     execute: str | None = None  # "plan" or a number of actions, as text
     world_model: str | None = None
-    rollout_temperature: float | None = None  # sampling temperature after each rollout's first action
+    rollout_temperature: float | None = None  # sampling temperature after each rollout's first action; None: greedy
     torch_threads: int = 1
     video: bool = False
     video_decisions: tuple = (0,)  # decisions whose candidate rollouts go in the video

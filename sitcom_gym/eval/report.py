@@ -66,7 +66,7 @@ def aggregate(results: list[dict], tasks: list[str] | None = None) -> list[dict]
     groups: dict[tuple, dict] = {}
     for r in results:
         spec = r["spec"]
-        key = tuple(spec[f] for f in ROW_FIELDS)
+        key = tuple(spec.get(f) for f in ROW_FIELDS)
         groups.setdefault(key, {}).setdefault(spec["task"], []).append(r)
     rows = []
     for key, by_task in groups.items():
@@ -121,7 +121,7 @@ def paired_gaps(results: list[dict], baseline: str = "sft") -> list[dict]:
         spec = r["spec"]
         episode = tuple(spec.get(f) for f in PAIR_FIELDS)
         if spec["method"] != baseline and episode in base:
-            groups.setdefault(tuple(spec[f] for f in ROW_FIELDS), []).append(float(r["success"]) - base[episode])
+            groups.setdefault(tuple(spec.get(f) for f in ROW_FIELDS), []).append(float(r["success"]) - base[episode])
     gaps = []
     for key, diffs in groups.items():
         d = np.asarray(diffs)

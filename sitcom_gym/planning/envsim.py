@@ -194,10 +194,12 @@ class EnvSimPlanner(PolicyGuidedPlanner):
             ``"learned"`` (the shipped ranker's simulator-free reward) or any name of
             :data:`~sitcom_gym.planning.rewards.REWARDS`.
         workers: number of worker processes for the simulator steps (0: in-process).
+        rollout_temperature: the policy's sampling temperature after each rollout's first
+            action (0, default: greedy, Algorithm 1).
     """
 
-    def __init__(self, reward="task", workers: int = 0):
-        super().__init__(SimBackend(workers), reward)
+    def __init__(self, reward="task", workers: int = 0, rollout_temperature: float = 0.0):
+        super().__init__(SimBackend(workers), reward, rollout_temperature)
 
     @property
     def workers(self) -> int:

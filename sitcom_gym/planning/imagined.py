@@ -111,18 +111,20 @@ class WorldModelPlanner(PolicyGuidedPlanner):
     Args:
         world_model_env: the ``WorldModelEnv``.
         reward: ``"oracle"`` (replay in the simulator, default), ``"learned"`` or a reward object.
+        rollout_temperature: the policy's sampling temperature after each rollout's first
+            action (0, default: greedy, Algorithm 1).
     """
 
-    def __init__(self, world_model_env, reward="oracle"):
-        super().__init__(WorldModelBackend(world_model_env), reward)
+    def __init__(self, world_model_env, reward="oracle", rollout_temperature: float = 0.0):
+        super().__init__(WorldModelBackend(world_model_env), reward, rollout_temperature)
 
     @property
     def world_model_env(self):
         return self.backend.world_model_env
 
     @classmethod
-    def for_env(cls, env, world_model=None, reward="oracle") -> "WorldModelPlanner":
+    def for_env(cls, env, world_model=None, reward="oracle", rollout_temperature: float = 0.0) -> "WorldModelPlanner":
         """Builds the planner for a real env, checking frame sizes of world and reward model."""
         reward = make_reward(reward)
         check_reward_frames(reward, env)
-        return cls(make_world_model_env(env, world_model), reward)
+        return cls(make_world_model_env(env, world_model), reward, rollout_temperature)

@@ -20,7 +20,7 @@ from typing import Callable
 
 import numpy as np
 
-from sitcom_gym.policies.protocol import check_actions
+from sitcom_gym.policies.protocol import check_actions, check_temperature
 
 from .base import PlanResult, Rollouts, check_count, check_first_actions, check_horizon, observation_frames, \
     replicate_observation
@@ -115,14 +115,6 @@ def propose_first_actions(policy, obs, num_candidates: int, temperature: float, 
     return np.concatenate(proposals).astype(np.float32)
 
 
-def check_temperature(name: str, value) -> float:
-    """``value`` as a float if it is a finite number >= 0, else a ``ValueError`` naming ``name``."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.number)) or not np.isfinite(value) \
-            or value < 0:
-        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}.")
-    return float(value)
-
-
 class PolicyGuidedPlanner:
     """Algorithm 1: policy-proposed candidates, policy rollouts, scored by a reward.
 
@@ -140,7 +132,7 @@ class PolicyGuidedPlanner:
 
         self.backend = backend
         self.reward = make_reward(reward)
-        self.rollout_temperature = check_temperature("rollout_temperature", rollout_temperature)
+        self.rollout_temperature = check_temperature(rollout_temperature, "rollout_temperature")
 
     @property
     def imagined(self) -> bool:

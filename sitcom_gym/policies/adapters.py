@@ -23,7 +23,7 @@ import numpy as np
 from sitcom_gym.catalog import ACTION_DIM, CHECKPOINT_DIR
 from sitcom_gym.catalog import SHIPPED_POLICIES as SHIPPED
 
-from .protocol import batch_size, check_actions
+from .protocol import batch_size, check_actions, check_temperature
 
 
 def _unbatch(obs_batch, i: int):
@@ -38,13 +38,6 @@ def _batch_of_one(obs):
     if not isinstance(obs, dict):
         return np.asarray(obs)[None]
     return {k: ([v] if isinstance(v, str) else np.asarray(v)[None]) for k, v in obs.items()}
-
-
-def _check_temperature(temperature) -> float:
-    if not (isinstance(temperature, (int, float, np.floating, np.integer)) and np.isfinite(temperature)
-            and temperature >= 0):
-        raise ValueError(f"temperature must be a finite number >= 0, got {temperature!r}.")
-    return float(temperature)
 
 
 def _action_bounds(low, high, dim: int):
@@ -96,7 +89,7 @@ class CallablePolicy:
         return check_actions(self.fn(obs), (self.action_dim,), self.name)
 
     def sample(self, obs_batch, temperature: float = 1.0) -> np.ndarray:
-        temperature = _check_temperature(temperature)
+        temperature = check_temperature(temperature)
         n = batch_size(obs_batch)
         actions = np.stack([self.act(_unbatch(obs_batch, i)) for i in range(n)]) if n else \
             np.zeros((0, self.action_dim))
@@ -149,7 +142,7 @@ class SB3Policy:
         return self._predict(_batch_of_one(obs), deterministic=True)[0]
 
     def sample(self, obs_batch, temperature: float = 1.0) -> np.ndarray:
-        return self._predict(obs_batch, deterministic=_check_temperature(temperature) == 0)
+        return self._predict(obs_batch, deterministic=check_temperature(temperature) == 0)
 
     def reset(self) -> None:
         """SB3 feed-forward policies keep no episode state."""
@@ -236,7 +229,7 @@ class OpenVLAPolicy:
         return self._one(obs, do_sample=False, temperature=0.0)
 
     def sample(self, obs_batch: dict, temperature: float = 1.0) -> np.ndarray:
-        temperature = _check_temperature(temperature)
+        temperature = check_temperature(temperature)
         n = batch_size(obs_batch)
         rows = [self._one(_unbatch(obs_batch, i), temperature > 0, temperature) for i in range(n)]
         return check_actions(np.stack(rows) if rows else np.zeros((0, ACTION_DIM)), (n, ACTION_DIM), self.name)

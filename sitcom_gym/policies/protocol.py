@@ -71,6 +71,25 @@ def batch_size(obs_batch) -> int:
     raise ValueError(f"Cannot tell the batch size of an observation batch with keys {sorted(obs_batch)}.")
 
 
+def check_temperature(value, name: str = "temperature") -> float:
+    """A sampling temperature as a float.
+
+    Args:
+        value: the temperature; 0 is greedy.
+        name: what the caller calls it, for the error message.
+
+    Returns:
+        ``float(value)``.
+
+    Raises:
+        ValueError: ``value`` is not a finite real number >= 0 (a bool is not a number here).
+    """
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+            or not np.isfinite(value) or value < 0:
+        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}.")
+    return float(value)
+
+
 def check_actions(actions, expected_shape: tuple, policy_name: str) -> np.ndarray:
     """Validates a policy's output on the way out: shape and finiteness, naming the policy.
 

@@ -24,7 +24,7 @@ from torch import nn
 
 from sitcom_gym.catalog import ACTION_DIM, STATE_DIM
 
-from .protocol import batch_size, check_actions
+from .protocol import batch_size, check_actions, check_temperature
 from .tokenizer import ActionTokenizer, WordTokenizer
 
 CHECKPOINT_KIND = "sitcom_vla"
@@ -276,9 +276,7 @@ class VLAPolicy:
 
     def sample(self, obs_batch: dict, temperature: float = 1.0) -> np.ndarray:
         """One action per observation of a batch, (B, 7); temperature 0 is greedy."""
-        if not (np.isfinite(temperature) and temperature >= 0):
-            raise ValueError(f"temperature must be a finite number >= 0, got {temperature!r}.")
-        return self._actions(obs_batch, float(temperature))
+        return self._actions(obs_batch, check_temperature(temperature))
 
     def reset(self) -> None:
         """The VLA is stateless between steps."""

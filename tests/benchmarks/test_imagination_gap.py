@@ -41,6 +41,11 @@ def test_gap_on_a_copying_model(copy_model_path, tmp_path):
     saved = json.loads((tmp_path / "results.json").read_text())
     assert saved["tasks"]["PutCarrotOnPlate"]["decisions"] == 2
     assert "| 3 |" in (tmp_path / "results.md").read_text()
+    # one start state from each of the two default start episodes, greedy then T=1
+    assert report["start_episodes"] == 2
+    assert task["_raw"]["episode"] == [0, 1] and task["_raw"]["start_temperature"] == [0.0, 1.0]
+    assert report["all"]["ci95_min_episodes"] == 1
+    assert "only 1 episodes in a task's greedy or T=1 half: too narrow" in (tmp_path / "results.md").read_text()
 
 
 SMALL_RUN = ["--tasks", "PutCarrotOnPlate", "--states-per-task", "2", "--num-candidates", "3", "--horizon", "3",
@@ -132,6 +137,11 @@ def test_bootstrap_resamples_whole_start_episodes():
     two_tasks = {"spread": np.ones((8, 1)), "decision_regret": np.array([[0.0]] * 4 + [[1.0]] * 4),
                  "same_pick": np.ones((8, 1)), "task": np.repeat([0, 1], 4), "episode": np.tile([0, 0, 1, 1], 2)}
     assert gap.bootstrap_intervals(two_tasks, 0.05, [""])["regret_over_spread"][0] == [0.5, 0.5]
+    # ... and within start temperatures: the greedy half and the T=1 half keep their shares
+    halves = {**two_tasks, "task": np.zeros(8), "start_temperature": np.repeat([0.0, 1.0], 4),
+              "episode": np.repeat(np.arange(4), 2)}
+    assert gap.bootstrap_intervals(halves, 0.05, [""])["regret_over_spread"][0] == [0.5, 0.5]
+    assert [len(episodes) for episodes in gap.episode_strata(halves).values()] == [2, 2]
 
 
 def test_start_episodes_share_the_states_greedy_first():
@@ -139,6 +149,7 @@ def test_start_episodes_share_the_states_greedy_first():
     assert gap.start_episodes(2, 5) == [(0.0, 2), (1.0, 3)]  # as the two-episode default always did
     assert gap.start_episodes(4, 18) == [(0.0, 4), (0.0, 4), (1.0, 5), (1.0, 5)]
     assert gap.start_episodes(1, 3) == [(0.0, 3)]
+    assert gap.start_episodes(2, 1) == [(0.0, 0), (1.0, 1)]  # one state: from the T=1 episode, as before
 
 
 def test_control_labels():
@@ -181,7 +192,8 @@ def test_gap_refuses_seeds_outside_validation():
         gap.main(["--blurred-sim", "0"])
 
 
-def test_gap_refuses_more_start_episodes_than_states():
+def test_gap_refuses_start_episodes_outside_1_to_50():
     gap = load_benchmark("imagination_gap")
-    with pytest.raises(ValueError, match="--start-episodes 5 must be 1-50 and at most --states-per-task \\(4\\)"):
-        gap.main(["--states-per-task", "4", "--start-episodes", "5"])
+    for bad in ("0", "51"):
+        with pytest.raises(ValueError, match=f"--start-episodes {bad} must be 1-50"):
+            gap.main(["--start-episodes", bad])

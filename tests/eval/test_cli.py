@@ -188,7 +188,20 @@ def test_rollout_temperature_reaches_the_policy_guided_cells_only(capsys):
     assert "rt0.5" in by_method["sitcom-envsim"].cell_slug()
     assert row_label(by_method["sitcom-envsim"].cell()) == "sitcom-envsim n=2 l=2 [random] rollout T=0.5"
     greedy = cli.episode_specs(cli.parse_args([*TINY, "--episodes", "1", "--methods", "sitcom-envsim"]))[0]
-    assert greedy.rollout_temperature == 0.0 and "rt" not in greedy.cell_slug()
+    assert greedy.rollout_temperature is None and "rt" not in greedy.cell_slug()  # as a spec built directly
+    # the episode's planner gets it
+    from sitcom_gym.eval.methods import METHODS
+    from sitcom_gym.registration import widowx_id
+
+    import gymnasium as gym
+
+    env = gym.make(widowx_id("PutCarrotOnPlate"), image_size=64)
+    agent = METHODS["sitcom-envsim"].build(by_method["sitcom-envsim"], env)
+    assert agent.env.planner.rollout_temperature == 0.5
+    agent.env.close()
     with pytest.raises(SystemExit):
         cli.parse_args([*TINY, "--rollout-temperature", "-1"])
     assert "rollout_temperature must be a finite number >= 0, got -1.0" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        cli.parse_args([*TINY, "--methods", "sft,sitcom-cem", "--rollout-temperature", "0.5"])
+    assert "applies to the policy-guided SITCOM methods, and none of ['sft', 'sitcom-cem']" in capsys.readouterr().err
