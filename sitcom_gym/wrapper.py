@@ -23,6 +23,7 @@ import gymnasium as gym
 import numpy as np
 
 from sitcom_gym.envs import is_widowx
+from sitcom_gym.policies.protocol import check_temperature
 
 BACKENDS = ("envsim", "world_model")
 ALGORITHMS = ("sitcom", "cem", "mppi")
@@ -92,8 +93,6 @@ class SITCOM(gym.Wrapper):
                  temperature: float = 1.0, reward=None, execute="plan", return_rollouts: bool = False,
                  world_model=None, workers: int = 0, algorithm: str = "sitcom", record_timings: bool = False,
                  rollout_temperature: float = 0.0):
-        from sitcom_gym.policies.protocol import check_temperature
-
         super().__init__(env)
         self.num_candidates = _positive_int("num_candidates", num_candidates)
         self.horizon = _positive_int("horizon", horizon)
@@ -274,7 +273,6 @@ def make_planner(planner, env, reward=None, world_model=None, workers: int = 0, 
         TypeError: ``"envsim"`` on an env that cannot be snapshotted (the message names what is missing).
     """
     from sitcom_gym.planning.base import Planner
-    from sitcom_gym.policies.protocol import check_temperature
 
     rollout_temperature = check_temperature(rollout_temperature, "rollout_temperature")
     if isinstance(planner, Planner):

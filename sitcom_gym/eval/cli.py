@@ -19,7 +19,8 @@ from sitcom_gym.catalog import EVALUATION_SEED_START, VALIDATION_SEED_START, see
 from sitcom_gym.policies.protocol import check_temperature
 from sitcom_gym.registration import WIDOWX_TASKS
 
-from .methods import DOMAINS, METHODS, TRAJOPT_METHODS, EpisodeSpec, check_method, method_plans, task_suffix
+from .methods import DOMAINS, METHODS, TRAJOPT_METHODS, EpisodeSpec, check_method, method_plans, rolls_out_policy, \
+    task_suffix
 
 _METHOD_HELP = "; ".join(f"{name}: {m.help}" for name, m in METHODS.items())
 
@@ -99,7 +100,7 @@ class EvalConfig:
                              f"starts at {EVALUATION_SEED_START}); keep one run within one split.")
         for name in ("temperature", "rollout_temperature"):
             check_temperature(getattr(self, name), name)
-        if self.rollout_temperature and not any(method_plans(m) and m not in TRAJOPT_METHODS for m in self.methods):
+        if self.rollout_temperature and not any(rolls_out_policy(m) for m in self.methods):
             raise ValueError(f"rollout_temperature {self.rollout_temperature:g} applies to the policy-guided SITCOM "
                              f"methods, and none of {self.methods} is one.")
         if self.execute != "plan" and not (self.execute.isdigit() and int(self.execute) >= 1):
@@ -118,8 +119,7 @@ def episode_specs(cfg: EvalConfig) -> list[EpisodeSpec]:
     for task, method in itertools.product(cfg.tasks, cfg.methods):
         if method_plans(method):
             sizes = cfg.population if method in TRAJOPT_METHODS and cfg.population else cfg.num_candidates
-            # greedy rollouts are None, as in specs built directly: one spec, one result file
-            rollout_temperature = None if method in TRAJOPT_METHODS else cfg.rollout_temperature or None
+            rollout_temperature = cfg.rollout_temperature if rolls_out_policy(method) else None
             grid = [dict(policy=cfg.policy, num_candidates=n, horizon=h, temperature=cfg.temperature,
                          execute=cfg.execute, world_model=(cfg.world_model or None) if "wm" in method else None,
                          rollout_temperature=rollout_temperature)

@@ -60,6 +60,10 @@ class EpisodeSpec:
     video: bool = False
     video_decisions: tuple = (0,)  # decisions whose candidate rollouts go in the video
 
+    def __post_init__(self):
+        if self.rollout_temperature == 0:  # greedy has one spelling, so one spec and one result file
+            object.__setattr__(self, "rollout_temperature", None)
+
     @property
     def plans(self) -> bool:
         return method_plans(self.method)
@@ -323,6 +327,11 @@ TRAJOPT_METHODS = ("sitcom-cem", "sitcom-mppi")  # their num_candidates is a pop
 
 def method_plans(method: str) -> bool:
     return method in METHODS and METHODS[method].plans
+
+
+def rolls_out_policy(method: str) -> bool:
+    """Whether ``method`` is policy-guided SITCOM (its rollouts follow the policy), not CEM/MPPI."""
+    return method_plans(method) and method not in TRAJOPT_METHODS
 
 
 def check_method(method: str) -> str:

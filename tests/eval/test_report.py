@@ -104,6 +104,12 @@ def test_spec_slugs_are_unique_and_safe():
     assert len({a.cell_slug(), b.cell_slug(), c.cell_slug()}) == 3
     assert "/" not in c.cell_slug() and ":" not in c.cell_slug()
     assert EpisodeSpec.from_dict(a.to_dict()) == a
+    # greedy rollouts have one spelling: 0 and None are the same spec, the same result file
+    greedy = EpisodeSpec("PutCarrotOnPlate", "sitcom-wm", 100000, policy="sft", num_candidates=5, horizon=10,
+                         temperature=1.0, execute="plan", rollout_temperature=0.0)
+    assert greedy == a and greedy.rollout_temperature is None and greedy.cell_slug() == a.cell_slug()
+    sampled = EpisodeSpec.from_dict({**a.to_dict(), "rollout_temperature": 0.5})
+    assert sampled.cell_slug() == a.cell_slug() + "__rt0.5" and EpisodeSpec.from_dict(sampled.to_dict()) == sampled
 
 
 def test_names_are_checked():
