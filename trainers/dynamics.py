@@ -78,7 +78,7 @@ class DynamicsTrainConfig:
     policy_object_weight: float = 0.0  # L1 of its object-head estimates
     policy_loss_frames: int = 16  # frames per step that go through the VLA
     # the architecture (with init_checkpoint the checkpoint's is used; model.flow then adds a flow head,
-    # model.paint_arm turns arm painting on)
+    # model.paint_arm turns arm painting on, model.arm_input adds the painted-arm input)
     model: DynamicsConfig = dataclasses.field(default_factory=DynamicsConfig, metadata={
         "help": "world-model architecture (sitcom_gym.world_model.dynamics.DynamicsConfig), e.g. --model.arch conv_film"})
     # bookkeeping
@@ -165,7 +165,8 @@ def train(cfg: DynamicsTrainConfig) -> dict:
     if cfg.init_checkpoint:
         model = DynamicsModel.from_checkpoint(cfg.init_checkpoint, image_size=cfg.model.image_size,
                                               add_flow=cfg.model.flow,
-                                              paint_arm=cfg.model.paint_arm or None).train()
+                                              paint_arm=cfg.model.paint_arm or None,
+                                              arm_input=cfg.model.arm_input or None).train()
     else:
         model = build_dynamics_model(dataclasses.replace(cfg.model)).train()
     memory_format = torch.channels_last if cfg.channels_last else torch.contiguous_format

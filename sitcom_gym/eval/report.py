@@ -108,27 +108,68 @@ def paired_gaps(results: list[dict], baseline: str = "sft") -> list[dict]:
     Raises:
         ValueError: the baseline played one episode twice (results of two configurations mixed).
     """
-    base: dict[tuple, float] = {}
+    base = _successes([r for r in results if r["spec"]["method"] == baseline], lambda spec: baseline,
+                      f"{baseline} played episode {{episode}} twice: pass the results of one configuration.")
+    base = base.get(baseline, {})
+    rows = _successes([r for r in results if r["spec"]["method"] != baseline], _row_key)
+    return [_gap(row_label(dict(zip(ROW_FIELDS, key))), baseline, base, episodes)
+            for key, episodes in rows.items() if set(episodes) & set(base)]
+
+
+# What stays fixed when two runs are compared row by row (the rest, e.g. the world model, the
+# proposal policy or the rollout temperature, is what the runs may differ in).
+RUN_PAIR_FIELDS = ("method", "num_candidates", "horizon", "execute", "domain", "image_size")
+
+
+def paired_run_gaps(baseline_results: list[dict], results: list[dict], baseline: str = "baseline run") -> list[dict]:
+    """Each row of one run minus the same row of another run, on the episodes both played.
+
+    Rows of the two runs are matched by :data:`RUN_PAIR_FIELDS` (a method at one n, horizon and
+    execute mode), so the runs may differ in anything else, e.g. the world model. Episodes are
+    matched as in :func:`paired_gaps`.
+
+    Args:
+        baseline_results: the episode results of the run compared against.
+        results: the episode results of the other run.
+        baseline: how the returned rows name the baseline run.
+
+    Returns:
+        One dict per matched row, as :func:`paired_gaps` returns them, labelled by ``results``'s row.
+
+    Raises:
+        ValueError: a run has two rows that match the same way, or plays one episode twice in a row.
+    """
+    def index(run, name):
+        message = (f"The {name} has several rows or repeats of episode {{episode}} with the same "
+                   f"{RUN_PAIR_FIELDS}: compare runs with one row per method and configuration.")
+        return _successes(run, lambda spec: tuple(spec.get(f) for f in RUN_PAIR_FIELDS), message)
+
+    base, other = index(baseline_results, baseline), index(results, "compared run")
+    labels = {tuple(r["spec"].get(f) for f in RUN_PAIR_FIELDS): row_label(r["spec"]) for r in results}
+    return [_gap(labels[key], baseline, base[key], episodes)
+            for key, episodes in other.items() if key in base and set(episodes) & set(base[key])]
+
+
+def _row_key(spec: dict) -> tuple:
+    return tuple(spec.get(f) for f in ROW_FIELDS)
+
+
+def _successes(results: list[dict], key, duplicate_message: str | None = None) -> dict[tuple, dict[tuple, float]]:
+    """``key(spec) -> {episode: success}``; a repeated episode raises ``duplicate_message``, if given."""
+    out: dict = {}
     for r in results:
-        if r["spec"]["method"] == baseline:
-            episode = tuple(r["spec"].get(f) for f in PAIR_FIELDS)
-            if episode in base:
-                raise ValueError(f"{baseline} played episode {dict(zip(PAIR_FIELDS, episode))} twice: "
-                                 f"pass the results of one configuration.")
-            base[episode] = float(r["success"])
-    groups: dict[tuple, list[float]] = {}
-    for r in results:
-        spec = r["spec"]
-        episode = tuple(spec.get(f) for f in PAIR_FIELDS)
-        if spec["method"] != baseline and episode in base:
-            groups.setdefault(tuple(spec.get(f) for f in ROW_FIELDS), []).append(float(r["success"]) - base[episode])
-    gaps = []
-    for key, diffs in groups.items():
-        d = np.asarray(diffs)
-        gaps.append({"label": row_label(dict(zip(ROW_FIELDS, key))), "baseline": baseline, "pairs": len(d),
-                     "gap": float(d.mean()),
-                     "stderr": float(d.std(ddof=1) / np.sqrt(len(d))) if len(d) > 1 else None})
-    return gaps
+        episode = tuple(r["spec"].get(f) for f in PAIR_FIELDS)
+        row = out.setdefault(key(r["spec"]), {})
+        if duplicate_message is not None and episode in row:
+            raise ValueError(duplicate_message.format(episode=dict(zip(PAIR_FIELDS, episode))))
+        row[episode] = float(r["success"])
+    return out
+
+
+def _gap(label: str, baseline: str, base: dict[tuple, float], episodes: dict[tuple, float]) -> dict:
+    d = np.asarray([success - base[e] for e, success in episodes.items() if e in base])
+    return {"label": label, "baseline": baseline, "pairs": len(d), "gap": float(d.mean()),
+            "stderr": float(d.std(ddof=1) / np.sqrt(len(d))) if len(d) > 1 else None}
 
 
 def format_gaps(gaps: list[dict], bullet: str = "") -> str:
@@ -295,3 +336,38 @@ def plot_sweeps(rows: list[dict], folder: str | os.PathLike) -> dict[str, Path]:
         os.replace(tmp, path)
         made[name] = path
     return made
+
+
+# ---------------------------------------------------------------------- comparing two runs
+def load_run_results(path: str | os.PathLike) -> list[dict]:
+    """The episode results of a ``sitcom-eval`` run: its ``results.json``, or the folder holding it."""
+    path = Path(path)
+    file = path / "results.json" if path.is_dir() else path
+    if not file.is_file():
+        raise FileNotFoundError(f"No sitcom-eval results at {file} (pass a run's --out folder or its results.json).")
+    try:
+        episodes = json.loads(file.read_text())["episodes"]
+    except (json.JSONDecodeError, KeyError, TypeError) as err:
+        raise ValueError(f"{file} is not a sitcom-eval results.json (no 'episodes' list): {err!r}.") from None
+    return episodes
+
+
+def main(argv=None) -> int:
+    """``python -m sitcom_gym.eval.report BASELINE_RUN RUN``: every row of RUN minus the same row of
+    BASELINE_RUN, episode by episode, with the paired standard error."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m sitcom_gym.eval.report", description=main.__doc__)
+    parser.add_argument("baseline_run", help="a sitcom-eval --out folder (or its results.json) to compare against")
+    parser.add_argument("run", help="the sitcom-eval --out folder (or results.json) compared with it")
+    args = parser.parse_args(argv)
+    gaps = paired_run_gaps(load_run_results(args.baseline_run), load_run_results(args.run), baseline=args.baseline_run)
+    if not gaps:
+        print(f"No row of {args.run} played an episode of the same row of {args.baseline_run}.")
+        return 1
+    print(format_gaps(gaps), end="")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

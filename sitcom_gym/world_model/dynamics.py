@@ -21,7 +21,10 @@ Two architectures share one interface (:class:`DynamicsModel`), chosen by
 
 Either can paint the arm instead of learning to draw it (``paint_arm``): the arm is rendered
 at the predicted proprio state from its kinematic model and the camera (``envs.arm_painter``)
-and pasted over the learned frame, so the network only predicts the rest of the scene.
+and pasted over the learned frame, so the network only predicts the rest of the scene. The
+``conv_film`` model can instead read that rendering (``arm_input``): the arm painted at the
+predicted state enters its decoder, and the network still draws every pixel, so it decides
+where the arm shows, what hides it and what the fingers carry.
 
 Only a few percent of the pixels change per step, so both predict a change over the
 input frame that starts at zero: an untrained model copies its input.
@@ -78,6 +81,9 @@ class DynamicsConfig:
     # both: the visual domain ("sim") whose arm is rendered at each predicted state, from the arm's
     # kinematic model and camera, and pasted over the learned frame; "" = the arm is learned too
     paint_arm: str = ""
+    # conv_film: the visual domain whose arm, rendered at the predicted state, is an input of the
+    # decoder (the network still draws the frame); "" = no such input. Excludes paint_arm.
+    arm_input: str = ""
 
     def validate(self) -> None:
         if self.arch not in ARCHITECTURES:
@@ -86,6 +92,11 @@ class DynamicsConfig:
             raise ValueError(f"image_size {self.image_size} must be a positive multiple of patch_size {self.patch_size}.")
         if self.paint_arm and self.paint_arm not in ARM_DOMAINS:
             raise ValueError(f"paint_arm must be '' or a visual domain of {ARM_DOMAINS}, got {self.paint_arm!r}.")
+        if self.arm_input and self.arm_input not in ARM_DOMAINS:
+            raise ValueError(f"arm_input must be '' or a visual domain of {ARM_DOMAINS}, got {self.arm_input!r}.")
+        if self.arm_input and self.paint_arm:
+            raise ValueError(f"arm_input {self.arm_input!r} and paint_arm {self.paint_arm!r} exclude each other: "
+                             f"a model either reads the painted arm or pastes it.")
         if self.arch == "patch_transformer":
             if self.dim % self.heads:
                 raise ValueError(f"dim {self.dim} must be divisible by heads {self.heads}.")
@@ -124,7 +135,7 @@ class DynamicsModel(nn.Module):
             from sitcom_gym.envs.base import ACTION_HIGH
 
             action_scale = ACTION_HIGH
-        self._arm_painter = None  # built at the first step when config.paint_arm (envs.arm_painter)
+        self._arm_painter = None  # built at the first step that paints or reads the arm (envs.arm_painter)
         self.register_buffer("action_scale", torch.as_tensor(np.asarray(action_scale, np.float32)))
         self.register_buffer("state_mean", torch.as_tensor(np.asarray(
             state_mean if state_mean is not None else np.zeros(STATE_DIM), np.float32)))
@@ -202,7 +213,8 @@ class DynamicsModel(nn.Module):
 
     @classmethod
     def from_checkpoint(cls, source: str | Path | dict, image_size: int | None = None,
-                        add_flow: bool = False, paint_arm: str | None = None) -> "DynamicsModel":
+                        add_flow: bool = False, paint_arm: str | None = None,
+                        arm_input: str | None = None) -> "DynamicsModel":
         """Builds a model from a checkpoint path or dict, in eval mode.
 
         The class is the one the checkpoint's ``config.arch`` names, whichever subclass
@@ -217,6 +229,9 @@ class DynamicsModel(nn.Module):
                 learns the warp).
             paint_arm: when given, replaces the checkpoint's ``paint_arm`` (the weights are the
                 same either way), e.g. to fine-tune a model that learned the arm to paint it.
+            arm_input: when given to a ``conv_film`` checkpoint without ``arm_input``, adds a
+                zero-initialised input of the arm painted in that domain (the model then
+                computes what the checkpoint computed; fine-tuning learns to read it).
 
         Raises:
             FileNotFoundError: no such file. ValueError: not a dynamics checkpoint, or a
@@ -233,6 +248,7 @@ class DynamicsModel(nn.Module):
         saved.setdefault("arch", "patch_transformer")  # written before the conv architecture existed
         saved.setdefault("flow", False)  # written before the flow head existed
         saved.setdefault("paint_arm", "")  # written before arm painting existed
+        saved.setdefault("arm_input", "")  # written before the painted-arm input existed
         unknown = sorted(set(saved) - {f.name for f in dataclasses.fields(DynamicsConfig)})
         if unknown:
             raise ValueError(f"Checkpoint {name} has architecture fields this code does not know: {unknown}.")
@@ -243,12 +259,15 @@ class DynamicsModel(nn.Module):
         if paint_arm is not None:
             config = dataclasses.replace(config, paint_arm=paint_arm)
             config.validate()
-        new_flow = add_flow and not config.flow
-        if new_flow:
-            config = dataclasses.replace(config, flow=True)
+        new_heads = []  # zero-initialised modules the checkpoint has no weights for
+        if add_flow and not config.flow:
+            config, new_heads = dataclasses.replace(config, flow=True), new_heads + ["flow_head."]
+        if arm_input and not config.arm_input:
+            config, new_heads = dataclasses.replace(config, arm_input=arm_input), new_heads + ["arm_merge."]
+            config.validate()
         model = MODEL_CLASSES[config.arch](config)
-        missing, unexpected = model.load_state_dict(state["model"], strict=not new_flow)
-        if new_flow and (unexpected or any(not k.startswith("flow_head.") for k in missing)):
+        missing, unexpected = model.load_state_dict(state["model"], strict=not new_heads)
+        if new_heads and (unexpected or any(not k.startswith(tuple(new_heads)) for k in missing)):
             raise ValueError(f"Checkpoint {name} does not match its architecture: missing {missing}, "
                              f"unexpected {unexpected}.")
         return model.eval()
@@ -263,14 +282,21 @@ class DynamicsModel(nn.Module):
         next_frames, next_state = self.learned_step(frames, state, action)
         if not self.config.paint_arm:
             return next_frames, next_state
+        arm, mask = self.render_arm(next_state, self.config.paint_arm, next_frames)
+        return next_frames * (1.0 - mask) + arm * mask, next_state
+
+    def render_arm(self, states: torch.Tensor, domain: str, like: torch.Tensor):
+        """The arm rendered at each state: float ``(B, 3, H, W)`` in [0, 1] and its mask ``(B, 1, H, W)``.
+
+        No gradient flows to ``states``; the tensors take ``like``'s dtype and device.
+        """
         if self._arm_painter is None:
             from sitcom_gym.envs.arm_painter import ArmPainter
 
-            self._arm_painter = ArmPainter(self.config.paint_arm, self.config.image_size)
-        rgb, mask = self._arm_painter.paint(next_state.detach().cpu().numpy())
-        arm = torch.from_numpy(rgb).to(next_frames).permute(0, 3, 1, 2).div_(255.0)
-        mask = torch.from_numpy(mask).to(next_frames).unsqueeze(1)
-        return next_frames * (1.0 - mask) + arm * mask, next_state
+            self._arm_painter = ArmPainter(domain, self.config.image_size)
+        rgb, mask = self._arm_painter.paint(states.detach().cpu().numpy())
+        arm = torch.from_numpy(rgb).to(like).permute(0, 3, 1, 2).div_(255.0)
+        return arm, torch.from_numpy(mask).to(like).unsqueeze(1)
 
     def learned_step(self, frames: torch.Tensor, state: torch.Tensor, action: torch.Tensor):
         """The network's own prediction, before any arm painting (same arguments as ``forward``)."""
@@ -301,6 +327,8 @@ class PatchDynamicsModel(DynamicsModel):
             raise ValueError(f"PatchDynamicsModel needs arch 'patch_transformer', got {config.arch!r}.")
         if config.flow:
             raise ValueError("flow is a conv_film option; the patch transformer has no flow head.")
+        if config.arm_input:
+            raise ValueError("arm_input is a conv_film option; the patch transformer has no painted-arm input.")
         p, d = config.patch_size, config.dim
         self.grid = config.image_size // p
         self.num_patches = self.grid * self.grid
@@ -418,6 +446,11 @@ class ConvDynamicsModel(DynamicsModel):
         self.up = nn.Conv2d(2 * c, c, 3, padding=1)
         self.merge = nn.Conv2d(2 * c + 2, c, 1)  # upsampled bottleneck + skip + coordinates
         self.decoder = nn.ModuleList(_FiLMBlock(c, k) for _ in range(config.decoder_blocks))
+        self.arm_merge = None
+        if config.arm_input:  # the arm painted at the predicted state (RGB + mask), space-to-depth'd, zero at the start
+            self.arm_merge = nn.Conv2d(4 * p * p, c, 1)
+            nn.init.zeros_(self.arm_merge.weight)
+            nn.init.zeros_(self.arm_merge.bias)
         self.out_norm = nn.GroupNorm(8, c)
         self.head = nn.Conv2d(c, 4 * p * p, 1)  # per pixel: 3 change channels + 1 mask logit
         # Start as the identity map (zero change, mostly closed mask); the first steps learn motion.
@@ -454,6 +487,9 @@ class ConvDynamicsModel(DynamicsModel):
         dec_cond = self.decoder_cond(torch.cat([cond, norm_state + delta], dim=1))
         x = self.up(F.interpolate(x, scale_factor=2, mode="nearest"))
         x = self.merge(torch.cat([x, skip, coords], dim=1))
+        if self.arm_merge is not None:
+            arm, arm_mask = self.render_arm(next_state, self.config.arm_input, frames)
+            x = x + self.arm_merge(F.pixel_unshuffle(torch.cat([arm * 2.0 - 1.0, arm_mask], dim=1), p))
         for block in self.decoder:
             x = block(x, dec_cond)
         features = F.silu(self.out_norm(x))

@@ -60,6 +60,46 @@ def test_paired_gaps_compare_each_row_with_sft_seed_by_seed():
         report.paired_gaps(results + [fake("PutCarrotOnPlate", "sft", 100000, True, True)])
 
 
+def test_paired_run_gaps_compare_the_same_row_of_two_runs(tmp_path, capsys):
+    import dataclasses
+    import json
+
+    def run(outcomes, world_model):
+        results = []
+        for method, row in outcomes.items():
+            for i, ok in enumerate(row):
+                r = fake("PutCarrotOnPlate", method, 100000 + i, bool(ok), True,
+                         **({} if method == "sft" else dict(n=5, horizon=10)))
+                if method != "sft":
+                    r["spec"] = dataclasses.asdict(EpisodeSpec(**{**r["spec"], "world_model": world_model}))
+                results.append(r)
+        return results
+
+    shipped = run({"sft": [1, 0, 0, 0], "sitcom-wm": [1, 0, 0, 1]}, "shipped.pt")
+    new = run({"sft": [1, 0, 0, 0], "sitcom-wm": [1, 1, 1, 0], "sitcom-envsim": [1, 1, 1, 1]}, "new.pt")
+    sft, wm = report.paired_run_gaps(shipped, new, baseline="shipped")
+    assert sft == {"label": "sft", "baseline": "shipped", "pairs": 4, "gap": 0.0, "stderr": 0.0}
+    # per episode 0, +1, +1, -1: the world models differ, the rows still pair
+    assert wm["label"] == "sitcom-wm n=5 l=10" and wm["pairs"] == 4 and wm["gap"] == 0.25
+    assert wm["stderr"] == pytest.approx(np.std([0, 1, 1, -1], ddof=1) / 2)
+    # no envsim row in the baseline run: nothing to pair it with
+    assert [g["label"] for g in report.paired_run_gaps(shipped, new)] == ["sft", "sitcom-wm n=5 l=10"]
+    with pytest.raises(ValueError, match="baseline run has several rows or repeats of episode .*100000"):
+        report.paired_run_gaps(shipped + shipped[:1], new)
+
+    for name, results in (("shipped", shipped), ("new", new)):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "results.json").write_text(json.dumps({"episodes": results}))
+    assert report.main([str(tmp_path / "shipped"), str(tmp_path / "new" / "results.json")]) == 0
+    assert "sitcom-wm n=5 l=10 - " + str(tmp_path / "shipped") + ": +25.0 points, paired standard error 47.9 (4 " \
+        in capsys.readouterr().out
+    with pytest.raises(FileNotFoundError, match="No sitcom-eval results at .*missing"):
+        report.main([str(tmp_path / "missing"), str(tmp_path / "new")])
+    (tmp_path / "bad.json").write_text("{}")
+    with pytest.raises(ValueError, match="bad.json is not a sitcom-eval results.json"):
+        report.load_run_results(tmp_path / "bad.json")
+
+
 def test_grasp_statistics_of_an_episode():
     from sitcom_gym.eval.runner import grasp_statistics
 

@@ -204,6 +204,20 @@ def test_fine_tune_turns_arm_painting_on(square_data, tmp_path):
     assert torch.load(base, weights_only=False)["config"]["paint_arm"] == ""
 
 
+def test_fine_tune_adds_the_painted_arm_input(square_data, tmp_path):
+    conv = dict(arch="conv_film", patch_size=4, channels=8, encoder_blocks=1, middle_blocks=1, decoder_blocks=1,
+                cond_dim=16)
+    train(_cfg(square_data, tmp_path / "base", steps=2, model=conv))
+    base = tmp_path / "base" / "model.pt"
+    summary = train(_cfg(square_data, tmp_path / "reading", steps=3, l_train=2, batch_size=4,
+                         init_checkpoint=str(base), model=dict(arm_input="sim")))
+    assert summary["steps"] == 3 and np.isfinite(summary["final_loss"])
+    reading = torch.load(tmp_path / "reading" / "model.pt", weights_only=False)
+    assert reading["config"]["arm_input"] == "sim"
+    assert reading["model"]["arm_merge.weight"].abs().sum() > 0  # moved away from its zero start
+    assert "arm_merge.weight" not in torch.load(base, weights_only=False)["model"]
+
+
 def test_opening_weight_is_used_and_checked(square_data, tmp_path):
     train(_cfg(square_data, tmp_path / "opening", steps=5, opening_weight=5.0))
     lines = [json.loads(x) for x in (tmp_path / "opening" / "metrics.jsonl").read_text().splitlines()]

@@ -332,3 +332,50 @@ def test_paint_arm_is_validated_saved_and_overridable(frames, tmp_path):
     assert DynamicsModel.from_checkpoint(tmp_path / "painted.pt").config.paint_arm == "sim"
     with pytest.raises(ValueError, match="'mars'"):
         DynamicsModel.from_checkpoint(tmp_path / "learned.pt", paint_arm="mars")
+
+
+# ---------------------------------------------------------------------- reading the painted arm
+def test_arm_input_starts_as_the_checkpoint_and_learns_to_read_the_arm(frames):
+    from sitcom_gym.world_model.dynamics import DynamicsModel
+
+    model = _moved_conv_model()
+    state = model.checkpoint_state()
+    del state["config"]["arm_input"]  # written before the field existed
+    assert DynamicsModel.from_checkpoint(state).arm_merge is None
+    reading = DynamicsModel.from_checkpoint(state, arm_input="sim")
+    assert reading.config.arm_input == "sim" and reading.arm_merge is not None
+    actions = np.full((3, 7), 0.01, np.float32)
+    img, next_state = reading.predict(frames, ARM_STATES, actions)
+    plain_img, plain_state = model.predict(frames, ARM_STATES, actions)
+    np.testing.assert_array_equal(img, plain_img)  # the zero-initialised input changes nothing yet
+    np.testing.assert_array_equal(next_state, plain_state)
+    # the input is the arm at the predicted state, and the frame loss reaches its weights
+    x = reading.frames_to_tensor(frames)
+    out, pred_state = reading.train()(x, torch.from_numpy(ARM_STATES), torch.from_numpy(actions))
+    out.mean().backward()
+    assert reading.arm_merge.weight.grad.abs().sum() > 0
+    with torch.no_grad():
+        reading.arm_merge.weight.normal_()
+    moved, _ = reading.predict(frames, ARM_STATES, actions)
+    assert (moved != plain_img).any()
+    # unlike paint_arm, nothing is pasted: the arm's pixels are the network's own
+    _, mask = reading._arm_painter.paint(pred_state.detach().numpy())
+    painted_rgb, _ = reading._arm_painter.paint(pred_state.detach().numpy())
+    assert (moved[mask] != painted_rgb[mask]).any()
+    # an arm_input checkpoint reloads with its weights, with or without the override
+    again = DynamicsModel.from_checkpoint(reading.checkpoint_state(), arm_input="sim")
+    torch.testing.assert_close(again.arm_merge.weight, reading.arm_merge.weight)
+
+
+def test_arm_input_is_validated():
+    from sitcom_gym.world_model.dynamics import DynamicsModel
+
+    with pytest.raises(ValueError, match="arm_input.*'mars'"):
+        DynamicsConfig(**CONV, arm_input="mars").validate()
+    with pytest.raises(ValueError, match="arm_input 'sim' and paint_arm 'sim' exclude each other"):
+        DynamicsConfig(**CONV, arm_input="sim", paint_arm="sim").validate()
+    with pytest.raises(ValueError, match="arm_input is a conv_film option"):
+        PatchDynamicsModel(DynamicsConfig(image_size=32, patch_size=8, dim=32, heads=2, arm_input="sim"))
+    patch = PatchDynamicsModel(DynamicsConfig(image_size=32, patch_size=8, dim=32, heads=2))
+    with pytest.raises(ValueError, match="arm_input is a conv_film option"):
+        DynamicsModel.from_checkpoint(patch.checkpoint_state(), arm_input="sim")
