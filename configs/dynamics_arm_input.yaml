@@ -1,10 +1,10 @@
 # The shipped world model given the arm as an input (DynamicsConfig.arm_input): at every step the
 # arm is rendered at the predicted proprio state from its kinematic model and the camera
 # (sitcom_gym.envs.arm_painter) and fed to the decoder, RGB and mask, through a zero-initialised
-# layer, so training starts from the shipped model's predictions. Unlike paint_arm
-# (configs/dynamics_paint_arm.yaml), nothing is pasted over the output: the network still draws
-# every pixel, so it can keep a carried object in the fingers and hide the fingers behind what
-# stands in front of them. Data and losses as in configs/dynamics_lpips.yaml (pixel, state, LPIPS,
+# layer; a learned per-pixel gate inside the arm's silhouette blends the painted arm into the
+# network's frame (half open at the start). Unlike paint_arm (configs/dynamics_paint_arm.yaml), the
+# arm is not pasted: the network still draws the scene, so it can keep a carried object in the
+# fingers and close the gate where an object stands in front of them. Data and losses as in configs/dynamics_lpips.yaml (pixel, state, LPIPS,
 # and the frozen SFT@8c730a2's action KL and object L1 on imagined vs true frames).
 #   git show 8c730a2:sitcom_gym/checkpoints/vla_sft.pt > outputs/vla_sft_8c730a2.pt  # SFT@8c730a2
 #   (the three collections of configs/dynamics_conv.yaml with --policy outputs/vla_sft_8c730a2.pt)
@@ -17,7 +17,7 @@ seed: 0
 num_threads: 2
 curriculum: ["10:5:3000"]
 max_minutes: 55
-lr: 2.0e-4
+lr: 3.0e-4
 warmup_steps: 100
 l1_weight: 10.0
 motion_weight: 50.0

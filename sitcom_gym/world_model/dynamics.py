@@ -23,8 +23,9 @@ Either can paint the arm instead of learning to draw it (``paint_arm``): the arm
 at the predicted proprio state from its kinematic model and the camera (``envs.arm_painter``)
 and pasted over the learned frame, so the network only predicts the rest of the scene. The
 ``conv_film`` model can instead read that rendering (``arm_input``): the arm painted at the
-predicted state enters its decoder, and the network still draws every pixel, so it decides
-where the arm shows, what hides it and what the fingers carry.
+predicted state enters its decoder, and a learned per-pixel gate inside the arm's silhouette
+blends it into the network's own frame. The network keeps drawing the scene, so it can close
+the gate where an object hides the fingers and move what the fingers carry.
 
 Only a few percent of the pixels change per step, so both predict a change over the
 input frame that starts at zero: an untrained model copies its input.
@@ -82,7 +83,8 @@ class DynamicsConfig:
     # kinematic model and camera, and pasted over the learned frame; "" = the arm is learned too
     paint_arm: str = ""
     # conv_film: the visual domain whose arm, rendered at the predicted state, is an input of the
-    # decoder (the network still draws the frame); "" = no such input. Excludes paint_arm.
+    # decoder and is blended in by a learned gate (the network still draws the frame); "" = no such
+    # input. Excludes paint_arm.
     arm_input: str = ""
 
     def validate(self) -> None:
@@ -229,9 +231,10 @@ class DynamicsModel(nn.Module):
                 learns the warp).
             paint_arm: when given, replaces the checkpoint's ``paint_arm`` (the weights are the
                 same either way), e.g. to fine-tune a model that learned the arm to paint it.
-            arm_input: when given to a ``conv_film`` checkpoint without ``arm_input``, adds a
-                zero-initialised input of the arm painted in that domain (the model then
-                computes what the checkpoint computed; fine-tuning learns to read it).
+            arm_input: when given to a ``conv_film`` checkpoint without ``arm_input``, adds the
+                arm painted in that domain: a zero-initialised decoder input and a gate that
+                starts half open, so on the arm's pixels the model first predicts the mean of
+                the checkpoint's frame and the painted arm, elsewhere the checkpoint's frame.
 
         Raises:
             FileNotFoundError: no such file. ValueError: not a dynamics checkpoint, or a
@@ -263,7 +266,7 @@ class DynamicsModel(nn.Module):
         if add_flow and not config.flow:
             config, new_heads = dataclasses.replace(config, flow=True), new_heads + ["flow_head."]
         if arm_input and not config.arm_input:
-            config, new_heads = dataclasses.replace(config, arm_input=arm_input), new_heads + ["arm_merge."]
+            config, new_heads = dataclasses.replace(config, arm_input=arm_input), new_heads + ["arm_merge.", "arm_gate."]
             config.validate()
         model = MODEL_CLASSES[config.arch](config)
         missing, unexpected = model.load_state_dict(state["model"], strict=not new_heads)
@@ -446,11 +449,17 @@ class ConvDynamicsModel(DynamicsModel):
         self.up = nn.Conv2d(2 * c, c, 3, padding=1)
         self.merge = nn.Conv2d(2 * c + 2, c, 1)  # upsampled bottleneck + skip + coordinates
         self.decoder = nn.ModuleList(_FiLMBlock(c, k) for _ in range(config.decoder_blocks))
-        self.arm_merge = None
-        if config.arm_input:  # the arm painted at the predicted state (RGB + mask), space-to-depth'd, zero at the start
+        self.arm_merge = self.arm_gate = None
+        if config.arm_input:
+            # the arm painted at the predicted state (RGB + mask), space-to-depth'd, zero at the start
             self.arm_merge = nn.Conv2d(4 * p * p, c, 1)
             nn.init.zeros_(self.arm_merge.weight)
             nn.init.zeros_(self.arm_merge.bias)
+            # per pixel of the arm's silhouette: how much of the painted arm shows (half at the start;
+            # a closed start would leave the gate's logits too little gradient to open)
+            self.arm_gate = nn.Conv2d(c, p * p, 1)
+            nn.init.zeros_(self.arm_gate.weight)
+            nn.init.zeros_(self.arm_gate.bias)
         self.out_norm = nn.GroupNorm(8, c)
         self.head = nn.Conv2d(c, 4 * p * p, 1)  # per pixel: 3 change channels + 1 mask logit
         # Start as the identity map (zero change, mostly closed mask); the first steps learn motion.
@@ -497,7 +506,11 @@ class ConvDynamicsModel(DynamicsModel):
         change, mask = out[:, :3], torch.sigmoid(out[:, 3:])
         if self.flow_head is not None:
             frames = self._warp(frames, F.pixel_shuffle(self.flow_head(features), p))
-        return frames + mask * change, next_state
+        next_frames = frames + mask * change
+        if self.arm_gate is not None:
+            gate = arm_mask * torch.sigmoid(F.pixel_shuffle(self.arm_gate(features), p))
+            next_frames = next_frames + gate * (arm - next_frames)
+        return next_frames, next_state
 
     def _warp(self, frames: torch.Tensor, flow: torch.Tensor) -> torch.Tensor:
         """Samples ``frames`` at each pixel plus its displacement ``flow`` (B, 2, H, W), in pixels."""

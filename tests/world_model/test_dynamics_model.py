@@ -335,7 +335,7 @@ def test_paint_arm_is_validated_saved_and_overridable(frames, tmp_path):
 
 
 # ---------------------------------------------------------------------- reading the painted arm
-def test_arm_input_starts_as_the_checkpoint_and_learns_to_read_the_arm(frames):
+def test_arm_input_blends_the_painted_arm_by_a_learned_gate(frames):
     from sitcom_gym.world_model.dynamics import DynamicsModel
 
     model = _moved_conv_model()
@@ -343,28 +343,32 @@ def test_arm_input_starts_as_the_checkpoint_and_learns_to_read_the_arm(frames):
     del state["config"]["arm_input"]  # written before the field existed
     assert DynamicsModel.from_checkpoint(state).arm_merge is None
     reading = DynamicsModel.from_checkpoint(state, arm_input="sim")
-    assert reading.config.arm_input == "sim" and reading.arm_merge is not None
+    assert reading.config.arm_input == "sim" and reading.arm_gate is not None
     actions = np.full((3, 7), 0.01, np.float32)
     img, next_state = reading.predict(frames, ARM_STATES, actions)
     plain_img, plain_state = model.predict(frames, ARM_STATES, actions)
-    np.testing.assert_array_equal(img, plain_img)  # the zero-initialised input changes nothing yet
-    np.testing.assert_array_equal(next_state, plain_state)
-    # the input is the arm at the predicted state, and the frame loss reaches its weights
+    np.testing.assert_array_equal(next_state, plain_state)  # the state head does not read the arm
+    rgb, mask = reading._arm_painter.paint(next_state)
+    assert mask.any() and (~mask).any()
+    # at the start: the checkpoint's frame off the arm, half of it and half the painted arm on it
+    np.testing.assert_array_equal(img[~mask], plain_img[~mask])
+    mean = (plain_img[mask].astype(float) + rgb[mask]) / 2
+    assert np.abs(img[mask] - mean).max() <= 1.0
+    # the frame loss reaches the input and the gate
     x = reading.frames_to_tensor(frames)
-    out, pred_state = reading.train()(x, torch.from_numpy(ARM_STATES), torch.from_numpy(actions))
+    out, _ = reading.train()(x, torch.from_numpy(ARM_STATES), torch.from_numpy(actions))
     out.mean().backward()
-    assert reading.arm_merge.weight.grad.abs().sum() > 0
+    assert reading.arm_merge.weight.grad.abs().sum() > 0 and reading.arm_gate.weight.grad.abs().sum() > 0
+    # a shut gate leaves the network's own frame, an open one shows the painted arm
     with torch.no_grad():
-        reading.arm_merge.weight.normal_()
-    moved, _ = reading.predict(frames, ARM_STATES, actions)
-    assert (moved != plain_img).any()
-    # unlike paint_arm, nothing is pasted: the arm's pixels are the network's own
-    _, mask = reading._arm_painter.paint(pred_state.detach().numpy())
-    painted_rgb, _ = reading._arm_painter.paint(pred_state.detach().numpy())
-    assert (moved[mask] != painted_rgb[mask]).any()
+        reading.arm_gate.bias.fill_(-30.0)
+    np.testing.assert_array_equal(reading.predict(frames, ARM_STATES, actions)[0], plain_img)
+    with torch.no_grad():
+        reading.arm_gate.bias.fill_(30.0)
+    np.testing.assert_array_equal(reading.predict(frames, ARM_STATES, actions)[0][mask], rgb[mask])
     # an arm_input checkpoint reloads with its weights, with or without the override
     again = DynamicsModel.from_checkpoint(reading.checkpoint_state(), arm_input="sim")
-    torch.testing.assert_close(again.arm_merge.weight, reading.arm_merge.weight)
+    torch.testing.assert_close(again.arm_gate.bias, reading.arm_gate.bias)
 
 
 def test_arm_input_is_validated():
