@@ -191,31 +191,19 @@ def test_fine_tune_adds_a_flow_head_that_learns(square_data, tmp_path):
                    model=dict(flow=True)))
 
 
-def test_fine_tune_turns_arm_painting_on(square_data, tmp_path):
+@pytest.mark.parametrize("field, new_weights", [("paint_arm", None), ("arm_input", "arm_gate.weight")])
+def test_fine_tune_turns_the_painted_arm_on(square_data, tmp_path, field, new_weights):
     conv = dict(arch="conv_film", patch_size=4, channels=8, encoder_blocks=1, middle_blocks=1, decoder_blocks=1,
                 cond_dim=16)
     train(_cfg(square_data, tmp_path / "base", steps=2, model=conv))
-    base = tmp_path / "base" / "model.pt"
+    base = torch.load(tmp_path / "base" / "model.pt", weights_only=False)
     summary = train(_cfg(square_data, tmp_path / "painted", steps=3, l_train=2, batch_size=4,
-                         init_checkpoint=str(base), model=dict(paint_arm="sim")))
+                         init_checkpoint=str(tmp_path / "base" / "model.pt"), model={field: "sim"}))
     assert summary["steps"] == 3 and np.isfinite(summary["final_loss"])
     painted = torch.load(tmp_path / "painted" / "model.pt", weights_only=False)
-    assert painted["config"]["paint_arm"] == "sim"
-    assert torch.load(base, weights_only=False)["config"]["paint_arm"] == ""
-
-
-def test_fine_tune_adds_the_painted_arm_input(square_data, tmp_path):
-    conv = dict(arch="conv_film", patch_size=4, channels=8, encoder_blocks=1, middle_blocks=1, decoder_blocks=1,
-                cond_dim=16)
-    train(_cfg(square_data, tmp_path / "base", steps=2, model=conv))
-    base = tmp_path / "base" / "model.pt"
-    summary = train(_cfg(square_data, tmp_path / "reading", steps=3, l_train=2, batch_size=4,
-                         init_checkpoint=str(base), model=dict(arm_input="sim")))
-    assert summary["steps"] == 3 and np.isfinite(summary["final_loss"])
-    reading = torch.load(tmp_path / "reading" / "model.pt", weights_only=False)
-    assert reading["config"]["arm_input"] == "sim"
-    assert reading["model"]["arm_merge.weight"].abs().sum() > 0  # moved away from its zero start
-    assert "arm_merge.weight" not in torch.load(base, weights_only=False)["model"]
+    assert painted["config"][field] == "sim" and base["config"][field] == ""
+    if new_weights:  # added to the checkpoint, and moved away from their zero start
+        assert new_weights not in base["model"] and painted["model"][new_weights].abs().sum() > 0
 
 
 def test_opening_weight_is_used_and_checked(square_data, tmp_path):
