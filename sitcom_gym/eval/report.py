@@ -121,31 +121,38 @@ def paired_gaps(results: list[dict], baseline: str = "sft") -> list[dict]:
 RUN_PAIR_FIELDS = ("method", "num_candidates", "horizon", "execute", "domain", "image_size")
 
 
-def paired_run_gaps(baseline_results: list[dict], results: list[dict], baseline: str = "baseline run") -> list[dict]:
+def paired_run_gaps(baseline_results: list[dict], results: list[dict], baseline: str = "baseline run",
+                    match: tuple[str, ...] = RUN_PAIR_FIELDS) -> list[dict]:
     """Each row of one run minus the same row of another run, on the episodes both played.
 
-    Rows of the two runs are matched by :data:`RUN_PAIR_FIELDS` (a method at one n, horizon and
-    execute mode), so the runs may differ in anything else, e.g. the world model. Episodes are
-    matched as in :func:`paired_gaps`.
+    Rows of the two runs are matched by the spec fields ``match`` (by default a method at one n,
+    horizon and execute mode), so the runs may differ in anything else, e.g. the world model.
+    Episodes are matched as in :func:`paired_gaps`.
 
     Args:
         baseline_results: the episode results of the run compared against.
         results: the episode results of the other run.
         baseline: how the returned rows name the baseline run.
+        match: the spec fields two rows must share (leave out ``method`` to compare methods).
 
     Returns:
         One dict per matched row, as :func:`paired_gaps` returns them, labelled by ``results``'s row.
 
     Raises:
-        ValueError: a run has two rows that match the same way, or plays one episode twice in a row.
+        ValueError: a run has two rows that match the same way, or plays one episode twice in a row;
+            a field of ``match`` that no spec has.
     """
+    unknown = sorted(set(match) - set(ROW_FIELDS))
+    if unknown:
+        raise ValueError(f"Cannot match rows by {unknown}: choose among {ROW_FIELDS}.")
+
     def index(run, name):
         message = (f"The {name} has several rows or repeats of episode {{episode}} with the same "
-                   f"{RUN_PAIR_FIELDS}: compare runs with one row per method and configuration.")
-        return _successes(run, lambda spec: tuple(spec.get(f) for f in RUN_PAIR_FIELDS), message)
+                   f"{tuple(match)}: compare runs with one row per method and configuration.")
+        return _successes(run, lambda spec: tuple(spec.get(f) for f in match), message)
 
     base, other = index(baseline_results, baseline), index(results, "compared run")
-    labels = {tuple(r["spec"].get(f) for f in RUN_PAIR_FIELDS): row_label(r["spec"]) for r in results}
+    labels = {tuple(r["spec"].get(f) for f in match): row_label(r["spec"]) for r in results}
     return [_gap(labels[key], baseline, base[key], episodes)
             for key, episodes in other.items() if key in base and set(episodes) & set(base[key])]
 
@@ -360,8 +367,13 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m sitcom_gym.eval.report", description=main.__doc__)
     parser.add_argument("baseline_run", help="a sitcom-eval --out folder (or its results.json) to compare against")
     parser.add_argument("run", help="the sitcom-eval --out folder (or results.json) compared with it")
+    parser.add_argument("--match", default=",".join(RUN_PAIR_FIELDS),
+                        help="comma-separated spec fields two rows must share (default: %(default)s; "
+                             "leave out method to compare e.g. EnvSim with the World Model planner)")
     args = parser.parse_args(argv)
-    gaps = paired_run_gaps(load_run_results(args.baseline_run), load_run_results(args.run), baseline=args.baseline_run)
+    match = tuple(f for f in args.match.split(",") if f)
+    gaps = paired_run_gaps(load_run_results(args.baseline_run), load_run_results(args.run), baseline=args.baseline_run,
+                           match=match)
     if not gaps:
         print(f"No row of {args.run} played an episode of the same row of {args.baseline_run}.")
         return 1

@@ -86,6 +86,14 @@ def test_paired_run_gaps_compare_the_same_row_of_two_runs(tmp_path, capsys):
     assert [g["label"] for g in report.paired_run_gaps(shipped, new)] == ["sft", "sitcom-wm n=5 l=10"]
     with pytest.raises(ValueError, match="baseline run has several rows or repeats of episode .*100000"):
         report.paired_run_gaps(shipped + shipped[:1], new)
+    # without the method among the matched fields, another method's row of the same n and horizon pairs
+    envsim_only = [r for r in new if r["spec"]["method"] == "sitcom-envsim"]
+    wm_only = [r for r in shipped if r["spec"]["method"] == "sitcom-wm"]
+    (gap,) = report.paired_run_gaps(envsim_only, wm_only, match=("num_candidates", "horizon"))
+    assert gap["label"] == "sitcom-wm n=5 l=10" and gap["gap"] == -0.5  # 1, 0, 0, 1 against 1, 1, 1, 1
+    assert report.paired_run_gaps(envsim_only, wm_only) == []
+    with pytest.raises(ValueError, match=r"Cannot match rows by \['seed'\]"):
+        report.paired_run_gaps(shipped, new, match=("seed",))
 
     for name, results in (("shipped", shipped), ("new", new)):
         (tmp_path / name).mkdir()
