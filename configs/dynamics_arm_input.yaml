@@ -2,9 +2,10 @@
 # arm is rendered at the predicted proprio state from its kinematic model and the camera
 # (sitcom_gym.envs.arm_painter) and fed to the decoder, RGB and mask, through a zero-initialised
 # layer; a learned per-pixel gate inside the arm's silhouette blends the painted arm into the
-# network's frame (half open at the start). Unlike paint_arm (configs/dynamics_paint_arm.yaml), the
-# arm is not pasted: the network still draws the scene, so it can keep a carried object in the
-# fingers and close the gate where an object stands in front of them. Data and losses as in configs/dynamics_lpips.yaml (pixel, state, LPIPS,
+# network's frame (half open at the start): a soft paste the network can shut pixel by pixel, where
+# paint_arm (configs/dynamics_paint_arm.yaml) pastes the arm whole. The aim: the network still draws
+# the scene, so it can move a carried object with the fingers and shut the gate where an object
+# stands in front of them. Data and losses as in configs/dynamics_lpips.yaml (pixel, state, LPIPS,
 # and the frozen SFT@8c730a2's action KL and object L1 on imagined vs true frames).
 #   git show 8c730a2:sitcom_gym/checkpoints/vla_sft.pt > outputs/vla_sft_8c730a2.pt  # SFT@8c730a2
 #   (the three collections of configs/dynamics_conv.yaml with --policy outputs/vla_sft_8c730a2.pt)

@@ -66,8 +66,7 @@ def aggregate(results: list[dict], tasks: list[str] | None = None) -> list[dict]
     groups: dict[tuple, dict] = {}
     for r in results:
         spec = r["spec"]
-        key = tuple(spec.get(f) for f in ROW_FIELDS)
-        groups.setdefault(key, {}).setdefault(spec["task"], []).append(r)
+        groups.setdefault(_row_key(spec), {}).setdefault(spec["task"], []).append(r)
     rows = []
     for key, by_task in groups.items():
         key_dict = dict(zip(ROW_FIELDS, key))
@@ -101,17 +100,19 @@ def paired_gaps(results: list[dict], baseline: str = "sft") -> list[dict]:
         baseline: the method every other row is compared with.
 
     Returns:
-        One dict per row with paired episodes: ``label``, ``baseline``, ``pairs``, and ``gap`` and
-        ``stderr`` as fractions (``stderr`` is None for a single pair). Empty when the baseline
-        did not run.
+        One dict per row with paired episodes, in the order rows first appear: ``label``,
+        ``baseline``, ``pairs``, and ``gap`` and ``stderr`` as fractions (``stderr`` is None for a
+        single pair). Empty when the baseline did not run.
 
     Raises:
-        ValueError: the baseline played one episode twice (results of two configurations mixed).
+        ValueError: a row played one episode twice (results of two configurations mixed).
     """
-    base = _successes([r for r in results if r["spec"]["method"] == baseline], lambda spec: baseline,
-                      f"{baseline} played episode {{episode}} twice: pass the results of one configuration.")
-    base = base.get(baseline, {})
-    rows = _successes([r for r in results if r["spec"]["method"] != baseline], _row_key)
+    def mixed(who):
+        return lambda episode: f"{who} played episode {episode} twice: pass the results of one configuration."
+
+    base = _successes([r for r in results if r["spec"]["method"] == baseline], lambda spec: (),
+                      mixed(baseline)).get((), {})
+    rows = _successes([r for r in results if r["spec"]["method"] != baseline], _row_key, mixed("A row"))
     return [_gap(row_label(dict(zip(ROW_FIELDS, key))), baseline, base, episodes)
             for key, episodes in rows.items() if set(episodes) & set(base)]
 
@@ -123,9 +124,9 @@ RUN_PAIR_FIELDS = ("method", "num_candidates", "horizon", "execute", "domain", "
 
 def paired_run_gaps(baseline_results: list[dict], results: list[dict], baseline: str = "baseline run",
                     match: tuple[str, ...] = RUN_PAIR_FIELDS) -> list[dict]:
-    """Each row of one run minus the same row of another run, on the episodes both played.
+    """Each row of one run minus the matching row of another run, on the episodes both played.
 
-    Rows of the two runs are matched by the spec fields ``match`` (by default a method at one n,
+    Rows of the two runs are matched by the row fields ``match`` (by default a method at one n,
     horizon and execute mode), so the runs may differ in anything else, e.g. the world model.
     Episodes are matched as in :func:`paired_gaps`.
 
@@ -133,26 +134,38 @@ def paired_run_gaps(baseline_results: list[dict], results: list[dict], baseline:
         baseline_results: the episode results of the run compared against.
         results: the episode results of the other run.
         baseline: how the returned rows name the baseline run.
-        match: the spec fields two rows must share (leave out ``method`` to compare methods).
+        match: the fields of :data:`ROW_FIELDS` two rows must share (leave out ``method`` to
+            compare methods).
 
     Returns:
         One dict per matched row, as :func:`paired_gaps` returns them, labelled by ``results``'s row.
 
     Raises:
-        ValueError: a run has two rows that match the same way, or plays one episode twice in a row;
-            a field of ``match`` that no spec has.
+        ValueError: ``match`` is empty or names a field outside :data:`ROW_FIELDS`; a run has two
+            rows that ``match`` cannot tell apart, or plays one episode twice in a row.
     """
+    if isinstance(match, str) or not match:
+        raise ValueError(f"match must be a non-empty sequence of row fields, got {match!r}.")
     unknown = sorted(set(match) - set(ROW_FIELDS))
     if unknown:
         raise ValueError(f"Cannot match rows by {unknown}: choose among {ROW_FIELDS}.")
 
-    def index(run, name):
-        message = (f"The {name} has several rows or repeats of episode {{episode}} with the same "
-                   f"{tuple(match)}: compare runs with one row per method and configuration.")
-        return _successes(run, lambda spec: tuple(spec.get(f) for f in match), message)
+    def matched(spec: dict) -> tuple:
+        return tuple(spec.get(f) for f in match)
 
-    base, other = index(baseline_results, baseline), index(results, "compared run")
-    labels = {tuple(r["spec"].get(f) for f in match): row_label(r["spec"]) for r in results}
+    def index(run: list[dict], name: str) -> dict:
+        rows: dict[tuple, set] = {}
+        for r in run:
+            rows.setdefault(matched(r["spec"]), set()).add(_row_key(r["spec"]))
+        for key, full in rows.items():
+            if len(full) > 1:
+                labels = sorted(row_label(dict(zip(ROW_FIELDS, k))) for k in full)
+                raise ValueError(f"The {name} has rows {labels} that the fields {tuple(match)} do not tell "
+                                 f"apart: compare runs with one row per {tuple(match)}, or match by more fields.")
+        return _successes(run, matched, lambda episode: f"The {name} played episode {episode} twice in one row.")
+
+    base, other = index(baseline_results, "baseline run"), index(results, "compared run")
+    labels = {matched(r["spec"]): row_label(r["spec"]) for r in results}
     return [_gap(labels[key], baseline, base[key], episodes)
             for key, episodes in other.items() if key in base and set(episodes) & set(base[key])]
 
@@ -161,14 +174,14 @@ def _row_key(spec: dict) -> tuple:
     return tuple(spec.get(f) for f in ROW_FIELDS)
 
 
-def _successes(results: list[dict], key, duplicate_message: str | None = None) -> dict[tuple, dict[tuple, float]]:
-    """``key(spec) -> {episode: success}``; a repeated episode raises ``duplicate_message``, if given."""
+def _successes(results: list[dict], key, repeated) -> dict[tuple, dict[tuple, float]]:
+    """``key(spec) -> {episode: success}``; an episode met twice under one key raises ``repeated(episode)``."""
     out: dict = {}
     for r in results:
         episode = tuple(r["spec"].get(f) for f in PAIR_FIELDS)
         row = out.setdefault(key(r["spec"]), {})
-        if duplicate_message is not None and episode in row:
-            raise ValueError(duplicate_message.format(episode=dict(zip(PAIR_FIELDS, episode))))
+        if episode in row:
+            raise ValueError(repeated(dict(zip(PAIR_FIELDS, episode))))
         row[episode] = float(r["success"])
     return out
 
@@ -371,7 +384,7 @@ def main(argv=None) -> int:
                         help="comma-separated spec fields two rows must share (default: %(default)s; "
                              "leave out method to compare e.g. EnvSim with the World Model planner)")
     args = parser.parse_args(argv)
-    match = tuple(f for f in args.match.split(",") if f)
+    match = tuple(f.strip() for f in args.match.split(",") if f.strip())
     gaps = paired_run_gaps(load_run_results(args.baseline_run), load_run_results(args.run), baseline=args.baseline_run,
                            match=match)
     if not gaps:

@@ -138,6 +138,7 @@ class DynamicsModel(nn.Module):
 
             action_scale = ACTION_HIGH
         self._arm_painter = None  # built at the first step that paints or reads the arm (envs.arm_painter)
+        self._arm_painter_domain = ""
         self.register_buffer("action_scale", torch.as_tensor(np.asarray(action_scale, np.float32)))
         self.register_buffer("state_mean", torch.as_tensor(np.asarray(
             state_mean if state_mean is not None else np.zeros(STATE_DIM), np.float32)))
@@ -265,6 +266,9 @@ class DynamicsModel(nn.Module):
         new_heads = []  # zero-initialised modules the checkpoint has no weights for
         if add_flow and not config.flow:
             config, new_heads = dataclasses.replace(config, flow=True), new_heads + ["flow_head."]
+        if arm_input and config.arm_input and arm_input != config.arm_input:
+            raise ValueError(f"Checkpoint {name} reads the arm of the {config.arm_input!r} domain; "
+                             f"arm_input {arm_input!r} cannot replace it (its weights learned that arm).")
         if arm_input and not config.arm_input:
             config, new_heads = dataclasses.replace(config, arm_input=arm_input), new_heads + ["arm_merge.", "arm_gate."]
             config.validate()
@@ -280,7 +284,8 @@ class DynamicsModel(nn.Module):
         """One step on float frames ``(B, 3, H, W)`` in [0, 1]; returns unclamped predictions.
 
         With ``config.paint_arm`` the arm pixels of the learned frame are replaced by the arm
-        rendered at the predicted state (no gradient flows through them).
+        rendered at the predicted state (no gradient flows through them). ``config.arm_input``
+        acts inside :meth:`learned_step`.
         """
         next_frames, next_state = self.learned_step(frames, state, action)
         if not self.config.paint_arm:
@@ -293,16 +298,21 @@ class DynamicsModel(nn.Module):
 
         No gradient flows to ``states``; the tensors take ``like``'s dtype and device.
         """
-        if self._arm_painter is None:
+        if self._arm_painter is None or self._arm_painter_domain != domain:
             from sitcom_gym.envs.arm_painter import ArmPainter
 
-            self._arm_painter = ArmPainter(domain, self.config.image_size)
+            if self._arm_painter is not None:
+                self._arm_painter.close()
+            self._arm_painter, self._arm_painter_domain = ArmPainter(domain, self.config.image_size), domain
         rgb, mask = self._arm_painter.paint(states.detach().cpu().numpy())
         arm = torch.from_numpy(rgb).to(like).permute(0, 3, 1, 2).div_(255.0)
         return arm, torch.from_numpy(mask).to(like).unsqueeze(1)
 
     def learned_step(self, frames: torch.Tensor, state: torch.Tensor, action: torch.Tensor):
-        """The network's own prediction, before any arm painting (same arguments as ``forward``)."""
+        """The network's prediction, before ``paint_arm`` pastes the arm (same arguments as ``forward``).
+
+        With ``arm_input`` it already reads and blends the painted arm.
+        """
         raise NotImplementedError
 
     def __getstate__(self):  # the painter holds a GL context: copies and pickles build their own

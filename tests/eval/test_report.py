@@ -58,6 +58,8 @@ def test_paired_gaps_compare_each_row_with_sft_seed_by_seed():
     assert report.paired_gaps([r for r in results if r["spec"]["method"] != "sft"]) == []
     with pytest.raises(ValueError, match="sft played episode .*'seed': 100000.* twice"):
         report.paired_gaps(results + [fake("PutCarrotOnPlate", "sft", 100000, True, True)])
+    with pytest.raises(ValueError, match="A row played episode .*'seed': 100001.* twice"):
+        report.paired_gaps(results + [fake("PutCarrotOnPlate", "sitcom-envsim", 100001, False, True, n=3, horizon=10)])
 
 
 def test_paired_run_gaps_compare_the_same_row_of_two_runs(tmp_path, capsys):
@@ -84,7 +86,7 @@ def test_paired_run_gaps_compare_the_same_row_of_two_runs(tmp_path, capsys):
     assert wm["stderr"] == pytest.approx(np.std([0, 1, 1, -1], ddof=1) / 2)
     # no envsim row in the baseline run: nothing to pair it with
     assert [g["label"] for g in report.paired_run_gaps(shipped, new)] == ["sft", "sitcom-wm n=5 l=10"]
-    with pytest.raises(ValueError, match="baseline run has several rows or repeats of episode .*100000"):
+    with pytest.raises(ValueError, match="baseline run played episode .*100000.* twice in one row"):
         report.paired_run_gaps(shipped + shipped[:1], new)
     # without the method among the matched fields, another method's row of the same n and horizon pairs
     envsim_only = [r for r in new if r["spec"]["method"] == "sitcom-envsim"]
@@ -94,6 +96,16 @@ def test_paired_run_gaps_compare_the_same_row_of_two_runs(tmp_path, capsys):
     assert report.paired_run_gaps(envsim_only, wm_only) == []
     with pytest.raises(ValueError, match=r"Cannot match rows by \['seed'\]"):
         report.paired_run_gaps(shipped, new, match=("seed",))
+    for bad in ((), "method"):
+        with pytest.raises(ValueError, match="match must be a non-empty sequence of row fields"):
+            report.paired_run_gaps(shipped, new, match=bad)
+    # two rows the matched fields cannot tell apart are refused, even on different seeds
+    other_seeds = [dict(r, spec={**r["spec"], "seed": r["spec"]["seed"] + 50, "world_model": "other.pt"})
+                   for r in shipped if r["spec"]["method"] == "sitcom-wm"]
+    with pytest.raises(ValueError, match=r"compared run has rows \['sitcom-wm n=5 l=10', 'sitcom-wm n=5 l=10'\]"):
+        report.paired_run_gaps(shipped, new + other_seeds)
+    with pytest.raises(ValueError, match="compared run played episode .*100000.* twice in one row"):
+        report.paired_run_gaps(shipped, new + new[:1])
 
     for name, results in (("shipped", shipped), ("new", new)):
         (tmp_path / name).mkdir()
@@ -103,6 +115,14 @@ def test_paired_run_gaps_compare_the_same_row_of_two_runs(tmp_path, capsys):
         in capsys.readouterr().out
     with pytest.raises(FileNotFoundError, match="No sitcom-eval results at .*missing"):
         report.main([str(tmp_path / "missing"), str(tmp_path / "new")])
+    (tmp_path / "envsim.json").write_text(json.dumps({"episodes": envsim_only}))
+    assert report.main([str(tmp_path / "envsim.json"), str(tmp_path / "shipped"), "--match", " num_candidates , horizon"]) == 0
+    assert "sitcom-wm n=5 l=10 - " + str(tmp_path / "envsim.json") + ": -50.0 points" in capsys.readouterr().out
+    capsys.readouterr()
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "empty" / "results.json").write_text(json.dumps({"episodes": []}))
+    assert report.main([str(tmp_path / "shipped"), str(tmp_path / "empty")]) == 1
+    assert "No row of" in capsys.readouterr().out
     (tmp_path / "bad.json").write_text("{}")
     with pytest.raises(ValueError, match="bad.json is not a sitcom-eval results.json"):
         report.load_run_results(tmp_path / "bad.json")

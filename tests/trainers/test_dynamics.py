@@ -191,7 +191,7 @@ def test_fine_tune_adds_a_flow_head_that_learns(square_data, tmp_path):
                    model=dict(flow=True)))
 
 
-@pytest.mark.parametrize("field, new_weights", [("paint_arm", None), ("arm_input", "arm_gate.weight")])
+@pytest.mark.parametrize("field, new_weights", [("paint_arm", ()), ("arm_input", ("arm_merge.weight", "arm_gate.weight"))])
 def test_fine_tune_turns_the_painted_arm_on(square_data, tmp_path, field, new_weights):
     conv = dict(arch="conv_film", patch_size=4, channels=8, encoder_blocks=1, middle_blocks=1, decoder_blocks=1,
                 cond_dim=16)
@@ -202,8 +202,8 @@ def test_fine_tune_turns_the_painted_arm_on(square_data, tmp_path, field, new_we
     assert summary["steps"] == 3 and np.isfinite(summary["final_loss"])
     painted = torch.load(tmp_path / "painted" / "model.pt", weights_only=False)
     assert painted["config"][field] == "sim" and base["config"][field] == ""
-    if new_weights:  # added to the checkpoint, and moved away from their zero start
-        assert new_weights not in base["model"] and painted["model"][new_weights].abs().sum() > 0
+    for name in new_weights:  # added to the checkpoint, and moved away from their zero start
+        assert name not in base["model"] and painted["model"][name].abs().sum() > 0
 
 
 def test_opening_weight_is_used_and_checked(square_data, tmp_path):

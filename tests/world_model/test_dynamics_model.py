@@ -366,9 +366,14 @@ def test_arm_input_blends_the_painted_arm_by_a_learned_gate(frames):
     with torch.no_grad():
         reading.arm_gate.bias.fill_(30.0)
     np.testing.assert_array_equal(reading.predict(frames, ARM_STATES, actions)[0][mask], rgb[mask])
-    # an arm_input checkpoint reloads with its weights, with or without the override
-    again = DynamicsModel.from_checkpoint(reading.checkpoint_state(), arm_input="sim")
-    torch.testing.assert_close(again.arm_gate.bias, reading.arm_gate.bias)
+    # an arm_input checkpoint reloads with its weights, with or without the same override
+    for override in ("sim", None):
+        again = DynamicsModel.from_checkpoint(reading.checkpoint_state(), arm_input=override)
+        assert again.config.arm_input == "sim"
+        torch.testing.assert_close(again.arm_gate.bias, reading.arm_gate.bias)
+        torch.testing.assert_close(again.arm_merge.weight, reading.arm_merge.weight)
+    with pytest.raises(ValueError, match="reads the arm of the 'sim' domain; arm_input 'bridge' cannot replace it"):
+        DynamicsModel.from_checkpoint(reading.checkpoint_state(), arm_input="bridge")
 
 
 def test_arm_input_is_validated():
