@@ -1,0 +1,133 @@
+"""Which part of an imagined frame moves the policy's actions: the arm, or the rest of the scene.
+
+Held-out windows of the world model's data (every ``--holdout-every``-th episode file, the files
+the dynamics trainer holds out) are imagined open loop along their recorded actions. At every
+step the policy's greedy translation is read, always with the recorded proprio state, on:
+
+* the rendered frame (the reference);
+* the imagined frame;
+* **arm fixed**: the imagined frame with the arm's pixels taken from the rendered frame;
+* **scene fixed**: the rendered frame with the arm's pixels taken from the imagined frame (only
+  the arm is imagined).
+
+The arm's pixels are those of the arm painted at the recorded state (``envs.arm_painter``): the
+true silhouette wherever no object hides it. Per step ``l`` it reports each frame's translation
+difference from the rendered frame's (mm), the mean pixel error inside and outside the arm's
+silhouette (0-255) and the silhouette's share of the frame. If fixing the arm removes most of the
+difference, the policy reads the arm; if fixing the scene does, it reads the objects and the floor.
+
+Usage::
+
+    python benchmarks/imagination_regions.py --threads 2 --out outputs/eval/imagination_regions
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from imagination_gap import greedy_translation  # benchmarks/imagination_gap.py, beside this script
+
+FRAMES = ("imagined", "arm_fixed", "scene_fixed")
+WM_DATA = ["outputs/data/wm_expert_noisy", "outputs/data/wm_sft_t1", "outputs/data/wm_sft_greedy"]
+
+
+def region_figures(model, policy, painter, images, states, actions, instructions) -> dict:
+    """Per-step figures of ``W`` windows: ``images (W, L+1, H, W, 3)``, ``states (W, L+1, 7)``, ``actions (W, L, 7)``.
+
+    Returns:
+        ``{"<frame>_mm": (L,), "error_arm": (L,), "error_scene": (L,), "arm_share": (L,)}`` means
+        over the windows, for each frame of :data:`FRAMES`.
+    """
+    import torch
+
+    from sitcom_gym.world_model.dynamics import unroll
+
+    n, length = actions.shape[:2]
+    with torch.no_grad():
+        imagined, _ = unroll(model, model.frames_to_tensor(images[:, 0]), torch.from_numpy(states[:, 0]),
+                             torch.from_numpy(actions))
+    imagined = np.stack([model.tensor_to_frames(imagined[:, t]) for t in range(length)], 1)
+    rendered, true_states = images[:, 1:], states[:, 1:]
+    _, mask = painter.paint(true_states.reshape(-1, true_states.shape[-1]))
+    mask = mask.reshape(rendered.shape[:-1])[..., None]
+    frames = {"imagined": imagined, "arm_fixed": np.where(mask, rendered, imagined),
+              "scene_fixed": np.where(mask, imagined, rendered)}
+    moved = {name: np.zeros((n, length)) for name in FRAMES}
+    for w in range(n):
+        reference = greedy_translation(policy, rendered[w], true_states[w], instructions[w])
+        for name in FRAMES:
+            moved[name][w] = 1000 * np.linalg.norm(
+                greedy_translation(policy, frames[name][w], true_states[w], instructions[w]) - reference, axis=-1)
+    error = np.abs(imagined.astype(np.float32) - rendered).mean(-1, keepdims=True)  # (W, L, H, W, 1)
+    inside = mask.sum((2, 3, 4))
+
+    def masked_mean(weights):
+        return ((error * weights).sum((2, 3, 4)) / np.maximum(weights.sum((2, 3, 4)), 1)).mean(0)
+
+    return {**{f"{name}_mm": moved[name].mean(0) for name in FRAMES},
+            "error_arm": masked_mean(mask), "error_scene": masked_mean(~mask),
+            "arm_share": (inside / mask[0, 0].size).mean(0)}
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--world-model", default="finetuned", help="'finetuned' (shipped) or a dynamics checkpoint")
+    parser.add_argument("--policy", default="sft", help="'sft' or a VLA checkpoint")
+    parser.add_argument("--data-dirs", nargs="+", default=WM_DATA, help="world-model episode folders")
+    parser.add_argument("--holdout-every", type=int, default=10, help="every k-th episode file is held out")
+    parser.add_argument("--windows", type=int, default=48, help="held-out windows drawn (>= 1)")
+    parser.add_argument("--horizon", type=int, default=10, help="imagined steps per window (>= 1)")
+    parser.add_argument("--domain", default="sim", help="visual domain of the painted arm")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the window draw")
+    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--out", default="outputs/eval/imagination_regions")
+    args = parser.parse_args(argv)
+    if args.windows < 1 or args.horizon < 1:
+        parser.error(f"--windows and --horizon must be >= 1, got {args.windows} and {args.horizon}.")
+
+    import torch
+
+    from sitcom_gym.envs.arm_painter import ArmPainter
+    from sitcom_gym.policies.adapters import load_policy
+    from sitcom_gym.planning.imagined import load_world_model
+    from sitcom_gym.world_model.data import dataset_files, load_episodes
+
+    torch.set_num_threads(args.threads)
+    model, policy = load_world_model(args.world_model), load_policy(args.policy)
+    data = load_episodes(dataset_files(args.data_dirs, args.holdout_every, "heldout"), image_size=model.image_size,
+                         min_steps=args.horizon)
+    pairs = data.windows(args.horizon)
+    if len(pairs) == 0:
+        raise ValueError(f"No held-out episode of {args.data_dirs} has {args.horizon} steps.")
+    pairs = pairs[np.random.default_rng(args.seed).choice(len(pairs), min(args.windows, len(pairs)), replace=False)]
+    images, states, actions = data.gather(pairs, args.horizon)
+    painter = ArmPainter(args.domain, model.image_size)
+    figures = region_figures(model, policy, painter, images, states, actions, [data.instructions[e] for e, _ in pairs])
+    painter.close()
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    report = {"world_model": args.world_model, "policy": args.policy, "data_dirs": args.data_dirs,
+              "windows": len(pairs), "horizon": args.horizon, "seed": args.seed,
+              **{k: v.tolist() for k, v in figures.items()}}
+    from sitcom_gym.atomic import atomic_write_text
+
+    atomic_write_text(out / "results.json", json.dumps(report, indent=1))
+    lines = [f"world model {args.world_model}, policy {args.policy}, {len(pairs)} held-out windows",
+             "", "| l | imagined mm | arm fixed mm | scene fixed mm | pixel error, arm | pixel error, rest | arm share |",
+             "|---|---|---|---|---|---|---|"]
+    for t in range(args.horizon):
+        lines.append(f"| {t + 1} | {figures['imagined_mm'][t]:.2f} | {figures['arm_fixed_mm'][t]:.2f} | "
+                     f"{figures['scene_fixed_mm'][t]:.2f} | {figures['error_arm'][t]:.2f} | "
+                     f"{figures['error_scene'][t]:.2f} | {figures['arm_share'][t]:.3f} |")
+    atomic_write_text(out / "results.md", "\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return report
+
+
+if __name__ == "__main__":
+    main()
