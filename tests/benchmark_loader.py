@@ -8,7 +8,9 @@ BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
 
 
 def load_benchmark(name: str):
-    """Imports ``benchmarks/<name>.py`` as a module (once)."""
+    """Imports ``benchmarks/<name>.py`` as a module (once), with ``benchmarks/`` importable as when it runs."""
+    if str(BENCHMARKS) not in sys.path:  # scripts import their siblings (timing, flops, imagination_gap)
+        sys.path.append(str(BENCHMARKS))
     key = f"sitcom_benchmarks_{name}"
     if key not in sys.modules:
         spec = importlib.util.spec_from_file_location(key, BENCHMARKS / f"{name}.py")
