@@ -10,11 +10,13 @@ step the policy's greedy translation is read, always with the recorded proprio s
 * **scene fixed**: the rendered frame with the arm's pixels taken from the imagined frame (only
   the arm is imagined).
 
-The arm's pixels are those of the arm painted at the recorded state (``envs.arm_painter``): the
-true silhouette wherever no object hides it. Per step ``l`` it reports each frame's translation
-difference from the rendered frame's (mm), the mean pixel error inside and outside the arm's
-silhouette (0-255) and the silhouette's share of the frame. If fixing the arm removes most of the
-difference, the policy reads the arm; if fixing the scene does, it reads the objects and the floor.
+The arm's pixels are the union of the arm painted (``envs.arm_painter``, on the bare table) at the
+recorded state and at the world model's imagined state, so an arm the model draws where its own
+state puts it is swapped too. Where a task object stands in front of the arm, its pixels count as
+the arm's. Per step ``l`` it reports each frame's translation difference from the rendered frame's
+(mm, with a standard error clustered by episode: windows of one episode overlap), the mean pixel
+error inside and outside the arm's pixels (0-255, over the windows that have such pixels) and their
+share of the frame. The split is arm against everything else; it does not name which object.
 
 Usage::
 
@@ -39,8 +41,8 @@ def region_figures(model, policy, painter, images, states, actions, instructions
     """Per-step figures of ``W`` windows: ``images (W, L+1, H, W, 3)``, ``states (W, L+1, 7)``, ``actions (W, L, 7)``.
 
     Returns:
-        ``{"<frame>_mm": (L,), "error_arm": (L,), "error_scene": (L,), "arm_share": (L,)}`` means
-        over the windows, for each frame of :data:`FRAMES`.
+        ``{"<frame>_mm": (W, L)}`` per window for each frame of :data:`FRAMES`, and ``error_arm``,
+        ``error_scene``, ``arm_share``: ``(L,)`` means over the windows.
     """
     import torch
 
@@ -48,12 +50,14 @@ def region_figures(model, policy, painter, images, states, actions, instructions
 
     n, length = actions.shape[:2]
     with torch.no_grad():
-        imagined, _ = unroll(model, model.frames_to_tensor(images[:, 0]), torch.from_numpy(states[:, 0]),
-                             torch.from_numpy(actions))
+        imagined, imagined_states = unroll(model, model.frames_to_tensor(images[:, 0]),
+                                           torch.from_numpy(states[:, 0]), torch.from_numpy(actions))
     imagined = np.stack([model.tensor_to_frames(imagined[:, t]) for t in range(length)], 1)
     rendered, true_states = images[:, 1:], states[:, 1:]
-    _, mask = painter.paint(true_states.reshape(-1, true_states.shape[-1]))
-    mask = mask.reshape(rendered.shape[:-1])[..., None]
+    mask = np.zeros(rendered.shape[:-1], bool)
+    for arm_states in (true_states, imagined_states.numpy()):
+        mask |= painter.paint(arm_states.reshape(-1, arm_states.shape[-1]))[1].reshape(mask.shape)
+    mask = mask[..., None]
     frames = {"imagined": imagined, "arm_fixed": np.where(mask, rendered, imagined),
               "scene_fixed": np.where(mask, imagined, rendered)}
     moved = {name: np.zeros((n, length)) for name in FRAMES}
@@ -63,14 +67,22 @@ def region_figures(model, policy, painter, images, states, actions, instructions
             moved[name][w] = 1000 * np.linalg.norm(
                 greedy_translation(policy, frames[name][w], true_states[w], instructions[w]) - reference, axis=-1)
     error = np.abs(imagined.astype(np.float32) - rendered).mean(-1, keepdims=True)  # (W, L, H, W, 1)
-    inside = mask.sum((2, 3, 4))
 
     def masked_mean(weights):
-        return ((error * weights).sum((2, 3, 4)) / np.maximum(weights.sum((2, 3, 4)), 1)).mean(0)
+        count = weights.sum((2, 3, 4))
+        per_window = np.where(count > 0, (error * weights).sum((2, 3, 4)) / np.maximum(count, 1), np.nan)
+        return np.array([np.nanmean(col) if np.isfinite(col).any() else 0.0 for col in per_window.T])
 
-    return {**{f"{name}_mm": moved[name].mean(0) for name in FRAMES},
+    return {**{f"{name}_mm": moved[name] for name in FRAMES},
             "error_arm": masked_mean(mask), "error_scene": masked_mean(~mask),
-            "arm_share": (inside / mask[0, 0].size).mean(0)}
+            "arm_share": (mask.sum((2, 3, 4)) / mask[0, 0].size).mean(0)}
+
+
+def clustered_mean(per_window: np.ndarray, episodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean over windows ``(W, L)`` per step, and its standard error over episode means (clustered)."""
+    groups = [per_window[episodes == e].mean(0) for e in np.unique(episodes)]
+    spread = np.std(groups, axis=0, ddof=1) / np.sqrt(len(groups)) if len(groups) > 1 else np.full(per_window.shape[1], np.nan)
+    return per_window.mean(0), spread
 
 
 def main(argv=None) -> dict:
@@ -109,21 +121,24 @@ def main(argv=None) -> dict:
     figures = region_figures(model, policy, painter, images, states, actions, [data.instructions[e] for e, _ in pairs])
     painter.close()
 
+    for name in FRAMES:
+        figures[f"{name}_mm"], figures[f"{name}_mm_stderr"] = clustered_mean(figures[f"{name}_mm"], pairs[:, 0])
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     report = {"world_model": args.world_model, "policy": args.policy, "data_dirs": args.data_dirs,
-              "windows": len(pairs), "horizon": args.horizon, "seed": args.seed,
-              **{k: v.tolist() for k, v in figures.items()}}
+              "windows": len(pairs), "episodes": int(len(np.unique(pairs[:, 0]))), "horizon": args.horizon,
+              "seed": args.seed, **{k: v.tolist() for k, v in figures.items()}}
     from sitcom_gym.atomic import atomic_write_text
 
     atomic_write_text(out / "results.json", json.dumps(report, indent=1))
-    lines = [f"world model {args.world_model}, policy {args.policy}, {len(pairs)} held-out windows",
-             "", "| l | imagined mm | arm fixed mm | scene fixed mm | pixel error, arm | pixel error, rest | arm share |",
+    lines = [f"world model {args.world_model}, policy {args.policy}, {len(pairs)} held-out windows of "
+             f"{report['episodes']} episodes; translation differences in mm (standard error clustered by episode)",
+             "", "| l | imagined | arm fixed | scene fixed | pixel error, arm | pixel error, rest | arm share |",
              "|---|---|---|---|---|---|---|"]
     for t in range(args.horizon):
-        lines.append(f"| {t + 1} | {figures['imagined_mm'][t]:.2f} | {figures['arm_fixed_mm'][t]:.2f} | "
-                     f"{figures['scene_fixed_mm'][t]:.2f} | {figures['error_arm'][t]:.2f} | "
-                     f"{figures['error_scene'][t]:.2f} | {figures['arm_share'][t]:.3f} |")
+        cells = " | ".join(f"{figures[f'{n}_mm'][t]:.2f} ({figures[f'{n}_mm_stderr'][t]:.2f})" for n in FRAMES)
+        lines.append(f"| {t + 1} | {cells} | {figures['error_arm'][t]:.2f} | {figures['error_scene'][t]:.2f} | "
+                     f"{figures['arm_share'][t]:.3f} |")
     atomic_write_text(out / "results.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
     return report
