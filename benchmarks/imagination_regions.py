@@ -61,17 +61,18 @@ def region_figures(model, policy, painter, images, states, actions, instructions
     frames = {"imagined": imagined, "arm_fixed": np.where(mask, rendered, imagined),
               "scene_fixed": np.where(mask, imagined, rendered)}
     moved = {name: np.zeros((n, length)) for name in FRAMES}
-    for w in range(n):
-        reference = greedy_translation(policy, rendered[w], true_states[w], instructions[w])
-        for name in FRAMES:
-            moved[name][w] = 1000 * np.linalg.norm(
-                greedy_translation(policy, frames[name][w], true_states[w], instructions[w]) - reference, axis=-1)
+    for w in range(n):  # one policy call per window (one instruction): the rendered frames, then each kind
+        kinds = np.concatenate([rendered[w], *(frames[name][w] for name in FRAMES)])
+        translations = greedy_translation(policy, kinds, np.tile(true_states[w], (1 + len(FRAMES), 1)),
+                                          instructions[w]).reshape(1 + len(FRAMES), length, -1)
+        for i, name in enumerate(FRAMES, start=1):
+            moved[name][w] = 1000 * np.linalg.norm(translations[i] - translations[0], axis=-1)
     error = np.abs(imagined.astype(np.float32) - rendered).mean(-1, keepdims=True)  # (W, L, H, W, 1)
 
-    def masked_mean(weights):
+    def masked_mean(weights):  # per window over its pixels in ``weights``, then over the windows that have any
         count = weights.sum((2, 3, 4))
-        per_window = np.where(count > 0, (error * weights).sum((2, 3, 4)) / np.maximum(count, 1), np.nan)
-        return np.array([np.nanmean(col) if np.isfinite(col).any() else 0.0 for col in per_window.T])
+        per_window = (error * weights).sum((2, 3, 4)) / np.maximum(count, 1)
+        return per_window.sum(0) / np.maximum((count > 0).sum(0), 1)
 
     return {**{f"{name}_mm": moved[name] for name in FRAMES},
             "error_arm": masked_mean(mask), "error_scene": masked_mean(~mask),
@@ -81,8 +82,9 @@ def region_figures(model, policy, painter, images, states, actions, instructions
 def clustered_mean(per_window: np.ndarray, episodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Mean over windows ``(W, L)`` per step, and its standard error over episode means (clustered)."""
     groups = [per_window[episodes == e].mean(0) for e in np.unique(episodes)]
-    spread = np.std(groups, axis=0, ddof=1) / np.sqrt(len(groups)) if len(groups) > 1 else np.full(per_window.shape[1], np.nan)
-    return per_window.mean(0), spread
+    if len(groups) < 2:
+        return per_window.mean(0), np.full(per_window.shape[1], np.nan)
+    return per_window.mean(0), np.std(groups, axis=0, ddof=1) / np.sqrt(len(groups))
 
 
 def main(argv=None) -> dict:
