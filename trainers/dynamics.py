@@ -78,7 +78,8 @@ class DynamicsTrainConfig:
     policy_object_weight: float = 0.0  # L1 of its object-head estimates
     policy_loss_frames: int = 16  # frames per step that go through the VLA
     # the architecture (with init_checkpoint the checkpoint's is used; model.flow then adds a flow head,
-    # model.paint_arm turns arm painting on, model.arm_input adds the painted-arm input)
+    # model.paint_arm turns arm painting on, model.arm_input adds the painted-arm input, model.background
+    # adds the background frame, measured here as the per-pixel median of the training frames)
     model: DynamicsConfig = dataclasses.field(default_factory=DynamicsConfig, metadata={
         "help": "world-model architecture (sitcom_gym.world_model.dynamics.DynamicsConfig), e.g. --model.arch conv_film"})
     # bookkeeping
@@ -166,7 +167,8 @@ def train(cfg: DynamicsTrainConfig) -> dict:
         model = DynamicsModel.from_checkpoint(cfg.init_checkpoint, image_size=cfg.model.image_size,
                                               add_flow=cfg.model.flow,
                                               paint_arm=cfg.model.paint_arm or None,
-                                              arm_input=cfg.model.arm_input or None).train()
+                                              arm_input=cfg.model.arm_input or None,
+                                              add_background=cfg.model.background).train()
     else:
         model = build_dynamics_model(dataclasses.replace(cfg.model)).train()
     memory_format = torch.channels_last if cfg.channels_last else torch.contiguous_format
@@ -192,6 +194,8 @@ def train(cfg: DynamicsTrainConfig) -> dict:
     data = load_episodes(files, image_size=model.image_size, min_steps=longest)
     if not cfg.init_checkpoint:
         model.set_state_stats(np.concatenate(data.states))
+    if model.config.background and not model.has_background:
+        model.set_background(np.concatenate(data.images))
     windows = {length: data.windows(length) for length, _, _ in cfg.phases()}
 
     optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay, foreach=True)

@@ -27,6 +27,12 @@ predicted state enters its decoder, and a learned per-pixel gate inside the arm'
 blends it into the network's own frame. The network keeps drawing the scene, so it can close
 the gate where an object hides the fingers and move what the fingers carry.
 
+What the arm uncovers as it moves was hidden in the input frame. With ``background`` a
+``conv_film`` model also holds a frame of the static scene (the per-pixel median of its
+training frames: the table, the robot's base and the targets that stand in one place), reads
+it beside the input frame and composites it through a learned per-pixel gate, so the floor
+behind a moving arm is recalled rather than invented.
+
 Only a few percent of the pixels change per step, so both predict a change over the
 input frame that starts at zero: an untrained model copies its input.
 
@@ -86,6 +92,10 @@ class DynamicsConfig:
     # decoder and is blended in by a learned gate (the network still draws the frame); "" = no such
     # input. Excludes paint_arm.
     arm_input: str = ""
+    # conv_film: a background frame of the static scene (the per-pixel median of the training
+    # frames, set by the trainer) that the encoder reads beside the input frame and that a learned
+    # per-pixel gate composites where the scene shows through, e.g. where the arm moved away
+    background: bool = False
 
     def validate(self) -> None:
         if self.arch not in ARCHITECTURES:
@@ -217,7 +227,7 @@ class DynamicsModel(nn.Module):
     @classmethod
     def from_checkpoint(cls, source: str | Path | dict, image_size: int | None = None,
                         add_flow: bool = False, paint_arm: str | None = None,
-                        arm_input: str | None = None) -> "DynamicsModel":
+                        arm_input: str | None = None, add_background: bool = False) -> "DynamicsModel":
         """Builds a model from a checkpoint path or dict, in eval mode.
 
         The class is the one the checkpoint's ``config.arch`` names, whichever subclass
@@ -236,6 +246,9 @@ class DynamicsModel(nn.Module):
                 arm painted in that domain: a zero-initialised decoder input and a gate that
                 starts half open, so on the arm's pixels the model first predicts the mean of
                 the checkpoint's frame and the painted arm, elsewhere the checkpoint's frame.
+            add_background: give a ``conv_film`` checkpoint without ``background`` the background
+                input and gate, zero-initialised and nearly shut; its background frame is unset
+                (:meth:`ConvDynamicsModel.set_background`) until a trainer measures it.
 
         Raises:
             FileNotFoundError: no such file. ValueError: not a dynamics checkpoint, or a
@@ -253,6 +266,7 @@ class DynamicsModel(nn.Module):
         saved.setdefault("flow", False)  # written before the flow head existed
         saved.setdefault("paint_arm", "")  # written before arm painting existed
         saved.setdefault("arm_input", "")  # written before the painted-arm input existed
+        saved.setdefault("background", False)  # written before the background frame existed
         unknown = sorted(set(saved) - {f.name for f in dataclasses.fields(DynamicsConfig)})
         if unknown:
             raise ValueError(f"Checkpoint {name} has architecture fields this code does not know: {unknown}.")
@@ -272,6 +286,10 @@ class DynamicsModel(nn.Module):
         if arm_input and not config.arm_input:
             config, new_heads = dataclasses.replace(config, arm_input=arm_input), new_heads + ["arm_merge.", "arm_gate."]
             config.validate()
+        if add_background and not config.background:
+            config = dataclasses.replace(config, background=True)
+            config.validate()
+            new_heads += ["background_stem.", "background_gate.", "background"]
         model = MODEL_CLASSES[config.arch](config)
         missing, unexpected = model.load_state_dict(state["model"], strict=not new_heads)
         if new_heads and (unexpected or any(not k.startswith(tuple(new_heads)) for k in missing)):
@@ -342,6 +360,8 @@ class PatchDynamicsModel(DynamicsModel):
             raise ValueError("flow is a conv_film option; the patch transformer has no flow head.")
         if config.arm_input:
             raise ValueError("arm_input is a conv_film option; the patch transformer has no painted-arm input.")
+        if config.background:
+            raise ValueError("background is a conv_film option; the patch transformer has no background frame.")
         p, d = config.patch_size, config.dim
         self.grid = config.image_size // p
         self.num_patches = self.grid * self.grid
@@ -470,6 +490,17 @@ class ConvDynamicsModel(DynamicsModel):
             self.arm_gate = nn.Conv2d(c, p * p, 1)
             nn.init.zeros_(self.arm_gate.weight)
             nn.init.zeros_(self.arm_gate.bias)
+        self.background_stem = self.background_gate = None
+        if config.background:
+            self.register_buffer("background", torch.zeros(1, 3, config.image_size, config.image_size))
+            # the background and the input's difference from it, space-to-depth'd, zero at the start
+            self.background_stem = nn.Conv2d(6 * p * p, c, 1)
+            nn.init.zeros_(self.background_stem.weight)
+            nn.init.zeros_(self.background_stem.bias)
+            # per pixel: how much of the background shows (nearly shut at the start)
+            self.background_gate = nn.Conv2d(c, p * p, 1)
+            nn.init.zeros_(self.background_gate.weight)
+            nn.init.constant_(self.background_gate.bias, -4.0)
         self.out_norm = nn.GroupNorm(8, c)
         self.head = nn.Conv2d(c, 4 * p * p, 1)  # per pixel: 3 change channels + 1 mask logit
         # Start as the identity map (zero change, mostly closed mask); the first steps learn motion.
@@ -495,6 +526,10 @@ class ConvDynamicsModel(DynamicsModel):
         cond = self.cond(torch.cat([norm_state, norm_action], dim=1))
         coords = self.coords.expand(b, -1, -1, -1)
         x = self.stem(torch.cat([F.pixel_unshuffle(frames * 2.0 - 1.0, p), coords], dim=1))
+        if self.background_stem is not None:
+            background = self.background.expand(b, -1, -1, -1)
+            x = x + self.background_stem(F.pixel_unshuffle(
+                torch.cat([background * 2.0 - 1.0, frames - background], dim=1), p))
         for block in self.encoder:
             x = block(x, cond)
         skip = x
@@ -517,10 +552,31 @@ class ConvDynamicsModel(DynamicsModel):
         if self.flow_head is not None:
             frames = self._warp(frames, F.pixel_shuffle(self.flow_head(features), p))
         next_frames = frames + mask * change
+        if self.background_gate is not None:
+            shown = torch.sigmoid(F.pixel_shuffle(self.background_gate(features), p))
+            next_frames = next_frames + shown * (background - next_frames)
         if self.arm_gate is not None:
             gate = arm_mask * torch.sigmoid(F.pixel_shuffle(self.arm_gate(features), p))
             next_frames = next_frames + gate * (arm - next_frames)
         return next_frames, next_state
+
+    @property
+    def has_background(self) -> bool:
+        """Whether the model composites a background frame and that frame has been set."""
+        return self.background_stem is not None and bool(self.background.any())
+
+    def set_background(self, images: np.ndarray) -> None:
+        """Sets the background frame to the per-pixel median of uint8 ``(N, H, W, 3)`` frames.
+
+        Raises:
+            ValueError: the model has no background, or the frames are of another size.
+        """
+        if self.background_stem is None:
+            raise ValueError("This model has no background (DynamicsConfig.background is False).")
+        frames = self.frames_to_tensor(images)
+        if not len(frames):
+            raise ValueError("set_background needs at least one frame.")
+        self.background.copy_(frames.median(dim=0, keepdim=True).values)
 
     def _warp(self, frames: torch.Tensor, flow: torch.Tensor) -> torch.Tensor:
         """Samples ``frames`` at each pixel plus its displacement ``flow`` (B, 2, H, W), in pixels."""

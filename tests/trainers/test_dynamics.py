@@ -206,6 +206,24 @@ def test_fine_tune_turns_the_painted_arm_on(square_data, tmp_path, field, new_we
         assert name not in base["model"] and painted["model"][name].abs().sum() > 0
 
 
+def test_fine_tune_adds_a_background_measured_on_the_training_frames(square_data, tmp_path):
+    from sitcom_gym.world_model.data import dataset_files, load_episodes
+    from sitcom_gym.world_model.dynamics import DynamicsModel
+
+    conv = dict(arch="conv_film", patch_size=4, channels=8, encoder_blocks=1, middle_blocks=1, decoder_blocks=1,
+                cond_dim=16)
+    train(_cfg(square_data, tmp_path / "base", steps=2, model=conv))
+    summary = train(_cfg(square_data, tmp_path / "recall", steps=4, init_checkpoint=str(tmp_path / "base" / "model.pt"),
+                         model=dict(background=True)))
+    assert summary["steps"] == 4 and np.isfinite(summary["final_loss"])
+    model = DynamicsModel.from_checkpoint(tmp_path / "recall" / "model.pt")
+    assert model.config.background and model.has_background
+    train_frames = np.concatenate(load_episodes(dataset_files([square_data], 3, "train"), image_size=16).images)
+    lower_median = np.sort(train_frames, axis=0)[(len(train_frames) - 1) // 2]  # torch's median of an even count
+    np.testing.assert_array_equal(model.tensor_to_frames(model.background)[0], lower_median)
+    assert model.background_gate.weight.abs().sum() > 0  # moved away from its zero start
+
+
 def test_opening_weight_is_used_and_checked(square_data, tmp_path):
     train(_cfg(square_data, tmp_path / "opening", steps=5, opening_weight=5.0))
     lines = [json.loads(x) for x in (tmp_path / "opening" / "metrics.jsonl").read_text().splitlines()]

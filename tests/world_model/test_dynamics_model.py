@@ -388,3 +388,59 @@ def test_arm_input_is_validated():
     patch = PatchDynamicsModel(DynamicsConfig(image_size=32, patch_size=8, dim=32, heads=2))
     with pytest.raises(ValueError, match="arm_input is a conv_film option"):
         DynamicsModel.from_checkpoint(patch.checkpoint_state(), arm_input="sim")
+
+
+# ---------------------------------------------------------------------- the background frame
+def test_background_is_recalled_through_a_learned_gate(frames):
+    from sitcom_gym.world_model.dynamics import DynamicsModel
+
+    model = _moved_conv_model()
+    state = model.checkpoint_state()
+    del state["config"]["background"]  # written before the field existed
+    assert DynamicsModel.from_checkpoint(state).background_gate is None
+    recalling = DynamicsModel.from_checkpoint(state, add_background=True)
+    assert recalling.config.background and not recalling.has_background  # measured by the trainer
+    scenes = np.stack([frames[0]] * 3 + [frames[1]] * 2)  # the median frame is frames[0]
+    recalling.set_background(scenes)
+    assert recalling.has_background
+    np.testing.assert_array_equal(recalling.tensor_to_frames(recalling.background), frames[:1])
+    args = (frames, np.zeros((3, 7), np.float32), np.full((3, 7), 0.01, np.float32))
+    plain_img, plain_state = model.predict(*args)
+    img, next_state = recalling.predict(*args)
+    np.testing.assert_array_equal(next_state, plain_state)
+    # nearly shut at the start: within 2% of the way from the checkpoint's frame to the background
+    gap = np.abs(plain_img.astype(float) - frames[:1])
+    assert (np.abs(img.astype(float) - plain_img) <= 0.02 * gap + 1.0).all()
+    # the frame loss reaches the background's input and its gate
+    out, _ = recalling.train()(recalling.frames_to_tensor(frames), torch.zeros(3, 7), torch.full((3, 7), 0.01))
+    out.mean().backward()
+    assert recalling.background_stem.weight.grad.abs().sum() > 0
+    assert recalling.background_gate.weight.grad.abs().sum() > 0
+    # an open gate shows the background, a shut one the network's own frame
+    with torch.no_grad():
+        recalling.background_gate.bias.fill_(30.0)
+    np.testing.assert_array_equal(recalling.predict(*args)[0], np.repeat(frames[:1], 3, axis=0))
+    with torch.no_grad():
+        recalling.background_gate.bias.fill_(-30.0)
+        recalling.background_stem.weight.zero_()
+    np.testing.assert_array_equal(recalling.predict(*args)[0], plain_img)
+    # the background travels with the checkpoint
+    again = DynamicsModel.from_checkpoint(recalling.checkpoint_state(), add_background=True)
+    torch.testing.assert_close(again.background, recalling.background)
+
+
+def test_background_is_validated(frames):
+    from sitcom_gym.world_model.dynamics import ConvDynamicsModel, DynamicsModel
+
+    with pytest.raises(ValueError, match="background is a conv_film option"):
+        PatchDynamicsModel(DynamicsConfig(image_size=32, patch_size=8, dim=32, heads=2, background=True))
+    patch = PatchDynamicsModel(DynamicsConfig(image_size=32, patch_size=8, dim=32, heads=2))
+    with pytest.raises(ValueError, match="background is a conv_film option"):
+        DynamicsModel.from_checkpoint(patch.checkpoint_state(), add_background=True)
+    with pytest.raises(ValueError, match="has no background"):
+        _moved_conv_model().set_background(frames)
+    recalling = ConvDynamicsModel(DynamicsConfig(**CONV, background=True))
+    with pytest.raises(ValueError, match=r"shape \(B, 32, 32, 3\)"):
+        recalling.set_background(np.zeros((2, 16, 16, 3), np.uint8))
+    with pytest.raises(ValueError, match="at least one frame"):
+        recalling.set_background(np.zeros((0, 32, 32, 3), np.uint8))
