@@ -51,11 +51,12 @@ def build_policy(name: str, env):
 
 
 def build_world_model(name: str):
+    from sitcom_gym.planning.imagined import load_world_model
     from sitcom_gym.world_model.dynamics import build_dynamics_model, load_packaged
 
     if name == "untrained":  # same architecture and cost as the shipped model
         return build_dynamics_model(load_packaged("finetuned").config).eval(), "untrained (shipped architecture)"
-    return load_packaged(name), f"shipped {name!r}"
+    return load_world_model(name), (f"shipped {name!r}" if name in ("base", "finetuned") else name)
 
 
 def time_decisions(planner, env, starts, policy, n: int, horizon: int, repeats: int, temperature: float):
@@ -183,7 +184,7 @@ def main(argv=None):
                         help="reset seeds of the start states (>= 3; default: validation seeds)")
     parser.add_argument("--temperature", type=float, default=1.0, help="first-action sampling temperature")
     parser.add_argument("--policy", default="sft", help="'sft', 'base', a checkpoint path, or 'noise'")
-    parser.add_argument("--world-model", default="finetuned", help="'finetuned', 'base' or 'untrained'")
+    parser.add_argument("--world-model", default="finetuned", help="'finetuned', 'base', 'untrained' or a checkpoint path")
     parser.add_argument("--reward-checkpoint", default=None,
                         help="learned reward (reward_ranker) checkpoint (default: the shipped reward_ranker.pt)")
     parser.add_argument("--threads", type=int, default=2)
