@@ -1,22 +1,28 @@
-"""Which part of an imagined frame moves the policy's actions: the arm, or the rest of the scene.
+"""Which part of imagination moves the policy's actions: the arm, the rest of the scene, or the state.
 
 Held-out windows of the world model's data (every ``--holdout-every``-th episode file, the files
 the dynamics trainer holds out) are imagined open loop along their recorded actions. At every
-step the policy's greedy translation is read, always with the recorded proprio state, on:
+step the policy's greedy translation is read on the rendered frame with the recorded proprio state
+(the reference), and with the recorded state on:
 
-* the rendered frame (the reference);
 * the imagined frame;
 * **arm fixed**: the imagined frame with the arm's pixels taken from the rendered frame;
 * **scene fixed**: the rendered frame with the arm's pixels taken from the imagined frame (only
-  the arm is imagined).
+  the arm is imagined);
+
+and, with the world model's imagined proprio state in place of the recorded one:
+
+* **state imagined**: the rendered frame (only the state is imagined);
+* **frame and state**: the imagined frame, as the planner's follow-up policy reads it.
 
 The arm's pixels are the union of the arm painted (``envs.arm_painter``, on the bare table) at the
 recorded state and at the world model's imagined state, so an arm the model draws where its own
 state puts it is swapped too. Where a task object stands in front of the arm, its pixels count as
-the arm's. Per step ``l`` it reports each frame's translation difference from the rendered frame's
-(mm, with a standard error clustered by episode: windows of one episode overlap), the mean pixel
-error inside and outside the arm's pixels (0-255, over the windows that have such pixels) and their
-share of the frame. The split is arm against everything else; it does not name which object.
+the arm's. Per step ``l`` it reports each view's translation difference from the reference (mm,
+with a standard error clustered by episode: windows of one episode overlap), the imagined end
+effector's distance from the recorded one (cm), the mean pixel error inside and outside the arm's
+pixels (0-255, over the windows that have such pixels) and their share of the frame. The split is
+arm against everything else; it does not name which object.
 
 Usage::
 
@@ -33,7 +39,8 @@ import numpy as np
 
 from imagination_gap import greedy_translation  # benchmarks/imagination_gap.py, beside this script
 
-FRAMES = ("imagined", "arm_fixed", "scene_fixed")
+FRAMES = ("imagined", "arm_fixed", "scene_fixed", "state_imagined", "frame_and_state")
+IMAGINED_STATE = ("state_imagined", "frame_and_state")  # the views read with the imagined proprio state
 WM_DATA = ["outputs/data/wm_expert_noisy", "outputs/data/wm_sft_t1", "outputs/data/wm_sft_greedy"]
 
 
@@ -41,7 +48,8 @@ def region_figures(model, policy, painter, images, states, actions, instructions
     """Per-step figures of ``W`` windows: ``images (W, L+1, H, W, 3)``, ``states (W, L+1, 7)``, ``actions (W, L, 7)``.
 
     Returns:
-        ``{"<frame>_mm": (W, L)}`` per window for each frame of :data:`FRAMES`, and ``error_arm``,
+        ``{"<view>_mm": (W, L)}`` per window for each view of :data:`FRAMES`, ``state_error_cm``
+        ``(W, L)`` (the imagined end effector's distance from the recorded one), and ``error_arm``,
         ``error_scene``, ``arm_share``: ``(L,)`` means over the windows.
     """
     import torch
@@ -53,18 +61,21 @@ def region_figures(model, policy, painter, images, states, actions, instructions
         imagined, imagined_states = unroll(model, model.frames_to_tensor(images[:, 0]),
                                            torch.from_numpy(states[:, 0]), torch.from_numpy(actions))
     imagined = np.stack([model.tensor_to_frames(imagined[:, t]) for t in range(length)], 1)
-    rendered, true_states = images[:, 1:], states[:, 1:]
+    rendered, true_states, imagined_states = images[:, 1:], states[:, 1:], imagined_states.numpy()
     mask = np.zeros(rendered.shape[:-1], bool)
-    for arm_states in (true_states, imagined_states.numpy()):
+    for arm_states in (true_states, imagined_states):
         mask |= painter.paint(arm_states.reshape(-1, arm_states.shape[-1]))[1].reshape(mask.shape)
     mask = mask[..., None]
     frames = {"imagined": imagined, "arm_fixed": np.where(mask, rendered, imagined),
-              "scene_fixed": np.where(mask, imagined, rendered)}
+              "scene_fixed": np.where(mask, imagined, rendered), "state_imagined": rendered,
+              "frame_and_state": imagined}
     moved = {name: np.zeros((n, length)) for name in FRAMES}
-    for w in range(n):  # one policy call per window (one instruction): the rendered frames, then each kind
-        kinds = np.concatenate([rendered[w], *(frames[name][w] for name in FRAMES)])
-        translations = greedy_translation(policy, kinds, np.tile(true_states[w], (1 + len(FRAMES), 1)),
-                                          instructions[w]).reshape(1 + len(FRAMES), length, -1)
+    for w in range(n):  # one policy call per window (one instruction): the rendered frames, then each view
+        views = np.concatenate([rendered[w], *(frames[name][w] for name in FRAMES)])
+        view_states = np.concatenate([true_states[w], *((imagined_states if name in IMAGINED_STATE else true_states)[w]
+                                                        for name in FRAMES)])
+        translations = greedy_translation(policy, views, view_states, instructions[w]).reshape(
+            1 + len(FRAMES), length, -1)
         for i, name in enumerate(FRAMES, start=1):
             moved[name][w] = 1000 * np.linalg.norm(translations[i] - translations[0], axis=-1)
     error = np.abs(imagined.astype(np.float32) - rendered).mean(-1, keepdims=True)  # (W, L, H, W, 1)
@@ -75,6 +86,7 @@ def region_figures(model, policy, painter, images, states, actions, instructions
         return per_window.sum(0) / np.maximum((count > 0).sum(0), 1)
 
     return {**{f"{name}_mm": moved[name] for name in FRAMES},
+            "state_error_cm": 100 * np.linalg.norm(imagined_states[..., :3] - true_states[..., :3], axis=-1),
             "error_arm": masked_mean(mask), "error_scene": masked_mean(~mask),
             "arm_share": (mask.sum((2, 3, 4)) / mask[0, 0].size).mean(0)}
 
@@ -123,8 +135,8 @@ def main(argv=None) -> dict:
     figures = region_figures(model, policy, painter, images, states, actions, [data.instructions[e] for e, _ in pairs])
     painter.close()
 
-    for name in FRAMES:
-        figures[f"{name}_mm"], figures[f"{name}_mm_stderr"] = clustered_mean(figures[f"{name}_mm"], pairs[:, 0])
+    for name in (*(f"{view}_mm" for view in FRAMES), "state_error_cm"):
+        figures[name], figures[f"{name}_stderr"] = clustered_mean(figures[name], pairs[:, 0])
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     report = {"world_model": args.world_model, "policy": args.policy, "data_dirs": args.data_dirs,
@@ -134,11 +146,13 @@ def main(argv=None) -> dict:
 
     atomic_write_text(out / "results.json", json.dumps(report, indent=1))
     lines = [f"world model {args.world_model}, policy {args.policy}, {len(pairs)} held-out windows of "
-             f"{report['episodes']} episodes; translation differences in mm (standard error clustered by episode)",
-             "", "| l | imagined | arm fixed | scene fixed | pixel error, arm | pixel error, rest | arm share |",
-             "|---|---|---|---|---|---|---|"]
+             f"{report['episodes']} episodes; translation differences in mm (standard error clustered by episode); "
+             f"the first three views read the recorded state, the last two the imagined one",
+             "", "| l | imagined | arm fixed | scene fixed | state imagined | frame and state | end-effector error, cm "
+             "| pixel error, arm | pixel error, rest | arm share |", "|---|---|---|---|---|---|---|---|---|---|"]
     for t in range(args.horizon):
-        cells = " | ".join(f"{figures[f'{n}_mm'][t]:.2f} ({figures[f'{n}_mm_stderr'][t]:.2f})" for n in FRAMES)
+        cells = " | ".join(f"{figures[n][t]:.2f} ({figures[f'{n}_stderr'][t]:.2f})"
+                           for n in (*(f"{view}_mm" for view in FRAMES), "state_error_cm"))
         lines.append(f"| {t + 1} | {cells} | {figures['error_arm'][t]:.2f} | {figures['error_scene'][t]:.2f} | "
                      f"{figures['arm_share'][t]:.3f} |")
     atomic_write_text(out / "results.md", "\n".join(lines) + "\n")

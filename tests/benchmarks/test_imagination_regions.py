@@ -57,8 +57,9 @@ def test_the_swapped_pixels_follow_the_painted_arm():
     # each frame's translation difference is the policy's on the hand-built composite
     from imagination_gap import greedy_translation
 
-    def moved(frames, w):
-        return 1000 * np.linalg.norm(greedy_translation(policy, frames, states[w, 1:], instructions[w])
+    def moved(frames, w, view_states=None):
+        view_states = states[w, 1:] if view_states is None else view_states
+        return 1000 * np.linalg.norm(greedy_translation(policy, frames, view_states, instructions[w])
                                      - greedy_translation(policy, rendered[w], states[w, 1:], instructions[w]), axis=-1)
 
     for w in range(2):
@@ -67,7 +68,14 @@ def test_the_swapped_pixels_follow_the_painted_arm():
                                    atol=1e-6)
         np.testing.assert_allclose(figures["scene_fixed_mm"][w],
                                    moved(np.where(mask[w], copied[w], rendered[w]), w), atol=1e-6)
+        # the imagined state is the copied start state (zeros), read with the rendered or the imagined frame
+        copied_states = states[w, :1].repeat(3, 0)
+        np.testing.assert_allclose(figures["state_imagined_mm"][w], moved(rendered[w], w, copied_states), atol=1e-6)
+        np.testing.assert_allclose(figures["frame_and_state_mm"][w], moved(copied[w], w, copied_states), atol=1e-6)
     np.testing.assert_array_equal(figures["scene_fixed_mm"][1], 0.0)  # no arm in window 1: nothing imagined
+    np.testing.assert_array_equal(figures["state_imagined_mm"][1], 0.0)  # window 1's state never moves
+    np.testing.assert_allclose(figures["state_error_cm"], [[10.0, 10.0, 10.0], [0.0, 0.0, 0.0]], rtol=1e-5)
+    assert (figures["state_imagined_mm"][0] > 0).any()
     assert (figures["imagined_mm"] > 0).any()
 
 
@@ -101,6 +109,7 @@ def test_a_tiny_run_writes_its_report(tmp_path):
     report = regions.main(["--world-model", str(model_path), "--policy", str(policy_path), "--data-dirs", str(data),
                            "--holdout-every", "2", "--windows", "3", "--horizon", "4", "--out", str(tmp_path / "out")])
     assert report["windows"] == 3 and len(report["imagined_mm"]) == 4 and len(report["imagined_mm_stderr"]) == 4
+    assert len(report["frame_and_state_mm"]) == 4 and len(report["state_error_cm_stderr"]) == 4
     assert 1 <= report["episodes"] <= 2  # every second of the four files is held out
     assert 0.0 < report["arm_share"][0] < 1.0  # the painted WidowX covers part of the 16 px frame
     assert json.loads((tmp_path / "out" / "results.json").read_text())["horizon"] == 4

@@ -1,0 +1,114 @@
+"""How well the next proprio state follows from the current one: is (state, action) enough?
+
+The world model predicts the next proprio state from the current state and action alone. The
+task env's controller tracks a commanded pose that the state does not hold, so the arm's
+lag depends on what came before. This benchmark fits the next state's change by least squares
+on the training episodes of the world model's data, once from ``(state, action)`` and once with
+the previous action and the previous state change added, and reports the one-step error of
+each fit, of two fixed rules and of the world model on the held-out episodes (every
+``--holdout-every``-th file, the files the dynamics trainer holds out). Every transition with a
+previous step counts, so the first step of each episode is left out.
+
+Usage::
+
+    python benchmarks/proprio_history.py --world-model finetuned --out outputs/eval/proprio_history
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+WM_DATA = ["outputs/data/wm_expert_noisy", "outputs/data/wm_sft_t1", "outputs/data/wm_sft_greedy"]
+
+
+def transitions(data) -> dict:
+    """Every step ``t >= 1`` of every episode: frames, states, actions, the previous action and state change."""
+    keys = ("image", "state", "action", "prev_action", "prev_change", "change")
+    out = {k: [] for k in keys}
+    for images, states, actions in zip(data.images, data.states, data.actions):
+        t = np.arange(1, len(actions))
+        for key, value in zip(keys, (images[t], states[t], actions[t], actions[t - 1], states[t] - states[t - 1],
+                                     states[t + 1] - states[t])):
+            out[key].append(value)
+    return {k: np.concatenate(v) for k, v in out.items()}
+
+
+def design(rows: dict, history: bool) -> np.ndarray:
+    """Least-squares inputs: ``[state, action, 1]``, with ``history`` also the previous action and state change."""
+    parts = [rows["state"], rows["action"]] + ([rows["prev_action"], rows["prev_change"]] if history else [])
+    return np.concatenate([*parts, np.ones((len(rows["state"]), 1))], axis=1).astype(np.float64)
+
+
+def errors(predicted_change: np.ndarray, true_change: np.ndarray) -> dict:
+    """Mean end-effector position error (mm) and finger-opening error of predicted state changes."""
+    return {"ee_mm": float(1000 * np.linalg.norm(predicted_change[:, :3] - true_change[:, :3], axis=1).mean()),
+            "opening": float(np.abs(predicted_change[:, 6] - true_change[:, 6]).mean())}
+
+
+def predictors(train: dict, heldout: dict) -> dict:
+    """Held-out errors of the fixed rules and of both least-squares fits (fitted on ``train``)."""
+    commanded = np.zeros_like(heldout["change"])
+    commanded[:, :3] = heldout["action"][:, :3]
+    rows = {"no change": errors(np.zeros_like(heldout["change"]), heldout["change"]),
+            "commanded translation": errors(commanded, heldout["change"])}
+    for name, history in (("least squares on (state, action)", False),
+                          ("least squares with the previous action and state change", True)):
+        weights = np.linalg.lstsq(design(train, history), train["change"], rcond=None)[0]
+        rows[name] = errors(design(heldout, history) @ weights, heldout["change"])
+    return rows
+
+
+def world_model_errors(model, heldout: dict, batch: int = 256) -> dict:
+    """One-step errors of a dynamics model's state prediction from each held-out frame."""
+    predicted = np.concatenate([model.predict(heldout["image"][i:i + batch], heldout["state"][i:i + batch],
+                                              heldout["action"][i:i + batch])[1]
+                                for i in range(0, len(heldout["state"]), batch)])
+    return errors(predicted - heldout["state"], heldout["change"])
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--world-model", default="finetuned",
+                        help="'finetuned' (shipped), a dynamics checkpoint, or '' for the fits alone")
+    parser.add_argument("--data-dirs", nargs="+", default=WM_DATA, help="world-model episode folders")
+    parser.add_argument("--holdout-every", type=int, default=10, help="every k-th episode file is held out")
+    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--out", default="outputs/eval/proprio_history")
+    args = parser.parse_args(argv)
+
+    import torch
+
+    from sitcom_gym.atomic import atomic_write_text
+    from sitcom_gym.planning.imagined import load_world_model
+    from sitcom_gym.world_model.data import dataset_files, load_episodes
+
+    torch.set_num_threads(args.threads)
+    model = load_world_model(args.world_model) if args.world_model else None
+    size = model.image_size if model is not None else None
+    splits = {split: transitions(load_episodes(dataset_files(args.data_dirs, args.holdout_every, split),
+                                               image_size=size, min_steps=2))
+              for split in ("train", "heldout")}
+    rows = predictors(splits["train"], splits["heldout"])
+    if model is not None:
+        rows[f"world model {args.world_model}"] = world_model_errors(model, splits["heldout"])
+    report = {"world_model": args.world_model, "data_dirs": args.data_dirs,
+              "train_transitions": len(splits["train"]["state"]),
+              "heldout_transitions": len(splits["heldout"]["state"]), "rows": rows}
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out / "results.json", json.dumps(report, indent=1))
+    lines = [f"next proprio state from the current one: {report['heldout_transitions']} held-out transitions "
+             f"(fits on {report['train_transitions']})", "",
+             "| predictor | end-effector error, mm | opening error |", "|---|---|---|"]
+    lines += [f"| {name} | {row['ee_mm']:.2f} | {row['opening']:.4f} |" for name, row in rows.items()]
+    atomic_write_text(out / "results.md", "\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return report
+
+
+if __name__ == "__main__":
+    main()
