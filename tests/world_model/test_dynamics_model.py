@@ -180,6 +180,14 @@ def _moved_conv_model():
     return model.eval()
 
 
+def _checkpoint_before(field: str):
+    """A moved conv model and its checkpoint as written before the config ``field`` existed."""
+    model = _moved_conv_model()
+    state = model.checkpoint_state()
+    del state["config"][field]
+    return model, state
+
+
 def test_conv_model_starts_as_the_identity(frames):
     from sitcom_gym.world_model.dynamics import ConvDynamicsModel
 
@@ -255,9 +263,7 @@ def test_flow_head_warps_the_input_frame_by_its_displacement():
 def test_add_flow_keeps_a_checkpoints_predictions_and_learns_the_warp(frames):
     from sitcom_gym.world_model.dynamics import DynamicsModel
 
-    model = _moved_conv_model()
-    state = model.checkpoint_state()
-    del state["config"]["flow"]  # written before the field existed
+    model, state = _checkpoint_before("flow")
     assert DynamicsModel.from_checkpoint(state).flow_head is None
     flowed = DynamicsModel.from_checkpoint(state, add_flow=True)
     assert flowed.config.flow and flowed.flow_head is not None
@@ -338,9 +344,7 @@ def test_paint_arm_is_validated_saved_and_overridable(frames, tmp_path):
 def test_arm_input_blends_the_painted_arm_by_a_learned_gate(frames):
     from sitcom_gym.world_model.dynamics import DynamicsModel
 
-    model = _moved_conv_model()
-    state = model.checkpoint_state()
-    del state["config"]["arm_input"]  # written before the field existed
+    model, state = _checkpoint_before("arm_input")
     assert DynamicsModel.from_checkpoint(state).arm_merge is None
     reading = DynamicsModel.from_checkpoint(state, arm_input="sim")
     assert reading.config.arm_input == "sim" and reading.arm_gate is not None
@@ -394,9 +398,7 @@ def test_arm_input_is_validated():
 def test_background_is_recalled_through_a_learned_gate(frames):
     from sitcom_gym.world_model.dynamics import DynamicsModel
 
-    model = _moved_conv_model()
-    state = model.checkpoint_state()
-    del state["config"]["background"]  # written before the field existed
+    model, state = _checkpoint_before("background")
     assert DynamicsModel.from_checkpoint(state).background_gate is None
     recalling = DynamicsModel.from_checkpoint(state, add_background=True)
     assert recalling.config.background and not recalling.has_background  # measured by the trainer
