@@ -39,7 +39,7 @@ import numpy as np
 
 from imagination_gap import greedy_translation  # benchmarks/imagination_gap.py, beside this script
 
-FRAMES = ("imagined", "arm_fixed", "scene_fixed", "state_imagined", "frame_and_state")
+VIEWS = ("imagined", "arm_fixed", "scene_fixed", "state_imagined", "frame_and_state")
 IMAGINED_STATE = ("state_imagined", "frame_and_state")  # the views read with the imagined proprio state
 WM_DATA = ["outputs/data/wm_expert_noisy", "outputs/data/wm_sft_t1", "outputs/data/wm_sft_greedy"]
 
@@ -48,7 +48,7 @@ def region_figures(model, policy, painter, images, states, actions, instructions
     """Per-step figures of ``W`` windows: ``images (W, L+1, H, W, 3)``, ``states (W, L+1, 7)``, ``actions (W, L, 7)``.
 
     Returns:
-        ``{"<view>_mm": (W, L)}`` per window for each view of :data:`FRAMES`, ``state_error_cm``
+        ``{"<view>_mm": (W, L)}`` per window for each view of :data:`VIEWS`, ``state_error_cm``
         ``(W, L)`` (the imagined end effector's distance from the recorded one), and ``error_arm``,
         ``error_scene``, ``arm_share``: ``(L,)`` means over the windows.
     """
@@ -69,14 +69,14 @@ def region_figures(model, policy, painter, images, states, actions, instructions
     frames = {"imagined": imagined, "arm_fixed": np.where(mask, rendered, imagined),
               "scene_fixed": np.where(mask, imagined, rendered), "state_imagined": rendered,
               "frame_and_state": imagined}
-    moved = {name: np.zeros((n, length)) for name in FRAMES}
+    moved = {name: np.zeros((n, length)) for name in VIEWS}
     for w in range(n):  # one policy call per window (one instruction): the rendered frames, then each view
-        views = np.concatenate([rendered[w], *(frames[name][w] for name in FRAMES)])
+        views = np.concatenate([rendered[w], *(frames[name][w] for name in VIEWS)])
         view_states = np.concatenate([true_states[w], *((imagined_states if name in IMAGINED_STATE else true_states)[w]
-                                                        for name in FRAMES)])
+                                                        for name in VIEWS)])
         translations = greedy_translation(policy, views, view_states, instructions[w]).reshape(
-            1 + len(FRAMES), length, -1)
-        for i, name in enumerate(FRAMES, start=1):
+            1 + len(VIEWS), length, -1)
+        for i, name in enumerate(VIEWS, start=1):
             moved[name][w] = 1000 * np.linalg.norm(translations[i] - translations[0], axis=-1)
     error = np.abs(imagined.astype(np.float32) - rendered).mean(-1, keepdims=True)  # (W, L, H, W, 1)
 
@@ -85,7 +85,7 @@ def region_figures(model, policy, painter, images, states, actions, instructions
         per_window = (error * weights).sum((2, 3, 4)) / np.maximum(count, 1)
         return per_window.sum(0) / np.maximum((count > 0).sum(0), 1)
 
-    return {**{f"{name}_mm": moved[name] for name in FRAMES},
+    return {**{f"{name}_mm": moved[name] for name in VIEWS},
             "state_error_cm": 100 * np.linalg.norm(imagined_states[..., :3] - true_states[..., :3], axis=-1),
             "error_arm": masked_mean(mask), "error_scene": masked_mean(~mask),
             "arm_share": (mask.sum((2, 3, 4)) / mask[0, 0].size).mean(0)}
@@ -135,7 +135,7 @@ def main(argv=None) -> dict:
     figures = region_figures(model, policy, painter, images, states, actions, [data.instructions[e] for e, _ in pairs])
     painter.close()
 
-    for name in (*(f"{view}_mm" for view in FRAMES), "state_error_cm"):
+    for name in (*(f"{view}_mm" for view in VIEWS), "state_error_cm"):
         figures[name], figures[f"{name}_stderr"] = clustered_mean(figures[name], pairs[:, 0])
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -152,7 +152,7 @@ def main(argv=None) -> dict:
              "| pixel error, arm | pixel error, rest | arm share |", "|---|---|---|---|---|---|---|---|---|---|"]
     for t in range(args.horizon):
         cells = " | ".join(f"{figures[n][t]:.2f} ({figures[f'{n}_stderr'][t]:.2f})"
-                           for n in (*(f"{view}_mm" for view in FRAMES), "state_error_cm"))
+                           for n in (*(f"{view}_mm" for view in VIEWS), "state_error_cm"))
         lines.append(f"| {t + 1} | {cells} | {figures['error_arm'][t]:.2f} | {figures['error_scene'][t]:.2f} | "
                      f"{figures['arm_share'][t]:.3f} |")
     atomic_write_text(out / "results.md", "\n".join(lines) + "\n")

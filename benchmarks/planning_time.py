@@ -51,12 +51,13 @@ def build_policy(name: str, env):
 
 
 def build_world_model(name: str):
+    from sitcom_gym.catalog import SHIPPED_WORLD_MODELS
     from sitcom_gym.planning.imagined import load_world_model
     from sitcom_gym.world_model.dynamics import build_dynamics_model, load_packaged
 
     if name == "untrained":  # same architecture and cost as the shipped model
         return build_dynamics_model(load_packaged("finetuned").config).eval(), "untrained (shipped architecture)"
-    return load_world_model(name), (f"shipped {name!r}" if name in ("base", "finetuned") else name)
+    return load_world_model(name), (f"shipped {name!r}" if name in SHIPPED_WORLD_MODELS else name)
 
 
 def time_decisions(planner, env, starts, policy, n: int, horizon: int, repeats: int, temperature: float):

@@ -7,7 +7,8 @@ on the training episodes of the world model's data, once from ``(state, action)`
 the previous action and the previous state change added, and reports the one-step error of
 each fit, of two fixed rules and of the world model on the held-out episodes (every
 ``--holdout-every``-th file, the files the dynamics trainer holds out). Every transition with a
-previous step counts, so the first step of each episode is left out.
+previous step counts, so the first step of each episode is left out. Standard errors are clustered
+by held-out episode (its transitions are related).
 
 Usage::
 
@@ -22,19 +23,21 @@ from pathlib import Path
 
 import numpy as np
 
-WM_DATA = ["outputs/data/wm_expert_noisy", "outputs/data/wm_sft_t1", "outputs/data/wm_sft_greedy"]
+from imagination_regions import WM_DATA, clustered_mean  # benchmarks/imagination_regions.py, beside this script
 
 
-def transitions(data) -> dict:
-    """Every step ``t >= 1`` of every episode: frames, states, actions, the previous action and state change."""
-    keys = ("image", "state", "action", "prev_action", "prev_change", "change")
+def transitions(data, images: bool = True) -> dict:
+    """Every step ``t >= 1`` of every episode: its episode index, frame (with ``images``), state, action,
+    the previous action and state change, and the state change it leads to."""
+    keys = ("episode", "image", "state", "action", "prev_action", "prev_change", "change")
     out = {k: [] for k in keys}
-    for images, states, actions in zip(data.images, data.states, data.actions):
+    for e, (frames, states, actions) in enumerate(zip(data.images, data.states, data.actions)):
         t = np.arange(1, len(actions))
-        for key, value in zip(keys, (images[t], states[t], actions[t], actions[t - 1], states[t] - states[t - 1],
-                                     states[t + 1] - states[t])):
+        values = (np.full(len(t), e), frames[t] if images else None, states[t], actions[t], actions[t - 1],
+                  states[t] - states[t - 1], states[t + 1] - states[t])
+        for key, value in zip(keys, values):
             out[key].append(value)
-    return {k: np.concatenate(v) for k, v in out.items()}
+    return {k: np.concatenate(v) for k, v in out.items() if images or k != "image"}
 
 
 def design(rows: dict, history: bool) -> np.ndarray:
@@ -43,22 +46,28 @@ def design(rows: dict, history: bool) -> np.ndarray:
     return np.concatenate([*parts, np.ones((len(rows["state"]), 1))], axis=1).astype(np.float64)
 
 
-def errors(predicted_change: np.ndarray, true_change: np.ndarray) -> dict:
-    """Mean end-effector position error (mm) and finger-opening error of predicted state changes."""
-    return {"ee_mm": float(1000 * np.linalg.norm(predicted_change[:, :3] - true_change[:, :3], axis=1).mean()),
-            "opening": float(np.abs(predicted_change[:, 6] - true_change[:, 6]).mean())}
+def errors(predicted_change: np.ndarray, true_change: np.ndarray, episodes: np.ndarray) -> dict:
+    """Mean end-effector position error (mm) and finger-opening error of predicted state changes, each
+    with its standard error clustered by ``episodes``."""
+    out = {}
+    for name, per_step in (("ee_mm", 1000 * np.linalg.norm(predicted_change[:, :3] - true_change[:, :3], axis=1)),
+                           ("opening", np.abs(predicted_change[:, 6] - true_change[:, 6]))):
+        mean, stderr = clustered_mean(per_step[:, None], episodes)
+        out[name], out[f"{name}_stderr"] = float(mean[0]), float(stderr[0])
+    return out
 
 
 def predictors(train: dict, heldout: dict) -> dict:
     """Held-out errors of the fixed rules and of both least-squares fits (fitted on ``train``)."""
-    commanded = np.zeros_like(heldout["change"])
+    truth, episodes = heldout["change"], heldout["episode"]
+    commanded = np.zeros_like(truth)
     commanded[:, :3] = heldout["action"][:, :3]
-    rows = {"no change": errors(np.zeros_like(heldout["change"]), heldout["change"]),
-            "commanded translation": errors(commanded, heldout["change"])}
+    rows = {"no change": errors(np.zeros_like(truth), truth, episodes),
+            "commanded translation": errors(commanded, truth, episodes)}
     for name, history in (("least squares on (state, action)", False),
                           ("least squares with the previous action and state change", True)):
         weights = np.linalg.lstsq(design(train, history), train["change"], rcond=None)[0]
-        rows[name] = errors(design(heldout, history) @ weights, heldout["change"])
+        rows[name] = errors(design(heldout, history) @ weights, truth, episodes)
     return rows
 
 
@@ -67,7 +76,7 @@ def world_model_errors(model, heldout: dict, batch: int = 256) -> dict:
     predicted = np.concatenate([model.predict(heldout["image"][i:i + batch], heldout["state"][i:i + batch],
                                               heldout["action"][i:i + batch])[1]
                                 for i in range(0, len(heldout["state"]), batch)])
-    return errors(predicted - heldout["state"], heldout["change"])
+    return errors(predicted - heldout["state"], heldout["change"], heldout["episode"])
 
 
 def main(argv=None) -> dict:
@@ -90,21 +99,24 @@ def main(argv=None) -> dict:
     model = load_world_model(args.world_model) if args.world_model else None
     size = model.image_size if model is not None else None
     splits = {split: transitions(load_episodes(dataset_files(args.data_dirs, args.holdout_every, split),
-                                               image_size=size, min_steps=2))
+                                               image_size=size, min_steps=2), images=split == "heldout")
               for split in ("train", "heldout")}
     rows = predictors(splits["train"], splits["heldout"])
     if model is not None:
         rows[f"world model {args.world_model}"] = world_model_errors(model, splits["heldout"])
     report = {"world_model": args.world_model, "data_dirs": args.data_dirs,
+              "heldout_episodes": int(len(np.unique(splits["heldout"]["episode"]))),
               "train_transitions": len(splits["train"]["state"]),
               "heldout_transitions": len(splits["heldout"]["state"]), "rows": rows}
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out / "results.json", json.dumps(report, indent=1))
-    lines = [f"next proprio state from the current one: {report['heldout_transitions']} held-out transitions "
-             f"(fits on {report['train_transitions']})", "",
-             "| predictor | end-effector error, mm | opening error |", "|---|---|---|"]
-    lines += [f"| {name} | {row['ee_mm']:.2f} | {row['opening']:.4f} |" for name, row in rows.items()]
+    lines = [f"next proprio state from the current one: {report['heldout_transitions']} held-out transitions of "
+             f"{report['heldout_episodes']} episodes (fits on {report['train_transitions']}); standard errors "
+             f"clustered by episode", "",
+             "| predictor | end-effector error, mm (standard error) | opening error (standard error) |", "|---|---|---|"]
+    lines += [f"| {name} | {row['ee_mm']:.2f} ({row['ee_mm_stderr']:.2f}) | {row['opening']:.4f} "
+              f"({row['opening_stderr']:.4f}) |" for name, row in rows.items()]
     atomic_write_text(out / "results.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
     return report

@@ -194,7 +194,7 @@ def train(cfg: DynamicsTrainConfig) -> dict:
     data = load_episodes(files, image_size=model.image_size, min_steps=longest)
     if not cfg.init_checkpoint:
         model.set_state_stats(np.concatenate(data.states))
-    if model.config.background and not model.has_background:
+    if model.config.background and not model.has_background and not ckpt_path.exists():  # a resumed run loads it
         model.set_background(np.concatenate(data.images))
     windows = {length: data.windows(length) for length, _, _ in cfg.phases()}
 

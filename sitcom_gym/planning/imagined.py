@@ -19,13 +19,14 @@ from .rewards import make_reward
 
 def load_world_model(world_model=None):
     """A dynamics model from ``None`` (shipped ``"finetuned"``), ``"base"``/``"finetuned"``, a path or a model."""
+    from sitcom_gym.catalog import SHIPPED_WORLD_MODELS
     from sitcom_gym.world_model.dynamics import DynamicsModel, load_packaged
 
     if world_model is None:
         return load_packaged("finetuned")
     if isinstance(world_model, DynamicsModel):
         return world_model.eval()
-    if isinstance(world_model, str) and world_model in ("base", "finetuned"):
+    if isinstance(world_model, str) and world_model in SHIPPED_WORLD_MODELS:
         return load_packaged(world_model)
     return DynamicsModel.from_checkpoint(world_model)
 

@@ -34,7 +34,8 @@ it beside the input frame and composites it through a learned per-pixel gate, so
 behind a moving arm is recalled rather than invented.
 
 Only a few percent of the pixels change per step, so both predict a change over the
-input frame that starts at zero: an untrained model copies its input.
+input frame that starts at zero: an untrained model copies its input (with ``background``, up to
+the background gate's nearly shut start).
 
 The models are deterministic and batched: one forward pass steps every candidate of a
 planning step at once. Public methods take uint8 frames ``(B, H, W, 3)``; ``forward``
@@ -202,6 +203,10 @@ class DynamicsModel(nn.Module):
 
     def frames_to_tensor(self, image) -> torch.Tensor:
         """uint8 ``(B, H, W, 3)`` frames -> float ``(B, 3, H, W)`` in [0, 1], checking size and dtype."""
+        return self._checked_frames(image).permute(0, 3, 1, 2).float().div_(255.0)
+
+    def _checked_frames(self, image) -> torch.Tensor:
+        """``image`` as a uint8 ``(B, H, W, 3)`` tensor of this model's frame size (TypeError, ValueError)."""
         try:
             image = torch.as_tensor(image)
         except (TypeError, ValueError, RuntimeError) as err:
@@ -211,7 +216,7 @@ class DynamicsModel(nn.Module):
         s = self.config.image_size
         if image.ndim != 4 or tuple(image.shape[1:]) != (s, s, 3):
             raise ValueError(f"Frames must have shape (B, {s}, {s}, 3) for this model, got {tuple(image.shape)}.")
-        return image.permute(0, 3, 1, 2).float().div_(255.0)
+        return image
 
     @staticmethod
     def tensor_to_frames(frames: torch.Tensor) -> np.ndarray:
@@ -247,8 +252,9 @@ class DynamicsModel(nn.Module):
                 starts half open, so on the arm's pixels the model first predicts the mean of
                 the checkpoint's frame and the painted arm, elsewhere the checkpoint's frame.
             add_background: give a ``conv_film`` checkpoint without ``background`` the background
-                input and gate, zero-initialised and nearly shut; its background frame is unset
-                (:meth:`ConvDynamicsModel.set_background`) until a trainer measures it.
+                input and gate, zero-initialised and nearly shut (about 2% of the background shows
+                at every step). Its background frame is unset, and the model refuses to step,
+                until :meth:`ConvDynamicsModel.set_background` sets it (the trainer does).
 
         Raises:
             FileNotFoundError: no such file. ValueError: not a dynamics checkpoint, or a
@@ -527,6 +533,9 @@ class ConvDynamicsModel(DynamicsModel):
         coords = self.coords.expand(b, -1, -1, -1)
         x = self.stem(torch.cat([F.pixel_unshuffle(frames * 2.0 - 1.0, p), coords], dim=1))
         if self.background_stem is not None:
+            if not self.has_background:
+                raise ValueError("This model's background frame is unset: call set_background(frames) first "
+                                 "(the dynamics trainer measures it on its training frames).")
             background = self.background.expand(b, -1, -1, -1)
             x = x + self.background_stem(F.pixel_unshuffle(
                 torch.cat([background * 2.0 - 1.0, frames - background], dim=1), p))
@@ -566,17 +575,23 @@ class ConvDynamicsModel(DynamicsModel):
         return self.background_stem is not None and bool(self.background.any())
 
     def set_background(self, images: np.ndarray) -> None:
-        """Sets the background frame to the per-pixel median of uint8 ``(N, H, W, 3)`` frames.
+        """Sets the background frame to the per-pixel median of a set of frames.
+
+        Args:
+            images: uint8 ``(N, H, W, 3)`` frames of this model's size, e.g. every training
+                frame; of an even count the lower of the two middle values is taken.
 
         Raises:
-            ValueError: the model has no background, or the frames are of another size.
+            TypeError: the frames are not uint8. ValueError: the model has no background, no
+            frames were given, or they are of another size.
         """
         if self.background_stem is None:
             raise ValueError("This model has no background (DynamicsConfig.background is False).")
-        frames = self.frames_to_tensor(images)
+        frames = self._checked_frames(images)
         if not len(frames):
             raise ValueError("set_background needs at least one frame.")
-        self.background.copy_(frames.median(dim=0, keepdim=True).values)
+        median = frames.median(dim=0).values  # on uint8: a float copy of every frame would take ~8x the memory
+        self.background.copy_(median.permute(2, 0, 1)[None].float().div_(255.0))
 
     def _warp(self, frames: torch.Tensor, flow: torch.Tensor) -> torch.Tensor:
         """Samples ``frames`` at each pixel plus its displacement ``flow`` (B, 2, H, W), in pixels."""

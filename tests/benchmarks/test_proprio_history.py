@@ -29,8 +29,11 @@ def test_transitions_pair_each_step_with_the_one_before():
 
     episode = _lagging_episode(0, steps=4)
     data = EpisodeArrays([episode.images], [episode.states], [episode.actions], ["a"], [False])
-    rows = load_benchmark("proprio_history").transitions(data)
+    bench = load_benchmark("proprio_history")
+    rows = bench.transitions(data)
     assert len(rows["state"]) == 3  # steps 1..3: step 0 has no previous step
+    np.testing.assert_array_equal(rows["episode"], 0)
+    assert "image" not in bench.transitions(data, images=False)
     np.testing.assert_array_equal(rows["prev_action"], episode.actions[:3])
     np.testing.assert_array_equal(rows["prev_change"], np.diff(episode.states, axis=0)[:3])
     np.testing.assert_array_equal(rows["change"], np.diff(episode.states, axis=0)[1:])
@@ -55,6 +58,7 @@ def test_a_tiny_run_finds_the_history_the_lag_needs(tmp_path):
     assert rows["least squares on (state, action)"]["ee_mm"] > 1.0  # the lag's half is unexplained
     # the untrained model predicts no change, as the rule does
     assert rows[f"world model {tmp_path / 'wm.pt'}"]["ee_mm"] == pytest.approx(rows["no change"]["ee_mm"], rel=1e-4)
-    assert report["heldout_transitions"] == 2 * 11  # files 0 and 4 of eight, steps 1..11 each
+    assert report["heldout_transitions"] == 2 * 11 and report["heldout_episodes"] == 2  # files 0 and 4 of eight
+    assert rows["no change"]["ee_mm_stderr"] > 0
     assert json.loads((tmp_path / "out" / "results.json").read_text())["rows"] == rows
     assert "| commanded translation |" in (tmp_path / "out" / "results.md").read_text()

@@ -1,12 +1,13 @@
 """Dynamics trainer smoke tests on a tiny synthetic dataset: loss goes down, resume, bad input."""
 
+import dataclasses
 import json
 
 import numpy as np
 import pytest
 import torch
 
-from sitcom_gym.data.episodes import Episode, write_episode
+from sitcom_gym.data.episodes import Episode, read_episode, write_episode
 from sitcom_gym.trainers.common import make_config
 from sitcom_gym.trainers.dynamics import DynamicsTrainConfig, train
 
@@ -222,6 +223,15 @@ def test_fine_tune_adds_a_background_measured_on_the_training_frames(square_data
     lower_median = np.sort(train_frames, axis=0)[(len(train_frames) - 1) // 2]  # torch's median of an even count
     np.testing.assert_array_equal(model.tensor_to_frames(model.background)[0], lower_median)
     assert model.background_gate.weight.abs().sum() > 0  # moved away from its zero start
+    # fine-tuned further on other frames, the model keeps the background it was trained with
+    inverted = tmp_path / "inverted"
+    for path in sorted(square_data.glob("*.hdf5")):
+        episode = read_episode(path)
+        write_episode(inverted / path.name, dataclasses.replace(episode, images=255 - episode.images))
+    train(_cfg(inverted, tmp_path / "again", steps=2, init_checkpoint=str(tmp_path / "recall" / "model.pt"),
+               model=dict(background=True)))
+    again = DynamicsModel.from_checkpoint(tmp_path / "again" / "model.pt")
+    torch.testing.assert_close(again.background, model.background)
 
 
 def test_opening_weight_is_used_and_checked(square_data, tmp_path):

@@ -402,11 +402,13 @@ def test_background_is_recalled_through_a_learned_gate(frames):
     assert DynamicsModel.from_checkpoint(state).background_gate is None
     recalling = DynamicsModel.from_checkpoint(state, add_background=True)
     assert recalling.config.background and not recalling.has_background  # measured by the trainer
+    args = (frames, np.zeros((3, 7), np.float32), np.full((3, 7), 0.01, np.float32))
+    with pytest.raises(ValueError, match="background frame is unset: call set_background"):
+        recalling.predict(*args)
     scenes = np.stack([frames[0]] * 3 + [frames[1]] * 2)  # the median frame is frames[0]
     recalling.set_background(scenes)
     assert recalling.has_background
     np.testing.assert_array_equal(recalling.tensor_to_frames(recalling.background), frames[:1])
-    args = (frames, np.zeros((3, 7), np.float32), np.full((3, 7), 0.01, np.float32))
     plain_img, plain_state = model.predict(*args)
     img, next_state = recalling.predict(*args)
     np.testing.assert_array_equal(next_state, plain_state)
@@ -427,8 +429,24 @@ def test_background_is_recalled_through_a_learned_gate(frames):
         recalling.background_stem.weight.zero_()
     np.testing.assert_array_equal(recalling.predict(*args)[0], plain_img)
     # the background travels with the checkpoint
-    again = DynamicsModel.from_checkpoint(recalling.checkpoint_state(), add_background=True)
+    again = DynamicsModel.from_checkpoint(recalling.checkpoint_state())
+    assert again.has_background
     torch.testing.assert_close(again.background, recalling.background)
+
+
+def test_the_painted_arm_is_blended_over_the_recalled_background(frames):
+    from sitcom_gym.world_model.dynamics import DynamicsModel
+
+    model = DynamicsModel.from_checkpoint(_moved_conv_model().checkpoint_state(), arm_input="sim", add_background=True)
+    model.set_background(frames[2:])
+    with torch.no_grad():  # both gates wide open: the arm where it is painted, the background elsewhere
+        model.arm_gate.bias.fill_(30.0)
+        model.background_gate.bias.fill_(30.0)
+    img, next_state = model.predict(frames, ARM_STATES, np.full((3, 7), 0.01, np.float32))
+    rgb, mask = model._arm_painter.paint(next_state)
+    assert mask.any() and (~mask).any()
+    np.testing.assert_array_equal(img[mask], rgb[mask])
+    np.testing.assert_array_equal(img[~mask], np.repeat(frames[2:], 3, axis=0)[~mask])
 
 
 def test_background_is_validated(frames):
