@@ -46,37 +46,51 @@ def design(rows: dict, history: bool) -> np.ndarray:
     return np.concatenate([*parts, np.ones((len(rows["state"]), 1))], axis=1).astype(np.float64)
 
 
+MARKOV_FIT = "least squares on (state, action)"
+HISTORY_FIT = "least squares with the previous action and state change"
+
+
+def ee_errors(predicted_change: np.ndarray, true_change: np.ndarray) -> np.ndarray:
+    """Per-transition end-effector position error (mm) of predicted state changes."""
+    return 1000 * np.linalg.norm(predicted_change[:, :3] - true_change[:, :3], axis=1)
+
+
 def errors(predicted_change: np.ndarray, true_change: np.ndarray, episodes: np.ndarray) -> dict:
     """Mean end-effector position error (mm) and finger-opening error of predicted state changes, each
     with its standard error clustered by ``episodes``."""
     out = {}
-    for name, per_step in (("ee_mm", 1000 * np.linalg.norm(predicted_change[:, :3] - true_change[:, :3], axis=1)),
+    for name, per_step in (("ee_mm", ee_errors(predicted_change, true_change)),
                            ("opening", np.abs(predicted_change[:, 6] - true_change[:, 6]))):
         mean, stderr = clustered_mean(per_step[:, None], episodes)
         out[name], out[f"{name}_stderr"] = float(mean[0]), float(stderr[0])
     return out
 
 
-def predictors(train: dict, heldout: dict) -> dict:
-    """Held-out errors of the fixed rules and of both least-squares fits (fitted on ``train``)."""
-    truth, episodes = heldout["change"], heldout["episode"]
-    commanded = np.zeros_like(truth)
+def predictions(train: dict, heldout: dict) -> dict:
+    """Held-out state changes predicted by the fixed rules and by both least-squares fits (fitted on ``train``)."""
+    commanded = np.zeros_like(heldout["change"])
     commanded[:, :3] = heldout["action"][:, :3]
-    rows = {"no change": errors(np.zeros_like(truth), truth, episodes),
-            "commanded translation": errors(commanded, truth, episodes)}
-    for name, history in (("least squares on (state, action)", False),
-                          ("least squares with the previous action and state change", True)):
+    out = {"no change": np.zeros_like(heldout["change"]), "commanded translation": commanded}
+    for name, history in ((MARKOV_FIT, False), (HISTORY_FIT, True)):
         weights = np.linalg.lstsq(design(train, history), train["change"], rcond=None)[0]
-        rows[name] = errors(design(heldout, history) @ weights, truth, episodes)
-    return rows
+        out[name] = design(heldout, history) @ weights
+    return out
 
 
-def world_model_errors(model, heldout: dict, batch: int = 256) -> dict:
-    """One-step errors of a dynamics model's state prediction from each held-out frame."""
+def world_model_change(model, heldout: dict, batch: int = 256) -> np.ndarray:
+    """A dynamics model's one-step state change from each held-out frame, state and action."""
     predicted = np.concatenate([model.predict(heldout["image"][i:i + batch], heldout["state"][i:i + batch],
                                               heldout["action"][i:i + batch])[1]
                                 for i in range(0, len(heldout["state"]), batch)])
-    return errors(predicted - heldout["state"], heldout["change"], heldout["episode"])
+    return predicted - heldout["state"]
+
+
+def paired_gap(first: np.ndarray, second: np.ndarray, heldout: dict) -> dict:
+    """End-effector error of ``first`` minus that of ``second`` (mm), transition by transition, with its
+    standard error clustered by episode."""
+    difference = ee_errors(first, heldout["change"]) - ee_errors(second, heldout["change"])
+    mean, stderr = clustered_mean(difference[:, None], heldout["episode"])
+    return {"ee_mm": float(mean[0]), "ee_mm_stderr": float(stderr[0])}
 
 
 def main(argv=None) -> dict:
@@ -101,13 +115,18 @@ def main(argv=None) -> dict:
     splits = {split: transitions(load_episodes(dataset_files(args.data_dirs, args.holdout_every, split),
                                                image_size=size, min_steps=2), images=split == "heldout")
               for split in ("train", "heldout")}
-    rows = predictors(splits["train"], splits["heldout"])
+    heldout = splits["heldout"]
+    predicted = predictions(splits["train"], heldout)
+    gaps = {f"{MARKOV_FIT} - {HISTORY_FIT}": paired_gap(predicted[MARKOV_FIT], predicted[HISTORY_FIT], heldout)}
     if model is not None:
-        rows[f"world model {args.world_model}"] = world_model_errors(model, splits["heldout"])
+        predicted[f"world model {args.world_model}"] = world_model_change(model, heldout)
+        gaps[f"world model - {HISTORY_FIT}"] = paired_gap(predicted[f"world model {args.world_model}"],
+                                                          predicted[HISTORY_FIT], heldout)
+    rows = {name: errors(change, heldout["change"], heldout["episode"]) for name, change in predicted.items()}
     report = {"world_model": args.world_model, "data_dirs": args.data_dirs,
-              "heldout_episodes": int(len(np.unique(splits["heldout"]["episode"]))),
+              "heldout_episodes": int(len(np.unique(heldout["episode"]))),
               "train_transitions": len(splits["train"]["state"]),
-              "heldout_transitions": len(splits["heldout"]["state"]), "rows": rows}
+              "heldout_transitions": len(heldout["state"]), "rows": rows, "gaps": gaps}
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out / "results.json", json.dumps(report, indent=1))
@@ -117,6 +136,8 @@ def main(argv=None) -> dict:
              "| predictor | end-effector error, mm (standard error) | opening error (standard error) |", "|---|---|---|"]
     lines += [f"| {name} | {row['ee_mm']:.2f} ({row['ee_mm_stderr']:.2f}) | {row['opening']:.4f} "
               f"({row['opening_stderr']:.4f}) |" for name, row in rows.items()]
+    lines += ["", "| paired, transition by transition | end-effector error difference, mm (standard error) |",
+              "|---|---|"] + [f"| {name} | {gap['ee_mm']:+.2f} ({gap['ee_mm_stderr']:.2f}) |" for name, gap in gaps.items()]
     atomic_write_text(out / "results.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
     return report

@@ -60,5 +60,8 @@ def test_a_tiny_run_finds_the_history_the_lag_needs(tmp_path):
     assert rows[f"world model {tmp_path / 'wm.pt'}"]["ee_mm"] == pytest.approx(rows["no change"]["ee_mm"], rel=1e-4)
     assert report["heldout_transitions"] == 2 * 11 and report["heldout_episodes"] == 2  # files 0 and 4 of eight
     assert rows["no change"]["ee_mm_stderr"] > 0
+    gap = report["gaps"]["least squares on (state, action) - least squares with the previous action and state change"]
+    assert gap["ee_mm"] == pytest.approx(rows["least squares on (state, action)"]["ee_mm"], abs=1e-3)
+    assert report["gaps"]["world model - least squares with the previous action and state change"]["ee_mm"] > 1.0
     assert json.loads((tmp_path / "out" / "results.json").read_text())["rows"] == rows
     assert "| commanded translation |" in (tmp_path / "out" / "results.md").read_text()
