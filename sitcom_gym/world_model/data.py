@@ -63,11 +63,18 @@ def split_files(files: Sequence[os.PathLike], holdout_every: int) -> tuple[list,
 
 def dataset_files(folders: Sequence[os.PathLike], holdout_every: int, split: str,
                   max_episodes: int = 0) -> list:
-    """Episode files of ``split`` ("train" or "heldout") across dataset folders."""
+    """Episode files of ``split`` ("train" or "heldout") across dataset folders.
+
+    Raises:
+        ValueError: an unknown split, no folders, or the held-out split with ``holdout_every`` < 1
+            (which holds nothing out).
+    """
     from sitcom_gym.data.episodes import list_episodes
 
     if split not in ("train", "heldout"):
         raise ValueError(f"split must be 'train' or 'heldout', got {split!r}.")
+    if split == "heldout" and holdout_every < 1:
+        raise ValueError(f"holdout_every {holdout_every} holds no episode out: the held-out split needs it >= 1.")
     if not folders:
         raise ValueError("No dataset folders given.")
     out = []

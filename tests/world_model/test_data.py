@@ -1,0 +1,29 @@
+"""world_model.data: which episode files each split reads."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sitcom_gym.data.episodes import Episode, write_episode
+from sitcom_gym.world_model.data import dataset_files
+
+
+def _episode(seed: int) -> Episode:
+    return Episode(images=np.zeros((3, 8, 8, 3), np.uint8), states=np.zeros((3, 7), np.float32),
+                   actions=np.zeros((2, 7), np.float32), rewards=np.zeros(2, np.float32),
+                   reward_terms={"dense": np.zeros(2, np.float32)}, flags={"is_success": np.zeros(2, bool)},
+                   instruction="move", meta={"seed": seed, "success": False})
+
+
+def test_splits_and_a_held_out_split_that_holds_nothing(tmp_path):
+    for i in range(4):
+        write_episode(tmp_path / f"episode_{i:06d}.hdf5", _episode(i))
+    held = dataset_files([tmp_path], 2, "heldout")
+    assert [Path(p).name for p in held] == ["episode_000001.hdf5", "episode_000003.hdf5"]
+    assert len(dataset_files([tmp_path], 2, "train")) == 2
+    assert len(dataset_files([tmp_path], 0, "train")) == 4  # 0 holds nothing out
+    with pytest.raises(ValueError, match="holdout_every 0 holds no episode out"):
+        dataset_files([tmp_path], 0, "heldout")
+    with pytest.raises(ValueError, match="'test'"):
+        dataset_files([tmp_path], 2, "test")
