@@ -40,7 +40,6 @@ import numpy as np
 from imagination_gap import greedy_translation  # benchmarks/imagination_gap.py, beside this script
 
 VIEWS = ("imagined", "arm_fixed", "scene_fixed", "state_imagined", "frame_and_state")
-IMAGINED_STATE = ("state_imagined", "frame_and_state")  # the views read with the imagined proprio state
 WM_DATA = ["outputs/data/wm_expert_noisy", "outputs/data/wm_sft_t1", "outputs/data/wm_sft_greedy"]
 
 
@@ -66,15 +65,14 @@ def region_figures(model, policy, painter, images, states, actions, instructions
     for arm_states in (true_states, imagined_states):
         mask |= painter.paint(arm_states.reshape(-1, arm_states.shape[-1]))[1].reshape(mask.shape)
     mask = mask[..., None]
-    frames = {"imagined": imagined, "arm_fixed": np.where(mask, rendered, imagined),
-              "scene_fixed": np.where(mask, imagined, rendered), "state_imagined": rendered,
-              "frame_and_state": imagined}
+    views = {"imagined": (imagined, true_states), "arm_fixed": (np.where(mask, rendered, imagined), true_states),
+             "scene_fixed": (np.where(mask, imagined, rendered), true_states),
+             "state_imagined": (rendered, imagined_states), "frame_and_state": (imagined, imagined_states)}
     moved = {name: np.zeros((n, length)) for name in VIEWS}
     for w in range(n):  # one policy call per window (one instruction): the rendered frames, then each view
-        views = np.concatenate([rendered[w], *(frames[name][w] for name in VIEWS)])
-        view_states = np.concatenate([true_states[w], *((imagined_states if name in IMAGINED_STATE else true_states)[w]
-                                                        for name in VIEWS)])
-        translations = greedy_translation(policy, views, view_states, instructions[w]).reshape(
+        frames = np.concatenate([rendered[w], *(views[name][0][w] for name in VIEWS)])
+        frame_states = np.concatenate([true_states[w], *(views[name][1][w] for name in VIEWS)])
+        translations = greedy_translation(policy, frames, frame_states, instructions[w]).reshape(
             1 + len(VIEWS), length, -1)
         for i, name in enumerate(VIEWS, start=1):
             moved[name][w] = 1000 * np.linalg.norm(translations[i] - translations[0], axis=-1)
