@@ -67,7 +67,9 @@ def _batch(frames, states, instruction: str) -> dict:
 
 
 def start_states(env, policy, seed: int, count: int, temperature: float, rng) -> list[tuple]:
-    """``count`` (sim state, obs) pairs from one policy episode, spread over its steps."""
+    """``count`` (sim state, obs) pairs from one policy episode, spread over its steps; each obs after the
+    first carries the step before it (``planning_observation``), as the SITCOM wrapper plans from."""
+    from sitcom_gym.planning.base import planning_observation
     from sitcom_gym.policies.protocol import stack_observations
 
     obs, _ = env.reset(seed=seed)
@@ -78,10 +80,11 @@ def start_states(env, policy, seed: int, count: int, temperature: float, rng) ->
             action = policy.sample(stack_observations([obs]), temperature)[0]
         else:
             action = policy.act(obs)
+        previous = (action, obs)
         obs, _, terminated, truncated, _ = env.step(action)
         if terminated or truncated:
             break
-        visited.append((env.unwrapped.get_sim_state(), obs))
+        visited.append((env.unwrapped.get_sim_state(), planning_observation(obs, previous)))
     picks = rng.choice(len(visited), size=min(count, len(visited)), replace=False)
     return [visited[i] for i in sorted(picks)]
 
@@ -202,16 +205,21 @@ def imagined_plans(model, obs, first_actions, policy, horizon: int):
     """The same candidates imagined in the world model, follow-ups from the greedy policy."""
     import torch
 
+    from sitcom_gym.world_model.dynamics import observation_history, previous_step
+
     n = len(first_actions)
     frames = model.frames_to_tensor(np.repeat(np.asarray(obs["image"])[None], n, 0))
     state = torch.from_numpy(np.repeat(np.asarray(obs["state"], np.float32)[None], n, 0))
+    history = observation_history(obs).expand(n, -1)
     actions = np.zeros((n, horizon, ACTION_DIM), np.float32)
     images, states = [], []
     action = np.asarray(first_actions, np.float32)
     with torch.no_grad():
         for t in range(horizon):
             actions[:, t] = action
-            frames, state = model._step(frames, state, torch.from_numpy(action))
+            previous, action_t = state, torch.from_numpy(action)
+            frames, state = model._step(frames, state, action_t, history=history)
+            history = previous_step(action_t, previous, state)
             images.append(model.tensor_to_frames(frames))
             states.append(state.numpy().copy())
             if t + 1 < horizon:
@@ -294,6 +302,8 @@ def closed_loop(env, model, policy, seed: int) -> dict:
     """Real greedy episode vs the greedy episode imagined from the same reset, replayed in the sim."""
     import torch
 
+    from sitcom_gym.world_model.dynamics import previous_step
+
     obs, _ = env.reset(seed=seed)
     start = env.unwrapped.get_sim_state()
     limit = env.spec.max_episode_steps if env.spec is not None else 60
@@ -305,12 +315,14 @@ def closed_loop(env, model, policy, seed: int) -> dict:
     frames = model.frames_to_tensor(np.asarray(obs["image"])[None])
     state = torch.from_numpy(np.asarray(obs["state"], np.float32)[None])
     batch = _batch(np.asarray(obs["image"])[None], state.numpy(), str(obs["instruction"]))
-    actions = []
+    actions, history = [], None
     with torch.no_grad():
         for _ in range(limit):
             action = policy.sample(batch, temperature=0.0)
             actions.append(action[0])
-            frames, state = model._step(frames, state, torch.from_numpy(action))
+            previous, action_t = state, torch.from_numpy(action)
+            frames, state = model._step(frames, state, action_t, history=history)
+            history = previous_step(action_t, previous, state)
             batch = _batch(model.tensor_to_frames(frames), state.numpy().copy(), str(obs["instruction"]))
     env.unwrapped.set_sim_state(start)
     info = None
@@ -327,7 +339,7 @@ def run(args) -> dict:
     import torch
 
     import sitcom_gym
-    from sitcom_gym.planning.base import replicate_observation
+    from sitcom_gym.planning.base import replicate_observation, without_previous_step
     from sitcom_gym.planning.imagined import load_world_model
     from sitcom_gym.policies import load_policy
 
@@ -351,7 +363,8 @@ def run(args) -> dict:
             seed = args.first_seed + 100 * k + j
             for start, obs in start_states(env, policy, seed, count, temperature, rng):
                 policy.seed(int(rng.integers(2**31)))
-                first = policy.sample(replicate_observation(obs, args.num_candidates), args.temperature)
+                first = policy.sample(replicate_observation(without_previous_step(obs), args.num_candidates),
+                                      args.temperature)
                 decisions.append(decision_metrics(env, model, policy, start, obs, first, args.horizon,
                                                   controls))
                 episodes.append(j)

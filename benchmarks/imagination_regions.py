@@ -43,8 +43,9 @@ VIEWS = ("imagined", "arm_fixed", "scene_fixed", "state_imagined", "frame_and_st
 WM_DATA = ["outputs/data/wm_expert_noisy", "outputs/data/wm_sft_t1", "outputs/data/wm_sft_greedy"]
 
 
-def region_figures(model, policy, painter, images, states, actions, instructions) -> dict:
-    """Per-step figures of ``W`` windows: ``images (W, L+1, H, W, 3)``, ``states (W, L+1, 7)``, ``actions (W, L, 7)``.
+def region_figures(model, policy, painter, images, states, actions, instructions, history=None) -> dict:
+    """Per-step figures of ``W`` windows: ``images (W, L+1, H, W, 3)``, ``states (W, L+1, 7)``, ``actions (W, L, 7)``
+    and ``history (W, 14)``, the step before each (``EpisodeArrays.history``; ``None``: zeros).
 
     Returns:
         ``{"<view>_mm": (W, L)}`` per window for each view of :data:`VIEWS`, ``state_error_cm``
@@ -58,7 +59,8 @@ def region_figures(model, policy, painter, images, states, actions, instructions
     n, length = actions.shape[:2]
     with torch.no_grad():
         imagined, imagined_states = unroll(model, model.frames_to_tensor(images[:, 0]),
-                                           torch.from_numpy(states[:, 0]), torch.from_numpy(actions))
+                                           torch.from_numpy(states[:, 0]), torch.from_numpy(actions),
+                                           history=None if history is None else torch.from_numpy(history))
     imagined = np.stack([model.tensor_to_frames(imagined[:, t]) for t in range(length)], 1)
     rendered, true_states, imagined_states = images[:, 1:], states[:, 1:], imagined_states.numpy()
     mask = np.zeros(rendered.shape[:-1], bool)
@@ -130,7 +132,8 @@ def main(argv=None) -> dict:
     pairs = pairs[np.random.default_rng(args.seed).choice(len(pairs), min(args.windows, len(pairs)), replace=False)]
     images, states, actions = data.gather(pairs, args.horizon)
     painter = ArmPainter(args.domain, model.image_size)
-    figures = region_figures(model, policy, painter, images, states, actions, [data.instructions[e] for e, _ in pairs])
+    figures = region_figures(model, policy, painter, images, states, actions, [data.instructions[e] for e, _ in pairs],
+                             data.history(pairs))
     painter.close()
 
     for name in (*(f"{view}_mm" for view in VIEWS), "state_error_cm"):

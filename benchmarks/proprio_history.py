@@ -78,9 +78,10 @@ def predictions(train: dict, heldout: dict) -> dict:
 
 
 def world_model_change(model, heldout: dict, batch: int = 256) -> np.ndarray:
-    """A dynamics model's one-step state change from each held-out frame, state and action."""
+    """A dynamics model's one-step state change from each held-out frame, state, action and previous step."""
+    history = np.concatenate([heldout["prev_action"], heldout["prev_change"]], axis=1)
     predicted = np.concatenate([model.predict(heldout["image"][i:i + batch], heldout["state"][i:i + batch],
-                                              heldout["action"][i:i + batch])[1]
+                                              heldout["action"][i:i + batch], history[i:i + batch])[1]
                                 for i in range(0, len(heldout["state"]), batch)])
     return predicted - heldout["state"]
 

@@ -128,6 +128,12 @@ STATE_DIM = 7  # WidowX proprio state: [x, y, z, roll, pitch, yaw, gripper_openi
 OPENING = 6  # index of the finger opening (0 closed .. 1 open) in the proprio state
 GRIPPER = 6  # index of the gripper command (negative: close) in an action
 IMAGE_SIZE = 64  # camera frames of the shipped models (policies, world models, reward model)
+# A world model's history input: the previous action and the proprio-state change it caused.
+HISTORY_DIM = ACTION_DIM + STATE_DIM
+# Keys a planning observation may carry with the real env's previous step (the SITCOM wrapper adds
+# them; a world model that reads history starts its rollouts from them, every other part ignores them).
+PREVIOUS_ACTION_KEY = "previous_action"
+PREVIOUS_STATE_KEY = "previous_state"
 
 # ---------------------------------------------------------------------- shipped checkpoints
 CHECKPOINT_DIR = Path(__file__).resolve().parent / "checkpoints"

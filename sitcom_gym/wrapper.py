@@ -23,6 +23,7 @@ import gymnasium as gym
 import numpy as np
 
 from sitcom_gym.envs import is_widowx
+from sitcom_gym.planning.base import planning_observation
 from sitcom_gym.policies.protocol import check_temperature
 
 BACKENDS = ("envsim", "world_model")
@@ -77,6 +78,10 @@ class SITCOM(gym.Wrapper):
 
     Planners work on ``env.unwrapped``: EnvSim rollouts see the base env's observations,
     so observation wrappers between SITCOM and the base env are not applied inside rollouts.
+    After the first real step of an episode, a dict observation with a ``state`` reaches the planner
+    with the last executed step (the action and the proprio state it was taken in;
+    :func:`~sitcom_gym.planning.base.with_previous_step`), which a world model that reads history
+    starts from; policies are handed the observation without it.
 
     ``reset(seed=s)`` also reseeds the policy's sampler (and the planner's, for CEM/MPPI)
     when it has a ``seed`` method (the compact VLA does), so a seeded episode is reproducible.
@@ -118,6 +123,7 @@ class SITCOM(gym.Wrapper):
                                  f"it cannot propose for imagined (world-model) rollouts: it would imagine from the "
                                  f"true state. Use an observation-only policy, or planner='envsim'.")
         self._obs = None
+        self._previous = None  # (action, observation it was taken in) of the last real step
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -127,7 +133,7 @@ class SITCOM(gym.Wrapper):
             for part in (self.policy, self.planner):
                 if callable(getattr(part, "seed", None)):
                     part.seed(seed)
-        self._obs = obs
+        self._obs, self._previous = obs, None
         return obs, info
 
     def step(self, action=None):
@@ -137,7 +143,7 @@ class SITCOM(gym.Wrapper):
         horizon = min(self.horizon, self._remaining_steps())
 
         t0 = time.perf_counter()
-        plan = self.planner.plan(self.env.unwrapped, self._obs, self.policy, horizon,
+        plan = self.planner.plan(self.env.unwrapped, planning_observation(self._obs, self._previous), self.policy, horizon,
                                  num_candidates=self.num_candidates, temperature=self.temperature, action=own,
                                  return_rollouts=self.return_rollouts)
         planning_time = time.perf_counter() - t0
@@ -146,7 +152,9 @@ class SITCOM(gym.Wrapper):
         sequence = plan.actions[chosen][: self.execute or horizon]
         total_reward, executed = 0.0, []
         t0 = time.perf_counter()
+        obs = self._obs
         for a in sequence:
+            self._previous = (a, obs)
             obs, reward, terminated, truncated, info = self.env.step(a)
             total_reward += float(reward)
             executed.append(a)

@@ -25,7 +25,7 @@ class RecordingPlanner(EnvSimPlanner):
     def plan(self, real_env, obs, policy, horizon, **kwargs):
         before = real_env.get_sim_state()
         result = super().plan(real_env, obs, policy, horizon, **kwargs)
-        self.calls.append({"first_actions": result.actions[:, 0].copy(), "horizon": horizon,
+        self.calls.append({"obs": obs, "first_actions": result.actions[:, 0].copy(), "horizon": horizon,
                            "unchanged": real_env.get_sim_state().equals(before), "result": result})
         return result
 
@@ -176,6 +176,30 @@ def test_execute_k_replans_after_k_steps(env):
     _, _, _, _, info2 = wrapped.step(None)
     assert len(planner.calls) == 2 and env._elapsed_steps == 4
     assert info2["sitcom"]["candidate_actions"].shape == (3, 5, 7)
+
+
+def test_the_planner_is_handed_the_last_real_step_and_the_policy_is_not(env):
+    class KeyRecordingPolicy(ReachPolicy):
+        seen = []
+
+        def sample(self, obs_batch, temperature=1.0):
+            self.seen.append(set(obs_batch))
+            return super().sample(obs_batch, temperature)
+
+    planner, policy = RecordingPlanner(), KeyRecordingPolicy()
+    wrapped = sitcom_gym.SITCOM(env, policy, planner=planner, num_candidates=3, horizon=4, execute=1)
+    obs, _ = wrapped.reset(seed=2)
+    _, _, _, _, info = wrapped.step(None)
+    first = planner.calls[0]["obs"]
+    assert "previous_action" not in first and "previous_state" not in first  # an episode's first step
+    wrapped.step(None)
+    second = planner.calls[1]["obs"]
+    np.testing.assert_array_equal(second["previous_action"], info["sitcom"]["executed_actions"][-1])
+    np.testing.assert_array_equal(second["previous_state"], obs["state"])
+    assert not any({"previous_action", "previous_state"} & keys for keys in policy.seen)
+    wrapped.reset(seed=2)  # a new episode has no previous step
+    wrapped.step(None)
+    assert "previous_action" not in planner.calls[2]["obs"]
 
 
 def test_stops_when_the_real_episode_ends():

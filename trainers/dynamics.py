@@ -168,7 +168,8 @@ def train(cfg: DynamicsTrainConfig) -> dict:
                                               add_flow=cfg.model.flow,
                                               paint_arm=cfg.model.paint_arm or None,
                                               arm_input=cfg.model.arm_input or None,
-                                              add_background=cfg.model.background).train()
+                                              add_background=cfg.model.background,
+                                              add_history=cfg.model.history).train()
     else:
         model = build_dynamics_model(dataclasses.replace(cfg.model)).train()
     memory_format = torch.channels_last if cfg.channels_last else torch.contiguous_format
@@ -242,7 +243,8 @@ def train(cfg: DynamicsTrainConfig) -> dict:
         frames = torch.from_numpy(imgs).permute(0, 1, 4, 2, 3).float().div_(255.0)  # (B, L+1, 3, H, W)
         states_t, actions_t = torch.from_numpy(states), torch.from_numpy(actions)
         start = frames[:, 0].contiguous(memory_format=memory_format)
-        pred_frames, pred_states = unroll(model, start, states_t[:, 0], actions_t)
+        pred_frames, pred_states = unroll(model, start, states_t[:, 0], actions_t,
+                                          history=torch.from_numpy(data.history(pairs)))
         loss, terms = loss_fn(pred_frames, frames[:, 1:], pred_states, states_t[:, 1:], model.state_std,
                               prev_frames=frames[:, :-1], prev_state=states_t[:, :-1])
         if policy_loss is not None:

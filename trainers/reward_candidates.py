@@ -78,11 +78,12 @@ class CandidateConfig:
 
 def collect_episode(cfg: CandidateConfig, env, policy, planner, wm_planner, task: str, seed: int) -> dict:
     """The candidate sets of one SITCOM-EnvSim episode (arrays stacked over its decisions)."""
-    from sitcom_gym.planning.base import replicate_observation
+    from sitcom_gym.planning.base import planning_observation, replicate_observation
 
     rows = {k: [] for k in DECISION_KEYS + CANDIDATE_KEYS}
     rng = np.random.default_rng([cfg.seed, seed])
     obs, _ = env.reset(seed=seed)
+    previous = None  # the last real step, which a world model reading history starts from
     policy.reset()
     policy.seed(seed)
     decisions = env.task.max_episode_steps // cfg.horizon
@@ -100,7 +101,7 @@ def collect_episode(cfg: CandidateConfig, env, policy, planner, wm_planner, task
         rows["state_trajectories"].append(planner.reward.last.states)
         rows["actions"].append(sim.actions)
         if wm_planner is not None:
-            wm = wm_planner.plan_first_actions(env, obs, first, policy, cfg.horizon, return_rollouts=True)
+            wm = wm_planner.plan_first_actions(env, planning_observation(obs, previous), first, policy, cfg.horizon, return_rollouts=True)
             rows["wm_frames"].append(wm.frames[:, -1])
             rows["wm_rewards"].append(wm.scores.astype(np.float32))
             rows["wm_states"].append(wm.info["final_states"].astype(np.float32))
@@ -108,6 +109,7 @@ def collect_episode(cfg: CandidateConfig, env, policy, planner, wm_planner, task
             rows["wm_actions"].append(wm.actions)
         chosen = int(rng.integers(cfg.num_candidates)) if rng.random() < cfg.explore else sim.best_index
         for a in sim.actions[chosen]:
+            previous = (a, obs)
             obs, *_ = env.step(a)
     return {k: np.stack(v) if k not in ("instructions", "tasks") else np.array(v) for k, v in rows.items() if v}
 

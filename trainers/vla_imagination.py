@@ -124,7 +124,8 @@ def imagine_pairs(world_model, policy, episodes, horizon: int, stride: int, batc
         images, states, actions = episodes.gather(chunk, horizon)
         with torch.no_grad():
             frames, pred_states = unroll(world_model, world_model.frames_to_tensor(images[:, 0]),
-                                         torch.from_numpy(states[:, 0]), torch.from_numpy(actions))
+                                         torch.from_numpy(states[:, 0]), torch.from_numpy(actions),
+                                         history=torch.from_numpy(episodes.history(chunk)))
         imagined.append(world_model.tensor_to_frames(frames.flatten(0, 1)))
         imagined_states.append(pred_states.flatten(0, 1).numpy())
         rendered.append(images[:, 1:].reshape(-1, *images.shape[2:]))

@@ -23,7 +23,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from sitcom_gym.catalog import ACTION_DIM
+from sitcom_gym.catalog import ACTION_DIM, PREVIOUS_ACTION_KEY, PREVIOUS_STATE_KEY
 
 
 @dataclasses.dataclass
@@ -184,6 +184,32 @@ def replicate_observation(obs, n: int):
     if not isinstance(obs, dict):
         return np.repeat(np.asarray(obs)[None], n, axis=0)
     return {k: [v] * n if isinstance(v, str) else np.repeat(np.asarray(v)[None], n, axis=0) for k, v in obs.items()}
+
+
+def with_previous_step(obs: dict, action, previous_state) -> dict:
+    """``obs`` with the real env's previous step: the ``action`` taken and the ``previous_state`` it was
+    taken in (the keys ``catalog.PREVIOUS_ACTION_KEY``/``PREVIOUS_STATE_KEY``). A world model that reads
+    history starts its rollouts from them; policies are handed ``obs`` without them."""
+    return {**obs, PREVIOUS_ACTION_KEY: np.asarray(action, np.float32).copy(),
+            PREVIOUS_STATE_KEY: np.asarray(previous_state, np.float32).copy()}
+
+
+def planning_observation(obs, previous=None):
+    """The observation to plan from: ``obs`` with ``previous``, the real env's last step as ``(action,
+    observation it was taken in)``, when there is one and both observations are dicts with a ``state``."""
+    if previous is None:
+        return obs
+    action, before = previous
+    if not (isinstance(obs, dict) and isinstance(before, dict) and "state" in before):
+        return obs
+    return with_previous_step(obs, action, before["state"])
+
+
+def without_previous_step(obs):
+    """``obs`` without the previous-step keys of :func:`with_previous_step` (unchanged if it has none)."""
+    if not isinstance(obs, dict) or not {PREVIOUS_ACTION_KEY, PREVIOUS_STATE_KEY} & obs.keys():
+        return obs
+    return {k: v for k, v in obs.items() if k not in (PREVIOUS_ACTION_KEY, PREVIOUS_STATE_KEY)}
 
 
 def observation_frames(obs_batch) -> np.ndarray | None:

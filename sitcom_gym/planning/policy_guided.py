@@ -23,7 +23,7 @@ import numpy as np
 from sitcom_gym.policies.protocol import check_actions, check_temperature
 
 from .base import PlanResult, Rollouts, check_count, check_first_actions, check_horizon, observation_frames, \
-    replicate_observation
+    replicate_observation, without_previous_step
 
 
 def roll_out(backend, real_env, obs, first_actions: np.ndarray, horizon: int,
@@ -110,7 +110,7 @@ def propose_first_actions(policy, obs, num_candidates: int, temperature: float, 
     proposals = [] if action is None else [np.asarray(action, np.float32).reshape(1, action_dim)]
     k = num_candidates - len(proposals)
     if k > 0:
-        sampled = policy.sample(replicate_observation(obs, k), temperature=temperature)
+        sampled = policy.sample(replicate_observation(without_previous_step(obs), k), temperature=temperature)
         proposals.append(check_actions(sampled, (k, action_dim), type(policy).__name__))
     return np.concatenate(proposals).astype(np.float32)
 

@@ -47,6 +47,15 @@ class EpisodeArrays:
         actions = np.stack([self.actions[e][t:t + length] for e, t in pairs])
         return imgs, states.astype(np.float32), actions.astype(np.float32)
 
+    def history(self, pairs: np.ndarray) -> np.ndarray:
+        """The step before each window's start, (B, 14) float32: the previous action and the state change
+        it caused (``world_model.dynamics.previous_step``); zeros for a window that starts an episode."""
+        out = np.zeros((len(pairs), 2 * self.actions[0].shape[1] if self.actions else 0), np.float32)
+        for i, (e, t) in enumerate(pairs):
+            if t > 0:
+                out[i] = np.concatenate([self.actions[e][t - 1], self.states[e][t] - self.states[e][t - 1]])
+        return out
+
 
 def split_files(files: Sequence[os.PathLike], holdout_every: int) -> tuple[list, list]:
     """Splits a sorted file list into (train, held-out): every ``holdout_every``-th file is held out.

@@ -33,6 +33,11 @@ training frames: the table, the robot's base and the targets that stand in one p
 it beside the input frame and composites it through a learned per-pixel gate, so the floor
 behind a moving arm is recalled rather than invented.
 
+The task env's controller tracks a commanded pose that the proprio state does not hold, so how far
+the arm moves next depends on the steps before. With ``history`` a ``conv_film`` model also reads the
+previous action and the proprio-state change it caused (zeros at an episode's first step). Along an
+unroll both are the model's own; at a plan's root they come from the real env's last step.
+
 Only a few percent of the pixels change per step, so both predict a change over the
 input frame that starts at zero: an untrained model copies its input (with ``background``, up to
 the background gate's nearly shut start).
@@ -54,7 +59,8 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from sitcom_gym.catalog import ACTION_DIM, SHIPPED_WORLD_MODELS, STATE_DIM, shipped_checkpoint
+from sitcom_gym.catalog import (ACTION_DIM, HISTORY_DIM, PREVIOUS_ACTION_KEY, PREVIOUS_STATE_KEY, SHIPPED_WORLD_MODELS,
+                                STATE_DIM, shipped_checkpoint)
 
 CHECKPOINT_KIND = "sitcom_dynamics"
 ARCHITECTURES = ("patch_transformer", "conv_film")
@@ -97,6 +103,9 @@ class DynamicsConfig:
     # frames, set by the trainer) that the encoder reads beside the input frame and that a learned
     # per-pixel gate composites where the scene shows through, e.g. where the arm moved away
     background: bool = False
+    # conv_film: the (state, action) condition also reads the previous action and the state change it
+    # caused (see :func:`previous_step`), so the model can follow the controller's lag
+    history: bool = False
 
     def validate(self) -> None:
         if self.arch not in ARCHITECTURES:
@@ -129,8 +138,9 @@ class DynamicsConfig:
 class DynamicsModel(nn.Module):
     """What every dynamics model shares: normalisation buffers, uint8 I/O, checkpoints.
 
-    Subclasses implement ``learned_step(frames, state, action) -> (next_frames, next_state)`` on
-    float frames ``(B, 3, H, W)`` in [0, 1], unclamped.
+    Subclasses implement ``learned_step(frames, state, action, history=None) -> (next_frames,
+    next_state)`` on float frames ``(B, 3, H, W)`` in [0, 1], unclamped; ``history`` (B, 14), the
+    previous step (:func:`previous_step`), is read only by a model with ``config.history``.
 
     Args:
         config: architecture; ``config.image_size`` is the only frame size accepted.
@@ -161,6 +171,11 @@ class DynamicsModel(nn.Module):
     def image_size(self) -> int:
         return self.config.image_size
 
+    @property
+    def reads_history(self) -> bool:
+        """Whether the model reads the previous step (``config.history``)."""
+        return self.config.history
+
     def num_parameters(self) -> int:
         return sum(p.numel() for p in self.parameters())
 
@@ -171,13 +186,15 @@ class DynamicsModel(nn.Module):
         self.state_std.copy_(torch.from_numpy(np.maximum(states.std(0), 1e-3)))
 
     @torch.no_grad()
-    def predict(self, image, state, action) -> tuple[np.ndarray, np.ndarray]:
+    def predict(self, image, state, action, history=None) -> tuple[np.ndarray, np.ndarray]:
         """Steps a batch of (image, state, action) triples once, in eval mode.
 
         Args:
             image: ``(B, H, W, 3)`` or ``(H, W, 3)`` uint8 frames of ``config.image_size``.
             state: ``(B, 7)`` or ``(7,)`` proprio states.
             action: ``(B, 7)`` or ``(7,)`` actions.
+            history: ``(B, 14)`` or ``(14,)`` previous steps (:func:`previous_step`), or ``None``
+                for an episode's first step; read only by a model with ``config.history``.
 
         Returns:
             ``(next_image uint8 (B, H, W, 3), next_state float32 (B, 7))``, unbatched when the
@@ -187,15 +204,19 @@ class DynamicsModel(nn.Module):
         frames = self.frames_to_tensor(image[None] if single else image)
         state_t = _as_float_tensor(state, "state", STATE_DIM)
         action_t = _as_float_tensor(action, "action", ACTION_DIM)
+        history_t = None if history is None else _as_float_tensor(history, "history", HISTORY_DIM)
         if single:
-            if state_t.numel() != STATE_DIM or action_t.numel() != ACTION_DIM:
-                raise ValueError(f"One frame needs one state and one action, got state {tuple(state_t.shape)} "
-                                 f"and action {tuple(action_t.shape)}.")
+            if state_t.numel() != STATE_DIM or action_t.numel() != ACTION_DIM or (
+                    history_t is not None and history_t.numel() != HISTORY_DIM):
+                raise ValueError(f"One frame needs one state, one action and at most one history, got state "
+                                 f"{tuple(state_t.shape)}, action {tuple(action_t.shape)} and history "
+                                 f"{None if history_t is None else tuple(history_t.shape)}.")
             state_t, action_t = state_t.reshape(1, -1), action_t.reshape(1, -1)
-        _check_batch(frames, state_t, action_t)
+            history_t = None if history_t is None else history_t.reshape(1, -1)
+        _check_batch(frames, state_t, action_t, history_t)
         was_training = self.training
         self.eval()
-        next_frames, next_state = self._step(frames, state_t, action_t)
+        next_frames, next_state = self._step(frames, state_t, action_t, history=history_t)
         self.train(was_training)
         out_img = self.tensor_to_frames(next_frames)
         out_state = next_state.numpy().astype(np.float32)
@@ -232,7 +253,8 @@ class DynamicsModel(nn.Module):
     @classmethod
     def from_checkpoint(cls, source: str | Path | dict, image_size: int | None = None,
                         add_flow: bool = False, paint_arm: str | None = None,
-                        arm_input: str | None = None, add_background: bool = False) -> "DynamicsModel":
+                        arm_input: str | None = None, add_background: bool = False,
+                        add_history: bool = False) -> "DynamicsModel":
         """Builds a model from a checkpoint path or dict, in eval mode.
 
         The class is the one the checkpoint's ``config.arch`` names, whichever subclass
@@ -255,6 +277,8 @@ class DynamicsModel(nn.Module):
                 input and gate, zero-initialised and nearly shut (about 2% of the background shows
                 at every step). Its background frame is unset, and the model refuses to step,
                 until :meth:`ConvDynamicsModel.set_background` sets it (the trainer does).
+            add_history: give a ``conv_film`` checkpoint without ``history`` the previous-step input,
+                zero-initialised (the model then computes what the checkpoint computed).
 
         Raises:
             FileNotFoundError: no such file. ValueError: not a dynamics checkpoint, or a
@@ -273,6 +297,7 @@ class DynamicsModel(nn.Module):
         saved.setdefault("paint_arm", "")  # written before arm painting existed
         saved.setdefault("arm_input", "")  # written before the painted-arm input existed
         saved.setdefault("background", False)  # written before the background frame existed
+        saved.setdefault("history", False)  # written before the previous-step input existed
         unknown = sorted(set(saved) - {f.name for f in dataclasses.fields(DynamicsConfig)})
         if unknown:
             raise ValueError(f"Checkpoint {name} has architecture fields this code does not know: {unknown}.")
@@ -296,6 +321,10 @@ class DynamicsModel(nn.Module):
             config = dataclasses.replace(config, background=True)
             config.validate()
             new_heads += ["background_stem.", "background_gate.", "background"]
+        if add_history and not config.history:
+            config = dataclasses.replace(config, history=True)
+            config.validate()
+            new_heads += ["history_in."]
         model = MODEL_CLASSES[config.arch](config)
         missing, unexpected = model.load_state_dict(state["model"], strict=not new_heads)
         if new_heads and (unexpected or any(not k.startswith(tuple(new_heads)) for k in missing)):
@@ -304,14 +333,18 @@ class DynamicsModel(nn.Module):
         return model.eval()
 
     # ------------------------------------------------------------------ tensors
-    def forward(self, frames: torch.Tensor, state: torch.Tensor, action: torch.Tensor):
+    def forward(self, frames: torch.Tensor, state: torch.Tensor, action: torch.Tensor,
+                history: torch.Tensor | None = None):
         """One step on float frames ``(B, 3, H, W)`` in [0, 1]; returns unclamped predictions.
+
+        ``history`` (B, 14) is the previous step (:func:`previous_step`; ``None``: an episode's
+        first step), read only with ``config.history``.
 
         With ``config.paint_arm`` the arm pixels of the learned frame are replaced by the arm
         rendered at the predicted state (no gradient flows through them). ``config.arm_input``
         acts inside :meth:`learned_step`.
         """
-        next_frames, next_state = self.learned_step(frames, state, action)
+        next_frames, next_state = self.learned_step(frames, state, action, history)
         if not self.config.paint_arm:
             return next_frames, next_state
         arm, mask = self.render_arm(next_state, self.config.paint_arm, next_frames)
@@ -332,7 +365,8 @@ class DynamicsModel(nn.Module):
         arm = torch.from_numpy(rgb).to(like).permute(0, 3, 1, 2).div_(255.0)
         return arm, torch.from_numpy(mask).to(like).unsqueeze(1)
 
-    def learned_step(self, frames: torch.Tensor, state: torch.Tensor, action: torch.Tensor):
+    def learned_step(self, frames: torch.Tensor, state: torch.Tensor, action: torch.Tensor,
+                     history: torch.Tensor | None = None):
         """The network's prediction, before ``paint_arm`` pastes the arm (same arguments as ``forward``).
 
         With ``arm_input`` it already reads and blends the painted arm.
@@ -342,8 +376,9 @@ class DynamicsModel(nn.Module):
     def __getstate__(self):  # the painter holds a GL context: copies and pickles build their own
         return {**self.__dict__, "_arm_painter": None}
 
-    def _step(self, frames: torch.Tensor, state: torch.Tensor, action: torch.Tensor, clamp: bool = True):
-        next_frames, next_state = self(frames, state, action)
+    def _step(self, frames: torch.Tensor, state: torch.Tensor, action: torch.Tensor, clamp: bool = True,
+              history: torch.Tensor | None = None):
+        next_frames, next_state = self(frames, state, action, history)
         return (next_frames.clamp(0.0, 1.0) if clamp else next_frames), next_state
 
     def _normalised_inputs(self, state: torch.Tensor, action: torch.Tensor):
@@ -368,6 +403,8 @@ class PatchDynamicsModel(DynamicsModel):
             raise ValueError("arm_input is a conv_film option; the patch transformer has no painted-arm input.")
         if config.background:
             raise ValueError("background is a conv_film option; the patch transformer has no background frame.")
+        if config.history:
+            raise ValueError("history is a conv_film option; the patch transformer reads no previous step.")
         p, d = config.patch_size, config.dim
         self.grid = config.image_size // p
         self.num_patches = self.grid * self.grid
@@ -398,7 +435,8 @@ class PatchDynamicsModel(DynamicsModel):
         if self.mask_head is not None:
             nn.init.constant_(self.mask_head.bias, -3.0)  # mostly closed at the start (m ~ 0.05)
 
-    def learned_step(self, frames: torch.Tensor, state: torch.Tensor, action: torch.Tensor):
+    def learned_step(self, frames: torch.Tensor, state: torch.Tensor, action: torch.Tensor,
+                     history: torch.Tensor | None = None):  # no history input (refused in __init__)
         b = frames.shape[0]
         patches = self._patchify(frames)  # (B, N, 3 p p)
         tokens = self.patch_embed(patches * 2.0 - 1.0) + self.pos_embed
@@ -475,6 +513,11 @@ class ConvDynamicsModel(DynamicsModel):
         self.register_buffer("coords", _unit_grid(config.image_size // p).permute(2, 0, 1)[None],
                              persistent=False)  # (1, 2, g, g)
         self.cond = nn.Sequential(nn.Linear(STATE_DIM + ACTION_DIM, k), nn.SiLU(), nn.Linear(k, k))
+        self.history_in = None
+        if config.history:  # the previous step, added inside the condition's first layer; zero at the start
+            self.history_in = nn.Linear(HISTORY_DIM, k)
+            nn.init.zeros_(self.history_in.weight)
+            nn.init.zeros_(self.history_in.bias)
         self.stem = nn.Conv2d(3 * p * p + 2, c, 3, padding=1)
         self.encoder = nn.ModuleList(_FiLMBlock(c, k) for _ in range(config.encoder_blocks))
         self.down = nn.Conv2d(c, 2 * c, 3, stride=2, padding=1)
@@ -523,13 +566,18 @@ class ConvDynamicsModel(DynamicsModel):
         nn.init.zeros_(self.state_head[-1].weight)
         nn.init.zeros_(self.state_head[-1].bias)
 
-    def learned_step(self, frames: torch.Tensor, state: torch.Tensor, action: torch.Tensor):
+    def learned_step(self, frames: torch.Tensor, state: torch.Tensor, action: torch.Tensor,
+                     history: torch.Tensor | None = None):
         b, _, h, w = frames.shape
         if h != self.config.image_size or w != self.config.image_size:
             raise ValueError(f"Frames are {h}x{w}, this model takes {self.config.image_size}x{self.config.image_size}.")
         p = self.config.patch_size
         norm_state, norm_action = self._normalised_inputs(state, action)
-        cond = self.cond(torch.cat([norm_state, norm_action], dim=1))
+        hidden = self.cond[0](torch.cat([norm_state, norm_action], dim=1))
+        if self.history_in is not None and history is not None:  # None: an episode's first step (zeros)
+            # both halves (an action, a state change) are on the scale of one action
+            hidden = hidden + self.history_in(history / self.action_scale.repeat(2))
+        cond = self.cond[2](self.cond[1](hidden))
         coords = self.coords.expand(b, -1, -1, -1)
         x = self.stem(torch.cat([F.pixel_unshuffle(frames * 2.0 - 1.0, p), coords], dim=1))
         if self.background_stem is not None:
@@ -609,15 +657,54 @@ def build_dynamics_model(config: DynamicsConfig, **kwargs) -> DynamicsModel:
     return MODEL_CLASSES[config.arch](config, **kwargs)
 
 
+def previous_step(previous_action, previous_state, state) -> torch.Tensor:
+    """The history input of a step: the previous action and the state change it caused, ``(B, 14)``.
+
+    Args:
+        previous_action: ``(B, 7)`` the action taken before the current step.
+        previous_state: ``(B, 7)`` the state it was taken in.
+        state: ``(B, 7)`` the current state.
+    """
+    previous_action, previous_state, state = (torch.as_tensor(x, dtype=torch.float32)
+                                              for x in (previous_action, previous_state, state))
+    return torch.cat([previous_action, state - previous_state], dim=-1)
+
+
+def observation_history(obs: dict) -> torch.Tensor:
+    """The history input ``(14,)`` of a planning observation: from its ``previous_action`` and
+    ``previous_state`` (``planning.base.with_previous_step``), or zeros when it carries neither.
+
+    Raises:
+        ValueError: only one of the two keys, or one that is not 7 finite numbers.
+    """
+    given = [k for k in (PREVIOUS_ACTION_KEY, PREVIOUS_STATE_KEY) if k in obs]
+    if not given:
+        return torch.zeros(HISTORY_DIM)
+    if len(given) == 1:
+        raise ValueError(f"An observation with a previous step needs both {PREVIOUS_ACTION_KEY!r} and "
+                         f"{PREVIOUS_STATE_KEY!r}; it has only {given[0]!r}.")
+    values = {}
+    for key, dim in ((PREVIOUS_ACTION_KEY, ACTION_DIM), (PREVIOUS_STATE_KEY, STATE_DIM), ("state", STATE_DIM)):
+        value = torch.as_tensor(np.asarray(obs[key], np.float32))
+        if value.shape != (dim,) or not torch.isfinite(value).all():
+            raise ValueError(f"The observation's {key!r} must be {dim} finite numbers, got {value.tolist()}.")
+        values[key] = value
+    return previous_step(values[PREVIOUS_ACTION_KEY], values[PREVIOUS_STATE_KEY], values["state"])
+
+
 def unroll(model: nn.Module, frames: torch.Tensor, state: torch.Tensor, actions: torch.Tensor,
-           clamp: bool = True) -> tuple[torch.Tensor, torch.Tensor]:
+           clamp: bool = True, history: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
     """Open-loop multi-step rollout feeding the model its own predictions (DAgger-style).
 
     Args:
-        model: callable ``model(frames, state, action) -> (next_frames, next_state)``.
+        model: callable ``model(frames, state, action) -> (next_frames, next_state)``; a model whose
+            ``reads_history`` is true is also given ``history``.
         frames: ``(B, 3, H, W)`` float start frames. state: ``(B, 7)``.
         actions: ``(B, L, 7)`` action sequence.
         clamp: clamp each predicted frame to [0, 1] before feeding it back.
+        history: ``(B, 14)`` the step before the first (:func:`previous_step`), or ``None`` at an
+            episode's start. Each later step's history is the unroll's own previous action and
+            predicted state change.
 
     Returns:
         ``(frames (B, L, 3, H, W), states (B, L, 7))``: the L predicted steps. Gradients
@@ -626,8 +713,14 @@ def unroll(model: nn.Module, frames: torch.Tensor, state: torch.Tensor, actions:
     if actions.ndim != 3 or actions.shape[0] != frames.shape[0]:
         raise ValueError(f"actions must be (B={frames.shape[0]}, L, {ACTION_DIM}), got {tuple(actions.shape)}.")
     out_frames, out_states = [], []
+    reads_history = getattr(model, "reads_history", False)
     for t in range(actions.shape[1]):
-        frames, state = model(frames, state, actions[:, t])
+        if reads_history:
+            previous = state
+            frames, state = model(frames, state, actions[:, t], history)
+            history = previous_step(actions[:, t], previous, state)
+        else:
+            frames, state = model(frames, state, actions[:, t])
         out_frames.append(frames)
         out_states.append(state)
         if clamp:
@@ -660,7 +753,10 @@ def _as_float_tensor(x, name: str, dim: int) -> torch.Tensor:
     return t
 
 
-def _check_batch(frames: torch.Tensor, state: torch.Tensor, action: torch.Tensor) -> None:
+def _check_batch(frames: torch.Tensor, state: torch.Tensor, action: torch.Tensor,
+                 history: torch.Tensor | None = None) -> None:
     sizes = {"image": frames.shape[0], "state": state.shape[0], "action": action.shape[0]}
+    if history is not None:
+        sizes["history"] = history.shape[0]
     if len(set(sizes.values())) != 1:
         raise ValueError(f"Batch sizes differ: {sizes}.")

@@ -2,15 +2,17 @@
 
 A thin :class:`torchrl.envs.EnvBase` around a :class:`DynamicsModel`:
 
-* keys: ``"pixels"`` (H, W, 3) uint8, ``"state"`` (7,) float32, ``"action"`` (7,)
-  bounded as the real task env's action space, ``("next", "reward")`` (..., 1), and
-  ``"instruction"`` (non-tensor string) carried along unchanged;
+* keys: ``"pixels"`` (H, W, 3) uint8, ``"state"`` (7,) float32, ``"history"`` (14,) float32
+  (the previous action and the state change it caused, zeros at an episode's start; read by a
+  model with ``config.history``), ``"action"`` (7,) bounded as the real task env's action
+  space, ``("next", "reward")`` (..., 1), and ``"instruction"`` (non-tensor string) carried
+  along unchanged;
 * the env is built with ``batch_size=[]`` (specs without batch dims) and is fed
   tensordicts of any leading shape ``[B]`` or ``[B, C]``. TorchRL's ``CEMPlanner``
   expands the tensordict to ``[B, candidates]``, which fails on an env whose
   ``batch_size`` is non-empty, so the batch lives in the data, not the env;
 * :meth:`reset_from_observation` starts ``n`` entries from one real observation
-  (SITCOM's n candidates);
+  (SITCOM's n candidates), with the real previous step when the observation carries it;
 * every step of every entry runs as **one** batched forward pass of the model;
 * reward: zeros, or ``reward_fn(pixels, state, action) -> (N,)`` / ``(N, 1)`` — a task
   or learned reward (the SITCOM planner may instead score final states itself).
@@ -27,8 +29,8 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Composite, NonTensor, Unbounded
 from torchrl.envs import EnvBase
 
-from sitcom_gym.catalog import ACTION_DIM, STATE_DIM
-from sitcom_gym.world_model.dynamics import DynamicsModel
+from sitcom_gym.catalog import ACTION_DIM, HISTORY_DIM, STATE_DIM
+from sitcom_gym.world_model.dynamics import DynamicsModel, observation_history, previous_step
 
 RewardFn = Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
 
@@ -66,6 +68,7 @@ class WorldModelEnv(EnvBase):
         self.observation_spec = Composite(
             pixels=Bounded(0, 255, (s, s, 3), dtype=torch.uint8),
             state=Unbounded((STATE_DIM,), dtype=torch.float32),
+            history=Unbounded((HISTORY_DIM,), dtype=torch.float32),
             instruction=NonTensor(shape=(), example_data=""),
         )
         self.action_spec = Bounded(low, high, (ACTION_DIM,), dtype=torch.float32)
@@ -85,6 +88,11 @@ class WorldModelEnv(EnvBase):
     def reset_from_observation(self, obs: dict, n: int) -> TensorDictBase:
         """Resets ``n`` entries to one real observation (dict with ``image``, ``state``, ``instruction``).
 
+        An observation that also carries the real env's previous step, ``previous_action`` and
+        ``previous_state`` (``catalog.PREVIOUS_ACTION_KEY``/``PREVIOUS_STATE_KEY``, as the SITCOM
+        wrapper passes it), starts the entries' ``history`` from it; without them it is zeros, as
+        at an episode's first step.
+
         Returns:
             A tensordict of batch size ``[n]`` to pass to ``rollout(..., tensordict=td,
             auto_reset=False)`` or to a torchrl planner.
@@ -99,8 +107,10 @@ class WorldModelEnv(EnvBase):
         if state.shape != (STATE_DIM,) or not torch.isfinite(state).all():
             raise ValueError(f"The observation's state must be {STATE_DIM} finite numbers, got {state.tolist()}.")
         self._check_frames(image.unsqueeze(0))
+        history = observation_history(obs)
         td = TensorDict({"pixels": image.expand(n, *image.shape).clone(),
-                         "state": state.expand(n, *state.shape).clone()}, batch_size=[n])
+                         "state": state.expand(n, *state.shape).clone(),
+                         "history": history.expand(n, HISTORY_DIM).clone()}, batch_size=[n])
         td.set_non_tensor("instruction", str(obs.get("instruction", self.instruction)))
         # EnvBase.reset insists on tensordict.batch_size == env.batch_size ([]); the batch lives
         # in the data here, so the reset tensordict is built directly (rollout accepts it).
@@ -118,11 +128,14 @@ class WorldModelEnv(EnvBase):
         else:  # no start frame given: a blank frame at the mean proprio state
             pixels = torch.zeros(*batch, s, s, 3, dtype=torch.uint8)
             state = self.model.state_mean.expand(*batch, STATE_DIM).clone()
+        history = torch.zeros(*batch, HISTORY_DIM)
+        if tensordict is not None and "history" in tensordict.keys():
+            history = tensordict.get("history").to(torch.float32)
         instruction = self.instruction
         if tensordict is not None and "instruction" in tensordict.keys():
             instruction = tensordict.get("instruction")
         out = TensorDict({"pixels": pixels.clone(), "state": state.to(torch.float32).clone(),
-                          "done": torch.zeros(*batch, 1, dtype=torch.bool),
+                          "history": history.clone(), "done": torch.zeros(*batch, 1, dtype=torch.bool),
                           "terminated": torch.zeros(*batch, 1, dtype=torch.bool)}, batch_size=batch)
         out.set_non_tensor("instruction", instruction)
         return out
@@ -138,9 +151,15 @@ class WorldModelEnv(EnvBase):
             raise ValueError(f"Actions contain NaN or inf: {action.reshape(-1, ACTION_DIM).tolist()}.")
         flat_pixels = pixels.reshape(-1, *pixels.shape[-3:])
         frames = self._check_frames(flat_pixels)
+        flat_state, flat_action = state.reshape(-1, STATE_DIM).float(), action.reshape(-1, ACTION_DIM).float()
         with torch.no_grad():  # one batched forward pass for all entries
-            next_frames, next_state = self.model._step(frames, state.reshape(-1, STATE_DIM).float(),
-                                                       action.reshape(-1, ACTION_DIM).float())
+            if self.model.reads_history:
+                history = tensordict.get("history") if "history" in tensordict.keys() else None
+                next_frames, next_state = self.model._step(
+                    frames, flat_state, flat_action,
+                    history=None if history is None else history.reshape(-1, HISTORY_DIM).float())
+            else:
+                next_frames, next_state = self.model._step(frames, flat_state, flat_action)
             next_pixels = next_frames.mul(255).round().to(torch.uint8).permute(0, 2, 3, 1)
             if self.reward_fn is None:
                 reward = torch.zeros(next_pixels.shape[0], 1)
@@ -150,6 +169,7 @@ class WorldModelEnv(EnvBase):
         out = TensorDict({
             "pixels": next_pixels.reshape(pixels.shape),
             "state": next_state.reshape(*lead, STATE_DIM),
+            "history": previous_step(flat_action, flat_state, next_state).reshape(*lead, HISTORY_DIM),
             "reward": reward.reshape(*lead, 1),
             "done": torch.zeros(*lead, 1, dtype=torch.bool),
             "terminated": torch.zeros(*lead, 1, dtype=torch.bool),

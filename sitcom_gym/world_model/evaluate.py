@@ -65,20 +65,21 @@ def _to_uint8(frames: torch.Tensor) -> np.ndarray:
 
 
 @torch.no_grad()
-def one_step_predictions(model: DynamicsModel, imgs, states, actions, chunk: int = 64) -> np.ndarray:
-    """uint8 next-frame predictions for a batch of held-out transitions."""
+def one_step_predictions(model: DynamicsModel, imgs, states, actions, history, chunk: int = 64) -> np.ndarray:
+    """uint8 next-frame predictions for a batch of held-out transitions (``history``: their previous steps)."""
     out = []
     for i in range(0, len(imgs), chunk):
         nxt, _ = model._step(_frames(imgs[i:i + chunk]), torch.from_numpy(states[i:i + chunk]),
-                             torch.from_numpy(actions[i:i + chunk]))
+                             torch.from_numpy(actions[i:i + chunk]), history=torch.from_numpy(history[i:i + chunk]))
         out.append(_to_uint8(nxt))
     return np.concatenate(out)
 
 
 @torch.no_grad()
-def open_loop(model: DynamicsModel, imgs0, states0, actions) -> np.ndarray:
-    """uint8 frames (B, L, H, W, 3) of an open-loop rollout from the first frames."""
-    frames, _ = unroll(model, _frames(imgs0), torch.from_numpy(states0), torch.from_numpy(actions))
+def open_loop(model: DynamicsModel, imgs0, states0, actions, history) -> np.ndarray:
+    """uint8 frames (B, L, H, W, 3) of an open-loop rollout from the first frames (``history``: the step before)."""
+    frames, _ = unroll(model, _frames(imgs0), torch.from_numpy(states0), torch.from_numpy(actions),
+                       history=torch.from_numpy(history))
     b, l = frames.shape[:2]
     return _to_uint8(frames.reshape(b * l, *frames.shape[2:])).reshape(b, l, *imgs0.shape[1:])
 
@@ -96,7 +97,7 @@ def table2(models: dict, data, n: int, rng) -> dict:
     rows = {}
     preds = {COPY: start}
     for name, model in models.items():
-        preds[name] = one_step_predictions(model, start, states[:, 0], actions[:, 0])
+        preds[name] = one_step_predictions(model, start, states[:, 0], actions[:, 0], data.history(pairs))
     for name, pred in preds.items():
         t0 = time.perf_counter()
         rows[name] = {
@@ -116,10 +117,11 @@ def drift(models: dict, data, horizon: int, n_windows: int, rng) -> tuple[dict, 
         raise ValueError(f"No held-out episode has {horizon} steps for the drift evaluation.")
     pairs = windows[rng.choice(len(windows), min(n_windows, len(windows)), replace=False)]
     imgs, states, actions = data.gather(pairs, horizon)
+    history = data.history(pairs)
     truth = imgs[:, 1:]
     errors, rollouts = {}, {"true": imgs}
     copy = np.repeat(imgs[:, :1], horizon, axis=1)
-    for name, pred in [(COPY, copy)] + [(n, open_loop(m, imgs[:, 0], states[:, 0], actions)) for n, m in models.items()]:
+    for name, pred in [(COPY, copy)] + [(n, open_loop(m, imgs[:, 0], states[:, 0], actions, history)) for n, m in models.items()]:
         errors[name] = np.abs(pred.astype(np.float32) - truth).mean(axis=(0, 2, 3, 4)).tolist()
         rollouts[name] = pred
     return {"windows": len(pairs), "horizon": horizon, "per_step_l1_255": errors}, rollouts
@@ -148,10 +150,12 @@ def grasp_resolution(models: dict, data, steps: int) -> dict:
     imgs = np.stack([data.images[e][t] for e, t in events])
     states0 = np.stack([data.states[e][t] for e, t in events]).astype(np.float32)
     actions = np.stack([data.actions[e][t:t + steps + 1] for e, t in events]).astype(np.float32)
+    history = data.history(np.asarray(events).reshape(-1, 2))
     held = closes_on_something(np.stack([data.states[e][t + 1:t + steps + 2, OPENING] for e, t in events]))
     rows = {}
     for name, model in models.items():
-        _, states = unroll(model, _frames(imgs), torch.from_numpy(states0), torch.from_numpy(actions))
+        _, states = unroll(model, _frames(imgs), torch.from_numpy(states0), torch.from_numpy(actions),
+                           history=torch.from_numpy(history))
         imagined = closes_on_something(states[..., OPENING].numpy())
         rows[name] = {"agreement": (imagined == held).mean(0).tolist(),
                       "false_grasp": (imagined & ~held).mean(0).tolist(),

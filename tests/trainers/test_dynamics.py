@@ -241,3 +241,30 @@ def test_opening_weight_is_used_and_checked(square_data, tmp_path):
     assert all("opening_l1" in line for line in lines if "loss" in line)
     with pytest.raises(ValueError, match="opening_weight must be >= 0, got -1.0"):
         train(_cfg(square_data, tmp_path / "bad", steps=1, opening_weight=-1.0))
+
+
+def test_fine_tune_adds_the_history_input_and_feeds_each_window_its_previous_step(square_data, tmp_path, monkeypatch):
+    from sitcom_gym.world_model import dynamics
+    from sitcom_gym.world_model.data import dataset_files, load_episodes
+
+    conv = dict(arch="conv_film", patch_size=4, channels=8, encoder_blocks=1, middle_blocks=1, decoder_blocks=1,
+                cond_dim=16)
+    train(_cfg(square_data, tmp_path / "base", steps=2, model=conv))
+    given, real_unroll = [], dynamics.unroll
+
+    def recording_unroll(*args, **kwargs):
+        given.append(kwargs["history"].numpy().copy())
+        return real_unroll(*args, **kwargs)
+
+    monkeypatch.setattr(dynamics, "unroll", recording_unroll)
+    summary = train(_cfg(square_data, tmp_path / "history", steps=4, l_train=2, batch_size=8,
+                         init_checkpoint=str(tmp_path / "base" / "model.pt"), model=dict(history=True)))
+    assert summary["steps"] == 4 and np.isfinite(summary["final_loss"])
+    model = dynamics.DynamicsModel.from_checkpoint(tmp_path / "history" / "model.pt")
+    assert model.reads_history and model.history_in.weight.abs().sum() > 0  # moved from its zero start
+    data = load_episodes(dataset_files([square_data], 3, "train"), image_size=16)
+    steps = {tuple(np.r_[a[t - 1], s[t] - s[t - 1]]) for s, a in zip(data.states, data.actions)
+             for t in range(1, len(a))}
+    rows = np.concatenate(given)
+    assert len(given) == 4 and rows.shape[1] == 14 and np.abs(rows).sum() > 0
+    assert all(not row.any() or tuple(row) in steps for row in rows)  # zeros at an episode's start

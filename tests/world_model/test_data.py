@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from sitcom_gym.data.episodes import Episode, write_episode
-from sitcom_gym.world_model.data import dataset_files
+from sitcom_gym.world_model.data import EpisodeArrays, dataset_files
 
 
 def _episode(seed: int) -> Episode:
@@ -27,3 +27,12 @@ def test_splits_and_a_held_out_split_that_holds_nothing(tmp_path):
         dataset_files([tmp_path], 0, "heldout")
     with pytest.raises(ValueError, match="'test'"):
         dataset_files([tmp_path], 2, "test")
+
+
+def test_history_is_the_step_before_each_window():
+    states = np.arange(4 * 7, dtype=np.float32).reshape(4, 7) ** 2 / 100
+    actions = np.arange(3 * 7, dtype=np.float32).reshape(3, 7) / 10
+    data = EpisodeArrays([np.zeros((4, 8, 8, 3), np.uint8)], [states], [actions], ["e"], [False])
+    history = data.history(np.array([[0, 0], [0, 2]]))
+    np.testing.assert_array_equal(history[0], np.zeros(14))  # a window that starts the episode
+    np.testing.assert_array_equal(history[1], np.r_[actions[1], states[2] - states[1]])

@@ -464,3 +464,98 @@ def test_background_is_validated(frames):
         recalling.set_background(np.zeros((2, 16, 16, 3), np.uint8))
     with pytest.raises(ValueError, match="at least one frame"):
         recalling.set_background(np.zeros((0, 32, 32, 3), np.uint8))
+
+
+# ---------------------------------------------------------------------- the previous step (history)
+def _history_model():
+    """A moved conv model that reads history, its history input moved away from the zero start."""
+    from sitcom_gym.world_model.dynamics import DynamicsModel
+
+    model, state = _checkpoint_before("history")
+    reading = DynamicsModel.from_checkpoint(state, add_history=True)
+    return model, reading
+
+
+def test_add_history_keeps_a_checkpoints_predictions_until_it_learns(frames):
+    from sitcom_gym.world_model.dynamics import DynamicsModel
+
+    model, state = _checkpoint_before("history")
+    assert not DynamicsModel.from_checkpoint(state).reads_history
+    reading = DynamicsModel.from_checkpoint(state, add_history=True)
+    assert reading.reads_history and not model.reads_history
+    states, actions = np.zeros((3, 7), np.float32), np.full((3, 7), 0.01, np.float32)
+    history = np.random.default_rng(0).normal(0, 0.03, (3, 14)).astype(np.float32)
+    plain = model.predict(frames, states, actions)
+    for given in (None, history):  # zero-initialised: the checkpoint's prediction, whatever the history
+        img, next_state = reading.predict(frames, states, actions, given)
+        np.testing.assert_array_equal(img, plain[0])
+        np.testing.assert_allclose(next_state, plain[1], atol=1e-6)
+    # the state loss reaches the history input
+    _, predicted = reading.train()(reading.frames_to_tensor(frames), torch.zeros(3, 7), torch.from_numpy(actions),
+                                   torch.from_numpy(history))
+    predicted.sum().backward()
+    assert reading.history_in.weight.grad.abs().sum() > 0
+    with torch.no_grad():
+        torch.nn.init.normal_(reading.history_in.weight, std=0.5)
+    moved = reading.eval().predict(frames, states, actions, history)[1]
+    assert not np.allclose(moved, plain[1])
+    # no history (an episode's first step) is a zero history; a model without the input ignores it
+    np.testing.assert_allclose(reading.predict(frames, states, actions)[1],
+                               reading.predict(frames, states, actions, np.zeros((3, 14), np.float32))[1], atol=1e-6)
+    np.testing.assert_array_equal(model.predict(frames, states, actions, history)[1], plain[1])
+    # the history input travels with the checkpoint
+    again = DynamicsModel.from_checkpoint(reading.checkpoint_state())
+    np.testing.assert_array_equal(again.predict(frames, states, actions, history)[1], moved)
+
+
+def test_unroll_hands_each_step_the_previous_action_and_predicted_state_change(frames):
+    from sitcom_gym.world_model.dynamics import previous_step
+
+    _, model = _history_model()
+    with torch.no_grad():
+        torch.nn.init.normal_(model.history_in.weight, std=0.5)
+    seen = []
+    real_forward = model.forward
+
+    def recording(frames, state, action, history=None):
+        seen.append(None if history is None else history.clone())
+        return real_forward(frames, state, action, history)
+
+    model.forward = recording
+    start = torch.full((3, 14), 0.01)
+    actions = torch.randn(3, 4, 7) * 0.03
+    state0 = torch.zeros(3, 7)
+    with torch.no_grad():
+        _, states = unroll(model, model.frames_to_tensor(frames), state0, actions, history=start)
+    torch.testing.assert_close(seen[0], start)
+    before = torch.cat([state0[:, None], states], 1)
+    for t in range(1, 4):
+        torch.testing.assert_close(seen[t], previous_step(actions[:, t - 1], before[:, t - 1], before[:, t]))
+    torch.testing.assert_close(seen[1][:, 7:], states[:, 0] - state0)
+
+
+def test_history_is_validated(frames):
+    from sitcom_gym.world_model.dynamics import DynamicsModel, observation_history
+
+    with pytest.raises(ValueError, match="history is a conv_film option"):
+        PatchDynamicsModel(DynamicsConfig(image_size=32, patch_size=8, dim=32, heads=2, history=True))
+    patch = PatchDynamicsModel(DynamicsConfig(image_size=32, patch_size=8, dim=32, heads=2))
+    with pytest.raises(ValueError, match="history is a conv_film option"):
+        DynamicsModel.from_checkpoint(patch.checkpoint_state(), add_history=True)
+    _, model = _history_model()
+    states, actions = np.zeros((3, 7), np.float32), np.zeros((3, 7), np.float32)
+    with pytest.raises(ValueError, match=r"history must have shape \(B, 14\)"):
+        model.predict(frames, states, actions, np.zeros((3, 7), np.float32))
+    with pytest.raises(ValueError, match="Batch sizes differ.*'history': 2"):
+        model.predict(frames, states, actions, np.zeros((2, 14), np.float32))
+    with pytest.raises(ValueError, match="history contains NaN"):
+        model.predict(frames, states, actions, np.full((3, 14), np.nan, np.float32))
+    # an observation's previous step
+    obs = {"state": np.ones(7), "previous_action": np.full(7, 0.5), "previous_state": np.zeros(7)}
+    np.testing.assert_allclose(observation_history(obs).numpy(), np.r_[np.full(7, 0.5), np.ones(7)])
+    np.testing.assert_array_equal(observation_history({"state": np.ones(7)}).numpy(), np.zeros(14))
+    with pytest.raises(ValueError, match="needs both 'previous_action' and 'previous_state'; it has only "
+                                         "'previous_action'"):
+        observation_history({"state": np.ones(7), "previous_action": np.zeros(7)})
+    with pytest.raises(ValueError, match=r"'previous_state' must be 7 finite numbers, got \[nan"):
+        observation_history({**obs, "previous_state": np.full(7, np.nan)})

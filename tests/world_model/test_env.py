@@ -75,3 +75,26 @@ def test_bad_inputs(tiny_model, frames):
                              batch_size=[]))
     with pytest.raises(ValueError, match="Action bounds"):
         WorldModelEnv(tiny_model, action_low=np.zeros(6), action_high=np.ones(6))
+
+
+def test_history_starts_from_the_observations_previous_step_and_follows_the_rollout(frames):
+    from test_dynamics_model import _history_model
+
+    _, model = _history_model()
+    with torch.no_grad():
+        torch.nn.init.normal_(model.history_in.weight, std=0.5)
+    env = WorldModelEnv(model)
+    fresh = env.reset_from_observation(_obs(frames), 2)
+    assert torch.equal(fresh["history"], torch.zeros(2, 14))  # no previous step: an episode's start
+    obs = {**_obs(frames), "previous_action": np.full(7, 0.02, np.float32), "previous_state": np.zeros(7, np.float32)}
+    td = env.reset_from_observation(obs, 2)
+    expected = torch.cat([torch.full((7,), 0.02), torch.from_numpy(obs["state"])])
+    torch.testing.assert_close(td["history"], expected.expand(2, 14))
+    action = torch.full((2, 7), 0.01)
+    out = env.step(td.set("action", action))["next"]
+    torch.testing.assert_close(out["history"], torch.cat([action, out["state"] - td["state"]], 1))
+    # the model reads it: the same start without the previous step imagines another state
+    other = env.step(fresh.set("action", action))["next"]
+    assert not torch.allclose(other["state"], out["state"])
+    with pytest.raises(ValueError, match="it has only 'previous_state'"):
+        env.reset_from_observation({**_obs(frames), "previous_state": np.zeros(7)}, 2)
