@@ -449,14 +449,20 @@ def test_the_painted_arm_is_blended_over_the_recalled_background(frames):
     np.testing.assert_array_equal(img[~mask], np.repeat(frames[2:], 3, axis=0)[~mask])
 
 
-def test_background_is_validated(frames):
-    from sitcom_gym.world_model.dynamics import ConvDynamicsModel, DynamicsModel
+@pytest.mark.parametrize("field", ["background", "history"])
+def test_the_patch_transformer_refuses_conv_film_inputs(field):
+    from sitcom_gym.world_model.dynamics import DynamicsModel
 
-    with pytest.raises(ValueError, match="background is a conv_film option"):
-        PatchDynamicsModel(DynamicsConfig(image_size=32, patch_size=8, dim=32, heads=2, background=True))
+    with pytest.raises(ValueError, match=f"{field} is a conv_film option"):
+        PatchDynamicsModel(DynamicsConfig(image_size=32, patch_size=8, dim=32, heads=2, **{field: True}))
     patch = PatchDynamicsModel(DynamicsConfig(image_size=32, patch_size=8, dim=32, heads=2))
-    with pytest.raises(ValueError, match="background is a conv_film option"):
-        DynamicsModel.from_checkpoint(patch.checkpoint_state(), add_background=True)
+    with pytest.raises(ValueError, match=f"{field} is a conv_film option"):
+        DynamicsModel.from_checkpoint(patch.checkpoint_state(), **{f"add_{field}": True})
+
+
+def test_background_is_validated(frames):
+    from sitcom_gym.world_model.dynamics import ConvDynamicsModel
+
     with pytest.raises(ValueError, match="has no background"):
         _moved_conv_model().set_background(frames)
     recalling = ConvDynamicsModel(DynamicsConfig(**CONV, background=True))
@@ -535,13 +541,8 @@ def test_unroll_hands_each_step_the_previous_action_and_predicted_state_change(f
 
 
 def test_history_is_validated(frames):
-    from sitcom_gym.world_model.dynamics import DynamicsModel, observation_history
+    from sitcom_gym.world_model.dynamics import observation_history
 
-    with pytest.raises(ValueError, match="history is a conv_film option"):
-        PatchDynamicsModel(DynamicsConfig(image_size=32, patch_size=8, dim=32, heads=2, history=True))
-    patch = PatchDynamicsModel(DynamicsConfig(image_size=32, patch_size=8, dim=32, heads=2))
-    with pytest.raises(ValueError, match="history is a conv_film option"):
-        DynamicsModel.from_checkpoint(patch.checkpoint_state(), add_history=True)
     _, model = _history_model()
     states, actions = np.zeros((3, 7), np.float32), np.zeros((3, 7), np.float32)
     with pytest.raises(ValueError, match=r"history must have shape \(B, 14\)"):
