@@ -178,7 +178,7 @@ def test_execute_k_replans_after_k_steps(env):
     assert info2["sitcom"]["candidate_actions"].shape == (3, 5, 7)
 
 
-def test_the_planner_is_handed_the_last_real_step_and_the_policy_is_not(env):
+def test_the_planner_is_handed_the_last_real_step_and_the_policy_is_not():
     class KeyRecordingPolicy(ReachPolicy):
         seen = []
 
@@ -186,20 +186,36 @@ def test_the_planner_is_handed_the_last_real_step_and_the_policy_is_not(env):
             self.seen.append(set(obs_batch))
             return super().sample(obs_batch, temperature)
 
+    class StepRecorder(gym.Wrapper):  # the (action, state it was taken in) of every real step
+        steps = []
+
+        def reset(self, **kwargs):
+            self.obs, info = self.env.reset(**kwargs)
+            return self.obs, info
+
+        def step(self, action):
+            self.steps.append((np.asarray(action).copy(), self.obs["state"].copy()))
+            self.obs, *rest = self.env.step(action)
+            return (self.obs, *rest)
+
+    real = StepRecorder(make_env(max_episode_steps=7))
     planner, policy = RecordingPlanner(), KeyRecordingPolicy()
-    wrapped = sitcom_gym.SITCOM(env, policy, planner=planner, num_candidates=3, horizon=4, execute=1)
-    obs, _ = wrapped.reset(seed=2)
-    _, _, _, _, info = wrapped.step(None)
+    wrapped = sitcom_gym.SITCOM(real, policy, planner=planner, num_candidates=3, horizon=4, execute=3)
+    wrapped.reset(seed=2)
+    wrapped.step(None)
     first = planner.calls[0]["obs"]
     assert "previous_action" not in first and "previous_state" not in first  # an episode's first step
-    wrapped.step(None)
-    second = planner.calls[1]["obs"]
-    np.testing.assert_array_equal(second["previous_action"], info["sitcom"]["executed_actions"][-1])
-    np.testing.assert_array_equal(second["previous_state"], obs["state"])
+    for call in range(1, 3):  # after real steps 3 and 6
+        wrapped.step(None)
+        action, state = real.steps[3 * call - 1]
+        np.testing.assert_array_equal(planner.calls[call]["obs"]["previous_action"], action)
+        np.testing.assert_array_equal(planner.calls[call]["obs"]["previous_state"], state)
+    assert len(real.steps) == 7  # the time limit ended the last chunk after one of its three steps
     assert not any({"previous_action", "previous_state"} & keys for keys in policy.seen)
     wrapped.reset(seed=2)  # a new episode has no previous step
     wrapped.step(None)
-    assert "previous_action" not in planner.calls[2]["obs"]
+    assert "previous_action" not in planner.calls[3]["obs"]
+    real.close()
 
 
 def test_stops_when_the_real_episode_ends():

@@ -31,7 +31,8 @@ class Rollouts:
     """A batch of ``n`` candidate rollouts of length ``l`` from one real state.
 
     Attributes:
-        initial_obs: the real observation the rollouts start from (single, unbatched).
+        initial_obs: the real observation the rollouts start from (single, unbatched), with the real
+            previous step when the planner was handed one (:func:`with_previous_step`).
         actions: (n, l, action_dim) float32 action sequences; ``actions[:, 0]`` are the first actions.
         final_obs: batched final observations (a dict such as ``image`` (n, H, W, 3),
             ``state``, ``instruction`` list, or an (n, ...) array) or ``None``.
@@ -142,7 +143,8 @@ class Planner(Protocol):
     """The interface the SITCOM wrapper uses.
 
     ``plan`` must leave ``real_env`` exactly as it found it (bit-identical simulator state).
-    ``action`` is the caller's own proposal (one of the candidates), or ``None``.
+    ``action`` is the caller's own proposal (one of the candidates), or ``None``. After an
+    episode's first step the wrapper's ``obs`` also carries that step (:func:`with_previous_step`).
     """
 
     def plan(self, real_env, obs, policy, horizon: int, *, num_candidates: int, temperature: float,

@@ -50,7 +50,9 @@ class EpisodeArrays:
     def history(self, pairs: np.ndarray) -> np.ndarray:
         """The step before each window's start, (B, 14) float32: the previous action and the state change
         it caused (``world_model.dynamics.previous_step``); zeros for a window that starts an episode."""
-        out = np.zeros((len(pairs), 2 * self.actions[0].shape[1] if self.actions else 0), np.float32)
+        from sitcom_gym.catalog import HISTORY_DIM
+
+        out = np.zeros((len(pairs), HISTORY_DIM), np.float32)
         for i, (e, t) in enumerate(pairs):
             if t > 0:
                 out[i] = np.concatenate([self.actions[e][t - 1], self.states[e][t] - self.states[e][t - 1]])

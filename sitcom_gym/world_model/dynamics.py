@@ -514,10 +514,10 @@ class ConvDynamicsModel(DynamicsModel):
                              persistent=False)  # (1, 2, g, g)
         self.cond = nn.Sequential(nn.Linear(STATE_DIM + ACTION_DIM, k), nn.SiLU(), nn.Linear(k, k))
         self.history_in = None
-        if config.history:  # the previous step, added inside the condition's first layer; zero at the start
-            self.history_in = nn.Linear(HISTORY_DIM, k)
+        if config.history:  # the previous step, added inside the condition's first layer; zero at the start.
+            # No bias: a zero history (an episode's first step, or none given) then adds exactly nothing.
+            self.history_in = nn.Linear(HISTORY_DIM, k, bias=False)
             nn.init.zeros_(self.history_in.weight)
-            nn.init.zeros_(self.history_in.bias)
         self.stem = nn.Conv2d(3 * p * p + 2, c, 3, padding=1)
         self.encoder = nn.ModuleList(_FiLMBlock(c, k) for _ in range(config.encoder_blocks))
         self.down = nn.Conv2d(c, 2 * c, 3, stride=2, padding=1)
@@ -574,7 +574,7 @@ class ConvDynamicsModel(DynamicsModel):
         p = self.config.patch_size
         norm_state, norm_action = self._normalised_inputs(state, action)
         hidden = self.cond[0](torch.cat([norm_state, norm_action], dim=1))
-        if self.history_in is not None and history is not None:  # None: an episode's first step (zeros)
+        if self.history_in is not None and history is not None:  # None is a zero history: it adds nothing
             # both halves (an action, a state change) are on the scale of one action
             hidden = hidden + self.history_in(history / self.action_scale.repeat(2))
         cond = self.cond[2](self.cond[1](hidden))

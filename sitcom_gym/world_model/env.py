@@ -154,10 +154,8 @@ class WorldModelEnv(EnvBase):
         flat_state, flat_action = state.reshape(-1, STATE_DIM).float(), action.reshape(-1, ACTION_DIM).float()
         with torch.no_grad():  # one batched forward pass for all entries
             if self.model.reads_history:
-                history = tensordict.get("history") if "history" in tensordict.keys() else None
-                next_frames, next_state = self.model._step(
-                    frames, flat_state, flat_action,
-                    history=None if history is None else history.reshape(-1, HISTORY_DIM).float())
+                next_frames, next_state = self.model._step(frames, flat_state, flat_action,
+                                                           history=self._checked_history(tensordict, lead))
             else:
                 next_frames, next_state = self.model._step(frames, flat_state, flat_action)
             next_pixels = next_frames.mul(255).round().to(torch.uint8).permute(0, 2, 3, 1)
@@ -177,6 +175,17 @@ class WorldModelEnv(EnvBase):
         if "instruction" in tensordict.keys():
             out.set_non_tensor("instruction", tensordict.get("instruction"))
         return out
+
+    @staticmethod
+    def _checked_history(tensordict: TensorDictBase, lead) -> torch.Tensor | None:
+        """The tensordict's ``history`` flattened to (N, 14), or ``None`` (a zero history) without one."""
+        if "history" not in tensordict.keys():
+            return None
+        history = tensordict.get("history")
+        if history.shape != (*lead, HISTORY_DIM) or not torch.isfinite(history).all():
+            raise ValueError(f"history must be {(*lead, HISTORY_DIM)} finite numbers, got shape {tuple(history.shape)}"
+                             f"{'' if history.shape != (*lead, HISTORY_DIM) else ' with NaN or inf'}.")
+        return history.reshape(-1, HISTORY_DIM).float()
 
     def _set_seed(self, seed: int | None) -> None:
         return None  # the model is deterministic: nothing to seed

@@ -505,7 +505,8 @@ def test_add_history_keeps_a_checkpoints_predictions_until_it_learns(frames):
         torch.nn.init.normal_(reading.history_in.weight, std=0.5)
     moved = reading.eval().predict(frames, states, actions, history)[1]
     assert not np.allclose(moved, plain[1])
-    # no history (an episode's first step) is a zero history; a model without the input ignores it
+    # no history (an episode's first step) is a zero history, whatever the trained weights; a model
+    # without the input ignores it
     np.testing.assert_allclose(reading.predict(frames, states, actions)[1],
                                reading.predict(frames, states, actions, np.zeros((3, 14), np.float32))[1], atol=1e-6)
     np.testing.assert_array_equal(model.predict(frames, states, actions, history)[1], plain[1])

@@ -98,3 +98,7 @@ def test_history_starts_from_the_observations_previous_step_and_follows_the_roll
     assert not torch.allclose(other["state"], out["state"])
     with pytest.raises(ValueError, match="it has only 'previous_state'"):
         env.reset_from_observation({**_obs(frames), "previous_state": np.zeros(7)}, 2)
+    with pytest.raises(ValueError, match=r"history must be \(2, 14\) finite numbers, got shape \(2, 7\)"):
+        env._step(td.clone().set("history", torch.zeros(2, 7)).set("action", action))
+    with pytest.raises(ValueError, match="with NaN or inf"):
+        env._step(td.clone().set("history", torch.full((2, 14), float("nan"))).set("action", action))
