@@ -66,6 +66,38 @@ def test_wrapper_world_model_planner(carrot_env, policy, tiny_model):
     assert out["executed_actions"].shape == (2, 7)
 
 
+def test_a_world_model_reading_history_plans_from_the_real_last_step(carrot_env, policy):
+    """The wrapper's previous step reaches the model: the same real state imagines otherwise without it."""
+    import sitcom_gym
+    from sitcom_gym.world_model.dynamics import ConvDynamicsModel, DynamicsConfig
+
+    torch.manual_seed(0)
+    model = ConvDynamicsModel(DynamicsConfig(arch="conv_film", image_size=64, patch_size=8, channels=8,
+                                             encoder_blocks=0, middle_blocks=1, decoder_blocks=0, cond_dim=16,
+                                             history=True))
+    torch.nn.init.normal_(model.state_head[-1].weight, std=0.05)
+    torch.nn.init.normal_(model.history_in.weight, std=0.5)
+    wm_env = make_world_model_env(carrot_env, model.eval())
+    wrapped = sitcom_gym.SITCOM(carrot_env, policy, planner="world_model", world_model=wm_env, num_candidates=2,
+                                horizon=2, execute=1)
+    wrapped.reset(seed=0)
+    wrapped.step(None)
+    planner = wrapped.planner
+    real = carrot_env.unwrapped
+    seen = []
+    real_reset = wm_env.reset_from_observation
+    wm_env.reset_from_observation = lambda o, n: seen.append(o) or real_reset(o, n)
+    _, _, _, _, info = wrapped.step(None)
+    assert "previous_action" in seen[0]
+    with_step = info["sitcom"]["planner"]["final_states"]
+    first = info["sitcom"]["candidate_actions"][:, 0]
+    without = planner.plan_first_actions(real, {k: v for k, v in seen[0].items() if not k.startswith("previous")},
+                                         first, policy, 2).info["final_states"]
+    again = planner.plan_first_actions(real, seen[0], first, policy, 2).info["final_states"]
+    np.testing.assert_array_equal(again, with_step)
+    assert not np.allclose(without, with_step)
+
+
 def test_frame_size_mismatch_is_rejected(tiny_model):
     import gymnasium as gym
 
