@@ -1,6 +1,7 @@
 """How well the next proprio state follows from the current one: is (state, action) enough?
 
-The world model predicts the next proprio state from the current state and action alone. The
+A world model without ``DynamicsConfig.history`` predicts the next proprio state from the current
+state and action alone (one with it is handed each held-out transition's previous step). The
 task env's controller tracks a commanded pose that the state does not hold, so the arm's
 lag depends on what came before. This benchmark fits the next state's change by least squares
 on the training episodes of the world model's data, once from ``(state, action)`` and once with
