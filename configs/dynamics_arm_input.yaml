@@ -1,4 +1,4 @@
-# The shipped world model given the arm as an input (DynamicsConfig.arm_input): at every step the
+# The world model of 6233cbc (shipped 2026-12-17 to 2026-12-23) given the arm as an input (DynamicsConfig.arm_input): at every step the
 # arm is rendered at the predicted proprio state from its kinematic model and the camera
 # (sitcom_gym.envs.arm_painter) and fed to the decoder, RGB and mask, through a zero-initialised
 # layer; a learned per-pixel gate inside the arm's silhouette blends the painted arm into the
@@ -7,12 +7,13 @@
 # the scene, so it can move a carried object with the fingers and shut the gate where an object
 # stands in front of them. Data and losses as in configs/dynamics_lpips.yaml (pixel, state, LPIPS,
 # and the frozen SFT@8c730a2's action KL and object L1 on imagined vs true frames).
+#   git show 6233cbc:sitcom_gym/checkpoints/dynamics_finetuned.pt > outputs/dynamics_finetuned_6233cbc.pt  # its start
 #   git show 8c730a2:sitcom_gym/checkpoints/vla_sft.pt > outputs/vla_sft_8c730a2.pt  # SFT@8c730a2
 #   (the three collections of configs/dynamics_conv.yaml with --policy outputs/vla_sft_8c730a2.pt)
 #   python -m trainers.dynamics --config configs/dynamics_arm_input.yaml
 data_dirs: [outputs/data/wm_expert_noisy, outputs/data/wm_sft_t1, outputs/data/wm_sft_greedy]
 out_dir: outputs/runs/dynamics_arm_input
-init_checkpoint: sitcom_gym/checkpoints/dynamics_finetuned.pt
+init_checkpoint: outputs/dynamics_finetuned_6233cbc.pt
 holdout_every: 10
 seed: 0
 num_threads: 2

@@ -1,9 +1,10 @@
-# The shipped world model fine-tuned on the distribution of the policy that plans with it: the
+# The world model of 6233cbc (shipped 2026-12-17 to 2026-12-23) fine-tuned on the distribution of the policy that plans with it: the
 # imagination-tolerant SFT VLA (vla_imagination, shipped as vla_sft.pt since b1c80a9) proposes the
 # candidates and follows them up, but the world model of 6233cbc never saw its rollouts. Its five
 # folders: the three of configs/dynamics_conv.yaml (SFT@8c730a2) plus that VLA's own episodes at
 # temperature 1 and greedy, with the policy-consistency loss of configs/dynamics_conv_policy.yaml
 # now read with that VLA.
+#   git show 6233cbc:sitcom_gym/checkpoints/dynamics_finetuned.pt > outputs/dynamics_finetuned_6233cbc.pt  # its start
 #   git show 8c730a2:sitcom_gym/checkpoints/vla_sft.pt > outputs/vla_sft_8c730a2.pt  # SFT@8c730a2
 #   (the three collections of configs/dynamics_conv.yaml with --policy outputs/vla_sft_8c730a2.pt)
 #   python -m sitcom_gym.trainers.collect --out outputs/data/wm_imagination_t1 --domain sim \
@@ -16,7 +17,7 @@
 data_dirs: [outputs/data/wm_expert_noisy, outputs/data/wm_sft_t1, outputs/data/wm_sft_greedy,
             outputs/data/wm_imagination_t1, outputs/data/wm_imagination_greedy]
 out_dir: outputs/runs/dynamics_imagination
-init_checkpoint: sitcom_gym/checkpoints/dynamics_finetuned.pt
+init_checkpoint: outputs/dynamics_finetuned_6233cbc.pt
 holdout_every: 10
 seed: 0
 num_threads: 1

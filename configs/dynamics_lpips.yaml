@@ -1,4 +1,4 @@
-# The shipped world model fine-tuned with the perceptual term the paper trains with (L1 + LPIPS;
+# The world model of 6233cbc (shipped 2026-12-17 to 2026-12-23) fine-tuned with the perceptual term the paper trains with (L1 + LPIPS;
 # here the shift-tolerant LPIPS of stlpips-pytorch, which loads offline). Every model without arm
 # painting draws the moving arm as a fingerless blob and leaves grey smudges where the arm uncovers
 # the floor; the pixel losses average those out, a perceptual distance does not. Data, pixel, state
@@ -6,12 +6,13 @@
 # second run, with the frozen SFT@8c730a2), from its weights, at the learning rate and budget of
 # configs/dynamics_grasp.yaml. The perceptual weight makes LPIPS about a quarter of the loss at the
 # start (at 4 it was under a tenth).
+#   git show 6233cbc:sitcom_gym/checkpoints/dynamics_finetuned.pt > outputs/dynamics_finetuned_6233cbc.pt  # its start
 #   git show 8c730a2:sitcom_gym/checkpoints/vla_sft.pt > outputs/vla_sft_8c730a2.pt  # SFT@8c730a2
 #   (the three collections of configs/dynamics_conv.yaml with --policy outputs/vla_sft_8c730a2.pt)
 #   python -m sitcom_gym.trainers.dynamics --config configs/dynamics_lpips.yaml
 data_dirs: [outputs/data/wm_expert_noisy, outputs/data/wm_sft_t1, outputs/data/wm_sft_greedy]
 out_dir: outputs/runs/dynamics_lpips
-init_checkpoint: sitcom_gym/checkpoints/dynamics_finetuned.pt
+init_checkpoint: outputs/dynamics_finetuned_6233cbc.pt
 holdout_every: 10
 seed: 0
 num_threads: 2

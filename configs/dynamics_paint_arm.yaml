@@ -1,14 +1,15 @@
-# The world model that paints the arm (DynamicsConfig.paint_arm): the shipped conv world model of
+# The world model that paints the arm (DynamicsConfig.paint_arm): the conv world model of 6233cbc of
 # configs/dynamics_conv_policy.yaml, fine-tuned with the arm rendered at every predicted proprio
 # state from the arm's kinematic model and the camera (sitcom_gym.envs.arm_painter) and pasted over
 # its frame, inside the 10-step unrolls. The network is left to predict the rest of the scene: the
 # floor the arm uncovers and the objects it moves. Same losses as the policy-consistency fine-tune
 # (pixel, state, and the frozen SFT VLA's action KL and object L1 on imagined vs true frames).
+#   git show 6233cbc:sitcom_gym/checkpoints/dynamics_finetuned.pt > outputs/dynamics_finetuned_6233cbc.pt  # its start
 #   python -m sitcom_gym.trainers.dynamics --config configs/dynamics_paint_arm.yaml
 # Data: the three folders of configs/dynamics_conv.yaml (their collection commands are in its header).
 data_dirs: [outputs/data/wm_expert_noisy, outputs/data/wm_sft_t1, outputs/data/wm_sft_greedy]
 out_dir: outputs/runs/dynamics_paint_arm
-init_checkpoint: sitcom_gym/checkpoints/dynamics_finetuned.pt
+init_checkpoint: outputs/dynamics_finetuned_6233cbc.pt
 holdout_every: 10
 seed: 0
 num_threads: 2

@@ -21,8 +21,9 @@
 # (2026-12-16, docs/RESULTS.md); otherwise the recorded durations of the individual runs that made
 # the shipped checkpoints (their train_seconds, RESULTS.md, file times of the data folders);
 # "estimate" marks stages with no recorded duration. See docs/results/16.md.
-# Summed, ~10.5 hours on the 2-core machine (the VLA stages 1-10 ~3.8 h, dynamics_conv ~2 h,
-# dynamics_conv_policy and dynamics_conv_policy_long ~1.6 h, the two reward_candidates stages ~1.8 h);
+# Summed, ~12.2 hours on the 2-core machine (the VLA stages 1-10 ~3.8 h, dynamics_conv ~2 h,
+# dynamics_conv_policy and dynamics_conv_policy_long ~1.6 h, the three painted-arm stages ~1.7 h, the two
+# reward_candidates stages ~1.8 h);
 # `--dry-run` prints the sum.
 state_dir: outputs/pipeline
 runner: subprocess
@@ -194,7 +195,7 @@ stages:
     expected_minutes: 4.7  # measured 2026-12-16: 284 s beside an evaluation (72 s on 2026-12-15)
 
   - name: dynamics_conv
-    description: conv U-Net world model with FiLM conditioning, from scratch on sim episodes, unroll curriculum 1-3-6-10 (shipped as dynamics_finetuned.pt)
+    description: conv U-Net world model with FiLM conditioning, from scratch on sim episodes, unroll curriculum 1-3-6-10
     module: sitcom_gym.trainers.dynamics
     config: dynamics_conv.yaml
     config_class: sitcom_gym.trainers.dynamics:DynamicsTrainConfig
@@ -206,7 +207,7 @@ stages:
     expected_minutes: 120
 
   - name: dynamics_conv_policy
-    description: dynamics_conv fine-tuned over 10-step unrolls with the policy-consistency loss (the SFT VLA reads imagined frames as it reads true ones); shipped as dynamics_finetuned.pt
+    description: dynamics_conv fine-tuned over 10-step unrolls with the policy-consistency loss (the SFT VLA reads imagined frames as it reads true ones)
     module: sitcom_gym.trainers.dynamics
     config: dynamics_conv_policy.yaml
     config_class: sitcom_gym.trainers.dynamics:DynamicsTrainConfig
@@ -218,7 +219,7 @@ stages:
     expected_minutes: 52  # measured 2026-12-16 (the shipped model's run): 3000 steps in 52.1 min, 1 thread, beside one-core jobs
 
   - name: dynamics_conv_policy_long
-    description: dynamics_conv_policy fine-tuned 3500 more steps at a lower learning rate (shipped as dynamics_finetuned.pt)
+    description: dynamics_conv_policy fine-tuned 3500 more steps at a lower learning rate (shipped as dynamics_finetuned.pt from 2026-12-17 to 2026-12-23; the world model of the VLA and reward stages)
     module: sitcom_gym.trainers.dynamics
     config: dynamics_conv_policy.yaml
     config_class: sitcom_gym.trainers.dynamics:DynamicsTrainConfig
@@ -230,6 +231,47 @@ stages:
     outputs: [outputs/runs/dynamics_conv_policy_long/model.pt]
     workdirs: [outputs/runs/dynamics_conv_policy_long]
     expected_minutes: 43  # the shipped model's run on 2026-12-17: 3500 steps in 42.7 min, 1 thread, beside another 1-thread training
+
+  # The shipped world model since 2026-12-23: dynamics_conv_policy_long given the arm painted at its
+  # predicted state (arm_input), trained further, then given the previous step (history) and a
+  # background frame. The VLA and reward stages below read dynamics_conv_policy_long, the world
+  # model their shipped checkpoints were made with.
+  - name: dynamics_arm_input
+    description: dynamics_conv_policy_long reading the arm painted at its predicted proprio state (arm_input), 3000 steps with the pixel, state, LPIPS and policy-consistency losses
+    module: sitcom_gym.trainers.dynamics
+    config: dynamics_arm_input.yaml
+    config_class: sitcom_gym.trainers.dynamics:DynamicsTrainConfig
+    args: {init_checkpoint: outputs/runs/dynamics_conv_policy_long/model.pt, policy_loss_policy: outputs/runs/vla_sft/policy.pt}
+    inputs: [outputs/data/wm_expert_noisy, outputs/data/wm_sft_t1, outputs/data/wm_sft_greedy,
+             outputs/runs/dynamics_conv_policy_long/model.pt, outputs/runs/vla_sft/policy.pt]
+    outputs: [outputs/runs/dynamics_arm_input/model.pt]
+    workdirs: [outputs/runs/dynamics_arm_input]
+    expected_minutes: 34  # 2026-12-23: 3000 steps in 33.9 min, 2 threads, the machine otherwise idle
+
+  - name: dynamics_arm_input_long
+    description: dynamics_arm_input trained 2500 more steps at a lower learning rate
+    module: sitcom_gym.trainers.dynamics
+    config: dynamics_arm_input.yaml
+    config_class: sitcom_gym.trainers.dynamics:DynamicsTrainConfig
+    args: {init_checkpoint: outputs/runs/dynamics_arm_input/model.pt, policy_loss_policy: outputs/runs/vla_sft/policy.pt,
+           out_dir: outputs/runs/dynamics_arm_input_long, lr: 1.5e-4, curriculum: ["10:5:2500"], max_minutes: 32}
+    inputs: [outputs/data/wm_expert_noisy, outputs/data/wm_sft_t1, outputs/data/wm_sft_greedy,
+             outputs/runs/dynamics_arm_input/model.pt, outputs/runs/vla_sft/policy.pt]
+    outputs: [outputs/runs/dynamics_arm_input_long/model.pt]
+    workdirs: [outputs/runs/dynamics_arm_input_long]
+    expected_minutes: 30  # 2026-12-23: 2500 steps in 29.8 min, 2 threads, the machine otherwise idle
+
+  - name: dynamics_history
+    description: dynamics_arm_input_long also reading the previous step (history) and a background frame of the static scene; shipped as dynamics_finetuned.pt
+    module: sitcom_gym.trainers.dynamics
+    config: dynamics_history.yaml
+    config_class: sitcom_gym.trainers.dynamics:DynamicsTrainConfig
+    args: {init_checkpoint: outputs/runs/dynamics_arm_input_long/model.pt, policy_loss_policy: outputs/runs/vla_sft/policy.pt}
+    inputs: [outputs/data/wm_expert_noisy, outputs/data/wm_sft_t1, outputs/data/wm_sft_greedy,
+             outputs/runs/dynamics_arm_input_long/model.pt, outputs/runs/vla_sft/policy.pt]
+    outputs: [outputs/runs/dynamics_history/model.pt]
+    workdirs: [outputs/runs/dynamics_history]
+    expected_minutes: 36  # 2026-12-23: 3000 steps in 36.4 min, 2 threads, the machine otherwise idle (the shipped model's run)
 
   - name: vla_imagination
     description: the SFT VLA fine-tuned to act on dynamics_conv_policy_long's imagined frames as on rendered ones (self-distillation; shipped as vla_sft.pt)
@@ -334,9 +376,9 @@ install:
       loader: sitcom_gym.world_model.dynamics:DynamicsModel.from_checkpoint
       description: Patch-transformer world model pretrained on bridge-domain episodes.
     - name: dynamics_finetuned.pt
-      source: outputs/runs/dynamics_conv_policy_long/model.pt
+      source: outputs/runs/dynamics_history/model.pt
       loader: sitcom_gym.world_model.dynamics:DynamicsModel.from_checkpoint
-      description: Conv (FiLM) world model trained on in-domain sim episodes with a multi-step unroll curriculum, then fine-tuned with the policy-consistency loss in two runs.
+      description: Conv (FiLM) world model trained on in-domain sim episodes with a multi-step unroll curriculum and the policy-consistency loss, then given the arm painted at its predicted state, the previous step and a background frame.
     - name: reward_ranker.pt
       source: outputs/runs/reward_ranker/reward_ranker.pt
       loader: sitcom_gym.planning.reward_ranker:load_reward_ranker

@@ -1,17 +1,18 @@
 # The learned reward shipped as sitcom_gym/checkpoints/reward_ranker.pt (reward="learned"):
 #   python -m sitcom_gym.trainers.reward_ranker --config configs/reward_ranker.yaml
 # Its data: SITCOM-EnvSim decisions on training seeds, every decision's candidates rendered (EnvSim)
-# and imagined by the shipped world model (oracle replay), a random candidate executed at a quarter
+# and imagined by the world model of 6233cbc (oracle replay), a random candidate executed at a quarter
 # of the decisions. Two proposal policies, so the ranker sees the candidates of both:
 # SFT@8c730a2 on seeds 60000-60059 and the imagination-tolerant SFT of b1c80a9 on seeds 61000-61059
 # (the world model of 6233cbc in both; the pipeline's reward_candidates stages read their own models):
 #   git show 8c730a2:sitcom_gym/checkpoints/vla_sft.pt > outputs/vla_sft_8c730a2.pt  # SFT@8c730a2
+#   git show 6233cbc:sitcom_gym/checkpoints/dynamics_finetuned.pt > outputs/dynamics_finetuned_6233cbc.pt
 #   python -m sitcom_gym.trainers.reward_candidates --out outputs/data/rank_train.npz \
 #       --episodes-per-task 60 --first-seed 60000 --explore 0.25 --policy outputs/vla_sft_8c730a2.pt \
-#       --world-model sitcom_gym/checkpoints/dynamics_finetuned.pt
+#       --world-model outputs/dynamics_finetuned_6233cbc.pt
 #   python -m sitcom_gym.trainers.reward_candidates --out outputs/data/rank_train_imagination.npz \
 #       --episodes-per-task 60 --first-seed 61000 --explore 0.25 --policy sitcom_gym/checkpoints/vla_sft.pt \
-#       --world-model sitcom_gym/checkpoints/dynamics_finetuned.pt --num-threads 2
+#       --world-model outputs/dynamics_finetuned_6233cbc.pt --num-threads 2
 # The object locator is the shipped (imagination-tolerant) SFT VLA's object head.
 data_files: [outputs/data/rank_train.npz, outputs/data/rank_train_imagination.npz]
 out_dir: outputs/runs/reward_ranker

@@ -1,13 +1,14 @@
 # The SFT VLA fine-tuned to act on the world model's imagined frames as it acts on rendered ones
 # (issue 13's "policy that tolerates imagination"): it distils itself, the frozen SFT VLA reading the
 # rendered frame being the target for the copy reading the imagined twin (and the rendered frame).
-# Windows of 10 steps (the planning horizon) of the world-model collections are imagined by the shipped
-# world model along their recorded actions. Data: the three folders of configs/dynamics_conv.yaml (their
+# Windows of 10 steps (the planning horizon) of the world-model collections are imagined by the world
+# model of 6233cbc (shipped 2026-12-17 to 2026-12-23) along their recorded actions. Data: the three folders of configs/dynamics_conv.yaml (their
 # collection commands are in its header).
+#   git show 6233cbc:sitcom_gym/checkpoints/dynamics_finetuned.pt > outputs/dynamics_finetuned_6233cbc.pt
 #   python -m sitcom_gym.trainers.vla_imagination --config configs/vla_imagination.yaml
 data_dirs: [outputs/data/wm_expert_noisy, outputs/data/wm_sft_t1, outputs/data/wm_sft_greedy]
 policy: sft
-world_model: sitcom_gym/checkpoints/dynamics_finetuned.pt
+world_model: outputs/dynamics_finetuned_6233cbc.pt
 horizon: 10
 window_stride: 4
 holdout_every: 10
