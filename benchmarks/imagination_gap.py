@@ -12,6 +12,8 @@ imagined step has a rendered twin. Per task and per step ``l = 1..horizon``:
   candidate by candidate (same first action), and per decision (EnvSim's best minus the
   best imagined plan's, both scored by the oracle); with the EnvSim oracle spread (best
   minus worst candidate) for scale. Positive regret = imagination loses reward;
+* **imagined spread**: the oracle spread of the replayed imagined plans. Oracle scoring keeps the
+  best of them, so a world model whose plans vary more than EnvSim's can score above it;
 * **picks**: how often the oracle-scored imagined plans pick EnvSim's best candidate, over
   the decisions whose EnvSim spread is clear (> ``--clear``);
 * **position errors (cm)**: imagined end-effector vs the replayed true one; the VLA object
@@ -288,6 +290,7 @@ def decision_metrics(env, model, policy, start, obs, first_actions, horizon: int
         "candidate_regret": (r_env - r_wm).mean(0),
         "decision_regret": decision_regret,
         "spread": r_env.max(0) - r_env.min(0),
+        "imagined_spread": r_wm.max(0) - r_wm.min(0),
         "same_pick": same_pick,
         **figures,
         "ee_cm": 100 * np.linalg.norm(imagined["state"][..., :3] - replay["state"][..., :3], axis=-1).mean(0),
@@ -530,7 +533,7 @@ def episode_strata(raw: dict) -> dict:
 def to_markdown(report: dict) -> str:
     lines = [f"world model {report['world_model']}, policy {report['policy']}, n={report['num_candidates']}, "
              f"l=1..{report['horizon']}, clear spread > {report['clear']}", ""]
-    cols = ["l", "cand. regret", "dec. regret", "spread", "dec. regret / spread", "same pick (clear)",
+    cols = ["l", "cand. regret", "dec. regret", "spread", "imag. spread", "dec. regret / spread", "same pick (clear)",
             "EE cm", "src img-vs-rend cm", "src rend-vs-true cm", "action mm", "frame MAE"]
     controls = [prefix for prefix in report["all"]["plan_sets"] if prefix]
     for prefix in controls:
@@ -540,7 +543,8 @@ def to_markdown(report: dict) -> str:
         lines += [f"### {name}", "", "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
         for i in range(report["horizon"]):
             lines.append(f"| {i + 1} | {t['candidate_regret'][i]:.3f} | {t['decision_regret'][i]:.3f} | "
-                         f"{t['spread'][i]:.3f} | {t['regret_over_spread'][i]:.2f} | {t['same_pick_clear'][i]:.2f} "
+                         f"{t['spread'][i]:.3f} | {t['imagined_spread'][i]:.3f} | {t['regret_over_spread'][i]:.2f} | "
+                         f"{t['same_pick_clear'][i]:.2f} "
                          f"({t['clear_decisions'][i]}) | {t['ee_cm'][i]:.2f} | "
                          f"{t['source_imagined_vs_rendered_cm'][i]:.2f} | {t['source_rendered_vs_true_cm'][i]:.2f} | "
                          f"{t['action_mm'][i]:.2f} | {t['frame_mae'][i]:.2f} |"

@@ -38,6 +38,9 @@ def test_gap_on_a_copying_model(copy_model_path, tmp_path):
     # ... and so its frames differ from the rendered ones, by a mean pixel error within 0-255.
     assert len(task["frame_mae"]) == 3 and all(0.0 < e < 255.0 for e in task["frame_mae"])
     assert len(task["action_mm"]) == 3 and task["closed_loop"]["episodes"] == 1
+    # The first action is shared and replayed in the simulator: at l=1 both plan sets score alike.
+    assert task["imagined_spread"][0] == pytest.approx(task["spread"][0])
+    assert min(task["imagined_spread"]) >= 0.0
     saved = json.loads((tmp_path / "results.json").read_text())
     assert saved["tasks"]["PutCarrotOnPlate"]["decisions"] == 2
     assert "| 3 |" in (tmp_path / "results.md").read_text()
