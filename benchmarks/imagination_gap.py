@@ -28,7 +28,14 @@ imagined step has a rendered twin. Per task and per step ``l = 1..horizon``:
   sigma (0-255 units), or blurred by a Gaussian of each given sigma (pixels). Their frame error
   (measured), regret and same-pick rate against the clean EnvSim plan are the ceiling of a world
   model whose frames are that close to the rendered ones, with errors of that kind: how much of
-  the gap the policy's own sensitivity to its frames explains.
+  the gap the policy's own sensitivity to its frames explains;
+* **motion**: the mean translation of the plans' actions (EnvSim's and the imagined ones, mm) and how
+  far the end effector has travelled from the start state (cm): along the EnvSim plan, along the
+  imagined plan replayed in the simulator, and in imagination;
+* **gained-simulator controls** (``--gained-sim``): the EnvSim plan again, the follow-up policy's
+  translations scaled by each given gain. A gain above 1 that scores above the EnvSim plan
+  (negative candidate regret) says the policy's follow-ups move too little, so a world model that
+  under-predicts motion, and so draws longer follow-ups, can outscore the simulator.
 
 Pooled figures carry 95% bootstrap intervals that resample whole start episodes within each
 task and start temperature (decisions of one episode are related, so they are drawn together).
@@ -142,7 +149,26 @@ def blurred_frames(sigma: float):
     return perceive
 
 
-CONTROL_KINDS = {"noisy": ("noise", "/255"), "blurred": ("blur", " px")}  # prefix -> (what, unit)
+def gained_follow_ups(gain: float):
+    """An action transform that scales the translation of a follow-up action by ``gain``.
+
+    Args:
+        gain: the factor (> 0); rotation and gripper are unchanged.
+
+    Returns:
+        ``adjust(action) -> action``, a scaled copy.
+    """
+
+    def adjust(action):
+        action = np.array(action, np.float32, copy=True)
+        action[:3] *= gain
+        return action
+
+    return adjust
+
+
+CONTROL_KINDS = {"noisy": ("noise", "/255"), "blurred": ("blur", " px"), "gained": ("gain", "x")}  # prefix -> (what, unit)
+FRAME_CONTROLS = ("noisy", "blurred")  # the controls that degrade frames (plotted against frame error)
 
 
 def control_kind(prefix: str) -> tuple[str, str]:
@@ -154,17 +180,18 @@ def control_kind(prefix: str) -> tuple[str, str]:
 
 
 def control_label(prefix: str) -> str:
-    """``"noisy4_"`` -> ``"noise 4/255"``, ``"blurred0.5_"`` -> ``"blur 0.5 px"``."""
+    """``"noisy4_"`` -> ``"noise 4/255"``, ``"blurred0.5_"`` -> ``"blur 0.5 px"``, ``"gained1.5_"`` -> ``"gain 1.5x"``."""
     kind, sigma = control_kind(prefix)
     what, unit = CONTROL_KINDS[kind]
     return f"{what} {sigma}{unit}"
 
 
-def sim_plans(env, start, first_actions, policy, horizon: int, follow: bool, perceive=None):
+def sim_plans(env, start, first_actions, policy, horizon: int, follow: bool, perceive=None, adjust=None):
     """Rolls each candidate in the simulator from ``start``.
 
     With ``follow`` the candidate's later actions come from the greedy policy on the rendered
-    frames (the EnvSim plan), passed through ``perceive`` when given (a noisy control); without,
+    frames (the EnvSim plan), passed through ``perceive`` when given (a noisy control), and each
+    such action through ``adjust`` when given (a gained control); without,
     ``first_actions`` is a full ``(n, horizon, 7)`` plan to replay. Returns actions, per-step
     rewards, states, frames and true source positions; with ``perceive`` also ``perceived_mae``,
     the per-step mean absolute difference of the perceived and the rendered frames.
@@ -195,6 +222,8 @@ def sim_plans(env, start, first_actions, policy, horizon: int, follow: bool, per
                 perceived_error[i, t] = np.abs(seen["image"].astype(np.float32) - obs["image"]).mean()
             if t + 1 < horizon:
                 action = policy.act(seen) if follow else first_actions[i, t + 1]
+                if follow and adjust is not None:
+                    action = adjust(action)
         frames.append(np.stack(row))
     base.set_sim_state(start)
     out["frames"] = np.stack(frames)  # (n, horizon, H, W, 3)
@@ -262,12 +291,14 @@ def decision_metrics(env, model, policy, start, obs, first_actions, horizon: int
         obs: the observation at ``start``.
         first_actions: ``(n, 7)`` candidate first actions.
         horizon: plan length l.
-        controls: ``{prefix: perceive}``, the degraded-simulator controls (``noisy{sigma}_``,
-            ``blurred{sigma}_``) and the frame transforms their follow-up policy reads through.
+        controls: ``{prefix: (perceive, adjust)}``, the simulator controls (``noisy{sigma}_``,
+            ``blurred{sigma}_``, ``gained{gain}_``): the frame transform their follow-up policy
+            reads through and the transform of its actions (either may be None).
 
     Returns:
         Arrays of length ``horizon``: the world model's figures, and for each control
-        ``{prefix}decision_regret``, ``{prefix}same_pick`` and ``{prefix}frame_mae``.
+        ``{prefix}candidate_regret``, ``{prefix}decision_regret``, ``{prefix}same_pick`` and
+        ``{prefix}frame_mae`` (zero where the frames are not transformed).
     """
     envsim = sim_plans(env, start, first_actions, policy, horizon, follow=True)
     imagined = imagined_plans(model, obs, first_actions, policy, horizon)
@@ -282,10 +313,14 @@ def decision_metrics(env, model, policy, start, obs, first_actions, horizon: int
     r_env, r_wm = envsim["reward"], replay["reward"]
     decision_regret, same_pick = _pick_figures(r_env, r_wm)
     figures = {}
-    for name, perceive in (controls or {}).items():
-        plans = sim_plans(env, start, first_actions, policy, horizon, follow=True, perceive=perceive)
+    for name, (perceive, adjust) in (controls or {}).items():
+        plans = sim_plans(env, start, first_actions, policy, horizon, follow=True, perceive=perceive, adjust=adjust)
+        figures[name + "candidate_regret"] = (r_env - plans["reward"]).mean(0)
         figures[name + "decision_regret"], figures[name + "same_pick"] = _pick_figures(r_env, plans["reward"])
-        figures[name + "frame_mae"] = plans["perceived_mae"]
+        figures[name + "frame_mae"] = plans.get("perceived_mae", np.zeros(horizon))
+    start_ee = np.asarray(obs["state"], np.float32)[:3]
+    travel = lambda states: 100 * np.linalg.norm(states[..., :3] - start_ee, axis=-1).mean(0)  # noqa: E731
+    translation = lambda actions: 1000 * np.linalg.norm(actions[..., :3], axis=-1).mean(0)  # noqa: E731
     return {
         "candidate_regret": (r_env - r_wm).mean(0),
         "decision_regret": decision_regret,
@@ -298,6 +333,11 @@ def decision_metrics(env, model, policy, start, obs, first_actions, horizon: int
         "source_rendered_vs_true_cm": 100 * np.linalg.norm(src_rendered - replay["source"], axis=-1).mean(0),
         "action_mm": 1000 * np.linalg.norm(act_imagined - act_rendered, axis=-1).reshape(n, horizon).mean(0),
         "frame_mae": np.abs(imagined["frames"].astype(np.float32) - replay["frames"]).mean((0, 2, 3, 4)),
+        "envsim_translation_mm": translation(envsim["actions"]),
+        "imagined_translation_mm": translation(imagined["actions"]),
+        "envsim_ee_travel_cm": travel(envsim["state"]),
+        "replayed_ee_travel_cm": travel(replay["state"]),
+        "imagined_ee_travel_cm": travel(imagined["state"]),
     }
 
 
@@ -351,13 +391,15 @@ def run(args) -> dict:
     policy = load_policy(args.policy, seed=args.seed)
     rng = np.random.default_rng(args.seed)
     # One stream per control, apart from rng: the decisions match those of a run without controls.
-    controls = {f"noisy{sigma:g}_": noisy_frames(sigma, np.random.default_rng([args.seed, 1, i]))
+    controls = {f"noisy{sigma:g}_": (noisy_frames(sigma, np.random.default_rng([args.seed, 1, i])), None)
                 for i, sigma in enumerate(args.noisy_sim)}
-    controls.update({f"blurred{sigma:g}_": blurred_frames(sigma) for sigma in args.blurred_sim})
+    controls.update({f"blurred{sigma:g}_": (blurred_frames(sigma), None) for sigma in args.blurred_sim})
+    controls.update({f"gained{gain:g}_": (None, gained_follow_ups(gain)) for gain in args.gained_sim})
     report = {"world_model": args.world_model, "policy": args.policy, "num_candidates": args.num_candidates,
               "horizon": args.horizon, "temperature": args.temperature, "clear": args.clear,
               "states_per_task": args.states_per_task, "start_episodes": args.start_episodes,
-              "noisy_sim": list(args.noisy_sim), "blurred_sim": list(args.blurred_sim), "tasks": {}}
+              "noisy_sim": list(args.noisy_sim), "blurred_sim": list(args.blurred_sim),
+              "gained_sim": list(args.gained_sim), "tasks": {}}
     t0 = time.perf_counter()
     for k, suffix in enumerate(args.tasks):
         env = gym.make(sitcom_gym.widowx_id(suffix), image_size=model.image_size)
@@ -534,11 +576,12 @@ def to_markdown(report: dict) -> str:
     lines = [f"world model {report['world_model']}, policy {report['policy']}, n={report['num_candidates']}, "
              f"l=1..{report['horizon']}, clear spread > {report['clear']}", ""]
     cols = ["l", "cand. regret", "dec. regret", "spread", "imag. spread", "dec. regret / spread", "same pick (clear)",
-            "EE cm", "src img-vs-rend cm", "src rend-vs-true cm", "action mm", "frame MAE"]
+            "EE cm", "src img-vs-rend cm", "src rend-vs-true cm", "action mm", "frame MAE",
+            "transl. mm EnvSim / imag.", "EE travel cm EnvSim / replayed / imag."]
     controls = [prefix for prefix in report["all"]["plan_sets"] if prefix]
     for prefix in controls:
         cols += [f"sim, {control_label(prefix)}: {figure}"
-                 for figure in ("frame MAE", "dec. regret / spread", "same pick (clear)")]
+                 for figure in ("frame MAE", "cand. regret", "dec. regret / spread", "same pick (clear)")]
     for name, t in list(report["tasks"].items()) + [("all tasks", report["all"])]:
         lines += [f"### {name}", "", "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
         for i in range(report["horizon"]):
@@ -547,8 +590,12 @@ def to_markdown(report: dict) -> str:
                          f"{t['same_pick_clear'][i]:.2f} "
                          f"({t['clear_decisions'][i]}) | {t['ee_cm'][i]:.2f} | "
                          f"{t['source_imagined_vs_rendered_cm'][i]:.2f} | {t['source_rendered_vs_true_cm'][i]:.2f} | "
-                         f"{t['action_mm'][i]:.2f} | {t['frame_mae'][i]:.2f} |"
-                         + "".join(f" {t[prefix + 'frame_mae'][i]:.2f} | {t[prefix + 'regret_over_spread'][i]:.2f} | "
+                         f"{t['action_mm'][i]:.2f} | {t['frame_mae'][i]:.2f} | "
+                         f"{t['envsim_translation_mm'][i]:.2f} / {t['imagined_translation_mm'][i]:.2f} | "
+                         f"{t['envsim_ee_travel_cm'][i]:.2f} / {t['replayed_ee_travel_cm'][i]:.2f} / "
+                         f"{t['imagined_ee_travel_cm'][i]:.2f} |"
+                         + "".join(f" {t[prefix + 'frame_mae'][i]:.2f} | {t[prefix + 'candidate_regret'][i]:.3f} | "
+                                   f"{t[prefix + 'regret_over_spread'][i]:.2f} | "
                                    f"{t[prefix + 'same_pick_clear'][i]:.2f} |" for prefix in controls))
         if "ci95" in t:
             last, fewest = report["horizon"] - 1, t["ci95_min_episodes"]
@@ -597,7 +644,7 @@ def plot_noise_ceiling(report: dict, path: str | Path) -> Path:
 
     fig, ax = plt.subplots(figsize=(5, 3.4))
     controls = [p for p in pooled["plan_sets"] if p]
-    for kind, marker in zip(CONTROL_KINDS, "o^"):
+    for kind, marker in zip(FRAME_CONTROLS, "o^"):
         of_kind = sorted((p for p in controls if control_kind(p)[0] == kind), key=lambda p: float(control_kind(p)[1]))
         if of_kind:
             x, y, yerr = points(of_kind)
@@ -640,6 +687,9 @@ def main(argv=None) -> dict:
                              "policy reads noisy rendered frames, scored against the clean EnvSim plan")
     parser.add_argument("--blurred-sim", type=float, nargs="*", default=[], metavar="SIGMA",
                         help="blur sigmas (pixels) of blurred-simulator controls, as --noisy-sim")
+    parser.add_argument("--gained-sim", type=float, nargs="*", default=[], metavar="GAIN",
+                        help="translation gains of gained-simulator controls: EnvSim plans whose follow-up "
+                             "translations are scaled by GAIN, scored against the plain EnvSim plan")
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--out", default=None, help="write results.json, results.md (and, with controls, "
                                                     "noise_ceiling.png) here")
@@ -650,7 +700,11 @@ def main(argv=None) -> dict:
     bad = [sigma for sigma in args.blurred_sim if not 0 < sigma <= 64]
     if bad:
         raise ValueError(f"--blurred-sim {bad[0]:g} is not a blur sigma in (0, 64] pixels.")
-    for flag, sigmas in (("--noisy-sim", args.noisy_sim), ("--blurred-sim", args.blurred_sim)):
+    bad = [gain for gain in args.gained_sim if not 0 < gain <= 4]
+    if bad:
+        raise ValueError(f"--gained-sim {bad[0]:g} is not a translation gain in (0, 4].")
+    for flag, sigmas in (("--noisy-sim", args.noisy_sim), ("--blurred-sim", args.blurred_sim),
+                         ("--gained-sim", args.gained_sim)):
         labels = [f"{sigma:g}" for sigma in sigmas]
         repeated = [label for i, label in enumerate(labels) if label in labels[:i]]
         if repeated:

@@ -84,6 +84,32 @@ def test_noisy_simulator_controls(copy_model_path, tmp_path):
     assert (tmp_path / "noise_ceiling.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_gained_simulator_controls_scale_the_follow_ups(copy_model_path):
+    gap = load_benchmark("imagination_gap")
+    with torch.inference_mode(False):
+        report = gap.main(["--world-model", str(copy_model_path), *SMALL_RUN, "--gained-sim", "1", "2"])
+    task = report["tasks"]["PutCarrotOnPlate"]
+    # Gain 1 is the EnvSim plan itself: no regret, the same pick, frames untouched.
+    assert task["gained1_candidate_regret"] == [0.0, 0.0, 0.0] and task["gained1_frame_mae"] == [0.0, 0.0, 0.0]
+    assert np.all(np.asarray(task["_raw"]["gained1_same_pick"]) == 1.0)
+    # Gain 2 shares the first action (step 1 scores alike), then moves the arm elsewhere.
+    assert task["gained2_candidate_regret"][0] == 0.0 and task["gained2_candidate_regret"][1:] != [0.0, 0.0]
+    # The first action is shared, so both plans' translations agree there.
+    assert task["envsim_translation_mm"][0] == pytest.approx(task["imagined_translation_mm"][0])
+    # The copying model never moves the imagined arm, while its replayed plan does move the real one.
+    assert task["imagined_ee_travel_cm"] == [0.0, 0.0, 0.0]
+    assert all(t > 0.0 for t in task["replayed_ee_travel_cm"]) and all(t > 0.0 for t in task["envsim_ee_travel_cm"])
+
+
+def test_gained_follow_ups_scale_only_the_translation():
+    gap = load_benchmark("imagination_gap")
+    action = np.array([0.01, -0.02, 0.005, 0.1, 0.2, 0.3, 1.0], np.float32)
+    before = action.copy()
+    scaled = gap.gained_follow_ups(1.5)(action)
+    assert np.allclose(scaled[:3], 1.5 * action[:3]) and np.array_equal(scaled[3:], action[3:])
+    assert np.array_equal(action, before)  # the input is not changed
+
+
 def test_the_noisy_follow_up_policy_reads_the_noisy_frames():
     import gymnasium as gym
 
@@ -157,6 +183,7 @@ def test_start_episodes_share_the_states_greedy_first():
 
 def test_control_labels():
     gap = load_benchmark("imagination_gap")
+    assert gap.control_label("gained1.5_") == "gain 1.5x"
     assert gap.control_label("noisy4_") == "noise 4/255" and gap.control_label("blurred0.5_") == "blur 0.5 px"
     assert gap.control_kind("blurred0.5_") == ("blurred", "0.5")
     with pytest.raises(ValueError, match="'rotated2_' is not a control's prefix"):
@@ -193,6 +220,8 @@ def test_gap_refuses_seeds_outside_validation():
         gap.main(["--noisy-sim", "4", "2", "4.0"])
     with pytest.raises(ValueError, match="--blurred-sim 0 is not a blur sigma"):
         gap.main(["--blurred-sim", "0"])
+    with pytest.raises(ValueError, match="--gained-sim 0 is not a translation gain"):
+        gap.main(["--gained-sim", "0"])
 
 
 def test_gap_refuses_start_episodes_outside_1_to_50():
