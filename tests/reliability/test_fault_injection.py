@@ -39,10 +39,9 @@ def test_collect_killed_mid_run_resumes_to_the_same_dataset(reference, tmp_path)
     while time.monotonic() < deadline and proc.poll() is None:  # kill once the first episode is on disk
         if log.exists() and log.read_text().count("\n") >= 1:
             break
-        time.sleep(0.05)
+        time.sleep(0.01)
     assert proc.poll() is None, "collection finished before it could be killed"
-    time.sleep(0.3)  # somewhere inside the second episode
-    proc.send_signal(signal.SIGKILL)
+    proc.send_signal(signal.SIGKILL)  # inside the second episode: no fixed wait, a fast machine ends it in ~0.1 s
     proc.wait()
 
     problems, seen = bench.check_files(out)

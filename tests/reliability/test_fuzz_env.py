@@ -43,8 +43,9 @@ def test_wrong_shape_is_rejected(env, action):
 
 
 @FUZZ
-@given(action=hnp.arrays(st.sampled_from([np.float16, np.float32, np.float64]), (7,),
-                         elements=st.floats(allow_nan=True, allow_infinity=True, width=16)),
+@given(action=st.sampled_from([np.float16, np.float32, np.float64]).flatmap(
+           lambda dtype: hnp.arrays(dtype, (7,), elements=hnp.from_dtype(np.dtype(dtype), allow_nan=True,
+                                                                          allow_infinity=True))),
        index=st.integers(0, 6), bad=st.sampled_from([np.nan, np.inf, -np.inf]))
 def test_nan_or_inf_is_rejected(env, action, index, bad):
     action = action.copy()
