@@ -167,7 +167,8 @@ def gained_follow_ups(gain: float):
     return adjust
 
 
-CONTROL_KINDS = {"noisy": ("noise", "/255"), "blurred": ("blur", " px"), "gained": ("gain", "x")}  # prefix -> (what, unit)
+# prefix -> (what, unit)
+CONTROL_KINDS = {"noisy": ("noise", "/255"), "blurred": ("blur", " px"), "gained": ("gain", "x")}
 FRAME_CONTROLS = ("noisy", "blurred")  # the controls that degrade frames (plotted against frame error)
 
 
@@ -180,7 +181,8 @@ def control_kind(prefix: str) -> tuple[str, str]:
 
 
 def control_label(prefix: str) -> str:
-    """``"noisy4_"`` -> ``"noise 4/255"``, ``"blurred0.5_"`` -> ``"blur 0.5 px"``, ``"gained1.5_"`` -> ``"gain 1.5x"``."""
+    """A control's label: ``"noisy4_"`` -> ``"noise 4/255"``, ``"blurred0.5_"`` -> ``"blur 0.5 px"``,
+    ``"gained1.5_"`` -> ``"gain 1.5x"``."""
     kind, sigma = control_kind(prefix)
     what, unit = CONTROL_KINDS[kind]
     return f"{what} {sigma}{unit}"
