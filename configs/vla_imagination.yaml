@@ -4,10 +4,13 @@
 # Windows of 10 steps (the planning horizon) of the world-model collections are imagined by the world
 # model of 6233cbc (shipped 2026-12-17 to 2026-12-23) along their recorded actions. Data: the three folders of configs/dynamics_conv.yaml (their
 # collection commands are in its header).
+# Teacher and starting weights: SFT@8c730a2, the SFT before this fine-tune (the name "sft" is now the
+# fine-tune itself, shipped as vla_sft.pt since b1c80a9).
+#   git show 8c730a2:sitcom_gym/checkpoints/vla_sft.pt > outputs/vla_sft_8c730a2.pt
 #   git show 6233cbc:sitcom_gym/checkpoints/dynamics_finetuned.pt > outputs/dynamics_finetuned_6233cbc.pt
 #   python -m sitcom_gym.trainers.vla_imagination --config configs/vla_imagination.yaml
 data_dirs: [outputs/data/wm_expert_noisy, outputs/data/wm_sft_t1, outputs/data/wm_sft_greedy]
-policy: sft
+policy: outputs/vla_sft_8c730a2.pt
 world_model: outputs/dynamics_finetuned_6233cbc.pt
 horizon: 10
 window_stride: 4
