@@ -1,13 +1,15 @@
-# The shipped world model: a conv U-Net with FiLM conditioning (arch conv_film), trained from scratch
+# The first run of the shipped world model's line (dynamics_finetuned.pt since 6c18716; the shipped
+# model is fine-tuned from it, configs/pipeline.yaml): a conv U-Net with FiLM conditioning (arch conv_film), trained from scratch
 # on in-domain sim episodes on the planner's distribution, with a multi-step curriculum (DAgger-style
 # unrolls on its own predictions: 1, then 3, 6 and 10 steps, the planning horizon).
 # python -m sitcom_gym.trainers.dynamics --config configs/dynamics_conv.yaml
 # Its data (seeds below the validation range; task k uses seed + k * 10000 + i):
 #   python -m sitcom_gym.trainers.collect --out outputs/data/wm_expert_noisy --domain sim --noise 0.15 \
 #       --episodes-per-task 50 --max-attempts-per-task 50 --keep-failures true --seed 7000
-#   python -m sitcom_gym.trainers.collect --out outputs/data/wm_sft_t1 --domain sim --policy sft \
+#   git show 8c730a2:sitcom_gym/checkpoints/vla_sft.pt > outputs/vla_sft_8c730a2.pt  # the SFT of those days
+#   python -m sitcom_gym.trainers.collect --out outputs/data/wm_sft_t1 --domain sim --policy outputs/vla_sft_8c730a2.pt \
 #       --temperature 1.0 --episodes-per-task 40 --max-attempts-per-task 40 --keep-failures true --seed 8000
-#   python -m sitcom_gym.trainers.collect --out outputs/data/wm_sft_greedy --domain sim --policy sft \
+#   python -m sitcom_gym.trainers.collect --out outputs/data/wm_sft_greedy --domain sim --policy outputs/vla_sft_8c730a2.pt \
 #       --episodes-per-task 25 --max-attempts-per-task 25 --keep-failures true --seed 9000
 # One thread: on the 2 cores a second torch thread competing with any other process is ~8x slower.
 data_dirs: [outputs/data/wm_expert_noisy, outputs/data/wm_sft_t1, outputs/data/wm_sft_greedy]

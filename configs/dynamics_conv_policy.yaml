@@ -1,4 +1,5 @@
-# The shipped world model (dynamics_finetuned.pt): the conv world model of configs/dynamics_conv.yaml
+# The world model of 6233cbc (dynamics_finetuned.pt from 2026-12-17 to 2026-12-23; the shipped one is
+# fine-tuned from it): the conv world model of configs/dynamics_conv.yaml
 # fine-tuned so that the SFT VLA reads its imagined frames as it reads the rendered ones (issue 13's
 # "policy-aware loss"): the usual pixel and state losses plus the KL between the frozen VLA's
 # action-token distributions on imagined vs true frames and the L1 between its object-head
@@ -30,7 +31,7 @@ mse_weight: 0.0
 perceptual: none
 perceptual_weight: 0.0
 state_weight: 2.0
-policy_loss_policy: sft
+policy_loss_policy: outputs/vla_sft_8c730a2.pt  # SFT@8c730a2 (git show, configs/dynamics_conv.yaml)
 policy_action_weight: 1.0
 policy_object_weight: 1.0
 policy_loss_frames: 16

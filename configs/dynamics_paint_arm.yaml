@@ -5,6 +5,7 @@
 # floor the arm uncovers and the objects it moves. Same losses as the policy-consistency fine-tune
 # (pixel, state, and the frozen SFT VLA's action KL and object L1 on imagined vs true frames).
 #   git show 6233cbc:sitcom_gym/checkpoints/dynamics_finetuned.pt > outputs/dynamics_finetuned_6233cbc.pt  # its start
+#   git show 8c730a2:sitcom_gym/checkpoints/vla_sft.pt > outputs/vla_sft_8c730a2.pt  # SFT@8c730a2
 #   python -m sitcom_gym.trainers.dynamics --config configs/dynamics_paint_arm.yaml
 # Data: the three folders of configs/dynamics_conv.yaml (their collection commands are in its header).
 data_dirs: [outputs/data/wm_expert_noisy, outputs/data/wm_sft_t1, outputs/data/wm_sft_greedy]
@@ -23,7 +24,7 @@ mse_weight: 0.0
 perceptual: none
 perceptual_weight: 0.0
 state_weight: 2.0
-policy_loss_policy: sft
+policy_loss_policy: outputs/vla_sft_8c730a2.pt
 policy_action_weight: 1.0
 policy_object_weight: 1.0
 policy_loss_frames: 16
