@@ -43,6 +43,17 @@ VIEWS = ("imagined", "arm_fixed", "scene_fixed", "state_imagined", "frame_and_st
 WM_DATA = ["outputs/data/wm_expert_noisy", "outputs/data/wm_sft_t1", "outputs/data/wm_sft_greedy"]
 
 
+def arm_pixels(painter, *state_sets: np.ndarray) -> np.ndarray:
+    """Where the arm painted at any of ``state_sets`` (arrays ``(..., STATE_DIM)`` of one shape) covers the
+    frame: bool ``(..., H, W, 1)``."""
+    mask = None
+    for arm_states in state_sets:
+        painted = painter.paint(arm_states.reshape(-1, arm_states.shape[-1]))[1]
+        painted = painted.reshape(arm_states.shape[:-1] + painted.shape[1:]).astype(bool)
+        mask = painted if mask is None else mask | painted
+    return mask[..., None]
+
+
 def region_figures(model, policy, painter, images, states, actions, instructions, history=None) -> dict:
     """Per-step figures of ``W`` windows: ``images (W, L+1, H, W, 3)``, ``states (W, L+1, 7)``, ``actions (W, L, 7)``
     and ``history (W, 14)``, the step before each (``EpisodeArrays.history``; ``None``: zeros).
@@ -63,10 +74,7 @@ def region_figures(model, policy, painter, images, states, actions, instructions
                                            history=None if history is None else torch.from_numpy(history))
     imagined = np.stack([model.tensor_to_frames(imagined[:, t]) for t in range(length)], 1)
     rendered, true_states, imagined_states = images[:, 1:], states[:, 1:], imagined_states.numpy()
-    mask = np.zeros(rendered.shape[:-1], bool)
-    for arm_states in (true_states, imagined_states):
-        mask |= painter.paint(arm_states.reshape(-1, arm_states.shape[-1]))[1].reshape(mask.shape)
-    mask = mask[..., None]
+    mask = arm_pixels(painter, true_states, imagined_states)
     views = {"imagined": (imagined, true_states), "arm_fixed": (np.where(mask, rendered, imagined), true_states),
              "scene_fixed": (np.where(mask, imagined, rendered), true_states),
              "state_imagined": (rendered, imagined_states), "frame_and_state": (imagined, imagined_states)}

@@ -65,14 +65,29 @@ def _to_uint8(frames: torch.Tensor) -> np.ndarray:
 
 
 @torch.no_grad()
-def one_step_predictions(model: DynamicsModel, imgs, states, actions, history, chunk: int = 64) -> np.ndarray:
-    """uint8 next-frame predictions for a batch of held-out transitions (``history``: their previous steps)."""
-    out = []
+def one_step_predictions(model: DynamicsModel, imgs, states, actions, history, chunk: int = 64,
+                         with_states: bool = False):
+    """uint8 next-frame predictions for a batch of held-out transitions (``history``: their previous steps).
+
+    With ``with_states`` also returns the predicted next proprio states ``(N, STATE_DIM)``.
+    """
+    frames, next_states = [], []
     for i in range(0, len(imgs), chunk):
-        nxt, _ = model._step(_frames(imgs[i:i + chunk]), torch.from_numpy(states[i:i + chunk]),
-                             torch.from_numpy(actions[i:i + chunk]), history=torch.from_numpy(history[i:i + chunk]))
-        out.append(_to_uint8(nxt))
-    return np.concatenate(out)
+        nxt, nxt_state = model._step(_frames(imgs[i:i + chunk]), torch.from_numpy(states[i:i + chunk]),
+                                     torch.from_numpy(actions[i:i + chunk]),
+                                     history=torch.from_numpy(history[i:i + chunk]))
+        frames.append(_to_uint8(nxt))
+        next_states.append(nxt_state.numpy())
+    frames = np.concatenate(frames)
+    return (frames, np.concatenate(next_states)) if with_states else frames
+
+
+def heldout_transitions(data, n: int, rng) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``n`` one-step transitions drawn from ``data`` as Table 2 draws them: ``(pairs, imgs, states, actions)``,
+    the frames and states ``(N, 2, ...)`` of each transition's two steps."""
+    windows = data.windows(1)
+    pairs = windows[rng.choice(len(windows), min(n, len(windows)), replace=False)]
+    return (pairs, *data.gather(pairs, 1))
 
 
 @torch.no_grad()
@@ -88,9 +103,7 @@ def table2(models: dict, data, n: int, rng) -> dict:
     """FID, OFL and L1 of one-step predictions on ``n`` held-out transitions."""
     from sitcom_gym.world_model.metrics import InceptionFeatures, frechet_distance, optical_flow_loss
 
-    windows = data.windows(1)
-    pairs = windows[rng.choice(len(windows), min(n, len(windows)), replace=False)]
-    imgs, states, actions = data.gather(pairs, 1)
+    pairs, imgs, states, actions = heldout_transitions(data, n, rng)
     start, true_next = imgs[:, 0], imgs[:, 1]
     features = InceptionFeatures(batch_size=32)
     real_feats = features(true_next)
