@@ -4,8 +4,10 @@ A world model without ``DynamicsConfig.history`` predicts the next proprio state
 state and action alone (one with it is handed each held-out transition's previous step). The
 task env's controller tracks a commanded pose that the state does not hold, so the arm's
 lag depends on what came before. This benchmark fits the next state's change by least squares
-on the training episodes of the world model's data, once from ``(state, action)`` and once with
-the previous action and the previous state change added, and reports the one-step error of
+on the training episodes of the world model's data, once from ``(state, action)``, once with
+the previous action and the previous state change added, and once with also the position the
+controller is told to reach (its target after the action minus the end effector, rebuilt from the
+episode's first state and actions as the env integrates them), and reports the one-step error of
 each fit, of two fixed rules and of the world model on the held-out episodes (every
 ``--holdout-every``-th file, the files the dynamics trainer holds out). Every transition with a
 previous step counts, so the first step of each episode is left out. Standard errors are clustered
@@ -29,26 +31,43 @@ from imagination_regions import WM_DATA, clustered_mean  # benchmarks/imaginatio
 
 def transitions(data, images: bool = True) -> dict:
     """Every step ``t >= 1`` of every episode: its episode index, frame (with ``images``), state, action,
-    the previous action and state change, and the state change it leads to."""
-    keys = ("episode", "image", "state", "action", "prev_action", "prev_change", "change")
+    the previous action and state change, the controller's target after the action minus the end
+    effector (:func:`controller_targets`), and the state change it leads to."""
+    keys = ("episode", "image", "state", "action", "prev_action", "prev_change", "target_gap", "change")
     out = {k: [] for k in keys}
     for e, (frames, states, actions) in enumerate(zip(data.images, data.states, data.actions)):
         t = np.arange(1, len(actions))
+        targets = controller_targets(states[0], actions)
         values = (np.full(len(t), e), frames[t] if images else None, states[t], actions[t], actions[t - 1],
-                  states[t] - states[t - 1], states[t + 1] - states[t])
+                  states[t] - states[t - 1], targets[t + 1] - states[t, :3], states[t + 1] - states[t])
         for key, value in zip(keys, values):
             out[key].append(value)
     return {k: np.concatenate(v) for k, v in out.items() if images or k != "image"}
 
 
-def design(rows: dict, history: bool) -> np.ndarray:
-    """Least-squares inputs: ``[state, action, 1]``, with ``history`` also the previous action and state change."""
+def controller_targets(first_state: np.ndarray, actions: np.ndarray) -> np.ndarray:
+    """The end-effector target position the task env's controller holds, ``(T + 1, 3)``: at reset the end
+    effector's position, then after each action the previous target moved by the action's translation
+    and clipped to the workspace (``envs.base``), as the env does."""
+    from sitcom_gym.envs.scene import WORKSPACE_HIGH, WORKSPACE_LOW
+
+    targets = [np.asarray(first_state[:3], np.float64)]
+    for action in actions:
+        targets.append(np.clip(targets[-1] + action[:3], WORKSPACE_LOW, WORKSPACE_HIGH))
+    return np.stack(targets)
+
+
+def design(rows: dict, history: bool, target: bool = False) -> np.ndarray:
+    """Least-squares inputs: ``[state, action, 1]``, with ``history`` also the previous action and state change,
+    with ``target`` also the controller's target minus the end effector."""
     parts = [rows["state"], rows["action"]] + ([rows["prev_action"], rows["prev_change"]] if history else [])
+    parts += [rows["target_gap"]] if target else []
     return np.concatenate([*parts, np.ones((len(rows["state"]), 1))], axis=1).astype(np.float64)
 
 
 MARKOV_FIT = "least squares on (state, action)"
 HISTORY_FIT = "least squares with the previous action and state change"
+TARGET_FIT = "least squares with the previous step and the controller's target"
 
 
 def ee_errors(predicted_change: np.ndarray, true_change: np.ndarray) -> np.ndarray:
@@ -68,13 +87,13 @@ def errors(predicted_change: np.ndarray, true_change: np.ndarray, episodes: np.n
 
 
 def predictions(train: dict, heldout: dict) -> dict:
-    """Held-out state changes predicted by the fixed rules and by both least-squares fits (fitted on ``train``)."""
+    """Held-out state changes predicted by the fixed rules and by the least-squares fits (fitted on ``train``)."""
     commanded = np.zeros_like(heldout["change"])
     commanded[:, :3] = heldout["action"][:, :3]
     out = {"no change": np.zeros_like(heldout["change"]), "commanded translation": commanded}
-    for name, history in ((MARKOV_FIT, False), (HISTORY_FIT, True)):
-        weights = np.linalg.lstsq(design(train, history), train["change"], rcond=None)[0]
-        out[name] = design(heldout, history) @ weights
+    for name, history, target in ((MARKOV_FIT, False, False), (HISTORY_FIT, True, False), (TARGET_FIT, True, True)):
+        weights = np.linalg.lstsq(design(train, history, target), train["change"], rcond=None)[0]
+        out[name] = design(heldout, history, target) @ weights
     return out
 
 

@@ -38,6 +38,16 @@ def test_transitions_pair_each_step_with_the_one_before():
     np.testing.assert_array_equal(rows["prev_change"], np.diff(episode.states, axis=0)[:3])
     np.testing.assert_array_equal(rows["change"], np.diff(episode.states, axis=0)[1:])
     np.testing.assert_array_equal(rows["image"], episode.images[1:4])
+    # the controller's target: the first end effector moved by each translation, clipped to the workspace
+    from sitcom_gym.envs.scene import WORKSPACE_HIGH, WORKSPACE_LOW
+
+    target = episode.states[0, :3].astype(np.float64)
+    expected = []
+    for t, action in enumerate(episode.actions):
+        target = np.clip(target + action[:3], WORKSPACE_LOW, WORKSPACE_HIGH)
+        if t >= 1:
+            expected.append(target - episode.states[t, :3])
+    np.testing.assert_allclose(rows["target_gap"], expected, atol=1e-7)
 
 
 def test_a_tiny_run_finds_the_history_the_lag_needs(tmp_path):
@@ -55,6 +65,7 @@ def test_a_tiny_run_finds_the_history_the_lag_needs(tmp_path):
                          "--holdout-every", "4", "--out", str(tmp_path / "out")])
     rows = report["rows"]
     assert rows["least squares with the previous action and state change"]["ee_mm"] < 1e-3  # exact with history (float32 states)
+    assert rows["least squares with the previous step and the controller's target"]["ee_mm"] < 1e-3
     assert rows["least squares on (state, action)"]["ee_mm"] > 1.0  # the lag's half is unexplained
     # the untrained model predicts no change, as the rule does
     assert rows[f"world model {tmp_path / 'wm.pt'}"]["ee_mm"] == pytest.approx(rows["no change"]["ee_mm"], rel=1e-4)
