@@ -12,8 +12,9 @@ This benchmark draws the same held-out transitions (same folders, ``--holdout-ev
   grown by 2 px) and the static rest. How far the FID falls says how much of the gap lies there
   (FID is not additive: the falls need not sum to the gap);
 * **the arm pasted** over the prediction, painted at the state ``true + alpha * (predicted - true)``
-  for each of ``--alphas``: 1 is the model's own next state, 0 the true one. With the end effector's
-  error at each, it says how near the predicted state must be for a pasted arm to beat copying;
+  for each of ``--alphas`` (every state dimension scaled alike: position, orientation and opening):
+  1 is the model's own next state, 0 the true one. It says how much nearer the predicted state must
+  be for a pasted arm to beat copying (the end effector's error at each alpha is reported);
 * the true frame with the arm pasted at the true state: the painter's own mismatch with the rendered
   arm, the floor of any pasted arm.
 
@@ -126,9 +127,11 @@ def main(argv=None) -> dict:
     predicted, predicted_states = one_step_predictions(model, imgs[:, 0], states[:, 0], actions[:, 0],
                                                        data.history(pairs), with_states=True)
     painter = ArmPainter(args.domain, model.image_size)
-    result = fid_rows(imgs[:, 0], imgs[:, 1], predicted, states[:, 1], predicted_states, painter,
-                      InceptionFeatures(batch_size=32), args.alphas)
-    painter.close()
+    try:
+        result = fid_rows(imgs[:, 0], imgs[:, 1], predicted, states[:, 1], predicted_states, painter,
+                          InceptionFeatures(batch_size=32), args.alphas)
+    finally:
+        painter.close()
 
     report = {"world_model": args.world_model, "data_dirs": args.data_dirs, "transitions": len(pairs),
               "seed": args.seed, **result}

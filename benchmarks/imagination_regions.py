@@ -46,6 +46,8 @@ WM_DATA = ["outputs/data/wm_expert_noisy", "outputs/data/wm_sft_t1", "outputs/da
 def arm_pixels(painter, *state_sets: np.ndarray) -> np.ndarray:
     """Where the arm painted at any of ``state_sets`` (arrays ``(..., STATE_DIM)`` of one shape) covers the
     frame: bool ``(..., H, W, 1)``."""
+    if not state_sets:
+        raise ValueError("arm_pixels needs at least one set of states.")
     mask = None
     for arm_states in state_sets:
         painted = painter.paint(arm_states.reshape(-1, arm_states.shape[-1]))[1]

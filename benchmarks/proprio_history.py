@@ -46,14 +46,17 @@ def transitions(data, images: bool = True) -> dict:
 
 
 def controller_targets(first_state: np.ndarray, actions: np.ndarray) -> np.ndarray:
-    """The end-effector target position the task env's controller holds, ``(T + 1, 3)``: at reset the end
-    effector's position, then after each action the previous target moved by the action's translation
-    and clipped to the workspace (``envs.base``), as the env does."""
+    """The end-effector target position the task env's controller holds, ``(T + 1, 3)``, for an episode
+    recorded from reset: the end effector's position at reset, then after each action the previous target
+    moved by the action's translation (clipped to the action bounds first) and clipped to the workspace,
+    as ``envs.base.WidowXEnv`` does."""
+    from sitcom_gym.envs.base import ACTION_HIGH, ACTION_LOW
     from sitcom_gym.envs.scene import WORKSPACE_HIGH, WORKSPACE_LOW
 
     targets = [np.asarray(first_state[:3], np.float64)]
     for action in actions:
-        targets.append(np.clip(targets[-1] + action[:3], WORKSPACE_LOW, WORKSPACE_HIGH))
+        step = np.clip(np.asarray(action[:3], np.float64), ACTION_LOW[:3], ACTION_HIGH[:3])
+        targets.append(np.clip(targets[-1] + step, WORKSPACE_LOW, WORKSPACE_HIGH))
     return np.stack(targets)
 
 
@@ -138,7 +141,8 @@ def main(argv=None) -> dict:
               for split in ("train", "heldout")}
     heldout = splits["heldout"]
     predicted = predictions(splits["train"], heldout)
-    gaps = {f"{MARKOV_FIT} - {HISTORY_FIT}": paired_gap(predicted[MARKOV_FIT], predicted[HISTORY_FIT], heldout)}
+    gaps = {f"{MARKOV_FIT} - {HISTORY_FIT}": paired_gap(predicted[MARKOV_FIT], predicted[HISTORY_FIT], heldout),
+            f"{TARGET_FIT} - {HISTORY_FIT}": paired_gap(predicted[TARGET_FIT], predicted[HISTORY_FIT], heldout)}
     if model is not None:
         predicted[f"world model {args.world_model}"] = world_model_change(model, heldout)
         gaps[f"world model - {HISTORY_FIT}"] = paired_gap(predicted[f"world model {args.world_model}"],

@@ -38,16 +38,64 @@ def test_transitions_pair_each_step_with_the_one_before():
     np.testing.assert_array_equal(rows["prev_change"], np.diff(episode.states, axis=0)[:3])
     np.testing.assert_array_equal(rows["change"], np.diff(episode.states, axis=0)[1:])
     np.testing.assert_array_equal(rows["image"], episode.images[1:4])
-    # the controller's target: the first end effector moved by each translation, clipped to the workspace
-    from sitcom_gym.envs.scene import WORKSPACE_HIGH, WORKSPACE_LOW
 
-    target = episode.states[0, :3].astype(np.float64)
-    expected = []
-    for t, action in enumerate(episode.actions):
-        target = np.clip(target + action[:3], WORKSPACE_LOW, WORKSPACE_HIGH)
-        if t >= 1:
-            expected.append(target - episode.states[t, :3])
-    np.testing.assert_allclose(rows["target_gap"], expected, atol=1e-7)
+
+def test_controller_targets_follow_the_env_through_both_clips():
+    from sitcom_gym.envs import WidowXEnv
+
+    bench = load_benchmark("proprio_history")
+    env = WidowXEnv("put_carrot_on_plate", image_size=16)
+    try:
+        obs, _ = env.reset(seed=0)
+        states, actions, held = [obs["state"]], [], [env.controller_target()[0]]
+        # an over-limit step (the action bound clips it), then pushes until the workspace clips the target
+        for action in [[0.2, 0, 0, 0, 0, 0, 1]] + [[0, 0, -0.05, 0, 0, 0, 1]] * 6 + [[0.01, -0.02, 0.03, 0, 0, 0, -1]]:
+            actions.append(np.array(action, np.float32))
+            obs, *_ = env.step(actions[-1])
+            states.append(obs["state"])
+            held.append(env.controller_target()[0])
+    finally:
+        env.close()
+    from sitcom_gym.envs.scene import WORKSPACE_LOW
+
+    assert np.isclose(held[-2][2], WORKSPACE_LOW[2])  # the workspace clip was reached
+    np.testing.assert_allclose(bench.controller_targets(states[0], np.stack(actions)), held, atol=1e-6)
+
+
+def _tracking_episode(seed: int, steps: int = 12):
+    """The end effector follows its controller target with inertia: the change is 0.3 of the gap to the
+    target plus 0.4 of the previous change, so one previous step does not hold the whole lag."""
+    from sitcom_gym.data.episodes import Episode
+
+    rng = np.random.default_rng(seed)
+    actions = rng.uniform(-0.01, 0.01, (steps, 7)).astype(np.float32)
+    states = np.zeros((steps + 1, 7), np.float64)
+    states[0, :3] = [0.3, 0.0, 0.15]  # far inside the workspace: no clip in 12 small steps
+    target, change = states[0, :3].copy(), np.zeros(3)
+    for t in range(steps):
+        target = target + actions[t, :3]
+        change = 0.3 * (target - states[t, :3]) + 0.4 * change
+        states[t + 1, :3] = states[t, :3] + change
+    return Episode(images=rng.integers(0, 256, (steps + 1, 16, 16, 3), dtype=np.uint8),
+                   states=states.astype(np.float32), actions=actions, rewards=np.zeros(steps, np.float32),
+                   reward_terms={"dense": np.zeros(steps, np.float32)}, flags={"is_success": np.zeros(steps, bool)},
+                   instruction="move", meta={"seed": seed, "success": False})
+
+
+def test_only_the_target_fit_explains_a_tracking_controller(tmp_path):
+    from sitcom_gym.data.episodes import write_episode
+
+    for i in range(8):
+        write_episode(tmp_path / "data" / f"episode_{i:06d}.hdf5", _tracking_episode(i))
+    bench = load_benchmark("proprio_history")
+    report = bench.main(["--world-model", "", "--data-dirs", str(tmp_path / "data"), "--holdout-every", "4",
+                         "--out", str(tmp_path / "out")])
+    rows = report["rows"]
+    assert rows["least squares with the previous step and the controller's target"]["ee_mm"] < 1e-2
+    assert rows["least squares with the previous action and state change"]["ee_mm"] > 0.1
+    gap = report["gaps"]["least squares with the previous step and the controller's target - "
+                         "least squares with the previous action and state change"]
+    assert gap["ee_mm"] < -0.1
 
 
 def test_a_tiny_run_finds_the_history_the_lag_needs(tmp_path):
@@ -65,7 +113,6 @@ def test_a_tiny_run_finds_the_history_the_lag_needs(tmp_path):
                          "--holdout-every", "4", "--out", str(tmp_path / "out")])
     rows = report["rows"]
     assert rows["least squares with the previous action and state change"]["ee_mm"] < 1e-3  # exact with history (float32 states)
-    assert rows["least squares with the previous step and the controller's target"]["ee_mm"] < 1e-3
     assert rows["least squares on (state, action)"]["ee_mm"] > 1.0  # the lag's half is unexplained
     # the untrained model predicts no change, as the rule does
     assert rows[f"world model {tmp_path / 'wm.pt'}"]["ee_mm"] == pytest.approx(rows["no change"]["ee_mm"], rel=1e-4)
