@@ -1,5 +1,7 @@
 """benchmarks/fid_regions.py: the regions it swaps, the arms it pastes, and the FID of each composite."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -79,3 +81,45 @@ def test_each_row_is_the_fid_of_its_composite():
     assert rows["true frame, arm pasted at the true state"]["l1_255"] == pytest.approx(
         np.abs(floor.astype(float) - truth).mean())
     assert result["region_share"]["arm"] == pytest.approx(4 / 12)
+
+
+def test_a_tiny_run_draws_table_2s_transitions_and_writes_its_report(tmp_path):
+    from sitcom_gym.checkpoint_io import save_checkpoint
+    from sitcom_gym.data.episodes import Episode, write_episode
+    from sitcom_gym.world_model.dynamics import ConvDynamicsModel, DynamicsConfig
+    from sitcom_gym.world_model.data import dataset_files, load_episodes
+    from sitcom_gym.world_model.evaluate import heldout_transitions, one_step_predictions
+
+    rng = np.random.default_rng(1)
+    for i in range(4):
+        steps = 5
+        states = np.tile(np.array([0.3, 0.0, 0.1, 0, 0, 0, 1.0], np.float32), (steps + 1, 1))
+        states[:, 0] += np.linspace(0, 0.03, steps + 1)
+        write_episode(tmp_path / "data" / f"episode_{i:06d}.hdf5", Episode(
+            images=rng.integers(0, 256, (steps + 1, 16, 16, 3), dtype=np.uint8), states=states,
+            actions=rng.uniform(-0.05, 0.05, (steps, 7)).astype(np.float32), rewards=np.zeros(steps, np.float32),
+            reward_terms={"dense": np.zeros(steps, np.float32)}, flags={"is_success": np.zeros(steps, bool)},
+            instruction="move", meta={"seed": i, "success": False}))
+    model = ConvDynamicsModel(DynamicsConfig(arch="conv_film", image_size=16, patch_size=8, channels=8,
+                                             encoder_blocks=1, middle_blocks=1, decoder_blocks=1, cond_dim=8)).eval()
+    save_checkpoint(tmp_path / "wm.pt", model.checkpoint_state())
+    fid_regions = load_benchmark("fid_regions")
+    report = fid_regions.main(["--world-model", str(tmp_path / "wm.pt"), "--data-dirs", str(tmp_path / "data"),
+                               "--holdout-every", "2", "--transitions", "3", "--alphas", "0", "1", "--seed", "5",
+                               "--out", str(tmp_path / "out")])
+    # the same draw as Table 2's with that seed, and the untrained model copies its input frame
+    data = load_episodes(dataset_files([str(tmp_path / "data")], 2, "heldout"), image_size=16)
+    pairs, imgs, states, actions = heldout_transitions(data, 3, np.random.default_rng(5))
+    assert report["transitions"] == 3 == len(pairs)
+    rows = report["rows"]
+    assert rows["copy_input_frame"]["l1_255"] == pytest.approx(np.abs(imgs[:, 0].astype(float) - imgs[:, 1]).mean())
+    assert rows["model"]["l1_255"] == pytest.approx(rows["copy_input_frame"]["l1_255"], abs=0.05)
+    frames, next_states = one_step_predictions(model, imgs[:, 0], states[:, 0], actions[:, 0], data.history(pairs),
+                                               with_states=True)
+    assert frames.shape == imgs[:, 1].shape and next_states.shape == states[:, 1].shape
+    assert set(report["paste_ee_error_mm"]) == {"0", "1"} and report["paste_ee_error_mm"]["0"] == 0.0
+    text = (tmp_path / "out" / "results.md").read_text()
+    assert "| model, arm pasted at alpha 1 |" in text and "| model, true arm |" in text
+    assert json.loads((tmp_path / "out" / "results.json").read_text())["rows"] == rows
+    with pytest.raises(SystemExit):
+        fid_regions.main(["--transitions", "1"])
