@@ -73,12 +73,12 @@ def fid_rows(start, truth, predicted, true_states, predicted_states, painter, fe
         alphas: where between the true (0) and the predicted (1) state the pasted arm is painted.
 
     Returns:
-        ``{"rows": {name: {"fid", "l1_255"}}, "region_share": {region: share of the pixels},
-        "paste_ee_error_mm": {alpha: mean end-effector error}}``.
+        ``{"rows": {name: {"fid", "l1_255"}}, "region_share": {region: share of the pixels}}``; the rows of
+        a pasted arm also hold ``ee_error_mm``, the mean end-effector error of the state it is painted at.
     """
+    from sitcom_gym.trainers.common import progress
     from sitcom_gym.world_model.metrics import frechet_distance
 
-    real = features(truth)
     masks = regions(painter, start, truth, true_states, predicted_states)
     frames = {"copy_input_frame": start, "model": predicted}
     for name, mask in masks.items():
@@ -86,13 +86,18 @@ def fid_rows(start, truth, predicted, true_states, predicted_states, painter, fe
     ee_error = {}
     for alpha in alphas:
         states = (true_states + alpha * (predicted_states - true_states)).astype(np.float32)
-        frames[f"model, arm pasted at alpha {alpha:g}"] = paste_arm(painter, predicted, states)
-        ee_error[f"{alpha:g}"] = float(1000 * np.linalg.norm(states[:, :3] - true_states[:, :3], axis=-1).mean())
+        name = f"model, arm pasted at alpha {alpha:g}"
+        frames[name] = paste_arm(painter, predicted, states)
+        ee_error[name] = float(1000 * np.linalg.norm(states[:, :3] - true_states[:, :3], axis=-1).mean())
     frames["true frame, arm pasted at the true state"] = paste_arm(painter, truth, true_states)
-    rows = {name: {"fid": frechet_distance(real, features(f)),
-                   "l1_255": float(np.abs(f.astype(np.float32) - truth).mean())} for name, f in frames.items()}
-    return {"rows": rows, "region_share": {k: float(v.mean()) for k, v in masks.items()},
-            "paste_ee_error_mm": ee_error}
+    real = features(truth)
+    rows = {}
+    for name, f in progress(frames.items(), total=len(frames), desc="FID of the composites"):
+        rows[name] = {"fid": frechet_distance(real, features(f)),
+                      "l1_255": float(np.abs(f.astype(np.float32) - truth).mean())}
+        if name in ee_error:
+            rows[name]["ee_error_mm"] = ee_error[name]
+    return {"rows": rows, "region_share": {k: float(v.mean()) for k, v in masks.items()}}
 
 
 def main(argv=None) -> dict:
@@ -110,6 +115,9 @@ def main(argv=None) -> dict:
     args = parser.parse_args(argv)
     if args.transitions < 2:
         parser.error(f"--transitions must be >= 2 (FID needs two samples), got {args.transitions}.")
+    bad = [alpha for alpha in args.alphas if not 0.0 <= alpha <= 1.0]
+    if bad:
+        parser.error(f"--alphas {bad[0]:g} is not between 0 (the true state) and 1 (the predicted one).")
 
     import torch
 
@@ -125,7 +133,7 @@ def main(argv=None) -> dict:
     data = load_episodes(dataset_files(args.data_dirs, args.holdout_every, "heldout"), image_size=model.image_size)
     pairs, imgs, states, actions = heldout_transitions(data, args.transitions, np.random.default_rng(args.seed))
     predicted, predicted_states = one_step_predictions(model, imgs[:, 0], states[:, 0], actions[:, 0],
-                                                       data.history(pairs), with_states=True)
+                                                       data.history(pairs))
     painter = ArmPainter(args.domain, model.image_size)
     try:
         result = fid_rows(imgs[:, 0], imgs[:, 1], predicted, states[:, 1], predicted_states, painter,
@@ -144,8 +152,7 @@ def main(argv=None) -> dict:
              "", "| frames | FID | minus copying's | L1 (0-255) | end-effector error of the pasted arm, mm |",
              "|---|---:|---:|---:|---:|"]
     for name, row in result["rows"].items():
-        alpha = name.rsplit(" ", 1)[-1] if "alpha" in name else None
-        error = f"{result['paste_ee_error_mm'][alpha]:.2f}" if alpha else ""
+        error = f"{row['ee_error_mm']:.2f}" if "ee_error_mm" in row else ""
         lines.append(f"| {name} | {row['fid']:.2f} | {row['fid'] - copy_fid:+.2f} | {row['l1_255']:.3f} | {error} |")
     atomic_write_text(out / "results.md", "\n".join(lines) + "\n")
     print("\n".join(lines))

@@ -65,12 +65,10 @@ def _to_uint8(frames: torch.Tensor) -> np.ndarray:
 
 
 @torch.no_grad()
-def one_step_predictions(model: DynamicsModel, imgs, states, actions, history, chunk: int = 64,
-                         with_states: bool = False):
-    """uint8 next-frame predictions for a batch of held-out transitions (``history``: their previous steps).
-
-    With ``with_states`` also returns the predicted next proprio states ``(N, STATE_DIM)``.
-    """
+def one_step_predictions(model: DynamicsModel, imgs, states, actions, history,
+                         chunk: int = 64) -> tuple[np.ndarray, np.ndarray]:
+    """Next-frame and next-state predictions for a batch of held-out transitions (``history``: their
+    previous steps): uint8 frames ``(N, H, W, 3)`` and proprio states ``(N, STATE_DIM)``."""
     frames, next_states = [], []
     for i in range(0, len(imgs), chunk):
         nxt, nxt_state = model._step(_frames(imgs[i:i + chunk]), torch.from_numpy(states[i:i + chunk]),
@@ -78,8 +76,7 @@ def one_step_predictions(model: DynamicsModel, imgs, states, actions, history, c
                                      history=torch.from_numpy(history[i:i + chunk]))
         frames.append(_to_uint8(nxt))
         next_states.append(nxt_state.numpy())
-    frames = np.concatenate(frames)
-    return (frames, np.concatenate(next_states)) if with_states else frames
+    return np.concatenate(frames), np.concatenate(next_states)
 
 
 def heldout_transitions(data, n: int, rng) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -110,7 +107,7 @@ def table2(models: dict, data, n: int, rng) -> dict:
     rows = {}
     preds = {COPY: start}
     for name, model in models.items():
-        preds[name] = one_step_predictions(model, start, states[:, 0], actions[:, 0], data.history(pairs))
+        preds[name] = one_step_predictions(model, start, states[:, 0], actions[:, 0], data.history(pairs))[0]
     for name, pred in preds.items():
         t0 = time.perf_counter()
         rows[name] = {

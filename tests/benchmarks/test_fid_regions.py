@@ -75,7 +75,9 @@ def test_each_row_is_the_fid_of_its_composite():
         pasted[:, :, left:left + 2] = 255
         row = rows[f"model, arm pasted at alpha {alpha:g}"]
         assert row["fid"] == pytest.approx(frechet_distance(real, _pixels(pasted)))
-    assert result["paste_ee_error_mm"] == pytest.approx({"0": 0.0, "1": 200.0})  # 0.2 m along x
+    assert rows["model, arm pasted at alpha 0"]["ee_error_mm"] == 0.0
+    assert rows["model, arm pasted at alpha 1"]["ee_error_mm"] == pytest.approx(200.0)  # 0.2 m along x
+    assert "ee_error_mm" not in rows["model"]
     floor = truth.copy()
     floor[:, :, 4:6] = 255
     assert rows["true frame, arm pasted at the true state"]["l1_255"] == pytest.approx(
@@ -114,12 +116,13 @@ def test_a_tiny_run_draws_table_2s_transitions_and_writes_its_report(tmp_path):
     rows = report["rows"]
     assert rows["copy_input_frame"]["l1_255"] == pytest.approx(np.abs(imgs[:, 0].astype(float) - imgs[:, 1]).mean())
     assert rows["model"]["l1_255"] == pytest.approx(rows["copy_input_frame"]["l1_255"], abs=0.05)
-    frames, next_states = one_step_predictions(model, imgs[:, 0], states[:, 0], actions[:, 0], data.history(pairs),
-                                               with_states=True)
+    frames, next_states = one_step_predictions(model, imgs[:, 0], states[:, 0], actions[:, 0], data.history(pairs))
     assert frames.shape == imgs[:, 1].shape and next_states.shape == states[:, 1].shape
-    assert set(report["paste_ee_error_mm"]) == {"0", "1"} and report["paste_ee_error_mm"]["0"] == 0.0
+    assert rows["model, arm pasted at alpha 0"]["ee_error_mm"] == 0.0
     text = (tmp_path / "out" / "results.md").read_text()
     assert "| model, arm pasted at alpha 1 |" in text and "| model, true arm |" in text
     assert json.loads((tmp_path / "out" / "results.json").read_text())["rows"] == rows
     with pytest.raises(SystemExit):
         fid_regions.main(["--transitions", "1"])
+    with pytest.raises(SystemExit):
+        fid_regions.main(["--alphas", "1.5"])
