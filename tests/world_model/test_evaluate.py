@@ -6,7 +6,8 @@ import torch
 
 from sitcom_gym.world_model.data import EpisodeArrays, split_files
 from sitcom_gym.world_model.evaluate import (
-    COPY, _parse_models, drift, grasp_resolution, main, save_drift_plot, save_strip, to_markdown)
+    COPY, _parse_models, drift, grasp_resolution, heldout_transitions, main, one_step_predictions, save_drift_plot,
+    save_strip, table2, to_markdown)
 
 
 def _data(n_eps=3, steps=8, size=32):
@@ -16,6 +17,19 @@ def _data(n_eps=3, steps=8, size=32):
         states=[np.zeros((steps + 1, 7), np.float32) for _ in range(n_eps)],
         actions=[np.zeros((steps, 7), np.float32) for _ in range(n_eps)],
         names=[f"ep{i}" for i in range(n_eps)], success=[True] * n_eps)
+
+
+def test_table2_scores_the_heldout_draw_and_copying(tiny_model):
+    data = _data()
+    result = table2({"tiny": tiny_model}, data, n=4, rng=np.random.default_rng(3))
+    pairs, imgs, states, actions = heldout_transitions(data, 4, np.random.default_rng(3))
+    assert result["transitions"] == 4 and len(np.unique(pairs, axis=0)) == 4 and imgs.shape == (4, 2, 32, 32, 3)
+    rows = result["rows"]
+    assert set(rows) == {COPY, "tiny"} and all(np.isfinite(r["fid"]) and r["fid"] >= 0 for r in rows.values())
+    assert rows[COPY]["l1_255"] == pytest.approx(np.abs(imgs[:, 0].astype(float) - imgs[:, 1]).mean())
+    frames, next_states = one_step_predictions(tiny_model, imgs[:, 0], states[:, 0], actions[:, 0], data.history(pairs))
+    assert frames.shape == (4, 32, 32, 3) and frames.dtype == np.uint8 and next_states.shape == (4, 7)
+    assert rows["tiny"]["l1_255"] == pytest.approx(np.abs(frames.astype(float) - imgs[:, 1]).mean())
 
 
 def test_drift_strip_and_markdown(tiny_model, tmp_path):
