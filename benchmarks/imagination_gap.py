@@ -82,7 +82,7 @@ def start_states(env, policy, seed: int, count: int, temperature: float, rng) ->
     from sitcom_gym.policies.protocol import stack_observations
 
     obs, _ = env.reset(seed=seed)
-    visited = [(env.unwrapped.get_sim_state(), obs)]
+    visited = [(env.unwrapped.get_sim_state(), planning_observation(obs, None, env.unwrapped))]
     limit = env.spec.max_episode_steps if env.spec is not None else 60
     for _ in range(limit - 1):
         if temperature > 0:
@@ -93,7 +93,7 @@ def start_states(env, policy, seed: int, count: int, temperature: float, rng) ->
         obs, _, terminated, truncated, _ = env.step(action)
         if terminated or truncated:
             break
-        visited.append((env.unwrapped.get_sim_state(), planning_observation(obs, previous)))
+        visited.append((env.unwrapped.get_sim_state(), planning_observation(obs, previous, env.unwrapped)))
     picks = rng.choice(len(visited), size=min(count, len(visited)), replace=False)
     return [visited[i] for i in sorted(picks)]
 
@@ -252,7 +252,7 @@ def imagined_plans(model, obs, first_actions, policy, horizon: int):
             actions[:, t] = action
             previous, action_t = state, torch.from_numpy(action)
             frames, state = model._step(frames, state, action_t, history=history)
-            history = previous_step(action_t, previous, state)
+            history = previous_step(action_t, previous, state, history)
             images.append(model.tensor_to_frames(frames))
             states.append(state.numpy().copy())
             if t + 1 < horizon:
@@ -367,7 +367,7 @@ def closed_loop(env, model, policy, seed: int) -> dict:
             actions.append(action[0])
             previous, action_t = state, torch.from_numpy(action)
             frames, state = model._step(frames, state, action_t, history=history)
-            history = previous_step(action_t, previous, state)
+            history = previous_step(action_t, previous, state, history)
             batch = _batch(model.tensor_to_frames(frames), state.numpy().copy(), str(obs["instruction"]))
     env.unwrapped.set_sim_state(start)
     info = None

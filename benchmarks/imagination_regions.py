@@ -58,7 +58,7 @@ def arm_pixels(painter, *state_sets: np.ndarray) -> np.ndarray:
 
 def region_figures(model, policy, painter, images, states, actions, instructions, history=None) -> dict:
     """Per-step figures of ``W`` windows: ``images (W, L+1, H, W, 3)``, ``states (W, L+1, 7)``, ``actions (W, L, 7)``
-    and ``history (W, 14)``, the step before each (``EpisodeArrays.history``; ``None``: zeros).
+    and ``history (W, 17)``, the step before each (``EpisodeArrays.history``; ``None``: zeros).
 
     Returns:
         ``{"<view>_mm": (W, L)}`` per window for each view of :data:`VIEWS`, ``state_error_cm``

@@ -28,36 +28,24 @@ import numpy as np
 
 from imagination_regions import WM_DATA, clustered_mean  # benchmarks/imagination_regions.py, beside this script
 
+from sitcom_gym.world_model.dynamics import controller_targets
+
 
 def transitions(data, images: bool = True) -> dict:
     """Every step ``t >= 1`` of every episode: its episode index, frame (with ``images``), state, action,
     the previous action and state change, the controller's target after the action minus the end
     effector (:func:`controller_targets`), and the state change it leads to."""
-    keys = ("episode", "image", "state", "action", "prev_action", "prev_change", "target_gap", "change")
+    keys = ("episode", "image", "state", "action", "prev_action", "prev_change", "target_offset", "target_gap", "change")
     out = {k: [] for k in keys}
     for e, (frames, states, actions) in enumerate(zip(data.images, data.states, data.actions)):
         t = np.arange(1, len(actions))
         targets = controller_targets(states[0], actions)
         values = (np.full(len(t), e), frames[t] if images else None, states[t], actions[t], actions[t - 1],
-                  states[t] - states[t - 1], targets[t + 1] - states[t, :3], states[t + 1] - states[t])
+                  states[t] - states[t - 1], targets[t] - states[t, :3], targets[t + 1] - states[t, :3],
+                  states[t + 1] - states[t])
         for key, value in zip(keys, values):
             out[key].append(value)
     return {k: np.concatenate(v) for k, v in out.items() if images or k != "image"}
-
-
-def controller_targets(first_state: np.ndarray, actions: np.ndarray) -> np.ndarray:
-    """The end-effector target position the task env's controller holds, ``(T + 1, 3)``, for an episode
-    recorded from reset: the end effector's position at reset, then after each action the previous target
-    moved by the action's translation (clipped to the action bounds first) and clipped to the workspace,
-    as ``envs.base.WidowXEnv`` does."""
-    from sitcom_gym.envs.base import ACTION_HIGH, ACTION_LOW
-    from sitcom_gym.envs.scene import WORKSPACE_HIGH, WORKSPACE_LOW
-
-    targets = [np.asarray(first_state[:3], np.float64)]
-    for action in actions:
-        step = np.clip(np.asarray(action[:3], np.float64), ACTION_LOW[:3], ACTION_HIGH[:3])
-        targets.append(np.clip(targets[-1] + step, WORKSPACE_LOW, WORKSPACE_HIGH))
-    return np.stack(targets)
 
 
 def design(rows: dict, history: bool, target: bool = False) -> np.ndarray:
@@ -102,7 +90,7 @@ def predictions(train: dict, heldout: dict) -> dict:
 
 def world_model_change(model, heldout: dict, batch: int = 256) -> np.ndarray:
     """A dynamics model's one-step state change from each held-out frame, state, action and previous step."""
-    history = np.concatenate([heldout["prev_action"], heldout["prev_change"]], axis=1)
+    history = np.concatenate([heldout["prev_action"], heldout["prev_change"], heldout["target_offset"]], axis=1)
     predicted = np.concatenate([model.predict(heldout["image"][i:i + batch], heldout["state"][i:i + batch],
                                               heldout["action"][i:i + batch], history[i:i + batch])[1]
                                 for i in range(0, len(heldout["state"]), batch)])

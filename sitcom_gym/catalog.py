@@ -128,12 +128,18 @@ STATE_DIM = 7  # WidowX proprio state: [x, y, z, roll, pitch, yaw, gripper_openi
 OPENING = 6  # index of the finger opening (0 closed .. 1 open) in the proprio state
 GRIPPER = 6  # index of the gripper command (negative: close) in an action
 IMAGE_SIZE = 64  # camera frames of the shipped models (policies, world models, reward model)
-# A world model's history input: the previous action and the proprio-state change it caused.
-HISTORY_DIM = ACTION_DIM + STATE_DIM
+# A world model's history input: the previous action, the proprio-state change it caused, and the
+# controller's target position minus the end effector's (zeros where the target is not known).
+PREVIOUS_STEP_DIM = ACTION_DIM + STATE_DIM
+TARGET_OFFSET_DIM = 3
+HISTORY_DIM = PREVIOUS_STEP_DIM + TARGET_OFFSET_DIM
 # Keys a planning observation may carry with the real env's previous step (the SITCOM wrapper adds
 # them; a world model that reads history starts its rollouts from them, every other part ignores them).
 PREVIOUS_ACTION_KEY = "previous_action"
 PREVIOUS_STATE_KEY = "previous_state"
+# Where the real env's controller is told to hold the end effector now, (3,) (the wrapper adds it when the
+# env has ``controller_target()``); a world model that reads it carries it along the plan.
+CONTROLLER_TARGET_KEY = "controller_target"
 
 # ---------------------------------------------------------------------- shipped checkpoints
 CHECKPOINT_DIR = Path(__file__).resolve().parent / "checkpoints"

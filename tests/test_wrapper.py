@@ -186,16 +186,18 @@ def test_the_planner_is_handed_the_last_real_step_and_the_policy_is_not():
             self.seen.append(set(obs_batch))
             return super().sample(obs_batch, temperature)
 
-    class StepRecorder(gym.Wrapper):  # the (action, state it was taken in) of every real step
-        steps = []
+    class StepRecorder(gym.Wrapper):  # the (action, state it was taken in) of every real step, and the
+        steps, targets = [], []  # controller's target after the reset and after every step
 
         def reset(self, **kwargs):
             self.obs, info = self.env.reset(**kwargs)
+            self.targets.append(self.env.unwrapped.controller_target()[0].copy())
             return self.obs, info
 
         def step(self, action):
             self.steps.append((np.asarray(action).copy(), self.obs["state"].copy()))
             self.obs, *rest = self.env.step(action)
+            self.targets.append(self.env.unwrapped.controller_target()[0].copy())
             return (self.obs, *rest)
 
     real = StepRecorder(make_env(max_episode_steps=7))
@@ -205,13 +207,16 @@ def test_the_planner_is_handed_the_last_real_step_and_the_policy_is_not():
     wrapped.step(None)
     first = planner.calls[0]["obs"]
     assert "previous_action" not in first and "previous_state" not in first  # an episode's first step
+    np.testing.assert_allclose(first["controller_target"], real.targets[0], atol=1e-6)  # the controller's, from reset on
     for call in range(1, 3):  # after real steps 3 and 6
         wrapped.step(None)
         action, state = real.steps[3 * call - 1]
         np.testing.assert_array_equal(planner.calls[call]["obs"]["previous_action"], action)
         np.testing.assert_array_equal(planner.calls[call]["obs"]["previous_state"], state)
+        np.testing.assert_allclose(planner.calls[call]["obs"]["controller_target"], real.targets[3 * call], atol=1e-6)
+    assert not np.allclose(real.targets[0], real.targets[6])  # the steps moved it
     assert len(real.steps) == 7  # the time limit ended the last chunk after one of its three steps
-    assert not any({"previous_action", "previous_state"} & keys for keys in policy.seen)
+    assert not any({"previous_action", "previous_state", "controller_target"} & keys for keys in policy.seen)
     wrapped.reset(seed=2)  # a new episode has no previous step
     wrapped.step(None)
     assert "previous_action" not in planner.calls[3]["obs"]

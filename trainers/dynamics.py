@@ -77,6 +77,11 @@ class DynamicsTrainConfig:
     policy_action_weight: float = 0.0  # KL of its action-token distributions
     policy_object_weight: float = 0.0  # L1 of its object-head estimates
     policy_loss_frames: int = 16  # frames per step that go through the VLA
+    # the proprio MLP (model.proprio_hidden > 0): fitted alone first, on state-only unrolls of the
+    # longest phase's length (no frames, so cheap), then trained with everything else
+    proprio_steps: int = 0
+    proprio_batch: int = 256
+    proprio_lr: float = 1e-3
     # the architecture (with init_checkpoint the checkpoint's is used; model.flow then adds a flow head,
     # model.paint_arm turns arm painting on, model.arm_input adds the painted-arm input, model.background
     # adds the background frame, measured here as the per-pixel median of the training frames)
@@ -89,8 +94,9 @@ class DynamicsTrainConfig:
     def validate(self) -> None:
         if self.l_train < 1:
             raise ValueError(f"l_train must be >= 1, got {self.l_train}.")
-        if self.steps < 1 or self.batch_size < 1:
-            raise ValueError(f"steps and batch_size must be >= 1, got {self.steps}, {self.batch_size}.")
+        if self.steps < 0 or self.batch_size < 1 or (self.steps == 0 and not self.proprio_steps):
+            raise ValueError(f"steps must be >= 1 (0 only to fit the proprio MLP alone, proprio_steps > 0) and "
+                             f"batch_size >= 1, got {self.steps}, {self.batch_size}.")
         if self.lr <= 0:
             raise ValueError(f"lr must be > 0, got {self.lr}.")
         self.phases()  # checks the curriculum entries
@@ -99,6 +105,11 @@ class DynamicsTrainConfig:
             raise ValueError(f"policy_action_weight {self.policy_action_weight} and policy_object_weight "
                              f"{self.policy_object_weight} must be >= 0 and policy_loss_frames "
                              f"{self.policy_loss_frames} >= 1.")
+        if self.proprio_steps < 0 or self.proprio_batch < 1 or not self.proprio_lr > 0:
+            raise ValueError(f"proprio_steps {self.proprio_steps} must be >= 0, proprio_batch {self.proprio_batch} "
+                             f">= 1 and proprio_lr {self.proprio_lr} > 0.")
+        if self.proprio_steps and not self.model.proprio_hidden:
+            raise ValueError(f"proprio_steps {self.proprio_steps} fits the proprio MLP, but model.proprio_hidden is 0.")
         if bool(self.policy_loss_policy) != (weights > 0):
             raise ValueError(f"policy_loss_policy {self.policy_loss_policy!r} and the policy loss weights "
                              f"(action {self.policy_action_weight}, object {self.policy_object_weight}) go "
@@ -147,6 +158,41 @@ def lr_at(step: int, cfg: DynamicsTrainConfig, elapsed_s: float = 0.0) -> float:
     return cfg.lr * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * min(1.0, progress_frac))))
 
 
+def fit_proprio(model, data, cfg: DynamicsTrainConfig, length: int) -> dict:
+    """Fits the model's proprio MLP alone (``cfg.proprio_steps`` Adam steps, cosine decay) on ``length``-step
+    unrolls of the training episodes' end-effector poses, each step fed its own previous prediction and
+    the controller target the actions moved (the opening is the true one: without frames the model cannot tell it);
+    returns the last loss and the time taken."""
+    import torch
+
+    from sitcom_gym.catalog import OPENING
+    from sitcom_gym.world_model.dynamics import previous_step
+
+    pairs_all = data.windows(length)
+    parameters = list(model.proprio.parameters())
+    optimizer = torch.optim.AdamW(parameters, lr=cfg.proprio_lr, weight_decay=1e-4)
+    t0, loss = time.perf_counter(), None
+    for step in range(cfg.proprio_steps):
+        for group in optimizer.param_groups:
+            group["lr"] = cfg.proprio_lr * 0.5 * (1 + math.cos(math.pi * step / cfg.proprio_steps))
+        rng = np.random.default_rng([cfg.seed, 10**9 + step])
+        pairs = pairs_all[rng.integers(0, len(pairs_all), cfg.proprio_batch)]
+        states = torch.from_numpy(np.stack([data.states[e][t:t + length + 1] for e, t in pairs]).astype(np.float32))
+        actions = torch.from_numpy(np.stack([data.actions[e][t:t + length] for e, t in pairs]).astype(np.float32))
+        state, history, predicted = states[:, 0], torch.from_numpy(data.history(pairs)), []
+        for k in range(length):
+            next_state = model.proprio_step(state, actions[:, k], history)
+            next_state = torch.cat([next_state[:, :OPENING], states[:, k + 1, OPENING:]], dim=1)
+            history, state = previous_step(actions[:, k], state, next_state, history), next_state
+            predicted.append(state)
+        error = ((torch.stack(predicted, 1) - states[:, 1:]) / model.state_std)[..., :OPENING]  # the MLP's pose
+        loss = torch.nn.functional.smooth_l1_loss(error, torch.zeros_like(error), beta=0.1)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+    return {"proprio_loss": None if loss is None else loss.item(), "proprio_seconds": time.perf_counter() - t0}
+
+
 def train(cfg: DynamicsTrainConfig) -> dict:
     """Runs (or resumes) one training run; returns a summary dict."""
     import torch
@@ -169,7 +215,8 @@ def train(cfg: DynamicsTrainConfig) -> dict:
                                               paint_arm=cfg.model.paint_arm or None,
                                               arm_input=cfg.model.arm_input or None,
                                               add_background=cfg.model.background,
-                                              add_history=cfg.model.history).train()
+                                              add_history=cfg.model.history,
+                                              add_proprio=cfg.model.proprio_hidden).train()
     else:
         model = build_dynamics_model(dataclasses.replace(cfg.model)).train()
     memory_format = torch.channels_last if cfg.channels_last else torch.contiguous_format
@@ -199,6 +246,9 @@ def train(cfg: DynamicsTrainConfig) -> dict:
         model.set_background(np.concatenate(data.images))
     windows = {length: data.windows(length) for length, _, _ in cfg.phases()}
 
+    proprio_fit = {}
+    if cfg.proprio_steps and not ckpt_path.exists():  # a resumed run has the fitted MLP in its checkpoint
+        proprio_fit = fit_proprio(model, data, cfg, longest)
     optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay, foreach=True)
     start_step, elapsed_before = 0, 0.0
     if ckpt_path.exists():
@@ -216,7 +266,7 @@ def train(cfg: DynamicsTrainConfig) -> dict:
     if not start_step:
         log.log(step=0, event="start", perceptual_loss=loss_fn.perceptual_name, episodes=len(data),
                 transitions=data.num_transitions, windows={k: len(v) for k, v in windows.items()},
-                parameters=model.num_parameters(),
+                parameters=model.num_parameters(), **proprio_fit,
                 config=config_dict(cfg))
 
     def save(step: int, elapsed: float) -> None:
@@ -275,9 +325,9 @@ def train(cfg: DynamicsTrainConfig) -> dict:
     save_checkpoint(out_dir / "model.pt", model.checkpoint_state(
         trained_steps=done, train_seconds=elapsed, perceptual_loss=loss_fn.perceptual_name,
         l_train=longest, curriculum=[list(p) for p in cfg.phases()], data_dirs=list(cfg.data_dirs),
-        transitions=data.num_transitions, init_checkpoint=cfg.init_checkpoint))
+        transitions=data.num_transitions, init_checkpoint=cfg.init_checkpoint, proprio_steps=cfg.proprio_steps))
     summary = {"steps": done, "train_seconds": elapsed, "perceptual_loss": loss_fn.perceptual_name,
-               "final_loss": terms.get("loss")}
+               "final_loss": terms.get("loss"), **proprio_fit}
     log.log(step=done, event="end", **summary)
     return summary
 

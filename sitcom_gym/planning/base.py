@@ -23,7 +23,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from sitcom_gym.catalog import ACTION_DIM, PREVIOUS_ACTION_KEY, PREVIOUS_STATE_KEY
+from sitcom_gym.catalog import ACTION_DIM, CONTROLLER_TARGET_KEY, PREVIOUS_ACTION_KEY, PREVIOUS_STATE_KEY
 
 
 @dataclasses.dataclass
@@ -196,9 +196,13 @@ def with_previous_step(obs: dict, action, previous_state) -> dict:
             PREVIOUS_STATE_KEY: np.asarray(previous_state, np.float32).copy()}
 
 
-def planning_observation(obs, previous=None):
+def planning_observation(obs, previous=None, env=None):
     """The observation to plan from: ``obs`` with ``previous``, the real env's last step as ``(action,
-    observation it was taken in)``, when there is one and both observations are dicts with a ``state``."""
+    observation it was taken in)``, when there is one and both observations are dicts with a ``state``;
+    and with the position the real ``env``'s controller holds as its target (``CONTROLLER_TARGET_KEY``)
+    when ``obs`` is a dict and the env has ``controller_target()`` (the WidowX task envs)."""
+    if isinstance(obs, dict) and callable(getattr(env, "controller_target", None)):
+        obs = {**obs, CONTROLLER_TARGET_KEY: np.asarray(env.controller_target()[0], np.float32)[:3].copy()}
     if previous is None:
         return obs
     action, before = previous
@@ -207,11 +211,14 @@ def planning_observation(obs, previous=None):
     return with_previous_step(obs, action, before["state"])
 
 
+PLANNING_KEYS = (PREVIOUS_ACTION_KEY, PREVIOUS_STATE_KEY, CONTROLLER_TARGET_KEY)
+
+
 def without_previous_step(obs):
-    """``obs`` without the previous-step keys of :func:`with_previous_step` (unchanged if it has none)."""
-    if not isinstance(obs, dict) or not {PREVIOUS_ACTION_KEY, PREVIOUS_STATE_KEY} & obs.keys():
+    """``obs`` without the keys :func:`planning_observation` adds (unchanged if it has none)."""
+    if not isinstance(obs, dict) or not set(PLANNING_KEYS) & obs.keys():
         return obs
-    return {k: v for k, v in obs.items() if k not in (PREVIOUS_ACTION_KEY, PREVIOUS_STATE_KEY)}
+    return {k: v for k, v in obs.items() if k not in PLANNING_KEYS}
 
 
 def observation_frames(obs_batch) -> np.ndarray | None:

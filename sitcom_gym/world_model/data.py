@@ -25,6 +25,7 @@ class EpisodeArrays:
     names: list[str]
     success: list[bool]
     instructions: list[str] = dataclasses.field(default_factory=list)
+    _targets: dict = dataclasses.field(default_factory=dict, repr=False, compare=False)  # episode -> targets
 
     def __len__(self) -> int:
         return len(self.actions)
@@ -48,14 +49,23 @@ class EpisodeArrays:
         return imgs, states.astype(np.float32), actions.astype(np.float32)
 
     def history(self, pairs: np.ndarray) -> np.ndarray:
-        """The step before each window's start, (B, 14) float32: the previous action and the state change
-        it caused (``world_model.dynamics.previous_step``); zeros for a window that starts an episode."""
-        from sitcom_gym.catalog import HISTORY_DIM
+        """The history input at each window's start, (B, 17) float32 (``world_model.dynamics.previous_step``):
+        the previous action and the state change it caused (zeros for a window that starts an episode),
+        and the controller target's offset from the end effector, rebuilt from the episode's actions
+        (``world_model.dynamics.controller_targets``: episodes are recorded from reset)."""
+        from sitcom_gym.catalog import HISTORY_DIM, PREVIOUS_STEP_DIM, TARGET_OFFSET_DIM
+
+        from .dynamics import controller_targets
 
         out = np.zeros((len(pairs), HISTORY_DIM), np.float32)
+        targets = self._targets
         for i, (e, t) in enumerate(pairs):
             if t > 0:
-                out[i] = np.concatenate([self.actions[e][t - 1], self.states[e][t] - self.states[e][t - 1]])
+                out[i, :PREVIOUS_STEP_DIM] = np.concatenate([self.actions[e][t - 1],
+                                                             self.states[e][t] - self.states[e][t - 1]])
+            if e not in targets:
+                targets[e] = controller_targets(self.states[e][0], self.actions[e])
+            out[i, PREVIOUS_STEP_DIM:] = targets[e][t] - self.states[e][t][:TARGET_OFFSET_DIM]
         return out
 
 

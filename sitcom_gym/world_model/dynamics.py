@@ -51,6 +51,7 @@ avoid quantisation.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from pathlib import Path
 from typing import Sequence
 
@@ -59,8 +60,8 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from sitcom_gym.catalog import (ACTION_DIM, HISTORY_DIM, PREVIOUS_ACTION_KEY, PREVIOUS_STATE_KEY, SHIPPED_WORLD_MODELS,
-                                STATE_DIM, shipped_checkpoint)
+from sitcom_gym.catalog import (ACTION_DIM, CONTROLLER_TARGET_KEY, HISTORY_DIM, OPENING, PREVIOUS_ACTION_KEY,
+                                PREVIOUS_STATE_KEY, PREVIOUS_STEP_DIM, SHIPPED_WORLD_MODELS, STATE_DIM, TARGET_OFFSET_DIM, shipped_checkpoint)
 
 CHECKPOINT_KIND = "sitcom_dynamics"
 ARCHITECTURES = ("patch_transformer", "conv_film")
@@ -106,6 +107,10 @@ class DynamicsConfig:
     # conv_film: the (state, action) condition also reads the previous action and the state change it
     # caused (see :func:`previous_step`), so the model can follow the controller's lag
     history: bool = False
+    # conv_film with history: width of a separate MLP that predicts the next proprio state from the
+    # state, the action and the whole history (with the controller target's offset, carried along the
+    # plan), instead of the state head on the frame's features; 0 = the state head
+    proprio_hidden: int = 0
 
     def validate(self) -> None:
         if self.arch not in ARCHITECTURES:
@@ -119,6 +124,9 @@ class DynamicsConfig:
         if self.arm_input and self.paint_arm:
             raise ValueError(f"arm_input {self.arm_input!r} and paint_arm {self.paint_arm!r} exclude each other: "
                              f"a model either reads the painted arm or pastes it.")
+        if self.proprio_hidden < 0 or (self.proprio_hidden and (self.arch != "conv_film" or not self.history)):
+            raise ValueError(f"proprio_hidden must be 0, or > 0 for a conv_film model with history; got "
+                             f"{self.proprio_hidden} with arch {self.arch!r} and history {self.history}.")
         if self.arch == "patch_transformer":
             if self.dim % self.heads:
                 raise ValueError(f"dim {self.dim} must be divisible by heads {self.heads}.")
@@ -139,8 +147,9 @@ class DynamicsModel(nn.Module):
     """What every dynamics model shares: normalisation buffers, uint8 I/O, checkpoints.
 
     Subclasses implement ``learned_step(frames, state, action, history=None) -> (next_frames,
-    next_state)`` on float frames ``(B, 3, H, W)`` in [0, 1], unclamped; ``history`` (B, 14), the
-    previous step (:func:`previous_step`), is read only by a model with ``config.history``.
+    next_state)`` on float frames ``(B, 3, H, W)`` in [0, 1], unclamped; ``history`` (B, 17), the
+    previous step and the controller target's offset (:func:`previous_step`), is read only by a
+    model with ``config.history``.
 
     Args:
         config: architecture; ``config.image_size`` is the only frame size accepted.
@@ -193,7 +202,7 @@ class DynamicsModel(nn.Module):
             image: ``(B, H, W, 3)`` or ``(H, W, 3)`` uint8 frames of ``config.image_size``.
             state: ``(B, 7)`` or ``(7,)`` proprio states.
             action: ``(B, 7)`` or ``(7,)`` actions.
-            history: ``(B, 14)`` or ``(14,)`` previous steps (:func:`previous_step`), or ``None``
+            history: ``(B, 17)`` or ``(17,)`` previous steps (:func:`previous_step`), or ``None``
                 for an episode's first step; read only by a model with ``config.history``.
 
         Returns:
@@ -254,7 +263,7 @@ class DynamicsModel(nn.Module):
     def from_checkpoint(cls, source: str | Path | dict, image_size: int | None = None,
                         add_flow: bool = False, paint_arm: str | None = None,
                         arm_input: str | None = None, add_background: bool = False,
-                        add_history: bool = False) -> "DynamicsModel":
+                        add_history: bool = False, add_proprio: int = 0) -> "DynamicsModel":
         """Builds a model from a checkpoint path or dict, in eval mode.
 
         The class is the one the checkpoint's ``config.arch`` names, whichever subclass
@@ -279,6 +288,9 @@ class DynamicsModel(nn.Module):
                 until :meth:`ConvDynamicsModel.set_background` sets it (the trainer does).
             add_history: give a ``conv_film`` checkpoint without ``history`` the previous-step input,
                 zero-initialised (the model then computes what the checkpoint computed).
+            add_proprio: give a ``conv_film`` checkpoint with ``history`` and without a proprio MLP one
+                of this width (:attr:`DynamicsConfig.proprio_hidden`), untrained: it predicts the
+                state from then on, so fit it (``trainers/dynamics.py``'s ``proprio_steps``) before use.
 
         Raises:
             FileNotFoundError: no such file. ValueError: not a dynamics checkpoint, or a
@@ -298,6 +310,7 @@ class DynamicsModel(nn.Module):
         saved.setdefault("arm_input", "")  # written before the painted-arm input existed
         saved.setdefault("background", False)  # written before the background frame existed
         saved.setdefault("history", False)  # written before the previous-step input existed
+        saved.setdefault("proprio_hidden", 0)  # written before the proprio MLP existed
         unknown = sorted(set(saved) - {f.name for f in dataclasses.fields(DynamicsConfig)})
         if unknown:
             raise ValueError(f"Checkpoint {name} has architecture fields this code does not know: {unknown}.")
@@ -325,6 +338,10 @@ class DynamicsModel(nn.Module):
             config = dataclasses.replace(config, history=True)
             config.validate()
             new_heads += ["history_in."]
+        if add_proprio and not config.proprio_hidden:
+            config = dataclasses.replace(config, proprio_hidden=int(add_proprio))
+            config.validate()
+            new_heads += ["proprio."]
         model = MODEL_CLASSES[config.arch](config)
         missing, unexpected = model.load_state_dict(state["model"], strict=not new_heads)
         if new_heads and (unexpected or any(not k.startswith(tuple(new_heads)) for k in missing)):
@@ -337,7 +354,7 @@ class DynamicsModel(nn.Module):
                 history: torch.Tensor | None = None):
         """One step on float frames ``(B, 3, H, W)`` in [0, 1]; returns unclamped predictions.
 
-        ``history`` (B, 14) is the previous step (:func:`previous_step`; ``None``: an episode's
+        ``history`` (B, 17) is the previous step (:func:`previous_step`; ``None``: an episode's
         first step), read only with ``config.history``.
 
         With ``config.paint_arm`` the arm pixels of the learned frame are replaced by the arm
@@ -516,8 +533,10 @@ class ConvDynamicsModel(DynamicsModel):
         self.history_in = None
         if config.history:  # the previous step, added inside the condition's first layer; zero at the start.
             # No bias: a zero history (an episode's first step, or none given) then adds exactly nothing.
-            self.history_in = nn.Linear(HISTORY_DIM, k, bias=False)
+            # It reads the previous action and state change; the target's offset goes to the proprio MLP.
+            self.history_in = nn.Linear(PREVIOUS_STEP_DIM, k, bias=False)
             nn.init.zeros_(self.history_in.weight)
+        self.proprio = ProprioMLP(config.proprio_hidden) if config.proprio_hidden else None
         self.stem = nn.Conv2d(3 * p * p + 2, c, 3, padding=1)
         self.encoder = nn.ModuleList(_FiLMBlock(c, k) for _ in range(config.encoder_blocks))
         self.down = nn.Conv2d(c, 2 * c, 3, stride=2, padding=1)
@@ -576,7 +595,7 @@ class ConvDynamicsModel(DynamicsModel):
         hidden = self.cond[0](torch.cat([norm_state, norm_action], dim=1))
         if self.history_in is not None and history is not None:  # None is a zero history: it adds nothing
             # both halves (an action, a state change) are on the scale of one action
-            hidden = hidden + self.history_in(history / self.action_scale.repeat(2))
+            hidden = hidden + self.history_in(history[:, :PREVIOUS_STEP_DIM] / self.action_scale.repeat(2))
         cond = self.cond[2](self.cond[1](hidden))
         coords = self.coords.expand(b, -1, -1, -1)
         x = self.stem(torch.cat([F.pixel_unshuffle(frames * 2.0 - 1.0, p), coords], dim=1))
@@ -594,6 +613,8 @@ class ConvDynamicsModel(DynamicsModel):
         for block in self.middle:
             x = block(x, cond)
         delta = self.state_head(torch.cat([x.mean(dim=(2, 3)), cond], dim=1))
+        if self.proprio is not None:  # the pose from the controller's model; the opening still from the frame
+            delta = torch.cat([self._proprio_delta(norm_state, norm_action, history), delta[:, OPENING:]], dim=1)
         next_state = state + delta * self.state_std
         dec_cond = self.decoder_cond(torch.cat([cond, norm_state + delta], dim=1))
         x = self.up(F.interpolate(x, scale_factor=2, mode="nearest"))
@@ -616,6 +637,26 @@ class ConvDynamicsModel(DynamicsModel):
             gate = arm_mask * torch.sigmoid(F.pixel_shuffle(self.arm_gate(features), p))
             next_frames = next_frames + gate * (arm - next_frames)
         return next_frames, next_state
+
+    def _proprio_delta(self, norm_state, norm_action, history):
+        if history is None:
+            history = norm_state.new_zeros(len(norm_state), HISTORY_DIM)
+        scale = torch.cat([self.action_scale, self.action_scale, self.action_scale[:TARGET_OFFSET_DIM]])
+        return self.proprio(torch.cat([norm_state, norm_action, history / scale], dim=1))
+
+    def proprio_step(self, state: torch.Tensor, action: torch.Tensor, history: torch.Tensor | None = None):
+        """The next proprio state ``(B, 7)`` from the proprio MLP (``config.proprio_hidden``) alone,
+        without a frame: the model's full step predicts the same pose; the opening is held (the full
+        step reads it from the frame).
+
+        Raises:
+            ValueError: the model has no proprio MLP.
+        """
+        if self.proprio is None:
+            raise ValueError("This model predicts the state from the frame (config.proprio_hidden is 0).")
+        norm_state, norm_action = self._normalised_inputs(state, action)
+        pose = state[:, :OPENING] + self._proprio_delta(norm_state, norm_action, history) * self.state_std[:OPENING]
+        return torch.cat([pose, state[:, OPENING:]], dim=1)
 
     @property
     def has_background(self) -> bool:
@@ -657,39 +698,100 @@ def build_dynamics_model(config: DynamicsConfig, **kwargs) -> DynamicsModel:
     return MODEL_CLASSES[config.arch](config, **kwargs)
 
 
-def previous_step(previous_action, previous_state, state) -> torch.Tensor:
-    """The history input of a step: the previous action and the state change it caused, ``(B, 14)``.
+class ProprioMLP(nn.Module):
+    """Normalised (state, action, history) ``(B, 31)`` -> normalised next change of the end effector's
+    pose ``(B, 6)`` (the finger opening depends on what lies between the fingers: the frame tells)."""
+
+    def __init__(self, hidden: int):
+        super().__init__()
+        self.net = nn.Sequential(nn.Linear(STATE_DIM + ACTION_DIM + HISTORY_DIM, hidden), nn.GELU(),
+                                 nn.Linear(hidden, hidden), nn.GELU(), nn.Linear(hidden, OPENING))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net(x)
+
+
+@functools.lru_cache(maxsize=1)
+def _target_bounds() -> tuple[np.ndarray, ...]:
+    """(action low, action high, workspace low, workspace high) of the translation, float32 (3,) each."""
+    from sitcom_gym.envs.base import ACTION_HIGH, ACTION_LOW
+    from sitcom_gym.envs.scene import WORKSPACE_HIGH, WORKSPACE_LOW
+
+    return tuple(np.asarray(b, np.float32)[:3] for b in (ACTION_LOW, ACTION_HIGH, WORKSPACE_LOW, WORKSPACE_HIGH))
+
+
+def advance_target(target, action):
+    """The task env's controller target after ``action``: its translation clipped to the action
+    bounds, added, and the sum clipped to the workspace (``envs.base.WidowXEnv.step``), ``(..., 3)``.
+    Tensors in, a tensor out; arrays in, an array out."""
+    action_low, action_high, low, high = _target_bounds()
+    if isinstance(target, torch.Tensor) or isinstance(action, torch.Tensor):
+        target, action = (torch.as_tensor(x, dtype=torch.float32) for x in (target, action))
+        action_low, action_high, low, high = (torch.from_numpy(b) for b in (action_low, action_high, low, high))
+        moved = target + torch.minimum(torch.maximum(action[..., :3], action_low), action_high)
+        return torch.minimum(torch.maximum(moved, low), high)
+    moved = np.asarray(target, np.float32) + np.clip(np.asarray(action, np.float32)[..., :3], action_low, action_high)
+    return np.clip(moved, low, high)
+
+
+def controller_targets(first_state, actions) -> np.ndarray:
+    """The controller's target position through an episode recorded from reset, ``(T + 1, 3)`` float32:
+    the end effector's position at reset, then :func:`advance_target` after each of the ``(T, 7)`` actions."""
+    targets = [np.asarray(first_state[:3], np.float32)]
+    for action in np.asarray(actions, np.float32):
+        targets.append(advance_target(targets[-1], action))
+    return np.stack(targets)
+
+
+def previous_step(previous_action, previous_state, state, previous_history=None) -> torch.Tensor:
+    """The history input of a step, ``(B, 17)``: the previous action, the state change it caused, and
+    the controller target's offset from the end effector now.
 
     Args:
         previous_action: ``(B, 7)`` the action taken before the current step.
         previous_state: ``(B, 7)`` the state it was taken in.
         state: ``(B, 7)`` the current state.
+        previous_history: ``(B, 17)`` the history of the previous step, whose target offset the
+            action moved (:func:`advance_target`); ``None``: the target was at the end effector.
     """
     previous_action, previous_state, state = (torch.as_tensor(x, dtype=torch.float32)
                                               for x in (previous_action, previous_state, state))
-    return torch.cat([previous_action, state - previous_state], dim=-1)
+    target = previous_state[..., :TARGET_OFFSET_DIM]
+    if previous_history is not None:
+        target = target + torch.as_tensor(previous_history, dtype=torch.float32)[..., PREVIOUS_STEP_DIM:]
+    offset = advance_target(target, previous_action) - state[..., :TARGET_OFFSET_DIM]
+    return torch.cat([previous_action, state - previous_state, offset], dim=-1)
 
 
 def observation_history(obs: dict) -> torch.Tensor:
-    """The history input ``(14,)`` of a planning observation: from its ``previous_action`` and
-    ``previous_state`` (``planning.base.with_previous_step``), or zeros when it carries neither.
+    """The history input ``(17,)`` of a planning observation: from its ``previous_action`` and
+    ``previous_state`` (``planning.base.with_previous_step``), zeros when it carries neither; the
+    target offset from its ``controller_target``, zeros without one.
 
     Raises:
-        ValueError: only one of the two keys, or one that is not 7 finite numbers.
+        ValueError: only one of the two previous-step keys, or a value of the wrong size or not finite.
     """
     given = [k for k in (PREVIOUS_ACTION_KEY, PREVIOUS_STATE_KEY) if k in obs]
-    if not given:
-        return torch.zeros(HISTORY_DIM)
     if len(given) == 1:
         raise ValueError(f"An observation with a previous step needs both {PREVIOUS_ACTION_KEY!r} and "
                          f"{PREVIOUS_STATE_KEY!r}; it has only {given[0]!r}.")
+    sizes = {PREVIOUS_ACTION_KEY: ACTION_DIM, PREVIOUS_STATE_KEY: STATE_DIM, "state": STATE_DIM,
+             CONTROLLER_TARGET_KEY: TARGET_OFFSET_DIM}
     values = {}
-    for key, dim in ((PREVIOUS_ACTION_KEY, ACTION_DIM), (PREVIOUS_STATE_KEY, STATE_DIM), ("state", STATE_DIM)):
-        value = torch.as_tensor(np.asarray(obs[key], np.float32))
-        if value.shape != (dim,) or not torch.isfinite(value).all():
-            raise ValueError(f"The observation's {key!r} must be {dim} finite numbers, got {value.tolist()}.")
-        values[key] = value
-    return previous_step(values[PREVIOUS_ACTION_KEY], values[PREVIOUS_STATE_KEY], values["state"])
+    for key in [*given, CONTROLLER_TARGET_KEY] if CONTROLLER_TARGET_KEY in obs else given:
+        for name in (key, "state"):
+            value = torch.as_tensor(np.asarray(obs[name], np.float32))
+            if value.shape != (sizes[name],) or not torch.isfinite(value).all():
+                raise ValueError(f"The observation's {name!r} must be {sizes[name]} finite numbers, got "
+                                 f"{value.tolist()}.")
+            values[name] = value
+    history = torch.zeros(HISTORY_DIM)
+    if given:
+        history[:PREVIOUS_STEP_DIM] = previous_step(values[PREVIOUS_ACTION_KEY], values[PREVIOUS_STATE_KEY],
+                                                    values["state"])[:PREVIOUS_STEP_DIM]
+    if CONTROLLER_TARGET_KEY in values:
+        history[PREVIOUS_STEP_DIM:] = values[CONTROLLER_TARGET_KEY] - values["state"][:TARGET_OFFSET_DIM]
+    return history
 
 
 def unroll(model: nn.Module, frames: torch.Tensor, state: torch.Tensor, actions: torch.Tensor,
@@ -702,9 +804,9 @@ def unroll(model: nn.Module, frames: torch.Tensor, state: torch.Tensor, actions:
         frames: ``(B, 3, H, W)`` float start frames. state: ``(B, 7)``.
         actions: ``(B, L, 7)`` action sequence.
         clamp: clamp each predicted frame to [0, 1] before feeding it back.
-        history: ``(B, 14)`` the step before the first (:func:`previous_step`), or ``None`` at an
+        history: ``(B, 17)`` the step before the first (:func:`previous_step`), or ``None`` at an
             episode's start. Each later step's history is the unroll's own previous action and
-            predicted state change.
+            predicted state change, with the target moved by the action.
 
     Returns:
         ``(frames (B, L, 3, H, W), states (B, L, 7))``: the L predicted steps. Gradients
@@ -718,7 +820,7 @@ def unroll(model: nn.Module, frames: torch.Tensor, state: torch.Tensor, actions:
         if reads_history:
             previous = state
             frames, state = model(frames, state, actions[:, t], history)
-            history = previous_step(actions[:, t], previous, state)
+            history = previous_step(actions[:, t], previous, state, history)
         else:
             frames, state = model(frames, state, actions[:, t])
         out_frames.append(frames)

@@ -2,9 +2,10 @@
 
 A thin :class:`torchrl.envs.EnvBase` around a :class:`DynamicsModel`:
 
-* keys: ``"pixels"`` (H, W, 3) uint8, ``"state"`` (7,) float32, ``"history"`` (14,) float32
-  (the previous action and the state change it caused, zeros at an episode's start; read by a
-  model with ``config.history``), ``"action"`` (7,) bounded as the real task env's action
+* keys: ``"pixels"`` (H, W, 3) uint8, ``"state"`` (7,) float32, ``"history"`` (17,) float32
+  (the previous action, the state change it caused and the controller target's offset from the
+  end effector, moved by each action; zeros at an episode's start; read by a model with
+  ``config.history``), ``"action"`` (7,) bounded as the real task env's action
   space, ``("next", "reward")`` (..., 1), and ``"instruction"`` (non-tensor string) carried
   along unchanged;
 * the env is built with ``batch_size=[]`` (specs without batch dims) and is fed
@@ -91,7 +92,7 @@ class WorldModelEnv(EnvBase):
         An observation that also carries the real env's previous step, ``previous_action`` and
         ``previous_state`` (``catalog.PREVIOUS_ACTION_KEY``/``PREVIOUS_STATE_KEY``, as the SITCOM
         wrapper passes it), starts the entries' ``history`` from it; without them it is zeros, as
-        at an episode's first step.
+        at an episode's first step. So does its ``controller_target`` for the target's offset.
 
         Returns:
             A tensordict of batch size ``[n]`` to pass to ``rollout(..., tensordict=td,
@@ -152,10 +153,10 @@ class WorldModelEnv(EnvBase):
         flat_pixels = pixels.reshape(-1, *pixels.shape[-3:])
         frames = self._check_frames(flat_pixels)
         flat_state, flat_action = state.reshape(-1, STATE_DIM).float(), action.reshape(-1, ACTION_DIM).float()
+        history = self._checked_history(tensordict, lead)
         with torch.no_grad():  # one batched forward pass for all entries
             if self.model.reads_history:
-                next_frames, next_state = self.model._step(frames, flat_state, flat_action,
-                                                           history=self._checked_history(tensordict, lead))
+                next_frames, next_state = self.model._step(frames, flat_state, flat_action, history=history)
             else:
                 next_frames, next_state = self.model._step(frames, flat_state, flat_action)
             next_pixels = next_frames.mul(255).round().to(torch.uint8).permute(0, 2, 3, 1)
@@ -167,7 +168,7 @@ class WorldModelEnv(EnvBase):
         out = TensorDict({
             "pixels": next_pixels.reshape(pixels.shape),
             "state": next_state.reshape(*lead, STATE_DIM),
-            "history": previous_step(flat_action, flat_state, next_state).reshape(*lead, HISTORY_DIM),
+            "history": previous_step(flat_action, flat_state, next_state, history).reshape(*lead, HISTORY_DIM),
             "reward": reward.reshape(*lead, 1),
             "done": torch.zeros(*lead, 1, dtype=torch.bool),
             "terminated": torch.zeros(*lead, 1, dtype=torch.bool),
@@ -178,7 +179,7 @@ class WorldModelEnv(EnvBase):
 
     @staticmethod
     def _checked_history(tensordict: TensorDictBase, lead) -> torch.Tensor | None:
-        """The tensordict's ``history`` flattened to (N, 14), or ``None`` (a zero history) without one."""
+        """The tensordict's ``history`` flattened to (N, 17), or ``None`` (a zero history) without one."""
         if "history" not in tensordict.keys():
             return None
         history = tensordict.get("history")

@@ -265,6 +265,36 @@ def test_fine_tune_adds_the_history_input_and_feeds_each_window_its_previous_ste
     data = load_episodes(dataset_files([square_data], 3, "train"), image_size=16)
     steps = {tuple(np.r_[a[t - 1], s[t] - s[t - 1]]) for s, a in zip(data.states, data.actions)
              for t in range(1, len(a))}
-    rows = np.concatenate(given)
-    assert len(given) == 4 and rows.shape[1] == 14 and np.abs(rows).sum() > 0
+    rows = np.concatenate(given)[:, :14]  # the previous step (the target's offset is tested in test_data)
+    assert len(given) == 4 and np.concatenate(given).shape[1] == 17 and np.abs(rows).sum() > 0
     assert all(not row.any() or tuple(row) in steps for row in rows)  # zeros at an episode's start
+
+
+def test_fine_tune_fits_the_proprio_mlp_first(square_data, tmp_path):
+    from sitcom_gym.world_model.data import dataset_files, load_episodes
+    from sitcom_gym.world_model.dynamics import DynamicsModel
+
+    conv = dict(arch="conv_film", patch_size=4, channels=8, encoder_blocks=1, middle_blocks=1, decoder_blocks=1,
+                cond_dim=16, history=True)
+    train(_cfg(square_data, tmp_path / "base", steps=2, model=conv))
+    with pytest.raises(ValueError, match="proprio_steps 5 fits the proprio MLP, but model.proprio_hidden is 0"):
+        _cfg(square_data, tmp_path / "bad", proprio_steps=5, model=conv)
+    with pytest.raises(ValueError, match=r"steps must be >= 1 \(0 only to fit the proprio MLP alone"):
+        _cfg(square_data, tmp_path / "bad", steps=0, model=conv)
+    summary = train(_cfg(square_data, tmp_path / "proprio", steps=0, l_train=2,
+                         init_checkpoint=str(tmp_path / "base" / "model.pt"),
+                         proprio_steps=300, proprio_batch=32, model={**conv, "proprio_hidden": 32}))
+    assert summary["steps"] == 0 and summary["proprio_seconds"] > 0  # the fit alone
+    model = DynamicsModel.from_checkpoint(tmp_path / "proprio" / "model.pt")
+    assert model.config.proprio_hidden == 32
+    start = json.loads((tmp_path / "proprio" / "metrics.jsonl").read_text().splitlines()[0])
+    assert start["proprio_loss"] > 0 and start["proprio_seconds"] > 0
+    # the fitted MLP predicts the square's move from the action: better than "no change" by half
+    data = load_episodes(dataset_files([square_data], 3, "train"), image_size=16)
+    pairs = data.windows(1)
+    _, states, actions = data.gather(pairs, 1)
+    with torch.no_grad():
+        predicted = model.proprio_step(torch.from_numpy(states[:, 0]), torch.from_numpy(actions[:, 0]),
+                                       torch.from_numpy(data.history(pairs))).numpy()
+    moved = np.abs(states[:, 1, :2] - states[:, 0, :2]).mean()
+    assert np.abs(predicted[:, :2] - states[:, 1, :2]).mean() < 0.5 * moved

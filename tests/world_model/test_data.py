@@ -5,7 +5,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from sitcom_gym.catalog import HISTORY_DIM, PREVIOUS_STEP_DIM
 from sitcom_gym.data.episodes import Episode, write_episode
+from sitcom_gym.envs.base import ACTION_HIGH, ACTION_LOW
+from sitcom_gym.envs.scene import WORKSPACE_HIGH, WORKSPACE_LOW
 from sitcom_gym.world_model.data import EpisodeArrays, dataset_files
 
 
@@ -34,5 +37,12 @@ def test_history_is_the_step_before_each_window():
     actions = np.arange(3 * 7, dtype=np.float32).reshape(3, 7) / 10
     data = EpisodeArrays([np.zeros((4, 8, 8, 3), np.uint8)], [states], [actions], ["e"], [False])
     history = data.history(np.array([[0, 0], [0, 2]]))
-    np.testing.assert_array_equal(history[0], np.zeros(14))  # a window that starts the episode
-    np.testing.assert_array_equal(history[1], np.r_[actions[1], states[2] - states[1]])
+    # a window that starts the episode: no previous step, and the controller holds the reset pose
+    np.testing.assert_array_equal(history[0], np.zeros(HISTORY_DIM))
+    np.testing.assert_array_equal(history[1][:PREVIOUS_STEP_DIM], np.r_[actions[1], states[2] - states[1]])
+    # the target: the reset position moved by each translation (clipped to the action bounds), then
+    # clipped to the workspace, minus where the end effector is at the window's start
+    target = states[0, :3].copy()
+    for action in actions[:2]:
+        target = np.clip(target + np.clip(action[:3], ACTION_LOW[:3], ACTION_HIGH[:3]), WORKSPACE_LOW, WORKSPACE_HIGH)
+    np.testing.assert_allclose(history[1][PREVIOUS_STEP_DIM:], target - states[2, :3], atol=1e-6)

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import torch
 
+from sitcom_gym.catalog import HISTORY_DIM
 from sitcom_gym.world_model.dynamics import (
     DynamicsConfig, PatchDynamicsModel, load_packaged, unroll)
 
@@ -490,7 +491,7 @@ def test_add_history_keeps_a_checkpoints_predictions_until_it_learns(frames):
     reading = DynamicsModel.from_checkpoint(state, add_history=True)
     assert reading.reads_history and not model.reads_history
     states, actions = np.zeros((3, 7), np.float32), np.full((3, 7), 0.01, np.float32)
-    history = np.random.default_rng(0).normal(0, 0.03, (3, 14)).astype(np.float32)
+    history = np.random.default_rng(0).normal(0, 0.03, (3, HISTORY_DIM)).astype(np.float32)
     plain = model.predict(frames, states, actions)
     for given in (None, history):  # zero-initialised: the checkpoint's prediction, whatever the history
         img, next_state = reading.predict(frames, states, actions, given)
@@ -508,7 +509,8 @@ def test_add_history_keeps_a_checkpoints_predictions_until_it_learns(frames):
     # no history (an episode's first step) is a zero history, whatever the trained weights; a model
     # without the input ignores it
     np.testing.assert_allclose(reading.predict(frames, states, actions)[1],
-                               reading.predict(frames, states, actions, np.zeros((3, 14), np.float32))[1], atol=1e-6)
+                               reading.predict(frames, states, actions, np.zeros((3, HISTORY_DIM), np.float32))[1],
+                               atol=1e-6)
     np.testing.assert_array_equal(model.predict(frames, states, actions, history)[1], plain[1])
     # the history input travels with the checkpoint
     again = DynamicsModel.from_checkpoint(reading.checkpoint_state())
@@ -516,7 +518,7 @@ def test_add_history_keeps_a_checkpoints_predictions_until_it_learns(frames):
 
 
 def test_unroll_hands_each_step_the_previous_action_and_predicted_state_change(frames):
-    from sitcom_gym.world_model.dynamics import previous_step
+    from sitcom_gym.world_model.dynamics import advance_target, previous_step
 
     _, model = _history_model()
     with torch.no_grad():
@@ -529,7 +531,7 @@ def test_unroll_hands_each_step_the_previous_action_and_predicted_state_change(f
         return real_forward(frames, state, action, history)
 
     model.forward = recording
-    start = torch.full((3, 14), 0.01)
+    start = torch.full((3, HISTORY_DIM), 0.01)
     actions = torch.randn(3, 4, 7) * 0.03
     state0 = torch.zeros(3, 7)
     with torch.no_grad():
@@ -537,8 +539,42 @@ def test_unroll_hands_each_step_the_previous_action_and_predicted_state_change(f
     torch.testing.assert_close(seen[0], start)
     before = torch.cat([state0[:, None], states], 1)
     for t in range(1, 4):
-        torch.testing.assert_close(seen[t], previous_step(actions[:, t - 1], before[:, t - 1], before[:, t]))
-    torch.testing.assert_close(seen[1][:, 7:], states[:, 0] - state0)
+        torch.testing.assert_close(seen[t], previous_step(actions[:, t - 1], before[:, t - 1], before[:, t], seen[t - 1]))
+    torch.testing.assert_close(seen[1][:, 7:14], states[:, 0] - state0)
+    # the controller's target, start offset 0.01 from the end effector, moved by the first action
+    torch.testing.assert_close(seen[1][:, 14:], advance_target(state0[:, :3] + 0.01, actions[:, 0]) - states[:, 0, :3])
+
+
+def test_the_proprio_mlp_predicts_the_pose_and_the_frame_the_opening(frames):
+    from sitcom_gym.world_model.dynamics import DynamicsModel
+
+    with pytest.raises(ValueError, match="proprio_hidden must be 0, or > 0 for a conv_film model with history"):
+        DynamicsConfig(arch="conv_film", patch_size=4, proprio_hidden=8).validate()
+    _, reading = _history_model()
+    with torch.no_grad():
+        torch.nn.init.normal_(reading.history_in.weight, std=0.5)
+    model = DynamicsModel.from_checkpoint(reading.checkpoint_state(), add_proprio=16)
+    assert model.config.proprio_hidden == 16
+    rng = np.random.default_rng(0)
+    states, actions = rng.normal(0, 0.1, (3, 7)).astype(np.float32), rng.normal(0, 0.02, (3, 7)).astype(np.float32)
+    history = rng.normal(0, 0.02, (3, HISTORY_DIM)).astype(np.float32)
+    full = model.predict(frames, states, actions, history)[1]
+    with torch.no_grad():
+        alone = model.proprio_step(*(torch.from_numpy(x) for x in (states, actions, history))).numpy()
+    # the pose is the MLP's, whatever the frame; the opening is the state head's, as without the MLP
+    np.testing.assert_allclose(full[:, :6], alone[:, :6], atol=1e-6)
+    np.testing.assert_allclose(model.predict(255 - frames, states, actions, history)[1][:, :6], full[:, :6], atol=1e-6)
+    np.testing.assert_allclose(full[:, 6], reading.predict(frames, states, actions, history)[1][:, 6], atol=1e-6)
+    np.testing.assert_array_equal(alone[:, 6], states[:, 6])
+    # it reads the controller target's offset
+    shifted = history.copy()
+    shifted[:, 14:] += 0.02
+    assert not np.allclose(model.predict(frames, states, actions, shifted)[1][:, :6], full[:, :6])
+    # it travels with the checkpoint; a model without it says so
+    again = DynamicsModel.from_checkpoint(model.checkpoint_state())
+    np.testing.assert_array_equal(again.predict(frames, states, actions, history)[1], full)
+    with pytest.raises(ValueError, match="config.proprio_hidden is 0"):
+        reading.proprio_step(torch.zeros(1, 7), torch.zeros(1, 7))
 
 
 def test_history_is_validated(frames):
@@ -546,16 +582,23 @@ def test_history_is_validated(frames):
 
     _, model = _history_model()
     states, actions = np.zeros((3, 7), np.float32), np.zeros((3, 7), np.float32)
-    with pytest.raises(ValueError, match=r"history must have shape \(B, 14\)"):
+    with pytest.raises(ValueError, match=r"history must have shape \(B, 17\)"):
         model.predict(frames, states, actions, np.zeros((3, 7), np.float32))
     with pytest.raises(ValueError, match="Batch sizes differ.*'history': 2"):
-        model.predict(frames, states, actions, np.zeros((2, 14), np.float32))
+        model.predict(frames, states, actions, np.zeros((2, HISTORY_DIM), np.float32))
     with pytest.raises(ValueError, match="history contains NaN"):
-        model.predict(frames, states, actions, np.full((3, 14), np.nan, np.float32))
+        model.predict(frames, states, actions, np.full((3, HISTORY_DIM), np.nan, np.float32))
     # an observation's previous step
     obs = {"state": np.ones(7), "previous_action": np.full(7, 0.5), "previous_state": np.zeros(7)}
-    np.testing.assert_allclose(observation_history(obs).numpy(), np.r_[np.full(7, 0.5), np.ones(7)])
-    np.testing.assert_array_equal(observation_history({"state": np.ones(7)}).numpy(), np.zeros(14))
+    np.testing.assert_allclose(observation_history(obs).numpy(), np.r_[np.full(7, 0.5), np.ones(7), np.zeros(3)])
+    np.testing.assert_array_equal(observation_history({"state": np.ones(7)}).numpy(), np.zeros(HISTORY_DIM))
+    # the controller's target, as an offset from the end effector, with or without a previous step
+    target = {"controller_target": np.array([1.5, 0.5, 1.0])}
+    np.testing.assert_allclose(observation_history({**obs, **target}).numpy()[14:], [0.5, -0.5, 0.0])
+    np.testing.assert_allclose(observation_history({"state": np.ones(7), **target}).numpy(),
+                               np.r_[np.zeros(14), 0.5, -0.5, 0.0])
+    with pytest.raises(ValueError, match=r"'controller_target' must be 3 finite numbers, got \[1.0, 2.0\]"):
+        observation_history({**obs, "controller_target": np.array([1.0, 2.0])})
     with pytest.raises(ValueError, match="needs both 'previous_action' and 'previous_state'; it has only "
                                          "'previous_action'"):
         observation_history({"state": np.ones(7), "previous_action": np.zeros(7)})

@@ -11,6 +11,8 @@ from counting_model import CountingModel
 from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 
+from sitcom_gym.catalog import HISTORY_DIM
+from sitcom_gym.world_model.dynamics import advance_target
 from sitcom_gym.world_model.env import WorldModelEnv
 
 
@@ -85,20 +87,24 @@ def test_history_starts_from_the_observations_previous_step_and_follows_the_roll
         torch.nn.init.normal_(model.history_in.weight, std=0.5)
     env = WorldModelEnv(model)
     fresh = env.reset_from_observation(_obs(frames), 2)
-    assert torch.equal(fresh["history"], torch.zeros(2, 14))  # no previous step: an episode's start
+    assert torch.equal(fresh["history"], torch.zeros(2, HISTORY_DIM))  # no previous step: an episode's start
     obs = {**_obs(frames), "previous_action": np.full(7, 0.02, np.float32), "previous_state": np.zeros(7, np.float32)}
     td = env.reset_from_observation(obs, 2)
-    expected = torch.cat([torch.full((7,), 0.02), torch.from_numpy(obs["state"])])
-    torch.testing.assert_close(td["history"], expected.expand(2, 14))
+    expected = torch.cat([torch.full((7,), 0.02), torch.from_numpy(obs["state"]), torch.zeros(3)])
+    torch.testing.assert_close(td["history"], expected.expand(2, HISTORY_DIM))
     action = torch.full((2, 7), 0.01)
     out = env.step(td.set("action", action))["next"]
-    torch.testing.assert_close(out["history"], torch.cat([action, out["state"] - td["state"]], 1))
+    # the target (at the end effector here: the observation names none) moves with the action
+    moved_target = advance_target(td["state"][:, :3], action) - out["state"][:, :3]
+    torch.testing.assert_close(out["history"], torch.cat([action, out["state"] - td["state"], moved_target], 1))
+    aimed = env.reset_from_observation({**obs, "controller_target": obs["state"][:3] + 0.02}, 2)
+    torch.testing.assert_close(aimed["history"][:, 14:], torch.full((2, 3), 0.02))
     # the model reads it: the same start without the previous step imagines another state
     other = env.step(fresh.set("action", action))["next"]
     assert not torch.allclose(other["state"], out["state"])
     with pytest.raises(ValueError, match="it has only 'previous_state'"):
         env.reset_from_observation({**_obs(frames), "previous_state": np.zeros(7)}, 2)
-    with pytest.raises(ValueError, match=r"history must be \(2, 14\) finite numbers, got shape \(2, 7\)"):
+    with pytest.raises(ValueError, match=r"history must be \(2, 17\) finite numbers, got shape \(2, 7\)"):
         env._step(td.clone().set("history", torch.zeros(2, 7)).set("action", action))
     with pytest.raises(ValueError, match="with NaN or inf"):
-        env._step(td.clone().set("history", torch.full((2, 14), float("nan"))).set("action", action))
+        env._step(td.clone().set("history", torch.full((2, HISTORY_DIM), float("nan"))).set("action", action))
