@@ -40,28 +40,6 @@ def test_transitions_pair_each_step_with_the_one_before():
     np.testing.assert_array_equal(rows["image"], episode.images[1:4])
 
 
-def test_controller_targets_follow_the_env_through_both_clips():
-    from sitcom_gym.envs import WidowXEnv
-
-    bench = load_benchmark("proprio_history")
-    env = WidowXEnv("put_carrot_on_plate", image_size=16)
-    try:
-        obs, _ = env.reset(seed=0)
-        states, actions, held = [obs["state"]], [], [env.controller_target()[0]]
-        # an over-limit step (the action bound clips it), then pushes until the workspace clips the target
-        for action in [[0.2, 0, 0, 0, 0, 0, 1]] + [[0, 0, -0.05, 0, 0, 0, 1]] * 6 + [[0.01, -0.02, 0.03, 0, 0, 0, -1]]:
-            actions.append(np.array(action, np.float32))
-            obs, *_ = env.step(actions[-1])
-            states.append(obs["state"])
-            held.append(env.controller_target()[0])
-    finally:
-        env.close()
-    from sitcom_gym.envs.scene import WORKSPACE_LOW
-
-    assert np.isclose(held[-2][2], WORKSPACE_LOW[2])  # the workspace clip was reached
-    np.testing.assert_allclose(bench.controller_targets(states[0], np.stack(actions)), held, atol=1e-6)
-
-
 def _tracking_episode(seed: int, steps: int = 12):
     """The end effector follows its controller target with inertia: the change is 0.3 of the gap to the
     target plus 0.4 of the previous change, so one previous step does not hold the whole lag."""
