@@ -21,9 +21,9 @@
 # (2026-12-16, docs/RESULTS.md); otherwise the recorded durations of the individual runs that made
 # the shipped checkpoints (their train_seconds, RESULTS.md, file times of the data folders);
 # "estimate" marks stages with no recorded duration. See docs/results/16.md.
-# Summed, ~12.2 hours on the 2-core machine (the VLA stages 1-10 ~3.8 h, dynamics_conv ~2 h,
+# Summed, ~12.4 hours on the 2-core machine (the VLA stages 1-10 ~3.8 h, dynamics_conv ~2 h,
 # dynamics_conv_policy and dynamics_conv_policy_long ~1.6 h, the three painted-arm stages ~1.7 h, the two
-# reward_candidates stages ~1.8 h);
+# proprio stages ~0.25 h, the two reward_candidates stages ~1.8 h);
 # `--dry-run` prints the sum.
 state_dir: outputs/pipeline
 runner: subprocess
@@ -262,7 +262,7 @@ stages:
     expected_minutes: 30  # 2026-12-23: 2500 steps in 29.8 min, 2 threads, the machine otherwise idle
 
   - name: dynamics_history
-    description: dynamics_arm_input_long also reading the previous step (history) and a background frame of the static scene; shipped as dynamics_finetuned.pt
+    description: dynamics_arm_input_long also reading the previous step (history) and a background frame of the static scene (shipped as dynamics_finetuned.pt from 2026-12-23 to 2026-12-24)
     module: sitcom_gym.trainers.dynamics
     config: dynamics_history.yaml
     config_class: sitcom_gym.trainers.dynamics:DynamicsTrainConfig
@@ -271,7 +271,34 @@ stages:
              outputs/runs/dynamics_arm_input_long/model.pt, outputs/runs/vla_sft/policy.pt]
     outputs: [outputs/runs/dynamics_history/model.pt]
     workdirs: [outputs/runs/dynamics_history]
-    expected_minutes: 36  # 2026-12-23: 3000 steps in 36.4 min, 2 threads, the machine otherwise idle (the shipped model's run)
+    expected_minutes: 36  # 2026-12-23: 3000 steps in 36.4 min, 2 threads, the machine otherwise idle
+
+  # The shipped world model since 2026-12-24: dynamics_history whose end-effector pose comes from a
+  # proprio MLP reading the controller target's offset (fitted alone first), then trained further.
+  - name: dynamics_proprio
+    description: dynamics_history given a proprio MLP that predicts the end effector's pose from the state, the action, the previous step and the controller target's offset, fitted alone on 10-step state unrolls (every other weight dynamics_history's)
+    module: sitcom_gym.trainers.dynamics
+    config: dynamics_proprio.yaml
+    config_class: sitcom_gym.trainers.dynamics:DynamicsTrainConfig
+    args: {init_checkpoint: outputs/runs/dynamics_history/model.pt, policy_loss_policy: outputs/runs/vla_sft/policy.pt}
+    inputs: [outputs/data/wm_expert_noisy, outputs/data/wm_sft_t1, outputs/data/wm_sft_greedy,
+             outputs/runs/dynamics_history/model.pt, outputs/runs/vla_sft/policy.pt]
+    outputs: [outputs/runs/dynamics_proprio/model.pt]
+    workdirs: [outputs/runs/dynamics_proprio]
+    expected_minutes: 7  # 2026-12-24: 12000 fit steps in 6.1 min, 2 threads, the machine otherwise idle
+
+  - name: dynamics_proprio_joint
+    description: dynamics_proprio trained 1500 more steps with every loss and every weight; shipped as dynamics_finetuned.pt
+    module: sitcom_gym.trainers.dynamics
+    config: dynamics_history.yaml
+    config_class: sitcom_gym.trainers.dynamics:DynamicsTrainConfig
+    args: {init_checkpoint: outputs/runs/dynamics_proprio/model.pt, policy_loss_policy: outputs/runs/vla_sft/policy.pt,
+           out_dir: outputs/runs/dynamics_proprio_joint, lr: 1.5e-4, curriculum: ["10:5:1500"], max_minutes: 20}
+    inputs: [outputs/data/wm_expert_noisy, outputs/data/wm_sft_t1, outputs/data/wm_sft_greedy,
+             outputs/runs/dynamics_proprio/model.pt, outputs/runs/vla_sft/policy.pt]
+    outputs: [outputs/runs/dynamics_proprio_joint/model.pt]
+    workdirs: [outputs/runs/dynamics_proprio_joint]
+    expected_minutes: 8  # 2026-12-24: 1500 steps in 7.8 min, 2 threads, the machine otherwise idle (the shipped model's run)
 
   - name: vla_imagination
     description: the SFT VLA fine-tuned to act on dynamics_conv_policy_long's imagined frames as on rendered ones (self-distillation; shipped as vla_sft.pt)
@@ -376,9 +403,9 @@ install:
       loader: sitcom_gym.world_model.dynamics:DynamicsModel.from_checkpoint
       description: Patch-transformer world model pretrained on bridge-domain episodes.
     - name: dynamics_finetuned.pt
-      source: outputs/runs/dynamics_history/model.pt
+      source: outputs/runs/dynamics_proprio_joint/model.pt
       loader: sitcom_gym.world_model.dynamics:DynamicsModel.from_checkpoint
-      description: Conv (FiLM) world model trained on in-domain sim episodes with a multi-step unroll curriculum and the policy-consistency loss, then given the arm painted at its predicted state, the previous step and a background frame.
+      description: Conv (FiLM) world model trained on in-domain sim episodes with a multi-step unroll curriculum and the policy-consistency loss, then given the arm painted at its predicted state, the previous step, a background frame, and a proprio MLP that predicts the end effector's pose from the controller target's offset.
     - name: reward_ranker.pt
       source: outputs/runs/reward_ranker/reward_ranker.pt
       loader: sitcom_gym.planning.reward_ranker:load_reward_ranker

@@ -30,6 +30,8 @@ overrides:
   dynamics_arm_input: {args: {curriculum: ["2:2:2"], warmup_steps: 1, checkpoint_every: 1, log_every: 1, policy_loss_frames: 2, perceptual_batch: 2}, expected_minutes: 0.05}
   dynamics_arm_input_long: {args: {curriculum: ["2:2:2"], warmup_steps: 1, checkpoint_every: 1, log_every: 1, policy_loss_frames: 2, perceptual_batch: 2}, expected_minutes: 0.05}
   dynamics_history: {args: {curriculum: ["2:2:2"], warmup_steps: 1, checkpoint_every: 1, log_every: 1, policy_loss_frames: 2, perceptual_batch: 2}, expected_minutes: 0.05}
+  dynamics_proprio: {args: {l_train: 2, proprio_steps: 2, proprio_batch: 4, checkpoint_every: 1, log_every: 1, policy_loss_frames: 2, perceptual_batch: 2}, expected_minutes: 0.05}
+  dynamics_proprio_joint: {args: {curriculum: ["2:2:2"], warmup_steps: 1, checkpoint_every: 1, log_every: 1, policy_loss_frames: 2, perceptual_batch: 2}, expected_minutes: 0.05}
   vla_imagination: {args: {horizon: 2, window_stride: 4, steps: 2, batch_size: 4, warmup_steps: 1, eval_every: 0, checkpoint_every: 1, log_every: 1, num_threads: 1}, expected_minutes: 0.05}
   # two seeds (60000, 60001) so that the ranker's every-2nd-seed split has a validation episode
   reward_candidates: {args: {tasks: [put_carrot_on_plate], episodes_per_task: 2, num_candidates: 2, max_decisions: 2}, expected_minutes: 0.05}

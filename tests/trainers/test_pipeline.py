@@ -49,13 +49,13 @@ def test_tiny_pipeline_builds_every_checkpoint_and_installs_only_when_asked(tmp_
     first = run_cli("--config", TINY, "--work-dir", work, "--quiet")
     assert first.returncode == 0, first.stderr[-3000:]
     records = {p.parent.name: json.loads(p.read_text()) for p in (work / "outputs/pipeline").glob("*/record.json")}
-    assert len(records) == 28 and all(r["status"] == "done" for r in records.values())
+    assert len(records) == 30 and all(r["status"] == "done" for r in records.values())
     assert not installed.exists()  # nothing is installed unless asked
 
     second = run_cli("--config", TINY, "--work-dir", work, "--install", "--install-dir", installed)
     assert second.returncode == 0, second.stderr[-3000:]
     plan_lines = [line for line in second.stderr.splitlines() if line.startswith("pipeline:   ")]
-    assert len(plan_lines) == 28 and all(" skip " in line for line in plan_lines), second.stderr
+    assert len(plan_lines) == 30 and all(" skip " in line for line in plan_lines), second.stderr
     assert "done in" not in second.stderr  # every stage was skipped: nothing ran again
     assert {json.loads(p.read_text())["finished"] for p in (work / "outputs/pipeline").glob("*/record.json")} == {
         r["finished"] for r in records.values()}
@@ -71,8 +71,8 @@ def test_tiny_pipeline_builds_every_checkpoint_and_installs_only_when_asked(tmp_
     assert VLAPolicy.load(installed / "vla_sft.pt").model.config.object_head
     VLAPolicy.load(installed / "vla_base.pt")
     world_model = DynamicsModel.from_checkpoint(installed / "dynamics_finetuned.pt").config
-    assert (world_model.arch, world_model.arm_input, world_model.background, world_model.history) == (
-        "conv_film", "sim", True, True)
+    assert (world_model.arch, world_model.arm_input, world_model.background, world_model.history,
+            world_model.proprio_hidden) == ("conv_film", "sim", True, True, 512)
     assert DynamicsModel.from_checkpoint(installed / "dynamics_base.pt").config.arch == "patch_transformer"
     load_reward_model(installed / "reward_model.pt")
     _, _, ranker = load_reward_ranker(installed / "reward_ranker.pt")
@@ -144,7 +144,7 @@ def test_config_field_of_the_wrong_type_names_the_stage_and_value(tmp_path):
 
 def test_dry_run_of_the_real_pipeline_lists_every_stage_with_its_expected_time(tmp_path, capsys):
     actions = pipeline.run(["--config", REPO / "configs/pipeline.yaml", "--work-dir", tmp_path, "--dry-run"])
-    assert len(actions) == 28 and set(actions.values()) == {"run", "wait"}
+    assert len(actions) == 30 and set(actions.values()) == {"run", "wait"}
     err = capsys.readouterr().err
     assert "vla_sft_round0" in err and re.search(r"expected time for the stages to run: ~\d+ h \d+ min", err)
     assert not (tmp_path / "outputs").exists()
