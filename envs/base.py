@@ -20,7 +20,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 from gymnasium import spaces  # noqa: E402
 
-from sitcom_gym.catalog import ACTION_DIM, STATE_DIM  # noqa: E402
+from sitcom_gym.catalog import ACTION_DIM, MAX_ROTATION, MAX_TRANSLATION, STATE_DIM  # noqa: E402
 
 from . import robot  # noqa: E402
 from .scene import CAMERA, TABLE_TOP_Z, WORKSPACE_HIGH, WORKSPACE_LOW, get_domain, new_scene
@@ -29,8 +29,6 @@ from .task import Measurements, load_task, yaw_quat
 
 CONTROL_HZ = 5
 PHYSICS_HZ = 500
-MAX_TRANSLATION = 0.05  # m per control step
-MAX_ROTATION = 0.25  # rad per control step
 ACTION_LOW = np.array([-MAX_TRANSLATION] * 3 + [-MAX_ROTATION] * 3 + [-1.0], dtype=np.float32)
 ACTION_HIGH = -ACTION_LOW
 READY_POS = np.array([0.25, 0.0, 0.16])

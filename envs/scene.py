@@ -16,6 +16,8 @@ import dataclasses
 import mujoco
 import numpy as np
 
+from sitcom_gym import catalog
+
 from .robot import load_arm_spec, look_at_quat
 
 CAMERA = "bridge_cam"
@@ -23,8 +25,8 @@ TABLE_TOP_Z = 0.0
 TABLE_HALF = (0.45, 0.5, 0.02)
 TABLE_CENTER_X = 0.3
 # Workspace where objects are placed and the end effector is allowed to go.
-WORKSPACE_LOW = np.array([0.12, -0.28, 0.005])
-WORKSPACE_HIGH = np.array([0.48, 0.28, 0.35])
+WORKSPACE_LOW = np.array(catalog.WORKSPACE_LOW)
+WORKSPACE_HIGH = np.array(catalog.WORKSPACE_HIGH)
 
 
 @dataclasses.dataclass(frozen=True)

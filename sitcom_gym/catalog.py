@@ -127,6 +127,13 @@ ACTION_DIM = 7  # WidowX action: [dx, dy, dz, droll, dpitch, dyaw, gripper]
 STATE_DIM = 7  # WidowX proprio state: [x, y, z, roll, pitch, yaw, gripper_opening]
 OPENING = 6  # index of the finger opening (0 closed .. 1 open) in the proprio state
 GRIPPER = 6  # index of the gripper command (negative: close) in an action
+# The WidowX task env's controller: per step its target position moves by the action's translation,
+# clipped to +-MAX_TRANSLATION, and stays inside the workspace (envs.base, envs.scene; the world model
+# carries the target along a plan with the same clips).
+MAX_TRANSLATION = 0.05  # m per control step
+MAX_ROTATION = 0.25  # rad per control step
+WORKSPACE_LOW = (0.12, -0.28, 0.005)  # m; objects are placed and the end effector may go inside it
+WORKSPACE_HIGH = (0.48, 0.28, 0.35)
 IMAGE_SIZE = 64  # camera frames of the shipped models (policies, world models, reward model)
 # A world model's history input: the previous action, the proprio-state change it caused, and the
 # controller's target position minus the end effector's (zeros where the target is not known).

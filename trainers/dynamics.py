@@ -94,7 +94,7 @@ class DynamicsTrainConfig:
     def validate(self) -> None:
         if self.l_train < 1:
             raise ValueError(f"l_train must be >= 1, got {self.l_train}.")
-        if self.steps < 0 or self.batch_size < 1 or (self.steps == 0 and not self.proprio_steps):
+        if self.steps < 0 or self.batch_size < 1 or (self.steps == 0 and not (self.proprio_steps or self.curriculum)):
             raise ValueError(f"steps must be >= 1 (0 only to fit the proprio MLP alone, proprio_steps > 0) and "
                              f"batch_size >= 1, got {self.steps}, {self.batch_size}.")
         if self.lr <= 0:
@@ -261,9 +261,11 @@ def train(cfg: DynamicsTrainConfig) -> dict:
         optimizer.load_state_dict(state["optimizer"])
         torch.set_rng_state(state["torch_rng"])
         start_step, elapsed_before = int(state["step"]), float(state["elapsed_s"])
+        proprio_fit = state.get("proprio_fit", {})
     loss_fn._calls = start_step  # LPIPS runs on every k-th step: a resumed run keeps the same phase
-    log = MetricsLog(out_dir / "metrics.jsonl", resume_step=start_step if start_step else None)
-    if not start_step:
+    resumed = ckpt_path.exists()  # a finished fit-only run (steps: 0) resumes at step 0
+    log = MetricsLog(out_dir / "metrics.jsonl", resume_step=start_step if resumed else None)
+    if not resumed:
         log.log(step=0, event="start", perceptual_loss=loss_fn.perceptual_name, episodes=len(data),
                 transitions=data.num_transitions, windows={k: len(v) for k, v in windows.items()},
                 parameters=model.num_parameters(), **proprio_fit,
@@ -273,7 +275,7 @@ def train(cfg: DynamicsTrainConfig) -> dict:
         save_checkpoint(ckpt_path, {"kind": TRAIN_KIND, "step": step, "elapsed_s": elapsed,
                                     "train_config": config_dict(cfg), "model": model.checkpoint_state(),
                                     "optimizer": optimizer.state_dict(), "torch_rng": torch.get_rng_state(),
-                                    "last_terms": terms})
+                                    "last_terms": terms, "proprio_fit": proprio_fit})
 
     # ---- train
     t0 = time.perf_counter()
@@ -325,7 +327,8 @@ def train(cfg: DynamicsTrainConfig) -> dict:
     save_checkpoint(out_dir / "model.pt", model.checkpoint_state(
         trained_steps=done, train_seconds=elapsed, perceptual_loss=loss_fn.perceptual_name,
         l_train=longest, curriculum=[list(p) for p in cfg.phases()], data_dirs=list(cfg.data_dirs),
-        transitions=data.num_transitions, init_checkpoint=cfg.init_checkpoint, proprio_steps=cfg.proprio_steps))
+        transitions=data.num_transitions, init_checkpoint=cfg.init_checkpoint, proprio_steps=cfg.proprio_steps,
+        proprio_seconds=proprio_fit.get("proprio_seconds")))
     summary = {"steps": done, "train_seconds": elapsed, "perceptual_loss": loss_fn.perceptual_name,
                "final_loss": terms.get("loss"), **proprio_fit}
     log.log(step=done, event="end", **summary)

@@ -26,7 +26,7 @@ from functools import lru_cache
 import numpy as np
 import torch
 
-from sitcom_gym.catalog import GRIPPER, OPENING, STATE_DIM
+from sitcom_gym.catalog import GRIPPER, MAX_ROTATION, MAX_TRANSLATION, OPENING, STATE_DIM
 
 from .base import Rollouts
 
@@ -36,7 +36,7 @@ from .base import Rollouts
 CLOSED_ON_NOTHING = 0.10
 GRASP_RADIUS = 0.04  # end effector within this of the estimated source (m) to count as a grasp
 HELD_STEPS = 5  # the env's consecutive-grasp length (envs.base.CONSECUTIVE_GRASP_STEPS)
-MAX_ACTION = np.array([0.05] * 3 + [0.25] * 3 + [1.0])  # the env clips actions to these bounds
+MAX_ACTION = np.array([MAX_TRANSLATION] * 3 + [MAX_ROTATION] * 3 + [1.0])  # the env clips actions to these bounds
 
 
 @dataclasses.dataclass(frozen=True)

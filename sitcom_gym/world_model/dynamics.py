@@ -714,10 +714,10 @@ class ProprioMLP(nn.Module):
 @functools.lru_cache(maxsize=1)
 def _target_bounds() -> tuple[np.ndarray, ...]:
     """(action low, action high, workspace low, workspace high) of the translation, float32 (3,) each."""
-    from sitcom_gym.envs.base import ACTION_HIGH, ACTION_LOW
-    from sitcom_gym.envs.scene import WORKSPACE_HIGH, WORKSPACE_LOW
+    from sitcom_gym.catalog import MAX_TRANSLATION, WORKSPACE_HIGH, WORKSPACE_LOW
 
-    return tuple(np.asarray(b, np.float32)[:3] for b in (ACTION_LOW, ACTION_HIGH, WORKSPACE_LOW, WORKSPACE_HIGH))
+    return tuple(np.asarray(b, np.float32) for b in ([-MAX_TRANSLATION] * 3, [MAX_TRANSLATION] * 3, WORKSPACE_LOW,
+                                                      WORKSPACE_HIGH))
 
 
 def advance_target(target, action):
@@ -727,7 +727,8 @@ def advance_target(target, action):
     action_low, action_high, low, high = _target_bounds()
     if isinstance(target, torch.Tensor) or isinstance(action, torch.Tensor):
         target, action = (torch.as_tensor(x, dtype=torch.float32) for x in (target, action))
-        action_low, action_high, low, high = (torch.from_numpy(b) for b in (action_low, action_high, low, high))
+        action_low, action_high, low, high = (torch.from_numpy(b).to(target.device)
+                                              for b in (action_low, action_high, low, high))
         moved = target + torch.minimum(torch.maximum(action[..., :3], action_low), action_high)
         return torch.minimum(torch.maximum(moved, low), high)
     moved = np.asarray(target, np.float32) + np.clip(np.asarray(action, np.float32)[..., :3], action_low, action_high)

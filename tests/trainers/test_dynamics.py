@@ -285,6 +285,10 @@ def test_fine_tune_fits_the_proprio_mlp_first(square_data, tmp_path):
                          init_checkpoint=str(tmp_path / "base" / "model.pt"),
                          proprio_steps=300, proprio_batch=32, model={**conv, "proprio_hidden": 32}))
     assert summary["steps"] == 0 and summary["proprio_seconds"] > 0  # the fit alone
+    again = train(_cfg(square_data, tmp_path / "proprio", steps=0, l_train=2,
+                       init_checkpoint=str(tmp_path / "base" / "model.pt"),
+                       proprio_steps=300, proprio_batch=32, model={**conv, "proprio_hidden": 32}))
+    assert again["proprio_seconds"] == summary["proprio_seconds"]  # a rerun finds the fit done and keeps its record
     model = DynamicsModel.from_checkpoint(tmp_path / "proprio" / "model.pt")
     assert model.config.proprio_hidden == 32
     start = json.loads((tmp_path / "proprio" / "metrics.jsonl").read_text().splitlines()[0])
