@@ -33,9 +33,11 @@ from sitcom_gym.world_model.dynamics import controller_targets
 
 def transitions(data, images: bool = True) -> dict:
     """Every step ``t >= 1`` of every episode: its episode index, frame (with ``images``), state, action,
-    the previous action and state change, the controller's target after the action minus the end
-    effector (:func:`controller_targets`), and the state change it leads to."""
-    keys = ("episode", "image", "state", "action", "prev_action", "prev_change", "target_offset", "target_gap", "change")
+    the previous action and state change, the controller's target minus the end effector before the
+    action (the world model's history reads it) and after it (the fits read it;
+    :func:`~sitcom_gym.world_model.dynamics.controller_targets`), and the state change it leads to."""
+    keys = ("episode", "image", "state", "action", "prev_action", "prev_change", "target_offset", "target_gap",
+            "change")
     out = {k: [] for k in keys}
     for e, (frames, states, actions) in enumerate(zip(data.images, data.states, data.actions)):
         t = np.arange(1, len(actions))

@@ -372,7 +372,8 @@ def main(argv=None):
                 sim = envsim.plan_first_actions(env, obs, first, policy, horizon, return_rollouts=True)
                 views = {"rendered": (sim.scores, robot_view(envsim.reward.last))}
                 if wm_planner is not None:
-                    wm = wm_planner.plan_first_actions(env, planning_observation(obs, previous, env.unwrapped), first, policy, horizon, return_rollouts=True)
+                    wm = wm_planner.plan_first_actions(env, planning_observation(obs, previous, env.unwrapped), first,
+                                                       policy, horizon, return_rollouts=True)
                     imagine_seconds.append(wm.timings["rollout"])
                     views["imagined"] = (wm.scores, robot_view(wm_planner.reward.last))
                 for kind, (oracle, rollouts) in views.items():

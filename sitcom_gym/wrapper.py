@@ -143,7 +143,8 @@ class SITCOM(gym.Wrapper):
         horizon = min(self.horizon, self._remaining_steps())
 
         t0 = time.perf_counter()
-        plan = self.planner.plan(self.env.unwrapped, planning_observation(self._obs, self._previous, self.env.unwrapped), self.policy, horizon,
+        real = self.env.unwrapped
+        plan = self.planner.plan(real, planning_observation(self._obs, self._previous, real), self.policy, horizon,
                                  num_candidates=self.num_candidates, temperature=self.temperature, action=own,
                                  return_rollouts=self.return_rollouts)
         planning_time = time.perf_counter() - t0

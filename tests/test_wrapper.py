@@ -207,7 +207,8 @@ def test_the_planner_is_handed_the_last_real_step_and_the_policy_is_not():
     wrapped.step(None)
     first = planner.calls[0]["obs"]
     assert "previous_action" not in first and "previous_state" not in first  # an episode's first step
-    np.testing.assert_allclose(first["controller_target"], real.targets[0], atol=1e-6)  # the controller's, from reset on
+    # the controller's target, from reset on
+    np.testing.assert_allclose(first["controller_target"], real.targets[0], atol=1e-6)
     for call in range(1, 3):  # after real steps 3 and 6
         wrapped.step(None)
         action, state = real.steps[3 * call - 1]

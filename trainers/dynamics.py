@@ -161,8 +161,8 @@ def lr_at(step: int, cfg: DynamicsTrainConfig, elapsed_s: float = 0.0) -> float:
 def fit_proprio(model, data, cfg: DynamicsTrainConfig, length: int) -> dict:
     """Fits the model's proprio MLP alone (``cfg.proprio_steps`` Adam steps, cosine decay) on ``length``-step
     unrolls of the training episodes' end-effector poses, each step fed its own previous prediction and
-    the controller target the actions moved (the opening is the true one: without frames the model cannot tell it);
-    returns the last loss and the time taken."""
+    the controller target the actions moved (the opening is the true one: without frames the model cannot
+    tell it); returns the last loss and the time taken."""
     import torch
 
     from sitcom_gym.catalog import OPENING
@@ -172,13 +172,12 @@ def fit_proprio(model, data, cfg: DynamicsTrainConfig, length: int) -> dict:
     parameters = list(model.proprio.parameters())
     optimizer = torch.optim.AdamW(parameters, lr=cfg.proprio_lr, weight_decay=1e-4)
     t0, loss = time.perf_counter(), None
-    for step in range(cfg.proprio_steps):
+    for step in progress(range(cfg.proprio_steps), desc="proprio fit"):
         for group in optimizer.param_groups:
             group["lr"] = cfg.proprio_lr * 0.5 * (1 + math.cos(math.pi * step / cfg.proprio_steps))
         rng = np.random.default_rng([cfg.seed, 10**9 + step])
         pairs = pairs_all[rng.integers(0, len(pairs_all), cfg.proprio_batch)]
-        states = torch.from_numpy(np.stack([data.states[e][t:t + length + 1] for e, t in pairs]).astype(np.float32))
-        actions = torch.from_numpy(np.stack([data.actions[e][t:t + length] for e, t in pairs]).astype(np.float32))
+        states, actions = (torch.from_numpy(x) for x in data.trajectories(pairs, length))
         state, history, predicted = states[:, 0], torch.from_numpy(data.history(pairs)), []
         for k in range(length):
             next_state = model.proprio_step(state, actions[:, k], history)

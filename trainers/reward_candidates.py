@@ -101,7 +101,8 @@ def collect_episode(cfg: CandidateConfig, env, policy, planner, wm_planner, task
         rows["state_trajectories"].append(planner.reward.last.states)
         rows["actions"].append(sim.actions)
         if wm_planner is not None:
-            wm = wm_planner.plan_first_actions(env, planning_observation(obs, previous, env.unwrapped), first, policy, cfg.horizon, return_rollouts=True)
+            wm = wm_planner.plan_first_actions(env, planning_observation(obs, previous, env.unwrapped), first, policy,
+                                               cfg.horizon, return_rollouts=True)
             rows["wm_frames"].append(wm.frames[:, -1])
             rows["wm_rewards"].append(wm.scores.astype(np.float32))
             rows["wm_states"].append(wm.info["final_states"].astype(np.float32))

@@ -44,9 +44,13 @@ class EpisodeArrays:
     def gather(self, pairs: np.ndarray, length: int):
         """Stacks windows: images (B, L+1, H, W, 3) uint8, states (B, L+1, 7), actions (B, L, 7)."""
         imgs = np.stack([self.images[e][t:t + length + 1] for e, t in pairs])
+        return (imgs, *self.trajectories(pairs, length))
+
+    def trajectories(self, pairs: np.ndarray, length: int):
+        """The windows' states (B, L+1, 7) and actions (B, L, 7), float32, without their frames."""
         states = np.stack([self.states[e][t:t + length + 1] for e, t in pairs])
         actions = np.stack([self.actions[e][t:t + length] for e, t in pairs])
-        return imgs, states.astype(np.float32), actions.astype(np.float32)
+        return states.astype(np.float32), actions.astype(np.float32)
 
     def history(self, pairs: np.ndarray) -> np.ndarray:
         """The history input at each window's start, (B, 17) float32 (``world_model.dynamics.previous_step``):

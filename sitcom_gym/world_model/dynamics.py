@@ -51,7 +51,6 @@ avoid quantisation.
 from __future__ import annotations
 
 import dataclasses
-import functools
 from pathlib import Path
 from typing import Sequence
 
@@ -60,8 +59,9 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from sitcom_gym.catalog import (ACTION_DIM, CONTROLLER_TARGET_KEY, HISTORY_DIM, OPENING, PREVIOUS_ACTION_KEY,
-                                PREVIOUS_STATE_KEY, PREVIOUS_STEP_DIM, SHIPPED_WORLD_MODELS, STATE_DIM, TARGET_OFFSET_DIM, shipped_checkpoint)
+from sitcom_gym.catalog import (ACTION_DIM, CONTROLLER_TARGET_KEY, HISTORY_DIM, MAX_TRANSLATION, OPENING,
+                                PREVIOUS_ACTION_KEY, PREVIOUS_STATE_KEY, PREVIOUS_STEP_DIM, SHIPPED_WORLD_MODELS,
+                                STATE_DIM, TARGET_OFFSET_DIM, WORKSPACE_HIGH, WORKSPACE_LOW, shipped_checkpoint)
 
 CHECKPOINT_KIND = "sitcom_dynamics"
 ARCHITECTURES = ("patch_transformer", "conv_film")
@@ -711,37 +711,22 @@ class ProprioMLP(nn.Module):
         return self.net(x)
 
 
-@functools.lru_cache(maxsize=1)
-def _target_bounds() -> tuple[np.ndarray, ...]:
-    """(action low, action high, workspace low, workspace high) of the translation, float32 (3,) each."""
-    from sitcom_gym.catalog import MAX_TRANSLATION, WORKSPACE_HIGH, WORKSPACE_LOW
-
-    return tuple(np.asarray(b, np.float32) for b in ([-MAX_TRANSLATION] * 3, [MAX_TRANSLATION] * 3, WORKSPACE_LOW,
-                                                      WORKSPACE_HIGH))
-
-
-def advance_target(target, action):
-    """The task env's controller target after ``action``: its translation clipped to the action
-    bounds, added, and the sum clipped to the workspace (``envs.base.WidowXEnv.step``), ``(..., 3)``.
-    Tensors in, a tensor out; arrays in, an array out."""
-    action_low, action_high, low, high = _target_bounds()
-    if isinstance(target, torch.Tensor) or isinstance(action, torch.Tensor):
-        target, action = (torch.as_tensor(x, dtype=torch.float32) for x in (target, action))
-        action_low, action_high, low, high = (torch.from_numpy(b).to(target.device)
-                                              for b in (action_low, action_high, low, high))
-        moved = target + torch.minimum(torch.maximum(action[..., :3], action_low), action_high)
-        return torch.minimum(torch.maximum(moved, low), high)
-    moved = np.asarray(target, np.float32) + np.clip(np.asarray(action, np.float32)[..., :3], action_low, action_high)
-    return np.clip(moved, low, high)
+def advance_target(target, action) -> torch.Tensor:
+    """The task env's controller target after ``action``, ``(..., 3)``: its translation clipped to
+    +-``MAX_TRANSLATION``, added, and the sum clipped to the workspace (``envs.base.WidowXEnv.step``)."""
+    target = torch.as_tensor(target, dtype=torch.float32)
+    step = torch.as_tensor(action, dtype=torch.float32)[..., :TARGET_OFFSET_DIM].clamp(-MAX_TRANSLATION, MAX_TRANSLATION)
+    low, high = (torch.tensor(b, dtype=torch.float32, device=target.device) for b in (WORKSPACE_LOW, WORKSPACE_HIGH))
+    return torch.clamp(target + step, low, high)
 
 
 def controller_targets(first_state, actions) -> np.ndarray:
     """The controller's target position through an episode recorded from reset, ``(T + 1, 3)`` float32:
     the end effector's position at reset, then :func:`advance_target` after each of the ``(T, 7)`` actions."""
-    targets = [np.asarray(first_state[:3], np.float32)]
-    for action in np.asarray(actions, np.float32):
+    targets = [torch.as_tensor(np.asarray(first_state[:3], np.float32))]
+    for action in torch.as_tensor(np.asarray(actions, np.float32)):
         targets.append(advance_target(targets[-1], action))
-    return np.stack(targets)
+    return torch.stack(targets).numpy()
 
 
 def previous_step(previous_action, previous_state, state, previous_history=None) -> torch.Tensor:
@@ -776,17 +761,18 @@ def observation_history(obs: dict) -> torch.Tensor:
     if len(given) == 1:
         raise ValueError(f"An observation with a previous step needs both {PREVIOUS_ACTION_KEY!r} and "
                          f"{PREVIOUS_STATE_KEY!r}; it has only {given[0]!r}.")
+    keys = given + [CONTROLLER_TARGET_KEY] * (CONTROLLER_TARGET_KEY in obs)
+    history = torch.zeros(HISTORY_DIM)
+    if not keys:
+        return history
     sizes = {PREVIOUS_ACTION_KEY: ACTION_DIM, PREVIOUS_STATE_KEY: STATE_DIM, "state": STATE_DIM,
              CONTROLLER_TARGET_KEY: TARGET_OFFSET_DIM}
     values = {}
-    for key in [*given, CONTROLLER_TARGET_KEY] if CONTROLLER_TARGET_KEY in obs else given:
-        for name in (key, "state"):
-            value = torch.as_tensor(np.asarray(obs[name], np.float32))
-            if value.shape != (sizes[name],) or not torch.isfinite(value).all():
-                raise ValueError(f"The observation's {name!r} must be {sizes[name]} finite numbers, got "
-                                 f"{value.tolist()}.")
-            values[name] = value
-    history = torch.zeros(HISTORY_DIM)
+    for name in [*keys, "state"]:
+        value = torch.as_tensor(np.asarray(obs[name], np.float32))
+        if value.shape != (sizes[name],) or not torch.isfinite(value).all():
+            raise ValueError(f"The observation's {name!r} must be {sizes[name]} finite numbers, got {value.tolist()}.")
+        values[name] = value
     if given:
         history[:PREVIOUS_STEP_DIM] = previous_step(values[PREVIOUS_ACTION_KEY], values[PREVIOUS_STATE_KEY],
                                                     values["state"])[:PREVIOUS_STEP_DIM]

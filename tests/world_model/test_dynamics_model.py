@@ -539,7 +539,8 @@ def test_unroll_hands_each_step_the_previous_action_and_predicted_state_change(f
     torch.testing.assert_close(seen[0], start)
     before = torch.cat([state0[:, None], states], 1)
     for t in range(1, 4):
-        torch.testing.assert_close(seen[t], previous_step(actions[:, t - 1], before[:, t - 1], before[:, t], seen[t - 1]))
+        expected = previous_step(actions[:, t - 1], before[:, t - 1], before[:, t], seen[t - 1])
+        torch.testing.assert_close(seen[t], expected)
     torch.testing.assert_close(seen[1][:, 7:14], states[:, 0] - state0)
     # the controller's target, start offset 0.01 from the end effector, moved by the first action
     torch.testing.assert_close(seen[1][:, 14:], advance_target(state0[:, :3] + 0.01, actions[:, 0]) - states[:, 0, :3])
