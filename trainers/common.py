@@ -28,6 +28,29 @@ from sitcom_gym.checkpoint_io import load_checkpoint, save_checkpoint  # noqa: F
 from sitcom_gym.config import config_changes, config_dict, load_yaml, make_config, parse_config  # noqa: F401
 
 
+# ---------------------------------------------------------------------- validation
+def check_ranges(config, *, at_least_one: tuple = (), positive: tuple = (), non_negative: tuple = ()) -> None:
+    """Raise a ``ValueError`` naming the first field of ``config`` out of its range.
+
+    Args:
+        config: a trainer's config dataclass; its class name prefixes the message.
+        at_least_one: fields that must be >= 1 (counts, sizes, intervals).
+        positive: fields that must be finite and > 0 (learning rates, scales).
+        non_negative: fields that must be >= 0 (loss weights); NaN fails too.
+    """
+    prefix = type(config).__name__
+    for name in at_least_one:
+        if not getattr(config, name) >= 1:
+            raise ValueError(f"{prefix}.{name} must be >= 1, got {getattr(config, name)}.")
+    for name in positive:
+        value = getattr(config, name)
+        if not (value > 0 and np.isfinite(value)):
+            raise ValueError(f"{prefix}.{name} must be > 0, got {value}.")
+    for name in non_negative:
+        if not getattr(config, name) >= 0:
+            raise ValueError(f"{prefix}.{name} must be >= 0, got {getattr(config, name)}.")
+
+
 # ---------------------------------------------------------------------- seeding
 def seed_everything(seed: int, deterministic_torch: bool = True) -> None:
     """Seeds Python, NumPy and torch (when installed) for a reproducible run."""

@@ -29,7 +29,7 @@ import numpy as np
 
 from sitcom_gym.catalog import TASK_MODULES, check_training_seeds
 from sitcom_gym.atomic import atomic_save_npz
-from sitcom_gym.trainers.common import config_dict, parse_config, progress, seed_everything
+from sitcom_gym.trainers.common import check_ranges, config_dict, parse_config, progress, seed_everything
 
 ALL_TASKS = TASK_MODULES
 # Keys of a candidate file: per decision (S, ...) and per candidate (S, n, ...).
@@ -66,9 +66,7 @@ class CandidateConfig:
                              f"reward_candidates --first-seed {self.first_seed} ({self.episodes_per_task} episodes)")
         if self.max_decisions < 0:
             raise ValueError(f"CandidateConfig.max_decisions must be >= 0, got {self.max_decisions}.")
-        for name in ("episodes_per_task", "num_candidates", "horizon", "num_threads"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"CandidateConfig.{name} must be >= 1, got {getattr(self, name)}.")
+        check_ranges(self, at_least_one=("episodes_per_task", "num_candidates", "horizon", "num_threads"))
         if not 0 <= self.explore <= 1:
             raise ValueError(f"CandidateConfig.explore must be in [0, 1], got {self.explore}.")
         unknown = [t for t in self.tasks if t not in ALL_TASKS]

@@ -22,8 +22,8 @@ import numpy as np
 
 from sitcom_gym.catalog import VALIDATION_SEED_START
 from sitcom_gym.planning.reward_model import RewardModelConfig
-from sitcom_gym.trainers.common import (MetricsLog, atomic_write_bytes, config_dict, load_checkpoint, parse_config,
-                                        progress, save_checkpoint, seed_everything)
+from sitcom_gym.trainers.common import (MetricsLog, atomic_write_bytes, check_ranges, config_dict, load_checkpoint,
+                                        parse_config, progress, save_checkpoint, seed_everything)
 
 RUN_KIND = "reward_model_run"
 
@@ -72,13 +72,8 @@ class RewardTrainConfig:
         if self.max_seed >= VALIDATION_SEED_START:
             raise ValueError(f"RewardTrainConfig.max_seed must be < {VALIDATION_SEED_START} (validation and "
                              f"evaluation seeds), got {self.max_seed}.")
-        for name in ("steps", "batch_size", "num_threads", "val_every_nth_episode", "eval_every", "checkpoint_every"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"RewardTrainConfig.{name} must be >= 1, got {getattr(self, name)}.")
-        if not (self.lr > 0 and math.isfinite(self.lr)):
-            raise ValueError(f"RewardTrainConfig.lr must be > 0, got {self.lr}.")
-        if not self.huber_beta > 0:
-            raise ValueError(f"RewardTrainConfig.huber_beta must be > 0, got {self.huber_beta}.")
+        check_ranges(self, at_least_one=("steps", "batch_size", "num_threads", "val_every_nth_episode", "eval_every",
+                                         "checkpoint_every"), positive=("lr", "huber_beta"))
         if not 0 <= self.blur_prob <= 1:
             raise ValueError(f"RewardTrainConfig.blur_prob must be in [0, 1], got {self.blur_prob}.")
 

@@ -34,8 +34,8 @@ from typing import ClassVar
 import numpy as np
 
 from sitcom_gym.catalog import VALIDATION_SEED_START
-from sitcom_gym.trainers.common import (MetricsLog, atomic_write_bytes, config_changes, config_dict, load_checkpoint,
-                                        parse_config, progress, save_checkpoint, seed_everything)
+from sitcom_gym.trainers.common import (MetricsLog, atomic_write_bytes, check_ranges, config_changes, config_dict,
+                                        load_checkpoint, parse_config, progress, save_checkpoint, seed_everything)
 
 RUN_KIND = "reward_ranker_run"
 FRAME_SOURCES = ("rendered", "imagined")
@@ -101,16 +101,10 @@ class RankerTrainConfig:
         if self.max_seed >= VALIDATION_SEED_START:
             raise ValueError(f"RankerTrainConfig.max_seed must stay below {VALIDATION_SEED_START} (validation and "
                              f"evaluation seeds), got {self.max_seed}.")
-        for name in ("steps", "sets_per_batch", "num_threads", "val_every_nth_seed", "eval_every", "checkpoint_every",
-                     "log_every", "hidden", "layers"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"RankerTrainConfig.{name} must be >= 1, got {getattr(self, name)}.")
-        for name in ("lr", "list_temperature", "pair_scale"):
-            if not (getattr(self, name) > 0 and math.isfinite(getattr(self, name))):
-                raise ValueError(f"RankerTrainConfig.{name} must be > 0, got {getattr(self, name)}.")
-        for name in ("pair_weight", "regression_weight", "weight_decay", "grasp_weight"):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"RankerTrainConfig.{name} must be >= 0, got {getattr(self, name)}.")
+        check_ranges(self, at_least_one=("steps", "sets_per_batch", "num_threads", "val_every_nth_seed", "eval_every",
+                                         "checkpoint_every", "log_every", "hidden", "layers"),
+                     positive=("lr", "list_temperature", "pair_scale"),
+                     non_negative=("pair_weight", "regression_weight", "weight_decay", "grasp_weight"))
 
 
 # ---------------------------------------------------------------------- data

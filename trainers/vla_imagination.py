@@ -24,16 +24,15 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from sitcom_gym.trainers.common import (MetricsLog, atomic_write_bytes, atomic_write_text, config_changes, config_dict,
-                                        load_checkpoint, optimizer_step, parse_config, progress, save_checkpoint,
-                                        seed_everything)
+from sitcom_gym.trainers.common import (MetricsLog, atomic_write_bytes, atomic_write_text, check_ranges, config_changes,
+                                        config_dict, load_checkpoint, optimizer_step, parse_config, progress,
+                                        save_checkpoint, seed_everything)
 from sitcom_gym.trainers.vla_sft import learning_rate  # warm-up, then cosine decay (the SFT schedule)
 
 RUN_KIND = "vla_imagination_run"
@@ -76,17 +75,12 @@ class VLAImaginationConfig:
     def validate(self) -> None:
         if not self.data_dirs:
             raise ValueError("VLAImaginationConfig.data_dirs needs at least one episode folder.")
-        for name in ("horizon", "window_stride", "steps", "batch_size", "num_threads", "checkpoint_every", "log_every"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"VLAImaginationConfig.{name} must be >= 1, got {getattr(self, name)}.")
+        check_ranges(self, at_least_one=("horizon", "window_stride", "steps", "batch_size", "num_threads",
+                                         "checkpoint_every", "log_every"))
         if self.holdout_every < 2:
             raise ValueError(f"VLAImaginationConfig.holdout_every must be >= 2 (validation needs held-out "
                              f"episodes), got {self.holdout_every}.")
-        if self.lr <= 0 or not math.isfinite(self.lr):
-            raise ValueError(f"VLAImaginationConfig.lr must be > 0, got {self.lr}.")
-        for name in ("imagined_weight", "rendered_weight", "object_weight"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"VLAImaginationConfig.{name} must be >= 0, got {getattr(self, name)}.")
+        check_ranges(self, positive=("lr",), non_negative=("imagined_weight", "rendered_weight", "object_weight"))
         if self.imagined_weight == 0:
             raise ValueError("VLAImaginationConfig.imagined_weight must be > 0: it is what this trainer teaches.")
 

@@ -26,9 +26,9 @@ import numpy as np
 
 from sitcom_gym.catalog import EPISODE_STEPS, EVALUATION_SEED_START, TASK_MODULES, VALIDATION_SEED_START
 from sitcom_gym.policies.vla import VLAConfig
-from sitcom_gym.trainers.common import (MetricsLog, atomic_write_bytes, atomic_write_text, config_changes, config_dict,
-                                        load_checkpoint, optimizer_step, parse_config, progress, save_checkpoint,
-                                        seed_everything)
+from sitcom_gym.trainers.common import (MetricsLog, atomic_write_bytes, atomic_write_text, check_ranges, config_changes,
+                                        config_dict, load_checkpoint, optimizer_step, parse_config, progress,
+                                        save_checkpoint, seed_everything)
 
 ALL_TASKS = TASK_MODULES
 RUN_KIND = "vla_sft_run"
@@ -121,11 +121,7 @@ class VLASFTConfig:
     def validate(self) -> None:
         if not self.data_dirs and not self.evaluate_checkpoint:
             raise ValueError("VLASFTConfig.data_dirs needs at least one episode folder.")
-        for name in ("steps", "batch_size", "num_threads"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"VLASFTConfig.{name} must be >= 1, got {getattr(self, name)}.")
-        if self.lr <= 0 or not math.isfinite(self.lr):
-            raise ValueError(f"VLASFTConfig.lr must be > 0, got {self.lr}.")
+        check_ranges(self, at_least_one=("steps", "batch_size", "num_threads"), positive=("lr",))
         unknown = sorted(set(self.eval_tasks) - set(ALL_TASKS))
         if unknown:
             raise ValueError(f"Unknown eval task(s) {unknown}; choose from {list(ALL_TASKS)}.")

@@ -1,0 +1,43 @@
+"""The trainers' shared config range check."""
+
+import dataclasses
+import math
+
+import pytest
+
+from sitcom_gym.trainers.common import check_ranges
+from sitcom_gym.trainers.reward_ranker import RankerTrainConfig
+
+
+@dataclasses.dataclass
+class ToyConfig:
+    steps: int = 10
+    lr: float = 1e-3
+    weight: float = 0.0
+
+
+def check(cfg):
+    check_ranges(cfg, at_least_one=("steps",), positive=("lr",), non_negative=("weight",))
+
+
+def test_in_range_passes():
+    check(ToyConfig())
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("steps", 0, "ToyConfig.steps must be >= 1, got 0."),
+    ("lr", 0.0, "ToyConfig.lr must be > 0, got 0.0."),
+    ("lr", math.inf, "ToyConfig.lr must be > 0, got inf."),
+    ("lr", math.nan, "ToyConfig.lr must be > 0, got nan."),
+    ("weight", -0.5, "ToyConfig.weight must be >= 0, got -0.5."),
+    ("weight", math.nan, "ToyConfig.weight must be >= 0, got nan."),
+])
+def test_out_of_range_names_field_and_value(field, value, message):
+    with pytest.raises(ValueError) as err:
+        check(dataclasses.replace(ToyConfig(), **{field: value}))
+    assert str(err.value) == message
+
+
+def test_a_trainer_config_uses_it():
+    with pytest.raises(ValueError, match=r"RankerTrainConfig\.grasp_weight must be >= 0, got -1"):
+        RankerTrainConfig(data_files=["x.npz"], grasp_weight=-1.0).validate()
