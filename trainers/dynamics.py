@@ -32,7 +32,8 @@ from pathlib import Path
 import numpy as np
 
 from sitcom_gym.trainers.common import (
-    MetricsLog, config_changes, config_dict, load_checkpoint, parse_config, progress, save_checkpoint, seed_everything)
+    MetricsLog, check_ranges, config_changes, config_dict, load_checkpoint, parse_config, progress, save_checkpoint,
+    seed_everything)
 from sitcom_gym.world_model.dynamics import DynamicsConfig
 
 TRAIN_KIND = "sitcom_dynamics_train"
@@ -92,22 +93,13 @@ class DynamicsTrainConfig:
     log_every: int = 25
 
     def validate(self) -> None:
-        if self.l_train < 1:
-            raise ValueError(f"l_train must be >= 1, got {self.l_train}.")
-        if self.steps < 0 or self.batch_size < 1 or (self.steps == 0 and not (self.proprio_steps or self.curriculum)):
-            raise ValueError(f"steps must be >= 1 (0 only to fit the proprio MLP alone, proprio_steps > 0) and "
-                             f"batch_size >= 1, got {self.steps}, {self.batch_size}.")
-        if self.lr <= 0:
-            raise ValueError(f"lr must be > 0, got {self.lr}.")
+        if self.steps == 0 and not (self.proprio_steps or self.curriculum):
+            raise ValueError("steps must be >= 1 (0 only to fit the proprio MLP alone, proprio_steps > 0), got 0.")
+        check_ranges(self, at_least_one=("l_train", "batch_size", "policy_loss_frames", "proprio_batch"),
+                     positive=("lr", "proprio_lr"),
+                     non_negative=("steps", "proprio_steps", "policy_action_weight", "policy_object_weight"))
         self.phases()  # checks the curriculum entries
         weights = self.policy_action_weight + self.policy_object_weight
-        if self.policy_action_weight < 0 or self.policy_object_weight < 0 or self.policy_loss_frames < 1:
-            raise ValueError(f"policy_action_weight {self.policy_action_weight} and policy_object_weight "
-                             f"{self.policy_object_weight} must be >= 0 and policy_loss_frames "
-                             f"{self.policy_loss_frames} >= 1.")
-        if self.proprio_steps < 0 or self.proprio_batch < 1 or not self.proprio_lr > 0:
-            raise ValueError(f"proprio_steps {self.proprio_steps} must be >= 0, proprio_batch {self.proprio_batch} "
-                             f">= 1 and proprio_lr {self.proprio_lr} > 0.")
         if self.proprio_steps and not self.model.proprio_hidden:
             raise ValueError(f"proprio_steps {self.proprio_steps} fits the proprio MLP, but model.proprio_hidden is 0.")
         if bool(self.policy_loss_policy) != (weights > 0):

@@ -64,9 +64,8 @@ class CandidateConfig:
     def validate(self) -> None:
         check_training_seeds(self.first_seed, self.first_seed + self.episodes_per_task - 1,
                              f"reward_candidates --first-seed {self.first_seed} ({self.episodes_per_task} episodes)")
-        if self.max_decisions < 0:
-            raise ValueError(f"CandidateConfig.max_decisions must be >= 0, got {self.max_decisions}.")
-        check_ranges(self, at_least_one=("episodes_per_task", "num_candidates", "horizon", "num_threads"))
+        check_ranges(self, at_least_one=("episodes_per_task", "num_candidates", "horizon", "num_threads"),
+                     non_negative=("max_decisions",))
         if not 0 <= self.explore <= 1:
             raise ValueError(f"CandidateConfig.explore must be in [0, 1], got {self.explore}.")
         unknown = [t for t in self.tasks if t not in ALL_TASKS]

@@ -41,3 +41,12 @@ def test_out_of_range_names_field_and_value(field, value, message):
 def test_a_trainer_config_uses_it():
     with pytest.raises(ValueError, match=r"RankerTrainConfig\.grasp_weight must be >= 0, got -1"):
         RankerTrainConfig(data_files=["x.npz"], grasp_weight=-1.0).validate()
+
+
+def test_the_dynamics_trainer_rejects_a_nan_learning_rate(tmp_path):
+    from sitcom_gym.trainers.dynamics import DynamicsTrainConfig
+
+    with pytest.raises(ValueError, match=r"DynamicsTrainConfig\.lr must be > 0, got nan"):
+        DynamicsTrainConfig(data_dirs=[str(tmp_path)], lr=math.nan).validate()
+    with pytest.raises(ValueError, match=r"DynamicsTrainConfig\.proprio_batch must be >= 1, got 0"):
+        DynamicsTrainConfig(data_dirs=[str(tmp_path)], proprio_batch=0).validate()
