@@ -3,7 +3,9 @@
 Runs the scripted expert (optionally noisy) or any loadable policy on chosen tasks,
 one visual domain and a deterministic seed schedule. Episodes pass SimplerEnv's
 success filter (source on target at the final step); failures are dropped, or kept and
-tagged (``meta["success"] = False``) for the dynamics model. Each episode is written
+tagged (``meta["success"] = False``) for the dynamics model. With ``planner`` set, the policy
+plans every decision with SITCOM (EnvSim or the world model) and the executed plans are
+recorded: episodes from the states a planner visits, for a world model that plans. Each episode is written
 atomically; an attempts log makes an interrupted run resume where it stopped and give
 the same dataset as an uninterrupted one.
 
@@ -11,6 +13,8 @@ Example::
 
     python -m sitcom_gym.trainers.collect --out outputs/data/sim_expert --domain sim \
         --episodes-per-task 25 --seed 0
+    python -m sitcom_gym.trainers.collect --out outputs/data/wm_envsim_t2 --policy sft \
+        --planner envsim --temperature 2.0 --keep-failures true --seed 8600
 """
 
 from __future__ import annotations
@@ -22,10 +26,11 @@ from pathlib import Path
 import numpy as np
 
 from sitcom_gym.catalog import TASK_MODULES, check_training_seeds
-from sitcom_gym.trainers.common import atomic_write_text, config_dict, load_yaml, parse_config, progress
+from sitcom_gym.trainers.common import atomic_write_text, check_ranges, config_dict, parse_config, progress
 
 ALL_TASKS = TASK_MODULES
 TASK_SEED_STRIDE = 10_000  # episodes of the k-th task use seeds seed + k * TASK_SEED_STRIDE + i
+PLANNING_BACKENDS = ("envsim", "world_model")  # sitcom_gym.wrapper.BACKENDS, without importing gymnasium here
 
 
 @dataclasses.dataclass
@@ -38,7 +43,11 @@ class CollectConfig:
     policy: str = "expert"  # "expert", or a name/path accepted by sitcom_gym.policies.load_policy
     noise: float = 0.0  # expert action noise (fraction of the action bound)
     expert_max_step: float = 0.02  # expert's largest move per step (m); datasets before this field used 0.05
-    temperature: float = 0.0  # sampling temperature of a learned policy (0 = greedy)
+    temperature: float = 0.0  # sampling temperature of a learned policy (0 = greedy); with a planner, of its first actions
+    planner: str = ""  # "": the policy acts alone; "envsim" | "world_model": SITCOM plans each decision (oracle scoring)
+    num_candidates: int = 5  # the planner's n
+    horizon: int = 10  # the planner's l (the whole chosen plan is executed)
+    world_model: str = ""  # checkpoint of planner "world_model" ("": the shipped one)
     episodes_per_task: int = 25
     max_attempts_per_task: int = 100
     keep_failures: bool = False
@@ -56,6 +65,11 @@ class CollectConfig:
                              f"({self.max_attempts_per_task}).")
         if not np.isfinite(self.noise) or self.noise < 0:
             raise ValueError(f"noise must be >= 0, got {self.noise}.")
+        if self.planner not in ("", *PLANNING_BACKENDS):
+            raise ValueError(f"planner must be '' or one of {PLANNING_BACKENDS}, got {self.planner!r}.")
+        if self.planner and self.policy == "expert":
+            raise ValueError(f"planner {self.planner!r} needs a learned policy to propose, not policy 'expert'.")
+        check_ranges(self, at_least_one=("num_candidates", "horizon"))
         check_training_seeds(self.seed, self.seed + (len(self.tasks) - 1) * TASK_SEED_STRIDE
                              + self.max_attempts_per_task - 1,
                              f"collect --seed {self.seed} ({len(self.tasks)} tasks x {self.max_attempts_per_task} "
@@ -96,13 +110,22 @@ def make_actor(cfg: CollectConfig, env, seed: int):
     return policy.act, policy.reset
 
 
+def make_planning_env(cfg: CollectConfig, env):
+    """SITCOM over an :class:`EpisodeRecorder` of ``env``: ``record_planned_episode`` runs it."""
+    from sitcom_gym.data.record import EpisodeRecorder
+    from sitcom_gym.wrapper import SITCOM
+
+    return SITCOM(EpisodeRecorder(env), cfg.policy, planner=cfg.planner, num_candidates=cfg.num_candidates,
+                  horizon=cfg.horizon, temperature=cfg.temperature, world_model=cfg.world_model or None)
+
+
 def collect(cfg: CollectConfig) -> dict:
     """Runs the collection described by ``cfg``; returns kept/attempted counts per task."""
     import gymnasium as gym
 
     import sitcom_gym
     from sitcom_gym.data.episodes import write_episode
-    from sitcom_gym.data.record import record_episode
+    from sitcom_gym.data import record
 
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -113,6 +136,7 @@ def collect(cfg: CollectConfig) -> dict:
     summary = {}
     for k, task in enumerate(cfg.tasks):
         env = gym.make(ids[task], domain=cfg.domain, image_size=cfg.image_size)
+        planning_env = make_planning_env(cfg, env) if cfg.planner else None
         seeds = [cfg.seed + k * TASK_SEED_STRIDE + i for i in range(cfg.max_attempts_per_task)]
         kept = sum(1 for s in seeds if (task, s) in attempts and attempts[(task, s)]["kept"])
         bar = progress(total=cfg.episodes_per_task, initial=kept, desc=f"{task} ({cfg.domain})")
@@ -121,11 +145,16 @@ def collect(cfg: CollectConfig) -> dict:
                 break
             if (task, seed) in attempts:
                 continue
-            act, reset = make_actor(cfg, env, seed)
             meta = {"task": task, "domain": cfg.domain, "policy": cfg.policy, "noise": cfg.noise,
                     "expert_max_step": cfg.expert_max_step if cfg.policy == "expert" else None,
                     "image_size": cfg.image_size, "env_id": ids[task]}
-            episode = record_episode(env, act, seed, meta=meta, reset=reset)
+            if planning_env is not None:
+                meta["planner"] = {"backend": cfg.planner, "num_candidates": cfg.num_candidates,
+                                   "horizon": cfg.horizon, "temperature": cfg.temperature}
+                episode = record.record_planned_episode(planning_env, seed, meta=meta)
+            else:
+                act, reset = make_actor(cfg, env, seed)
+                episode = record.record_episode(env, act, seed, meta=meta, reset=reset)
             keep = episode.success or cfg.keep_failures
             if keep:
                 write_episode(episode_file(out, task, seed), episode)
@@ -136,7 +165,7 @@ def collect(cfg: CollectConfig) -> dict:
                 fh.write(json.dumps(rec) + "\n")
             attempts[(task, seed)] = rec
         bar.close()
-        env.close()
+        (planning_env or env).close()
         tried = [r for (t, _), r in attempts.items() if t == task]
         summary[task] = {"kept": kept, "attempted": len(tried), "successes": sum(r["success"] for r in tried)}
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=1))

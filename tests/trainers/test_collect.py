@@ -1,4 +1,5 @@
-"""Data collection: success filter, tagged failures, and resume after an interruption."""
+"""Data collection: success filter, tagged failures, resume after an interruption, and episodes of a
+planner (SITCOM's executed plans)."""
 
 import json
 
@@ -64,3 +65,69 @@ def test_bad_config_is_rejected():
         make_config(collect.CollectConfig, {"tasks": ["fold_laundry"]})
     with pytest.raises(ValueError, match="Unknown config key"):
         make_config(collect.CollectConfig, {"episodes": 3})
+
+
+class SeededReach:
+    """An observation-only policy (toward a point, noisy samples) that SITCOM reseeds at every reset."""
+
+    def __init__(self):
+        self.rng = np.random.default_rng(0)
+
+    def seed(self, seed):
+        self.rng = np.random.default_rng(seed)
+
+    def sample(self, obs_batch, temperature=1.0):
+        states = np.asarray(obs_batch["state"])
+        out = np.zeros((len(states), 7), np.float32)
+        out[:, :3] = np.clip(np.array([0.3, -0.1, 0.05]) - states[:, :3], -0.05, 0.05)
+        out[:, 6] = 1.0
+        out[:, :6] += self.rng.normal(0, 0.02 * temperature, (len(out), 6))
+        return np.clip(out, -1, 1).astype(np.float32)
+
+    def act(self, obs):
+        return self.sample({k: np.asarray(v)[None] for k, v in obs.items() if k != "instruction"}, 0.0)[0]
+
+    def reset(self):
+        pass
+
+
+def planner_config(out, **kw):
+    return config(out, episodes_per_task=1, max_attempts_per_task=1, policy="reach", planner="envsim",
+                  num_candidates=3, horizon=4, temperature=2.0, **kw)
+
+
+def test_planner_episodes_record_the_executed_plans(tmp_path, monkeypatch):
+    import gymnasium as gym
+
+    import sitcom_gym
+    from sitcom_gym.policies import adapters
+
+    monkeypatch.setattr(adapters, "load_policy", lambda name, seed=None: SeededReach())
+    collect.collect(planner_config(tmp_path / "a"))
+    (path,) = list_episodes(tmp_path / "a")
+    episode = read_episode(path)
+    assert episode.meta["planner"] == {"backend": "envsim", "num_candidates": 3, "horizon": 4, "temperature": 2.0}
+    # the recorded actions, replayed from the seed in a fresh env, give the recorded frames: every real
+    # step was recorded, and the planning rollouts left the real env as it was
+    env = gym.make(sitcom_gym.widowx_id("StackGreenOnYellow"), image_size=32)
+    obs, _ = env.reset(seed=episode.meta["seed"])
+    np.testing.assert_array_equal(obs["image"], episode.images[0])
+    for t, action in enumerate(episode.actions):
+        obs, reward, *_ = env.step(action)
+        np.testing.assert_array_equal(obs["image"], episode.images[t + 1])
+        assert reward == episode.rewards[t]
+    assert len(episode) == env.spec.max_episode_steps
+    # the candidates were sampled (temperature 2), not the greedy action at every step
+    assert not np.allclose(episode.actions[0], SeededReach().act({"state": episode.states[0]}))
+    # seeded at reset: a second collection gives the same episode
+    collect.collect(planner_config(tmp_path / "b"))
+    np.testing.assert_array_equal(read_episode(list_episodes(tmp_path / "b")[0]).actions, episode.actions)
+
+
+def test_bad_planner_config_is_rejected():
+    with pytest.raises(ValueError, match="planner must be .* got 'cem'"):
+        make_config(collect.CollectConfig, {"planner": "cem", "policy": "sft"})
+    with pytest.raises(ValueError, match="needs a learned policy .* not policy 'expert'"):
+        make_config(collect.CollectConfig, {"planner": "envsim"})
+    with pytest.raises(ValueError, match=r"CollectConfig.horizon must be >= 1, got 0"):
+        make_config(collect.CollectConfig, {"planner": "envsim", "policy": "sft", "horizon": 0})
