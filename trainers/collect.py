@@ -3,10 +3,10 @@
 Runs the scripted expert (optionally noisy) or any loadable policy on chosen tasks,
 one visual domain and a deterministic seed schedule. Episodes pass SimplerEnv's
 success filter (source on target at the final step); failures are dropped, or kept and
-tagged (``meta["success"] = False``) for the dynamics model. With ``planner`` set, the policy
-plans every decision with SITCOM (EnvSim or the world model) and the executed plans are
-recorded: episodes from the states a planner visits, for a world model that plans. Each episode is written
-atomically; an attempts log makes an interrupted run resume where it stopped and give
+tagged (``meta["success"] = False``) for the dynamics model. With ``planner`` set, the
+policy plans every decision with SITCOM (EnvSim or the world model) and the executed plans
+are recorded: episodes from the states a planner visits, for a world model that plans.
+Each episode is written atomically; an attempts log makes an interrupted run resume where it stopped and give
 the same dataset as an uninterrupted one.
 
 Example::
@@ -43,8 +43,9 @@ class CollectConfig:
     policy: str = "expert"  # "expert", or a name/path accepted by sitcom_gym.policies.load_policy
     noise: float = 0.0  # expert action noise (fraction of the action bound)
     expert_max_step: float = 0.02  # expert's largest move per step (m); datasets before this field used 0.05
-    temperature: float = 0.0  # sampling temperature of a learned policy (0 = greedy); with a planner, of its first actions
-    planner: str = ""  # "": the policy acts alone; "envsim" | "world_model": SITCOM plans each decision (oracle scoring)
+    temperature: float = 0.0  # a learned policy's sampling temperature (0 = greedy); with a planner, its first actions
+    # "": the policy acts alone; "envsim" | "world_model": SITCOM plans each decision (the world model: oracle scoring)
+    planner: str = ""
     num_candidates: int = 5  # the planner's n
     horizon: int = 10  # the planner's l (the whole chosen plan is executed)
     world_model: str = ""  # checkpoint of planner "world_model" ("": the shipped one)
@@ -69,6 +70,9 @@ class CollectConfig:
             raise ValueError(f"planner must be '' or one of {PLANNING_BACKENDS}, got {self.planner!r}.")
         if self.planner and self.policy == "expert":
             raise ValueError(f"planner {self.planner!r} needs a learned policy to propose, not policy 'expert'.")
+        if self.world_model and self.planner != "world_model":
+            raise ValueError(f"world_model {self.world_model!r} is read by planner 'world_model' only, "
+                             f"not planner {self.planner!r}.")
         check_ranges(self, at_least_one=("num_candidates", "horizon"))
         check_training_seeds(self.seed, self.seed + (len(self.tasks) - 1) * TASK_SEED_STRIDE
                              + self.max_attempts_per_task - 1,

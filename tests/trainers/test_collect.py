@@ -129,5 +129,7 @@ def test_bad_planner_config_is_rejected():
         make_config(collect.CollectConfig, {"planner": "cem", "policy": "sft"})
     with pytest.raises(ValueError, match="needs a learned policy .* not policy 'expert'"):
         make_config(collect.CollectConfig, {"planner": "envsim"})
+    with pytest.raises(ValueError, match="world_model 'w.pt' is read by planner 'world_model' only"):
+        make_config(collect.CollectConfig, {"planner": "envsim", "policy": "sft", "world_model": "w.pt"})
     with pytest.raises(ValueError, match=r"CollectConfig.horizon must be >= 1, got 0"):
         make_config(collect.CollectConfig, {"planner": "envsim", "policy": "sft", "horizon": 0})
