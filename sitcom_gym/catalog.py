@@ -117,6 +117,9 @@ SITCOM_TASKS = {
     "PutEggplant": "PutEggplantInBasket",
 }
 
+# SITCOM's rollout backends by name (sitcom_gym.wrapper.make_planner; trainers.collect --planner).
+PLANNING_BACKENDS = ("envsim", "world_model")
+
 # dm_control suite tasks registered as DMC-<domain>-<task>-v0 (sitcom_gym.envs.dmc.DMControlEnv; any
 # other suite task: DMControlEnv(domain, task)). The suite's own time limit ends episodes (truncated).
 DM_CONTROL_TASKS = (("reacher", "easy"), ("reacher", "hard"), ("cartpole", "swingup"), ("cartpole", "balance"),

@@ -22,15 +22,15 @@ import time
 import gymnasium as gym
 import numpy as np
 
+from sitcom_gym.catalog import PLANNING_BACKENDS
 from sitcom_gym.envs import is_widowx
 from sitcom_gym.planning.base import planning_observation
 from sitcom_gym.policies.protocol import check_temperature
 
-BACKENDS = ("envsim", "world_model")
 ALGORITHMS = ("sitcom", "cem", "mppi")
 # Shorthands kept from 0.1.0: CEM/MPPI on the world model, scored by the learned reward.
 SHORTHANDS = {"cem": ("world_model", "cem"), "mppi": ("world_model", "mppi")}
-PLANNERS = BACKENDS + tuple(SHORTHANDS)
+PLANNERS = PLANNING_BACKENDS + tuple(SHORTHANDS)
 
 
 class SITCOM(gym.Wrapper):

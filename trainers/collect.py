@@ -25,12 +25,11 @@ from pathlib import Path
 
 import numpy as np
 
-from sitcom_gym.catalog import TASK_MODULES, check_training_seeds
+from sitcom_gym.catalog import PLANNING_BACKENDS, TASK_MODULES, check_training_seeds
 from sitcom_gym.trainers.common import atomic_write_text, check_ranges, config_dict, parse_config, progress
 
 ALL_TASKS = TASK_MODULES
 TASK_SEED_STRIDE = 10_000  # episodes of the k-th task use seeds seed + k * TASK_SEED_STRIDE + i
-PLANNING_BACKENDS = ("envsim", "world_model")  # sitcom_gym.wrapper.BACKENDS, without importing gymnasium here
 
 
 @dataclasses.dataclass

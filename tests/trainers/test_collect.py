@@ -115,7 +115,7 @@ def test_planner_episodes_record_the_executed_plans(tmp_path, monkeypatch):
     for t, action in enumerate(episode.actions):
         obs, reward, *_ = env.step(action)
         np.testing.assert_array_equal(obs["image"], episode.images[t + 1])
-        assert reward == episode.rewards[t]
+        assert np.float32(reward) == episode.rewards[t]
     assert len(episode) == env.spec.max_episode_steps
     # the candidates were sampled (temperature 2), not the greedy action at every step
     assert not np.allclose(episode.actions[0], SeededReach().act({"state": episode.states[0]}))
