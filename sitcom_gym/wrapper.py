@@ -7,7 +7,8 @@ Gymnasium's MuJoCo envs, dm_control suite tasks) and any policy::
     obs, info = env.reset(seed=0)
     obs, reward, terminated, truncated, info = env.step(None)   # or env.step(my_action)
 
-One ``step`` samples ``n`` first actions (the caller's action is one of them), rolls each
+One ``step`` samples ``n`` first actions (the caller's action, or with ``greedy_candidate``
+the policy's greedy action, is one of them), rolls each
 candidate out ``horizon`` steps with the policy acting greedily (or sampled at
 ``rollout_temperature``), scores the rollouts,
 and executes the best sequence in the real env: all of it (``execute="plan"``) or its
@@ -25,6 +26,7 @@ import numpy as np
 from sitcom_gym.catalog import PLANNING_BACKENDS
 from sitcom_gym.envs import is_widowx
 from sitcom_gym.planning.base import planning_observation
+from sitcom_gym.planning.policy_guided import propose_first_actions
 from sitcom_gym.policies.protocol import check_temperature
 
 ALGORITHMS = ("sitcom", "cem", "mppi")
@@ -75,6 +77,10 @@ class SITCOM(gym.Wrapper):
             one in each rollout: 0 (default) is greedy, the paper's Algorithm 1; its text
             samples them. Only for ``algorithm="sitcom"`` over a named backend; a planner
             object takes its own (``EnvSimPlanner(rollout_temperature=...)``).
+        greedy_candidate: make the policy's greedy action one of the ``n`` first actions (the
+            other ``n - 1`` are sampled at ``temperature``), so a wide proposal temperature
+            still leaves the planner the policy's own plan. A ``step(action)`` given an action
+            puts that action in its place. Not for CEM/MPPI, which do not read the policy.
 
     Planners work on ``env.unwrapped``: EnvSim rollouts see the base env's observations,
     so observation wrappers between SITCOM and the base env are not applied inside rollouts.
@@ -97,7 +103,7 @@ class SITCOM(gym.Wrapper):
     def __init__(self, env: gym.Env, policy, planner="envsim", num_candidates: int = 5, horizon: int = 10,
                  temperature: float = 1.0, reward=None, execute="plan", return_rollouts: bool = False,
                  world_model=None, workers: int = 0, algorithm: str = "sitcom", record_timings: bool = False,
-                 rollout_temperature: float = 0.0):
+                 rollout_temperature: float = 0.0, greedy_candidate: bool = False):
         super().__init__(env)
         self.num_candidates = _positive_int("num_candidates", num_candidates)
         self.horizon = _positive_int("horizon", horizon)
@@ -108,6 +114,12 @@ class SITCOM(gym.Wrapper):
             self.execute = int(execute)
         else:
             raise ValueError(f"execute must be 'plan' or an int >= 1, got {execute!r}.")
+        if not isinstance(greedy_candidate, (bool, np.bool_)):
+            raise ValueError(f"greedy_candidate must be a bool, got {greedy_candidate!r}.")
+        if greedy_candidate and (algorithm != "sitcom" or (isinstance(planner, str) and planner in SHORTHANDS)):
+            raise ValueError(f"greedy_candidate applies to the policy-guided algorithm 'sitcom'; planner={planner!r}, "
+                             f"algorithm={algorithm!r} does not read the policy.")
+        self.greedy_candidate = bool(greedy_candidate)
         self.return_rollouts = bool(return_rollouts)
         self.record_timings = bool(record_timings)
         self.policy = _as_policy(policy, env)
@@ -140,6 +152,8 @@ class SITCOM(gym.Wrapper):
         if self._obs is None:
             raise RuntimeError("Call reset() before step().")
         own = None if action is None else self._check_own_action(action)
+        if own is None and self.greedy_candidate:
+            own = propose_first_actions(self.policy, self._obs, 1, 0.0, self._action_dim)[0]
         horizon = min(self.horizon, self._remaining_steps())
 
         t0 = time.perf_counter()

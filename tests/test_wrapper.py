@@ -164,6 +164,35 @@ def test_rollout_temperature_errors(env):
         == 0.5
 
 
+def test_greedy_candidate_is_one_of_the_first_actions(env):
+    planner = RecordingPlanner()
+    policy = ReachPolicy(seed=5)
+    wrapped = sitcom_gym.SITCOM(env, policy, planner=planner, num_candidates=4, horizon=3, temperature=2.0,
+                                greedy_candidate=True)
+    obs, _ = wrapped.reset(seed=6)
+    greedy = policy.act(obs)
+    wrapped.step(None)
+    first = planner.calls[-1]["first_actions"]
+    np.testing.assert_array_equal(first[0], greedy)
+    assert all(np.abs(a - greedy).max() > 1e-3 for a in first[1:])  # the other three are sampled
+    assert planner.calls[-1]["unchanged"]
+    # a caller's own action takes the greedy action's place
+    own = np.array([0.01, -0.01, 0.0, 0, 0, 0, 1], np.float32)
+    wrapped.step(own)
+    first = planner.calls[-1]["first_actions"]
+    np.testing.assert_array_equal(first[0], own)
+    assert not any(np.array_equal(a, policy.act(wrapped.env.unwrapped.observation())) for a in first)
+
+
+def test_greedy_candidate_errors(env):
+    policy = ReachPolicy()
+    with pytest.raises(ValueError, match="greedy_candidate must be a bool, got 'yes'"):
+        sitcom_gym.SITCOM(env, policy, greedy_candidate="yes")
+    for kwargs in (dict(planner="world_model", algorithm="cem"), dict(planner="mppi")):
+        with pytest.raises(ValueError, match="greedy_candidate applies to the policy-guided algorithm"):
+            sitcom_gym.SITCOM(env, policy, greedy_candidate=True, **kwargs)
+
+
 def test_execute_k_replans_after_k_steps(env):
     planner = RecordingPlanner()
     wrapped = sitcom_gym.SITCOM(env, ReachPolicy(), planner=planner, num_candidates=3, horizon=5, execute=2)

@@ -53,6 +53,9 @@ class EvalConfig:
     rollout_temperature: float = dataclasses.field(default=0.0, metadata={
         "help": "sampling temperature of the policy-guided methods' actions after each rollout's first one (0: "
                 "greedy, the paper's Algorithm 1)"})
+    greedy_candidate: bool = dataclasses.field(default=False, metadata={
+        "help": "make the policy's greedy action one of the policy-guided methods' n first actions (the others "
+                "sampled at --temperature)"})
     execute: str = dataclasses.field(default="plan", metadata={
         "help": "'plan' (execute the whole chosen sequence) or k (its first k actions, then replan)"})
     domain: str = dataclasses.field(default="sim", metadata={"help": f"env domain: {', '.join(DOMAINS)}"})
@@ -103,6 +106,9 @@ class EvalConfig:
         if self.rollout_temperature and not any(rolls_out_policy(m) for m in self.methods):
             raise ValueError(f"rollout_temperature {self.rollout_temperature:g} applies to the policy-guided SITCOM "
                              f"methods, and none of {self.methods} is one.")
+        if self.greedy_candidate and not any(rolls_out_policy(m) for m in self.methods):
+            raise ValueError(f"greedy_candidate applies to the policy-guided SITCOM methods, and none of "
+                             f"{self.methods} is one.")
         if self.execute != "plan" and not (self.execute.isdigit() and int(self.execute) >= 1):
             raise ValueError(f"execute must be 'plan' or an int >= 1, got {self.execute!r}.")
         if self.domain not in DOMAINS:
@@ -122,7 +128,8 @@ def episode_specs(cfg: EvalConfig) -> list[EpisodeSpec]:
             rollout_temperature = cfg.rollout_temperature if rolls_out_policy(method) else None
             grid = [dict(policy=cfg.policy, num_candidates=n, horizon=h, temperature=cfg.temperature,
                          execute=cfg.execute, world_model=(cfg.world_model or None) if "wm" in method else None,
-                         rollout_temperature=rollout_temperature)
+                         rollout_temperature=rollout_temperature,
+                         greedy_candidate=cfg.greedy_candidate if rolls_out_policy(method) else None)
                     for n, h in itertools.product(sizes, cfg.horizon)]
         else:
             grid = [{}]

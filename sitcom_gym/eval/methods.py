@@ -40,8 +40,8 @@ class EpisodeSpec:
     """Everything one evaluation episode depends on (it travels to Ray workers as a dict).
 
     Planning fields (``policy``, ``num_candidates``, ``horizon``, ``temperature``,
-    ``execute``, ``world_model``, ``rollout_temperature``) are ``None`` for methods that do
-    not plan (``rollout_temperature`` also for the policy-free ones).
+    ``execute``, ``world_model``, ``rollout_temperature``, ``greedy_candidate``) are ``None``
+    for methods that do not plan (the last two also for the policy-free ones).
     """
 
     task: str  # Gymnasium id suffix, e.g. "PutCarrotOnPlate"
@@ -56,6 +56,7 @@ class EpisodeSpec:
     execute: str | None = None  # "plan" or a number of actions, as text
     world_model: str | None = None
     rollout_temperature: float | None = None  # sampling temperature after each rollout's first action; None: greedy
+    greedy_candidate: bool | None = None  # True: the policy's greedy action is one of the n first actions
     torch_threads: int = 1
     video: bool = False
     video_decisions: tuple = (0,)  # decisions whose candidate rollouts go in the video
@@ -63,6 +64,8 @@ class EpisodeSpec:
     def __post_init__(self):
         if self.rollout_temperature == 0:  # greedy has one spelling, so one spec and one result file
             object.__setattr__(self, "rollout_temperature", None)
+        if not self.greedy_candidate:  # likewise "off" (False or None) is one spec
+            object.__setattr__(self, "greedy_candidate", None)
 
     @property
     def plans(self) -> bool:
@@ -72,7 +75,7 @@ class EpisodeSpec:
         """The fields that define a table cell (everything but the seed and video options)."""
         return {k: getattr(self, k) for k in ("task", "method", "domain", "image_size", "policy", "num_candidates",
                                               "horizon", "temperature", "execute", "world_model",
-                                              "rollout_temperature")}
+                                              "rollout_temperature", "greedy_candidate")}
 
     def cell_slug(self) -> str:
         """A file-system-safe name of the cell without the task (unique per cell)."""
@@ -82,6 +85,8 @@ class EpisodeSpec:
                       f"t{self.temperature:g}", f"x{self.execute}"]
             if self.rollout_temperature:
                 parts.append(f"rt{self.rollout_temperature:g}")
+            if self.greedy_candidate:
+                parts.append("greedy")
             if self.world_model:
                 parts.append(f"wm-{self.world_model}")
         if self.domain != "sim":
@@ -295,7 +300,7 @@ def _sitcom(planner: str, reward: str, algorithm: str = "sitcom"):
         wrapped = SITCOM(env, policy, planner=planner, num_candidates=spec.num_candidates, horizon=spec.horizon,
                          temperature=spec.temperature, reward=reward, execute=execute,
                          world_model=spec.world_model or None, rollout_temperature=spec.rollout_temperature or 0.0,
-                         algorithm=algorithm)  # reset(seed=spec.seed) reseeds the policy and the sampler
+                         greedy_candidate=bool(spec.greedy_candidate), algorithm=algorithm)  # reset(seed=spec.seed) reseeds the policy and the sampler
         return Agent(env=wrapped, act=None)
 
     return build

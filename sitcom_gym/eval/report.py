@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 ROW_FIELDS = ("method", "policy", "num_candidates", "horizon", "temperature", "execute", "world_model",
-              "rollout_temperature", "domain", "image_size")
+              "rollout_temperature", "greedy_candidate", "domain", "image_size")
 
 
 def row_label(key: dict) -> str:
@@ -38,6 +38,8 @@ def row_label(key: dict) -> str:
             label += f" T={key['temperature']:g}"
         if key.get("rollout_temperature"):
             label += f" rollout T={key['rollout_temperature']:g}"
+        if key.get("greedy_candidate"):
+            label += " +greedy"
         if key.get("execute") not in (None, "plan"):
             label += f" k={key['execute']}"
     if key.get("domain", "sim") != "sim":

@@ -205,3 +205,29 @@ def test_rollout_temperature_reaches_the_policy_guided_cells_only(capsys):
     with pytest.raises(SystemExit):
         cli.parse_args([*TINY, "--methods", "sft,sitcom-cem", "--rollout-temperature", "0.5"])
     assert "applies to the policy-guided SITCOM methods, and none of ['sft', 'sitcom-cem']" in capsys.readouterr().err
+
+
+def test_greedy_candidate_reaches_the_policy_guided_cells_only(capsys):
+    from sitcom_gym.eval.methods import METHODS, EpisodeSpec
+    from sitcom_gym.eval.report import row_label
+    from sitcom_gym.registration import widowx_id
+
+    import gymnasium as gym
+
+    specs = cli.episode_specs(cli.parse_args([*TINY, "--episodes", "1", "--methods", "sft,sitcom-envsim,sitcom-cem",
+                                              "--greedy-candidate", "true"]))
+    by_method = {s.method: s for s in specs}
+    assert by_method["sitcom-envsim"].greedy_candidate is True
+    assert by_method["sitcom-cem"].greedy_candidate is None and by_method["sft"].greedy_candidate is None
+    assert by_method["sitcom-envsim"].cell_slug().endswith("__greedy")
+    assert row_label(by_method["sitcom-envsim"].cell()) == "sitcom-envsim n=2 l=2 [random] +greedy"
+    off = EpisodeSpec.from_dict({**by_method["sitcom-envsim"].to_dict(), "greedy_candidate": False})
+    assert off.greedy_candidate is None and "greedy" not in off.cell_slug()  # off has one spelling
+    env = gym.make(widowx_id("PutCarrotOnPlate"), image_size=64)
+    agent = METHODS["sitcom-envsim"].build(by_method["sitcom-envsim"], env)
+    assert agent.env.greedy_candidate is True
+    agent.env.close()
+    with pytest.raises(SystemExit):
+        cli.parse_args([*TINY, "--methods", "sft,sitcom-cem", "--greedy-candidate", "true"])
+    assert "greedy_candidate applies to the policy-guided SITCOM methods, and none of ['sft', 'sitcom-cem']" \
+        in capsys.readouterr().err
