@@ -152,11 +152,11 @@ class SITCOM(gym.Wrapper):
         if self._obs is None:
             raise RuntimeError("Call reset() before step().")
         own = None if action is None else self._check_own_action(action)
-        if own is None and self.greedy_candidate:
-            own = propose_first_actions(self.policy, self._obs, 1, 0.0, self._action_dim)[0]
         horizon = min(self.horizon, self._remaining_steps())
 
         t0 = time.perf_counter()
+        if own is None and self.greedy_candidate:  # part of planning, so timed with it
+            own = propose_first_actions(self.policy, self._obs, 1, 0.0, self._action_dim)[0]
         real = self.env.unwrapped
         plan = self.planner.plan(real, planning_observation(self._obs, self._previous, real), self.policy, horizon,
                                  num_candidates=self.num_candidates, temperature=self.temperature, action=own,

@@ -171,17 +171,18 @@ def test_greedy_candidate_is_one_of_the_first_actions(env):
                                 greedy_candidate=True)
     obs, _ = wrapped.reset(seed=6)
     greedy = policy.act(obs)
-    wrapped.step(None)
+    obs = wrapped.step(None)[0]
     first = planner.calls[-1]["first_actions"]
     np.testing.assert_array_equal(first[0], greedy)
     assert all(np.abs(a - greedy).max() > 1e-3 for a in first[1:])  # the other three are sampled
     assert planner.calls[-1]["unchanged"]
-    # a caller's own action takes the greedy action's place
+    # a caller's own action takes the greedy action's place: the greedy action is not proposed
     own = np.array([0.01, -0.01, 0.0, 0, 0, 0, 1], np.float32)
+    greedy = policy.act(obs)
     wrapped.step(own)
     first = planner.calls[-1]["first_actions"]
     np.testing.assert_array_equal(first[0], own)
-    assert not any(np.array_equal(a, policy.act(wrapped.env.unwrapped.observation())) for a in first)
+    assert all(np.abs(a - greedy).max() > 1e-3 for a in first)
 
 
 def test_greedy_candidate_errors(env):

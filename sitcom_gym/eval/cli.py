@@ -103,12 +103,10 @@ class EvalConfig:
                              f"starts at {EVALUATION_SEED_START}); keep one run within one split.")
         for name in ("temperature", "rollout_temperature"):
             check_temperature(getattr(self, name), name)
-        if self.rollout_temperature and not any(rolls_out_policy(m) for m in self.methods):
-            raise ValueError(f"rollout_temperature {self.rollout_temperature:g} applies to the policy-guided SITCOM "
-                             f"methods, and none of {self.methods} is one.")
-        if self.greedy_candidate and not any(rolls_out_policy(m) for m in self.methods):
-            raise ValueError(f"greedy_candidate applies to the policy-guided SITCOM methods, and none of "
-                             f"{self.methods} is one.")
+        for name in ("rollout_temperature", "greedy_candidate"):
+            if getattr(self, name) and not any(rolls_out_policy(m) for m in self.methods):
+                raise ValueError(f"{name} {getattr(self, name)!r} applies to the policy-guided SITCOM methods, and "
+                                 f"none of {self.methods} is one.")
         if self.execute != "plan" and not (self.execute.isdigit() and int(self.execute) >= 1):
             raise ValueError(f"execute must be 'plan' or an int >= 1, got {self.execute!r}.")
         if self.domain not in DOMAINS:
@@ -125,11 +123,11 @@ def episode_specs(cfg: EvalConfig) -> list[EpisodeSpec]:
     for task, method in itertools.product(cfg.tasks, cfg.methods):
         if method_plans(method):
             sizes = cfg.population if method in TRAJOPT_METHODS and cfg.population else cfg.num_candidates
-            rollout_temperature = cfg.rollout_temperature if rolls_out_policy(method) else None
+            guided = rolls_out_policy(method)  # the policy-guided options apply to these only
             grid = [dict(policy=cfg.policy, num_candidates=n, horizon=h, temperature=cfg.temperature,
                          execute=cfg.execute, world_model=(cfg.world_model or None) if "wm" in method else None,
-                         rollout_temperature=rollout_temperature,
-                         greedy_candidate=cfg.greedy_candidate if rolls_out_policy(method) else None)
+                         rollout_temperature=cfg.rollout_temperature if guided else None,
+                         greedy_candidate=cfg.greedy_candidate if guided else None)
                     for n, h in itertools.product(sizes, cfg.horizon)]
         else:
             grid = [{}]

@@ -300,7 +300,8 @@ def _sitcom(planner: str, reward: str, algorithm: str = "sitcom"):
         wrapped = SITCOM(env, policy, planner=planner, num_candidates=spec.num_candidates, horizon=spec.horizon,
                          temperature=spec.temperature, reward=reward, execute=execute,
                          world_model=spec.world_model or None, rollout_temperature=spec.rollout_temperature or 0.0,
-                         greedy_candidate=bool(spec.greedy_candidate), algorithm=algorithm)  # reset(seed=spec.seed) reseeds the policy and the sampler
+                         greedy_candidate=bool(spec.greedy_candidate),
+                         algorithm=algorithm)  # reset(seed=spec.seed) reseeds the policy and the sampler
         return Agent(env=wrapped, act=None)
 
     return build

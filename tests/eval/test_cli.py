@@ -229,5 +229,5 @@ def test_greedy_candidate_reaches_the_policy_guided_cells_only(capsys):
     agent.env.close()
     with pytest.raises(SystemExit):
         cli.parse_args([*TINY, "--methods", "sft,sitcom-cem", "--greedy-candidate", "true"])
-    assert "greedy_candidate applies to the policy-guided SITCOM methods, and none of ['sft', 'sitcom-cem']" \
+    assert "greedy_candidate True applies to the policy-guided SITCOM methods, and none of ['sft', 'sitcom-cem']" \
         in capsys.readouterr().err
