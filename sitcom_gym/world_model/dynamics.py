@@ -293,8 +293,8 @@ class DynamicsModel(nn.Module):
                 state from then on, so fit it (``trainers/dynamics.py``'s ``proprio_steps``) before use.
 
         Raises:
-            FileNotFoundError: no such file. ValueError: not a dynamics checkpoint, or a
-            frame-size mismatch.
+            FileNotFoundError: no such file.
+            ValueError: not a dynamics checkpoint, or a frame-size mismatch.
         """
         if isinstance(source, dict):
             state, name = source, "<dict>"
