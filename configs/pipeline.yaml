@@ -20,7 +20,7 @@
 # expected_minutes: where "measured", the stage's time in a pipeline run on the 2-core machine
 # (2026-12-16, docs/RESULTS.md); otherwise the recorded durations of the individual runs that made
 # the shipped checkpoints (their train_seconds, RESULTS.md, file times of the data folders);
-# "estimate" marks stages with no recorded duration. See docs/results/16.md.
+# "estimate" marks stages with no recorded duration. See docs/history/issue-16-pipeline.md.
 # Summed, ~12.4 hours on the 2-core machine (the VLA stages 1-10 ~3.8 h, dynamics_conv ~2 h,
 # dynamics_conv_policy and dynamics_conv_policy_long ~1.6 h, the three painted-arm stages ~1.7 h, the two
 # proprio stages ~0.25 h, the two reward_candidates stages ~1.8 h);
@@ -322,7 +322,7 @@ stages:
     inputs: [outputs/runs/vla_sft/policy.pt, outputs/runs/dynamics_conv_policy_long/model.pt]
     outputs: [outputs/data/rank_train.npz]
     workdirs: [outputs/data/rank_train.npz.parts]
-    expected_minutes: 54  # docs/results/14.md: 54 min wall on the shared machine
+    expected_minutes: 54  # docs/history/issue-14-simulator-free-scoring.md: 54 min wall on the shared machine
 
   - name: reward_candidates_imagination
     description: the same decisions with the imagination-tolerant SFT VLA (vla_imagination) proposing, training seeds 61000-61059; the ranker trains on both candidate files
