@@ -2,12 +2,13 @@
 
 Each finished episode is stored as one small JSON file
 ``<out>/episodes/<task>/<cell>/seed_<seed>.json`` (written to a temporary name and
-renamed), after its videos. A stored episode is reused only when its key matches: the same
-spec, checkpoints of the same contents (SHA-1) and the same code (a SHA-1 of the source
-files that decide what an episode does, :data:`EPISODE_CODE`). So an interruption loses at
-most the episodes in flight and never leaves a half-written result, and neither a
-retrained model nor changed env/policy/planner code is ever reported under old results:
-a changed key is recomputed, never reused. Each result also records the git commit it ran
+renamed), after its videos. A stored episode is reused only when its key matches
+(:func:`store_key`): the same spec, checkpoints of the same contents (SHA-1), the same code
+(a SHA-1 of the source files that decide what an episode does, :data:`EPISODE_CODE`), the
+same WidowX model files and the same versions of :data:`EPISODE_LIBRARIES`. So an
+interruption loses at most the episodes in flight and never leaves a half-written result,
+and neither a retrained model, changed env/policy/planner code nor a library upgrade is
+ever reported under old results: a changed key is recomputed, never reused. Each result also records the git commit it ran
 on (``"unknown"`` outside a git checkout). Workers return results and video bytes; only the
 driver writes, so a Ray cluster needs no shared file system.
 """
@@ -15,6 +16,7 @@ driver writes, so a Ray cluster needs no shared file system.
 from __future__ import annotations
 
 import hashlib
+import importlib
 import importlib.util
 import json
 import os
@@ -28,7 +30,8 @@ import numpy as np
 
 from .methods import EpisodeSpec, build_agent, model_files
 
-RESULT_VERSION = 3  # 2: results carry the code digest and the commit; 3: and grasp statistics
+# 2: results carry the code digest and the commit; 3: and grasp statistics; 4: and the environment
+RESULT_VERSION = 4
 _DIGESTS: dict[tuple, str] = {}
 _COMMITS: dict[str, str] = {}
 
@@ -36,6 +39,8 @@ _COMMITS: dict[str, str] = {}
 EPISODE_CODE = ("sitcom_gym.envs", "sitcom_gym.policies", "sitcom_gym.planning", "sitcom_gym.world_model",
                 "sitcom_gym.wrapper", "sitcom_gym.registration", "sitcom_gym.catalog", "sitcom_gym.config",
                 "sitcom_gym.checkpoint_io", "sitcom_gym.eval.methods", "sitcom_gym.eval.runner")
+# The libraries whose versions decide an episode's numbers (simulation, networks, env API).
+EPISODE_LIBRARIES = ("mujoco", "torch", "gymnasium")
 
 
 class RealStepRecorder(gym.Wrapper):
@@ -107,6 +112,40 @@ def code_digest(modules=None) -> str:
     return h.hexdigest()
 
 
+def robot_model_digest() -> str:
+    """SHA-1 over the names and contents of every file of the WidowX model folder the envs load
+    from MuJoCo Menagerie (the ``MENAGERIE_ROOT`` copy when set): the arm's XML, its meshes and
+    texture. ``"missing"`` when Menagerie cannot resolve the model."""
+    import mujoco_menagerie
+
+    from sitcom_gym.envs.robot import MENAGERIE_NAME
+
+    try:
+        root = Path(mujoco_menagerie.get(MENAGERIE_NAME).path())
+        files = sorted(p for p in root.rglob("*") if p.is_file())
+    except Exception:  # the package raises several error types (missing root, download)
+        return "missing"
+    h = hashlib.sha1()
+    for path in files:
+        h.update(f"{path.relative_to(root).as_posix()}\0{_file_sha1(path)}\n".encode())
+    return h.hexdigest()
+
+
+def environment_digests() -> dict[str, str]:
+    """What an episode depends on outside this package: ``robot_model`` (:func:`robot_model_digest`)
+    and the version of each of :data:`EPISODE_LIBRARIES`, so a library upgrade reruns stored episodes."""
+    versions = {name: str(importlib.import_module(name).__version__) for name in EPISODE_LIBRARIES}
+    return {"robot_model": robot_model_digest(), **versions}
+
+
+def store_key(spec: EpisodeSpec) -> dict:
+    """The fields a stored result of ``spec`` must hold, as now, to be reused: the result format
+    (``version``), the checkpoints' digests (``models``), the episode code (``code``) and the
+    environment (``environment``, :func:`environment_digests`)."""
+    return {"version": RESULT_VERSION, "models": model_digests(spec), "code": code_digest(),
+            "environment": environment_digests()}
+
+
 def code_commit() -> str:
     """The git commit the package runs from, ``<sha>+dirty`` when tracked files differ from it,
     ``"unknown"`` when it is not run from a git checkout (or git is missing)."""
@@ -176,8 +215,8 @@ def run_episode(spec: EpisodeSpec) -> tuple[dict, dict[str, bytes]]:
     import sitcom_gym
 
     _set_torch_threads(spec.torch_threads)
-    models = model_digests(spec)  # before loading, so the digests name the weights this episode uses
-    code, commit = code_digest(), code_commit()
+    key = store_key(spec)  # before loading, so the digests name the weights this episode uses
+    commit = code_commit()
     env = RealStepRecorder(gym.make(sitcom_gym.widowx_id(spec.task), domain=spec.domain, image_size=spec.image_size))
     agent = build_agent(spec, env)
     planning_times, decision_times, candidate_views = [], [], []
@@ -218,10 +257,8 @@ def run_episode(spec: EpisodeSpec) -> tuple[dict, dict[str, bytes]]:
         if candidate_views:
             files[f"{base}_candidates.mp4"] = _mp4_bytes(candidate_frames(candidate_views, env.frames), scale=1)
     result = {
-        "version": RESULT_VERSION,
+        **key,
         "spec": spec.to_dict(),
-        "models": models,
-        "code": code,
         "commit": commit,
         "instruction": obs["instruction"],
         "success": bool(last["is_success"]),
@@ -323,7 +360,8 @@ def store_result(out: str | os.PathLike, spec: EpisodeSpec, result: dict, files:
 
 def load_result(out: str | os.PathLike, spec: EpisodeSpec) -> dict | None:
     """The stored result of ``spec``, or ``None`` if it is missing, unreadable, of another spec, or
-    made with checkpoints or episode code that have changed since (then the episode is run again)."""
+    made under another :func:`store_key` (checkpoints, episode code, robot model or library versions
+    that have changed since): then the episode is run again."""
     path = result_path(out, spec)
     try:
         result = json.loads(path.read_text())
@@ -335,7 +373,7 @@ def load_result(out: str | os.PathLike, spec: EpisodeSpec) -> dict | None:
     # Video options do not change what an episode does; a wanted but missing video reruns it.
     if _without_video(stored) != _without_video(spec.to_dict()) or (spec.video and not result.get("videos")):
         return None
-    if result.get("models") != model_digests(spec) or result.get("code") != code_digest():
+    if any(result.get(field) != value for field, value in store_key(spec).items()):
         return None
     return result
 

@@ -204,14 +204,13 @@ def test_candidate_frames_mark_the_chosen_rollout():
 
 
 def test_stored_result_is_reused_only_while_its_checkpoints_are_unchanged(tmp_path):
-    from sitcom_gym.eval.runner import RESULT_VERSION, code_digest, load_result, model_digests, store_result
+    from sitcom_gym.eval.runner import load_result, store_key, store_result
 
     ckpt = tmp_path / "wm.pt"
     ckpt.write_bytes(b"weights v1")
     spec = EpisodeSpec("PutCarrotOnPlate", "sitcom-wm", 100000, policy="random", num_candidates=2, horizon=2,
                        temperature=1.0, execute="plan", world_model=str(ckpt))
-    result = {"version": RESULT_VERSION, "spec": spec.to_dict(), "models": model_digests(spec),
-              "code": code_digest(), "success": True}
+    result = {**store_key(spec), "spec": spec.to_dict(), "success": True}
     store_result(tmp_path / "out", spec, result, {})
     assert load_result(tmp_path / "out", spec) == result
     other_seed = EpisodeSpec.from_dict({**spec.to_dict(), "seed": 100001})
@@ -221,12 +220,11 @@ def test_stored_result_is_reused_only_while_its_checkpoints_are_unchanged(tmp_pa
 
 
 def test_video_options_do_not_change_the_identity_of_a_result(tmp_path):
-    from sitcom_gym.eval.runner import RESULT_VERSION, code_digest, load_result, store_result
+    from sitcom_gym.eval.runner import load_result, store_key, store_result
 
     with_video = EpisodeSpec("PutCarrotOnPlate", "expert", 100000, video=True, video_decisions=(0, 3))
     without = EpisodeSpec("PutCarrotOnPlate", "expert", 100000, video=False)
-    result = {"version": RESULT_VERSION, "spec": with_video.to_dict(), "models": {}, "code": code_digest(),
-              "videos": ["videos/x.mp4"]}
+    result = {**store_key(with_video), "spec": with_video.to_dict(), "videos": ["videos/x.mp4"]}
     store_result(tmp_path, with_video, result, {})
     assert load_result(tmp_path, without) == result
     store_result(tmp_path, without, {**result, "spec": without.to_dict(), "videos": []}, {})
@@ -279,6 +277,42 @@ def test_a_store_made_with_other_episode_code_is_recomputed(tmp_path, monkeypatc
     assert calls == [100000, 100000] and second["code"] != first["code"]  # changed key: recomputed
     stored = json.loads(runner.result_path(tmp_path / "store", spec).read_text())
     assert stored["code"] == second["code"]
+
+
+@pytest.mark.parametrize("library", ["mujoco", "torch", "gymnasium"])
+def test_the_store_key_follows_the_library_versions(tmp_path, monkeypatch, library):
+    import importlib
+
+    from sitcom_gym.eval import runner
+
+    spec = EpisodeSpec("PutCarrotOnPlate", "expert", 100000)
+    key = runner.store_key(spec)
+    assert runner.store_key(spec) == key  # identical inputs, identical key
+    installed = importlib.import_module(library).__version__
+    assert key["environment"][library] == str(installed)
+    runner.store_result(tmp_path, spec, {**key, "spec": spec.to_dict()}, {})
+    assert runner.load_result(tmp_path, spec) is not None
+    monkeypatch.setattr(importlib.import_module(library), "__version__", f"{installed}.upgraded")
+    assert runner.store_key(spec)["environment"] == {**key["environment"], library: f"{installed}.upgraded"}
+    assert runner.load_result(tmp_path, spec) is None  # an upgrade reruns the episode
+
+
+def test_the_store_key_follows_the_robot_model_files(tmp_path, monkeypatch):
+    import os
+    import shutil
+    from pathlib import Path
+
+    from sitcom_gym.eval import runner
+
+    shipped = runner.robot_model_digest()
+    assert shipped != "missing" and shipped == runner.robot_model_digest()
+    copy = tmp_path / "menagerie"
+    shutil.copytree(Path(os.environ["MENAGERIE_ROOT"]) / "trossen_wx250s", copy / "trossen_wx250s")
+    monkeypatch.setenv("MENAGERIE_ROOT", str(copy))
+    assert runner.robot_model_digest() == shipped  # the same files elsewhere: the same key
+    xml = copy / "trossen_wx250s" / "wx250s.xml"
+    xml.write_text(xml.read_text().replace("<mujoco", "<mujoco ", 1))  # one byte more in the arm's XML
+    assert runner.robot_model_digest() not in (shipped, "missing")
 
 
 def test_results_record_the_commit_they_ran_on(monkeypatch):
