@@ -1,5 +1,6 @@
 """The documentation site builds with ``mkdocs build --strict``: no broken link, missing anchor,
-unlisted page, or docstring the API reference cannot parse."""
+unlisted page, or docstring the API reference cannot parse; and the reference documents the
+public objects (a ``::: module`` directive silently skips a listed member that no longer exists)."""
 
 import os
 import subprocess
@@ -15,6 +16,21 @@ pytest.importorskip("mkdocstrings_handlers.python", reason="mkdocstrings[python]
 
 ROOT = Path(__file__).resolve().parents[1]
 GUIDES = ("wrapping", "planning", "world_model", "rewards", "training", "evaluation", "guarantees")
+# API page -> objects it must document (mkdocstrings gives each one an element id of its path).
+API_OBJECTS = {
+    "wrapper": ["sitcom_gym.wrapper.SITCOM", "sitcom_gym.wrapper.make_sitcom_env"],
+    "planning": ["sitcom_gym.planning.policy_guided.PolicyGuidedPlanner", "sitcom_gym.planning.trajopt.SamplingPlanner",
+                 "sitcom_gym.planning.envsim.SimBackend", "sitcom_gym.planning.imagined.WorldModelBackend",
+                 "sitcom_gym.planning.rewards.OracleReward"],
+    "world_model": ["sitcom_gym.world_model.env.WorldModelEnv", "sitcom_gym.world_model.dynamics.load_packaged"],
+    "policies": ["sitcom_gym.policies.protocol.Policy", "sitcom_gym.policies.adapters.CallablePolicy",
+                 "sitcom_gym.policies.adapters.SB3Policy", "sitcom_gym.policies.vla.VLAPolicy"],
+    # sitcom_gym.envs lives in envs/: the reference finds it through setup.cfg's package_dir
+    "envs": ["sitcom_gym.envs.base.WidowXEnv", "sitcom_gym.envs.dmc.DMControlEnv",
+             "sitcom_gym.envs.expert.ScriptedExpert"],
+    "data": ["sitcom_gym.data.episodes.write_episode", "sitcom_gym.data.episodes.read_episode"],
+    "eval": ["sitcom_gym.eval.cli.EvalConfig"],
+}
 
 
 def test_site_builds_strictly_with_guides_and_api_reference(tmp_path):
@@ -29,10 +45,12 @@ def test_site_builds_strictly_with_guides_and_api_reference(tmp_path):
         assert (site / "guide" / guide / "index.html").is_file(), f"guide page {guide!r} missing"
     for page in ("RESULTS", "CHANGELOG"):
         assert (site / page / "index.html").is_file(), f"{page} missing"
+    for page, objects in API_OBJECTS.items():
+        html = (site / "api" / page / "index.html").read_text(encoding="utf-8")
+        missing = [name for name in objects if f'id="{name}"' not in html]
+        assert not missing, f"docs/api/{page}.md documents none of {missing}"
     wrapper = (site / "api" / "wrapper" / "index.html").read_text(encoding="utf-8")
-    assert "SITCOM" in wrapper and "make_sitcom_env" in wrapper  # rendered from the docstrings
+    assert "SITCOM" in wrapper and "Plans every step" in wrapper  # the class docstring, rendered
     assert ":class:" not in wrapper  # Sphinx roles become inline code
-    envs = (site / "api" / "envs" / "index.html").read_text(encoding="utf-8")
-    assert "DMControlEnv" in envs  # sitcom_gym.envs lives in envs/: found through setup.cfg's package_dir
     world_model = (site / "api" / "world_model" / "index.html").read_text(encoding="utf-8")
     assert "<code>action_high</code>" in world_model  # "action_low, action_high: ..." gives one entry each
