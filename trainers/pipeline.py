@@ -943,7 +943,7 @@ def compare_with_installed(pipe: Pipeline) -> dict[str, list[str]]:
     ``data_dirs`` are compared on those; fields renamed since a checkpoint was made under their
     new names). Path fields that the pipeline points at its own outputs (run folders, exports,
     init checkpoints, the VLAs of the ranker's locator and of the policy-consistency loss, the policy
-    and world model of the imagination fine-tune) are not compared."""
+    and world model of the imagination fine-tune) and the device are not compared."""
     from sitcom_gym.checkpoint_io import load_checkpoint
 
     configs = check(pipe)
@@ -963,7 +963,7 @@ def compare_with_installed(pipe: Pipeline) -> dict[str, list[str]]:
         recorded = _upgraded(stage, recorded)
         ours = config_dict(make_config(_import(stage.config_class), configs[stage.name]))
         ignore = {"out_dir", "export_path", "init_from", "init_checkpoint", "locator", "policy_loss_policy", "policy",
-                  "world_model"}
+                  "world_model", "device"}  # the device a recipe runs on is not part of it
         out[entry.name] = [f"{k}: shipped {recorded.get(k)!r}, pipeline {ours.get(k)!r}" for k in sorted(ours)
                            if k not in ignore and k in recorded and recorded[k] != ours[k]]
     return out

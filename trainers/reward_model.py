@@ -22,8 +22,9 @@ import numpy as np
 
 from sitcom_gym.catalog import VALIDATION_SEED_START
 from sitcom_gym.planning.reward_model import RewardModelConfig
-from sitcom_gym.trainers.common import (MetricsLog, atomic_write_bytes, check_ranges, config_dict, load_checkpoint,
-                                        parse_config, progress, save_checkpoint, seed_everything)
+from sitcom_gym.trainers.common import (MetricsLog, RunConfig, atomic_write_bytes, check_ranges, config_dict,
+                                        load_checkpoint, parse_config, progress, run_field, save_checkpoint,
+                                        seed_everything)
 
 RUN_KIND = "reward_model_run"
 
@@ -33,12 +34,12 @@ def _model_defaults() -> RewardModelConfig:
 
 
 @dataclasses.dataclass
-class RewardTrainConfig:
+class RewardTrainConfig(RunConfig):
     """Train the image + instruction reward model on simulator-labelled frames of collected episodes."""
 
     data_dirs: tuple[str, ...] = dataclasses.field(default=("outputs/data/sim_mixed", "outputs/data/sim_expert"),
                                                    metadata={"help": "episode folders (comma-separated)"})
-    out_dir: str = dataclasses.field(default="outputs/runs/reward_model", metadata={"help": "checkpoints and metrics"})
+    out_dir: str = run_field("out_dir", "outputs/runs/reward_model")
     export_path: str = dataclasses.field(default="", metadata={"help": "copy the final model checkpoint here"})
     model: RewardModelConfig = dataclasses.field(default_factory=_model_defaults, metadata={
         "help": "architecture (image_size comes from the data)"})
@@ -60,20 +61,16 @@ class RewardTrainConfig:
     huber_beta: float = dataclasses.field(default=0.05, metadata={
         "help": "Huber transition in reward units: small, so fine differences before the grasp still count"})
     eval_every: int = 500
-    checkpoint_every: int = 250
-    log_every: int = 50
-    seed: int = 0
-    num_threads: int = 2
-    resume: bool = True
 
     def validate(self) -> None:
+        super().validate()
         if not self.data_dirs:
             raise ValueError("RewardTrainConfig.data_dirs needs at least one episode folder.")
         if self.max_seed >= VALIDATION_SEED_START:
             raise ValueError(f"RewardTrainConfig.max_seed must be < {VALIDATION_SEED_START} (validation and "
                              f"evaluation seeds), got {self.max_seed}.")
-        check_ranges(self, at_least_one=("steps", "batch_size", "num_threads", "val_every_nth_episode", "eval_every",
-                                         "checkpoint_every"), positive=("lr", "huber_beta"))
+        check_ranges(self, at_least_one=("steps", "batch_size", "val_every_nth_episode", "eval_every"),
+                     positive=("lr", "huber_beta"))
         if not 0 <= self.blur_prob <= 1:
             raise ValueError(f"RewardTrainConfig.blur_prob must be in [0, 1], got {self.blur_prob}.")
 

@@ -34,22 +34,23 @@ from typing import ClassVar
 import numpy as np
 
 from sitcom_gym.catalog import VALIDATION_SEED_START
-from sitcom_gym.trainers.common import (MetricsLog, atomic_write_bytes, check_ranges, config_changes, config_dict,
-                                        load_checkpoint, parse_config, progress, save_checkpoint, seed_everything)
+from sitcom_gym.trainers.common import (MetricsLog, RunConfig, atomic_write_bytes, check_ranges, config_changes,
+                                        config_dict, load_checkpoint, parse_config, progress, run_field,
+                                        save_checkpoint, seed_everything)
 
 RUN_KIND = "reward_ranker_run"
 FRAME_SOURCES = ("rendered", "imagined")
 
 
 @dataclasses.dataclass
-class RankerTrainConfig:
+class RankerTrainConfig(RunConfig):
     """Train the candidate ranker on planning candidate sets (rendered and imagined final states)."""
 
     RENAMED: ClassVar[dict[str, str]] = {"data": "data_files", "run_dir": "out_dir", "threads": "num_threads"}
 
     data_files: tuple[str, ...] = dataclasses.field(default=("outputs/data/rank_train.npz",), metadata={
         "help": "candidate-set files of trainers/reward_candidates.py (comma-separated)"})
-    out_dir: str = dataclasses.field(default="outputs/runs/reward_ranker", metadata={"help": "checkpoints and metrics"})
+    out_dir: str = run_field("out_dir", "outputs/runs/reward_ranker")
     export_path: str = dataclasses.field(default="", metadata={"help": "copy the final ranker checkpoint here"})
     locator: str = dataclasses.field(default="sft", metadata={"help": "VLA whose object head locates the objects"})
     frames: tuple[str, ...] = dataclasses.field(default=FRAME_SOURCES, metadata={
@@ -79,13 +80,11 @@ class RankerTrainConfig:
                 "reward=\"learned\" needs it > 0 (its grasp head)"})
     clear_gap: float = dataclasses.field(default=0.05, metadata={"help": "oracle spread of a clear decision"})
     eval_every: int = 500
-    checkpoint_every: int = 250
-    log_every: int = 100
-    seed: int = 0
-    num_threads: int = 1
-    resume: bool = True
+    log_every: int = run_field("log_every", 100)
+    num_threads: int = run_field("num_threads", 1)
 
     def validate(self) -> None:
+        super().validate()
         if not self.data_files:
             raise ValueError("RankerTrainConfig.data_files needs at least one candidate-set file.")
         from sitcom_gym.planning.perceived import FEATURE_SETS, feature_names
@@ -101,8 +100,8 @@ class RankerTrainConfig:
         if self.max_seed >= VALIDATION_SEED_START:
             raise ValueError(f"RankerTrainConfig.max_seed must stay below {VALIDATION_SEED_START} (validation and "
                              f"evaluation seeds), got {self.max_seed}.")
-        check_ranges(self, at_least_one=("steps", "sets_per_batch", "num_threads", "val_every_nth_seed", "eval_every",
-                                         "checkpoint_every", "log_every", "hidden", "layers"),
+        check_ranges(self, at_least_one=("steps", "sets_per_batch", "val_every_nth_seed", "eval_every", "hidden",
+                                         "layers"),
                      positive=("lr", "list_temperature", "pair_scale"),
                      non_negative=("pair_weight", "regression_weight", "weight_decay", "grasp_weight"))
 
@@ -280,8 +279,7 @@ def main(argv=None) -> dict:
     step, elapsed = 0, 0.0
     if cfg.resume and ckpt_path.is_file():
         state = load_checkpoint(ckpt_path, expected_kind=RUN_KIND)
-        changed = config_changes(state["config"], cfg, ignore=("steps", "export_path", "eval_every", "checkpoint_every",
-                                                               "log_every", "num_threads", "resume"))
+        changed = config_changes(state["config"], cfg, ignore=RunConfig.RESUMABLE | {"steps", "export_path", "eval_every"})
         if changed or state["data"]["files"] != summary["files"]:
             raise ValueError(f"{ckpt_path} belongs to a run with other settings {changed or ['data']}; "
                              f"use another out_dir.")

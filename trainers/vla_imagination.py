@@ -30,17 +30,17 @@ from pathlib import Path
 
 import numpy as np
 
-from sitcom_gym.trainers.common import (MetricsLog, atomic_write_bytes, atomic_write_text, check_ranges, config_changes,
-                                        config_dict, load_checkpoint, optimizer_step, parse_config, progress,
-                                        save_checkpoint, seed_everything)
+from sitcom_gym.trainers.common import (MetricsLog, RunConfig, atomic_write_bytes, atomic_write_text, check_ranges,
+                                        config_changes, config_dict, load_checkpoint, optimizer_step, parse_config,
+                                        progress, run_field, save_checkpoint, seed_everything)
 from sitcom_gym.trainers.vla_sft import learning_rate  # warm-up, then cosine decay (the SFT schedule)
 
 RUN_KIND = "vla_imagination_run"
-RESUMABLE_CHANGES = {"steps", "eval_every", "checkpoint_every", "log_every", "num_threads", "resume", "export_path"}
+RESUMABLE_CHANGES = RunConfig.RESUMABLE | {"steps", "eval_every", "export_path"}
 
 
 @dataclasses.dataclass
-class VLAImaginationConfig:
+class VLAImaginationConfig(RunConfig):
     """Distil a VLA from rendered onto imagined frames (the teacher is its own frozen copy)."""
 
     data_dirs: tuple[str, ...] = dataclasses.field(
@@ -53,7 +53,7 @@ class VLAImaginationConfig:
     window_stride: int = dataclasses.field(default=4, metadata={"help": "every k-th window start of an episode"})
     holdout_every: int = dataclasses.field(default=10, metadata={
         "help": "every k-th episode file is held out for validation (the dynamics trainer's split)"})
-    out_dir: str = dataclasses.field(default="outputs/runs/vla_imagination", metadata={"help": "checkpoints, metrics"})
+    out_dir: str = run_field("out_dir", "outputs/runs/vla_imagination")
     export_path: str = dataclasses.field(default="", metadata={"help": "copy the final policy checkpoint here"})
     steps: int = 3000
     batch_size: int = dataclasses.field(default=32, metadata={"help": "frame pairs per step"})
@@ -66,17 +66,12 @@ class VLAImaginationConfig:
     object_weight: float = dataclasses.field(default=1.0, metadata={
         "help": "weight of the object-estimate L1 beside the action-token KL (needs an object head; 0: KL only)"})
     eval_every: int = dataclasses.field(default=500, metadata={"help": "validation figures every N steps (0: end only)"})
-    checkpoint_every: int = 250
-    log_every: int = 50
-    seed: int = 0
-    num_threads: int = 2
-    resume: bool = True
 
     def validate(self) -> None:
+        super().validate()
         if not self.data_dirs:
             raise ValueError("VLAImaginationConfig.data_dirs needs at least one episode folder.")
-        check_ranges(self, at_least_one=("horizon", "window_stride", "steps", "batch_size", "num_threads",
-                                         "checkpoint_every", "log_every"))
+        check_ranges(self, at_least_one=("horizon", "window_stride", "steps", "batch_size"))
         if self.holdout_every < 2:
             raise ValueError(f"VLAImaginationConfig.holdout_every must be >= 2 (validation needs held-out "
                              f"episodes), got {self.holdout_every}.")

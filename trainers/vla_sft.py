@@ -26,17 +26,16 @@ import numpy as np
 
 from sitcom_gym.catalog import EPISODE_STEPS, EVALUATION_SEED_START, TASK_MODULES, VALIDATION_SEED_START
 from sitcom_gym.policies.vla import VLAConfig
-from sitcom_gym.trainers.common import (MetricsLog, atomic_write_bytes, atomic_write_text, check_ranges, config_changes,
-                                        config_dict, load_checkpoint, optimizer_step, parse_config, progress,
-                                        save_checkpoint, seed_everything)
+from sitcom_gym.trainers.common import (MetricsLog, RunConfig, atomic_write_bytes, atomic_write_text, check_ranges,
+                                        config_changes, config_dict, load_checkpoint, optimizer_step, parse_config,
+                                        progress, run_field, save_checkpoint, seed_everything)
 
 ALL_TASKS = TASK_MODULES
 RUN_KIND = "vla_sft_run"
 OBJECT_LOSSES = {"smooth_l1": "smooth_l1_loss", "l1": "l1_loss"}  # names in torch.nn.functional
 # Fields a resumed run may change; any other difference means a different run.
-RESUMABLE_CHANGES = {"steps", "eval_every", "eval_episodes_per_task", "eval_tasks", "checkpoint_every",
-                     "log_every", "num_threads", "resume", "export_path", "evaluate_checkpoint", "final_eval_episodes",
-                     "eval_seed"}
+RESUMABLE_CHANGES = RunConfig.RESUMABLE | {"steps", "eval_every", "eval_episodes_per_task", "eval_tasks", "export_path",
+                                           "evaluate_checkpoint", "final_eval_episodes", "eval_seed"}
 
 
 def _model_defaults() -> VLAConfig:
@@ -44,13 +43,13 @@ def _model_defaults() -> VLAConfig:
 
 
 @dataclasses.dataclass
-class VLASFTConfig:
+class VLASFTConfig(RunConfig):
     """Train (or fine-tune) the compact VLA on episode folders with cross-entropy over action tokens."""
 
     # -- what to train on, where to write
     data_dirs: tuple[str, ...] = dataclasses.field(default=("outputs/data/bridge_expert",),
                                                    metadata={"help": "episode folders (comma-separated)"})
-    out_dir: str = dataclasses.field(default="outputs/runs/vla_base", metadata={"help": "checkpoints and metrics"})
+    out_dir: str = run_field("out_dir", "outputs/runs/vla_base")
     export_path: str = dataclasses.field(default="", metadata={"help": "copy the final policy checkpoint here"})
     init_from: str = dataclasses.field(default="", metadata={"help": "policy checkpoint to fine-tune (SFT)"})
     refit_action_stats: bool = dataclasses.field(default=True, metadata={
@@ -109,19 +108,15 @@ class VLASFTConfig:
                 f"{EVALUATION_SEED_START - 1}: validation, so choices made while training never see the evaluation "
                 f"seeds)"})
     final_eval_episodes: int = dataclasses.field(default=0, metadata={"help": "episodes per task of a final evaluation"})
-    # -- bookkeeping
-    checkpoint_every: int = 250
-    log_every: int = 50
-    seed: int = 0
-    num_threads: int = 2
-    resume: bool = True
+    # -- bookkeeping (and RunConfig's run fields)
     evaluate_checkpoint: str = dataclasses.field(default="", metadata={
         "help": "only evaluate this policy checkpoint (or 'base'/'sft') for final_eval_episodes per task"})
 
     def validate(self) -> None:
+        super().validate()
         if not self.data_dirs and not self.evaluate_checkpoint:
             raise ValueError("VLASFTConfig.data_dirs needs at least one episode folder.")
-        check_ranges(self, at_least_one=("steps", "batch_size", "num_threads"), positive=("lr",))
+        check_ranges(self, at_least_one=("steps", "batch_size"), positive=("lr",))
         unknown = sorted(set(self.eval_tasks) - set(ALL_TASKS))
         if unknown:
             raise ValueError(f"Unknown eval task(s) {unknown}; choose from {list(ALL_TASKS)}.")
