@@ -70,7 +70,7 @@ install-checkpoints: install
 	$(PY) -m sitcom_gym.trainers.pipeline --config configs/pipeline.yaml --install $(PIPELINE_ARGS)
 
 bench: install
-	$(PY) benchmarks/env_speed.py
+	$(PY) -m benchmarks.env_speed
 
 clean:
 	rm -rf outputs build *.egg-info .pytest_cache

@@ -6,8 +6,8 @@ then runs evaluation episodes with the policy alone (greedy) and wrapped in
 action distribution, rolled out in simulator snapshots, scored by the env's own summed
 reward). Prints mean episode return +- standard error and planning seconds per decision.
 
-    python benchmarks/any_env.py                                  # Reacher-v5 and DMC reacher-easy
-    python benchmarks/any_env.py --envs Reacher-v5 --train-steps 2000 --episodes 3
+    python -m benchmarks.any_env                                  # Reacher-v5 and DMC reacher-easy
+    python -m benchmarks.any_env --envs Reacher-v5 --train-steps 2000 --episodes 3
 
 Episodes use evaluation seeds 100000 + i; the SITCOM settings are fixed in advance (no
 choice is made on these seeds). Policies and per-env results go to ``--out`` (written

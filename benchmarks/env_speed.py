@@ -5,7 +5,7 @@ chunks each: renders/s, control steps/s (IK + 100 physics steps + one render), a
 of a sim-state save+restore, also as a fraction of a control step. Targets on 2 CPU cores
 (checked on the medians): >= 60 control steps/s at 128 px; save+restore < 1% of a step.
 
-    python benchmarks/env_speed.py [--steps 200] [--sizes 64 128] [--repeats 5]
+    python -m benchmarks.env_speed [--steps 200] [--sizes 64 128] [--repeats 5]
 """
 
 from __future__ import annotations
@@ -13,8 +13,8 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
-from timing import check_repeats, median_min, repeat_times  # benchmarks/timing.py, beside this script
 
+from benchmarks.timing import check_repeats, median_min, repeat_times
 from sitcom_gym.catalog import ACTION_DIM
 
 

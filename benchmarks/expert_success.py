@@ -1,6 +1,6 @@
 """Success of the scripted expert per task over seeded episodes (issue target: >= 90% of 50).
 
-    python benchmarks/expert_success.py --episodes 50 [--noise 0.0] [--domain sim]
+    python -m benchmarks.expert_success --episodes 50 [--noise 0.0] [--domain sim]
 """
 
 from __future__ import annotations

@@ -16,7 +16,7 @@ weights bit for bit, metrics and tables field by field, leaving out wall-clock f
 (``train_seconds``, ``elapsed_s``, timings). "Items lost" counts reference episodes /
 metric records / result rows that are missing or differ.
 
-    python benchmarks/fault_injection.py [--runs 3] [--kills 3] [--scenarios collect vla_sft dynamics eval]
+    python -m benchmarks.fault_injection [--runs 3] [--kills 3] [--scenarios collect vla_sft dynamics eval]
 """
 
 from __future__ import annotations

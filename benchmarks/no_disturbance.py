@@ -21,7 +21,7 @@ Gymnasium MuJoCo envs (Reacher-v5, Hopper-v5) with Algorithm 1 on snapshots (in-
 MPPI. The world models are small and randomly initialised: planning quality is irrelevant
 here, only what planning touches.
 
-    python benchmarks/no_disturbance.py [--trials 1000] [--seed 0] [--kinds cem_sim,gym_cem]
+    python -m benchmarks.no_disturbance [--trials 1000] [--seed 0] [--kinds cem_sim,gym_cem]
 """
 
 from __future__ import annotations

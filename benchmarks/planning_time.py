@@ -1,7 +1,7 @@
 """Seconds per SITCOM planning decision vs. the number of candidates (the paper's Table 3).
 
-    python benchmarks/planning_time.py                       # SFT VLA, shipped world model
-    python benchmarks/planning_time.py --candidates 1,5 --repeats 5 --start-seeds 90000,90001,90002
+    python -m benchmarks.planning_time                       # SFT VLA, shipped world model
+    python -m benchmarks.planning_time --candidates 1,5 --repeats 5 --start-seeds 90000,90001,90002
 
 A decision is what one ``SITCOM.step`` spends before it acts: **sampling the n first
 actions** from the policy (one batched call at ``--temperature``) **plus** ``planner.plan``
@@ -34,9 +34,9 @@ import platform
 import time
 
 import numpy as np
-from flops import count_flops, matmul_gflops  # benchmarks/flops.py, beside this script
-from timing import check_repeats, median_min  # benchmarks/timing.py
 
+from benchmarks.flops import count_flops, matmul_gflops
+from benchmarks.timing import check_repeats, median_min
 from sitcom_gym.catalog import ACTION_DIM, STATE_DIM, VALIDATION_SEED_START
 
 

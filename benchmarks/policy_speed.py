@@ -5,7 +5,7 @@ Times ``policy.sample(batch, temperature=1.0)`` on a real 64x64 observation (val
 by the other processes of a shared machine) of ``--repeats`` timed chunks of ``--calls`` calls
 per size. Target on 2 CPU cores: a batch of 25 costs less than 5x a batch of 1 (medians).
 
-    python benchmarks/policy_speed.py [--policy sft] [--threads 2] [--calls 20] [--repeats 5]
+    python -m benchmarks.policy_speed [--policy sft] [--threads 2] [--calls 20] [--repeats 5]
 """
 
 from __future__ import annotations
@@ -13,17 +13,18 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
-from timing import check_repeats, median_min, repeat_times  # benchmarks/timing.py, beside this script
+
+from benchmarks.timing import check_repeats, median_min, repeat_times
 
 
-def main() -> None:
+def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--policy", default="sft", help="'base', 'sft' or a checkpoint path")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--calls", type=int, default=20, help="calls per timed chunk")
     parser.add_argument("--batches", type=int, nargs="+", default=[1, 5, 25])
     parser.add_argument("--repeats", type=int, default=5, help="timed chunks per batch size (>= 5)")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     check_repeats(args.repeats)
 
     import torch

@@ -1,6 +1,6 @@
 """Imagined frames per second of the dynamics model, against the CPU's matmul throughput.
 
-    python benchmarks/world_model_speed.py [--checkpoint PATH] [--threads 2] [--repeats 20]
+    python -m benchmarks.world_model_speed [--checkpoint PATH] [--threads 2] [--repeats 20]
 
 Prints, for batch sizes 1, 5 and 25 (the n candidates of a SITCOM planning step, stepped
 in one forward pass), as median (min) over ``--repeats`` timed calls after 3 warm-up calls:
@@ -21,9 +21,9 @@ import platform
 
 import numpy as np
 import torch
-from flops import count_flops, matmul_gflops  # benchmarks/flops.py, beside this script
-from timing import check_repeats, median_min, repeat_times  # benchmarks/timing.py
 
+from benchmarks.flops import count_flops, matmul_gflops
+from benchmarks.timing import check_repeats, median_min, repeat_times
 from sitcom_gym.catalog import ACTION_DIM, STATE_DIM
 
 
@@ -38,13 +38,13 @@ def time_call(fn, repeats: int) -> tuple[float, float]:
     return median_min(repeat_times(lambda i: fn(), repeats, warmup=3))
 
 
-def main() -> None:
+def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--checkpoint", default=None, help="dynamics checkpoint (default: packaged finetuned)")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--repeats", type=int, default=20)
     parser.add_argument("--horizon", type=int, default=10)
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     check_repeats(args.repeats)
     torch.set_num_threads(args.threads)
 

@@ -1,11 +1,10 @@
-"""Shared by the reliability tests: the benchmark scripts' case generators, loaded by path.
+"""Shared by the reliability tests.
 
-The benchmarks in ``benchmarks/`` hold the one implementation of each reliability check
-(fuzz families, no-disturbance trials, fault injection); the tests run small samples of
-them, the benchmarks the full counts.
+The scripts ``benchmarks/no_disturbance.py``, ``benchmarks/fault_injection.py`` and
+``tests/reliability/fuzz_inputs.py`` hold the one implementation of each reliability check
+(no-disturbance trials, fault injection, fuzz families); the tests run small samples of
+them, the scripts the full counts.
 """
-
-from benchmark_loader import BENCHMARKS, load_benchmark  # noqa: F401  (re-exported)
 
 
 def single_torch_thread():

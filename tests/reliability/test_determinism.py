@@ -12,9 +12,8 @@ import sitcom_gym
 from sitcom_gym.data.record import record_episode
 from sitcom_gym.envs.expert import ScriptedExpert
 
-from reliability_helpers import load_benchmark
-
-bench = load_benchmark("no_disturbance")
+from benchmarks import fault_injection
+from benchmarks import no_disturbance as bench
 
 
 @pytest.mark.parametrize("env_id", ["WidowX-PutSpoonOnTowel-v0", "WidowX-StackGreenOnYellow-v0"])
@@ -81,5 +80,5 @@ def test_same_config_same_evaluation_table(tmp_path):
 
 def bench_strip(record):
     """A result or table row without wall-clock timings and output folders."""
-    return load_benchmark("fault_injection")._strip(
+    return fault_injection._strip(
         {k: v for k, v in record.items() if k not in ("timing", "videos")})

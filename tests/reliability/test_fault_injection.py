@@ -13,9 +13,8 @@ import time
 
 import pytest
 
-from reliability_helpers import load_benchmark, single_torch_thread
-
-bench = load_benchmark("fault_injection")
+from benchmarks import fault_injection as bench
+from reliability_helpers import single_torch_thread
 
 
 def _collect_cmd(out):

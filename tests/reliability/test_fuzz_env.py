@@ -11,7 +11,7 @@ import sitcom_gym  # noqa: F401  (registers the ids)
 from sitcom_gym.envs.base import ACTION_HIGH, ACTION_LOW
 from sitcom_gym.envs.scene import WORKSPACE_HIGH, WORKSPACE_LOW
 
-from reliability_helpers import load_benchmark
+import fuzz_inputs
 
 FUZZ = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 REGISTERED = sorted(i for i in gym.registry if i.startswith(("WidowX-", "SITCOM-")))
@@ -109,8 +109,15 @@ def test_gym_make_rejects_bad_kwargs_for_every_id(env_id):
         assert key in message or repr(value) in message, f"{env_id} {kwargs}: {message}"
 
 
-def test_fuzz_benchmark_env_families_handle_every_case():
-    bench = load_benchmark("fuzz_inputs")
+def test_fuzz_env_families_handle_every_case():
     for family in ("env_action", "gym_make", "wrapper"):
-        result = bench.run_family(family, 30, seed=11)
+        result = fuzz_inputs.run_family(family, 30, seed=11)
         assert result["tried"] == 30 and result["handled"] == 30, result["failures"]
+
+
+def test_the_fuzzer_script_runs_each_family_in_a_child_process(capsys):
+    assert fuzz_inputs.main(["--cases", "5", "--families", "env_action", "wrapper", "--seed", "3"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == "fuzzed inputs, 5 cases per family, seed 3"
+    rows = {line.split()[0]: line.split()[1:3] for line in lines[2:]}
+    assert rows == {"env_action": ["5", "5"], "wrapper": ["5", "5"], "total": ["10", "10"]}

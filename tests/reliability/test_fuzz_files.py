@@ -16,7 +16,7 @@ from sitcom_gym.data.episodes import FLAGS, Episode, read_episode, write_episode
 from sitcom_gym.trainers.collect import CollectConfig
 from sitcom_gym.trainers.common import load_checkpoint, load_yaml, parse_config, save_checkpoint
 
-from reliability_helpers import load_benchmark
+import fuzz_inputs
 
 FUZZ = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 
@@ -144,10 +144,9 @@ def test_damaged_episode_fails_or_reads_unchanged(tmp_path, episode_file, cut, f
         np.testing.assert_array_equal(got.reward_terms["reach"], ep.reward_terms["reach"])
 
 
-def test_fuzz_benchmark_file_families_handle_every_case():
-    bench = load_benchmark("fuzz_inputs")
+def test_fuzz_file_families_handle_every_case():
     for family in ("yaml_config", "checkpoint", "episode"):
-        result = bench.run_family(family, 40, seed=5)
+        result = fuzz_inputs.run_family(family, 40, seed=5)
         assert result["tried"] == 40 and result["handled"] == 40, result["failures"]
 
 

@@ -6,10 +6,10 @@ import torch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from reliability_helpers import load_benchmark, single_torch_thread
+import fuzz_inputs
+from reliability_helpers import single_torch_thread
 
 FUZZ = settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-bench = load_benchmark("fuzz_inputs")
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -20,12 +20,12 @@ def _one_thread():
 
 @pytest.fixture(scope="module")
 def policy():
-    return bench._tiny_vla()
+    return fuzz_inputs._tiny_vla()
 
 
 @pytest.fixture(scope="module")
 def model():
-    return bench._tiny_dynamics()
+    return fuzz_inputs._tiny_dynamics()
 
 
 def _batch(n, size=32, seed=0):
@@ -96,7 +96,7 @@ def test_world_model_env_rejects_nan_state_and_action(model):
     assert torch.isfinite(out["state"]).all() and out["pixels"].dtype == torch.uint8
 
 
-def test_fuzz_benchmark_model_families_handle_every_case():
+def test_fuzz_model_families_handle_every_case():
     for family in ("policy_obs", "world_model"):
-        result = bench.run_family(family, 40, seed=9)
+        result = fuzz_inputs.run_family(family, 40, seed=9)
         assert result["tried"] == 40 and result["handled"] == 40, result["failures"]

@@ -7,9 +7,8 @@ that leak (step the real env, restore only part of its state, or draw from its R
 import numpy as np
 import pytest
 
-from reliability_helpers import load_benchmark, single_torch_thread
-
-bench = load_benchmark("no_disturbance")
+from benchmarks import no_disturbance as bench
+from reliability_helpers import single_torch_thread
 
 
 @pytest.fixture(scope="module")

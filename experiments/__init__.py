@@ -1,0 +1,1 @@
+"""Research diagnostics behind docs/RESULTS.md (``python -m experiments.<name>``)."""

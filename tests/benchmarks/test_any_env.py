@@ -1,0 +1,21 @@
+"""benchmarks/any_env.py, the worked example, on a tiny budget."""
+
+import json
+
+import numpy as np
+
+from benchmarks import any_env as example
+
+
+def test_the_worked_example_runs_end_to_end(tmp_path, capsys):
+    argv = ["--envs", "Reacher-v5", "--algo", "ppo", "--train-steps", "64", "--episodes", "2",
+            "--num-candidates", "2", "--horizon", "2", "--out", str(tmp_path)]
+    (result,) = example.main(argv)
+    assert [e["seed"] for e in result["policy"]] == [100_000, 100_001]
+    assert all(e["steps"] == 50 and e["decisions"] == 50 for e in result["sitcom"])  # execute 1: one per step
+    assert all(np.isfinite(e["return"]) and e["planning_s"] > 0 for e in result["sitcom"])
+    assert "| Reacher-v5 | PPO 64 steps |" in capsys.readouterr().out
+    assert (tmp_path / "Reacher-v5.json").is_file() and (tmp_path / "Reacher-v5_ppo_64.zip").is_file()
+    (again,) = example.main(argv)  # a rerun reuses the stored result
+    assert again == json.loads((tmp_path / "Reacher-v5.json").read_text())
+    assert again["policy"] == result["policy"]

@@ -1,0 +1,25 @@
+"""benchmarks/world_model_speed.py on a tiny world model."""
+
+import re
+
+from benchmarks import world_model_speed
+
+
+def test_a_tiny_run_prints_the_table_and_the_rollout_times(tiny_world_model, capsys):
+    world_model_speed.main(["--checkpoint", str(tiny_world_model(16)), "--threads", "1", "--repeats", "5",
+                            "--horizon", "2"])
+    lines = capsys.readouterr().out.splitlines()
+    per_frame = re.search(r"16x16 frames, ([\d.]+) MFLOP per imagined frame", "\n".join(lines))
+    assert per_frame and float(per_frame.group(1)) > 0
+    rows = [line for line in lines if re.match(r"\| \d+ \|", line)]
+    assert [row.split("|")[1].strip() for row in rows] == ["1", "5", "25"]
+    assert lines[-1].startswith("WorldModelEnv horizon-2 rollout, median (min): n=1: ")
+    assert "n=5: " in lines[-1] and "n=25: " in lines[-1] and "time(n=25)/time(n=1) of the medians" in lines[-1]
+
+
+def test_flops_per_frame_are_counted():
+    from sitcom_gym.world_model.dynamics import ConvDynamicsModel, DynamicsConfig
+
+    model = ConvDynamicsModel(DynamicsConfig(arch="conv_film", image_size=16, patch_size=8, channels=8,
+                                             encoder_blocks=1, middle_blocks=1, decoder_blocks=1, cond_dim=8))
+    assert world_model_speed.flops_per_frame(model) > 0
