@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sitcom_gym.catalog import VALIDATION_SEED_START
+from sitcom_gym.catalog import VALIDATION_SEED_START, check_training_episodes
 from sitcom_gym.planning.reward_model import RewardModelConfig
 from sitcom_gym.trainers.common import (MetricsLog, RunConfig, atomic_write_bytes, check_ranges, config_dict,
                                         load_checkpoint, parse_config, progress, run_field, save_checkpoint,
@@ -86,17 +86,23 @@ class LabelledFrames:
 def load_labelled_frames(folders, max_seed: int, val_every: int) -> tuple[LabelledFrames, LabelledFrames]:
     """Post-action frames and their task rewards, split by episode into (train, validation).
 
+    Episodes seeded above ``max_seed`` (a training seed) are left out; a folder holding an
+    episode of a validation or evaluation seed is refused.
+
     Raises:
-        FileNotFoundError: a folder is missing. ValueError: no episodes or mixed image sizes.
+        FileNotFoundError: a folder is missing. ValueError: no episodes, mixed image sizes, or an
+        episode from a validation or evaluation seed.
     """
-    from sitcom_gym.data.episodes import list_episodes, read_episode
+    from sitcom_gym.data.episodes import list_episodes, read_episode, read_meta
 
     splits = {True: ([], [], [], []), False: ([], [], [], [])}
     count = 0
     for folder in folders:
         if not Path(folder).is_dir():
             raise FileNotFoundError(f"Episode folder {folder} does not exist.")
-        for path in list_episodes(folder):
+        paths = list_episodes(folder)
+        check_training_episodes([read_meta(path).get("seed") for path in paths], f"episode folder {folder}")
+        for path in paths:
             ep = read_episode(path)
             if int(ep.meta.get("seed", 0)) > max_seed or len(ep) == 0:
                 continue
@@ -134,11 +140,20 @@ class CandidateSets:
 
 
 def load_candidate_sets(path: str, val_every: int) -> tuple[CandidateSets, CandidateSets]:
-    """Candidate sets from ``trainers/reward_candidates.py``, split into (train, validation)."""
+    """Candidate sets from ``trainers/reward_candidates.py``, split into (train, validation).
+
+    Raises:
+        FileNotFoundError: the file is missing. ValueError: it records no episode seeds, or some
+        come from validation or evaluation seeds.
+    """
     if not Path(path).is_file():
         raise FileNotFoundError(f"Candidate data {path} does not exist (collect it with "
                                 f"python -m sitcom_gym.trainers.reward_candidates).")
     data = np.load(path)
+    if "seeds" not in data:
+        raise ValueError(f"Candidate data {path} records no episode seeds, so its seed split cannot be checked "
+                         f"(collect it again with python -m sitcom_gym.trainers.reward_candidates).")
+    check_training_episodes(np.unique(data["seeds"]), f"candidate data {path}")
     val = np.arange(len(data["rewards"])) % val_every == val_every - 1
     return tuple(CandidateSets(data["frames"][m], data["rewards"][m], [str(t) for t in data["instructions"][m]])
                  for m in (~val, val))

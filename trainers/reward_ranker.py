@@ -33,7 +33,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from sitcom_gym.catalog import VALIDATION_SEED_START
+from sitcom_gym.catalog import VALIDATION_SEED_START, check_training_episodes
 from sitcom_gym.trainers.common import (MetricsLog, RunConfig, atomic_write_bytes, check_ranges, config_changes,
                                         config_dict, load_checkpoint, parse_config, progress, run_field,
                                         save_checkpoint, seed_everything)
@@ -126,11 +126,13 @@ def decision_rollouts(data: dict, i: int, source: str):
 def load_candidate_files(paths, max_seed: int, frames, trajectories: bool = False) -> tuple[dict, dict]:
     """Candidate files -> (arrays of the decisions with seed <= max_seed, a summary of the data).
 
-    With ``trajectories`` the files must also hold every plan step's proprio state.
+    ``max_seed`` leaves out training seeds above it; a file holding a decision of a validation
+    or evaluation seed is refused. With ``trajectories`` the files must also hold every plan
+    step's proprio state.
 
     Raises:
-        FileNotFoundError: a file is missing. ValueError: a file lacks what ``frames`` needs,
-        candidate counts differ, or no decision is left.
+        FileNotFoundError: a file is missing. ValueError: a file lacks what ``frames`` needs, holds
+        validation or evaluation seeds, candidate counts differ, or no decision is left.
     """
     need = ["instructions", "seeds", "initial_images", "initial_states", "rewards", "frames", "final_states",
             "actions"] + (["wm_frames", "wm_rewards", "wm_states", "wm_actions"] if "imagined" in frames else [])
@@ -146,6 +148,7 @@ def load_candidate_files(paths, max_seed: int, frames, trajectories: bool = Fals
         if missing:
             raise ValueError(f"Candidate file {path} lacks {missing} (collect it again with this code's "
                              f"trainers/reward_candidates.py; imagined frames need --world-model).")
+        check_training_episodes(np.unique(raw["seeds"]), f"candidate file {path}")
         keep = raw["seeds"] <= max_seed
         parts.append({k: raw[k][keep] for k in need})
         summary["files"].append({"path": str(path), "sha256": hashlib.sha256(Path(path).read_bytes()).hexdigest(),

@@ -206,11 +206,17 @@ def train(cfg: VLAImaginationConfig) -> dict:
     """Runs the fine-tune ``cfg`` describes; returns a summary (validation figures, time)."""
     import torch
 
+    from sitcom_gym.catalog import check_training_episodes
+    from sitcom_gym.data.episodes import read_meta
     from sitcom_gym.policies.adapters import load_policy
     from sitcom_gym.world_model.data import dataset_files, load_episodes
     from sitcom_gym.world_model.dynamics import DynamicsModel
 
     cfg.validate()
+    train_files = dataset_files(cfg.data_dirs, cfg.holdout_every, "train")
+    held_files = dataset_files(cfg.data_dirs, cfg.holdout_every, "heldout")
+    check_training_episodes([read_meta(f).get("seed") for f in train_files + held_files],
+                            f"vla_imagination data {list(cfg.data_dirs)}")
     torch.set_num_threads(cfg.num_threads)
     seed_everything(cfg.seed)
     out_dir = Path(cfg.out_dir)
@@ -246,9 +252,8 @@ def train(cfg: VLAImaginationConfig) -> dict:
     atomic_write_text(out_dir / "config.json", json.dumps(config_dict(cfg), indent=1))
 
     size = teacher.config.image_size
-    train_eps = load_episodes(dataset_files(cfg.data_dirs, cfg.holdout_every, "train"), size, min_steps=cfg.horizon)
+    train_eps = load_episodes(train_files, size, min_steps=cfg.horizon)
     pairs = imagine_pairs(world_model, teacher_policy, train_eps, cfg.horizon, cfg.window_stride)
-    held_files = dataset_files(cfg.data_dirs, cfg.holdout_every, "heldout")
     held = None  # folders of fewer than holdout_every episodes hold none out: no validation figures
     if held_files:
         held = imagine_pairs(world_model, teacher_policy, load_episodes(held_files, size, min_steps=cfg.horizon),

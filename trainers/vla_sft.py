@@ -24,7 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from sitcom_gym.catalog import EPISODE_STEPS, EVALUATION_SEED_START, TASK_MODULES, VALIDATION_SEED_START
+from sitcom_gym.catalog import (EPISODE_STEPS, EVALUATION_SEED_START, TASK_MODULES, VALIDATION_SEED_START,
+                                check_training_episodes, check_training_seeds)
 from sitcom_gym.policies.vla import VLAConfig
 from sitcom_gym.trainers.common import (MetricsLog, RunConfig, atomic_write_bytes, atomic_write_text, check_ranges,
                                         config_changes, config_dict, load_checkpoint, optimizer_step, parse_config,
@@ -195,7 +196,7 @@ def gripper_lookahead_actions(actions: np.ndarray, steps: int) -> np.ndarray:
     return relabeled
 
 
-def load_frames(folders, episodes_per_task: int = 0, max_seed: int = EVALUATION_SEED_START - 1,
+def load_frames(folders, episodes_per_task: int = 0, max_seed: int = VALIDATION_SEED_START - 1,
                 drop_noops: bool = False, trim_idle_tail: bool = False, noop_translation: float = 1e-3,
                 noop_rotation: float = 1e-2, gripper_lookahead: int = 0, object_positions: bool = False,
                 replay_workers: int = 1) -> Frames:
@@ -205,17 +206,24 @@ def load_frames(folders, episodes_per_task: int = 0, max_seed: int = EVALUATION_
     simulator (:func:`sitcom_gym.data.replay.cached_object_positions`) where the folders'
     caches lack them, first in ``replay_workers`` processes (:func:`~sitcom_gym.data.replay.fill_caches`).
 
+    Episodes seeded above ``max_seed`` are left out; ``max_seed`` itself must be a training
+    seed, and a folder holding an episode of a validation or evaluation seed is refused.
+
     Raises:
         FileNotFoundError: a folder is missing.
-        ValueError: no episodes, or episodes of different image sizes.
+        ValueError: no episodes, episodes of different image sizes, ``max_seed`` >= 90000, or an
+            episode from a validation or evaluation seed.
     """
     from sitcom_gym.data.episodes import list_episodes, read_episode, read_meta
     from sitcom_gym.data.replay import cached_object_positions, fill_caches
 
+    check_training_seeds(0, max_seed, f"load_frames(max_seed={max_seed})")
     selected, per_task = [], {}
     for folder in folders:
-        for path in list_episodes(folder):
-            meta = read_meta(path)
+        paths = list_episodes(folder)
+        metas = [read_meta(path) for path in paths]
+        check_training_episodes([meta.get("seed") for meta in metas], f"episode folder {folder}")
+        for path, meta in zip(paths, metas):
             task = meta["task"] if "task" in meta else read_episode(path).instruction
             if int(meta.get("seed", 0)) > max_seed:
                 continue

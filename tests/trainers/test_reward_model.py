@@ -114,7 +114,8 @@ def test_ranking_loss_on_candidate_sets(tiny_dataset, tmp_path):
 
     rng = np.random.default_rng(0)
     np.savez(tmp_path / "sets.npz", frames=rng.integers(0, 256, (10, 3, 64, 64, 3), dtype=np.uint8),
-             rewards=rng.normal(size=(10, 3)).astype(np.float32), instructions=np.array(["put carrot on plate"] * 10))
+             rewards=rng.normal(size=(10, 3)).astype(np.float32), instructions=np.array(["put carrot on plate"] * 10),
+             seeds=np.arange(10))
     base = ["--data-dirs", str(tiny_dataset), "--batch-size", "8", "--val-every-nth-episode", "3", "--num-threads", "1",
             "--eval-every", "2", "--steps", "2"]
     trainer.main(base + ["--out-dir", str(tmp_path / "a"), "--export-path", str(tmp_path / "a.pt")])
