@@ -28,6 +28,7 @@ of one; process 0 alone writes checkpoints and logs.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import datetime
 import json
@@ -212,12 +213,26 @@ class RunContext:
 
             dist.barrier()
 
+    @contextlib.contextmanager
+    def main_first(self):
+        """Runs the block in process 0 first, then in the others: they find the files it wrote (caches)."""
+        if not self.is_main:
+            self.barrier()
+        yield
+        if self.is_main:
+            self.barrier()
+
     def close(self) -> None:
         """Leaves the process group (nothing with one process)."""
         import torch.distributed as dist
 
         if self.distributed and dist.is_initialized():
             dist.destroy_process_group()
+
+
+def main_process() -> bool:
+    """True unless torchrun started this process as one other than process 0 (``RANK`` > 0)."""
+    return int(os.environ.get("RANK", "0")) == 0
 
 
 def _process_device(name: str, local_rank: int):
@@ -324,8 +339,10 @@ def _json_or_none(line: str):
         return None  # a line cut short by a kill is dropped
 
 
-def progress(iterable=None, **kwargs):
-    """A tqdm progress bar (to stderr), disabled when SITCOM_NO_PROGRESS is set."""
+def progress(iterable=None, enabled: bool = True, **kwargs):
+    """A tqdm progress bar (to stderr), disabled when SITCOM_NO_PROGRESS is set or not ``enabled``
+    (in the processes of a data-parallel run other than process 0)."""
     from tqdm.auto import tqdm
 
-    return tqdm(iterable, disable=bool(os.environ.get("SITCOM_NO_PROGRESS")), dynamic_ncols=True, **kwargs)
+    return tqdm(iterable, disable=not enabled or bool(os.environ.get("SITCOM_NO_PROGRESS")), dynamic_ncols=True,
+                **kwargs)

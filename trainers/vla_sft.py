@@ -11,6 +11,11 @@ Reads top to bottom: config -> seeding -> data (episodes -> frames, tokenizers, 
 A killed run resumes from ``out_dir/checkpoint.pt``; batches are drawn from ``seed + step`` so
 a resumed run sees the same batches as an uninterrupted one. ``--evaluate-checkpoint X`` only
 evaluates. The architecture is the nested ``model`` config (``--model.d-model 128``).
+
+``--device`` and ``--precision`` say where the model trains (the env evaluations run a CPU copy).
+Data parallel: ``torchrun --nproc_per_node N -m sitcom_gym.trainers.vla_sft ...`` splits every
+global batch of ``batch_size`` frames into N shards, one per process, so N processes follow the
+data order of one and a run may resume with another N; process 0 evaluates and writes the files.
 """
 
 from __future__ import annotations
@@ -28,8 +33,8 @@ from sitcom_gym.catalog import (EPISODE_STEPS, EVALUATION_SEED_START, TASK_MODUL
                                 check_training_episodes, check_training_seeds)
 from sitcom_gym.policies.vla import VLAConfig
 from sitcom_gym.trainers.common import (MetricsLog, RunConfig, atomic_write_bytes, atomic_write_text, check_ranges,
-                                        config_changes, config_dict, load_checkpoint, optimizer_step, parse_config,
-                                        progress, run_field, save_checkpoint, seed_everything)
+                                        RunContext, config_changes, config_dict, load_checkpoint, main_process,
+                                        optimizer_step, parse_config, progress, run_field, save_checkpoint, start_run)
 
 ALL_TASKS = TASK_MODULES
 RUN_KIND = "vla_sft_run"
@@ -306,7 +311,7 @@ def token_loss(logits, targets, sigma_bins: float = 0.0):
     flat_logits, flat_targets = logits.reshape(-1, logits.shape[-1]), targets.reshape(-1)
     if sigma_bins <= 0:
         return torch.nn.functional.cross_entropy(flat_logits, flat_targets)
-    bins = torch.arange(logits.shape[-1], dtype=torch.float32)
+    bins = torch.arange(logits.shape[-1], dtype=torch.float32, device=logits.device)
     soft = torch.softmax(-0.5 * ((bins[None] - flat_targets[:, None].float()) / sigma_bins) ** 2, -1)
     return -(soft * torch.log_softmax(flat_logits, -1)).sum(-1).mean()
 
@@ -328,40 +333,49 @@ def _check_resumable(saved: dict, cfg: VLASFTConfig, path: Path) -> None:
                          f"use another out_dir or --resume false.")
 
 
-def object_data_loss(cfg: VLASFTConfig, model, object_data, rng: np.random.Generator, loss_fn):
+def object_data_loss(cfg: VLASFTConfig, model, object_data, rng: np.random.Generator, loss_fn,
+                     context: RunContext | None = None, shard: bool = True):
     """Object-head loss on ``cfg.object_batch_size`` random frames of ``object_data`` ((images,
-    objects, words) of the object_data_dirs folders), drawn from ``rng``."""
+    objects, words) of the object_data_dirs folders), drawn from ``rng``; on ``context``'s device
+    and, with ``shard``, on this process's shard of them."""
     import torch
 
+    context = context or RunContext(torch.device("cpu"))
+    take = context.shard if shard else (lambda batch: batch)
     images, objects, words = object_data
     idx = torch.from_numpy(rng.integers(0, len(objects), size=cfg.object_batch_size))
     batch = random_shift(images[idx].permute(0, 3, 1, 2).float().div_(255.0), cfg.shift_augment, rng)
-    return loss_fn(model.locate(batch, words[idx]), objects[idx])
+    batch, words, objects = context.to_device(take(batch), words[take(idx)], objects[take(idx)])
+    return loss_fn(model.locate(batch, words), objects)
 
 
-def pretrain_object_head(cfg: VLASFTConfig, model, images, objects, words, extra, loss_fn) -> float:
+def pretrain_object_head(cfg: VLASFTConfig, model, images, objects, words, extra, loss_fn,
+                         context: RunContext | None = None) -> float:
     """Trains the object head alone (``model.locate``) for ``cfg.object_pretrain_steps``: localisation
     to a few millimetres needs many more steps than imitation does, and a locate step is cheap.
 
     Each step: ``batch_size`` demo frames plus, when ``extra`` (see :func:`object_data_loss`) is
     given, ``object_batch_size`` object_data_dirs frames, weighted half and half as in the SFT steps. Batches are
-    drawn from ``(seed, 1, step)``. Returns the seconds spent.
+    drawn from ``(seed, 1, step)``. Returns the seconds spent. Several processes (``context``) each
+    compute the whole batch (no gradients to exchange; they start the SFT steps from equal weights).
     """
     import torch
 
+    context = context or RunContext(torch.device("cpu"))
     params = model.locate_parameters()
     optimizer = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
     schedule = dataclasses.replace(cfg, steps=cfg.object_pretrain_steps)
     model.train()
     tick = time.perf_counter()
-    bar = progress(range(cfg.object_pretrain_steps), desc="object head")
+    bar = progress(range(cfg.object_pretrain_steps), enabled=context.is_main, desc="object head")
     for step in bar:
         rng = np.random.default_rng([cfg.seed, 1, step])  # the SFT steps draw from [seed, step]
         idx = torch.from_numpy(rng.integers(0, len(objects), size=cfg.batch_size))
         batch = random_shift(images[idx].permute(0, 3, 1, 2).float().div_(255.0), cfg.shift_augment, rng)
-        loss = loss_fn(model.locate(batch, words[idx]), objects[idx])
-        if extra is not None:
-            loss = 0.5 * (loss + object_data_loss(cfg, model, extra, rng, loss_fn))
+        with context.autocast():
+            loss = loss_fn(model.locate(*context.to_device(batch, words[idx])), context.to_device(objects[idx]))
+            if extra is not None:
+                loss = 0.5 * (loss + object_data_loss(cfg, model, extra, rng, loss_fn, context, shard=False))
         optimizer_step(optimizer, loss, params, learning_rate(schedule, step), cfg.grad_clip)
         if step % cfg.log_every == 0:
             bar.set_postfix(object_loss=f"{loss.item():.4f}")
@@ -413,49 +427,69 @@ class RunState:
     first_loss: float | None = None
 
 
-def resume(cfg: VLASFTConfig, policy, ckpt_path: Path):
-    """``(policy, optimizer, RunState)``: from the run checkpoint when there is one, else fresh."""
+def resume(cfg: VLASFTConfig, policy, ckpt_path: Path, device=None):
+    """``(policy, optimizer, RunState)``: from the run checkpoint when there is one, else fresh; the
+    model on ``device`` (default: the CPU), whichever device the checkpoint was written on."""
     import torch
 
+    device = device or torch.device("cpu")
     if cfg.resume and ckpt_path.exists():
-        saved = load_checkpoint(ckpt_path, expected_kind=RUN_KIND)
+        saved = load_checkpoint(ckpt_path, expected_kind=RUN_KIND)  # loaded to the CPU
         _check_resumable(saved["config"], cfg, ckpt_path)
         from sitcom_gym.policies.vla import VLAPolicy
 
         policy = VLAPolicy.from_state_dict(saved["policy"], source=f"Run checkpoint {ckpt_path}")
+        policy.model.to(device)
         optimizer = torch.optim.AdamW(policy.model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-        optimizer.load_state_dict(saved["optimizer"])
+        optimizer.load_state_dict(saved["optimizer"])  # its state moves to the parameters' device
         state = RunState(int(saved["step"]), float(saved["train_seconds"]), list(saved.get("recent_losses", [])),
                          list(saved.get("recent_object_losses", [])),
                          saved.get("first_loss") if int(saved["step"]) else None)
         return policy, optimizer, state
+    policy.model.to(device)
     optimizer = torch.optim.AdamW(policy.model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     return policy, optimizer, RunState()
 
 
-def sft_step(cfg: VLASFTConfig, model, inputs: Inputs, optimizer, step: int, object_loss_fn):
-    """One optimizer step on a batch drawn from ``(seed, step)``; returns (loss, object loss or None, logits, batch)."""
+def sft_step(cfg: VLASFTConfig, model, inputs: Inputs, optimizer, step: int, object_loss_fn,
+             context: RunContext | None = None, net=None):
+    """One optimizer step on the global batch drawn from ``(seed, step)``.
+
+    With several processes (``context``; ``net`` is the ``DistributedDataParallel`` copy of
+    ``model``) each draws the same global batch and computes its shard; the gradients and the
+    returned losses are the means over the processes.
+
+    Returns:
+        ``(loss, object loss or None, logits of this process's shard, the shard's frame indices)``.
+    """
     import torch
 
+    context = context or RunContext(torch.device("cpu"))
+    net = net or model
     model.train()
     rng = np.random.default_rng([cfg.seed, step])
-    torch.manual_seed(cfg.seed * 1_000_003 + step)
+    torch.manual_seed((cfg.seed * 1_000_003 + step) * context.world_size + context.rank)  # dropout: its own per shard
     idx = torch.from_numpy(rng.integers(0, len(inputs.targets), size=cfg.batch_size))
     images = random_shift(inputs.images[idx].permute(0, 3, 1, 2).float().div_(255.0), cfg.shift_augment, rng)
-    state = inputs.states[idx] if model.config.use_state else None
+    idx = context.shard(idx)
+    images, words, targets = context.to_device(context.shard(images), inputs.words[idx], inputs.targets[idx])
+    state = context.to_device(inputs.states[idx]) if model.config.use_state else None
     object_loss = None
-    if cfg.object_loss_weight > 0:
-        logits, objects = model(images, inputs.words[idx], state, return_objects=True)
-        object_loss = object_loss_fn(objects, inputs.objects[idx])
-        if inputs.object_data is not None:
-            object_loss = 0.5 * (object_loss + object_data_loss(cfg, model, inputs.object_data, rng, object_loss_fn))
-        loss = token_loss(logits, inputs.targets[idx], cfg.label_sigma_bins) + cfg.object_loss_weight * object_loss
-    else:
-        logits = model(images, inputs.words[idx], state)
-        loss = token_loss(logits, inputs.targets[idx], cfg.label_sigma_bins)
+    with context.autocast():
+        if cfg.object_loss_weight > 0:
+            logits, objects = net(images, words, state, return_objects=True)
+            object_loss = object_loss_fn(objects, context.to_device(inputs.objects[idx]))
+            if inputs.object_data is not None:
+                object_loss = 0.5 * (object_loss + object_data_loss(cfg, model, inputs.object_data, rng,
+                                                                    object_loss_fn, context))
+            loss = token_loss(logits, targets, cfg.label_sigma_bins) + cfg.object_loss_weight * object_loss
+        else:
+            logits = net(images, words, state)
+            loss = token_loss(logits, targets, cfg.label_sigma_bins)
     optimizer_step(optimizer, loss, model.parameters(), learning_rate(cfg, step), cfg.grad_clip)
     model.eval()
-    return loss.item(), (object_loss.item() if object_loss is not None else None), logits, idx
+    loss_value, object_value = context.mean(loss.item(), object_loss.item() if object_loss is not None else math.nan)
+    return loss_value, (object_value if object_loss is not None else None), logits, idx
 
 
 # ---------------------------------------------------------------------- evaluation in the env
@@ -500,33 +534,41 @@ def train(cfg: VLASFTConfig) -> dict:
     """Runs the training described by ``cfg``; returns a summary (losses, time, evaluation)."""
     import torch
 
-    torch.set_num_threads(cfg.num_threads)
-    seed_everything(cfg.seed)
+    context = start_run(cfg)
+    context.check_divides("batch_size", cfg.batch_size)
+    if cfg.object_data_dirs:
+        context.check_divides("object_batch_size", cfg.object_batch_size)
     out_dir = Path(cfg.out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     ckpt_path = out_dir / "checkpoint.pt"
 
-    frames = load_frames(cfg.data_dirs, cfg.episodes_per_task, cfg.max_seed, cfg.drop_noops, cfg.trim_idle_tail,
-                         cfg.noop_translation, cfg.noop_rotation, cfg.gripper_lookahead,
-                         object_positions=cfg.object_loss_weight > 0, replay_workers=cfg.num_threads)
+    with context.main_first():  # process 0 fills the object-position caches, the others read them
+        frames = load_frames(cfg.data_dirs, cfg.episodes_per_task, cfg.max_seed, cfg.drop_noops, cfg.trim_idle_tail,
+                             cfg.noop_translation, cfg.noop_rotation, cfg.gripper_lookahead,
+                             object_positions=cfg.object_loss_weight > 0, replay_workers=cfg.num_threads)
     policy = build_policy(cfg, frames)
     if cfg.object_loss_weight > 0 and policy.model.object_head is None:
         raise ValueError(f"object_loss_weight {cfg.object_loss_weight} needs a VLA with an object head; "
                          f"init_from {cfg.init_from!r} has none.")
-    policy, optimizer, run = resume(cfg, policy, ckpt_path)
+    policy, optimizer, run = resume(cfg, policy, ckpt_path, context.device)
     model = policy.model
-    metrics = MetricsLog(out_dir / "metrics.jsonl", resume_step=run.step if run.step else None)
-    atomic_write_text(out_dir / "config.json", json.dumps(config_dict(cfg), indent=1))
-    inputs = encode_inputs(cfg, policy, frames)
+    metrics = MetricsLog(out_dir / "metrics.jsonl", resume_step=run.step if run.step else None,
+                         enabled=context.is_main)
+    if context.is_main:
+        atomic_write_text(out_dir / "config.json", json.dumps(config_dict(cfg), indent=1))
+    with context.main_first():
+        inputs = encode_inputs(cfg, policy, frames)
     object_loss_fn = getattr(torch.nn.functional, OBJECT_LOSSES[cfg.object_loss])
 
     def meta(step: int) -> dict:
         return {"name": "compact-vla", "trainer": "vla_sft", "config": config_dict(cfg), "step": step,
                 "train_seconds": round(run.train_seconds, 1), "frames": len(frames.actions),
-                "episodes": frames.num_episodes}
+                "episodes": frames.num_episodes, **context.record()}
 
     def save(step: int) -> None:
-        save_checkpoint(ckpt_path, {"kind": RUN_KIND, "config": config_dict(cfg), "step": step,
+        if not context.is_main:
+            return
+        save_checkpoint(ckpt_path, {"kind": RUN_KIND, "config": config_dict(cfg), "step": step, **context.record(),
                                     "train_seconds": run.train_seconds, "policy": policy.state_dict(meta=meta(step)),
                                     "optimizer": optimizer.state_dict(),
                                     "recent_losses": run.losses[-cfg.log_every:], "first_loss": run.first_loss,
@@ -534,12 +576,14 @@ def train(cfg: VLASFTConfig) -> dict:
 
     if cfg.object_pretrain_steps and not ckpt_path.exists():  # a run checkpoint exists only after this phase
         run.train_seconds += pretrain_object_head(cfg, model, inputs.images, inputs.objects, inputs.words,
-                                                  inputs.object_data, object_loss_fn)
+                                                  inputs.object_data, object_loss_fn, context)
         save(0)
-    bar = progress(range(run.step, cfg.steps), desc=f"vla_sft {out_dir.name}", initial=run.step, total=cfg.steps)
+    net = context.wrap(model)  # after the object-head phase: from here on the processes exchange gradients
+    bar = progress(range(run.step, cfg.steps), enabled=context.is_main, desc=f"vla_sft {out_dir.name}",
+                   initial=run.step, total=cfg.steps)
     for step in bar:
         tick = time.perf_counter()
-        loss, object_loss, logits, idx = sft_step(cfg, model, inputs, optimizer, step, object_loss_fn)
+        loss, object_loss, logits, idx = sft_step(cfg, model, inputs, optimizer, step, object_loss_fn, context, net)
         run.train_seconds += time.perf_counter() - tick
         run.losses.append(loss)
         run.object_losses.append(object_loss if object_loss is not None else float("nan"))
@@ -548,14 +592,15 @@ def train(cfg: VLASFTConfig) -> dict:
 
         done = step + 1
         if done % cfg.log_every == 0 or done == cfg.steps:
-            accuracy = float((logits.argmax(-1) == inputs.targets[idx]).float().mean())
+            accuracy = context.mean(float((logits.argmax(-1).cpu() == inputs.targets[idx]).float().mean()))
             extra = {"object_loss": float(np.mean(run.object_losses[-cfg.log_every:]))} \
                 if cfg.object_loss_weight > 0 else {}
             metrics.log(step=done, loss=float(np.mean(run.losses[-cfg.log_every:])), token_accuracy=accuracy,
                         **extra, lr=learning_rate(cfg, step), train_seconds=round(run.train_seconds, 2))
             bar.set_postfix(loss=f"{np.mean(run.losses[-cfg.log_every:]):.3f}")
-        if cfg.eval_every and (done % cfg.eval_every == 0 or done == cfg.steps) and cfg.eval_episodes_per_task:
-            result = evaluate_policy(policy, cfg.eval_tasks, cfg.eval_episodes_per_task, cfg.eval_domain,
+        if cfg.eval_every and (done % cfg.eval_every == 0 or done == cfg.steps) and cfg.eval_episodes_per_task \
+                and context.is_main:
+            result = evaluate_policy(cpu_policy(policy), cfg.eval_tasks, cfg.eval_episodes_per_task, cfg.eval_domain,
                                      cfg.val_seed, show_progress=False)
             metrics.log(step=done, val_success=result["mean"]["success"],
                         val_partial_success=result["mean"]["partial_success"],
@@ -563,19 +608,32 @@ def train(cfg: VLASFTConfig) -> dict:
         if done % cfg.checkpoint_every == 0 or done == cfg.steps:
             save(done)
     bar.close()
+    context.close()
 
-    policy_path = policy.save(out_dir / "policy.pt", meta=meta(cfg.steps))
-    if cfg.export_path:
-        atomic_write_bytes(cfg.export_path, policy_path.read_bytes())  # a shipped file is never half-copied
+    model.cpu()  # the exported policy holds CPU tensors, whatever the training device
     summary = {"steps": cfg.steps, "train_seconds": round(run.train_seconds, 1), "frames": len(frames.actions),
                "episodes": frames.num_episodes, "parameters": policy.num_parameters(),
                "final_loss": float(np.mean(run.losses[-cfg.log_every:])) if run.losses else None,
-               "first_loss": run.first_loss}
+               "first_loss": run.first_loss, **context.record()}
+    if not context.is_main:
+        return summary
+    policy_path = policy.save(out_dir / "policy.pt", meta=meta(cfg.steps))
+    if cfg.export_path:
+        atomic_write_bytes(cfg.export_path, policy_path.read_bytes())  # a shipped file is never half-copied
     if cfg.final_eval_episodes:
         summary["evaluation"] = evaluate_policy(policy, cfg.eval_tasks, cfg.final_eval_episodes, cfg.eval_domain,
                                                 cfg.eval_seed)
     atomic_write_text(out_dir / "summary.json", json.dumps(summary, indent=1))
     return summary
+
+
+def cpu_policy(policy):
+    """``policy`` itself when its model is on the CPU, else a copy there (the env rollouts feed CPU tensors)."""
+    if next(policy.model.parameters()).device.type == "cpu":
+        return policy
+    from sitcom_gym.policies.vla import VLAPolicy
+
+    return VLAPolicy.from_state_dict(policy.state_dict(), source="the policy in training")
 
 
 def evaluate_only(cfg: VLASFTConfig) -> dict:
@@ -596,8 +654,9 @@ def evaluate_only(cfg: VLASFTConfig) -> dict:
 def main(argv=None) -> None:
     cfg = parse_config(VLASFTConfig, argv)
     result = evaluate_only(cfg) if cfg.evaluate_checkpoint else train(cfg)
-    json.dump(result, sys.stdout, indent=1)
-    print()
+    if main_process():
+        json.dump(result, sys.stdout, indent=1)
+        print()
 
 
 if __name__ == "__main__":
