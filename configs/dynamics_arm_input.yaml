@@ -1,12 +1,12 @@
-# The world model of 6233cbc (shipped 2026-12-17 to 2026-12-23) given the arm as an input (DynamicsConfig.arm_input): at every step the
+# The world model of 6233cbc (shipped 2026-12-17 to 2026-12-23) given the arm as an input (ConvFiLMConfig.arm_input): at every step the
 # arm is rendered at the predicted proprio state from its kinematic model and the camera
 # (sitcom_gym.envs.arm_painter) and fed to the decoder, RGB and mask, through a zero-initialised
 # layer; a learned per-pixel gate inside the arm's silhouette blends the painted arm into the
-# network's frame (half open at the start): a soft paste the network can shut pixel by pixel, where
-# paint_arm (configs/dynamics_paint_arm.yaml) pastes the arm whole. The aim: the network still draws
-# the scene, so it can move a carried object with the fingers and shut the gate where an object
-# stands in front of them. Data and losses as in configs/dynamics_lpips.yaml (pixel, state, LPIPS,
-# and the frozen SFT@8c730a2's action KL and object L1 on imagined vs true frames).
+# network's frame (half open at the start): a soft paste the network can shut pixel by pixel. The
+# aim: the network still draws the scene, so it can move a carried object with the fingers and shut
+# the gate where an object stands in front of them. Data: the three folders of configs/dynamics_conv.yaml;
+# losses: pixel, state, LPIPS (weight 16, about a quarter of the loss at the start), and the frozen
+# SFT@8c730a2's action KL and object L1 on imagined vs true frames.
 #   git show 6233cbc:sitcom_gym/checkpoints/dynamics_finetuned.pt > outputs/dynamics_finetuned_6233cbc.pt  # its start
 #   git show 8c730a2:sitcom_gym/checkpoints/vla_sft.pt > outputs/vla_sft_8c730a2.pt  # SFT@8c730a2
 #   (the three collections of configs/dynamics_conv.yaml with --policy outputs/vla_sft_8c730a2.pt)
@@ -34,7 +34,7 @@ policy_action_weight: 1.0
 policy_object_weight: 1.0
 policy_loss_frames: 16
 checkpoint_every: 250
-model:
-  arch: conv_film
+arch: conv_film
+conv_film:
   image_size: 64
   arm_input: sim

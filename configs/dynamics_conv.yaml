@@ -28,8 +28,8 @@ perceptual: none
 perceptual_weight: 0.0
 state_weight: 2.0
 checkpoint_every: 250
-model:
-  arch: conv_film
+arch: conv_film
+conv_film:
   image_size: 64
   patch_size: 4
   channels: 48

@@ -1,11 +1,13 @@
-# The background world model (configs/dynamics_background.yaml) that also reads the previous step
-# (DynamicsConfig.history): the previous action and the proprio-state change it caused enter the
-# (state, action) condition through a zero-initialised layer. The env's controller tracks a
-# commanded pose that the proprio state does not hold, so how far the arm moves next depends on the
-# steps before (benchmarks/proprio_history.py: a linear fit given the previous step predicts the
-# next end effector better than the world model). Along a plan the previous step is the model's own;
-# at the root it is the real env's last step, which the SITCOM wrapper passes. Same start, data,
-# losses and budget as configs/dynamics_background.yaml; only `history` differs.
+# The painted-arm world model (configs/dynamics_arm_input.yaml, then 2500 steps more at lr 1.5e-4 into
+# outputs/runs/dynamics_arm_input_long) given a background frame (ConvFiLMConfig.background: the
+# per-pixel median of the training frames, composited through a learned gate, so the floor the arm
+# uncovers is recalled) and the previous step (ConvFiLMConfig.history): the previous action and the
+# proprio-state change it caused enter the (state, action) condition through a zero-initialised
+# layer. The env's controller tracks a commanded pose that the proprio state does not hold, so how
+# far the arm moves next depends on the steps before (experiments/proprio_history.py: a linear fit
+# given the previous step predicts the next end effector better than the world model). Along a plan
+# the previous step is the model's own; at the root it is the real env's last step, which the SITCOM
+# wrapper passes. Data and losses as in configs/dynamics_arm_input.yaml.
 #   python -m trainers.dynamics --config configs/dynamics_history.yaml
 data_dirs: [outputs/data/wm_expert_noisy, outputs/data/wm_sft_t1, outputs/data/wm_sft_greedy]
 out_dir: outputs/runs/dynamics_history
@@ -30,8 +32,8 @@ policy_action_weight: 1.0
 policy_object_weight: 1.0
 policy_loss_frames: 16
 checkpoint_every: 250
-model:
-  arch: conv_film
+arch: conv_film
+conv_film:
   image_size: 64
   arm_input: sim
   background: true

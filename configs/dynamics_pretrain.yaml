@@ -5,7 +5,7 @@
 #       --episodes-per-task 100 --max-attempts-per-task 300 --seed 5000 --expert-max-step 0.05
 # Loss: only ~1.5% of the pixels change per step, so plain L1 is minimised by copying the input
 # frame. The pixel terms are motion-weighted (1 + 50 |true change|), with a squared term whose
-# gradient grows with the miss; the composite mask (model default) keeps static pixels unchanged.
+# gradient grows with the miss (mse_weight); the model's compositing mask keeps static pixels unchanged.
 data_dirs: [outputs/data/bridge_expert]
 out_dir: outputs/runs/dynamics_pretrain
 holdout_every: 10
@@ -25,7 +25,8 @@ perceptual_weight: 1.0
 perceptual_batch: 4
 perceptual_every: 8
 state_weight: 2.0
-model:
+arch: patch_transformer
+patch_transformer:
   image_size: 64
   patch_size: 8
   dim: 96
@@ -33,4 +34,3 @@ model:
   encoder_layers: 2
   decoder_layers: 2
   mlp_ratio: 2
-  composite: true

@@ -1,4 +1,4 @@
-# The history world model (configs/dynamics_history.yaml) given a proprio MLP (DynamicsConfig.proprio_hidden):
+# The history world model (configs/dynamics_history.yaml) given a proprio MLP (ConvFiLMConfig.proprio_hidden):
 # the end effector's next pose comes from the state, the action, the previous step and the controller
 # target's offset (carried along the plan: the target moves by each action, clipped as the task env
 # clips it), not from the frame's features; the finger opening still comes from the state head, which
@@ -30,8 +30,8 @@ policy_action_weight: 1.0
 policy_object_weight: 1.0
 policy_loss_frames: 16
 checkpoint_every: 250
-model:
-  arch: conv_film
+arch: conv_film
+conv_film:
   image_size: 64
   arm_input: sim
   background: true

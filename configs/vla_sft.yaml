@@ -25,7 +25,7 @@ object_loss_weight: 5.0
 # object is (OpenVLA brings a vision backbone pretrained on web images for that). Collect with
 #   python -m sitcom_gym.trainers.collect --out outputs/data/sim_scenes --domain sim --noise 0.15 \
 #       --keep-failures true --episodes-per-task 100 --max-attempts-per-task 100 --seed 1000
-# (sim_mixed and sim_expert: see configs/dynamics_finetune.yaml).
+# (sim_mixed and sim_expert: the stages of those names in configs/pipeline.yaml).
 # It also learns from the frames of an earlier SFT policy's own rollouts (DAgger for the object
 # head: greedy rollouts visit states the expert never shows, e.g. a gripper hovering beside the
 # object, where the head of the 122a6a3 SFT was 2-6 cm off). That earlier policy is this recipe without them:

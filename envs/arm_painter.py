@@ -1,11 +1,11 @@
 """Draws the WidowX arm alone at a proprio state, as the task camera would see it.
 
-A world model that paints the arm it predicts (``DynamicsConfig.paint_arm``) needs only
-what a robot owner has: the arm's kinematic model and the calibrated camera. The painter
-builds the arm on the bare table with the domain's camera and lights (no task objects,
-no simulator state), solves inverse kinematics for the end-effector pose of each state,
-sets the finger opening and renders one frame; the arm's pixels are those that differ from
-the bare table's render. Nothing here steps physics or reads a task env.
+A world model that reads the arm painted at the state it predicts (``ConvFiLMConfig.arm_input``,
+the shipped world model) needs only what a robot owner has: the arm's kinematic model and the
+calibrated camera. The painter builds the arm on the bare table with the domain's camera and
+lights (no task objects, no simulator state), solves inverse kinematics for the end-effector pose
+of each state, sets the finger opening and renders one frame; the arm's pixels are those that
+differ from the bare table's render. Nothing here steps physics or reads a task env.
 """
 
 from __future__ import annotations

@@ -18,21 +18,21 @@ class _Delegating(torch.nn.Module):
 
 
 class CountingModel(_Delegating):
-    """Delegates to ``inner``; ``batches`` lists the batch size of each ``_step`` call."""
+    """Delegates to ``inner``; ``batches`` lists the batch size of each ``step`` call."""
 
     def __init__(self, inner):
         super().__init__(inner)
         self.batches = []
 
-    def _step(self, frames, state, action, clamp=True):
+    def step(self, frames, state, action, history=None):
         self.batches.append(frames.shape[0])
-        return self.inner._step(frames, state, action, clamp)
+        return self.inner.step(frames, state, action, history)
 
 
 class PointMassModel(_Delegating):
     """Known dynamics for planner tests: the frame stays, the state's first 6 entries move by the action's."""
 
-    def _step(self, frames, state, action, clamp=True):
+    def step(self, frames, state, action, history=None):
         next_state = state.clone()
         next_state[:, :6] += action[:, :6]
         return frames, next_state

@@ -1,10 +1,15 @@
-"""Train the patch-transformer dynamics model (world model).
+"""Train a dynamics model (world model) of either architecture.
 
-Three uses of one trainer, chosen by config (see ``configs/dynamics_*.yaml``):
+The uses of one trainer, chosen by config (the recipes of the shipped models are the
+``configs/dynamics_*.yaml`` that ``configs/pipeline.yaml`` runs):
 
-* **pretraining** on bridge-domain episodes (stand-in for BridgeV2), from scratch;
-* **fine-tuning** on in-domain sim episodes, successes *and* failures, from the base
-  checkpoint (``init_checkpoint``);
+* **from scratch**: the architecture ``arch`` names, with the settings of its section
+  (``conv_film:`` or ``patch_transformer:``), e.g. the patch transformer pretrained on
+  bridge-domain episodes (stand-in for BridgeV2) or the conv model on in-domain sim episodes;
+* **fine-tuning** from a checkpoint (``init_checkpoint``, of architecture ``arch``), which a
+  conv model can grow on the way: the ``conv_film`` section's ``arm_input``, ``background``,
+  ``history`` and ``proprio_hidden`` add what the checkpoint lacks (its other fields are the
+  checkpoint's);
 * **DAgger-style multi-step training**: ``l_train`` > 1 unrolls the model on its own
   predictions for ``l_train`` steps with a loss at every step (``l_train = 1`` is
   plain one-step teacher forcing). A ``curriculum`` lengthens the unroll in phases
@@ -13,6 +18,7 @@ Three uses of one trainer, chosen by config (see ``configs/dynamics_*.yaml``):
 Usage::
 
     python -m sitcom_gym.trainers.dynamics --config configs/dynamics_pretrain.yaml
+    python -m sitcom_gym.trainers.dynamics --config configs/dynamics_conv.yaml --conv_film.channels 32
     python -m sitcom_gym.trainers.dynamics --help
 
 The run folder gets ``checkpoint.pt`` (weights + optimizer + step, written atomically
@@ -34,7 +40,7 @@ import numpy as np
 from sitcom_gym.trainers.common import (
     MetricsLog, check_ranges, config_changes, config_dict, load_checkpoint, parse_config, progress, save_checkpoint,
     seed_everything)
-from sitcom_gym.world_model.dynamics import DynamicsConfig
+from sitcom_gym.world_model.config import ARCHITECTURES, ConvFiLMConfig, PatchTransformerConfig
 
 TRAIN_KIND = "sitcom_dynamics_train"
 
@@ -71,23 +77,27 @@ class DynamicsTrainConfig:
     state_weight: float = 0.5
     motion_weight: float = 0.0  # >0: weight pixel L1 by 1 + w * |true frame change| (see losses.py)
     mse_weight: float = 0.0  # weight of an extra motion-weighted squared pixel error
-    opening_weight: float = 0.0  # >0: weight the finger opening's L1 by 1 + w * |true opening change|
     # policy consistency (losses.PolicyConsistencyLoss): what a frozen VLA reads, imagined vs true frame
     policy_loss_policy: str = dataclasses.field(default="", metadata={
         "help": "frozen VLA (name or checkpoint) of the policy-consistency loss; empty: no such loss"})
     policy_action_weight: float = 0.0  # KL of its action-token distributions
     policy_object_weight: float = 0.0  # L1 of its object-head estimates
     policy_loss_frames: int = 16  # frames per step that go through the VLA
-    # the proprio MLP (model.proprio_hidden > 0): fitted alone first, on state-only unrolls of the
+    # the proprio MLP (conv_film.proprio_hidden > 0): fitted alone first, on state-only unrolls of the
     # longest phase's length (no frames, so cheap), then trained with everything else
     proprio_steps: int = 0
     proprio_batch: int = 256
     proprio_lr: float = 1e-3
-    # the architecture (with init_checkpoint the checkpoint's is used; model.flow then adds a flow head,
-    # model.paint_arm turns arm painting on, model.arm_input adds the painted-arm input, model.background
-    # adds the background frame, measured here as the per-pixel median of the training frames)
-    model: DynamicsConfig = dataclasses.field(default_factory=DynamicsConfig, metadata={
-        "help": "world-model architecture (sitcom_gym.world_model.dynamics.DynamicsConfig), e.g. --model.arch conv_film"})
+    # the architecture: `arch` and its section. With init_checkpoint the checkpoint's architecture (which
+    # must be `arch`) and settings are used; for a conv model, the conv_film section's arm_input,
+    # background (its frame measured here as the per-pixel median of the training frames), history and
+    # proprio_hidden then add what the checkpoint lacks.
+    arch: str = dataclasses.field(default="conv_film", metadata={
+        "help": f"world-model architecture, one of {sorted(ARCHITECTURES)}; its section holds its settings"})
+    conv_film: ConvFiLMConfig = dataclasses.field(default_factory=ConvFiLMConfig, metadata={
+        "help": "settings of the conv_film architecture (sitcom_gym.world_model.config.ConvFiLMConfig)"})
+    patch_transformer: PatchTransformerConfig = dataclasses.field(default_factory=PatchTransformerConfig, metadata={
+        "help": "settings of the patch_transformer architecture (sitcom_gym.world_model.config.PatchTransformerConfig)"})
     # bookkeeping
     checkpoint_every: int = 250
     log_every: int = 25
@@ -99,9 +109,17 @@ class DynamicsTrainConfig:
                      positive=("lr", "proprio_lr"),
                      non_negative=("steps", "proprio_steps", "policy_action_weight", "policy_object_weight"))
         self.phases()  # checks the curriculum entries
+        if self.arch not in ARCHITECTURES:
+            raise ValueError(f"Unknown dynamics architecture {self.arch!r}; choose one of {sorted(ARCHITECTURES)}.")
+        for arch, cls in ARCHITECTURES.items():
+            if arch != self.arch and getattr(self, arch) != cls():
+                raise ValueError(f"The {arch} section is set but arch is {self.arch!r}: set arch: {arch}, or drop "
+                                 f"the section.")
+        self.architecture.validate()
         weights = self.policy_action_weight + self.policy_object_weight
-        if self.proprio_steps and not self.model.proprio_hidden:
-            raise ValueError(f"proprio_steps {self.proprio_steps} fits the proprio MLP, but model.proprio_hidden is 0.")
+        if self.proprio_steps and not self.conv_film.proprio_hidden:
+            raise ValueError(f"proprio_steps {self.proprio_steps} fits the proprio MLP, but conv_film.proprio_hidden "
+                             f"is 0.")
         if bool(self.policy_loss_policy) != (weights > 0):
             raise ValueError(f"policy_loss_policy {self.policy_loss_policy!r} and the policy loss weights "
                              f"(action {self.policy_action_weight}, object {self.policy_object_weight}) go "
@@ -121,6 +139,11 @@ class DynamicsTrainConfig:
                 raise ValueError(f"curriculum entry {entry!r}: unroll, batch and steps must be >= 1.")
             out.append((length, batch, steps))
         return out
+
+    @property
+    def architecture(self) -> ConvFiLMConfig | PatchTransformerConfig:
+        """The settings of the chosen architecture (the section ``arch`` names)."""
+        return getattr(self, self.arch)
 
     @property
     def total_steps(self) -> int:
@@ -158,7 +181,7 @@ def fit_proprio(model, data, cfg: DynamicsTrainConfig, length: int) -> dict:
     import torch
 
     from sitcom_gym.catalog import OPENING
-    from sitcom_gym.world_model.dynamics import previous_step
+    from sitcom_gym.world_model.history import previous_step
 
     pairs_all = data.windows(length)
     parameters = list(model.proprio.parameters())
@@ -201,20 +224,19 @@ def train(cfg: DynamicsTrainConfig) -> dict:
 
     # ---- model: from scratch, from a base checkpoint, or resumed
     if cfg.init_checkpoint:
-        model = DynamicsModel.from_checkpoint(cfg.init_checkpoint, image_size=cfg.model.image_size,
-                                              add_flow=cfg.model.flow,
-                                              paint_arm=cfg.model.paint_arm or None,
-                                              arm_input=cfg.model.arm_input or None,
-                                              add_background=cfg.model.background,
-                                              add_history=cfg.model.history,
-                                              add_proprio=cfg.model.proprio_hidden).train()
+        grow = cfg.conv_film  # at its defaults (nothing to grow) unless arch is conv_film
+        model = DynamicsModel.from_checkpoint(cfg.init_checkpoint, image_size=cfg.architecture.image_size,
+                                              arm_input=grow.arm_input or None, add_background=grow.background,
+                                              add_history=grow.history, add_proprio=grow.proprio_hidden).train()
+        if model.config.arch != cfg.arch:
+            raise ValueError(f"init_checkpoint {cfg.init_checkpoint} is a {model.config.arch} model, but arch is "
+                             f"{cfg.arch!r}.")
     else:
-        model = build_dynamics_model(dataclasses.replace(cfg.model)).train()
+        model = build_dynamics_model(dataclasses.replace(cfg.architecture)).train()
     memory_format = torch.channels_last if cfg.channels_last else torch.contiguous_format
     model = model.to(memory_format=memory_format)
     loss_fn = DynamicsLoss(cfg.l1_weight, cfg.perceptual_weight, cfg.state_weight, cfg.perceptual,
-                           cfg.perceptual_batch, cfg.perceptual_every, cfg.motion_weight, cfg.mse_weight,
-                           cfg.opening_weight)
+                           cfg.perceptual_batch, cfg.perceptual_every, cfg.motion_weight, cfg.mse_weight)
     policy_loss = None
     if cfg.policy_loss_policy:
         from sitcom_gym.policies.adapters import load_policy
@@ -233,7 +255,8 @@ def train(cfg: DynamicsTrainConfig) -> dict:
     data = load_episodes(files, image_size=model.image_size, min_steps=longest)
     if not cfg.init_checkpoint:
         model.set_state_stats(np.concatenate(data.states))
-    if model.config.background and not model.has_background and not ckpt_path.exists():  # a resumed run loads it
+    if getattr(model.config, "background", False) and not model.has_background and not ckpt_path.exists():
+        # (a resumed run loads it from its checkpoint)
         model.set_background(np.concatenate(data.images))
     windows = {length: data.windows(length) for length, _, _ in cfg.phases()}
 
@@ -289,7 +312,7 @@ def train(cfg: DynamicsTrainConfig) -> dict:
         pred_frames, pred_states = unroll(model, start, states_t[:, 0], actions_t,
                                           history=torch.from_numpy(data.history(pairs)))
         loss, terms = loss_fn(pred_frames, frames[:, 1:], pred_states, states_t[:, 1:], model.state_std,
-                              prev_frames=frames[:, :-1], prev_state=states_t[:, :-1])
+                              prev_frames=frames[:, :-1])
         if policy_loss is not None:
             words = policy_loss.encode_instructions([data.instructions[e] for e, _ in pairs])
             extra, policy_terms = policy_loss(pred_frames, frames[:, 1:], states_t[:, 1:], words)

@@ -53,13 +53,13 @@ class EpisodeArrays:
         return states.astype(np.float32), actions.astype(np.float32)
 
     def history(self, pairs: np.ndarray) -> np.ndarray:
-        """The history input at each window's start, (B, 17) float32 (``world_model.dynamics.previous_step``):
+        """The history input at each window's start, (B, 17) float32 (``world_model.history.previous_step``):
         the previous action and the state change it caused (zeros for a window that starts an episode),
         and the controller target's offset from the end effector, rebuilt from the episode's actions
-        (``world_model.dynamics.controller_targets``: episodes are recorded from reset)."""
+        (``world_model.history.controller_targets``: episodes are recorded from reset)."""
         from sitcom_gym.catalog import HISTORY_DIM, PREVIOUS_STEP_DIM, TARGET_OFFSET_DIM
 
-        from .dynamics import controller_targets
+        from .history import controller_targets
 
         out = np.zeros((len(pairs), HISTORY_DIM), np.float32)
         targets = self._targets

@@ -5,7 +5,7 @@ A thin :class:`torchrl.envs.EnvBase` around a :class:`DynamicsModel`:
 * keys: ``"pixels"`` (H, W, 3) uint8, ``"state"`` (7,) float32, ``"history"`` (17,) float32
   (the previous action, the state change it caused and the controller target's offset from the
   end effector, moved by each action; zeros at an episode's start; read by a model with
-  ``config.history``), ``"action"`` (7,) bounded as the real task env's action
+  ``ConvFiLMConfig.history``), ``"action"`` (7,) bounded as the real task env's action
   space, ``("next", "reward")`` (..., 1), and ``"instruction"`` (non-tensor string) carried
   along unchanged;
 * the env is built with ``batch_size=[]`` (specs without batch dims) and is fed
@@ -31,7 +31,8 @@ from torchrl.data import Bounded, Composite, NonTensor, Unbounded
 from torchrl.envs import EnvBase
 
 from sitcom_gym.catalog import ACTION_DIM, HISTORY_DIM, STATE_DIM
-from sitcom_gym.world_model.dynamics import DynamicsModel, observation_history, previous_step
+from sitcom_gym.world_model.dynamics import DynamicsModel
+from sitcom_gym.world_model.history import observation_history, previous_step
 
 RewardFn = Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
 
@@ -155,10 +156,7 @@ class WorldModelEnv(EnvBase):
         flat_state, flat_action = state.reshape(-1, STATE_DIM).float(), action.reshape(-1, ACTION_DIM).float()
         history = self._checked_history(tensordict, lead)
         with torch.no_grad():  # one batched forward pass for all entries
-            if self.model.reads_history:
-                next_frames, next_state = self.model._step(frames, flat_state, flat_action, history=history)
-            else:
-                next_frames, next_state = self.model._step(frames, flat_state, flat_action)
+            next_frames, next_state = self.model.step(frames, flat_state, flat_action, history)
             next_pixels = next_frames.mul(255).round().to(torch.uint8).permute(0, 2, 3, 1)
             if self.reward_fn is None:
                 reward = torch.zeros(next_pixels.shape[0], 1)

@@ -5,7 +5,7 @@ Usage::
     python -m sitcom_gym.world_model.evaluate \\
         --model base=sitcom_gym/checkpoints/dynamics_base.pt \\
         --model finetuned=sitcom_gym/checkpoints/dynamics_finetuned.pt \\
-        --model finetuned_onestep=outputs/runs/dynamics_finetune/model.pt \\
+        --model conv=outputs/runs/dynamics_conv/model.pt \\
         --data-dirs outputs/data/sim_mixed outputs/data/sim_expert --out outputs/eval/world_model
 
 Writes to ``--out``: ``results.json``, ``results.md`` (Table 2 + drift table), ``drift.png``,
@@ -71,9 +71,8 @@ def one_step_predictions(model: DynamicsModel, imgs, states, actions, history,
     previous steps): uint8 frames ``(N, H, W, 3)`` and proprio states ``(N, STATE_DIM)``."""
     frames, next_states = [], []
     for i in range(0, len(imgs), chunk):
-        nxt, nxt_state = model._step(_frames(imgs[i:i + chunk]), torch.from_numpy(states[i:i + chunk]),
-                                     torch.from_numpy(actions[i:i + chunk]),
-                                     history=torch.from_numpy(history[i:i + chunk]))
+        nxt, nxt_state = model.step(_frames(imgs[i:i + chunk]), torch.from_numpy(states[i:i + chunk]),
+                                    torch.from_numpy(actions[i:i + chunk]), torch.from_numpy(history[i:i + chunk]))
         frames.append(_to_uint8(nxt))
         next_states.append(nxt_state.numpy())
     return np.concatenate(frames), np.concatenate(next_states)

@@ -15,12 +15,8 @@ model trained on it collapses to copying its input frame (measured: residual 0.0
 (channel mean), so the pixels that move carry a share of the loss comparable to the static
 background. Even so, L1's constant-size gradient moved the collapsed model only slowly;
 ``mse_weight`` adds the same weighting on squared error, which in a 200-step probe cut the
-error on moving pixels from 55 to 47 (0-255) where motion-weighted L1 alone did not move it.
-
-Opening weighting: the finger opening changes at a few steps of an episode (the gripper
-closes, or a held object slips out), and those steps decide whether an imagined grasp holds.
-``opening_weight`` > 0 weights the opening's state error by ``1 + opening_weight * |true
-opening change|``, as ``motion_weight`` does for pixels.
+error on moving pixels from 55 to 47 (0-255) where motion-weighted L1 alone did not move it
+(``configs/dynamics_pretrain.yaml``, the recipe of the shipped ``dynamics_base.pt``, uses it).
 
 LPIPS costs more than the dynamics model itself on the CPU, so it is budgeted: it is
 evaluated on at most ``perceptual_batch`` samples of a batch, every
@@ -32,8 +28,6 @@ from __future__ import annotations
 
 import torch
 from torch import nn
-
-from sitcom_gym.catalog import OPENING
 
 PERCEPTUAL_LOSSES = ("stlpips_alex_shift_tolerant", "none")
 
@@ -76,9 +70,8 @@ def make_perceptual_loss(name: str = "stlpips_alex_shift_tolerant") -> nn.Module
 class DynamicsLoss(nn.Module):
     """``l1_weight * L1(frames) + perceptual_weight * LPIPS(frames) + state_weight * L1(state)``.
 
-    The L1 on frames is motion-weighted when ``motion_weight`` > 0, and the opening's L1 when
-    ``opening_weight`` > 0; ``terms["l1"]`` and ``terms["state_l1"]`` always log the plain
-    (unweighted) errors.
+    The L1 on frames is motion-weighted when ``motion_weight`` > 0; ``terms["l1"]`` always logs
+    the plain (unweighted) error.
 
     Args:
         l1_weight, perceptual_weight, state_weight: loss weights.
@@ -88,18 +81,15 @@ class DynamicsLoss(nn.Module):
         perceptual_every: LPIPS runs on every k-th call only (weight scaled by k).
         motion_weight: pixel L1 weighted by ``1 + motion_weight * |true change|`` (0: plain L1).
         mse_weight: weight of an extra (equally motion-weighted) squared pixel error.
-        opening_weight: the finger opening's L1 weighted by ``1 + opening_weight * |true
-            opening change|`` (0: plain L1).
     """
 
     def __init__(self, l1_weight: float = 10.0, perceptual_weight: float = 1.0, state_weight: float = 0.5,
                  perceptual: str = "stlpips_alex_shift_tolerant", perceptual_batch: int = 4,
-                 perceptual_every: int = 8, motion_weight: float = 0.0, mse_weight: float = 0.0,
-                 opening_weight: float = 0.0):
+                 perceptual_every: int = 8, motion_weight: float = 0.0, mse_weight: float = 0.0):
         super().__init__()
         for key, value in (("l1_weight", l1_weight), ("perceptual_weight", perceptual_weight),
                            ("state_weight", state_weight), ("motion_weight", motion_weight),
-                           ("mse_weight", mse_weight), ("opening_weight", opening_weight)):
+                           ("mse_weight", mse_weight)):
             if value < 0:
                 raise ValueError(f"{key} must be >= 0, got {value}.")
         if perceptual_batch < 1 or perceptual_every < 1:
@@ -107,21 +97,19 @@ class DynamicsLoss(nn.Module):
                              f"{perceptual_batch}, {perceptual_every}.")
         self.l1_weight, self.perceptual_weight, self.state_weight = l1_weight, perceptual_weight, state_weight
         self.perceptual_batch, self.perceptual_every = perceptual_batch, perceptual_every
-        self.motion_weight, self.mse_weight, self.opening_weight = motion_weight, mse_weight, opening_weight
+        self.motion_weight, self.mse_weight = motion_weight, mse_weight
         self.perceptual_net = make_perceptual_loss(perceptual) if perceptual_weight > 0 else None
         self.perceptual_name = perceptual if self.perceptual_net is not None else "none"
         self._calls = 0
 
     def forward(self, pred_frames, true_frames, pred_state, true_state, state_std=None,
-                prev_frames=None, prev_state=None) -> tuple[torch.Tensor, dict]:
+                prev_frames=None) -> tuple[torch.Tensor, dict]:
         """Loss over frames ``(..., 3, H, W)`` in [0, 1] and states ``(..., 7)``.
 
         Args:
             state_std: optional (7,) scale; state errors are divided by it so all dims count.
             prev_frames: the true frames one step before ``true_frames`` (same shape); needed
                 when ``motion_weight`` > 0.
-            prev_state: the true states one step before ``true_state`` (same shape); needed
-                when ``opening_weight`` > 0.
 
         Returns:
             ``(loss, terms)`` where ``terms`` holds floats for logging.
@@ -137,20 +125,9 @@ class DynamicsLoss(nn.Module):
         diff = pred_state - true_state
         if state_std is not None:
             diff = diff / state_std
-        state_err = diff.abs()
-        state_l1 = state_err.mean()
-        state_term = state_l1
-        if self.opening_weight > 0:
-            if prev_state is None or prev_state.shape != true_state.shape:
-                raise ValueError("opening_weight > 0 needs prev_state shaped like true_state.")
-            change = (true_state[..., OPENING] - prev_state[..., OPENING]).abs()
-            weight_state = torch.ones_like(state_err)
-            weight_state[..., OPENING] += self.opening_weight * change
-            state_term = (weight_state * state_err).mean()
-        loss = self.l1_weight * image_term + self.state_weight * state_term
+        state_l1 = diff.abs().mean()
+        loss = self.l1_weight * image_term + self.state_weight * state_l1
         terms = {"l1": l1.item(), "state_l1": state_l1.item()}
-        if self.opening_weight > 0:
-            terms["opening_l1"] = state_err[..., OPENING].mean().item()
         if self.motion_weight > 0:
             terms["motion_l1"] = image_term.item()
         if self.mse_weight > 0:  # squared error: a gradient that grows with the miss, unlike L1's sign

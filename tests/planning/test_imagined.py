@@ -16,11 +16,11 @@ from sitcom_gym.planning.trajopt import SamplingPlanner
 
 @pytest.fixture(scope="module")
 def tiny_model():
-    from sitcom_gym.world_model.dynamics import DynamicsConfig, PatchDynamicsModel
+    from sitcom_gym.world_model import PatchDynamicsModel, PatchTransformerConfig
 
     torch.manual_seed(0)
-    model = PatchDynamicsModel(DynamicsConfig(image_size=64, patch_size=16, dim=32, heads=2, encoder_layers=1,
-                                              decoder_layers=1))
+    model = PatchDynamicsModel(PatchTransformerConfig(image_size=64, patch_size=16, dim=32, heads=2, encoder_layers=1,
+                                                      decoder_layers=1))
     for head in (model.patch_head, model.state_head):  # move away from the identity init
         torch.nn.init.normal_(head.weight, std=0.01)
     return model.eval()
@@ -69,10 +69,10 @@ def test_wrapper_world_model_planner(carrot_env, policy, tiny_model):
 def test_a_world_model_reading_history_plans_from_the_real_last_step(carrot_env, policy):
     """The wrapper's previous step reaches the model: the same real state imagines otherwise without it."""
     import sitcom_gym
-    from sitcom_gym.world_model.dynamics import ConvDynamicsModel, DynamicsConfig
+    from sitcom_gym.world_model import ConvDynamicsModel, ConvFiLMConfig
 
     torch.manual_seed(0)
-    model = ConvDynamicsModel(DynamicsConfig(arch="conv_film", image_size=64, patch_size=8, channels=8,
+    model = ConvDynamicsModel(ConvFiLMConfig(image_size=64, patch_size=8, channels=8,
                                              encoder_blocks=0, middle_blocks=1, decoder_blocks=0, cond_dim=16,
                                              history=True))
     torch.nn.init.normal_(model.state_head[-1].weight, std=0.05)

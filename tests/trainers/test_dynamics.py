@@ -11,7 +11,9 @@ from sitcom_gym.data.episodes import Episode, read_episode, write_episode
 from sitcom_gym.trainers.common import make_config
 from sitcom_gym.trainers.dynamics import DynamicsTrainConfig, train
 
-TINY_MODEL = dict(image_size=16, patch_size=8, dim=32, heads=2, encoder_layers=1, decoder_layers=1)
+TINY_PATCH = dict(image_size=16, patch_size=8, dim=32, heads=2, encoder_layers=1, decoder_layers=1)
+TINY_CONV = dict(image_size=16, patch_size=4, channels=8, encoder_blocks=1, middle_blocks=1, decoder_blocks=1,
+                 cond_dim=16)
 
 
 def _square_episode(seed: int, size: int = 16, steps: int = 12) -> Episode:
@@ -43,10 +45,15 @@ def square_data(tmp_path_factory):
     return folder
 
 
-def _cfg(folder, out, model=None, **overrides):
+def _cfg(folder, out, patch=None, conv=None, **overrides):
+    """A tiny run: a patch transformer (``patch``: its fields over TINY_PATCH), or with ``conv`` a
+    conv model (its fields over TINY_CONV, or only those given with an init_checkpoint)."""
     values = dict(data_dirs=[str(folder)], out_dir=str(out), steps=40, batch_size=16, lr=3e-3, warmup_steps=1,
-                  perceptual_weight=0.0, holdout_every=3, log_every=5, checkpoint_every=10,
-                  model={**TINY_MODEL, **(model or {})})
+                  perceptual_weight=0.0, holdout_every=3, log_every=5, checkpoint_every=10)
+    if conv is None:
+        values.update(arch="patch_transformer", patch_transformer={**TINY_PATCH, **(patch or {})})
+    else:
+        values.update(arch="conv_film", conv_film=conv if "init_checkpoint" in overrides else {**TINY_CONV, **conv})
     values.update(overrides)
     return make_config(DynamicsTrainConfig, values)
 
@@ -54,10 +61,10 @@ def _cfg(folder, out, model=None, **overrides):
 def _fixed_batch_loss(model_path, folder):
     """The trainer's objective (pixel L1 + state L1, default weights, no LPIPS) on every train transition."""
     from sitcom_gym.world_model.data import dataset_files, load_episodes
-    from sitcom_gym.world_model.dynamics import PatchDynamicsModel
+    from sitcom_gym.world_model.dynamics import DynamicsModel
     from sitcom_gym.world_model.losses import DynamicsLoss
 
-    model = PatchDynamicsModel.from_checkpoint(model_path)
+    model = DynamicsModel.from_checkpoint(model_path)
     data = load_episodes(dataset_files([folder], 3, "train"))
     imgs, states, actions = data.gather(data.windows(1), 1)
     frames = torch.from_numpy(imgs).permute(0, 1, 4, 2, 3).float() / 255
@@ -78,7 +85,8 @@ def test_tiny_run_lowers_loss_and_writes_outputs(square_data, tmp_path):
     assert lines[0]["event"] == "start" and lines[0]["perceptual_loss"] == "none"
     assert lines[-1]["event"] == "end"
     ckpt = torch.load(tmp_path / "long" / "model.pt", weights_only=False)
-    assert ckpt["image_size"] == 16 and ckpt["perceptual_loss"] == "none" and ckpt["l_train"] == 1
+    assert ckpt["arch"] == "patch_transformer" and ckpt["config"]["image_size"] == 16
+    assert ckpt["perceptual_loss"] == "none" and ckpt["l_train"] == 1
 
 
 def test_dagger_run_and_resume_from_checkpoint(square_data, tmp_path):
@@ -99,9 +107,12 @@ def test_fine_tune_from_checkpoint_and_size_mismatch(square_data, tmp_path):
     assert fine["steps"] == 3
     with pytest.raises(ValueError, match="trained on 16x16"):
         train(_cfg(square_data, tmp_path / "bad", steps=3, init_checkpoint=str(tmp_path / "base" / "model.pt"),
-                   model=dict(image_size=32, patch_size=8)))
+                   patch=dict(image_size=32, patch_size=8)))
     with pytest.raises(ValueError, match="16x16 frames; this model takes 32x32"):
-        train(_cfg(square_data, tmp_path / "bad2", steps=3, model=dict(image_size=32)))
+        train(_cfg(square_data, tmp_path / "bad2", steps=3, patch=dict(image_size=32)))
+    with pytest.raises(ValueError, match="is a patch_transformer model, but arch is 'conv_film'"):
+        train(_cfg(square_data, tmp_path / "bad3", steps=3, init_checkpoint=str(tmp_path / "base" / "model.pt"),
+                   conv=dict(image_size=16)))
 
 
 def test_config_rejects_bad_values(square_data, tmp_path):
@@ -109,13 +120,29 @@ def test_config_rejects_bad_values(square_data, tmp_path):
         _cfg(square_data, tmp_path, l_train=0)
     with pytest.raises(ValueError, match="Unknown config key"):
         _cfg(square_data, tmp_path, unroll=3)
+    with pytest.raises(ValueError, match="Unknown config key"):  # the flat model section of before 1.0
+        _cfg(square_data, tmp_path, model={"arch": "conv_film"})
+    with pytest.raises(ValueError, match="Unknown dynamics architecture 'unet3d'"):
+        _cfg(square_data, tmp_path, arch="unet3d")
+    with pytest.raises(ValueError, match="The patch_transformer section is set but arch is 'conv_film'"):
+        _cfg(square_data, tmp_path, arch="conv_film")
+    with pytest.raises(ValueError, match="'conv_film': channels must be a multiple of 8"):
+        _cfg(square_data, tmp_path, conv=dict(channels=12))
+
+
+def test_the_architecture_is_chosen_on_the_command_line():
+    from sitcom_gym.config import parse_config
+
+    cfg = parse_config(DynamicsTrainConfig, ["--conv_film.channels", "16", "--conv_film.history", "true"])
+    assert cfg.arch == "conv_film" and cfg.architecture == dataclasses.replace(cfg.conv_film, channels=16, history=True)
+    patch = parse_config(DynamicsTrainConfig, ["--arch", "patch_transformer", "--patch_transformer.dim", "32"])
+    assert patch.architecture.dim == 32 and patch.conv_film == type(cfg.conv_film)()
 
 
 def test_curriculum_runs_its_phases_and_a_killed_run_resumes_bit_identically(square_data, tmp_path, monkeypatch):
     import sitcom_gym.world_model.dynamics as dynamics
 
-    conv = dict(model=dict(arch="conv_film", patch_size=4, channels=8, encoder_blocks=1, middle_blocks=1,
-                           decoder_blocks=1, cond_dim=8), checkpoint_every=2, log_every=2)
+    conv = dict(conv=dict(cond_dim=8), checkpoint_every=2, log_every=2)
     cfg = _cfg(square_data, tmp_path / "killed", curriculum=["1:8:4", "3:4:4"], **conv)
     assert cfg.total_steps == 8 and cfg.phase_at(3) == (1, 8) and cfg.phase_at(4) == (3, 4)
     real_unroll, calls = dynamics.unroll, []
@@ -134,7 +161,7 @@ def test_curriculum_runs_its_phases_and_a_killed_run_resumes_bit_identically(squ
     lines = [json.loads(x) for x in (tmp_path / "killed" / "metrics.jsonl").read_text().splitlines()]
     assert {x["l_train"] for x in lines if "event" not in x} == {1, 3}
     ckpt = torch.load(tmp_path / "killed" / "model.pt", weights_only=False)
-    assert ckpt["config"]["arch"] == "conv_film" and ckpt["curriculum"] == [[1, 8, 4], [3, 4, 4]]
+    assert ckpt["arch"] == "conv_film" and ckpt["curriculum"] == [[1, 8, 4], [3, 4, 4]]
     train(_cfg(square_data, tmp_path / "straight", curriculum=["1:8:4", "3:4:4"], **conv))
     straight = torch.load(tmp_path / "straight" / "model.pt", weights_only=False)["model"]
     for key, value in ckpt["model"].items():
@@ -172,50 +199,33 @@ def test_policy_consistency_loss_runs_in_the_trainer(square_data, tmp_path):
     with pytest.raises(ValueError, match="go together"):
         _cfg(square_data, tmp_path / "bad", policy_action_weight=1.0)
     with pytest.raises(ValueError, match="reads 16 px frames but the world model makes 32 px"):
-        train(_cfg(square_data, tmp_path / "bad_size", steps=2, model={"image_size": 32},
+        train(_cfg(square_data, tmp_path / "bad_size", steps=2, patch={"image_size": 32},
                    policy_loss_policy=str(vla_path), policy_action_weight=1.0))
 
 
-def test_fine_tune_adds_a_flow_head_that_learns(square_data, tmp_path):
-    conv = dict(arch="conv_film", patch_size=4, channels=8, encoder_blocks=1, middle_blocks=1, decoder_blocks=1,
-                cond_dim=16)
-    train(_cfg(square_data, tmp_path / "base", steps=3, model=conv))
-    base = str(tmp_path / "base" / "model.pt")
-    train(_cfg(square_data, tmp_path / "flow", steps=5, init_checkpoint=base, model=dict(flow=True)))
-    ckpt = torch.load(tmp_path / "flow" / "model.pt", weights_only=False)
-    assert ckpt["config"]["flow"] is True
-    assert ckpt["model"]["flow_head.weight"].abs().sum() > 0  # moved away from its zero start
-    # the patch transformer has no flow head: a clear error, not a silent plain fine-tune
-    train(_cfg(square_data, tmp_path / "patch", steps=2))
-    with pytest.raises(ValueError, match="flow is a conv_film option"):
-        train(_cfg(square_data, tmp_path / "bad", steps=2, init_checkpoint=str(tmp_path / "patch" / "model.pt"),
-                   model=dict(flow=True)))
-
-
-@pytest.mark.parametrize("field, new_weights", [("paint_arm", ()), ("arm_input", ("arm_merge.weight", "arm_gate.weight"))])
-def test_fine_tune_turns_the_painted_arm_on(square_data, tmp_path, field, new_weights):
-    conv = dict(arch="conv_film", patch_size=4, channels=8, encoder_blocks=1, middle_blocks=1, decoder_blocks=1,
-                cond_dim=16)
-    train(_cfg(square_data, tmp_path / "base", steps=2, model=conv))
+def test_fine_tune_adds_the_painted_arm_input(square_data, tmp_path):
+    train(_cfg(square_data, tmp_path / "base", steps=2, conv={}))
     base = torch.load(tmp_path / "base" / "model.pt", weights_only=False)
     summary = train(_cfg(square_data, tmp_path / "painted", steps=3, l_train=2, batch_size=4,
-                         init_checkpoint=str(tmp_path / "base" / "model.pt"), model={field: "sim"}))
+                         init_checkpoint=str(tmp_path / "base" / "model.pt"), conv={"image_size": 16, "arm_input": "sim"}))
     assert summary["steps"] == 3 and np.isfinite(summary["final_loss"])
     painted = torch.load(tmp_path / "painted" / "model.pt", weights_only=False)
-    assert painted["config"][field] == "sim" and base["config"][field] == ""
-    for name in new_weights:  # added to the checkpoint, and moved away from their zero start
+    assert painted["config"]["arm_input"] == "sim" and base["config"]["arm_input"] == ""
+    for name in ("arm_merge.weight", "arm_gate.weight"):  # added to the checkpoint, moved from their zero start
         assert name not in base["model"] and painted["model"][name].abs().sum() > 0
+    # the patch transformer has no such input: a clear error, not a silent plain fine-tune
+    with pytest.raises(ValueError, match="The conv_film section is set but arch is 'patch_transformer'"):
+        _cfg(square_data, tmp_path / "bad", init_checkpoint=str(tmp_path / "base" / "model.pt"),
+             conv_film={"arm_input": "sim"})
 
 
 def test_fine_tune_adds_a_background_measured_on_the_training_frames(square_data, tmp_path):
     from sitcom_gym.world_model.data import dataset_files, load_episodes
     from sitcom_gym.world_model.dynamics import DynamicsModel
 
-    conv = dict(arch="conv_film", patch_size=4, channels=8, encoder_blocks=1, middle_blocks=1, decoder_blocks=1,
-                cond_dim=16)
-    train(_cfg(square_data, tmp_path / "base", steps=2, model=conv))
+    train(_cfg(square_data, tmp_path / "base", steps=2, conv={}))
     summary = train(_cfg(square_data, tmp_path / "recall", steps=4, init_checkpoint=str(tmp_path / "base" / "model.pt"),
-                         model=dict(background=True)))
+                         conv=dict(image_size=16, background=True)))
     assert summary["steps"] == 4 and np.isfinite(summary["final_loss"])
     model = DynamicsModel.from_checkpoint(tmp_path / "recall" / "model.pt")
     assert model.config.background and model.has_background
@@ -229,27 +239,16 @@ def test_fine_tune_adds_a_background_measured_on_the_training_frames(square_data
         episode = read_episode(path)
         write_episode(inverted / path.name, dataclasses.replace(episode, images=255 - episode.images))
     train(_cfg(inverted, tmp_path / "again", steps=2, init_checkpoint=str(tmp_path / "recall" / "model.pt"),
-               model=dict(background=True)))
+               conv=dict(image_size=16, background=True)))
     again = DynamicsModel.from_checkpoint(tmp_path / "again" / "model.pt")
     torch.testing.assert_close(again.background, model.background)
-
-
-def test_opening_weight_is_used_and_checked(square_data, tmp_path):
-    train(_cfg(square_data, tmp_path / "opening", steps=5, opening_weight=5.0))
-    lines = [json.loads(x) for x in (tmp_path / "opening" / "metrics.jsonl").read_text().splitlines()]
-    assert lines[0]["config"]["opening_weight"] == 5.0
-    assert all("opening_l1" in line for line in lines if "loss" in line)
-    with pytest.raises(ValueError, match="opening_weight must be >= 0, got -1.0"):
-        train(_cfg(square_data, tmp_path / "bad", steps=1, opening_weight=-1.0))
 
 
 def test_fine_tune_adds_the_history_input_and_feeds_each_window_its_previous_step(square_data, tmp_path, monkeypatch):
     from sitcom_gym.world_model import dynamics
     from sitcom_gym.world_model.data import dataset_files, load_episodes
 
-    conv = dict(arch="conv_film", patch_size=4, channels=8, encoder_blocks=1, middle_blocks=1, decoder_blocks=1,
-                cond_dim=16)
-    train(_cfg(square_data, tmp_path / "base", steps=2, model=conv))
+    train(_cfg(square_data, tmp_path / "base", steps=2, conv={}))
     given, real_unroll = [], dynamics.unroll
 
     def recording_unroll(*args, **kwargs):
@@ -258,7 +257,7 @@ def test_fine_tune_adds_the_history_input_and_feeds_each_window_its_previous_ste
 
     monkeypatch.setattr(dynamics, "unroll", recording_unroll)
     summary = train(_cfg(square_data, tmp_path / "history", steps=4, l_train=2, batch_size=8,
-                         init_checkpoint=str(tmp_path / "base" / "model.pt"), model=dict(history=True)))
+                         init_checkpoint=str(tmp_path / "base" / "model.pt"), conv=dict(image_size=16, history=True)))
     assert summary["steps"] == 4 and np.isfinite(summary["final_loss"])
     model = dynamics.DynamicsModel.from_checkpoint(tmp_path / "history" / "model.pt")
     assert model.reads_history and model.history_in.weight.abs().sum() > 0  # moved from its zero start
@@ -274,20 +273,20 @@ def test_fine_tune_fits_the_proprio_mlp_first(square_data, tmp_path):
     from sitcom_gym.world_model.data import dataset_files, load_episodes
     from sitcom_gym.world_model.dynamics import DynamicsModel
 
-    conv = dict(arch="conv_film", patch_size=4, channels=8, encoder_blocks=1, middle_blocks=1, decoder_blocks=1,
-                cond_dim=16, history=True)
-    train(_cfg(square_data, tmp_path / "base", steps=2, model=conv))
-    with pytest.raises(ValueError, match="proprio_steps 5 fits the proprio MLP, but model.proprio_hidden is 0"):
-        _cfg(square_data, tmp_path / "bad", proprio_steps=5, model=conv)
+    conv = dict(history=True)
+    train(_cfg(square_data, tmp_path / "base", steps=2, conv=conv))
+    with pytest.raises(ValueError, match="proprio_steps 5 fits the proprio MLP, but conv_film.proprio_hidden is 0"):
+        _cfg(square_data, tmp_path / "bad", proprio_steps=5, conv=conv)
     with pytest.raises(ValueError, match=r"steps must be >= 1 \(0 only to fit the proprio MLP alone"):
-        _cfg(square_data, tmp_path / "bad", steps=0, model=conv)
+        _cfg(square_data, tmp_path / "bad", steps=0, conv=conv)
+    grow = dict(image_size=16, history=True, proprio_hidden=32)
     summary = train(_cfg(square_data, tmp_path / "proprio", steps=0, l_train=2,
                          init_checkpoint=str(tmp_path / "base" / "model.pt"),
-                         proprio_steps=300, proprio_batch=32, model={**conv, "proprio_hidden": 32}))
+                         proprio_steps=300, proprio_batch=32, conv=grow))
     assert summary["steps"] == 0 and summary["proprio_seconds"] > 0  # the fit alone
     again = train(_cfg(square_data, tmp_path / "proprio", steps=0, l_train=2,
                        init_checkpoint=str(tmp_path / "base" / "model.pt"),
-                       proprio_steps=300, proprio_batch=32, model={**conv, "proprio_hidden": 32}))
+                       proprio_steps=300, proprio_batch=32, conv=grow))
     assert again["proprio_seconds"] == summary["proprio_seconds"]  # a rerun finds the fit done and keeps its record
     model = DynamicsModel.from_checkpoint(tmp_path / "proprio" / "model.pt")
     assert model.config.proprio_hidden == 32

@@ -12,7 +12,7 @@ from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 
 from sitcom_gym.catalog import HISTORY_DIM
-from sitcom_gym.world_model.dynamics import advance_target
+from sitcom_gym.world_model.history import advance_target
 from sitcom_gym.world_model.env import WorldModelEnv
 
 
@@ -79,10 +79,10 @@ def test_bad_inputs(tiny_model, frames):
         WorldModelEnv(tiny_model, action_low=np.zeros(6), action_high=np.ones(6))
 
 
-def test_history_starts_from_the_observations_previous_step_and_follows_the_rollout(frames):
-    from test_dynamics_model import _history_model
+def test_history_starts_from_the_observations_previous_step_and_follows_the_rollout(conv_model, frames):
+    from sitcom_gym.world_model.dynamics import DynamicsModel
 
-    _, model = _history_model()
+    model = DynamicsModel.from_checkpoint(conv_model.checkpoint_state(), add_history=True)
     with torch.no_grad():
         torch.nn.init.normal_(model.history_in.weight, std=0.5)
     env = WorldModelEnv(model)

@@ -110,25 +110,3 @@ def test_policy_consistency_rejects_bad_settings():
     loss_fn = PolicyConsistencyLoss(tiny_vla(), object_weight=0.0)
     with pytest.raises(ValueError, match=r"\(B, L, 3, H, W\)"):
         loss_fn(torch.rand(2, 3, 16, 16), torch.rand(2, 3, 16, 16), torch.zeros(2, 7), torch.zeros(2, 6).long())
-
-
-def test_opening_weighting_emphasises_steps_where_the_opening_changes():
-    x = torch.zeros(2, 3, 8, 8)
-    prev = torch.zeros(2, 7)
-    prev[:, 6] = 1.0  # open
-    true = prev.clone()
-    true[0, 6] = 0.4  # sample 0: the fingers close onto something (change 0.6); sample 1 stays open
-    pred = prev.clone()  # predicts "still open": opening error 0.6 on sample 0, 0 on sample 1
-    pred[1, 0] = 0.7  # and an x error of 0.7 on sample 1, not weighted
-    plain = DynamicsLoss(l1_weight=0.0, perceptual_weight=0.0, state_weight=1.0)
-    weighted = DynamicsLoss(l1_weight=0.0, perceptual_weight=0.0, state_weight=1.0, opening_weight=5.0)
-    loss_plain, _ = plain(x, x, pred, true)
-    loss, terms = weighted(x, x, pred, true, prev_state=prev)
-    assert float(loss_plain) == pytest.approx((0.6 + 0.7) / 14)
-    assert float(loss) == pytest.approx(((1 + 5 * 0.6) * 0.6 + 0.7) / 14)
-    assert terms["state_l1"] == pytest.approx((0.6 + 0.7) / 14)  # logged unweighted
-    assert terms["opening_l1"] == pytest.approx(0.6 / 2)
-    with pytest.raises(ValueError, match="prev_state"):
-        weighted(x, x, pred, true)
-    with pytest.raises(ValueError, match="opening_weight"):
-        DynamicsLoss(perceptual_weight=0.0, opening_weight=-1.0)
