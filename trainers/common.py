@@ -230,6 +230,16 @@ class RunContext:
             dist.destroy_process_group()
 
 
+def cpu_copy(module):
+    """``module`` itself when it lives on the CPU, else a copy there: for the validation code that
+    feeds CPU tensors (env rollouts, ``predict`` methods) during a run on another device."""
+    import copy
+
+    if all(t.device.type == "cpu" for t in [*module.parameters(), *module.buffers()]):
+        return module
+    return copy.deepcopy(module).cpu()
+
+
 def main_process() -> bool:
     """True unless torchrun started this process as one other than process 0 (``RANK`` > 0)."""
     return int(os.environ.get("RANK", "0")) == 0

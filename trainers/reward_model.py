@@ -8,7 +8,8 @@ folders, labelled by the simulator's task reward; episodes split into train/vali
 atomic checkpoints, metrics log) -> export. A killed run resumes from
 ``out_dir/checkpoint.pt``; batches are drawn from ``seed + step`` so a resumed run sees
 the same batches. Frames are blurred at random so imagined (world-model) frames, which
-are smoother than rendered ones, stay in distribution.
+are smoother than rendered ones, stay in distribution. ``--device`` and ``--precision`` say
+where the model trains (validation runs a CPU copy).
 """
 
 from __future__ import annotations
@@ -23,8 +24,8 @@ import numpy as np
 from sitcom_gym.catalog import VALIDATION_SEED_START, check_training_episodes
 from sitcom_gym.planning.reward_model import RewardModelConfig
 from sitcom_gym.trainers.common import (MetricsLog, RunConfig, atomic_write_bytes, check_ranges, config_dict,
-                                        load_checkpoint, parse_config, progress, run_field, save_checkpoint,
-                                        seed_everything)
+                                        cpu_copy, load_checkpoint, parse_config, progress, run_field, save_checkpoint,
+                                        start_run)
 
 RUN_KIND = "reward_model_run"
 
@@ -201,8 +202,7 @@ def main(argv=None) -> dict:
 
     from sitcom_gym.planning.reward_model import RewardModel, hash_words
 
-    seed_everything(cfg.seed)
-    torch.set_num_threads(cfg.num_threads)
+    context = start_run(cfg)
     run_dir = Path(cfg.out_dir)
     ckpt_path = run_dir / "checkpoint.pt"
 
@@ -217,6 +217,7 @@ def main(argv=None) -> dict:
         from sitcom_gym.planning.reward_model import load_reward_model
 
         model.load_state_dict(load_reward_model(cfg.init_from).state_dict())
+    model.to(context.device)
     sets, val_sets = load_candidate_sets(cfg.candidate_data, 5) if cfg.candidate_data else (None, None)
     optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     schedule = torch.optim.lr_scheduler.LambdaLR(
@@ -227,7 +228,7 @@ def main(argv=None) -> dict:
         saved = state["config"]
         if saved.get("data_dirs") != list(cfg.data_dirs) or saved.get("model") != config_dict(cfg)["model"]:
             raise ValueError(f"{ckpt_path} belongs to a run on other data/architecture; use another out_dir.")
-        model.load_state_dict(state["model"])
+        model.load_state_dict(state["model"])  # the checkpoint was loaded to the CPU, whatever its device
         optimizer.load_state_dict(state["optimizer"])
         schedule.load_state_dict(state["schedule"])
         step = int(state["step"])
@@ -235,7 +236,7 @@ def main(argv=None) -> dict:
     log = MetricsLog(run_dir / "metrics.jsonl", resume_step=step if step else None)
 
     def save(at_step: int):
-        save_checkpoint(ckpt_path, {"kind": RUN_KIND, "step": at_step, "config": config_dict(cfg),
+        save_checkpoint(ckpt_path, {"kind": RUN_KIND, "step": at_step, "config": config_dict(cfg), **context.record(),
                                     "model": model.state_dict(), "optimizer": optimizer.state_dict(),
                                     "schedule": schedule.state_dict()})
 
@@ -247,8 +248,10 @@ def main(argv=None) -> dict:
         idx = rng.integers(0, len(train.images), cfg.batch_size)
         frames = augment(model.frames_to_tensor(train.images[idx]), cfg.blur_prob, rng)
         ids, offsets = hash_words([train.instructions[i] for i in idx], model.config.text_buckets)
-        target = (torch.as_tensor(train.rewards[idx]) - model.reward_mean) / model.reward_std
-        loss = torch.nn.functional.smooth_l1_loss(model(frames, ids, offsets), target, beta=cfg.huber_beta)
+        frames, ids, offsets, rewards = context.to_device(frames, ids, offsets, torch.as_tensor(train.rewards[idx]))
+        with context.autocast():
+            target = (rewards - model.reward_mean) / model.reward_std
+            loss = torch.nn.functional.smooth_l1_loss(model(frames, ids, offsets), target, beta=cfg.huber_beta)
         if sets is not None:  # rank the candidates of whole planning decisions
             pick = rng.integers(0, len(sets.rewards), cfg.rank_sets)
             k = sets.frames.shape[1]
@@ -256,9 +259,11 @@ def main(argv=None) -> dict:
                            cfg.blur_prob, rng)
             cids, coffsets = hash_words([sets.instructions[i] for i in pick for _ in range(k)],
                                         model.config.text_buckets)
-            pred = model(cand, cids, coffsets).reshape(len(pick), k)
-            loss = loss + cfg.rank_weight * pairwise_rank_loss(pred, torch.as_tensor(sets.rewards[pick]),
-                                                               cfg.rank_scale)
+            cand, cids, coffsets, cand_rewards = context.to_device(cand, cids, coffsets,
+                                                                   torch.as_tensor(sets.rewards[pick]))
+            with context.autocast():
+                pred = model(cand, cids, coffsets).reshape(len(pick), k)
+                loss = loss + cfg.rank_weight * pairwise_rank_loss(pred, cand_rewards, cfg.rank_scale)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
@@ -266,22 +271,24 @@ def main(argv=None) -> dict:
         step += 1
         bar.update(1)
         if step % cfg.log_every == 0:
-            log.log(step=step, loss=float(loss), lr=schedule.get_last_lr()[0])
-            bar.set_postfix(loss=f"{float(loss):.4f}")
+            log.log(step=step, loss=loss.item(), lr=schedule.get_last_lr()[0])
+            bar.set_postfix(loss=f"{loss.item():.4f}")
         if step % cfg.eval_every == 0 or step == cfg.steps:
-            metrics = evaluate(model, val)
+            metrics = evaluate(cpu_copy(model), val)
             if val_sets is not None:
-                metrics["val_candidate_agreement"] = candidate_agreement(model, val_sets)
+                metrics["val_candidate_agreement"] = candidate_agreement(cpu_copy(model), val_sets)
             log.log(step=step, **metrics)
             model.train()
         if step % cfg.checkpoint_every == 0 or step == cfg.steps:
             save(step)
     bar.close()
+    model.cpu()  # the exported model holds CPU tensors, whatever the training device
     if not metrics:
         metrics = evaluate(model, val)
     final = run_dir / "reward_model.pt"
     save_checkpoint(final, model.checkpoint_state(train_config=config_dict(cfg), metrics=metrics,
-                                                  train_frames=len(train.images), val_frames=len(val.images)))
+                                                  train_frames=len(train.images), val_frames=len(val.images),
+                                                  **context.record()))
     if cfg.export_path:
         atomic_write_bytes(cfg.export_path, final.read_bytes())
     print(f"reward model: {metrics}", file=sys.stderr)

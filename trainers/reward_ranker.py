@@ -13,7 +13,8 @@ validation; atomic checkpoints; metrics log) -> export.
 
 A killed run resumes from ``out_dir/checkpoint.pt``; batches are drawn from ``seed + step``,
 so a resumed run ends bit-identical to an uninterrupted one. The checkpoint records the
-data (files, their SHA-256, decisions, seeds), the steps and the training time.
+data (files, their SHA-256, decisions, seeds), the steps, the training time and device.
+``--device`` and ``--precision`` say where the ranker trains (features and validation: CPU).
 
 ``reward="learned"`` scores with the task reward's formula and this ranker's grasp head
 (``grasp_weight > 0``, as in ``configs/reward_ranker.yaml``): its validation metrics are
@@ -35,8 +36,8 @@ import numpy as np
 
 from sitcom_gym.catalog import VALIDATION_SEED_START, check_training_episodes
 from sitcom_gym.trainers.common import (MetricsLog, RunConfig, atomic_write_bytes, check_ranges, config_changes,
-                                        config_dict, load_checkpoint, parse_config, progress, run_field,
-                                        save_checkpoint, seed_everything)
+                                        config_dict, cpu_copy, load_checkpoint, parse_config, progress, run_field,
+                                        save_checkpoint, start_run)
 
 RUN_KIND = "reward_ranker_run"
 FRAME_SOURCES = ("rendered", "imagined")
@@ -240,8 +241,7 @@ def main(argv=None) -> dict:
     from sitcom_gym.planning.reward_ranker import RankerConfig, RewardRanker
     from sitcom_gym.trainers.reward_model import pairwise_rank_loss
 
-    seed_everything(cfg.seed)
-    torch.set_num_threads(cfg.num_threads)
+    context = start_run(cfg)
     run_dir = Path(cfg.out_dir)
     ckpt_path = run_dir / "checkpoint.pt"
     started = time.perf_counter()
@@ -276,6 +276,7 @@ def main(argv=None) -> dict:
     model.feature_mean.copy_(torch.from_numpy(flat.mean(0)))
     model.feature_std.copy_(torch.from_numpy(np.maximum(flat.std(0), 1e-3)))
     model.reward_mean.fill_(float(rewards.mean()))
+    model.to(context.device)
     optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     schedule = torch.optim.lr_scheduler.LambdaLR(
         optimizer, lambda s: 0.5 * (1 + math.cos(math.pi * min(s / cfg.steps, 1))))  # cosine decay
@@ -296,6 +297,7 @@ def main(argv=None) -> dict:
 
     def save(at_step: int):
         save_checkpoint(ckpt_path, {"kind": RUN_KIND, "step": at_step, "config": config_dict(cfg), "data": summary,
+                                    **context.record(),
                                     "train_seconds": elapsed + time.perf_counter() - t0,
                                     "model": model.state_dict(), "optimizer": optimizer.state_dict(),
                                     "schedule": schedule.state_dict()})
@@ -309,16 +311,19 @@ def main(argv=None) -> dict:
         rng = np.random.default_rng(cfg.seed * 1_000_003 + step)
         torch.manual_seed(cfg.seed * 1_000_003 + step)  # dropout masks, so a resumed run draws the same
         pick = torch.from_numpy(rng.integers(0, len(feats), cfg.sets_per_batch))
-        out, target = model.outputs(feats_t[pick]), rewards_t[pick]
-        pred = out[..., 0] + model.reward_mean
-        loss = listwise_loss(pred, target, cfg.list_temperature)
-        if cfg.pair_weight:
-            loss = loss + cfg.pair_weight * pairwise_rank_loss(pred, target, cfg.pair_scale)
-        if cfg.regression_weight:
-            loss = loss + cfg.regression_weight * torch.nn.functional.smooth_l1_loss(pred, target, beta=0.1)
-        if cfg.grasp_weight:
-            grasped = grasp_labels(target, grasps_t[pick])
-            loss = loss + cfg.grasp_weight * torch.nn.functional.binary_cross_entropy_with_logits(out[..., 1], grasped)
+        batch, target, grasps = context.to_device(feats_t[pick], rewards_t[pick], grasps_t[pick])
+        with context.autocast():
+            out = model.outputs(batch)
+            pred = out[..., 0] + model.reward_mean
+            loss = listwise_loss(pred, target, cfg.list_temperature)
+            if cfg.pair_weight:
+                loss = loss + cfg.pair_weight * pairwise_rank_loss(pred, target, cfg.pair_scale)
+            if cfg.regression_weight:
+                loss = loss + cfg.regression_weight * torch.nn.functional.smooth_l1_loss(pred, target, beta=0.1)
+            if cfg.grasp_weight:
+                grasped = grasp_labels(target, grasps)
+                loss = loss + cfg.grasp_weight * torch.nn.functional.binary_cross_entropy_with_logits(out[..., 1],
+                                                                                                     grasped)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
@@ -329,19 +334,20 @@ def main(argv=None) -> dict:
             log.log(step=step, loss=loss.item(), lr=schedule.get_last_lr()[0])
         if step % cfg.eval_every == 0 or step == cfg.steps:
             model.eval()
-            metrics = evaluate(model, val_sets, cfg.clear_gap, val_perceptions)
+            metrics = evaluate(cpu_copy(model), val_sets, cfg.clear_gap, val_perceptions)
             log.log(step=step, **metrics)
             model.train()
         if step % cfg.checkpoint_every == 0 or step == cfg.steps:
             save(step)
     bar.close()
-    model.eval()
+    model.eval().cpu()  # the exported ranker holds CPU tensors, whatever the training device
     if not metrics:
         metrics = evaluate(model, val_sets, cfg.clear_gap, val_perceptions)
     train_seconds = elapsed + time.perf_counter() - t0
     final = run_dir / "reward_ranker.pt"
     save_checkpoint(final, model.checkpoint_state(locator.state_dict(), train_config=config_dict(cfg), data=summary,
-                                                  steps=step, train_seconds=round(train_seconds, 1), metrics=metrics))
+                                                  steps=step, train_seconds=round(train_seconds, 1), metrics=metrics,
+                                                  **context.record()))
     if cfg.export_path:
         atomic_write_bytes(cfg.export_path, final.read_bytes())
     print(f"reward ranker: {step} steps, {train_seconds:.0f} s: {metrics}; perceived reward: {reference}",

@@ -17,7 +17,9 @@ feeds it), and on the rendered frame with the true state (so acting in the real 
 it was). Held-out episodes (the dynamics trainer's split) give the validation figures logged
 every ``eval_every`` steps (none when the folders are too small to hold one out). A killed
 run resumes from ``out_dir/checkpoint.pt``; the imagined frames are recomputed (the world
-model is deterministic) and batches are drawn from ``(seed, step)``.
+model is deterministic) and batches are drawn from ``(seed, step)``. ``--device`` and
+``--precision`` say where the world model imagines and the student trains (the validation
+figures are computed on CPU copies).
 """
 
 from __future__ import annotations
@@ -31,8 +33,8 @@ from pathlib import Path
 import numpy as np
 
 from sitcom_gym.trainers.common import (MetricsLog, RunConfig, atomic_write_bytes, atomic_write_text, check_ranges,
-                                        config_changes, config_dict, load_checkpoint, optimizer_step, parse_config,
-                                        progress, run_field, save_checkpoint, seed_everything)
+                                        RunContext, config_changes, config_dict, cpu_copy, load_checkpoint,
+                                        optimizer_step, parse_config, progress, run_field, save_checkpoint, start_run)
 from sitcom_gym.trainers.vla_sft import learning_rate  # warm-up, then cosine decay (the SFT schedule)
 
 RUN_KIND = "vla_imagination_run"
@@ -93,8 +95,9 @@ class FramePairs:
 
 
 def imagine_pairs(world_model, policy, episodes, horizon: int, stride: int, batch: int = 128,
-                  desc: str = "imagine") -> FramePairs:
-    """Unrolls ``world_model`` from every ``stride``-th window start along the recorded actions.
+                  desc: str = "imagine", device=None) -> FramePairs:
+    """Unrolls ``world_model`` (on ``device``, default the CPU) from every ``stride``-th window start
+    along the recorded actions; the pairs are CPU tensors.
 
     Raises:
         ValueError: no episode has ``horizon`` steps.
@@ -111,12 +114,13 @@ def imagine_pairs(world_model, policy, episodes, horizon: int, stride: int, batc
     for start in progress(range(0, len(windows), batch), desc=desc):
         chunk = windows[start:start + batch]
         images, states, actions = episodes.gather(chunk, horizon)
+        start = (world_model.frames_to_tensor(images[:, 0]), torch.from_numpy(states[:, 0]), torch.from_numpy(actions),
+                 torch.from_numpy(episodes.history(chunk)))
+        start = [t.to(device or "cpu") for t in start]
         with torch.no_grad():
-            frames, pred_states = unroll(world_model, world_model.frames_to_tensor(images[:, 0]),
-                                         torch.from_numpy(states[:, 0]), torch.from_numpy(actions),
-                                         history=torch.from_numpy(episodes.history(chunk)))
-        imagined.append(world_model.tensor_to_frames(frames.flatten(0, 1)))
-        imagined_states.append(pred_states.flatten(0, 1).numpy())
+            frames, pred_states = unroll(world_model, *start[:3], history=start[3])
+        imagined.append(world_model.tensor_to_frames(frames.flatten(0, 1).cpu()))
+        imagined_states.append(pred_states.flatten(0, 1).cpu().numpy())
         rendered.append(images[:, 1:].reshape(-1, *images.shape[2:]))
         true_states.append(states[:, 1:].reshape(-1, states.shape[-1]))
         words += [episodes.instructions[e] for e, _ in chunk for _ in range(horizon)]
@@ -142,27 +146,32 @@ def policy_outputs(model, images, words, states, with_objects: bool):
     return model(as_input(images), words, state), None
 
 
-def distillation_loss(cfg: VLAImaginationConfig, teacher, student, pairs: FramePairs, idx):
-    """``(loss, terms)`` on the pairs ``idx``: KL from the teacher on rendered frames to the student
-    on imagined and on rendered frames, plus (with ``object_weight``) the object estimates' L1."""
+def distillation_loss(cfg: VLAImaginationConfig, teacher, student, pairs: FramePairs, idx,
+                      context: RunContext | None = None):
+    """``(loss, terms)`` on the pairs ``idx`` (on ``context``'s device): KL from the teacher on rendered
+    frames to the student on imagined and on rendered frames, plus (with ``object_weight``) the
+    object estimates' L1."""
     import torch
 
     from sitcom_gym.world_model.losses import action_kl
 
+    context = context or RunContext(torch.device("cpu"))
+    rendered, words, true_states, imagined, imagined_states = context.to_device(
+        pairs.rendered[idx], pairs.words[idx], pairs.true_states[idx], pairs.imagined[idx], pairs.imagined_states[idx])
     with_objects = cfg.object_weight > 0
-    with torch.no_grad():
-        target_logits, target_objects = policy_outputs(teacher, pairs.rendered[idx], pairs.words[idx],
-                                                       pairs.true_states[idx], with_objects)
-    n = len(idx)
-    logits, objects = policy_outputs(student, torch.cat([pairs.imagined[idx], pairs.rendered[idx]]),
-                                     pairs.words[idx].repeat(2, 1),
-                                     torch.cat([pairs.imagined_states[idx], pairs.true_states[idx]]), with_objects)
-    terms = {"imagined_kl": action_kl(target_logits, logits[:n]), "rendered_kl": action_kl(target_logits, logits[n:])}
-    if with_objects:
-        terms["imagined_object_l1"] = (objects[:n] - target_objects).abs().mean()
-        terms["rendered_object_l1"] = (objects[n:] - target_objects).abs().mean()
-    loss = cfg.imagined_weight * (terms["imagined_kl"] + cfg.object_weight * terms.get("imagined_object_l1", 0.0)) \
-        + cfg.rendered_weight * (terms["rendered_kl"] + cfg.object_weight * terms.get("rendered_object_l1", 0.0))
+    with context.autocast():
+        with torch.no_grad():
+            target_logits, target_objects = policy_outputs(teacher, rendered, words, true_states, with_objects)
+        n = len(idx)
+        logits, objects = policy_outputs(student, torch.cat([imagined, rendered]), words.repeat(2, 1),
+                                         torch.cat([imagined_states, true_states]), with_objects)
+        terms = {"imagined_kl": action_kl(target_logits, logits[:n]),
+                 "rendered_kl": action_kl(target_logits, logits[n:])}
+        if with_objects:
+            terms["imagined_object_l1"] = (objects[:n] - target_objects).abs().mean()
+            terms["rendered_object_l1"] = (objects[n:] - target_objects).abs().mean()
+        loss = cfg.imagined_weight * (terms["imagined_kl"] + cfg.object_weight * terms.get("imagined_object_l1", 0.0)) \
+            + cfg.rendered_weight * (terms["rendered_kl"] + cfg.object_weight * terms.get("rendered_object_l1", 0.0))
     return loss, {k: v.item() for k, v in terms.items()}
 
 
@@ -213,12 +222,11 @@ def train(cfg: VLAImaginationConfig) -> dict:
     from sitcom_gym.world_model.dynamics import DynamicsModel
 
     cfg.validate()
+    context = start_run(cfg)
     train_files = dataset_files(cfg.data_dirs, cfg.holdout_every, "train")
     held_files = dataset_files(cfg.data_dirs, cfg.holdout_every, "heldout")
     check_training_episodes([read_meta(f).get("seed") for f in train_files + held_files],
                             f"vla_imagination data {list(cfg.data_dirs)}")
-    torch.set_num_threads(cfg.num_threads)
-    seed_everything(cfg.seed)
     out_dir = Path(cfg.out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     ckpt_path = out_dir / "checkpoint.pt"
@@ -228,11 +236,12 @@ def train(cfg: VLAImaginationConfig) -> dict:
         raise ValueError(f"policy {cfg.policy!r} is not a compact VLA; only its weights can be fine-tuned.")
     if cfg.object_weight > 0 and teacher_policy.model.object_head is None:
         raise ValueError(f"object_weight {cfg.object_weight} needs a VLA with an object head; {cfg.policy!r} has none.")
-    teacher = teacher_policy.model.eval().requires_grad_(False)
+    teacher = teacher_policy.model.eval().requires_grad_(False).to(context.device)
     world_model = DynamicsModel.from_checkpoint(cfg.world_model, image_size=teacher.config.image_size)
-    world_model.requires_grad_(False)
+    world_model.requires_grad_(False).to(context.device)
 
     student_policy = load_policy(cfg.policy)
+    student_policy.model.to(context.device)
     optimizer = torch.optim.AdamW(student_policy.model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     step, train_seconds, recent = 0, 0.0, []
     if cfg.resume and ckpt_path.exists():
@@ -244,6 +253,7 @@ def train(cfg: VLAImaginationConfig) -> dict:
             raise ValueError(f"Run checkpoint {ckpt_path} was written with a different config ({changed}); "
                              f"use another out_dir or --resume false.")
         student_policy = VLAPolicy.from_state_dict(saved["policy"], source=f"Run checkpoint {ckpt_path}")
+        student_policy.model.to(context.device)  # the checkpoint was loaded to the CPU, whatever its device
         optimizer = torch.optim.AdamW(student_policy.model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
         optimizer.load_state_dict(saved["optimizer"])
         step, train_seconds, recent = int(saved["step"]), float(saved["train_seconds"]), list(saved["recent"])
@@ -253,22 +263,24 @@ def train(cfg: VLAImaginationConfig) -> dict:
 
     size = teacher.config.image_size
     train_eps = load_episodes(train_files, size, min_steps=cfg.horizon)
-    pairs = imagine_pairs(world_model, teacher_policy, train_eps, cfg.horizon, cfg.window_stride)
+    pairs = imagine_pairs(world_model, teacher_policy, train_eps, cfg.horizon, cfg.window_stride,
+                          device=context.device)
     held = None  # folders of fewer than holdout_every episodes hold none out: no validation figures
     if held_files:
         held = imagine_pairs(world_model, teacher_policy, load_episodes(held_files, size, min_steps=cfg.horizon),
-                             cfg.horizon, cfg.window_stride, desc="imagine held-out")
+                             cfg.horizon, cfg.window_stride, desc="imagine held-out", device=context.device)
 
     def validate(at: int) -> None:
         if held is not None:
-            metrics.log(step=at, **validation_figures(teacher, student, teacher_policy, held))
+            metrics.log(step=at, **validation_figures(cpu_copy(teacher), cpu_copy(student), teacher_policy, held))
 
     def meta(at: int) -> dict:
         return {"name": "compact-vla", "trainer": "vla_imagination", "config": config_dict(cfg), "step": at,
-                "train_seconds": round(train_seconds, 1), "pairs": len(pairs.words), "episodes": len(train_eps)}
+                "train_seconds": round(train_seconds, 1), "pairs": len(pairs.words), "episodes": len(train_eps),
+                **context.record()}
 
     def save(at: int) -> None:
-        save_checkpoint(ckpt_path, {"kind": RUN_KIND, "config": config_dict(cfg), "step": at,
+        save_checkpoint(ckpt_path, {"kind": RUN_KIND, "config": config_dict(cfg), "step": at, **context.record(),
                                     "train_seconds": train_seconds, "policy": student_policy.state_dict(meta(at)),
                                     "optimizer": optimizer.state_dict(), "recent": recent[-cfg.log_every:]})
 
@@ -280,7 +292,7 @@ def train(cfg: VLAImaginationConfig) -> dict:
         student.train()
         rng = np.random.default_rng([cfg.seed, step])
         idx = torch.from_numpy(rng.integers(0, len(pairs.words), size=cfg.batch_size))
-        loss, terms = distillation_loss(cfg, teacher, student, pairs, idx)
+        loss, terms = distillation_loss(cfg, teacher, student, pairs, idx, context)
         optimizer_step(optimizer, loss, student.parameters(), learning_rate(cfg, step), cfg.grad_clip)
         student.eval()
         train_seconds += time.perf_counter() - tick
@@ -298,6 +310,7 @@ def train(cfg: VLAImaginationConfig) -> dict:
             save(done)
     bar.close()
 
+    student.cpu()  # the exported policy holds CPU tensors, whatever the training device
     policy_path = student_policy.save(out_dir / "policy.pt", meta=meta(cfg.steps))
     if cfg.export_path:
         atomic_write_bytes(cfg.export_path, policy_path.read_bytes())
@@ -305,7 +318,7 @@ def train(cfg: VLAImaginationConfig) -> dict:
     summary = {"steps": cfg.steps, "train_seconds": round(train_seconds, 1), "pairs": len(pairs.words),
                "held_out_pairs": len(held.words) if held is not None else 0, "episodes": len(train_eps),
                "validation_before": validation[0] if validation else None,
-               "validation_after": validation[-1] if validation else None}
+               "validation_after": validation[-1] if validation else None, **context.record()}
     atomic_write_text(out_dir / "summary.json", json.dumps(summary, indent=1))
     return summary
 

@@ -80,6 +80,18 @@ def test_device_cuda_here_fails_on_the_command_line_before_writing_anything(data
     assert not out.exists()
 
 
+@needs_cpu_only
+@pytest.mark.parametrize("module, data_flag", [("vla_sft", "--data-dirs"), ("vla_imagination", "--data-dirs"),
+                                               ("reward_model", "--data-dirs"), ("reward_ranker", "--data-files")])
+def test_every_trainer_resolves_its_device_before_it_reads_anything(module, data_flag, tmp_path):
+    import importlib
+
+    trainer = importlib.import_module(f"sitcom_gym.trainers.{module}")
+    with pytest.raises(ValueError, match="Device 'cuda' is not available on this machine"):
+        trainer.main([data_flag, str(tmp_path / "missing"), "--out-dir", str(tmp_path / "run"), "--device", "cuda"])
+    assert not (tmp_path / "run").exists()
+
+
 def test_under_torchrun_a_numbered_cuda_device_is_an_error(monkeypatch):
     monkeypatch.setenv("WORLD_SIZE", "2")
     monkeypatch.setenv("RANK", "1")

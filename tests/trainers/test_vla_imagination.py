@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 import torch
-from test_dynamics import TINY_MODEL, _square_episode
+from test_dynamics import TINY_PATCH, _square_episode
 from tiny_vla import tiny_vla
 
 from sitcom_gym.data.episodes import write_episode
@@ -23,7 +23,7 @@ def setup(tmp_path_factory):
         write_episode(root / "data" / f"episode_{i:06d}.hdf5", _square_episode(i))
     train_dynamics(make_config(DynamicsTrainConfig, dict(
         data_dirs=[str(root / "data")], out_dir=str(root / "wm"), steps=3, batch_size=8, perceptual_weight=0.0,
-        holdout_every=3, model=TINY_MODEL)))
+        holdout_every=3, arch="patch_transformer", patch_transformer=TINY_PATCH)))
     policy = tiny_vla()
     with torch.no_grad():  # an untrained VLA is near-uniform on every frame: sharpen it so frames matter
         for p in policy.model.head.parameters():
