@@ -14,10 +14,20 @@ candidate out ``horizon`` steps with the policy acting greedily (or sampled at
 and executes the best sequence in the real env: all of it (``execute="plan"``) or its
 first ``k`` actions (``execute=k``; the next ``step`` replans). What planning produced is
 in ``info["sitcom"]``.
+
+The wrapper keeps its own copy of each observation it returns, so a caller (or a library
+such as TorchRL's ``GymWrapper``) may change a returned observation in place without changing
+what the next ``step`` plans from.
+
+Stable-Baselines3 has no ``Text`` space: for SB3 (``check_env``, training on the planned env)
+drop the instruction from the observation, which planning still reads inside the wrapper::
+
+    env = gym.wrappers.FilterObservation(gym.make("SITCOM-PutCarrot-v0"), ["image", "state"])
 """
 
 from __future__ import annotations
 
+import copy
 import time
 
 import gymnasium as gym
@@ -30,9 +40,10 @@ from sitcom_gym.planning.policy_guided import propose_first_actions
 from sitcom_gym.policies.protocol import check_temperature
 
 ALGORITHMS = ("sitcom", "cem", "mppi")
-# Shorthands kept from 0.1.0: CEM/MPPI on the world model, scored by the learned reward.
-SHORTHANDS = {"cem": ("world_model", "cem"), "mppi": ("world_model", "mppi")}
-PLANNERS = PLANNING_BACKENDS + tuple(SHORTHANDS)
+PLANNERS = PLANNING_BACKENDS  # the named rollout backends (or a Planner object)
+# 0.1.0's planner="cem"/"mppi" meant that algorithm on the world model with the learned reward,
+# while sitcom-eval's sitcom-cem/sitcom-mppi run it in the simulator with the task reward.
+REMOVED_PLANNER_NAMES = ("cem", "mppi")
 
 
 class SITCOM(gym.Wrapper):
@@ -42,18 +53,20 @@ class SITCOM(gym.Wrapper):
         env: the real env (wrapped or not). ``"envsim"`` needs simulator snapshots: a WidowX
             task, a Gymnasium ``MujocoEnv`` (``Reacher-v5``, ...) or a dm_control suite task
             (:class:`~sitcom_gym.envs.dmc.DMControlEnv`).
-        policy: a :class:`~sitcom_gym.policies.protocol.Policy`; a shipped VLA name (``"sft"``,
-            ``"base"``) or checkpoint path (``load_policy``); a Stable-Baselines3 model
-            (``SB3Policy``; fed ``obs["state"]`` when its observation space is the state's);
-            or a callable ``obs -> action`` (``CallablePolicy``, candidates drawn with
-            Gaussian noise of 10% of the action bounds times ``temperature``). A policy that
-            reads the simulator (``privileged = True``, as the scripted expert) is refused
-            for policy-guided planning on ``planner="world_model"``: it would imagine from
-            the true state.
+        policy: anything :func:`~sitcom_gym.policies.factory.make_policy` takes (the factory
+            ``sitcom-eval`` uses too): a :class:`~sitcom_gym.policies.protocol.Policy`; a name
+            (``"sft"``, ``"base"``, ``"random"``); ``"import:package.module:factory"``; a
+            compact-VLA checkpoint path; a Stable-Baselines3 model (fed ``obs["state"]`` when
+            its observation space is the state's); an object with ``act``; or a function
+            ``obs -> action`` (candidates drawn with Gaussian noise of 10% of the action bounds
+            times ``temperature``, none on a WidowX gripper command). A policy that reads the
+            simulator (``privileged = True``, as the scripted expert) is refused for imagined
+            rollouts (``planner="world_model"``): it would imagine from the true state.
         planner: the rollout backend, ``"envsim"`` (simulator snapshots) or ``"world_model"``
-            (batched ``WorldModelEnv`` rollouts); ``"cem"``/``"mppi"`` are shorthands for
-            that algorithm on the world model with the learned reward; or an object with
-            ``plan(...)`` (:class:`~sitcom_gym.planning.base.Planner`).
+            (batched ``WorldModelEnv`` rollouts), or an object with ``plan(...)``
+            (:class:`~sitcom_gym.planning.base.Planner`). The algorithm is ``algorithm``'s:
+            0.1.0's ``planner="cem"`` is ``planner="world_model", algorithm="cem",
+            reward="learned"`` (and the old spelling raises an error saying so).
         num_candidates: ``n``, the number of candidates (>= 1; CEM/MPPI: per iteration).
         horizon: ``l``, the rollout length in control steps (>= 1).
         temperature: sampling temperature of the first actions (the paper samples "with
@@ -61,8 +74,8 @@ class SITCOM(gym.Wrapper):
         reward: ``"task"`` | ``"oracle"`` | ``"learned"`` | ``"env"`` | an object with
             ``score(rollouts)``; default: ``"task"`` for EnvSim on a WidowX task, ``"env"``
             (the env's own reward summed over the rollout) for EnvSim on other envs,
-            ``"oracle"`` for the world model, ``"learned"`` for the ``"cem"``/``"mppi"``
-            shorthands. Ignored when ``planner`` is an object (it carries its own reward).
+            ``"oracle"`` for the world model. Ignored when ``planner`` is an object (it carries
+            its own reward).
         execute: ``"plan"`` (run the whole chosen sequence) or an int ``k`` >= 1 (run its
             first ``k`` actions, then the next ``step`` replans).
         return_rollouts: put every candidate's rolled-out frames in ``info["sitcom"]["rollouts"]``.
@@ -116,24 +129,21 @@ class SITCOM(gym.Wrapper):
             raise ValueError(f"execute must be 'plan' or an int >= 1, got {execute!r}.")
         if not isinstance(greedy_candidate, (bool, np.bool_)):
             raise ValueError(f"greedy_candidate must be a bool, got {greedy_candidate!r}.")
-        if greedy_candidate and (algorithm != "sitcom" or (isinstance(planner, str) and planner in SHORTHANDS)):
+        check_planner_name(planner)
+        if greedy_candidate and algorithm != "sitcom":
             raise ValueError(f"greedy_candidate applies to the policy-guided algorithm 'sitcom'; planner={planner!r}, "
                              f"algorithm={algorithm!r} does not read the policy.")
         self.greedy_candidate = bool(greedy_candidate)
         self.return_rollouts = bool(return_rollouts)
         self.record_timings = bool(record_timings)
-        self.policy = _as_policy(policy, env)
+        from sitcom_gym.policies.factory import make_policy
+
+        imagined = planner == "world_model" if isinstance(planner, str) else bool(getattr(planner, "imagined", False))
+        self.policy = make_policy(policy, env, imagined=imagined)
         self._action_dim = int(np.prod(env.action_space.shape))
         _check_policy_actions(self.policy, env, self._action_dim)
         self.planner = make_planner(planner, env, reward=reward, world_model=world_model, workers=workers,
                                     algorithm=algorithm, rollout_temperature=rollout_temperature)
-        if getattr(self.planner, "imagined", False):
-            from sitcom_gym.policies.protocol import reads_simulator
-
-            if reads_simulator(self.policy):
-                raise ValueError(f"Policy {type(self.policy).__name__} reads the simulator's state (privileged), so "
-                                 f"it cannot propose for imagined (world-model) rollouts: it would imagine from the "
-                                 f"true state. Use an observation-only policy, or planner='envsim'.")
         self._obs = None
         self._previous = None  # (action, observation it was taken in) of the last real step
 
@@ -145,7 +155,7 @@ class SITCOM(gym.Wrapper):
             for part in (self.policy, self.planner):
                 if callable(getattr(part, "seed", None)):
                     part.seed(seed)
-        self._obs, self._previous = obs, None
+        self._obs, self._previous = _own_copy(obs), None
         return obs, info
 
     def step(self, action=None):
@@ -169,13 +179,13 @@ class SITCOM(gym.Wrapper):
         t0 = time.perf_counter()
         obs = self._obs
         for a in sequence:
-            self._previous = (a, obs)
+            self._previous = (a.copy(), obs)
             obs, reward, terminated, truncated, info = self.env.step(a)
             total_reward += float(reward)
             executed.append(a)
             if terminated or truncated:
                 break
-        self._obs = obs
+        self._obs = _own_copy(obs)
         out = {"executed_actions": np.stack(executed), "candidate_actions": plan.actions,
                "candidate_scores": plan.scores, "chosen_index": chosen, "planner": plan.info}
         if self.return_rollouts:
@@ -219,32 +229,23 @@ def _positive_int(name: str, value) -> int:
     return int(value)
 
 
-def _as_policy(policy, env):
-    """A protocol policy from a Policy, a shipped name/checkpoint path, an SB3 model or a callable."""
-    from sitcom_gym.policies import adapters
-    from sitcom_gym.policies.protocol import Policy
+def _own_copy(obs):
+    """A copy of an observation sharing no mutable data with it: the planning state the wrapper owns."""
+    return copy.deepcopy(obs)
 
-    if isinstance(policy, Policy):
-        return policy
-    if isinstance(policy, str):
-        return adapters.load_policy(policy)
-    space = env.action_space
-    if callable(getattr(policy, "predict", None)):  # Stable-Baselines3 model
-        model_space = getattr(policy, "observation_space", None)
-        takes_state = (isinstance(model_space, gym.spaces.Box) and isinstance(env.observation_space, gym.spaces.Dict)
-                       and "state" in env.observation_space.spaces
-                       and model_space.shape == env.observation_space["state"].shape)
-        return adapters.SB3Policy(policy, obs_transform=(lambda o: o["state"]) if takes_state else None)
-    if callable(policy):
-        # Candidates of a deterministic function differ only by this noise (10% of the bounds;
-        # none on a WidowX gripper command, which is absolute open/closed).
-        noise = 0.1 * np.asarray(space.high, np.float32).reshape(-1)
-        if is_widowx(env):
-            noise[-1] = 0.0
-        return adapters.CallablePolicy(policy, noise_std=noise, action_low=space.low, action_high=space.high,
-                                       action_dim=noise.size)
-    raise TypeError(f"policy must be a Policy (act/sample/reset), a policy name such as 'sft', a Stable-Baselines3 "
-                    f"model or a callable obs -> action; got {type(policy).__name__}.")
+
+def check_planner_name(planner) -> None:
+    """Refuses 0.1.0's planner shorthands with the spelling that replaces them.
+
+    Raises:
+        ValueError: ``planner`` is ``"cem"`` or ``"mppi"``.
+    """
+    if isinstance(planner, str) and planner in REMOVED_PLANNER_NAMES:
+        raise ValueError(
+            f"planner={planner!r} is no longer a shorthand: planner names the rollout backend, algorithm the "
+            f"algorithm. What planner={planner!r} meant (on the world model, scored by the learned reward) is now "
+            f"planner='world_model', algorithm={planner!r}, reward='learned'; sitcom-eval's sitcom-{planner} (in the "
+            f"simulator, task reward) is planner='envsim', algorithm={planner!r}.")
 
 
 def _check_policy_actions(policy, env, action_dim: int) -> None:
@@ -280,8 +281,8 @@ def make_planner(planner, env, reward=None, world_model=None, workers: int = 0, 
     """The planner the wrapper uses: ``algorithm`` over the ``planner`` backend (see :class:`SITCOM`).
 
     Args:
-        planner: ``"envsim"``, ``"world_model"``, a shorthand (``"cem"``, ``"mppi"``) or a
-            :class:`~sitcom_gym.planning.base.Planner` object (returned as it is).
+        planner: ``"envsim"``, ``"world_model"`` or a :class:`~sitcom_gym.planning.base.Planner`
+            object (returned as it is).
         env: the real env.
         reward: the reward's name or object (default: the backend's, as in :class:`SITCOM`).
         world_model: the world model's checkpoint path or name (``"world_model"`` only).
@@ -291,8 +292,9 @@ def make_planner(planner, env, reward=None, world_model=None, workers: int = 0, 
             action (``"sitcom"`` only; 0 is greedy).
 
     Raises:
-        ValueError: an unknown planner, algorithm or reward name, a bad ``rollout_temperature``,
-            or a non-zero one for a planner that does not roll the policy out.
+        ValueError: an unknown planner, algorithm or reward name (0.1.0's ``"cem"``/``"mppi"``
+            planner shorthands included), a bad ``rollout_temperature``, or a non-zero one for a
+            planner that does not roll the policy out.
         TypeError: ``"envsim"`` on an env that cannot be snapshotted (the message names what is missing).
     """
     from sitcom_gym.planning.base import Planner
@@ -304,14 +306,9 @@ def make_planner(planner, env, reward=None, world_model=None, workers: int = 0, 
                              f"object ({type(planner).__name__}) takes its own (e.g. EnvSimPlanner("
                              f"rollout_temperature=...)).")
         return planner
+    check_planner_name(planner)
     if algorithm not in ALGORITHMS:
         raise ValueError(f"algorithm must be one of {ALGORITHMS}, got {algorithm!r}.")
-    if planner in SHORTHANDS:
-        if algorithm != "sitcom":
-            raise ValueError(f"planner={planner!r} already names the algorithm; use planner='world_model', "
-                             f"algorithm={algorithm!r}.")
-        planner, algorithm = SHORTHANDS[planner]
-        reward = reward or "learned"
     if rollout_temperature and algorithm != "sitcom":
         raise ValueError(f"rollout_temperature={rollout_temperature!r} applies to the policy-guided algorithm "
                          f"('sitcom'); {algorithm.upper()} rolls out action sequences, not the policy.")
@@ -347,6 +344,10 @@ def make_sitcom_env(task: str, policy="sft", planner="envsim", num_candidates: i
 
     Every :class:`SITCOM` argument can be overridden through ``gym.make``, e.g.
     ``gym.make("SITCOM-PutCarrot-v0", planner="world_model", num_candidates=10)``.
+
+    The observation holds the ``instruction`` as a ``Text`` space, which Stable-Baselines3
+    cannot take; ``gym.wrappers.FilterObservation(gym.make("SITCOM-PutCarrot-v0"), ["image",
+    "state"])`` passes SB3's ``check_env`` (the planner inside still reads the instruction).
 
     Args:
         task: WidowX id suffix (``"PutCarrotOnPlate"``, ...; see ``sitcom_gym.WIDOWX_TASKS``).

@@ -189,9 +189,24 @@ def test_greedy_candidate_errors(env):
     policy = ReachPolicy()
     with pytest.raises(ValueError, match="greedy_candidate must be a bool, got 'yes'"):
         sitcom_gym.SITCOM(env, policy, greedy_candidate="yes")
-    for kwargs in (dict(planner="world_model", algorithm="cem"), dict(planner="mppi")):
+    for kwargs in (dict(planner="world_model", algorithm="cem"), dict(planner="envsim", algorithm="mppi")):
         with pytest.raises(ValueError, match="greedy_candidate applies to the policy-guided algorithm"):
             sitcom_gym.SITCOM(env, policy, greedy_candidate=True, **kwargs)
+
+
+@pytest.mark.parametrize("name", ["cem", "mppi"])
+def test_the_removed_planner_shorthands_name_the_new_spelling(env, name):
+    """0.1.0's planner="cem" meant CEM on the world model with the learned reward, which is not what
+    sitcom-eval's sitcom-cem is (CEM in the simulator, task reward): both spellings are named."""
+    from sitcom_gym.wrapper import make_planner
+
+    message = (f"planner='{name}' is no longer a shorthand.*planner='world_model', algorithm='{name}', "
+               f"reward='learned'; sitcom-eval's sitcom-{name} .* is planner='envsim', algorithm='{name}'")
+    for kwargs in ({}, dict(greedy_candidate=True), dict(algorithm="cem")):
+        with pytest.raises(ValueError, match=message):
+            sitcom_gym.SITCOM(env, ReachPolicy(), planner=name, **kwargs)
+    with pytest.raises(ValueError, match=message):
+        make_planner(name, env)
 
 
 def test_execute_k_replans_after_k_steps(env):
@@ -404,9 +419,24 @@ def test_wraps_the_vla_from_a_checkpoint_path(env, tmp_path):
 
 
 def test_seeded_reset_makes_episodes_reproducible(env):
-    runs = []
-    for _ in range(2):
-        wrapped = sitcom_gym.SITCOM(env, _tiny_vla(), num_candidates=3, horizon=2)
-        wrapped.reset(seed=7)
-        runs.append(wrapped.step(None)[4]["sitcom"]["candidate_actions"])
-    np.testing.assert_array_equal(runs[0], runs[1])
+    constant = lambda obs: np.array([0.01, 0, 0, 0, 0, 0, 1], np.float32)  # noqa: E731
+    for make_policy in (_tiny_vla, lambda: "random", lambda: constant):  # a Policy, a name, a function
+        runs = []
+        for _ in range(2):
+            wrapped = sitcom_gym.SITCOM(env, make_policy(), num_candidates=3, horizon=2)
+            wrapped.reset(seed=7)
+            runs.append(wrapped.step(None)[4]["sitcom"]["candidate_actions"])
+        np.testing.assert_array_equal(runs[0], runs[1])
+        assert len(np.unique(runs[0][:, 0], axis=0)) == 3
+
+
+def test_policy_names_mean_what_they_mean_in_sitcom_eval(env):
+    from sitcom_gym.policies.factory import RandomPolicy
+
+    wrapped = sitcom_gym.SITCOM(env, "random", num_candidates=2, horizon=2)
+    assert isinstance(wrapped.policy, RandomPolicy)
+    wrapped = sitcom_gym.SITCOM(env, "import:sitcom_gym.envs.expert:ScriptedExpert", planner="envsim",
+                                num_candidates=2, horizon=2)
+    assert wrapped.policy.name == "import:sitcom_gym.envs.expert:ScriptedExpert"
+    with pytest.raises(ValueError, match="read env.unwrapped: a policy that proposes for imagined"):
+        sitcom_gym.SITCOM(env, "import:sitcom_gym.envs.expert:ScriptedExpert", planner="world_model")

@@ -1,4 +1,5 @@
-"""sitcom_gym.policies: the policy protocol, adapters (callable, SB3, OpenVLA) and the compact VLA.
+"""sitcom_gym.policies: the policy protocol, adapters (callable, SB3, OpenVLA), the compact VLA and
+:func:`make_policy`, the one factory the SITCOM wrapper and ``sitcom-eval`` build policies with.
 
 Names load lazily so ``import sitcom_gym.policies`` stays cheap (no torch until a model is used).
 """
@@ -9,6 +10,7 @@ _EXPORTS = {
     "Policy": "protocol", "stack_observations": "protocol", "check_actions": "protocol",
     "CallablePolicy": "adapters", "SB3Policy": "adapters", "OpenVLAPolicy": "adapters", "load_policy": "adapters",
     "VLAPolicy": "vla", "VLAConfig": "vla", "CompactVLA": "vla",
+    "make_policy": "factory", "RandomPolicy": "factory", "POLICY_NAMES": "factory",
     "ActionTokenizer": "tokenizer", "WordTokenizer": "tokenizer",
 }
 __all__ = sorted(_EXPORTS)

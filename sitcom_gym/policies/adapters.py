@@ -9,6 +9,8 @@
 * :func:`load_policy` — the shipped compact VLAs by name (``"base"``, ``"sft"``) or any
   compact-VLA checkpoint path.
 
+:func:`~sitcom_gym.policies.factory.make_policy` picks the adapter for whatever a caller passes.
+
 Every adapter validates its actions on the way out with a clear error naming the policy.
 """
 
@@ -63,7 +65,8 @@ class CallablePolicy:
         action_dim: size of an action (default: from the bounds or a per-dimension
             ``noise_std``, else the WidowX 7).
         reset_fn: called by ``reset`` (for stateful functions such as a scripted expert).
-        seed: seed of the noise generator.
+        seed: seed of the noise generator (``seed`` reseeds it; the SITCOM wrapper does at
+            ``reset(seed=...)``).
         name: how errors refer to this policy.
     """
 
@@ -82,8 +85,12 @@ class CallablePolicy:
             raise ValueError(f"noise_std must be finite and >= 0, got {noise_std!r}.")
         self.fn, self.noise_std, self.reset_fn = fn, std, reset_fn
         self.action_low, self.action_high = _action_bounds(action_low, action_high, self.action_dim)
-        self.rng = np.random.default_rng(seed)
+        self.seed(seed)
         self.name = name or getattr(fn, "__name__", type(fn).__name__)
+
+    def seed(self, seed: int | None) -> None:
+        """Reseeds the candidate noise (``None``: nondeterministic)."""
+        self.rng = np.random.default_rng(seed)
 
     def act(self, obs) -> np.ndarray:
         return check_actions(self.fn(obs), (self.action_dim,), self.name)

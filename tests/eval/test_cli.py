@@ -142,10 +142,10 @@ def test_world_model_method_with_a_given_checkpoint(tmp_path):
     import torch
 
     from sitcom_gym.trainers.common import save_checkpoint
-    from sitcom_gym.world_model.dynamics import DynamicsConfig, PatchDynamicsModel
+    from sitcom_gym.world_model import PatchDynamicsModel, PatchTransformerConfig
 
     torch.manual_seed(0)
-    model = PatchDynamicsModel(DynamicsConfig(dim=32, heads=2, encoder_layers=1, decoder_layers=1))
+    model = PatchDynamicsModel(PatchTransformerConfig(dim=32, heads=2, encoder_layers=1, decoder_layers=1))
     ckpt = save_checkpoint(tmp_path / "tiny_wm.pt", model.checkpoint_state())
     out = tmp_path / "run"
     summary = evaluate([*TINY, "--methods", "sitcom-wm", "--episodes", "1", "--world-model", str(ckpt),

@@ -241,12 +241,12 @@ def test_a_policy_that_reads_the_simulator_cannot_propose_for_imagination(carrot
     sitcom_gym.SITCOM(carrot_env, expert.act, planner="envsim")  # the simulator itself: nothing to leak
 
 
-def test_wrapper_cem_shorthand_plans_with_the_learned_reward_on_the_world_model(carrot_env, policy, tiny_model):
+def test_wrapper_cem_plans_with_the_learned_reward_on_the_world_model(carrot_env, policy, tiny_model):
     import sitcom_gym
     from sitcom_gym.planning.reward_ranker import RankerReward
 
-    wrapped = sitcom_gym.SITCOM(carrot_env, policy, planner="cem", world_model=tiny_model, num_candidates=4,
-                                horizon=2)
+    wrapped = sitcom_gym.SITCOM(carrot_env, policy, planner="world_model", algorithm="cem", reward="learned",
+                                world_model=tiny_model, num_candidates=4, horizon=2)
     planner = wrapped.planner
     assert isinstance(planner, SamplingPlanner) and isinstance(planner.backend, WorldModelBackend)
     assert isinstance(planner.reward, RankerReward) and planner.method == "cem"

@@ -65,7 +65,7 @@ def test_cem_on_the_widowx_task_reward_through_the_wrapper():
     assert result.info["method"] == "cem" and result.actions.shape == (3, 2, 7)
     _, _, _, _, info = wrapped.step(own)
     assert info["sitcom"]["executed_actions"].shape == (2, 7)
-    with pytest.raises(ValueError, match="already names the algorithm"):
+    with pytest.raises(ValueError, match="planner='cem' is no longer a shorthand"):
         sitcom_gym.SITCOM(env, lambda o: np.zeros(7, np.float32), planner="cem", algorithm="mppi")
     with pytest.raises(ValueError, match="algorithm must be one of"):
         sitcom_gym.SITCOM(env, lambda o: np.zeros(7, np.float32), algorithm="random-shooting")
