@@ -32,8 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
-from sitcom_gym.trainers.common import (MetricsLog, RunConfig, atomic_write_bytes, atomic_write_text, check_ranges,
-                                        RunContext, config_changes, config_dict, cpu_copy, load_checkpoint,
+from sitcom_gym.trainers.common import (MetricsLog, RunConfig, RunContext, atomic_write_bytes, atomic_write_text,
+                                        check_ranges, config_changes, config_dict, cpu_copy, load_checkpoint,
                                         optimizer_step, parse_config, progress, run_field, save_checkpoint, start_run)
 from sitcom_gym.trainers.vla_sft import learning_rate  # warm-up, then cosine decay (the SFT schedule)
 

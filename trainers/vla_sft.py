@@ -32,9 +32,10 @@ import numpy as np
 from sitcom_gym.catalog import (EPISODE_STEPS, EVALUATION_SEED_START, TASK_MODULES, VALIDATION_SEED_START,
                                 check_training_episodes, check_training_seeds)
 from sitcom_gym.policies.vla import VLAConfig
-from sitcom_gym.trainers.common import (MetricsLog, RunConfig, atomic_write_bytes, atomic_write_text, check_ranges,
-                                        RunContext, config_changes, config_dict, load_checkpoint, main_process,
-                                        optimizer_step, parse_config, progress, run_field, save_checkpoint, start_run)
+from sitcom_gym.trainers.common import (MetricsLog, RunConfig, RunContext, atomic_write_bytes, atomic_write_text,
+                                        check_ranges, config_changes, config_dict, cpu_copy, load_checkpoint,
+                                        main_process, optimizer_step, parse_config, progress, run_field,
+                                        save_checkpoint, start_run)
 
 ALL_TASKS = TASK_MODULES
 RUN_KIND = "vla_sft_run"
@@ -629,11 +630,14 @@ def train(cfg: VLASFTConfig) -> dict:
 
 def cpu_policy(policy):
     """``policy`` itself when its model is on the CPU, else a copy there (the env rollouts feed CPU tensors)."""
-    if next(policy.model.parameters()).device.type == "cpu":
-        return policy
-    from sitcom_gym.policies.vla import VLAPolicy
+    import copy
 
-    return VLAPolicy.from_state_dict(policy.state_dict(), source="the policy in training")
+    model = cpu_copy(policy.model)
+    if model is policy.model:
+        return policy
+    on_cpu = copy.copy(policy)  # the same tokenizers and statistics
+    on_cpu.model = model
+    return on_cpu
 
 
 def evaluate_only(cfg: VLASFTConfig) -> dict:
