@@ -1,5 +1,7 @@
 """The SITCOM wrapper: planning semantics, execution, adapters and constructor errors."""
 
+import time
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -55,7 +57,9 @@ def test_step_plans_and_executes_argmax(env):
     wrapped.reset(seed=0)
     start = env.unwrapped.get_sim_state()
     own = np.array([0.02, 0.0, -0.01, 0, 0, 0, 1], np.float32)
+    started = time.perf_counter()
     obs, reward, terminated, truncated, info = wrapped.step(own)
+    wall_seconds = time.perf_counter() - started
     timings, info = info["sitcom"].pop("timings"), dict(info, **info["sitcom"])
     call = planner.calls[-1]
     assert call["unchanged"]  # planning left the real simulator bit-identical
@@ -65,7 +69,9 @@ def test_step_plans_and_executes_argmax(env):
     assert scores.shape == (4,) and info["chosen_index"] == int(np.argmax(scores))
     np.testing.assert_array_equal(info["executed_actions"], info["candidate_actions"][info["chosen_index"]])
     assert info["executed_actions"].shape == (3, 7)
-    assert timings["planning"] > 0 and timings["execution"] > 0 and timings["planner"]["rollout"] > 0
+    # the planner's rollouts are part of planning; planning and execution are parts of the step
+    assert 0 < timings["planner"]["rollout"] <= timings["planning"]
+    assert 0 < timings["execution"] and timings["planning"] + timings["execution"] <= wall_seconds
     for flag in ("is_success", "is_grasped", "partial_success"):
         assert flag in info
     # the real env ran the chosen sequence: replaying it from the start reproduces obs and reward

@@ -22,6 +22,14 @@ def evaluate(argv):
     return cli.run(cli.parse_args(argv))
 
 
+def timings_nest(result) -> bool:
+    """A planned episode's timings nest: its planning inside each decision, its decisions inside the episode."""
+    t = result["timing"]
+    return (0 < t["planning_per_decision_s"] <= t["per_decision_s"]
+            and t["per_decision_s"] * result["decisions"] <= t["total_s"] * (1 + 1e-9)
+            and t["per_action_s"] * result["steps"] == pytest.approx(t["total_s"]))
+
+
 def _frames(path: Path) -> int:
     cap = cv2.VideoCapture(str(path))
     count = 0
@@ -33,7 +41,9 @@ def _frames(path: Path) -> int:
 
 def test_cli_end_to_end_writes_table_csv_json_markdown_and_videos(tmp_path, capsys):
     out = tmp_path / "run"
+    started = time.perf_counter()
     summary = evaluate([*TINY, "--methods", "sitcom-envsim,expert", "--out", str(out)])
+    wall_seconds = time.perf_counter() - started
     printed = capsys.readouterr().out
 
     episodes = sorted((out / "episodes").rglob("seed_*.json"))
@@ -43,7 +53,8 @@ def test_cli_end_to_end_writes_table_csv_json_markdown_and_videos(tmp_path, caps
         assert r["steps"] == 60 and r["spec"]["seed"] in (100000, 100001)
     planned = [r for r in results if r["spec"]["method"] == "sitcom-envsim"]
     # plan mode with horizon 2 executes 2 real actions per decision
-    assert all(r["decisions"] == 30 and r["timing"]["planning_per_decision_s"] > 0 for r in planned)
+    assert all(r["decisions"] == 30 and timings_nest(r) for r in planned)
+    assert sum(r["timing"]["total_s"] for r in results) <= wall_seconds  # the episodes ran one after another
     assert all(r["success"] for r in results if r["spec"]["method"] == "expert")
 
     # the table on the terminal and in table.txt / results.md
@@ -152,7 +163,7 @@ def test_world_model_method_with_a_given_checkpoint(tmp_path):
                         "--video-decisions", "0", "--out", str(out)])
     (result,) = summary["results"]
     assert result["spec"]["world_model"] == str(ckpt) and result["decisions"] == 30
-    assert result["timing"]["planning_per_decision_s"] > 0
+    assert timings_nest(result)
     videos = sorted(p.name for p in (out / "videos").rglob("*.mp4"))
     assert len(videos) == 2 and videos[1].endswith("_candidates.mp4")
     assert _frames(out / "videos" / "PutCarrotOnPlate" / videos[1]) == 3  # one decision, horizon 2 + 1 frames
@@ -166,7 +177,7 @@ def test_trajectory_optimisation_methods_sweep_their_own_population(tmp_path):
     assert cells == [("sitcom-cem", 2), ("sitcom-cem", 3), ("sitcom-envsim", 2), ("sitcom-mppi", 2),
                      ("sitcom-mppi", 3)]
     cem = [r for r in summary["results"] if r["spec"]["method"] == "sitcom-cem"]
-    assert all(r["decisions"] == 30 and r["timing"]["planning_per_decision_s"] > 0 for r in cem)
+    assert all(r["decisions"] == 30 and timings_nest(r) for r in cem)
     labels = {row["label"] for row in summary["rows"]}
     assert "sitcom-cem pop=3 l=2" in labels and "sitcom-envsim n=2 l=2 [random]" in labels
     # an episode is a function of its spec: the same CEM episode again gives the same actions' outcome

@@ -26,8 +26,17 @@ def test_bad_arguments_are_named(argv, message):
         holding.main(argv)
 
 
-def test_one_short_world_model_episode():
+def test_one_short_world_model_episode(monkeypatch):
+    from sitcom_gym.eval import runner
+
+    ran, run_episode = [], runner.run_episode
+    monkeypatch.setattr(runner, "run_episode", lambda spec: ran.append((spec, run_episode(spec))) or ran[-1][1])
     rows = holding.main(["--methods", "sitcom-wm", "--execute", "5", "--tasks", "PutCarrotOnPlate", "--episodes", "1",
                          "--num-candidates", "2", "--horizon", "2"])
-    row = rows[("sitcom-wm", "5")]
-    assert row["episodes"] == 1 and 0 <= row["gripper_flips"] <= 59
+    ((spec, (result, _)),) = ran  # one episode, of the asked method, k, task, budget and first validation seed
+    assert (spec.method, spec.execute, spec.task, spec.seed, spec.num_candidates, spec.horizon, spec.policy) == (
+        "sitcom-wm", "5", "PutCarrotOnPlate", holding.RECEDING_HORIZON_SEED, 2, 2, "sft")
+    # the row is that episode's result, summarised
+    assert list(rows) == [("sitcom-wm", "5")]
+    assert rows[("sitcom-wm", "5")] == pytest.approx(holding.summarise([result]), nan_ok=True)
+    assert rows[("sitcom-wm", "5")]["gripper_flips"] == result["grasp"]["gripper_flips"]

@@ -59,11 +59,17 @@ def test_wrapper_world_model_planner(carrot_env, policy, tiny_model):
 
     wrapped = sitcom_gym.SITCOM(carrot_env, policy, planner="world_model", world_model=make_world_model_env(
         carrot_env, tiny_model), num_candidates=3, horizon=2)
-    wrapped.reset(seed=0)
+    obs, _ = wrapped.reset(seed=0)
+    before = carrot_env.unwrapped.get_sim_state()
     _, _, _, _, info = wrapped.step(None)
     out = info["sitcom"]
-    assert out["chosen_index"] == int(np.argmax(out["candidate_scores"]))
-    assert out["executed_actions"].shape == (2, 7)
+    # the scores are the default reward's (oracle: the candidates replayed in the simulator from the
+    # decision's state), and the best of them is executed
+    replayed = OracleReward().score(Rollouts(initial_obs=obs, actions=out["candidate_actions"],
+                                             real_env=carrot_env.unwrapped, start_state=before))
+    np.testing.assert_array_equal(out["candidate_scores"], replayed)
+    assert len(np.unique(replayed)) == 3 and out["chosen_index"] == int(np.argmax(replayed))
+    np.testing.assert_array_equal(out["executed_actions"], out["candidate_actions"][out["chosen_index"]])
 
 
 def test_a_world_model_reading_history_plans_from_the_real_last_step(carrot_env, policy):
@@ -251,10 +257,20 @@ def test_wrapper_cem_plans_with_the_learned_reward_on_the_world_model(carrot_env
     assert isinstance(planner, SamplingPlanner) and isinstance(planner.backend, WorldModelBackend)
     assert isinstance(planner.reward, RankerReward) and planner.method == "cem"
     planner.iterations = 1  # keep the test fast
+    from sitcom_gym.planning.rewards import RecordingReward
+
+    planner.reward = RecordingReward("learned")  # the same reward, keeping the rollouts it scores
     wrapped.reset(seed=0)
     policy.calls = 0
     _, _, _, _, info = wrapped.step(None)
     assert policy.calls == 0  # CEM samples its own actions
     out = info["sitcom"]
-    assert out["candidate_actions"].shape == (4, 2, 7) and np.isfinite(out["candidate_scores"]).all()
+    assert out["candidate_actions"].shape == (4, 2, 7)
+    # the scores are a fresh learned reward's on the imagined rollouts of these candidates
+    imagined = planner.reward.last
+    assert imagined.real_env is None and imagined.final_infos is None  # imagined, not simulated
+    np.testing.assert_array_equal(imagined.actions, out["candidate_actions"])
+    scores = RankerReward().score(imagined)
+    np.testing.assert_array_equal(out["candidate_scores"], scores)
+    assert len(np.unique(scores)) == 4 and out["chosen_index"] == int(np.argmax(scores))
     np.testing.assert_array_equal(out["executed_actions"], out["candidate_actions"][out["chosen_index"]])

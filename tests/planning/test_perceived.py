@@ -118,7 +118,10 @@ def test_shipped_learned_reward_knows_the_four_tasks():
     assert reward.scoring == "formula" and make_reward("learned-mlp").scoring == "mlp"
     assert set(reward.model.config.instructions) == set(task_specs())
     _, _, state = load_reward_ranker(reward.checkpoint)
-    assert state["data"]["seeds"][1] < 90_000 and state["steps"] > 0 and state["train_seconds"] > 0
+    # trained on training seeds only, to the end of its run, on every decision of its files
+    data = state["data"]
+    assert data["seeds"][1] < 90_000 and state["steps"] == state["train_config"]["steps"]
+    assert data["train_decisions"] + data["val_decisions"] == data["decisions"] == sum(f["used"] for f in data["files"])
 
 
 @pytest.mark.parametrize("feature_set", ["base", "keypoints", "tracked"])

@@ -96,6 +96,11 @@ def test_load_policy_names_and_paths(tmp_path):
         load_policy(tmp_path / "missing.pt")
 
 
+# The shipped checkpoints' greedy action bins on make_obs(): pinned so a checkpoint that loads other
+# weights, or a policy that ignores them, fails.
+SHIPPED_GREEDY_BINS = {"base": [2, 226, 110, 253, 255, 138, 2], "sft": [34, 255, 87, 253, 169, 143, 248]}
+
+
 @pytest.mark.parametrize("name", ["base", "sft"])
 def test_shipped_checkpoints_load_by_name(name):
     from sitcom_gym.policies.adapters import CHECKPOINT_DIR, SHIPPED
@@ -105,9 +110,12 @@ def test_shipped_checkpoints_load_by_name(name):
     policy = load_policy(name, seed=0)
     assert policy.model.config.image_size == 64
     assert policy.num_parameters() < 5_000_000
-    batch = repeat_obs(make_obs(instruction="put carrot on plate"), 5)
-    assert policy.sample(batch, 0.0).shape == (5, 7)
-    assert len(np.unique(policy.sample(batch, 3.0), axis=0)) > 1
+    obs = make_obs(instruction="put carrot on plate")
+    greedy = policy.sample(repeat_obs(obs, 5), 0.0)
+    assert greedy.shape == (5, 7) and np.all(greedy == greedy[0])
+    np.testing.assert_array_equal(greedy[0], policy.act(obs))
+    assert policy.action_tokenizer.encode(greedy[:1])[0].tolist() == SHIPPED_GREEDY_BINS[name]
+    assert len(np.unique(policy.sample(repeat_obs(obs, 5), 3.0), axis=0)) > 1
 
 
 def test_architecture_variants_run_and_reject_bad_configs():

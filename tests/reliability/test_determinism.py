@@ -76,6 +76,12 @@ def test_same_config_same_evaluation_table(tmp_path):
 
     assert comparable(runs[0]) == comparable(runs[1])
     assert [bench_strip(r) for r in runs[0]["rows"]] == [bench_strip(r) for r in runs[1]["rows"]]
+    # not equal because constant: the two methods act differently, and another seed acts otherwise
+    assert len({r["actions_sha1"] for r in runs[0]["results"]}) == 2
+    (other_seed,) = cli.run(cli.parse_args([*argv, "--methods", "random", "--seed", "100001", "--out",
+                                            str(tmp_path / "other_seed")]))["results"]
+    (random_run,) = [r for r in runs[0]["results"] if r["spec"]["method"] == "random"]
+    assert other_seed["spec"]["seed"] == 100001 and other_seed["actions_sha1"] != random_run["actions_sha1"]
 
 
 def bench_strip(record):

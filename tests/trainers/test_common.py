@@ -20,8 +20,9 @@ def check(cfg):
     check_ranges(cfg, at_least_one=("steps",), positive=("lr",), non_negative=("weight",))
 
 
-def test_in_range_passes():
-    check(ToyConfig())
+@pytest.mark.parametrize("field, value", [("steps", 1), ("lr", 5e-324), ("weight", 0.0)])
+def test_the_boundary_values_pass(field, value):
+    assert check(dataclasses.replace(ToyConfig(), **{field: value})) is None  # no error at the edge of each range
 
 
 @pytest.mark.parametrize("field, value, message", [

@@ -176,16 +176,32 @@ def test_curriculum_entries_are_checked(square_data, tmp_path):
 
 
 
-def test_policy_consistency_loss_runs_in_the_trainer(square_data, tmp_path):
+def test_policy_consistency_loss_runs_in_the_trainer(square_data, tmp_path, monkeypatch):
     from tiny_vla import tiny_vla
+
+    from sitcom_gym.world_model.losses import PolicyConsistencyLoss
 
     vla_path = tiny_vla().save(tmp_path / "vla.pt")
     out = tmp_path / "run"
-    train(_cfg(square_data, out, steps=10, l_train=2, policy_loss_policy=str(vla_path), policy_action_weight=1.0,
-               policy_object_weight=1.0, policy_loss_frames=4))
+    computed, forward = [], PolicyConsistencyLoss.forward
+
+    def recording_forward(self, *args):
+        loss, terms = forward(self, *args)
+        computed.append(terms)
+        return loss, terms
+
+    with monkeypatch.context() as patch:
+        patch.setattr(PolicyConsistencyLoss, "forward", recording_forward)
+        train(_cfg(square_data, out, steps=10, l_train=2, policy_loss_policy=str(vla_path), policy_action_weight=1.0,
+                   policy_object_weight=1.0, policy_loss_frames=4))
     rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
     logged = [r for r in rows if "policy_kl" in r]
-    assert logged and all(r["policy_kl"] >= 0 and r["object_l1"] >= 0 for r in logged)
+    # one loss call per step; each log line holds the mean of its 5 steps' terms
+    assert len(computed) == 10 and [r["step"] for r in logged] == [5, 10]
+    for row, window in zip(logged, (computed[:5], computed[5:])):
+        for term in ("policy_kl", "object_l1"):
+            assert row[term] == pytest.approx(np.mean([t[term] for t in window]), rel=1e-9), (row["step"], term)
+    assert all(t["policy_kl"] > 0 and t["object_l1"] > 0 for t in computed)  # the imagined frames differ
     # The loss reaches the gradient: the same run (same seed, data and policy calls) with a weight of
     # 1e-12 ends elsewhere.
     train(_cfg(square_data, tmp_path / "faint", steps=10, l_train=2, policy_loss_policy=str(vla_path),
@@ -270,6 +286,8 @@ def test_fine_tune_adds_the_history_input_and_feeds_each_window_its_previous_ste
 
 
 def test_fine_tune_fits_the_proprio_mlp_first(square_data, tmp_path):
+    import time
+
     from sitcom_gym.world_model.data import dataset_files, load_episodes
     from sitcom_gym.world_model.dynamics import DynamicsModel
 
@@ -280,10 +298,12 @@ def test_fine_tune_fits_the_proprio_mlp_first(square_data, tmp_path):
     with pytest.raises(ValueError, match=r"steps must be >= 1 \(0 only to fit the proprio MLP alone"):
         _cfg(square_data, tmp_path / "bad", steps=0, conv=conv)
     grow = dict(image_size=16, history=True, proprio_hidden=32)
+    started = time.perf_counter()
     summary = train(_cfg(square_data, tmp_path / "proprio", steps=0, l_train=2,
                          init_checkpoint=str(tmp_path / "base" / "model.pt"),
                          proprio_steps=300, proprio_batch=32, conv=grow))
-    assert summary["steps"] == 0 and summary["proprio_seconds"] > 0  # the fit alone
+    wall_seconds = time.perf_counter() - started
+    assert summary["steps"] == 0 and 0 < summary["proprio_seconds"] <= wall_seconds  # the fit alone, timed within the run
     again = train(_cfg(square_data, tmp_path / "proprio", steps=0, l_train=2,
                        init_checkpoint=str(tmp_path / "base" / "model.pt"),
                        proprio_steps=300, proprio_batch=32, conv=grow))
@@ -291,7 +311,7 @@ def test_fine_tune_fits_the_proprio_mlp_first(square_data, tmp_path):
     model = DynamicsModel.from_checkpoint(tmp_path / "proprio" / "model.pt")
     assert model.config.proprio_hidden == 32
     start = json.loads((tmp_path / "proprio" / "metrics.jsonl").read_text().splitlines()[0])
-    assert start["proprio_loss"] > 0 and start["proprio_seconds"] > 0
+    assert start["proprio_loss"] == summary["proprio_loss"] and start["proprio_seconds"] == summary["proprio_seconds"]
     # the fitted MLP predicts the square's move from the action: better than "no change" by half
     data = load_episodes(dataset_files([square_data], 3, "train"), image_size=16)
     pairs = data.windows(1)

@@ -308,6 +308,7 @@ def test_a_killed_pipeline_resumes_at_the_stage_and_step_where_it_stopped(toy):
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(HERE), os.environ.get("PYTHONPATH", "")])}
     cmd = [sys.executable, "-m", "sitcom_gym.trainers.pipeline", "--config", str(toy.path), "--work-dir",
            str(toy.root), "--quiet"]
+    started = time.monotonic()
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     state = toy.root / "b.txt.state"
     deadline = time.monotonic() + 60
@@ -317,9 +318,11 @@ def test_a_killed_pipeline_resumes_at_the_stage_and_step_where_it_stopped(toy):
         time.sleep(0.05)
     proc.send_signal(signal.SIGKILL)
     proc.wait(10)
+    wall_seconds = time.monotonic() - started
     proc.stderr.close()
-    # The heartbeat had recorded the time spent, which a kill -9 leaves no chance to write at the end.
-    assert json.loads((toy.root / "outputs/pipeline/make_b/record.json").read_text())["elapsed_s"] > 0
+    # The heartbeat had recorded the time spent, which a kill -9 leaves no chance to write at the end:
+    # some of the stage's run, within the pipeline's life.
+    assert 0 < json.loads((toy.root / "outputs/pipeline/make_b/record.json").read_text())["elapsed_s"] <= wall_seconds
     child = next(c["pid"] for c in toy.starts() if c["out"] == "b.txt")
     stopped_at = int(state.read_text())
     time.sleep(0.5)  # the stage dies with the pipeline (PR_SET_PDEATHSIG): it makes no further steps

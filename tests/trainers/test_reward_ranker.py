@@ -66,6 +66,8 @@ def _train(candidates, run_dir, steps, extra=()):
 
 
 def test_ranker_trains_resumes_bit_identical_and_scores(candidates, tmp_path, monkeypatch, capsys):
+    import time
+
     import torch
 
     from sitcom_gym.trainers import reward_ranker
@@ -77,7 +79,6 @@ def test_ranker_trains_resumes_bit_identical_and_scores(candidates, tmp_path, mo
 
     grasp = ["--grasp-weight", "1", "--clear-gap", "0"]  # every decision with a spread is clear
     metrics = _train(candidates, tmp_path / "a", 4, ["--export-path", str(tmp_path / "a.pt"), *grasp])
-    assert 0 <= metrics["val_rendered_clear_agreement"] <= 1 or np.isnan(metrics["val_rendered_clear_agreement"])
     save = reward_ranker.save_checkpoint
 
     def save_then_die(path, state):  # the run is killed right after its step-2 checkpoint
@@ -86,17 +87,21 @@ def test_ranker_trains_resumes_bit_identical_and_scores(candidates, tmp_path, mo
             raise KeyboardInterrupt
 
     monkeypatch.setattr(reward_ranker, "save_checkpoint", save_then_die)
+    started = time.perf_counter()
     with pytest.raises(KeyboardInterrupt):
         _train(candidates, tmp_path / "b", 4, grasp)
+    killed_seconds = load_checkpoint(tmp_path / "b" / "checkpoint.pt")["train_seconds"]
     monkeypatch.setattr(reward_ranker, "save_checkpoint", save)
     _train(candidates, tmp_path / "b", 4, ["--export-path", str(tmp_path / "b.pt"), *grasp])
+    wall_seconds = time.perf_counter() - started
     assert "at step 2" in capsys.readouterr().err
     a, b = load_checkpoint(tmp_path / "a.pt"), load_checkpoint(tmp_path / "b.pt")
     assert a["model"].keys() == b["model"].keys()
     for key in a["model"]:
         assert torch.equal(a["model"][key], b["model"][key]), key
     run = load_checkpoint(tmp_path / "b" / "checkpoint.pt")
-    assert run["step"] == 4 and run["train_seconds"] > 0
+    # the resumed run adds its own steps' time to the killed run's; both runs fit in the wall clock
+    assert run["step"] == 4 and 0 < killed_seconds < run["train_seconds"] <= wall_seconds
     assert run["data"]["files"][0]["used"] == 8 and len(run["data"]["files"][0]["sha256"]) == 64
     assert a["steps"] == 4 and a["data"]["train_decisions"] == 4 and a["data"]["val_decisions"] == 4
 
@@ -130,6 +135,11 @@ def test_ranker_trains_resumes_bit_identical_and_scores(candidates, tmp_path, mo
         assert m["clear"] > 0 and metrics[f"val_{source}_clear"] == m["clear"]
         for key in ("clear_agreement", "gap_closed", "spearman"):
             assert metrics[f"val_{source}_formula_{key}"] == pytest.approx(m[key]), (source, key)
+        # and the val_SOURCE_* figures are the MLP's own score's agreement (scoring="mlp")
+        m = agreement_metrics(rewards[val].astype(np.float32),
+                              [reward.score(decision_rollouts(data, i, source)) for i in val], 0.0)
+        for key in ("clear_agreement", "gap_closed", "spearman"):
+            assert metrics[f"val_{source}_{key}"] == pytest.approx(m[key]), (source, key)
     with torch.no_grad():  # a head sure that every candidate holds the source
         formula.model.mlp[-1].weight[1].zero_()
         formula.model.mlp[-1].bias[1] = 50.0

@@ -25,11 +25,20 @@ def test_table2_scores_the_heldout_draw_and_copying(tiny_model):
     pairs, imgs, states, actions = heldout_transitions(data, 4, np.random.default_rng(3))
     assert result["transitions"] == 4 and len(np.unique(pairs, axis=0)) == 4 and imgs.shape == (4, 2, 32, 32, 3)
     rows = result["rows"]
-    assert set(rows) == {COPY, "tiny"} and all(np.isfinite(r["fid"]) and r["fid"] >= 0 for r in rows.values())
+    assert set(rows) == {COPY, "tiny"}
     assert rows[COPY]["l1_255"] == pytest.approx(np.abs(imgs[:, 0].astype(float) - imgs[:, 1]).mean())
     frames, next_states = one_step_predictions(tiny_model, imgs[:, 0], states[:, 0], actions[:, 0], data.history(pairs))
     assert frames.shape == (4, 32, 32, 3) and frames.dtype == np.uint8 and next_states.shape == (4, 7)
     assert rows["tiny"]["l1_255"] == pytest.approx(np.abs(frames.astype(float) - imgs[:, 1]).mean())
+    # each row's FID and OFL are those of its predictions against the true next frames
+    from sitcom_gym.world_model.metrics import InceptionFeatures, frechet_distance, optical_flow_loss
+
+    features = InceptionFeatures(batch_size=32)
+    real = features(imgs[:, 1])
+    for name, predicted in ((COPY, imgs[:, 0]), ("tiny", frames)):
+        assert rows[name]["fid"] == pytest.approx(frechet_distance(real, features(predicted)), rel=1e-6), name
+        assert rows[name]["ofl"] == pytest.approx(optical_flow_loss(imgs[:, 0], imgs[:, 1], predicted), rel=1e-6), name
+    assert rows[COPY]["fid"] != pytest.approx(rows["tiny"]["fid"])
 
 
 def test_drift_strip_and_markdown(tiny_model, tmp_path):
