@@ -13,7 +13,10 @@ def test_the_worked_example_runs_end_to_end(tmp_path, capsys):
     (result,) = example.main(argv)
     assert [e["seed"] for e in result["policy"]] == [100_000, 100_001]
     assert all(e["steps"] == 50 and e["decisions"] == 50 for e in result["sitcom"])  # execute 1: one per step
-    assert all(np.isfinite(e["return"]) and e["planning_s"] > 0 for e in result["sitcom"])
+    assert all(np.isfinite(e["return"]) for e in result["sitcom"])
+    # each decision's planning time is part of the SITCOM arm's measured time
+    planning = sum(e["planning_s"] * e["decisions"] for e in result["sitcom"])
+    assert 0 < planning <= result["eval_seconds"]["sitcom"]
     assert "| Reacher-v5 | PPO 64 steps |" in capsys.readouterr().out
     assert (tmp_path / "Reacher-v5.json").is_file() and (tmp_path / "Reacher-v5_ppo_64.zip").is_file()
     (again,) = example.main(argv)  # a rerun reuses the stored result
