@@ -62,8 +62,10 @@ def vla_cmd(out: Path, data: Path) -> list[str]:
 
 def dynamics_cmd(out: Path, data: Path) -> list[str]:
     return _python() + ["-m", "sitcom_gym.trainers.dynamics", "--data-dirs", str(data), "--out-dir", str(out),
-                        "--steps", "60", "--batch-size", "4", "--model.image-size", "32", "--model.dim", "32",
-                        "--model.heads", "2", "--model.encoder-layers", "1", "--model.decoder-layers", "1", "--perceptual-weight", "0",
+                        "--steps", "60", "--batch-size", "4", "--arch", "patch_transformer",
+                        "--patch_transformer.image-size", "32", "--patch_transformer.dim", "32",
+                        "--patch_transformer.heads", "2", "--patch_transformer.encoder-layers", "1",
+                        "--patch_transformer.decoder-layers", "1", "--perceptual-weight", "0",
                         "--checkpoint-every", "5", "--log-every", "5", "--holdout-every", "1000",
                         "--num-threads", "1", "--seed", "3", "--warmup-steps", "5"]
 

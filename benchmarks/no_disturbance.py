@@ -152,22 +152,31 @@ class Planners:
         self._cache = {}
         self._models = {}
 
-    def model(self, paint_arm: str = ""):
-        if paint_arm not in self._models:
+    def model(self, arm_input: str = ""):
+        """A tiny world model; with ``arm_input`` a conv model that renders the arm at each predicted
+        state (its own MuJoCo renderer, as the shipped world model), else a patch transformer."""
+        if arm_input not in self._models:
             import torch
 
-            from sitcom_gym.world_model.dynamics import DynamicsConfig, PatchDynamicsModel
+            from sitcom_gym.world_model import (ConvDynamicsModel, ConvFiLMConfig, PatchDynamicsModel,
+                                                PatchTransformerConfig)
 
             torch.manual_seed(0)
-            model = PatchDynamicsModel(DynamicsConfig(image_size=IMAGE_SIZE, patch_size=8, dim=32, heads=2,
-                                                      encoder_layers=1, decoder_layers=1, mlp_ratio=2,
-                                                      paint_arm=paint_arm)).eval()
+            if arm_input:
+                model = ConvDynamicsModel(ConvFiLMConfig(image_size=IMAGE_SIZE, patch_size=8, channels=8,
+                                                         encoder_blocks=0, middle_blocks=1, decoder_blocks=0,
+                                                         cond_dim=16, arm_input=arm_input)).eval()
+                heads = (model.head, model.state_head[-1])
+            else:
+                model = PatchDynamicsModel(PatchTransformerConfig(image_size=IMAGE_SIZE, patch_size=8, dim=32, heads=2,
+                                                                  encoder_layers=1, decoder_layers=1)).eval()
+                heads = (model.patch_head, model.state_head)
             # Non-zero heads, so imagined frames move and candidates differ.
             with torch.no_grad():
-                for head in (model.patch_head, model.state_head):
+                for head in heads:
                     head.weight.normal_(0, 0.02)
-            self._models[paint_arm] = model
-        return self._models[paint_arm]
+            self._models[arm_input] = model
+        return self._models[arm_input]
 
     def get(self, kind: str, env):
         from sitcom_gym.planning.envsim import EnvSimPlanner, SimBackend
@@ -183,7 +192,7 @@ class Planners:
                 self._cache[key] = EnvSimPlanner(reward="task" if kind == "envsim_workers" else "env", workers=2)
             return self._cache[key]
         if kind in ("world_model", "world_model_painted"):
-            model = self.model(paint_arm="sim" if kind == "world_model_painted" else "")
+            model = self.model(arm_input="sim" if kind == "world_model_painted" else "")
             return WorldModelPlanner.for_env(env, world_model=model, reward="oracle")
         method = kind.split("_")[-1] if kind.startswith(("gym_", "dmc_")) else kind.split("_")[0]
         if kind.endswith("_wm"):

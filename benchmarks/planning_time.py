@@ -251,10 +251,10 @@ def main(argv=None):
     for n in (counts[0], counts[-1]):
         frames, state, action = torch.rand(n, 3, 64, 64), torch.zeros(n, STATE_DIM), torch.zeros(n, ACTION_DIM)
         with torch.inference_mode():
-            model._step(frames, state, action)
+            model.step(frames, state, action)
             c0 = time.process_time()
             for _ in range(5):
-                model._step(frames, state, action)
+                model.step(frames, state, action)
         forward_cpu[n] = (time.process_time() - c0) / 5
 
     # The floor: arithmetic per candidate step (policy on the imagined frame + one dynamics step).
@@ -265,8 +265,8 @@ def main(argv=None):
         inputs = policy.encode_observations(replicate_observation(starts[0][1], 1))
         policy_flops = count_flops(policy.model, lambda: policy.model(*inputs))
     s = model.image_size
-    dynamics_flops = count_flops(model, lambda: model._step(torch.rand(1, 3, s, s), torch.zeros(1, STATE_DIM),
-                                                            torch.zeros(1, ACTION_DIM)))
+    dynamics_flops = count_flops(model, lambda: model.step(torch.rand(1, 3, s, s), torch.zeros(1, STATE_DIM),
+                                                           torch.zeros(1, ACTION_DIM)))
     peak = matmul_gflops() * 1e9
 
     labels = {"envsim": "EnvSim (task reward)", "wm_learned": "World Model + learned reward",

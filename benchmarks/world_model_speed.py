@@ -29,8 +29,8 @@ from sitcom_gym.catalog import ACTION_DIM, STATE_DIM
 
 def flops_per_frame(model) -> float:
     s = model.image_size
-    return count_flops(model, lambda: model._step(torch.rand(1, 3, s, s), torch.zeros(1, STATE_DIM),
-                                                  torch.zeros(1, ACTION_DIM)))
+    return count_flops(model, lambda: model.step(torch.rand(1, 3, s, s), torch.zeros(1, STATE_DIM),
+                                                 torch.zeros(1, ACTION_DIM)))
 
 
 def time_call(fn, repeats: int) -> tuple[float, float]:
@@ -66,7 +66,7 @@ def main(argv=None) -> None:
     for b in (1, 5, 25):
         frames, state, action = torch.rand(b, 3, s, s), torch.zeros(b, STATE_DIM), torch.full((b, ACTION_DIM), 0.01)
         with torch.no_grad():
-            sec, best = time_call(lambda: model._step(frames, state, action), args.repeats)
+            sec, best = time_call(lambda: model.step(frames, state, action), args.repeats)
         fps = b / sec
         limit = gflops * 1e9 / fpf
         print(f"| {b} | {sec * 1e3:.1f} ({best * 1e3:.1f}) | {fps:.0f} ({b / best:.0f}) | {limit:.0f} | "

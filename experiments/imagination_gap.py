@@ -238,7 +238,7 @@ def imagined_plans(model, obs, first_actions, policy, horizon: int):
     """The same candidates imagined in the world model, follow-ups from the greedy policy."""
     import torch
 
-    from sitcom_gym.world_model.dynamics import observation_history, previous_step
+    from sitcom_gym.world_model.history import observation_history, previous_step
 
     n = len(first_actions)
     frames = model.frames_to_tensor(np.repeat(np.asarray(obs["image"])[None], n, 0))
@@ -251,7 +251,7 @@ def imagined_plans(model, obs, first_actions, policy, horizon: int):
         for t in range(horizon):
             actions[:, t] = action
             previous, action_t = state, torch.from_numpy(action)
-            frames, state = model._step(frames, state, action_t, history=history)
+            frames, state = model.step(frames, state, action_t, history)
             history = previous_step(action_t, previous, state, history)
             images.append(model.tensor_to_frames(frames))
             states.append(state.numpy().copy())
@@ -347,7 +347,7 @@ def closed_loop(env, model, policy, seed: int) -> dict:
     """Real greedy episode vs the greedy episode imagined from the same reset, replayed in the sim."""
     import torch
 
-    from sitcom_gym.world_model.dynamics import previous_step
+    from sitcom_gym.world_model.history import previous_step
 
     obs, _ = env.reset(seed=seed)
     start = env.unwrapped.get_sim_state()
@@ -366,7 +366,7 @@ def closed_loop(env, model, policy, seed: int) -> dict:
             action = policy.sample(batch, temperature=0.0)
             actions.append(action[0])
             previous, action_t = state, torch.from_numpy(action)
-            frames, state = model._step(frames, state, action_t, history=history)
+            frames, state = model.step(frames, state, action_t, history)
             history = previous_step(action_t, previous, state, history)
             batch = _batch(model.tensor_to_frames(frames), state.numpy().copy(), str(obs["instruction"]))
     env.unwrapped.set_sim_state(start)

@@ -1,6 +1,6 @@
 """How well the next proprio state follows from the current one: is (state, action) enough?
 
-A world model without ``DynamicsConfig.history`` predicts the next proprio state from the current
+A world model without ``ConvFiLMConfig.history`` predicts the next proprio state from the current
 state and action alone (one with it is handed each held-out transition's previous step). The
 task env's controller tracks a commanded pose that the state does not hold, so the arm's
 lag depends on what came before. This diagnostic fits the next state's change by least squares
@@ -27,14 +27,14 @@ from pathlib import Path
 import numpy as np
 
 from experiments.imagination_regions import WM_DATA, clustered_mean
-from sitcom_gym.world_model.dynamics import controller_targets
+from sitcom_gym.world_model.history import controller_targets
 
 
 def transitions(data, images: bool = True) -> dict:
     """Every step ``t >= 1`` of every episode: its episode index, frame (with ``images``), state, action,
     the previous action and state change, the controller's target minus the end effector before the
     action (the world model's history reads it) and after it (the fits read it;
-    :func:`~sitcom_gym.world_model.dynamics.controller_targets`), and the state change it leads to."""
+    :func:`~sitcom_gym.world_model.history.controller_targets`), and the state change it leads to."""
     keys = ("episode", "image", "state", "action", "prev_action", "prev_change", "target_offset", "target_gap",
             "change")
     out = {k: [] for k in keys}

@@ -18,8 +18,8 @@ def test_a_tiny_run_prints_the_table_and_the_rollout_times(tiny_world_model, cap
 
 
 def test_flops_per_frame_are_counted():
-    from sitcom_gym.world_model.dynamics import ConvDynamicsModel, DynamicsConfig
+    from sitcom_gym.world_model import ConvDynamicsModel, ConvFiLMConfig
 
-    model = ConvDynamicsModel(DynamicsConfig(arch="conv_film", image_size=16, patch_size=8, channels=8,
+    model = ConvDynamicsModel(ConvFiLMConfig(image_size=16, patch_size=8, channels=8,
                                              encoder_blocks=1, middle_blocks=1, decoder_blocks=1, cond_dim=8))
     assert world_model_speed.flops_per_frame(model) > 0

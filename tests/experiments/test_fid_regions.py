@@ -86,7 +86,7 @@ def test_each_row_is_the_fid_of_its_composite():
 def test_a_tiny_run_draws_table_2s_transitions_and_writes_its_report(tmp_path):
     from sitcom_gym.checkpoint_io import save_checkpoint
     from sitcom_gym.data.episodes import Episode, write_episode
-    from sitcom_gym.world_model.dynamics import ConvDynamicsModel, DynamicsConfig
+    from sitcom_gym.world_model import ConvDynamicsModel, ConvFiLMConfig
     from sitcom_gym.world_model.data import dataset_files, load_episodes
     from sitcom_gym.world_model.evaluate import heldout_transitions, one_step_predictions
 
@@ -100,7 +100,7 @@ def test_a_tiny_run_draws_table_2s_transitions_and_writes_its_report(tmp_path):
             actions=rng.uniform(-0.05, 0.05, (steps, 7)).astype(np.float32), rewards=np.zeros(steps, np.float32),
             reward_terms={"dense": np.zeros(steps, np.float32)}, flags={"is_success": np.zeros(steps, bool)},
             instruction="move", meta={"seed": i, "success": False}))
-    model = ConvDynamicsModel(DynamicsConfig(arch="conv_film", image_size=16, patch_size=8, channels=8,
+    model = ConvDynamicsModel(ConvFiLMConfig(image_size=16, patch_size=8, channels=8,
                                              encoder_blocks=1, middle_blocks=1, decoder_blocks=1, cond_dim=8)).eval()
     save_checkpoint(tmp_path / "wm.pt", model.checkpoint_state())
     report = fid_regions.main(["--world-model", str(tmp_path / "wm.pt"), "--data-dirs", str(tmp_path / "data"),

@@ -12,10 +12,10 @@ from experiments import imagination_gap as gap
 @pytest.fixture(scope="module")
 def copy_model_path(tmp_path_factory):
     from sitcom_gym.checkpoint_io import save_checkpoint
-    from sitcom_gym.world_model.dynamics import ConvDynamicsModel, DynamicsConfig
+    from sitcom_gym.world_model import ConvDynamicsModel, ConvFiLMConfig
 
     torch.manual_seed(0)
-    model = ConvDynamicsModel(DynamicsConfig(arch="conv_film", patch_size=8, channels=8, encoder_blocks=1,
+    model = ConvDynamicsModel(ConvFiLMConfig(patch_size=8, channels=8, encoder_blocks=1,
                                              middle_blocks=1, decoder_blocks=1, cond_dim=8))
     path = tmp_path_factory.mktemp("wm") / "model.pt"
     save_checkpoint(path, model.checkpoint_state())

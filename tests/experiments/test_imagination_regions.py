@@ -11,10 +11,10 @@ from tiny_vla import tiny_vla
 
 
 def _copy_model(image_size=16):
-    from sitcom_gym.world_model.dynamics import ConvDynamicsModel, DynamicsConfig
+    from sitcom_gym.world_model import ConvDynamicsModel, ConvFiLMConfig
 
     torch.manual_seed(0)
-    return ConvDynamicsModel(DynamicsConfig(arch="conv_film", image_size=image_size, patch_size=8, channels=8,
+    return ConvDynamicsModel(ConvFiLMConfig(image_size=image_size, patch_size=8, channels=8,
                                             encoder_blocks=1, middle_blocks=1, decoder_blocks=1, cond_dim=8)).eval()
 
 

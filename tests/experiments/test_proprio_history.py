@@ -77,11 +77,11 @@ def test_only_the_target_fit_explains_a_tracking_controller(tmp_path):
 def test_a_tiny_run_finds_the_history_the_lag_needs(tmp_path):
     from sitcom_gym.checkpoint_io import save_checkpoint
     from sitcom_gym.data.episodes import write_episode
-    from sitcom_gym.world_model.dynamics import ConvDynamicsModel, DynamicsConfig
+    from sitcom_gym.world_model import ConvDynamicsModel, ConvFiLMConfig
 
     for i in range(8):
         write_episode(tmp_path / "data" / f"episode_{i:06d}.hdf5", _lagging_episode(i))
-    model = ConvDynamicsModel(DynamicsConfig(arch="conv_film", image_size=16, patch_size=8, channels=8,
+    model = ConvDynamicsModel(ConvFiLMConfig(image_size=16, patch_size=8, channels=8,
                                              encoder_blocks=1, middle_blocks=1, decoder_blocks=1, cond_dim=8))
     save_checkpoint(tmp_path / "wm.pt", model.checkpoint_state())
     report = bench.main(["--world-model", str(tmp_path / "wm.pt"), "--data-dirs", str(tmp_path / "data"),

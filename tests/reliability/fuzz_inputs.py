@@ -339,11 +339,11 @@ def _tiny_vla():
 def _tiny_dynamics():
     import torch
 
-    from sitcom_gym.world_model.dynamics import DynamicsConfig, PatchDynamicsModel
+    from sitcom_gym.world_model import PatchDynamicsModel, PatchTransformerConfig
 
     torch.manual_seed(0)
-    return PatchDynamicsModel(DynamicsConfig(image_size=32, patch_size=8, dim=32, heads=2, encoder_layers=1,
-                                             decoder_layers=1, mlp_ratio=2))
+    return PatchDynamicsModel(PatchTransformerConfig(image_size=32, patch_size=8, dim=32, heads=2, encoder_layers=1,
+                                                     decoder_layers=1, mlp_ratio=2))
 
 
 def checkpoint_cases(rng, count: int, workdir: Path):
@@ -363,7 +363,7 @@ def checkpoint_cases(rng, count: int, workdir: Path):
 
     loaders.append(("load_checkpoint", good, lambda p: load_checkpoint(p, expected_kind="toy"), same_toy))
     try:
-        from sitcom_gym.world_model.dynamics import PatchDynamicsModel
+        from sitcom_gym.world_model import PatchDynamicsModel
 
         model = _tiny_dynamics()
         path = save_checkpoint(workdir / "dyn.pt", model.checkpoint_state())

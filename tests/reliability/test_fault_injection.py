@@ -84,7 +84,8 @@ def test_dynamics_training_resumes_bit_identically(reference, tmp_path, monkeypa
     def cfg(out):
         return make_config(dynamics.DynamicsTrainConfig, dict(
             data_dirs=[str(reference)], out_dir=str(out), steps=12, batch_size=4,
-            model=dict(image_size=32, dim=32, heads=2, encoder_layers=1, decoder_layers=1),
+            arch="patch_transformer",
+            patch_transformer=dict(image_size=32, dim=32, heads=2, encoder_layers=1, decoder_layers=1),
             perceptual_weight=0.0, checkpoint_every=4, log_every=2,
             holdout_every=1000, warmup_steps=2, num_threads=1, seed=1))
 
