@@ -93,7 +93,8 @@ def read_checkpoint(source: str | os.PathLike | dict) -> tuple[dict, str]:
     """``(checkpoint dict at the current version, its name for messages)`` from a path or a loaded dict.
 
     Raises:
-        FileNotFoundError: no such file. ValueError: a damaged file or one :func:`upgraded` refuses.
+        FileNotFoundError: no such file.
+        ValueError: a damaged file, or one :func:`upgraded` refuses.
     """
     if isinstance(source, dict):
         return upgraded(source), "<dict>"

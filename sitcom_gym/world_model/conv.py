@@ -248,8 +248,8 @@ class ConvDynamicsModel(DynamicsModel):
                 frame; of an even count the lower of the two middle values is taken.
 
         Raises:
-            TypeError: the frames are not uint8. ValueError: the model has no background, no
-            frames were given, or they are of another size.
+            TypeError: the frames are not uint8.
+            ValueError: the model has no background, no frames were given, or they are of another size.
         """
         if self.background_stem is None:
             raise ValueError("This model has no background (ConvFiLMConfig.background is False).")
