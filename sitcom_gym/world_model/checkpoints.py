@@ -114,7 +114,8 @@ def grown_config(config: ArchitectureConfig, name: str, arm_input: str | None = 
     state-dict entries that the checkpoint then lacks (its new, freshly initialised modules).
 
     Args:
-        config: the checkpoint's config. name: the checkpoint, for messages.
+        config: the checkpoint's config.
+        name: the checkpoint, for messages.
         arm_input: a visual domain: the painted-arm input (:attr:`ConvFiLMConfig.arm_input`).
             A checkpoint that reads another domain's arm is refused; the same domain changes nothing.
         add_background, add_history: :attr:`ConvFiLMConfig.background`, :attr:`ConvFiLMConfig.history`.

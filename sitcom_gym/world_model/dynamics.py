@@ -79,7 +79,8 @@ class DynamicsModel(nn.Module):
 
         Args:
             frames: ``(B, 3, H, W)`` float frames in [0, 1] of ``config.image_size``.
-            state: ``(B, 7)`` proprio states. action: ``(B, 7)`` actions.
+            state: ``(B, 7)`` proprio states.
+            action: ``(B, 7)`` actions.
             history: ``(B, 17)`` the previous steps (``world_model.history.previous_step``), or
                 ``None`` at an episode's first step; ignored by a model that does not read it.
 
@@ -240,7 +241,8 @@ def unroll(model: nn.Module, frames: torch.Tensor, state: torch.Tensor, actions:
         model: callable ``model(frames, state, action) -> (next_frames, next_state)``, e.g. a
             :class:`DynamicsModel` (its ``forward``: unclamped frames); one whose ``reads_history``
             is true is also given ``history``.
-        frames: ``(B, 3, H, W)`` float start frames. state: ``(B, 7)``.
+        frames: ``(B, 3, H, W)`` float start frames.
+        state: ``(B, 7)`` start states.
         actions: ``(B, L, 7)`` action sequence.
         clamp: clamp each predicted frame to [0, 1] before feeding it back.
         history: ``(B, 17)`` the step before the first (``world_model.history.previous_step``), or
