@@ -32,9 +32,30 @@ def test_plan_dm_control_planning_beats_the_null_policy():
     assert outcome["sitcom"] > 5.0
 
 
-@pytest.mark.slow
 def test_plan_gymnasium_sb3_wraps_an_sb3_model():
     outcome = example("plan_gymnasium_sb3")["main"](["--train-steps", "100", "--episodes", "1", "--horizon", "2",
                                                      "--max-episode-steps", "5"])
     assert len(outcome["alone"]) == len(outcome["sitcom"]) == 1
     assert all(r < 0 for r in outcome["alone"] + outcome["sitcom"])  # Reacher's reward is a negative distance
+
+
+def test_world_model_cem_plans_in_imagination_and_moves_the_real_arm():
+    outcome = example("world_model_cem")["main"](["--steps", "4", "--horizon", "3", "--candidates", "8",
+                                                  "--optim-steps", "2", "--lift", "0.05"])
+    start, end = outcome["heights"][0], outcome["heights"][-1]
+    # The imagined reward asks for a gripper 5 cm higher: the real arm rises (a null or random plan stays put).
+    assert end - start > 0.02
+
+
+def test_train_world_model_records_trains_and_loads(tmp_path):
+    outcome = example("train_world_model")["main"](["--out", str(tmp_path), "--episodes", "2", "--steps", "3",
+                                                    "--channels", "8"])
+    from sitcom_gym.data.episodes import list_episodes
+
+    assert len(list_episodes(tmp_path / "episodes")) == 2
+    assert (tmp_path / "run" / "model.pt").is_file()
+    assert outcome["summary"]["steps"] == 3
+    td = outcome["world"].reset_from_observation(
+        {"image": __import__("numpy").zeros((64, 64, 3), "uint8"), "state": __import__("numpy").zeros(7, "float32"),
+         "instruction": "put carrot on plate"}, 2)
+    assert td["pixels"].shape == (2, 64, 64, 3)
