@@ -179,8 +179,9 @@ class Planners:
         return self._models[arm_input]
 
     def get(self, kind: str, env):
-        from sitcom_gym.planning.envsim import EnvSimPlanner, SimBackend
-        from sitcom_gym.planning.imagined import WorldModelBackend, WorldModelPlanner, make_world_model_env
+        from sitcom_gym.planning.envsim import SimBackend
+        from sitcom_gym.planning.factory import EnvSimPlanner, WorldModelPlanner
+        from sitcom_gym.planning.imagined import WorldModelBackend, make_world_model_env
         from sitcom_gym.planning.rewards import EnvReward
         from sitcom_gym.planning.trajopt import SamplingPlanner
 

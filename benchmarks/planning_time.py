@@ -112,9 +112,6 @@ class ReplayCopies:
             env.close()
         self._envs = []
 
-    def rollout_context(self) -> dict:
-        return {"real_env": None, "start_state": None}
-
     def idle_actions(self, actions):
         from sitcom_gym.envs import WidowXEnv
 
@@ -130,7 +127,7 @@ def snapshot_vs_replay(policy, task: str, seed: int, steps: list[int], n: int, h
     """
     from sitcom_gym.envs import WidowXEnv
     from sitcom_gym.planning.base import replicate_observation
-    from sitcom_gym.planning.envsim import EnvSimPlanner
+    from sitcom_gym.planning.factory import EnvSimPlanner
     from sitcom_gym.planning.policy_guided import PolicyGuidedPlanner
 
     def make_env():
@@ -204,8 +201,8 @@ def main(argv=None):
 
     import sitcom_gym  # noqa: F401
     from sitcom_gym.envs import WidowXEnv
-    from sitcom_gym.planning.envsim import EnvSimPlanner
-    from sitcom_gym.planning.imagined import WorldModelPlanner, make_world_model_env
+    from sitcom_gym.planning.factory import EnvSimPlanner, WorldModelPlanner
+    from sitcom_gym.planning.imagined import make_world_model_env
     from sitcom_gym.planning.reward_ranker import RankerReward
 
     torch.set_num_threads(args.threads)

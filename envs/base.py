@@ -3,10 +3,18 @@
 Control runs at 5 Hz over 500 Hz physics: each ``step`` moves a held end-effector
 target pose by the action's delta, solves inverse kinematics for the arm's position
 servos, and integrates 100 physics steps.
+
+What a real robot also has comes through the observation and :meth:`WidowXEnv.robot_feedback`
+(the controller's report of its last command and target). Everything else is the simulator's
+privileged state; :meth:`WidowXEnv.sealed` makes every read of it raise
+:class:`SimulatorSealedError` (world-model planning runs sealed, as it would on a real robot).
 """
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
+import functools
 import string
 
 from . import gl
@@ -38,6 +46,35 @@ SETTLE_STEPS = 150
 # Lowercase letters, digits, space and punctuation: Text's default charset has no space.
 INSTRUCTION_CHARSET = string.ascii_lowercase + string.ascii_uppercase + string.digits + " .,;:'-_!?()/"
 _STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
+# What each privileged accessor reads or does, for the message of a sealed read.
+PRIVILEGED_ACCESSORS = {
+    "get_sim_state": "reads the sim state", "set_sim_state": "writes the sim state",
+    "object_poses": "reads the object poses", "controller_target": "reads the controller target from the simulator",
+    "model": "reads the physics model", "data": "reads the physics data",
+    "observation": "renders the simulator's current state", "reset": "resets the simulator",
+    "step": "steps the simulator", "advance": "steps the simulator",
+}
+
+
+class SimulatorSealedError(PermissionError):
+    """A privileged accessor of a :class:`WidowXEnv` was used while the env is sealed (:meth:`WidowXEnv.sealed`)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class RobotFeedback:
+    """What the arm's own controller reports, as a real robot's does (:meth:`WidowXEnv.robot_feedback`).
+
+    Attributes:
+        last_action: (7,) float32 the last action the arm was stepped with (as sent, before clipping),
+            or ``None`` before the episode's first step.
+        last_action_state: (7,) float32 the proprio state that action was taken in, or ``None``.
+        target_position: (3,) float32 where the controller holds the end effector now (its commanded
+            position, the start pose moved by every action's clipped translation).
+    """
+
+    last_action: np.ndarray | None
+    last_action_state: np.ndarray | None
+    target_position: np.ndarray
 
 
 def _image_size(value) -> tuple[int, int]:
@@ -51,6 +88,19 @@ def _image_size(value) -> tuple[int, int]:
                                  for v in size):
         raise ValueError(f"image_size must be an int or (height, width) of ints in [16, 1024], got {value!r}.")
     return int(size[0]), int(size[1])
+
+
+def _privileged(method):
+    """Makes ``method`` raise :class:`SimulatorSealedError` while its env is sealed."""
+    name = method.__name__
+
+    @functools.wraps(method)
+    def guarded(self, *args, **kwargs):
+        if self._seal is not None:
+            self._refuse(name)
+        return method(self, *args, **kwargs)
+
+    return guarded
 
 
 def _flag(name: str, value) -> bool:
@@ -73,6 +123,13 @@ class WidowXEnv(gym.Env):
     text; ``state`` float32 ``[x, y, z, roll, pitch, yaw, gripper_opening]`` of the end
     effector in the base frame (angles relative to the gripper-down ready orientation),
     with the opening in [0, 1] (1 = fully open).
+
+    Sealing: inside ``with env.sealed(reason):`` the privileged accessors (``get_sim_state``,
+    ``set_sim_state``, ``object_poses``, ``controller_target``, ``model``, ``data``,
+    ``observation``, ``reset``, ``step``, ``advance``; :data:`PRIVILEGED_ACCESSORS`) raise
+    :class:`SimulatorSealedError` naming the read; ``robot_feedback``, ``proprio_state``,
+    ``render`` and the spaces stay readable. ``with env.unsealed(reason):`` is the declared
+    exception (the oracle's scoring replay).
 
     ``info`` every step: ``is_success`` (source on target now; an episode's success is
     read at its final step), ``is_grasped``, ``consecutive_grasp``, ``partial_success``
@@ -105,18 +162,18 @@ class WidowXEnv(gym.Env):
         spec = new_scene(self.domain, self.image_size, shadows=_flag("shadows", shadows),
                          antialias=_flag("antialias", antialias))
         self.task.build(spec.worldbody)
-        self.model = spec.compile()
-        self.data = mujoco.MjData(self.model)
-        self.kinematics = robot.ArmKinematics(self.model)
+        self._model = spec.compile()
+        self._data = mujoco.MjData(self._model)
+        self.kinematics = robot.ArmKinematics(self._model)
         self._substeps = PHYSICS_HZ // CONTROL_HZ
         self._renderer = None
-        self._camera_id = self.model.camera(CAMERA).id
-        self._camera_home = (self.model.cam_pos[self._camera_id].copy(), self.model.cam_quat[self._camera_id].copy())
+        self._camera_id = self._model.camera(CAMERA).id
+        self._camera_home = (self._model.cam_pos[self._camera_id].copy(), self._model.cam_quat[self._camera_id].copy())
         self._index_bodies()
-        self._ready_qpos = self.kinematics.solve(self.model.key("home").qpos[self.kinematics.qpos_adr],
+        self._ready_qpos = self.kinematics.solve(self._model.key("home").qpos[self.kinematics.qpos_adr],
                                                  READY_POS, DOWN)
-        self._state_size = mujoco.mj_stateSize(self.model, _STATE_SPEC)
-        self._signature = (self.task.name, self.domain.name, self.model.nq, self.model.nv, self._state_size)
+        self._state_size = mujoco.mj_stateSize(self._model, _STATE_SPEC)
+        self._signature = (self.task.name, self.domain.name, self._model.nq, self._model.nv, self._state_size)
 
         self.action_space = spaces.Box(ACTION_LOW, ACTION_HIGH, dtype=np.float32)
         self.observation_space = spaces.Dict({
@@ -126,10 +183,67 @@ class WidowXEnv(gym.Env):
         })
         self._episode: dict = {}
         self._stale = False
+        self._seal: str | None = None  # why the env is sealed, or None
+
+    # ------------------------------------------------------------------ sealing
+    @contextlib.contextmanager
+    def sealed(self, reason: str):
+        """Inside this block every privileged accessor raises :class:`SimulatorSealedError`.
+
+        Args:
+            reason: what is sealed off, for the error (e.g. ``"world-model planning"``).
+
+        Nested blocks restore the outer state on exit.
+        """
+        previous, self._seal = self._seal, _reason(reason)
+        try:
+            yield self
+        finally:
+            self._seal = previous
+
+    @contextlib.contextmanager
+    def unsealed(self, reason: str):
+        """A declared privileged block inside a sealed one (the oracle's scoring replay).
+
+        Args:
+            reason: what needs the simulator here, so that each exception is named where it is made.
+        """
+        _reason(reason)
+        previous, self._seal = self._seal, None
+        try:
+            yield self
+        finally:
+            self._seal = previous
+
+    @property
+    def is_sealed(self) -> bool:
+        """Whether the privileged accessors raise now."""
+        return self._seal is not None
+
+    def _refuse(self, name: str):
+        raise SimulatorSealedError(
+            f"env.{name} {PRIVILEGED_ACCESSORS[name]}, but the real env is sealed for {self._seal}. A planner that "
+            f"imagines reads only what a real robot has: its observation and robot_feedback() (last action, proprio "
+            f"state, controller target). A policy that reads the simulator (such as a function calling the scripted "
+            f"expert) cannot propose for it; plan with planner='envsim' instead.")
+
+    @property
+    def model(self) -> mujoco.MjModel:
+        """The MuJoCo model (privileged: raises while sealed)."""
+        if self._seal is not None:
+            self._refuse("model")
+        return self._model
+
+    @property
+    def data(self) -> mujoco.MjData:
+        """The MuJoCo data (privileged: raises while sealed)."""
+        if self._seal is not None:
+            self._refuse("data")
+        return self._data
 
     # ------------------------------------------------------------------ geometry queries
     def _index_bodies(self):
-        m = self.model
+        m = self._model
         self._arm_bodies = {i for i in range(m.nbody) if m.body(i).name.startswith("wx250s/")}
         self._finger_bodies = [m.body(n).id for n in robot.FINGER_BODIES]
         self._source_id = m.body(self.task.source).id
@@ -143,16 +257,16 @@ class WidowXEnv(gym.Env):
 
     def _contacts_of(self, body_id: int) -> set[int]:
         """Bodies in contact with ``body_id``."""
-        n = self.data.ncon
+        n = self._data.ncon
         if n == 0:
             return set()
-        body_of = self.model.geom_bodyid
-        b1, b2 = body_of[self.data.contact.geom1[:n]], body_of[self.data.contact.geom2[:n]]
+        body_of = self._model.geom_bodyid
+        b1, b2 = body_of[self._data.contact.geom1[:n]], body_of[self._data.contact.geom2[:n]]
         return set(b2[b1 == body_id].tolist()) | set(b1[b2 == body_id].tolist())
 
     def _lowest_point(self, body_id: int) -> float:
         """Lowest z over a body's geoms (bounding boxes rotated into the world frame)."""
-        m, d = self.model, self.data
+        m, d = self._model, self._data
         lowest = np.inf
         for g in range(m.body_geomadr[body_id], m.body_geomadr[body_id] + m.body_geomnum[body_id]):
             center, half = m.geom_aabb[g, :3], m.geom_aabb[g, 3:]
@@ -163,11 +277,11 @@ class WidowXEnv(gym.Env):
 
     def _ee_pose(self) -> tuple[np.ndarray, np.ndarray]:
         site = self.kinematics.site_id
-        return self.data.site_xpos[site].copy(), self.data.site_xmat[site].reshape(3, 3).copy()
+        return self._data.site_xpos[site].copy(), self._data.site_xmat[site].reshape(3, 3).copy()
 
     def _measure(self) -> Measurements:
         self._sync()
-        d = self.data
+        d = self._data
         src, tgt = d.xpos[self._source_id].copy(), d.xpos[self._target_id].copy()
         offset = d.xmat[self._target_id].reshape(3, 3).T @ (src - tgt)
         touching = self._contacts_of(self._source_id)
@@ -184,9 +298,10 @@ class WidowXEnv(gym.Env):
         )
 
     # ------------------------------------------------------------------ gym API
+    @_privileged
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        m, d = self.model, self.data
+        m, d = self._model, self._data
         mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
         d.qpos[self.kinematics.qpos_adr] = self._ready_qpos
         d.ctrl[self._arm_actuators] = self._ready_qpos
@@ -221,36 +336,43 @@ class WidowXEnv(gym.Env):
             "ever_grasped": False,
             "initial_xy": _frozen([d.qpos[a:a + 2] for a in self._free_qpos.values()]),
             "camera": (_frozen(m.cam_pos[self._camera_id]), _frozen(m.cam_quat[self._camera_id])),
+            # the robot's own record (robot_feedback): the last command, the state it was given in, the state now
+            "last_action": None, "last_action_state": None, "state": _frozen(self.proprio_state(), np.float32),
         }
         obs = self._observation()
         return obs, self._info(self._measure())
 
+    @_privileged
     def step(self, action):
         reward, terminated, info = self.advance(action)
         return self._observation(), reward, terminated, False, info
 
+    @_privileged
     def advance(self, action) -> tuple[float, bool, dict]:
         """:meth:`step` without the observation, so without a render: ``(reward, terminated, info)``.
 
         For replays whose frames nobody looks at (oracle scoring); the state it leaves, the
         reward and the info are those of ``step``.
         """
+        sent = action
         action = self._check_action(action)
         ep = self._episode
         if not ep:
             raise RuntimeError("Call reset() before step().")
+        ep["last_action"], ep["last_action_state"] = _frozen(sent, np.float32), ep["state"]
         ep["target_pos"] = _frozen(np.clip(ep["target_pos"] + action[:3], WORKSPACE_LOW, WORKSPACE_HIGH))
         ep["target_mat"] = _frozen(robot.euler_to_mat(action[3:6]) @ ep["target_mat"])
         ep["gripper"] = float(action[6])
-        arm_q = self.kinematics.solve(self.data.qpos[self.kinematics.qpos_adr], ep["target_pos"], ep["target_mat"])
-        self.data.ctrl[self._arm_actuators] = arm_q
-        self.data.ctrl[self._gripper_actuator] = robot.gripper_to_finger(action[6])
+        arm_q = self.kinematics.solve(self._data.qpos[self.kinematics.qpos_adr], ep["target_pos"], ep["target_mat"])
+        self._data.ctrl[self._arm_actuators] = arm_q
+        self._data.ctrl[self._gripper_actuator] = robot.gripper_to_finger(action[6])
         for _ in range(self._substeps):
-            mujoco.mj_step(self.model, self.data)
+            mujoco.mj_step(self._model, self._data)
         # Derived quantities (positions, contacts) for the new state, exactly as after a restore.
-        mujoco.mj_forward(self.model, self.data)
+        mujoco.mj_forward(self._model, self._data)
         self._stale = False
         ep["step"] += 1
+        ep["state"] = _frozen(self.proprio_state(), np.float32)
 
         m = self._measure()
         ep["grasp_streak"] = ep["grasp_streak"] + 1 if m.is_grasped else 0
@@ -271,14 +393,16 @@ class WidowXEnv(gym.Env):
             self._renderer = None
 
     # ------------------------------------------------------------------ simulator state
+    @_privileged
     def get_sim_state(self) -> SimState:
         """Snapshot of the full simulation (MuJoCo state, task counters, RNG); microseconds."""
         physics = np.empty(self._state_size)
-        mujoco.mj_getState(self.model, self.data, physics, _STATE_SPEC)
+        mujoco.mj_getState(self._model, self._data, physics, _STATE_SPEC)
         # Episode entries are immutable (read-only arrays, ints, floats), so a shallow copy is a snapshot;
         # the bit generator's state getter already returns a fresh dict.
         return SimState(physics, dict(self._episode), self.np_random.bit_generator.state, self._signature)
 
+    @_privileged
     def set_sim_state(self, state: SimState) -> None:
         """Restores a snapshot from :meth:`get_sim_state`; continuing is then bit-identical.
 
@@ -290,11 +414,11 @@ class WidowXEnv(gym.Env):
             raise TypeError(f"set_sim_state expects a SimState, got {type(state).__name__}.")
         if state.model_signature != self._signature:
             raise ValueError(f"SimState from {state.model_signature} cannot be restored into {self._signature}.")
-        mujoco.mj_setState(self.model, self.data, state.physics, _STATE_SPEC)
+        mujoco.mj_setState(self._model, self._data, state.physics, _STATE_SPEC)
         self._episode = dict(state.episode)
         self.np_random.bit_generator.state = state.rng
         if self._episode:
-            self.model.cam_pos[self._camera_id], self.model.cam_quat[self._camera_id] = self._episode["camera"]
+            self._model.cam_pos[self._camera_id], self._model.cam_quat[self._camera_id] = self._episode["camera"]
         # Positions and contacts are recomputed lazily: a planner that restores and steps at once
         # never pays for them, and mj_step recomputes them from the state anyway.
         self._stale = True
@@ -302,24 +426,45 @@ class WidowXEnv(gym.Env):
     def _sync(self) -> None:
         """Recomputes derived quantities (poses, contacts) after a restore."""
         if self._stale:
-            mujoco.mj_forward(self.model, self.data)
+            mujoco.mj_forward(self._model, self._data)
             self._stale = False
 
+    @_privileged
     def observation(self) -> dict:
         """The observation of the current state (e.g. after :meth:`set_sim_state`)."""
         return self._observation()
 
+    @_privileged
     def object_poses(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """Privileged (position, rotation matrix) of the source and target objects."""
         self._sync()
-        d = self.data
+        d = self._data
         return {key: (d.xpos[i].copy(), d.xmat[i].reshape(3, 3).copy())
                 for key, i in (("source", self._source_id), ("target", self._target_id))}
 
+    @_privileged
     def controller_target(self) -> tuple[np.ndarray, np.ndarray, float]:
-        """The held end-effector target (position, rotation matrix) and gripper command."""
+        """The held end-effector target (position, rotation matrix) and gripper command, read from the simulator.
+
+        What a real robot's controller reports of it is :meth:`robot_feedback` (readable while sealed).
+        """
         ep = self._episode
         return ep["target_pos"].copy(), ep["target_mat"].copy(), ep["gripper"]
+
+    def robot_feedback(self) -> RobotFeedback:
+        """What the arm's controller reports, as a real robot's does: the last action it executed, the proprio
+        state it was taken in and the position it holds the end effector at (readable while sealed).
+
+        Raises:
+            RuntimeError: before ``reset``.
+        """
+        ep = self._episode
+        if not ep:
+            raise RuntimeError("Call reset() before robot_feedback().")
+        last, before = ep["last_action"], ep["last_action_state"]
+        return RobotFeedback(last_action=None if last is None else last.copy(),
+                             last_action_state=None if before is None else before.copy(),
+                             target_position=np.asarray(ep["target_pos"], np.float32)[:3].copy())
 
     @staticmethod
     def idle_actions(actions: np.ndarray) -> np.ndarray:
@@ -357,25 +502,25 @@ class WidowXEnv(gym.Env):
         if self.domain.camera_jitter > 0:
             pos = pos + self.np_random.uniform(-1, 1, 3) * self.domain.camera_jitter
             quat = robot.look_at_quat(pos, self.domain.camera_target)
-        self.model.cam_pos[self._camera_id], self.model.cam_quat[self._camera_id] = pos, quat
+        self._model.cam_pos[self._camera_id], self._model.cam_quat[self._camera_id] = pos, quat
 
     def _render(self) -> np.ndarray:
         if self._renderer is None:
             try:
-                self._renderer = mujoco.Renderer(self.model, *self.image_size)
+                self._renderer = mujoco.Renderer(self._model, *self.image_size)
             except Exception as err:
                 from .gl import HOW_TO_FIX
-                raise RuntimeError(f"MuJoCo could not open a {self.model.vis.global_.offwidth}px GL context "
+                raise RuntimeError(f"MuJoCo could not open a {self._model.vis.global_.offwidth}px GL context "
                                    f"with MUJOCO_GL={__import__('os').environ.get('MUJOCO_GL')!r} ({err}); "
                                    f"{HOW_TO_FIX}.") from err
-        self._renderer.update_scene(self.data, camera=self._camera_id)
+        self._renderer.update_scene(self._data, camera=self._camera_id)
         return self._renderer.render().copy()
 
     def proprio_state(self) -> np.ndarray:
         """The observation's ``state`` now, without rendering: (7,) [x, y, z, roll, pitch, yaw, opening]."""
         self._sync()
         pos, mat = self._ee_pose()
-        opening = (self.data.qpos[self._finger_qpos] - robot.FINGER_CLOSED) / (robot.FINGER_OPEN - robot.FINGER_CLOSED)
+        opening = (self._data.qpos[self._finger_qpos] - robot.FINGER_CLOSED) / (robot.FINGER_OPEN - robot.FINGER_CLOSED)
         # Orientation relative to the gripper-down ready pose, so it is free of gimbal lock there.
         return np.concatenate([pos, robot.mat_to_euler(mat @ DOWN.T), [opening]]).astype(np.float32)
 
@@ -400,8 +545,14 @@ class WidowXEnv(gym.Env):
         }
 
 
-def _frozen(arr) -> np.ndarray:
+def _frozen(arr, dtype=float) -> np.ndarray:
     """A read-only copy: episode entries are replaced, never mutated, so snapshots can share them."""
-    arr = np.array(arr, dtype=float)
+    arr = np.array(arr, dtype=dtype)
     arr.setflags(write=False)
     return arr
+
+
+def _reason(reason) -> str:
+    if not isinstance(reason, str) or not reason.strip():
+        raise ValueError(f"A seal needs a reason (a non-empty str), got {reason!r}.")
+    return reason

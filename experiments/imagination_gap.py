@@ -76,24 +76,24 @@ def _batch(frames, states, instruction: str) -> dict:
 
 
 def start_states(env, policy, seed: int, count: int, temperature: float, rng) -> list[tuple]:
-    """``count`` (sim state, obs) pairs from one policy episode, spread over its steps; each obs after the
-    first carries the step before it (``planning_observation``), as the SITCOM wrapper plans from."""
-    from sitcom_gym.planning.base import planning_observation
+    """``count`` (sim state, obs) pairs from one policy episode, spread over its steps; each obs carries what
+    the robot reports (``robot_start``: the controller's target and, after the first, the step before it),
+    as a world-model backend starts from."""
+    from sitcom_gym.planning.imagined import robot_start
     from sitcom_gym.policies.protocol import stack_observations
 
     obs, _ = env.reset(seed=seed)
-    visited = [(env.unwrapped.get_sim_state(), planning_observation(obs, None, env.unwrapped))]
+    visited = [(env.unwrapped.get_sim_state(), robot_start(env, obs))]
     limit = env.spec.max_episode_steps if env.spec is not None else 60
     for _ in range(limit - 1):
         if temperature > 0:
             action = policy.sample(stack_observations([obs]), temperature)[0]
         else:
             action = policy.act(obs)
-        previous = (action, obs)
         obs, _, terminated, truncated, _ = env.step(action)
         if terminated or truncated:
             break
-        visited.append((env.unwrapped.get_sim_state(), planning_observation(obs, previous, env.unwrapped)))
+        visited.append((env.unwrapped.get_sim_state(), robot_start(env, obs)))
     picks = rng.choice(len(visited), size=min(count, len(visited)), replace=False)
     return [visited[i] for i in sorted(picks)]
 
@@ -384,7 +384,7 @@ def run(args) -> dict:
     import torch
 
     import sitcom_gym
-    from sitcom_gym.planning.base import replicate_observation, without_previous_step
+    from sitcom_gym.planning.base import replicate_observation
     from sitcom_gym.planning.imagined import load_world_model
     from sitcom_gym.policies import load_policy
 
@@ -410,8 +410,8 @@ def run(args) -> dict:
             seed = args.first_seed + 100 * k + j
             for start, obs in start_states(env, policy, seed, count, temperature, rng):
                 policy.seed(int(rng.integers(2**31)))
-                first = policy.sample(replicate_observation(without_previous_step(obs), args.num_candidates),
-                                      args.temperature)
+                observed = {k: obs[k] for k in ("image", "state", "instruction")}  # without the robot's report
+                first = policy.sample(replicate_observation(observed, args.num_candidates), args.temperature)
                 decisions.append(decision_metrics(env, model, policy, start, obs, first, args.horizon,
                                                   controls))
                 episodes.append(j)

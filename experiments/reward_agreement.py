@@ -338,9 +338,9 @@ def main(argv=None):
     import torch
 
     from sitcom_gym.envs import WidowXEnv
-    from sitcom_gym.planning.base import planning_observation, replicate_observation
-    from sitcom_gym.planning.envsim import EnvSimPlanner
-    from sitcom_gym.planning.imagined import WorldModelPlanner, make_world_model_env
+    from sitcom_gym.planning.base import replicate_observation
+    from sitcom_gym.planning.factory import EnvSimPlanner, WorldModelPlanner
+    from sitcom_gym.planning.imagined import make_world_model_env
     from sitcom_gym.planning.rewards import RecordingReward
     from sitcom_gym.policies.adapters import load_policy
 
@@ -363,7 +363,6 @@ def main(argv=None):
         while episode < args.max_episodes and min(
                 sum(o.max() - o.min() > args.clear_gap for o, _ in rows[k]) for k in kinds) < args.min_clear:
             obs, _ = env.reset(seed=args.first_seed + episode)
-            previous = None  # the last real step, which a world model reading history starts from
             policy.reset()
             policy.seed(args.first_seed + episode)
             decisions = env.task.max_episode_steps // horizon
@@ -372,8 +371,8 @@ def main(argv=None):
                 sim = envsim.plan_first_actions(env, obs, first, policy, horizon, return_rollouts=True)
                 views = {"rendered": (sim.scores, robot_view(envsim.reward.last))}
                 if wm_planner is not None:
-                    wm = wm_planner.plan_first_actions(env, planning_observation(obs, previous, env.unwrapped), first,
-                                                       policy, horizon, return_rollouts=True)
+                    # (a world model that reads history starts from the env's robot_feedback(): its last step)
+                    wm = wm_planner.plan_first_actions(env, obs, first, policy, horizon, return_rollouts=True)
                     imagine_seconds.append(wm.timings["rollout"])
                     views["imagined"] = (wm.scores, robot_view(wm_planner.reward.last))
                 for kind, (oracle, rollouts) in views.items():
@@ -386,7 +385,6 @@ def main(argv=None):
                         decisions_out[task][kind].append((np.asarray(oracle, np.float64), rollouts,
                                                           truth_of(truths[kind])))
                 for a in sim.actions[sim.best_index]:
-                    previous = (a, obs)
                     obs, *_ = env.step(a)
             episode += 1
         episodes[task] = episode

@@ -35,7 +35,7 @@ import numpy as np
 
 from sitcom_gym.catalog import PLANNING_BACKENDS
 from sitcom_gym.envs import is_widowx
-from sitcom_gym.planning.base import planning_observation
+from sitcom_gym.planning.base import planning_seal
 from sitcom_gym.planning.policy_guided import propose_first_actions
 from sitcom_gym.policies.protocol import check_temperature
 
@@ -97,10 +97,12 @@ class SITCOM(gym.Wrapper):
 
     Planners work on ``env.unwrapped``: EnvSim rollouts see the base env's observations,
     so observation wrappers between SITCOM and the base env are not applied inside rollouts.
-    After the first real step of an episode, a dict observation with a ``state`` reaches the planner
-    with the last executed step (the action and the proprio state it was taken in;
-    :func:`~sitcom_gym.planning.base.with_previous_step`), which a world model that reads history
-    starts from; policies are handed the observation without it.
+    Planners get the real observation as the env returned it; a world model that reads history
+    takes the last executed step and the controller's target from the env's ``robot_feedback()``,
+    as a real robot's controller reports them. On ``planner="world_model"`` each decision
+    (greedy proposal included) runs with the real env sealed: a policy that reads the simulator
+    (such as a function calling the scripted expert) raises
+    :class:`~sitcom_gym.envs.base.SimulatorSealedError` naming the read.
 
     ``reset(seed=s)`` also reseeds the policy's sampler (and the planner's, for CEM/MPPI)
     when it has a ``seed`` method (the compact VLA does), so a seeded episode is reproducible.
@@ -145,7 +147,6 @@ class SITCOM(gym.Wrapper):
         self.planner = make_planner(planner, env, reward=reward, world_model=world_model, workers=workers,
                                     algorithm=algorithm, rollout_temperature=rollout_temperature)
         self._obs = None
-        self._previous = None  # (action, observation it was taken in) of the last real step
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -155,7 +156,7 @@ class SITCOM(gym.Wrapper):
             for part in (self.policy, self.planner):
                 if callable(getattr(part, "seed", None)):
                     part.seed(seed)
-        self._obs, self._previous = _own_copy(obs), None
+        self._obs = _own_copy(obs)
         return obs, info
 
     def step(self, action=None):
@@ -165,12 +166,12 @@ class SITCOM(gym.Wrapper):
         horizon = min(self.horizon, self._remaining_steps())
 
         t0 = time.perf_counter()
-        if own is None and self.greedy_candidate:  # part of planning, so timed with it
-            own = propose_first_actions(self.policy, self._obs, 1, 0.0, self._action_dim)[0]
         real = self.env.unwrapped
-        plan = self.planner.plan(real, planning_observation(self._obs, self._previous, real), self.policy, horizon,
-                                 num_candidates=self.num_candidates, temperature=self.temperature, action=own,
-                                 return_rollouts=self.return_rollouts)
+        with planning_seal(self.planner, real):  # world-model planning reads no simulator state
+            if own is None and self.greedy_candidate:  # part of planning, so timed with it
+                own = propose_first_actions(self.policy, self._obs, 1, 0.0, self._action_dim)[0]
+            plan = self.planner.plan(real, self._obs, self.policy, horizon, num_candidates=self.num_candidates,
+                                     temperature=self.temperature, action=own, return_rollouts=self.return_rollouts)
         planning_time = time.perf_counter() - t0
 
         chosen = plan.best_index
@@ -179,7 +180,6 @@ class SITCOM(gym.Wrapper):
         t0 = time.perf_counter()
         obs = self._obs
         for a in sequence:
-            self._previous = (a.copy(), obs)
             obs, reward, terminated, truncated, info = self.env.step(a)
             total_reward += float(reward)
             executed.append(a)

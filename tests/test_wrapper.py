@@ -8,7 +8,7 @@ import pytest
 
 import sitcom_gym
 from sitcom_gym.planning.base import PlanResult
-from sitcom_gym.planning.envsim import EnvSimPlanner
+from sitcom_gym.planning.factory import EnvSimPlanner
 
 from planning.reach_policy import NoisyReachPolicy, ReachPolicy
 
@@ -28,7 +28,8 @@ class RecordingPlanner(EnvSimPlanner):
         before = real_env.get_sim_state()
         result = super().plan(real_env, obs, policy, horizon, **kwargs)
         self.calls.append({"obs": obs, "first_actions": result.actions[:, 0].copy(), "horizon": horizon,
-                           "unchanged": real_env.get_sim_state().equals(before), "result": result})
+                           "unchanged": real_env.get_sim_state().equals(before), "result": result,
+                           "feedback": real_env.robot_feedback()})
         return result
 
 
@@ -229,7 +230,7 @@ def test_execute_k_replans_after_k_steps(env):
     assert info2["sitcom"]["candidate_actions"].shape == (3, 5, 7)
 
 
-def test_the_planner_is_handed_the_last_real_step_and_the_policy_is_not():
+def test_the_planner_sees_the_observation_and_the_robot_reports_the_last_real_step():
     class KeyRecordingPolicy(ReachPolicy):
         seen = []
 
@@ -256,22 +257,25 @@ def test_the_planner_is_handed_the_last_real_step_and_the_policy_is_not():
     wrapped = sitcom_gym.SITCOM(real, policy, planner=planner, num_candidates=3, horizon=4, execute=3)
     wrapped.reset(seed=2)
     wrapped.step(None)
-    first = planner.calls[0]["obs"]
-    assert "previous_action" not in first and "previous_state" not in first  # an episode's first step
+    first = planner.calls[0]["feedback"]
+    assert first.last_action is None and first.last_action_state is None  # an episode's first step
     # the controller's target, from reset on
-    np.testing.assert_allclose(first["controller_target"], real.targets[0], atol=1e-6)
+    np.testing.assert_allclose(first.target_position, real.targets[0], atol=1e-6)
     for call in range(1, 3):  # after real steps 3 and 6
         wrapped.step(None)
         action, state = real.steps[3 * call - 1]
-        np.testing.assert_array_equal(planner.calls[call]["obs"]["previous_action"], action)
-        np.testing.assert_array_equal(planner.calls[call]["obs"]["previous_state"], state)
-        np.testing.assert_allclose(planner.calls[call]["obs"]["controller_target"], real.targets[3 * call], atol=1e-6)
+        feedback = planner.calls[call]["feedback"]
+        np.testing.assert_array_equal(feedback.last_action, action)
+        np.testing.assert_array_equal(feedback.last_action_state, state)
+        np.testing.assert_allclose(feedback.target_position, real.targets[3 * call], atol=1e-6)
     assert not np.allclose(real.targets[0], real.targets[6])  # the steps moved it
     assert len(real.steps) == 7  # the time limit ended the last chunk after one of its three steps
-    assert not any({"previous_action", "previous_state", "controller_target"} & keys for keys in policy.seen)
+    observed = {"image", "state", "instruction"}
+    assert all(set(call["obs"]) == observed for call in planner.calls)  # nothing travels inside the observation
+    assert all(keys == observed for keys in policy.seen)
     wrapped.reset(seed=2)  # a new episode has no previous step
     wrapped.step(None)
-    assert "previous_action" not in planner.calls[3]["obs"]
+    assert planner.calls[3]["feedback"].last_action is None
     real.close()
 
 

@@ -75,12 +75,11 @@ class CandidateConfig:
 
 def collect_episode(cfg: CandidateConfig, env, policy, planner, wm_planner, task: str, seed: int) -> dict:
     """The candidate sets of one SITCOM-EnvSim episode (arrays stacked over its decisions)."""
-    from sitcom_gym.planning.base import planning_observation, replicate_observation
+    from sitcom_gym.planning.base import replicate_observation
 
     rows = {k: [] for k in DECISION_KEYS + CANDIDATE_KEYS}
     rng = np.random.default_rng([cfg.seed, seed])
     obs, _ = env.reset(seed=seed)
-    previous = None  # the last real step, which a world model reading history starts from
     policy.reset()
     policy.seed(seed)
     decisions = env.task.max_episode_steps // cfg.horizon
@@ -98,8 +97,8 @@ def collect_episode(cfg: CandidateConfig, env, policy, planner, wm_planner, task
         rows["state_trajectories"].append(planner.reward.last.states)
         rows["actions"].append(sim.actions)
         if wm_planner is not None:
-            wm = wm_planner.plan_first_actions(env, planning_observation(obs, previous, env.unwrapped), first, policy,
-                                               cfg.horizon, return_rollouts=True)
+            # (a world model that reads history starts from the env's robot_feedback(): its last step)
+            wm = wm_planner.plan_first_actions(env, obs, first, policy, cfg.horizon, return_rollouts=True)
             rows["wm_frames"].append(wm.frames[:, -1])
             rows["wm_rewards"].append(wm.scores.astype(np.float32))
             rows["wm_states"].append(wm.info["final_states"].astype(np.float32))
@@ -107,7 +106,6 @@ def collect_episode(cfg: CandidateConfig, env, policy, planner, wm_planner, task
             rows["wm_actions"].append(wm.actions)
         chosen = int(rng.integers(cfg.num_candidates)) if rng.random() < cfg.explore else sim.best_index
         for a in sim.actions[chosen]:
-            previous = (a, obs)
             obs, *_ = env.step(a)
     return {k: np.stack(v) if k not in ("instructions", "tasks") else np.array(v) for k, v in rows.items() if v}
 
@@ -117,7 +115,7 @@ def main(argv=None) -> dict:
     import torch
 
     from sitcom_gym.envs import WidowXEnv
-    from sitcom_gym.planning.envsim import EnvSimPlanner
+    from sitcom_gym.planning.factory import EnvSimPlanner
     from sitcom_gym.planning.rewards import RecordingReward
     from sitcom_gym.policies.adapters import load_policy
 
@@ -146,7 +144,8 @@ def main(argv=None) -> dict:
                                      f"use another --out.")
             else:
                 if cfg.world_model and wm_planner is None:
-                    from sitcom_gym.planning.imagined import WorldModelPlanner, make_world_model_env
+                    from sitcom_gym.planning.factory import WorldModelPlanner
+                    from sitcom_gym.planning.imagined import make_world_model_env
 
                     wm_planner = WorldModelPlanner(make_world_model_env(env, cfg.world_model),
                                                    reward=RecordingReward("oracle"))

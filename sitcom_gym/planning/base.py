@@ -1,5 +1,10 @@
 """What the SITCOM wrapper knows about a planner, and what planners hand to rewards.
 
+The planning package is layered, each module importing only those above it::
+
+    base  <-  backends (snapshots, envsim, imagined)  <-  rewards (rewards, reward_model,
+    perceived, reward_ranker)  <-  algorithms (policy_guided, trajopt)  <-  factory
+
 Two small interfaces keep planning algorithms apart from where rollouts happen:
 
 * a :class:`RolloutBackend` starts ``n`` copies of the real env's current state and steps
@@ -14,16 +19,21 @@ Algorithm 1 of the paper (:class:`~sitcom_gym.planning.policy_guided.PolicyGuide
 and CEM/MPPI (:mod:`.trajopt`) are planners over any backend. Rewards score a
 :class:`Rollouts` batch, so any reward works with any backend that provides what it reads
 (privileged infos, final frames, per-step env rewards, or the real env to replay in).
+
+A planner whose rollouts are imagined plans with the real env sealed (:func:`sealed`): any read
+of its privileged simulator state raises, except inside the oracle's declared scoring replay
+(:func:`unsealed`).
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from sitcom_gym.catalog import ACTION_DIM, CONTROLLER_TARGET_KEY, PREVIOUS_ACTION_KEY, PREVIOUS_STATE_KEY
+from sitcom_gym.catalog import ACTION_DIM
 
 
 @dataclasses.dataclass
@@ -31,8 +41,7 @@ class Rollouts:
     """A batch of ``n`` candidate rollouts of length ``l`` from one real state.
 
     Attributes:
-        initial_obs: the real observation the rollouts start from (single, unbatched), with the real
-            previous step when the planner was handed one (:func:`with_previous_step`).
+        initial_obs: the real observation the rollouts start from (single, unbatched).
         actions: (n, l, action_dim) float32 action sequences; ``actions[:, 0]`` are the first actions.
         final_obs: batched final observations (a dict such as ``image`` (n, H, W, 3),
             ``state``, ``instruction`` list, or an (n, ...) array) or ``None``.
@@ -40,8 +49,8 @@ class Rollouts:
             only from a simulator), or ``None`` for imagined rollouts.
         real_env: the unwrapped real env, given only to rewards that replay in the simulator
             (``needs_real_env = True``: :class:`~sitcom_gym.planning.rewards.OracleReward`);
-            ``None`` for every other reward, so they cannot read privileged state.
-        start_state: the real env's snapshot when planning began (with ``real_env`` only).
+            ``None`` for every other reward, so they cannot read privileged state. The rollouts
+            left it as it was when they started.
         frames: (n, l + 1, H, W, 3) uint8 frames of every rollout step, when recorded.
         states: (n, l + 1, state_dim) float32 proprio state of every rollout step (the start
             state first), when the observations carry a ``state``; imagined rollouts give the
@@ -56,7 +65,6 @@ class Rollouts:
     final_obs: Any = None
     final_infos: list[dict] | None = None
     real_env: Any = None
-    start_state: Any = None
     frames: np.ndarray | None = None
     states: np.ndarray | None = None
     rewards: np.ndarray | None = None
@@ -113,7 +121,9 @@ class RolloutBackend(Protocol):
     """``n`` copies of the real env's current state, stepped together.
 
     ``start`` must leave the real env as it found it, and ``stop`` (always called, also after
-    an error) must leave it exactly as it was before ``start``.
+    an error) must leave it exactly as it was before ``start``. A backend reads what it needs
+    of the real env at ``start`` (its snapshot, or what the robot reports); a backend that sets
+    ``imagined = True`` plans with the real env sealed and may read only what a real robot has.
     """
 
     def start(self, real_env, obs, n: int, observe: bool = True) -> None:
@@ -130,10 +140,6 @@ class RolloutBackend(Protocol):
     def stop(self) -> None:
         """Ends the rollouts; the real env is bit-identical to before ``start``."""
 
-    def rollout_context(self) -> dict:
-        """``real_env`` and ``start_state`` for :class:`Rollouts`: asked only for a reward that
-        replays in the simulator (``needs_real_env``), so other rewards cause no simulator call."""
-
     def idle_actions(self, actions: np.ndarray) -> np.ndarray:
         """What a finished copy records for the steps after its episode ended."""
 
@@ -143,8 +149,8 @@ class Planner(Protocol):
     """The interface the SITCOM wrapper uses.
 
     ``plan`` must leave ``real_env`` exactly as it found it (bit-identical simulator state).
-    ``action`` is the caller's own proposal (one of the candidates), or ``None``. After an
-    episode's first step the wrapper's ``obs`` also carries that step (:func:`with_previous_step`).
+    ``action`` is the caller's own proposal (one of the candidates), or ``None``. ``obs`` is the
+    real env's observation as it returned it. A planner that imagines sets ``imagined = True``.
     """
 
     def plan(self, real_env, obs, policy, horizon: int, *, num_candidates: int, temperature: float,
@@ -188,41 +194,34 @@ def replicate_observation(obs, n: int):
     return {k: [v] * n if isinstance(v, str) else np.repeat(np.asarray(v)[None], n, axis=0) for k, v in obs.items()}
 
 
-def with_previous_step(obs: dict, action, previous_state) -> dict:
-    """``obs`` with the real env's previous step: the ``action`` taken and the ``previous_state`` it was
-    taken in (the keys ``catalog.PREVIOUS_ACTION_KEY``/``PREVIOUS_STATE_KEY``). A world model that reads
-    history starts its rollouts from them; policies are handed ``obs`` without them."""
-    return {**obs, PREVIOUS_ACTION_KEY: np.asarray(action, np.float32).copy(),
-            PREVIOUS_STATE_KEY: np.asarray(previous_state, np.float32).copy()}
-
-
-def planning_observation(obs, previous=None, env=None):
-    """The observation to plan from: ``obs`` with ``previous``, the real env's last step as ``(action,
-    observation it was taken in)``, when there is one and both observations are dicts with a ``state``;
-    and with the position the real ``env``'s controller holds as its target (``CONTROLLER_TARGET_KEY``)
-    when ``obs`` is a dict and the env has ``controller_target()`` (the WidowX task envs)."""
-    if isinstance(obs, dict) and callable(getattr(env, "controller_target", None)):
-        obs = {**obs, CONTROLLER_TARGET_KEY: np.asarray(env.controller_target()[0], np.float32)[:3].copy()}
-    if previous is None:
-        return obs
-    action, before = previous
-    if not (isinstance(obs, dict) and isinstance(before, dict) and "state" in before):
-        return obs
-    return with_previous_step(obs, action, before["state"])
-
-
-PLANNING_KEYS = (PREVIOUS_ACTION_KEY, PREVIOUS_STATE_KEY, CONTROLLER_TARGET_KEY)
-
-
-def without_previous_step(obs):
-    """``obs`` without the keys :func:`planning_observation` adds (unchanged if it has none)."""
-    if not isinstance(obs, dict) or not set(PLANNING_KEYS) & obs.keys():
-        return obs
-    return {k: v for k, v in obs.items() if k not in PLANNING_KEYS}
-
-
 def observation_frames(obs_batch) -> np.ndarray | None:
     """The (n, H, W, 3) images of a batch of observations, or ``None`` when they have none."""
     if isinstance(obs_batch, dict) and "image" in obs_batch:
         return np.asarray(obs_batch["image"])
     return None
+
+
+def _seal_of(env, method: str, reason: str):
+    base = getattr(env, "unwrapped", env)
+    enter = getattr(base, method, None)
+    return enter(reason) if callable(enter) else contextlib.nullcontext(base)
+
+
+def sealed(env, reason: str):
+    """``env.sealed(reason)`` (every read of the simulator's privileged state raises
+    :class:`~sitcom_gym.envs.base.SimulatorSealedError`) where the env can be sealed (the WidowX
+    tasks), else a block that does nothing."""
+    return _seal_of(env, "sealed", reason)
+
+
+def unsealed(env, reason: str):
+    """``env.unsealed(reason)``: the declared exception to :func:`sealed` (the oracle's scoring replay)."""
+    return _seal_of(env, "unsealed", reason)
+
+
+def planning_seal(planner, env):
+    """The seal a decision runs under: :func:`sealed` when the planner (or backend) imagines
+    (``imagined = True``), else nothing (simulator rollouts read the simulator by design)."""
+    if getattr(planner, "imagined", False):
+        return sealed(env, "world-model planning")
+    return contextlib.nullcontext(getattr(env, "unwrapped", env))

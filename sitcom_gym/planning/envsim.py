@@ -1,4 +1,4 @@
-"""EnvSim: candidates rolled out in copies of the real simulator, kept as snapshots.
+"""The simulator backend: candidates rolled out in copies of the real simulator, kept as snapshots.
 
 :class:`SimBackend` is the rollout backend: each candidate keeps its own simulator snapshot
 (:mod:`.snapshots`: the WidowX tasks, any Gymnasium ``MujocoEnv``, dm_control suite tasks
@@ -11,7 +11,8 @@ With ``workers > 0`` the simulator steps run in a pool of worker processes, each
 own copy of the env (rebuilt once from the env's constructor arguments or Gymnasium spec);
 workers receive snapshots and actions, never a history.
 
-:class:`EnvSimPlanner` is Algorithm 1 (:mod:`.policy_guided`) on this backend.
+SITCOM-EnvSim is Algorithm 1 on this backend (:class:`~sitcom_gym.planning.factory.EnvSimPlanner`);
+the oracle reward replays imagined plans on it (:class:`~sitcom_gym.planning.rewards.OracleReward`).
 """
 
 from __future__ import annotations
@@ -21,17 +22,7 @@ import numpy as np
 from sitcom_gym.policies.protocol import stack_observations
 
 from .base import BatchStep
-from .policy_guided import PolicyGuidedPlanner
 from .snapshots import OwnSnapshots, snapshots_for
-
-
-def require_sim_state(env) -> None:
-    """Raises TypeError unless ``env`` has ``get_sim_state``/``set_sim_state``/``observation`` (WidowX)."""
-    base = getattr(env, "unwrapped", env)
-    missing = [m for m in ("get_sim_state", "set_sim_state", "observation") if not callable(getattr(base, m, None))]
-    if missing:
-        raise TypeError(f"This needs an env with get_sim_state/set_sim_state/observation; "
-                        f"{type(base).__name__} lacks {missing}.")
 
 
 def step_from_states(env, states: list, actions: np.ndarray, snapshots=None, render: bool = True) -> list[tuple]:
@@ -145,9 +136,6 @@ class SimBackend:
         if self._env is not None:
             self._snapshots.set(self._env, self._start)
 
-    def rollout_context(self) -> dict:
-        return {"real_env": self._env, "start_state": self._start}
-
     def idle_actions(self, actions: np.ndarray) -> np.ndarray:
         return self._snapshots.idle_actions(self._env, actions)
 
@@ -183,24 +171,3 @@ class SimBackend:
             self.close()
         except Exception:
             pass
-
-
-class EnvSimPlanner(PolicyGuidedPlanner):
-    """SITCOM-EnvSim: Algorithm 1 with rollouts in simulator snapshots.
-
-    Args:
-        reward: a :class:`~sitcom_gym.planning.base.Reward`, or ``"task"`` (privileged task
-            reward, default), ``"env"`` (the env's own reward summed over the rollout),
-            ``"learned"`` (the shipped ranker's simulator-free reward) or any name of
-            :data:`~sitcom_gym.planning.rewards.REWARDS`.
-        workers: number of worker processes for the simulator steps (0: in-process).
-        rollout_temperature: the policy's sampling temperature after each rollout's first
-            action (0, default: greedy, Algorithm 1).
-    """
-
-    def __init__(self, reward="task", workers: int = 0, rollout_temperature: float = 0.0):
-        super().__init__(SimBackend(workers), reward, rollout_temperature)
-
-    @property
-    def workers(self) -> int:
-        return self.backend.workers

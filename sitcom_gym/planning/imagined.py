@@ -1,10 +1,14 @@
-"""Planning in imagination: candidates rolled out in the learned ``WorldModelEnv``.
+"""The world-model backend: candidates rolled out in the learned ``WorldModelEnv``.
 
-:class:`WorldModelBackend` is the rollout backend over the learned dynamics model and
-:class:`WorldModelPlanner` is Algorithm 1 (:mod:`.policy_guided`) on it. Final imagined
-states are scored by oracle replay in the simulator (how the SITCOM paper reports its
-numbers) or by the learned reward model (no simulator). CEM/MPPI (:mod:`.trajopt`) plan on
-the same backend.
+:class:`WorldModelBackend` imagines ``n`` copies of the real state with the learned dynamics
+model. It reads from the real env only what a real robot has: the observation and the
+controller's report (``robot_feedback()``: the last action, the proprio state it was taken in
+and the controller's target), which a world model that reads history starts from. Planners
+on it run with the real env sealed (:func:`~sitcom_gym.planning.base.planning_seal`).
+SITCOM-World-Model is Algorithm 1 on it
+(:class:`~sitcom_gym.planning.factory.WorldModelPlanner`); CEM/MPPI (:mod:`.trajopt`) plan on
+it too. Imagined plans are scored by oracle replay in the simulator (how the SITCOM paper
+reports its numbers) or by a learned reward (no simulator).
 """
 
 from __future__ import annotations
@@ -12,9 +16,9 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from sitcom_gym.catalog import CONTROLLER_TARGET_KEY, PREVIOUS_ACTION_KEY, PREVIOUS_STATE_KEY
+
 from .base import BatchStep
-from .policy_guided import PolicyGuidedPlanner
-from .rewards import make_reward
 
 
 def load_world_model(world_model=None):
@@ -55,12 +59,29 @@ def check_reward_frames(reward, env) -> None:
                          f"{tuple(env.observation_space['image'].shape)}.")
 
 
+def robot_start(real_env, obs):
+    """``obs`` with what the real robot's controller reports (``robot_feedback()``), under the keys a
+    ``WorldModelEnv`` starts its history from: the controller's target (``catalog.CONTROLLER_TARGET_KEY``)
+    and, after the episode's first step, the last action and the proprio state it was taken in
+    (``PREVIOUS_ACTION_KEY``/``PREVIOUS_STATE_KEY``). ``obs`` itself when it is not a dict or the env
+    reports nothing (then the world model starts as at an episode's first step)."""
+    report = getattr(getattr(real_env, "unwrapped", real_env), "robot_feedback", None)
+    if not isinstance(obs, dict) or not callable(report):
+        return obs
+    feedback = report()
+    start = {**obs, CONTROLLER_TARGET_KEY: feedback.target_position}
+    if feedback.last_action is not None:
+        start[PREVIOUS_ACTION_KEY], start[PREVIOUS_STATE_KEY] = feedback.last_action, feedback.last_action_state
+    return start
+
+
 class WorldModelBackend:
     """``n`` imagined copies of the real state in a ``WorldModelEnv`` (a rollout backend).
 
     All copies advance together: one step is one batched forward pass of the dynamics model.
-    The real env is not touched: only a reward that replays in the simulator (the oracle) is
-    handed it and its snapshot (:meth:`rollout_context`). The world model never ends an episode.
+    The real env is never touched: ``start`` reads the observation and ``robot_feedback()``
+    (:func:`robot_start`), and planners seal the real env while they imagine. The world model
+    never ends an episode.
 
     Args:
         world_model_env: the ``WorldModelEnv`` (built with ``batch_size=[]``; the copies are
@@ -73,10 +94,10 @@ class WorldModelBackend:
         self.world_model_env = world_model_env
 
     def start(self, real_env, obs: dict, n: int, observe: bool = True) -> None:
-        """Starts ``n`` imagined copies of ``obs`` (imagination is frames: ``observe`` changes nothing)."""
-        self._real_env = real_env  # not read here: only rollout_context (for the oracle) touches it
+        """Starts ``n`` imagined copies of ``obs`` and the robot's report (imagination is frames:
+        ``observe`` changes nothing)."""
         self._instruction = [str(obs["instruction"])] * n
-        self._td = self.world_model_env.reset_from_observation(obs, n)
+        self._td = self.world_model_env.reset_from_observation(robot_start(real_env, obs), n)
 
     def step(self, actions: np.ndarray) -> BatchStep:
         td = self._td
@@ -92,40 +113,5 @@ class WorldModelBackend:
     def stop(self) -> None:
         """Nothing to restore: imagination never touches the real env."""
 
-    def rollout_context(self) -> dict:
-        # Imagination leaves the real env untouched, so its state now is its state at start.
-        env = getattr(self._real_env, "unwrapped", self._real_env)
-        getter = getattr(env, "get_sim_state", None)
-        start = getter() if callable(getter) else None
-        return {"real_env": env if start is not None else None, "start_state": start}
-
     def idle_actions(self, actions: np.ndarray) -> np.ndarray:
         return np.zeros_like(actions)  # never used: imagined episodes do not end
-
-
-class WorldModelPlanner(PolicyGuidedPlanner):
-    """SITCOM-World-Model: Algorithm 1 with rollouts imagined in a ``WorldModelEnv``.
-
-    One rollout step is one batched forward pass of the dynamics model and one batched
-    policy call (``horizon`` of each, never ``n x horizon``).
-
-    Args:
-        world_model_env: the ``WorldModelEnv``.
-        reward: ``"oracle"`` (replay in the simulator, default), ``"learned"`` or a reward object.
-        rollout_temperature: the policy's sampling temperature after each rollout's first
-            action (0, default: greedy, Algorithm 1).
-    """
-
-    def __init__(self, world_model_env, reward="oracle", rollout_temperature: float = 0.0):
-        super().__init__(WorldModelBackend(world_model_env), reward, rollout_temperature)
-
-    @property
-    def world_model_env(self):
-        return self.backend.world_model_env
-
-    @classmethod
-    def for_env(cls, env, world_model=None, reward="oracle", rollout_temperature: float = 0.0) -> "WorldModelPlanner":
-        """Builds the planner for a real env, checking frame sizes of world and reward model."""
-        reward = make_reward(reward)
-        check_reward_frames(reward, env)
-        return cls(make_world_model_env(env, world_model), reward, rollout_temperature)

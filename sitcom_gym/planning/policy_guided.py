@@ -7,7 +7,9 @@ Algorithm 1, or sampled at a rollout temperature, as its text describes (one bat
 policy call per step); a reward scores the rollouts; the wrapper executes the best.
 Where the copies live is the backend's business: simulator snapshots
 (:class:`~sitcom_gym.planning.envsim.SimBackend`) or the learned world model
-(:class:`~sitcom_gym.planning.imagined.WorldModelBackend`).
+(:class:`~sitcom_gym.planning.imagined.WorldModelBackend`). On an imagined backend the whole
+decision (proposing, imagining, scoring) runs with the real env sealed
+(:func:`~sitcom_gym.planning.base.planning_seal`): only the oracle's declared replay reads it.
 
 :func:`roll_out` is the shared inner loop: CEM/MPPI (:mod:`.trajopt`) call it with
 open-loop action sequences instead of the policy.
@@ -23,7 +25,8 @@ import numpy as np
 from sitcom_gym.policies.protocol import check_actions, check_temperature
 
 from .base import PlanResult, Rollouts, check_count, check_first_actions, check_horizon, observation_frames, \
-    replicate_observation, without_previous_step
+    planning_seal, replicate_observation
+from .rewards import make_reward
 
 
 def roll_out(backend, real_env, obs, first_actions: np.ndarray, horizon: int,
@@ -40,8 +43,8 @@ def roll_out(backend, real_env, obs, first_actions: np.ndarray, horizon: int,
         next_actions: ``next_actions(t, batch_obs) -> (n, action_dim)``, the actions of step
             ``t + 1`` (t = 1 .. l - 1) given the batched observations after step ``t``.
         record_frames: keep every rolled-out frame (observations with an ``image``).
-        with_real_env: put the real env and its start snapshot into the rollouts (only for a
-            reward with ``needs_real_env``, the oracle; every other reward gets ``None``).
+        with_real_env: put the real env into the rollouts (only for a reward with
+            ``needs_real_env``, the oracle; every other reward gets ``None``).
         observe: ``False`` when neither ``next_actions`` nor the reward reads observations
             (open-loop sequences, a reward of infos or rewards): the backend may skip rendering,
             and ``next_actions`` and ``final_obs`` may then get ``None``.
@@ -89,9 +92,8 @@ def roll_out(backend, real_env, obs, first_actions: np.ndarray, horizon: int,
                 step_actions = next_actions(t + 1, out.obs)
     finally:
         backend.stop()
-    context = backend.rollout_context() if with_real_env else {}
     return Rollouts(initial_obs=obs, actions=actions, final_obs=out.obs, final_infos=out.infos, frames=frames,
-                    states=states, rewards=rewards, terminated=done, **context)
+                    states=states, rewards=rewards, terminated=done, real_env=real_env if with_real_env else None)
 
 
 def needs_real_env(reward) -> bool:
@@ -110,7 +112,7 @@ def propose_first_actions(policy, obs, num_candidates: int, temperature: float, 
     proposals = [] if action is None else [np.asarray(action, np.float32).reshape(1, action_dim)]
     k = num_candidates - len(proposals)
     if k > 0:
-        sampled = policy.sample(replicate_observation(without_previous_step(obs), k), temperature=temperature)
+        sampled = policy.sample(replicate_observation(obs, k), temperature=temperature)
         proposals.append(check_actions(sampled, (k, action_dim), type(policy).__name__))
     return np.concatenate(proposals).astype(np.float32)
 
@@ -128,8 +130,6 @@ class PolicyGuidedPlanner:
     """
 
     def __init__(self, backend, reward, rollout_temperature: float = 0.0):
-        from .rewards import make_reward
-
         self.backend = backend
         self.reward = make_reward(reward)
         self.rollout_temperature = check_temperature(rollout_temperature, "rollout_temperature")
@@ -154,9 +154,10 @@ class PolicyGuidedPlanner:
             return_rollouts: also return every rolled-out frame.
         """
         dim = int(np.prod(real_env.action_space.shape))
-        first = propose_first_actions(policy, obs, check_count("num_candidates", num_candidates), temperature, dim,
-                                      action)
-        return self.plan_first_actions(real_env, obs, first, policy, horizon, return_rollouts)
+        n = check_count("num_candidates", num_candidates)
+        with planning_seal(self, real_env):
+            first = propose_first_actions(policy, obs, n, temperature, dim, action)
+            return self.plan_first_actions(real_env, obs, first, policy, horizon, return_rollouts)
 
     def plan_first_actions(self, real_env, obs, first_actions, policy, horizon: int,
                            return_rollouts: bool = False) -> PlanResult:
@@ -174,13 +175,14 @@ class PolicyGuidedPlanner:
             return check_actions(out, (n, dim), type(policy).__name__)
 
         t0 = time.perf_counter()
-        rollouts = roll_out(self.backend, real_env, obs, first, horizon, follow, record_frames=return_rollouts,
-                            with_real_env=needs_real_env(self.reward))
-        t1 = time.perf_counter()
-        try:
-            scores = np.asarray(self.reward.score(rollouts), dtype=np.float64)
-        finally:
-            self.backend.stop()  # a reward that replays in the simulator may have moved it
+        with planning_seal(self, real_env):
+            rollouts = roll_out(self.backend, real_env, obs, first, horizon, follow, record_frames=return_rollouts,
+                                with_real_env=needs_real_env(self.reward))
+            t1 = time.perf_counter()
+            try:
+                scores = np.asarray(self.reward.score(rollouts), dtype=np.float64)
+            finally:
+                self.backend.stop()  # a reward that replays in the simulator may have moved it
         info = {"terminated": rollouts.terminated}
         if rollouts.final_infos is not None:
             info["final_infos"] = rollouts.final_infos

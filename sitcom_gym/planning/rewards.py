@@ -4,8 +4,9 @@
   env's own ``reward_terms``: gripper-object gap before the grasp, grasp bonus,
   object-target distance, consecutive grasp, on-target bonus). EnvSim uses it directly.
 - :class:`OracleReward`: for imagined (world-model) rollouts, replays each candidate's
-  action sequence from the saved real state in the simulator and scores it there with
-  :class:`TaskReward`. This is how the SITCOM paper reports its world-model numbers.
+  action sequence from the real state on a :class:`~.envsim.SimBackend` and scores it there
+  with :class:`TaskReward`. This is how the SITCOM paper reports its world-model numbers, and
+  the one declared read of the simulator during world-model planning.
 - ``reward="learned"`` (:class:`~.reward_ranker.RankerReward`): a ranker trained on planning
   candidate sets (``trainers/reward_ranker.py``) that reads what a robot has: the object
   estimates of the VLA's object head on the start and final frames, the proprio state, the
@@ -30,7 +31,8 @@ import numpy as np
 
 from sitcom_gym.catalog import CHECKPOINT_DIR, SHIPPED_REWARD_MODEL
 
-from .base import Reward, Rollouts
+from .base import Reward, Rollouts, unsealed
+from .envsim import SimBackend
 
 DEFAULT_REWARD_MODEL = CHECKPOINT_DIR / SHIPPED_REWARD_MODEL
 
@@ -59,9 +61,11 @@ class TaskReward:
 class OracleReward:
     """Scores imagined rollouts by replaying their actions in the real simulator.
 
-    The real env's snapshot is restored afterwards. Candidates are stepped in lockstep
-    (one restore/step/snapshot per candidate per step) without rendering: replay needs no
-    policy and no frames (``WidowXEnv.advance``; an env without it is stepped, and renders).
+    The replay runs on a :class:`~.envsim.SimBackend` from the real env's current state (the
+    rollouts left it as they found it), inside the env's declared ``unsealed`` block, and
+    restores the real state afterwards. Candidates are stepped in lockstep (one
+    restore/step/snapshot per candidate per step) without rendering: replay needs no policy
+    and no frames (``WidowXEnv.advance``; an env without it is stepped, and renders).
     Planners hand the real env (``Rollouts.real_env``) to rewards that declare
     ``needs_real_env``: this one only.
     """
@@ -73,39 +77,33 @@ class OracleReward:
         return np.array([task_reward_of(info) for info in self.replay(rollouts)])
 
     def replay(self, rollouts: Rollouts) -> list[dict]:
-        """Replays each candidate's actions from the start snapshot; the real env is restored.
+        """Replays each candidate's actions from the real env's state; the real env is restored.
 
         Args:
-            rollouts: with ``real_env`` (and ``start_state``, else the env's current state).
+            rollouts: with ``real_env``.
 
         Returns:
             Each candidate's env ``info`` after its last step (or the step its episode ended).
 
         Raises:
             ValueError: no real env in the rollouts.
-            TypeError: an env without simulator snapshots (``get_sim_state``/``set_sim_state``).
+            TypeError: an env without simulator snapshots (the message names what is missing).
         """
-        from .envsim import require_sim_state, step_from_states
-
         env = rollouts.real_env
         if env is None:
             raise ValueError("OracleReward needs the real env in the rollouts (real_env=None).")
-        env = env.unwrapped
-        require_sim_state(env)
-        start = rollouts.start_state if rollouts.start_state is not None else env.get_sim_state()
         n, horizon = rollouts.actions.shape[:2]
-        states, infos, done = [start] * n, [None] * n, np.zeros(n, bool)
-        try:
-            for t in range(horizon):
-                live = np.flatnonzero(~done)
-                if not len(live):
-                    break
-                stepped = step_from_states(env, [states[i] for i in live], rollouts.actions[live, t], render=False)
-                for i, (state, _, _, terminated, info) in zip(live, stepped):
-                    states[i], infos[i], done[i] = state, info, terminated
-        finally:
-            env.set_sim_state(start)
-        return infos
+        backend = SimBackend()
+        with unsealed(env, "the oracle's scoring replay"):
+            backend.start(env, None, n, observe=False)
+            try:
+                for t in range(horizon):
+                    out = backend.step(rollouts.actions[:, t])
+                    if out.terminated.all():
+                        break
+            finally:
+                backend.stop()
+        return out.infos
 
 
 class LearnedReward:

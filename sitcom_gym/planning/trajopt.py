@@ -23,8 +23,9 @@ import time
 
 import numpy as np
 
-from .base import PlanResult, check_count, check_horizon
+from .base import PlanResult, check_count, check_horizon, planning_seal
 from .policy_guided import needs_real_env, reads_observations, roll_out
+from .rewards import make_reward
 
 METHODS = ("cem", "mppi")
 
@@ -46,8 +47,6 @@ class SamplingPlanner:
 
     def __init__(self, backend, reward, method: str = "cem", iterations: int = 3, elites: int = 4,
                  init_std: float = 1.0, mppi_temperature: float = 1.0, seed: int | None = 0):
-        from .rewards import make_reward
-
         if method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got {method!r}.")
         if not (np.isfinite(init_std) and init_std > 0) or not (np.isfinite(mppi_temperature) and mppi_temperature > 0):
@@ -64,7 +63,11 @@ class SamplingPlanner:
     def plan(self, real_env, obs, policy, horizon: int, *, num_candidates: int, temperature: float,
              action=None, return_rollouts: bool = False) -> PlanResult:
         """Optimises ``num_candidates`` open-loop sequences of ``horizon`` actions (``action`` seeds step 1)."""
-        horizon, n = check_horizon(horizon), check_count("num_candidates", num_candidates)
+        with planning_seal(self.backend, real_env):  # sealed while the sequences are imagined
+            return self._optimise(real_env, obs, check_horizon(horizon), check_count("num_candidates", num_candidates),
+                                  action, return_rollouts)
+
+    def _optimise(self, real_env, obs, horizon: int, n: int, action, return_rollouts: bool) -> PlanResult:
         space = real_env.action_space
         low, high = np.asarray(space.low, np.float32), np.asarray(space.high, np.float32)
         mean = np.broadcast_to((low + high) / 2, (horizon, *low.shape)).copy()

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from sitcom_gym.planning.base import PlanResult
-from sitcom_gym.planning.envsim import EnvSimPlanner, require_sim_state
+from sitcom_gym.planning.base import PlanResult, Rollouts
+from sitcom_gym.planning.factory import EnvSimPlanner
 from sitcom_gym.planning.snapshots import snapshots_for
 from sitcom_gym.planning.rewards import OracleReward, TaskReward, make_reward
 
@@ -69,9 +69,7 @@ def test_oracle_reward_matches_task_reward(carrot_env, policy):
     start = env.get_sim_state()
     first = _first_actions(policy, obs, 3)
     result = EnvSimPlanner(reward="task").plan_first_actions(env, obs, first, policy, horizon=3)
-    from sitcom_gym.planning.base import Rollouts
-
-    oracle = OracleReward().score(Rollouts(initial_obs=obs, actions=result.actions, real_env=env, start_state=start))
+    oracle = OracleReward().score(Rollouts(initial_obs=obs, actions=result.actions, real_env=env))
     np.testing.assert_array_equal(oracle, result.scores)
     assert env.get_sim_state().equals(start)
 
@@ -118,10 +116,11 @@ def test_bad_inputs(carrot_env, policy):
         make_reward(object())
     import gymnasium as gym
 
-    with pytest.raises(TypeError, match="get_sim_state"):
-        require_sim_state(gym.make("Pendulum-v1"))
+    with pytest.raises(TypeError, match="get_sim_state"):  # the oracle replays on simulator snapshots
+        OracleReward().score(Rollouts(initial_obs=obs, actions=np.zeros((1, 1, 7)), real_env=gym.make("Pendulum-v1")))
+    with pytest.raises(ValueError, match="real env"):
+        OracleReward().score(Rollouts(initial_obs=obs, actions=np.zeros((1, 1, 7))))
     with pytest.raises(TypeError, match="Pendulum.* lacks get_sim_state/set_sim_state and is not a Gymnasium Mujoco"):
         snapshots_for(gym.make("Pendulum-v1"))
     with pytest.raises(ValueError, match="imagined"):
-        from sitcom_gym.planning.base import Rollouts
         TaskReward().score(Rollouts(initial_obs=obs, actions=np.zeros((1, 1, 7))))

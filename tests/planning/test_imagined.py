@@ -9,7 +9,8 @@ from counting_model import CountingModel, PointMassModel
 from sim_probe import probe_simulator
 
 from sitcom_gym.planning.base import Rollouts, replicate_observation
-from sitcom_gym.planning.imagined import WorldModelBackend, WorldModelPlanner, make_world_model_env
+from sitcom_gym.planning.factory import WorldModelPlanner
+from sitcom_gym.planning.imagined import WorldModelBackend, make_world_model_env
 from sitcom_gym.planning.rewards import EnvReward, OracleReward, task_reward_of
 from sitcom_gym.planning.trajopt import SamplingPlanner
 
@@ -49,8 +50,7 @@ def test_world_model_plan_is_batched_and_oracle_scored(carrot_env, policy, tiny_
     np.testing.assert_array_equal(result.actions[:, 0], first)
     assert env.get_sim_state().equals(before)  # oracle replay restored the real state
     # oracle scores = replaying the imagined plans in the simulator
-    expected = OracleReward().score(Rollouts(initial_obs=obs, actions=result.actions, real_env=env,
-                                             start_state=before))
+    expected = OracleReward().score(Rollouts(initial_obs=obs, actions=result.actions, real_env=env))
     np.testing.assert_array_equal(result.scores, expected)
 
 
@@ -65,41 +65,53 @@ def test_wrapper_world_model_planner(carrot_env, policy, tiny_model):
     out = info["sitcom"]
     # the scores are the default reward's (oracle: the candidates replayed in the simulator from the
     # decision's state), and the best of them is executed
+    after = carrot_env.unwrapped.get_sim_state()
+    carrot_env.unwrapped.set_sim_state(before)  # the oracle replays from the env's state: the decision's
     replayed = OracleReward().score(Rollouts(initial_obs=obs, actions=out["candidate_actions"],
-                                             real_env=carrot_env.unwrapped, start_state=before))
+                                             real_env=carrot_env.unwrapped))
+    carrot_env.unwrapped.set_sim_state(after)
     np.testing.assert_array_equal(out["candidate_scores"], replayed)
     assert len(np.unique(replayed)) == 3 and out["chosen_index"] == int(np.argmax(replayed))
     np.testing.assert_array_equal(out["executed_actions"], out["candidate_actions"][out["chosen_index"]])
 
 
-def test_a_world_model_reading_history_plans_from_the_real_last_step(carrot_env, policy):
-    """The wrapper's previous step reaches the model: the same real state imagines otherwise without it."""
+def test_a_world_model_reading_history_plans_from_the_robots_last_step(carrot_env, policy, monkeypatch):
+    """What the robot reports of its last step (robot_feedback) reaches the model, not the observation:
+    the same real state imagines otherwise without it."""
+    import dataclasses
+
     import sitcom_gym
+    from sitcom_gym.catalog import CONTROLLER_TARGET_KEY, PREVIOUS_ACTION_KEY, PREVIOUS_STATE_KEY
     from sitcom_gym.world_model import ConvDynamicsModel, ConvFiLMConfig
 
     torch.manual_seed(0)
-    model = ConvDynamicsModel(ConvFiLMConfig(image_size=64, patch_size=8, channels=8,
-                                             encoder_blocks=0, middle_blocks=1, decoder_blocks=0, cond_dim=16,
-                                             history=True))
+    model = ConvDynamicsModel(ConvFiLMConfig(image_size=64, patch_size=8, channels=8, encoder_blocks=0,
+                                             middle_blocks=1, decoder_blocks=0, cond_dim=16, history=True))
     torch.nn.init.normal_(model.state_head[-1].weight, std=0.05)
     torch.nn.init.normal_(model.history_in.weight, std=0.5)
     wm_env = make_world_model_env(carrot_env, model.eval())
     wrapped = sitcom_gym.SITCOM(carrot_env, policy, planner="world_model", world_model=wm_env, num_candidates=2,
                                 horizon=2, execute=1)
-    wrapped.reset(seed=0)
-    wrapped.step(None)
-    planner = wrapped.planner
+    obs, _ = wrapped.reset(seed=0)
+    obs, *_ = wrapped.step(None)  # one real step: the robot now reports it
     real = carrot_env.unwrapped
+    feedback = real.robot_feedback()
+    assert not set(obs) - {"image", "state", "instruction"}  # nothing travels inside the observation
     seen = []
     real_reset = wm_env.reset_from_observation
-    wm_env.reset_from_observation = lambda o, n: seen.append(o) or real_reset(o, n)
-    _, _, _, _, info = wrapped.step(None)
-    assert "previous_action" in seen[0]
-    with_step = info["sitcom"]["planner"]["final_states"]
-    first = info["sitcom"]["candidate_actions"][:, 0]
-    without = planner.plan_first_actions(real, {k: v for k, v in seen[0].items() if not k.startswith("previous")},
-                                         first, policy, 2).info["final_states"]
-    again = planner.plan_first_actions(real, seen[0], first, policy, 2).info["final_states"]
+    monkeypatch.setattr(wm_env, "reset_from_observation", lambda o, n: seen.append(o) or real_reset(o, n))
+    planner = wrapped.planner
+    first = policy.sample(replicate_observation(obs, 2), 1.0)
+    with_step = planner.plan_first_actions(real, obs, first, policy, 2).info["final_states"]
+    np.testing.assert_array_equal(seen[0][PREVIOUS_ACTION_KEY], feedback.last_action)
+    np.testing.assert_array_equal(seen[0][PREVIOUS_STATE_KEY], feedback.last_action_state)
+    np.testing.assert_array_equal(seen[0][CONTROLLER_TARGET_KEY], feedback.target_position)
+    monkeypatch.setattr(real, "robot_feedback",
+                        lambda: dataclasses.replace(feedback, last_action=None, last_action_state=None))
+    without = planner.plan_first_actions(real, obs, first, policy, 2).info["final_states"]
+    assert PREVIOUS_ACTION_KEY not in seen[1]
+    monkeypatch.undo()
+    again = planner.plan_first_actions(real, obs, first, policy, 2).info["final_states"]
     np.testing.assert_array_equal(again, with_step)
     assert not np.allclose(without, with_step)
 
@@ -220,7 +232,7 @@ class RecordingOracle(OracleReward):
 
 
 def test_only_the_oracle_reward_receives_the_real_env(carrot_env, policy, tiny_model):
-    from sitcom_gym.planning.envsim import EnvSimPlanner
+    from sitcom_gym.planning.factory import EnvSimPlanner
 
     obs, _ = carrot_env.reset(seed=2)
     env = carrot_env.unwrapped
@@ -231,8 +243,7 @@ def test_only_the_oracle_reward_receives_the_real_env(carrot_env, policy, tiny_m
         make_planner(other).plan_first_actions(env, obs, first, policy, 2)
         make_planner(oracle).plan_first_actions(env, obs, first, policy, 2)
         (given,), (replayed,) = other.seen, oracle.seen
-        assert given.real_env is None and given.start_state is None
-        assert replayed.real_env is env and replayed.start_state is not None
+        assert given.real_env is None and replayed.real_env is env
 
 
 def test_a_policy_that_reads_the_simulator_cannot_propose_for_imagination(carrot_env, tiny_model):
@@ -245,6 +256,31 @@ def test_a_policy_that_reads_the_simulator_cannot_propose_for_imagination(carrot
         with pytest.raises(ValueError, match="reads the simulator's state"):
             sitcom_gym.SITCOM(carrot_env, proposer, planner="world_model", world_model=wm)
     sitcom_gym.SITCOM(carrot_env, expert.act, planner="envsim")  # the simulator itself: nothing to leak
+
+
+@pytest.mark.parametrize("greedy_candidate", [False, True])
+def test_a_closure_that_reads_the_simulator_fails_loudly_when_planning_imagines(carrot_env, tiny_model,
+                                                                                 greedy_candidate):
+    """A function calling the expert declares nothing, so construction accepts it; its first read of the
+    real env during world-model planning raises, naming the read, and leaves the env as it was."""
+    import sitcom_gym
+    from sitcom_gym.envs.base import SimulatorSealedError
+    from sitcom_gym.envs.expert import ScriptedExpert
+
+    expert = ScriptedExpert(carrot_env)
+    wrapped = sitcom_gym.SITCOM(carrot_env, lambda o: expert.act(o), planner="world_model", num_candidates=2,
+                                horizon=2, world_model=make_world_model_env(carrot_env, tiny_model),
+                                greedy_candidate=greedy_candidate)
+    wrapped.reset(seed=0)
+    env = carrot_env.unwrapped
+    before = env.get_sim_state()
+    with pytest.raises(SimulatorSealedError, match="env.object_poses reads the object poses, but the real env is "
+                                                   "sealed for world-model planning"):
+        wrapped.step(None)
+    assert not env.is_sealed and env.get_sim_state().equals(before)
+    envsim = sitcom_gym.SITCOM(carrot_env, lambda o: expert.act(o), planner="envsim", num_candidates=2, horizon=2)
+    envsim.reset(seed=0)
+    envsim.step(None)  # EnvSim is not sealed: the expert reads the simulator it plans in
 
 
 def test_wrapper_cem_plans_with_the_learned_reward_on_the_world_model(carrot_env, policy, tiny_model):

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import sitcom_gym
-from sitcom_gym.planning.envsim import EnvSimPlanner
+from sitcom_gym.planning.factory import EnvSimPlanner
 from sitcom_gym.planning.rewards import EnvReward
 from sitcom_gym.planning.snapshots import snapshots_for
 

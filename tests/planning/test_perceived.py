@@ -85,7 +85,7 @@ def test_simulator_free_rewards_reject_what_they_cannot_read(scene):
 
 @pytest.mark.parametrize("name", ["learned", "learned-mlp", "perceived", "perceived-pooled"])
 def test_envsim_with_a_simulator_free_reward_leaves_the_real_env_untouched(name, carrot_env, policy):
-    from sitcom_gym.planning.envsim import EnvSimPlanner
+    from sitcom_gym.planning.factory import EnvSimPlanner
     from sitcom_gym.planning.rewards import make_reward
 
     reward = make_reward(name)
@@ -105,7 +105,7 @@ def test_envsim_with_a_simulator_free_reward_leaves_the_real_env_untouched(name,
     after = env.get_sim_state()
     np.testing.assert_array_equal(before.physics, after.physics)
     assert plan.scores.shape == (3,) and np.all(np.isfinite(plan.scores))
-    stripped = dataclasses.replace(seen[0], real_env=None, start_state=None, final_infos=None)
+    stripped = dataclasses.replace(seen[0], real_env=None, final_infos=None)
     np.testing.assert_array_equal(reward.score(stripped), plan.scores)  # the simulator was never read
 
 

@@ -55,7 +55,7 @@ class _Leaky:
     """EnvSim that forgets to restore one part of the real env's state."""
 
     def __init__(self, leak, reward="task"):
-        from sitcom_gym.planning.envsim import EnvSimPlanner
+        from sitcom_gym.planning.factory import EnvSimPlanner
 
         self.inner, self.leak = EnvSimPlanner(reward=reward), leak
 
@@ -128,4 +128,34 @@ def test_a_crash_during_planning_leaves_the_real_env_untouched(planner, planners
     with pytest.raises(RuntimeError, match="mid-rollout"):
         wrapped.step()
     assert env.unwrapped.get_sim_state().equals(before)
+    env.close()
+
+
+@pytest.mark.parametrize("kind", sorted(k for k, (family, _) in bench.PLANNERS.items()
+                                        if family == "widowx" and "workers" not in k))
+def test_planning_is_sealed_exactly_where_it_imagines(kind, planners, monkeypatch):
+    """World-model steps run with the real env sealed; simulator steps (EnvSim's rollouts, the oracle's
+    replay) run unsealed; either way the real env ends as it was."""
+    import gymnasium as gym
+
+    from sitcom_gym.planning.envsim import SimBackend
+    from sitcom_gym.planning.imagined import WorldModelBackend
+
+    env = gym.make(bench.TASK_IDS[0], image_size=bench.IMAGE_SIZE)
+    planner = planners.get(kind, env)
+    obs, _ = env.reset(seed=3)
+    env.step(np.zeros(7, np.float32))  # a last step for the robot to report
+    obs = env.unwrapped.observation()
+    seen = []
+    for backend in (SimBackend, WorldModelBackend):
+        real_step = backend.step
+        monkeypatch.setattr(backend, "step", lambda self, actions, _step=real_step, _kind=backend.__name__: (
+            seen.append((_kind, env.unwrapped.is_sealed)) or _step(self, actions)))
+    before = env.unwrapped.get_sim_state()
+    planner.plan(env.unwrapped, obs, bench.NoisyReach([0.3, 0.0, 0.05], seed=0), 2, num_candidates=2,
+                 temperature=1.0)
+    assert env.unwrapped.get_sim_state().equals(before) and not env.unwrapped.is_sealed
+    imagined = kind.startswith("world_model") or kind.endswith("_wm")
+    assert {k for k, _ in seen} >= ({"WorldModelBackend"} if imagined else {"SimBackend"})
+    assert all(sealed == (k == "WorldModelBackend") for k, sealed in seen), seen
     env.close()
