@@ -186,13 +186,15 @@ class RunContext:
         """``model`` in ``DistributedDataParallel`` when several processes run, else ``model`` itself.
 
         The wrapper averages the gradients over the processes in ``backward``; its construction
-        copies process 0's weights to every process.
+        copies process 0's weights and buffers to every process. The buffers are not sent again at
+        each forward pass: the trainers' models keep no running statistics, so they stay equal.
         """
         if not self.distributed:
             return model
         from torch.nn.parallel import DistributedDataParallel
 
-        return DistributedDataParallel(model, device_ids=[self.device.index] if self.device.type == "cuda" else None)
+        return DistributedDataParallel(model, device_ids=[self.device.index] if self.device.type == "cuda" else None,
+                                       broadcast_buffers=False)
 
     def mean(self, *values: float):
         """The mean of each value over the processes (the values themselves with one process)."""
@@ -205,6 +207,13 @@ class RunContext:
         dist.all_reduce(total)
         means = (total / self.world_size).tolist()
         return means[0] if len(means) == 1 else tuple(means)
+
+    def means(self, values: dict) -> dict:
+        """``values`` (name -> number) with each number's mean over the processes (``values`` itself
+        with one process)."""
+        if not self.distributed or not values:
+            return values
+        return dict(zip(values, self.mean(*values.values(), 0.0)[:len(values)]))
 
     def barrier(self) -> None:
         """Waits until every process gets here (nothing with one process)."""

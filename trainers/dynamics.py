@@ -24,8 +24,16 @@ Usage::
 The run folder gets ``checkpoint.pt`` (weights + optimizer + step, written atomically
 every ``checkpoint_every`` steps; a rerun with the same ``out_dir`` resumes from it),
 ``model.pt`` (weights only, the file to ship) and ``metrics.jsonl``. A resumed run must
-have the same config except ``steps``, ``max_minutes`` and ``curriculum`` (a budget may be
-extended or shortened; the learning-rate schedule then follows the new total).
+have the same config except ``steps``, ``max_minutes``, ``curriculum`` (a budget may be
+extended or shortened; the learning-rate schedule then follows the new total) and the run
+fields that do not change the result (``checkpoint_every``, ``log_every``, ``num_threads``,
+``device``; see :class:`~sitcom_gym.trainers.common.RunConfig`).
+
+``--device`` and ``--precision`` say where the model trains. Data parallel:
+``torchrun --nproc_per_node N -m sitcom_gym.trainers.dynamics ...`` splits every global batch
+into N shards, one per process, so N processes follow the data order of one (the perceptual and
+policy-consistency terms look at up to ``perceptual_batch`` / ``policy_loss_frames`` frames of
+each shard); process 0 writes the files.
 """
 
 from __future__ import annotations
@@ -38,24 +46,23 @@ from pathlib import Path
 import numpy as np
 
 from sitcom_gym.trainers.common import (
-    MetricsLog, check_ranges, config_changes, config_dict, load_checkpoint, parse_config, progress, save_checkpoint,
-    seed_everything)
+    MetricsLog, RunConfig, RunContext, check_ranges, config_changes, config_dict, load_checkpoint, main_process,
+    parse_config, progress, run_field, save_checkpoint, start_run)
 from sitcom_gym.world_model.config import ARCHITECTURES, ConvFiLMConfig, PatchTransformerConfig
 
 TRAIN_KIND = "sitcom_dynamics_train"
 
 
 @dataclasses.dataclass
-class DynamicsTrainConfig:
+class DynamicsTrainConfig(RunConfig):
     """Train the world model (f_dyn) on episode folders."""
 
     data_dirs: tuple[str, ...] = ("outputs/data/bridge_expert",)
-    out_dir: str = "outputs/runs/dynamics_pretrain"
+    out_dir: str = run_field("out_dir", "outputs/runs/dynamics_pretrain")
     init_checkpoint: str = ""  # fine-tune from these weights (empty: from scratch)
     holdout_every: int = 10  # every k-th episode file is held out for evaluation
     max_episodes: int = 0  # per folder, 0 = all (tiny runs in tests)
-    seed: int = 0
-    num_threads: int = 1  # the machine is shared: 1-2 threads
+    num_threads: int = run_field("num_threads", 1)  # the machine is shared: 1-2 threads
     # optimisation
     steps: int = 4000
     max_minutes: float = 0.0  # stop (and save) after this wall time; 0 = no limit
@@ -98,11 +105,11 @@ class DynamicsTrainConfig:
         "help": "settings of the conv_film architecture (sitcom_gym.world_model.config.ConvFiLMConfig)"})
     patch_transformer: PatchTransformerConfig = dataclasses.field(default_factory=PatchTransformerConfig, metadata={
         "help": "settings of the patch_transformer architecture (sitcom_gym.world_model.config.PatchTransformerConfig)"})
-    # bookkeeping
-    checkpoint_every: int = 250
-    log_every: int = 25
+    # bookkeeping (and RunConfig's run fields)
+    log_every: int = run_field("log_every", 25)
 
     def validate(self) -> None:
+        super().validate()
         if self.steps == 0 and not (self.proprio_steps or self.curriculum):
             raise ValueError("steps must be >= 1 (0 only to fit the proprio MLP alone, proprio_steps > 0), got 0.")
         check_ranges(self, at_least_one=("l_train", "batch_size", "policy_loss_frames", "proprio_batch"),
@@ -173,27 +180,29 @@ def lr_at(step: int, cfg: DynamicsTrainConfig, elapsed_s: float = 0.0) -> float:
     return cfg.lr * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * min(1.0, progress_frac))))
 
 
-def fit_proprio(model, data, cfg: DynamicsTrainConfig, length: int) -> dict:
+def fit_proprio(model, data, cfg: DynamicsTrainConfig, length: int, context: RunContext | None = None) -> dict:
     """Fits the model's proprio MLP alone (``cfg.proprio_steps`` Adam steps, cosine decay) on ``length``-step
     unrolls of the training episodes' end-effector poses, each step fed its own previous prediction and
     the controller target the actions moved (the opening is the true one: without frames the model cannot
-    tell it); returns the last loss and the time taken."""
+    tell it); returns the last loss and the time taken. On ``context``'s device; several processes each
+    fit on the whole batch (no gradients to exchange: they start the training steps from equal weights)."""
     import torch
 
     from sitcom_gym.catalog import OPENING
     from sitcom_gym.world_model.history import previous_step
 
+    context = context or RunContext(torch.device("cpu"))
     pairs_all = data.windows(length)
     parameters = list(model.proprio.parameters())
     optimizer = torch.optim.AdamW(parameters, lr=cfg.proprio_lr, weight_decay=1e-4)
     t0, loss = time.perf_counter(), None
-    for step in progress(range(cfg.proprio_steps), desc="proprio fit"):
+    for step in progress(range(cfg.proprio_steps), enabled=context.is_main, desc="proprio fit"):
         for group in optimizer.param_groups:
             group["lr"] = cfg.proprio_lr * 0.5 * (1 + math.cos(math.pi * step / cfg.proprio_steps))
         rng = np.random.default_rng([cfg.seed, 10**9 + step])
         pairs = pairs_all[rng.integers(0, len(pairs_all), cfg.proprio_batch)]
-        states, actions = (torch.from_numpy(x) for x in data.trajectories(pairs, length))
-        state, history, predicted = states[:, 0], torch.from_numpy(data.history(pairs)), []
+        states, actions = context.to_device(*(torch.from_numpy(x) for x in data.trajectories(pairs, length)))
+        state, history, predicted = states[:, 0], context.to_device(torch.from_numpy(data.history(pairs))), []
         for k in range(length):
             next_state = model.proprio_step(state, actions[:, k], history)
             next_state = torch.cat([next_state[:, :OPENING], states[:, k + 1, OPENING:]], dim=1)
@@ -217,10 +226,12 @@ def train(cfg: DynamicsTrainConfig) -> dict:
     from sitcom_gym.world_model.dynamics import DynamicsModel, build_dynamics_model, unroll
     from sitcom_gym.world_model.losses import DynamicsLoss, PolicyConsistencyLoss
 
-    torch.set_num_threads(cfg.num_threads)
-    seed_everything(cfg.seed)
+    context = start_run(cfg)
+    for _, batch_size, _ in cfg.phases():
+        context.check_divides("batch_size", batch_size)
     out_dir = Path(cfg.out_dir)
     ckpt_path = out_dir / "checkpoint.pt"
+    resuming = cfg.resume and ckpt_path.exists()
 
     # ---- model: from scratch, from a base checkpoint, or resumed
     if cfg.init_checkpoint:
@@ -255,75 +266,105 @@ def train(cfg: DynamicsTrainConfig) -> dict:
     data = load_episodes(files, image_size=model.image_size, min_steps=longest)
     if not cfg.init_checkpoint:
         model.set_state_stats(np.concatenate(data.states))
-    if getattr(model.config, "background", False) and not model.has_background and not ckpt_path.exists():
+    if getattr(model.config, "background", False) and not model.has_background and not resuming:
         # (a resumed run loads it from its checkpoint)
         model.set_background(np.concatenate(data.images))
     windows = {length: data.windows(length) for length, _, _ in cfg.phases()}
+    model.to(context.device)
+    loss_fn.to(context.device)
+    if policy_loss is not None:
+        policy_loss.to(context.device)
 
     proprio_fit = {}
-    if cfg.proprio_steps and not ckpt_path.exists():  # a resumed run has the fitted MLP in its checkpoint
-        proprio_fit = fit_proprio(model, data, cfg, longest)
+    if cfg.proprio_steps and not resuming:  # a resumed run has the fitted MLP in its checkpoint
+        proprio_fit = fit_proprio(model, data, cfg, longest, context)
     optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay, foreach=True)
     start_step, elapsed_before = 0, 0.0
-    if ckpt_path.exists():
-        state = load_checkpoint(ckpt_path, expected_kind=TRAIN_KIND)
-        diff = config_changes(state["train_config"], cfg, ignore=("steps", "max_minutes", "curriculum"))
+    if resuming:
+        state = load_checkpoint(ckpt_path, expected_kind=TRAIN_KIND)  # loaded to the CPU, whatever its device
+        diff = config_changes(state["train_config"], cfg,
+                              ignore=RunConfig.RESUMABLE | {"steps", "max_minutes", "curriculum"})
         if diff:
             raise ValueError(f"{ckpt_path} was written by a run with a different config (fields {diff}); "
                              f"use another out_dir or delete it.")
         model.load_state_dict(state["model"]["model"])
-        optimizer.load_state_dict(state["optimizer"])
+        optimizer.load_state_dict(state["optimizer"])  # its state moves to the parameters' device
         torch.set_rng_state(state["torch_rng"])
+        if context.device.type == "cuda" and state.get("cuda_rng") is not None:
+            torch.cuda.set_rng_state(state["cuda_rng"], context.device)
         start_step, elapsed_before = int(state["step"]), float(state["elapsed_s"])
         proprio_fit = state.get("proprio_fit", {})
     loss_fn._calls = start_step  # LPIPS runs on every k-th step: a resumed run keeps the same phase
-    resumed = ckpt_path.exists()  # a finished fit-only run (steps: 0) resumes at step 0
-    log = MetricsLog(out_dir / "metrics.jsonl", resume_step=start_step if resumed else None)
-    if not resumed:
+    # (a finished fit-only run, steps: 0, resumes at step 0)
+    log = MetricsLog(out_dir / "metrics.jsonl", resume_step=start_step if resuming else None, enabled=context.is_main)
+    if not resuming:
         log.log(step=0, event="start", perceptual_loss=loss_fn.perceptual_name, episodes=len(data),
                 transitions=data.num_transitions, windows={k: len(v) for k, v in windows.items()},
                 parameters=model.num_parameters(), **proprio_fit,
                 config=config_dict(cfg))
 
     def save(step: int, elapsed: float) -> None:
+        if not context.is_main:
+            return
+        cuda_rng = torch.cuda.get_rng_state(context.device) if context.device.type == "cuda" else None
         save_checkpoint(ckpt_path, {"kind": TRAIN_KIND, "step": step, "elapsed_s": elapsed,
                                     "train_config": config_dict(cfg), "model": model.checkpoint_state(),
                                     "optimizer": optimizer.state_dict(), "torch_rng": torch.get_rng_state(),
-                                    "last_terms": terms, "proprio_fit": proprio_fit})
+                                    "cuda_rng": cuda_rng, "last_terms": terms, "proprio_fit": proprio_fit,
+                                    **context.record()})
 
     # ---- train
     t0 = time.perf_counter()
     # A run resumed at its last step trains no more: its summary keeps the saved last loss terms.
     done, terms, window_terms = start_step, (state.get("last_terms", {}) if start_step else {}), {}
     total = cfg.total_steps
-    bar = progress(range(start_step, total), initial=start_step, total=total, desc="dynamics")
+
+    class Unroll(torch.nn.Module):  # the whole unroll as one forward pass: what data parallel wraps
+        def __init__(self):
+            super().__init__()
+            self.model = model
+
+        def forward(self, frames, state, actions, history):
+            return unroll(self.model, frames, state, actions, history=history)
+
+    net = context.wrap(Unroll())  # after the proprio fit: from here on the processes exchange gradients
+    bar = progress(range(start_step, total), enabled=context.is_main, initial=start_step, total=total,
+                   desc="dynamics")
     for step in bar:
         length, batch_size = cfg.phase_at(step)
-        lr = lr_at(step, cfg, elapsed_before + time.perf_counter() - t0)
+        elapsed = elapsed_before + time.perf_counter() - t0
+        if cfg.max_minutes:  # every process follows the same schedule (the mean of their clocks)
+            elapsed = context.mean(elapsed)
+        lr = lr_at(step, cfg, elapsed)
         for group in optimizer.param_groups:
             group["lr"] = lr
-        # One generator per step, so a resumed run draws exactly the batches an uninterrupted one does.
+        # One generator per step, so a resumed run draws exactly the batches an uninterrupted one does;
+        # each process takes its shard of them.
         rng = np.random.default_rng([cfg.seed, step])
-        pairs = windows[length][rng.integers(0, len(windows[length]), batch_size)]
+        pairs = context.shard(windows[length][rng.integers(0, len(windows[length]), batch_size)])
         imgs, states, actions = data.gather(pairs, length)
-        frames = torch.from_numpy(imgs).permute(0, 1, 4, 2, 3).float().div_(255.0)  # (B, L+1, 3, H, W)
-        states_t, actions_t = torch.from_numpy(states), torch.from_numpy(actions)
+        frames, states_t, actions_t, history = context.to_device(
+            torch.from_numpy(imgs).permute(0, 1, 4, 2, 3).float().div_(255.0),  # (B, L+1, 3, H, W)
+            torch.from_numpy(states), torch.from_numpy(actions), torch.from_numpy(data.history(pairs)))
         start = frames[:, 0].contiguous(memory_format=memory_format)
-        pred_frames, pred_states = unroll(model, start, states_t[:, 0], actions_t,
-                                          history=torch.from_numpy(data.history(pairs)))
-        loss, terms = loss_fn(pred_frames, frames[:, 1:], pred_states, states_t[:, 1:], model.state_std,
-                              prev_frames=frames[:, :-1])
-        if policy_loss is not None:
-            words = policy_loss.encode_instructions([data.instructions[e] for e, _ in pairs])
-            extra, policy_terms = policy_loss(pred_frames, frames[:, 1:], states_t[:, 1:], words)
-            loss = loss + extra
-            terms = {**terms, **policy_terms, "loss": loss.item()}
+        with context.autocast():
+            pred_frames, pred_states = net(start, states_t[:, 0], actions_t, history)
+            loss, terms = loss_fn(pred_frames, frames[:, 1:], pred_states, states_t[:, 1:], model.state_std,
+                                  prev_frames=frames[:, :-1])
+            if policy_loss is not None:
+                words = context.to_device(policy_loss.encode_instructions([data.instructions[e] for e, _ in pairs]))
+                extra, policy_terms = policy_loss(pred_frames, frames[:, 1:], states_t[:, 1:], words)
+                loss = loss + extra
+                terms = {**terms, **policy_terms, "loss": loss.item()}
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
         optimizer.step()
+        terms = context.means(terms)
         done = step + 1
         elapsed = elapsed_before + time.perf_counter() - t0
+        if cfg.max_minutes:
+            elapsed = context.mean(elapsed)
         for key, value in terms.items():  # mean of each term since the last log line
             window_terms.setdefault(key, []).append(value)
         if done % cfg.log_every == 0 or done == total:
@@ -337,14 +378,18 @@ def train(cfg: DynamicsTrainConfig) -> dict:
             break
     elapsed = elapsed_before + time.perf_counter() - t0
     save(done, elapsed)
-    model = model.to(memory_format=torch.contiguous_format)
+    context.close()
+    # the shipped file holds CPU tensors, whatever the training device
+    model = model.to(memory_format=torch.contiguous_format).cpu()
+    summary = {"steps": done, "train_seconds": elapsed, "perceptual_loss": loss_fn.perceptual_name,
+               "final_loss": terms.get("loss"), **proprio_fit}
+    if not context.is_main:
+        return summary
     save_checkpoint(out_dir / "model.pt", model.checkpoint_state(
         trained_steps=done, train_seconds=elapsed, perceptual_loss=loss_fn.perceptual_name,
         l_train=longest, curriculum=[list(p) for p in cfg.phases()], data_dirs=list(cfg.data_dirs),
         transitions=data.num_transitions, init_checkpoint=cfg.init_checkpoint, proprio_steps=cfg.proprio_steps,
-        proprio_seconds=proprio_fit.get("proprio_seconds")))
-    summary = {"steps": done, "train_seconds": elapsed, "perceptual_loss": loss_fn.perceptual_name,
-               "final_loss": terms.get("loss"), **proprio_fit}
+        proprio_seconds=proprio_fit.get("proprio_seconds"), **context.record()))
     log.log(step=done, event="end", **summary)
     return summary
 
@@ -352,8 +397,9 @@ def train(cfg: DynamicsTrainConfig) -> dict:
 def main(argv=None) -> None:
     cfg = parse_config(DynamicsTrainConfig, argv)
     summary = train(cfg)
-    print(f"dynamics: {summary['steps']} steps in {summary['train_seconds'] / 60:.1f} min "
-          f"(perceptual loss: {summary['perceptual_loss']}) -> {Path(cfg.out_dir) / 'model.pt'}")
+    if main_process():
+        print(f"dynamics: {summary['steps']} steps in {summary['train_seconds'] / 60:.1f} min "
+              f"(perceptual loss: {summary['perceptual_loss']}) -> {Path(cfg.out_dir) / 'model.pt'}")
 
 
 if __name__ == "__main__":

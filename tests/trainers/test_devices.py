@@ -82,7 +82,8 @@ def test_device_cuda_here_fails_on_the_command_line_before_writing_anything(data
 
 @needs_cpu_only
 @pytest.mark.parametrize("module, data_flag", [("vla_sft", "--data-dirs"), ("vla_imagination", "--data-dirs"),
-                                               ("reward_model", "--data-dirs"), ("reward_ranker", "--data-files")])
+                                               ("dynamics", "--data-dirs"), ("reward_model", "--data-dirs"),
+                                               ("reward_ranker", "--data-files")])
 def test_every_trainer_resolves_its_device_before_it_reads_anything(module, data_flag, tmp_path):
     import importlib
 

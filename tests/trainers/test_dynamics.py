@@ -101,6 +101,15 @@ def test_dagger_run_and_resume_from_checkpoint(square_data, tmp_path):
         train(_cfg(square_data, out, steps=20, l_train=2))
 
 
+def test_resume_false_starts_the_run_again_with_another_config(square_data, tmp_path):
+    out = tmp_path / "again"
+    train(_cfg(square_data, out, steps=4))
+    train(_cfg(square_data, out, steps=4, lr=1e-3, resume=False))  # resumed, another lr would be an error
+    events = [json.loads(x).get("event") for x in (out / "metrics.jsonl").read_text().splitlines()]
+    assert events.count("start") == 1 and events.count("end") == 1
+    assert torch.load(out / "checkpoint.pt", weights_only=False)["train_config"]["lr"] == 1e-3
+
+
 def test_fine_tune_from_checkpoint_and_size_mismatch(square_data, tmp_path):
     train(_cfg(square_data, tmp_path / "base", steps=3))
     fine = train(_cfg(square_data, tmp_path / "fine", steps=3, init_checkpoint=str(tmp_path / "base" / "model.pt")))

@@ -5,12 +5,13 @@ import dataclasses
 import pytest
 
 from sitcom_gym.trainers.common import RunConfig, config_dict, make_config, parse_config, run_field
+from sitcom_gym.trainers.dynamics import DynamicsTrainConfig
 from sitcom_gym.trainers.reward_model import RewardTrainConfig
 from sitcom_gym.trainers.reward_ranker import RankerTrainConfig
 from sitcom_gym.trainers.vla_imagination import VLAImaginationConfig
 from sitcom_gym.trainers.vla_sft import VLASFTConfig
 
-TRAINER_CONFIGS = [VLASFTConfig, VLAImaginationConfig, RewardTrainConfig, RankerTrainConfig]
+TRAINER_CONFIGS = [VLASFTConfig, VLAImaginationConfig, DynamicsTrainConfig, RewardTrainConfig, RankerTrainConfig]
 RUN_FIELDS = [f.name for f in dataclasses.fields(RunConfig)]
 
 
@@ -57,6 +58,7 @@ def test_a_ranker_yaml_with_the_old_names_of_run_fields_still_loads():
 def test_a_trainer_keeps_its_own_defaults_of_run_fields():
     assert (RankerTrainConfig().log_every, RankerTrainConfig().num_threads) == (100, 1)
     assert (VLASFTConfig().log_every, VLASFTConfig().num_threads) == (50, 2)
+    assert (DynamicsTrainConfig().log_every, DynamicsTrainConfig().num_threads) == (25, 1)
     field = {f.name: f for f in dataclasses.fields(RankerTrainConfig)}["log_every"]
     assert field.metadata["help"] == {f.name: f for f in dataclasses.fields(RunConfig)}["log_every"].metadata["help"]
     with pytest.raises(ValueError, match="'steps' is not a RunConfig field"):
