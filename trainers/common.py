@@ -194,7 +194,7 @@ class RunContext:
         from torch.nn.parallel import DistributedDataParallel
 
         return DistributedDataParallel(model, device_ids=[self.device.index] if self.device.type == "cuda" else None,
-                                       broadcast_buffers=False)
+                                       forward_sync_buffers=False)
 
     def mean(self, *values: float):
         """The mean of each value over the processes (the values themselves with one process)."""
