@@ -91,18 +91,21 @@ class SeededReach:
         pass
 
 
+def seeded_reach(env):
+    """The ``import:`` factory of :class:`SeededReach` (the policy factory calls it with the env)."""
+    return SeededReach()
+
+
 def planner_config(out, **kw):
-    return config(out, episodes_per_task=1, max_attempts_per_task=1, policy="reach", planner="envsim",
-                  num_candidates=3, horizon=4, temperature=2.0, **kw)
+    return config(out, episodes_per_task=1, max_attempts_per_task=1, policy="import:test_collect:seeded_reach",
+                  planner="envsim", num_candidates=3, horizon=4, temperature=2.0, **kw)
 
 
-def test_planner_episodes_record_the_executed_plans(tmp_path, monkeypatch):
+def test_planner_episodes_record_the_executed_plans(tmp_path):
     import gymnasium as gym
 
     import sitcom_gym
-    from sitcom_gym.policies import adapters
 
-    monkeypatch.setattr(adapters, "load_policy", lambda name, seed=None: SeededReach())
     collect.collect(planner_config(tmp_path / "a"))
     (path,) = list_episodes(tmp_path / "a")
     episode = read_episode(path)
