@@ -70,12 +70,12 @@ def robot_view(rollouts):
 
 
 def build_scorers(names, ranker, frame_model):
+    from sitcom_gym.planning.perceived import PerceivedReward
     from sitcom_gym.planning.reward_ranker import RankerReward
-    from sitcom_gym.planning.rewards import LearnedReward, make_reward
+    from sitcom_gym.planning.rewards import LearnedReward
 
     make = {"learned": lambda: RankerReward(ranker), "learned-mlp": lambda: RankerReward(ranker, scoring="mlp"),
-            "perceived": lambda: make_reward("perceived"),
-            "perceived-pooled": lambda: make_reward("perceived-pooled"),
+            "perceived": PerceivedReward, "perceived-pooled": lambda: PerceivedReward(pooled=True),
             "frame": lambda: LearnedReward(frame_model)}
     def ranker_at(name):  # learned:PATH or learned-mlp:PATH
         kind, path = name.split(":", 1)

@@ -19,7 +19,7 @@ data (files, their SHA-256, decisions, seeds), the steps, the training time and 
 ``reward="learned"`` scores with the task reward's formula and this ranker's grasp head
 (``grasp_weight > 0``, as in ``configs/reward_ranker.yaml``): its validation metrics are
 ``val_SOURCE_formula_*``; ``val_SOURCE_*`` are those of the MLP's own score
-(``reward="learned-mlp"``).
+(``RankerReward(scoring="mlp")``).
 """
 
 from __future__ import annotations
@@ -63,8 +63,6 @@ class RankerTrainConfig(RunConfig):
     sets_per_batch: int = 64
     lr: float = 3e-3
     weight_decay: float = 1e-4
-    feature_set: str = dataclasses.field(default="base", metadata={
-        "help": "base, keypoints or tracked (perceived.py; tracked needs candidate files with state trajectories)"})
     hidden: int = 64
     layers: int = 2
     set_context: bool = True
@@ -74,8 +72,6 @@ class RankerTrainConfig(RunConfig):
     pair_weight: float = 1.0
     pair_scale: float = dataclasses.field(default=0.05, metadata={"help": "reward gap that counts as a clear order"})
     regression_weight: float = dataclasses.field(default=0.1, metadata={"help": "weight of the Huber regression"})
-    residual: str = dataclasses.field(default="", metadata={
-        "help": "a feature the MLP corrects instead of scoring from scratch (e.g. pooled_reward); empty: none"})
     grasp_weight: float = dataclasses.field(default=0.0, metadata={
         "help": "weight of an auxiliary grasped-or-not loss (label: the oracle reward holds a grasp bonus); "
                 "reward=\"learned\" needs it > 0 (its grasp head)"})
@@ -88,13 +84,6 @@ class RankerTrainConfig(RunConfig):
         super().validate()
         if not self.data_files:
             raise ValueError("RankerTrainConfig.data_files needs at least one candidate-set file.")
-        from sitcom_gym.planning.perceived import FEATURE_SETS, feature_names
-
-        if self.feature_set not in FEATURE_SETS:
-            raise ValueError(f"RankerTrainConfig.feature_set must be one of {FEATURE_SETS}, got {self.feature_set!r}.")
-        if self.residual and self.residual not in feature_names(self.feature_set):
-            raise ValueError(f"RankerTrainConfig.residual {self.residual!r} is not a feature of the feature set "
-                             f"{self.feature_set!r}.")
         bad = [f for f in self.frames if f not in FRAME_SOURCES]
         if bad or not self.frames:
             raise ValueError(f"RankerTrainConfig.frames must be some of {FRAME_SOURCES}, got {list(self.frames)}.")
@@ -164,8 +153,7 @@ def load_candidate_files(paths, max_seed: int, frames, trajectories: bool = Fals
     return data, summary
 
 
-def featurize(data: dict, locator, frames, feature_set: str = "base"
-              ) -> tuple[dict[str, tuple[np.ndarray, np.ndarray]], dict[str, list]]:
+def featurize(data: dict, locator, frames) -> tuple[dict[str, tuple[np.ndarray, np.ndarray]], dict[str, list]]:
     """The decisions' features and perceptions, by frame source.
 
     Returns:
@@ -179,7 +167,7 @@ def featurize(data: dict, locator, frames, feature_set: str = "base"
     for source in frames:
         rewards = data["wm_rewards" if source == "imagined" else "rewards"]
         seen = [perceive(decision_rollouts(data, i, source), locator) for i in range(len(rewards))]
-        sets[source] = (np.stack([perception_features(p, feature_set) for p in seen]), rewards.astype(np.float32))
+        sets[source] = (np.stack([perception_features(p) for p in seen]), rewards.astype(np.float32))
         perceptions[source] = seen
     return sets, perceptions
 
@@ -246,32 +234,31 @@ def main(argv=None) -> dict:
     ckpt_path = run_dir / "checkpoint.pt"
     started = time.perf_counter()
 
-    data, summary = load_candidate_files(cfg.data_files, cfg.max_seed, cfg.frames, cfg.feature_set == "tracked")
+    data, summary = load_candidate_files(cfg.data_files, cfg.max_seed, cfg.frames)
     locator = ObjectLocator.from_policy(cfg.locator)
     is_val = data["seeds"] % cfg.val_every_nth_seed == cfg.val_every_nth_seed - 1
     if is_val.all() or not is_val.any():
         raise ValueError(f"Need episode seeds for both training and validation (every {cfg.val_every_nth_seed}-th); "
                          f"the data has seeds {summary['seeds']}.")
     split = {name: {k: v[mask] for k, v in data.items()} for name, mask in (("train", ~is_val), ("val", is_val))}
-    train_sets, _ = featurize(split["train"], locator, cfg.frames, cfg.feature_set)
-    val_sets, val_perceptions = featurize(split["val"], locator, cfg.frames, cfg.feature_set)
+    train_sets, _ = featurize(split["train"], locator, cfg.frames)
+    val_sets, val_perceptions = featurize(split["val"], locator, cfg.frames)
     feats = np.concatenate([f for f, _ in train_sets.values()])
     rewards = np.concatenate([r for _, r in train_sets.values()])
     summary.update(train_decisions=int((~is_val).sum()), val_decisions=int(is_val.sum()),
                    frames=list(cfg.frames), feature_seconds=round(time.perf_counter() - started, 1))
     # The untrained reference: the perceived task reward (a feature column) on the same validation sets.
-    column = feature_names(cfg.feature_set, locator.model.config.keypoints).index("perceived_reward")
+    column = feature_names().index("perceived_reward")
     reference = {f"perceived_{k}": v for k, v in evaluate(lambda x: x[..., column], val_sets, cfg.clear_gap).items()}
     summary["perceived_reward_on_validation"] = reference
     print(f"reward ranker: {len(feats)} train sets ({summary['train_decisions']} decisions x {list(cfg.frames)}), "
           f"{summary['val_decisions']} validation decisions", file=sys.stderr)
 
     instructions = tuple(sorted({str(t) for t in data["instructions"]}))
-    model = RewardRanker(RankerConfig(features=feature_names(cfg.feature_set, locator.model.config.keypoints),
-                                      feature_set=cfg.feature_set, instructions=instructions,
+    model = RewardRanker(RankerConfig(features=feature_names(), instructions=instructions,
                                       image_size=locator.image_size, hidden=cfg.hidden, layers=cfg.layers,
                                       set_context=cfg.set_context, dropout=cfg.dropout,
-                                      grasp_head=cfg.grasp_weight > 0, residual=cfg.residual))
+                                      grasp_head=cfg.grasp_weight > 0))
     flat = feats.reshape(-1, feats.shape[-1])
     model.feature_mean.copy_(torch.from_numpy(flat.mean(0)))
     model.feature_std.copy_(torch.from_numpy(np.maximum(flat.std(0), 1e-3)))

@@ -140,13 +140,9 @@ class ObjectLocator:
                              f"{images.shape} {images.dtype}.")
         return images
 
+    @torch.inference_mode()
     def locate(self, images, instructions=None) -> np.ndarray:
         """(B, H, W, 3) uint8 frames -> (B, 6) float64 [source xyz, target xyz] in metres."""
-        return self.locate_with_keypoints(images, instructions)[0]
-
-    @torch.inference_mode()
-    def locate_with_keypoints(self, images, instructions=None) -> tuple[np.ndarray, np.ndarray]:
-        """Object positions (B, 6) in metres and the head's (B, 2K) spatial-softmax keypoints in [-1, 1]."""
         images = self.check_frames(images)
         frames = torch.from_numpy(np.ascontiguousarray(images)).permute(0, 3, 1, 2).float().div_(255.0)
         pooled = None
@@ -157,7 +153,7 @@ class ObjectLocator:
             pooled = self.model._instruction(words)[2]
         keypoints = self.model._keypoints(frames - 0.5)[1]
         objects = self.model._objects(keypoints, pooled)
-        return objects.double().numpy() * self.std + self.mean, keypoints.double().numpy()
+        return objects.double().numpy() * self.std + self.mean
 
 
 @dataclasses.dataclass
@@ -174,8 +170,6 @@ class Perception:
     gripper_commands: np.ndarray  # (n, l) gripper action of every plan step (-1 closed, +1 open)
     commanded_ee: np.ndarray  # (n, 3) start position plus the plan's summed translations (the arm's target)
     sharpness: np.ndarray  # (n,) final frame's high-frequency energy over the initial frame's
-    keypoints_0: np.ndarray  # (2K,) the object head's keypoints on the start frame
-    keypoints: np.ndarray  # (n, 2K) and on each final frame
     states: np.ndarray | None = None  # (n, l + 1, 7) proprio state of every plan step, when the rollouts have it
 
 
@@ -233,13 +227,13 @@ def perceive(rollouts: Rollouts, locator: ObjectLocator, who: str = "The perceiv
     actions = np.clip(np.asarray(rollouts.actions, np.float64), -MAX_ACTION, MAX_ACTION)
     initial_image = np.asarray(rollouts.initial_obs["image"])[None]
     both = np.concatenate([locator.check_frames(initial_image), locator.check_frames(images)])
-    located, keypoints = locator.locate_with_keypoints(both, [instruction] * len(both))
+    located = locator.locate(both, [instruction] * len(both))
     sharp = _sharpness(both)
     return Perception(spec=spec, source_0=located[0, :3], target_0=located[0, 3:], source=located[1:, :3],
                       target=located[1:, 3:], state_0=state_0, state=states,
                       gripper_commands=actions[:, :, GRIPPER], commanded_ee=state_0[:3] + actions[:, :, :3].sum(1),
-                      sharpness=sharp[1:] / max(float(sharp[0]), 1e-6), keypoints_0=keypoints[0],
-                      keypoints=keypoints[1:], states=_state_trajectory(rollouts, states, state_0))
+                      sharpness=sharp[1:] / max(float(sharp[0]), 1e-6),
+                      states=_state_trajectory(rollouts, states, state_0))
 
 
 @dataclasses.dataclass
@@ -399,7 +393,7 @@ def pooled_resting_source(p: Perception, grasped: np.ndarray) -> np.ndarray:
 
 
 def perceived_state(p: Perception, tracked: bool = False, pooled: bool = False,
-                    grasped: np.ndarray | None = None, track: SourceTrack | None = None) -> TaskState:
+                    grasped: np.ndarray | None = None) -> TaskState:
     """The :class:`TaskState` a robot perceives.
 
     "Grasped": the plan's last gripper command is "close", the fingers did not close on
@@ -420,7 +414,6 @@ def perceived_state(p: Perception, tracked: bool = False, pooled: bool = False,
             (:func:`pooled_resting_source`); a pushed one from its own final frame.
         grasped: (n,) a grasp flag to use instead of the perceived one (the error budget's
             "true grasp"); the source, "held" and "on target" then follow from it.
-        track: with ``tracked``, ``track_source(p)`` when the caller has it already.
 
     Raises:
         ValueError: ``tracked`` and ``pooled`` together (the track already places a released
@@ -433,7 +426,7 @@ def perceived_state(p: Perception, tracked: bool = False, pooled: bool = False,
     closing = p.gripper_commands[:, -1] < 0
     target = np.broadcast_to(p.target_0, (n, 3))
     if tracked:
-        track = track_source(p) if track is None else track
+        track = track_source(p)
         perceived_grasp, source_end, resting = track.holding, track.source, track.source
     else:
         near_source = np.minimum(np.linalg.norm(ee - p.source, axis=1), np.linalg.norm(ee - p.source_0, axis=1))
@@ -450,19 +443,6 @@ def perceived_state(p: Perception, tracked: bool = False, pooled: bool = False,
     on_target = ~grasped & ~closing & (np.linalg.norm((source_end - target)[:, :2], axis=1) < p.spec.half_extent)
     return TaskState(ee=ee, source=np.where(grasped[:, None], ee, resting), target=target, grasped=grasped,
                      held=held, on_target=on_target)
-
-
-def perceived_terms(p: Perception, tracked: bool = False, pooled: bool = False) -> dict[str, np.ndarray]:
-    """The task reward's terms on the perceived state.
-
-    Args:
-        p: a decision's perception.
-        tracked, pooled: as in :func:`perceived_state`.
-
-    Returns:
-        Term name -> (n,) values (:func:`task_terms`).
-    """
-    return task_terms(p.spec, perceived_state(p, tracked, pooled))
 
 
 class PerceivedReward:
@@ -488,20 +468,9 @@ class PerceivedReward:
         return formula_score(p.spec, perceived_state(p, pooled=self.pooled))
 
 
-FEATURE_SETS = ("base", "keypoints", "tracked")
-
-
-def perception_features(p: Perception, feature_set: str = "base") -> np.ndarray:
-    """(n, F) float32 features of one decision's candidates (columns named by :func:`feature_names`).
-
-    ``"base"``: positions, distances, proprio state, gripper commands, sharpness and the
-    perceived reward's terms; ``"keypoints"`` adds the object head's keypoints on the final
-    frame and their motion since the start frame; ``"tracked"`` adds the source as
-    :func:`track_source` follows it along the plan's proprio states, the resting source pooled
-    over the decision's frames (:func:`pooled_resting_source`), the perceived reward's terms on
-    both and the gripper's opening along the plan (it needs ``Rollouts.states``).
-    """
-    _check_feature_set(feature_set)
+def perception_features(p: Perception) -> np.ndarray:
+    """(n, F) float32 features of one decision's candidates (columns named by :func:`feature_names`):
+    positions, distances, proprio state, gripper commands, sharpness and the perceived reward's terms."""
     state = perceived_state(p)
     n = len(p.state)
     ee, opening = p.state[:, :3], p.state[:, OPENING:OPENING + 1]
@@ -529,10 +498,6 @@ def perception_features(p: Perception, feature_set: str = "base") -> np.ndarray:
         last_commands, closed.mean(1, keepdims=True), trailing[:, None] / cmds.shape[1],
         p.sharpness[:, None], *_term_columns(task_terms(p.spec, state)),
     ]
-    if feature_set == "keypoints":
-        columns += [p.keypoints, p.keypoints - p.keypoints_0]
-    if feature_set == "tracked":
-        columns += _tracked_columns(p, state.grasped, ee, tgt0, src0, dist)
     return np.concatenate([np.asarray(c, np.float64).reshape(n, -1) for c in columns], 1).astype(np.float32)
 
 
@@ -544,46 +509,9 @@ def _term_columns(terms: dict) -> list:
     return [np.stack([terms[k] for k in PERCEIVED_TERMS], 1), _terms_total(terms)[:, None]]
 
 
-def _tracked_columns(p: Perception, grasped, ee, tgt0, src0, dist) -> list:
-    """The ``"tracked"`` feature set's extra columns (named in :func:`feature_names`); ``grasped``:
-    the perceived grasp of :func:`perceived_state`."""
-    track = track_source(p)
-    opening, path = p.states[:, :, OPENING], p.states[:, :, :3]
-    closing = p.gripper_commands < 0
-    first_close = np.where(closing.any(1), closing.argmax(1), closing.shape[1])  # first "close" step (l: none)
-    at_close = np.take_along_axis(path, first_close[:, None, None], 1)[:, 0]  # the state before it (or the last)
-    resting = pooled_resting_source(p, grasped)
-    return [track.source, ee - track.source, dist(ee, track.source), track.source - tgt0,
-            dist(track.source, tgt0), dist(track.source, tgt0, True), track.holding, track.captured,
-            *_term_columns(task_terms(p.spec, perceived_state(p, tracked=True, track=track))),
-            opening.min(1), opening[:, -1] - opening[:, -2], np.linalg.norm(at_close - src0, axis=1),
-            first_close / closing.shape[1], path[:, :, 2].min(1), path[:, :, 2].max(1) - path[:, 0, 2],
-            resting, dist(ee, resting), dist(resting, tgt0, True), *_term_columns(perceived_terms(p, pooled=True))]
-
-
-def _check_feature_set(feature_set: str) -> None:
-    if feature_set not in FEATURE_SETS:
-        raise ValueError(f"Unknown feature set {feature_set!r}; choose one of {FEATURE_SETS}.")
-
-
-def feature_names(feature_set: str = "base", keypoints: int = 32) -> tuple[str, ...]:
-    """Names of the columns of :func:`perception_features` (``keypoints``: the head's K)."""
-    _check_feature_set(feature_set)
-    extra = ()
-    if feature_set == "keypoints":
-        extra = tuple(f"{what}_{i}_{a}" for what in ("keypoint", "keypoint_moved") for i in range(keypoints)
-                      for a in "xy")
-    if feature_set == "tracked":
-        extra = tuple(
-            [f"tracked_source_{a}" for a in "xyz"] + [f"ee_to_tracked_source_{a}" for a in "xyz"]
-            + ["d_ee_tracked_source"] + [f"tracked_source_to_target_0_{a}" for a in "xyz"]
-            + ["d_tracked_source_target_0", "d_tracked_source_target_0_xy", "tracked_holding", "tracked_captured"]
-            + [f"tracked_{k}" for k in PERCEIVED_TERMS] + ["tracked_reward", "min_opening", "last_opening_change",
-                                                           "d_source_0_at_first_close", "first_close_step",
-                                                           "min_ee_z", "ee_rise"]
-            + [f"pooled_source_{a}" for a in "xyz"] + ["d_ee_pooled_source", "d_pooled_source_target_0_xy"]
-            + [f"pooled_{k}" for k in PERCEIVED_TERMS] + ["pooled_reward"])
-    base = tuple(
+def feature_names() -> tuple[str, ...]:
+    """Names of the columns of :func:`perception_features`."""
+    return tuple(
         [f"task_{spec.name}" for spec in sorted(task_specs().values(), key=lambda s: s.index)]
         + ["ee_x", "ee_y", "ee_z", "opening", "roll", "pitch", "yaw"]
         + [f"ee_moved_{a}" for a in "xyz"] + ["ee_z_0", "opening_0"]
@@ -599,4 +527,3 @@ def feature_names(feature_set: str = "base", keypoints: int = 32) -> tuple[str, 
            "gripper_command_-1", "closed_fraction", "trailing_closed",
            "sharpness"]
         + [f"perceived_{k}" for k in PERCEIVED_TERMS] + ["perceived_reward"])
-    return base + extra

@@ -8,7 +8,8 @@ candidate holds the source. A small MLP, trained (``python -m sitcom_gym.trainer
 on planning candidate sets of the shipped policy, rendered and imagined, to order each set like
 the simulator's task reward. ``reward="learned"`` scores with the task reward's formula on the
 perceived state and the grasp head's flag (:class:`RankerReward`, ``scoring="formula"``);
-``reward="learned-mlp"`` with the MLP's score.
+``scoring="mlp"`` is the MLP's own score (the trainer's validation metrics and the agreement
+experiments read it).
 
 The checkpoint is self-contained: it holds the object head's weights it was trained with,
 the feature names, the frame size and the instructions it knows.
@@ -36,8 +37,7 @@ DEFAULT_RANKER = shipped_checkpoint(SHIPPED_REWARD_RANKER)
 class RankerConfig:
     """Architecture and input contract of :class:`RewardRanker` (stored in every checkpoint)."""
 
-    features: tuple[str, ...] = ()
-    feature_set: str = "base"  # see perceived.perception_features
+    features: tuple[str, ...] = ()  # perceived.feature_names(), the columns of perceived.perception_features
     instructions: tuple[str, ...] = ()
     image_size: int = 64
     hidden: int = 64
@@ -45,11 +45,6 @@ class RankerConfig:
     set_context: bool = True  # also read each feature minus its mean over the candidate set
     dropout: float = 0.0
     grasp_head: bool = False  # a second output, trained to tell grasped candidates (an auxiliary task)
-    residual: str = ""  # a feature (a perceived reward) the MLP corrects: its output starts at zero
-
-    def residual_index(self) -> int | None:
-        """The column of :attr:`residual` in :attr:`features`, or ``None``."""
-        return self.features.index(self.residual) if self.residual else None
 
     def validate(self) -> None:
         if not self.features or not self.instructions:
@@ -58,8 +53,6 @@ class RankerConfig:
             raise ValueError(f"RankerConfig.dropout must be in [0, 1), got {self.dropout}.")
         if self.hidden < 1 or self.layers < 1:
             raise ValueError(f"RankerConfig.hidden and layers must be >= 1, got {self.hidden}, {self.layers}.")
-        if self.residual and self.residual not in self.features:
-            raise ValueError(f"RankerConfig.residual {self.residual!r} is not one of the features.")
 
 
 class RewardRanker(nn.Module):
@@ -76,9 +69,6 @@ class RewardRanker(nn.Module):
             layers += [nn.Dropout(config.dropout)] if config.dropout else []
             size = config.hidden
         self.mlp = nn.Sequential(*layers, nn.Linear(size, 2 if config.grasp_head else 1))
-        if config.residual:  # the untrained ranker scores as the residual's feature does
-            nn.init.zeros_(self.mlp[-1].weight)
-            nn.init.zeros_(self.mlp[-1].bias)
         self.register_buffer("feature_mean", torch.zeros(len(config.features)))
         self.register_buffer("feature_std", torch.ones(len(config.features)))
         self.register_buffer("reward_mean", torch.zeros(()))
@@ -105,12 +95,7 @@ class RewardRanker(nn.Module):
         x = (features - self.feature_mean) / self.feature_std
         if self.config.set_context:
             x = torch.cat([x, x - x.mean(-2, keepdim=True)], -1)
-        out = self.mlp(x)
-        index = self.config.residual_index()
-        if index is not None:  # the MLP corrects a perceived reward (centred like the oracle's rewards)
-            base = features[..., index:index + 1] - self.reward_mean
-            out = torch.cat([out[..., :1] + base, out[..., 1:]], -1)
-        return out
+        return self.mlp(x)
 
     def checkpoint_state(self, locator_state: dict, **extra) -> dict:
         config = dataclasses.asdict(self.config)
@@ -121,6 +106,9 @@ class RewardRanker(nn.Module):
 
 def load_reward_ranker(path: str | Path):
     """Loads a ranker checkpoint: ``(model, locator, state)``.
+
+    Checkpoints written before the feature set and residual options were removed name
+    ``feature_set: "base"`` (and no residual): they load as they are.
 
     Raises:
         FileNotFoundError: no such file.
@@ -135,9 +123,14 @@ def load_reward_ranker(path: str | Path):
         raise FileNotFoundError(f"No reward-ranker checkpoint at {path} (train one with "
                                 f"python -m sitcom_gym.trainers.reward_ranker).")
     state = load_checkpoint(path, expected_kind=CHECKPOINT_KIND)
-    config = make_config(RankerConfig, state["config"])
+    values = dict(state["config"])
+    removed = {k: values.pop(k) for k in ("feature_set", "residual") if k in values}
+    if removed.get("feature_set", "base") != "base" or removed.get("residual"):
+        raise ValueError(f"Checkpoint {path} was trained with {removed}, options this code no longer has (only the "
+                         f"base features, no residual); retrain the ranker.")
+    config = make_config(RankerConfig, values)
     locator = ObjectLocator.from_state_dict(state["locator"])
-    expected = feature_names(config.feature_set, locator.model.config.keypoints)
+    expected = feature_names()
     if tuple(config.features) != expected:
         raise ValueError(f"Checkpoint {path} was trained on other features than this code computes "
                          f"({len(config.features)} vs {len(expected)}); retrain the ranker.")
@@ -181,7 +174,7 @@ class RankerReward:
         scoring: ``"formula"``: the task reward's formula on the perceived state (the resting
             source pooled over the decision's frames, :func:`~.perceived.pooled_resting_source`),
             with the ranker's grasp head telling which candidates hold the source; ``"mlp"``:
-            the ranker's own score (``reward="learned-mlp"``).
+            the ranker's own score.
 
     Raises:
         ValueError: an unknown ``scoring``, or ``"formula"`` with a ranker that has no grasp head.
@@ -207,7 +200,7 @@ class RankerReward:
             raise ValueError(f"The learned reward ({self.checkpoint.name}) was trained on the instructions "
                              f"{list(self.model.config.instructions)}, not {instruction!r}.")
         p = perceive(rollouts, self.locator, who="The learned reward")
-        return p, perception_features(p, self.model.config.feature_set)
+        return p, perception_features(p)
 
     def features(self, rollouts: Rollouts) -> np.ndarray:
         """(n, F) the ranker's input rows of a decision's candidates."""

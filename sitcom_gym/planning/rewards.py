@@ -12,12 +12,9 @@
   estimates of the VLA's object head on the start and final frames, the proprio state, the
   instruction and the plan's gripper commands. No simulator at plan time, as on a real robot.
   Its grasp head decides which candidates hold the source, and the task reward's formula scores
-  the perceived state; ``reward="learned-mlp"`` takes the ranker's own score instead.
-- ``reward="perceived"`` (:class:`~.perceived.PerceivedReward`): the task reward's formula on
-  those perceived positions, untrained; ``reward="perceived-pooled"`` reads a resting source
-  from every frame of the decision (:func:`~.perceived.pooled_resting_source`).
-- :class:`LearnedReward` (``reward="learned-frame"``): the earlier frame + instruction CNN
-  (``trainers/reward_model.py``). It scores a frame alone, so CEM/MPPI use it per step.
+  the perceived state.
+- :class:`LearnedReward` (``reward="learned-frame"``, the shipped ``reward_model.pt``): the
+  earlier frame + instruction CNN (``trainers/reward_model.py``).
 - :class:`EnvReward`: the env's own reward summed (optionally discounted) over each rollout,
   for envs without task reward terms (Gymnasium's MuJoCo envs, dm_control tasks). A candidate
   whose episode terminated earns nothing after its last step.
@@ -170,21 +167,15 @@ class RecordingReward:
         return self.reward.score(rollouts)
 
 
-def _ranker_reward(scoring: str = "formula"):
+def _ranker_reward():
     from .reward_ranker import RankerReward
 
-    return RankerReward(scoring=scoring)
+    return RankerReward()
 
 
-def _perceived_reward(pooled: bool = False):
-    from .perceived import PerceivedReward
-
-    return PerceivedReward(pooled=pooled)
-
-
-REWARDS = {"task": TaskReward, "oracle": OracleReward, "learned": _ranker_reward,
-           "learned-mlp": lambda: _ranker_reward(scoring="mlp"), "perceived": _perceived_reward,
-           "perceived-pooled": lambda: _perceived_reward(pooled=True), "learned-frame": LearnedReward,
+# The shipped settings: privileged task reward, oracle replay, the shipped ranker and frame reward model,
+# the env's own reward.
+REWARDS = {"task": TaskReward, "oracle": OracleReward, "learned": _ranker_reward, "learned-frame": LearnedReward,
            "env": EnvReward}
 
 

@@ -86,7 +86,7 @@ def test_candidate_files_are_scored_as_decisions_of_both_frame_kinds(tmp_path):
     import numpy as np
 
     from sitcom_gym.envs import WidowXEnv
-    from sitcom_gym.planning.rewards import make_reward
+    from sitcom_gym.planning.perceived import PerceivedReward
 
     env = WidowXEnv("put_carrot_on_plate", image_size=64)
     obs, _ = env.reset(seed=90_456)
@@ -113,7 +113,7 @@ def test_candidate_files_are_scored_as_decisions_of_both_frame_kinds(tmp_path):
     np.testing.assert_array_equal(rollouts.actions, sets["wm_actions"][1])
     np.testing.assert_array_equal(rollouts.states, sets["wm_state_trajectories"][1])
     assert rollouts.real_env is None and rollouts.final_infos is None  # as a reward sees them
-    assert np.all(np.isfinite(make_reward("perceived").score(rollouts)))
+    assert np.all(np.isfinite(PerceivedReward().score(rollouts)))
     oracle, rollouts, _ = decisions["put_carrot_on_plate"]["rendered"][0]
     np.testing.assert_array_equal(oracle, sets["rewards"][0])
     np.testing.assert_array_equal(rollouts.actions, sets["actions"][0])

@@ -14,7 +14,7 @@ PACKAGE = Path(sitcom_gym.planning.__file__).parent
 # lower layers, or of its own layer where noted in ALSO.
 LAYERS = {"base": 0, "snapshots": 1, "envsim": 1, "imagined": 1, "rewards": 2, "reward_model": 2, "perceived": 2,
           "reward_ranker": 2, "policy_guided": 3, "trajopt": 3, "factory": 4}
-ALSO = {("envsim", "snapshots"), ("rewards", "reward_model"), ("rewards", "reward_ranker"), ("rewards", "perceived"),
+ALSO = {("envsim", "snapshots"), ("rewards", "reward_model"), ("rewards", "reward_ranker"),
         ("reward_ranker", "perceived"), ("trajopt", "policy_guided")}
 
 

@@ -86,10 +86,12 @@ def test_simulator_free_rewards_reject_what_they_cannot_read(scene):
 @pytest.mark.parametrize("name", ["learned", "learned-mlp", "perceived", "perceived-pooled"])
 def test_envsim_with_a_simulator_free_reward_leaves_the_real_env_untouched(name, carrot_env, policy):
     from sitcom_gym.planning.factory import EnvSimPlanner
-    from sitcom_gym.planning.rewards import make_reward
+    from sitcom_gym.planning.perceived import PerceivedReward
+    from sitcom_gym.planning.reward_ranker import RankerReward
 
-    reward = make_reward(name)
-    assert getattr(reward, "pooled", False) == (name == "perceived-pooled")
+    # the shipped reward="learned", and the scorers the reward-agreement experiment compares it with
+    reward = {"learned": RankerReward, "learned-mlp": lambda: RankerReward(scoring="mlp"), "perceived": PerceivedReward,
+              "perceived-pooled": lambda: PerceivedReward(pooled=True)}[name]()
     seen = []
 
     class Spy:  # what the planner hands the reward, and the reward's scores
@@ -112,10 +114,11 @@ def test_envsim_with_a_simulator_free_reward_leaves_the_real_env_untouched(name,
 def test_shipped_learned_reward_knows_the_four_tasks():
     from sitcom_gym.planning.perceived import task_specs
     from sitcom_gym.planning.reward_ranker import load_reward_ranker
-    from sitcom_gym.planning.rewards import make_reward
+    from sitcom_gym.planning.rewards import REWARDS, make_reward
 
     reward = make_reward("learned")
-    assert reward.scoring == "formula" and make_reward("learned-mlp").scoring == "mlp"
+    assert reward.scoring == "formula" and reward.model.config.grasp_head
+    assert sorted(REWARDS) == ["env", "learned", "learned-frame", "oracle", "task"]  # the shipped settings only
     assert set(reward.model.config.instructions) == set(task_specs())
     _, _, state = load_reward_ranker(reward.checkpoint)
     # trained on training seeds only, to the end of its run, on every decision of its files
@@ -124,18 +127,18 @@ def test_shipped_learned_reward_knows_the_four_tasks():
     assert data["train_decisions"] + data["val_decisions"] == data["decisions"] == sum(f["used"] for f in data["files"])
 
 
-@pytest.mark.parametrize("feature_set", ["base", "keypoints", "tracked"])
-def test_feature_names_match_the_feature_columns(scene, feature_set):
+def test_feature_names_match_the_feature_columns(scene):
     from sitcom_gym.planning.perceived import ObjectLocator, feature_names, perceive, perception_features
+    from sitcom_gym.planning.reward_ranker import DEFAULT_RANKER, load_reward_ranker
 
     _, obs, _ = scene
     locator = ObjectLocator.from_policy("sft")
     states = np.repeat(obs["state"][None, None], 2, 0).repeat(11, 1)
-    features = perception_features(perceive(_rollouts(obs, states[:, -1], states=states), locator), feature_set)
-    assert features.shape == (2, len(feature_names(feature_set, locator.model.config.keypoints)))
+    features = perception_features(perceive(_rollouts(obs, states[:, -1], states=states), locator))
+    assert features.shape == (2, len(feature_names()))
     assert np.all(np.isfinite(features))
-    with pytest.raises(ValueError, match="Unknown feature set 'pixels'"):
-        feature_names("pixels")
+    model, _, _ = load_reward_ranker(DEFAULT_RANKER)
+    assert tuple(model.config.features) == feature_names()  # the shipped ranker reads exactly these
 
 
 def _plan(source, moves, gripper, opening, start=(0.0, 0.0, 0.05)):
@@ -146,11 +149,10 @@ def _plan(source, moves, gripper, opening, start=(0.0, 0.0, 0.05)):
     ee = np.asarray(source) + np.asarray(start) + np.concatenate([np.zeros((1, 3)), np.cumsum(moves, 0)])
     states = np.zeros((1, len(ee), 7))
     states[0, :, :3], states[0, :, 6] = ee, opening
-    k = np.zeros(8)
     return Perception(spec=task_spec("put carrot on plate"), source_0=np.asarray(source, float),
                       target_0=np.array([0.3, 0.1, 0.0]), source=np.zeros((1, 3)), target=np.zeros((1, 3)),
                       state_0=states[0, 0], state=states[:, -1], gripper_commands=np.asarray(gripper, float)[None],
-                      commanded_ee=ee[-1:], sharpness=np.ones(1), keypoints_0=k, keypoints=k[None], states=states)
+                      commanded_ee=ee[-1:], sharpness=np.ones(1), states=states)
 
 
 def test_track_source_carries_what_the_fingers_closed_on():
@@ -191,15 +193,15 @@ def test_track_source_carries_what_the_fingers_closed_on():
     np.testing.assert_allclose(regrasp.source[0], [0.3, -0.1 + 0.08, 0.02], atol=1e-9)
 
 
-def test_tracked_terms_need_the_state_trajectory(scene):
-    from sitcom_gym.planning.perceived import ObjectLocator, perceive, perceived_terms
+def test_a_tracked_perception_needs_the_state_trajectory(scene):
+    from sitcom_gym.planning.perceived import ObjectLocator, perceive, perceived_state, task_terms
 
     _, obs, _ = scene
     locator = ObjectLocator.from_policy("sft")
     p = perceive(_rollouts(obs, np.repeat(obs["state"][None], 2, 0)), locator)
-    assert set(perceived_terms(p)) == {"reach", "grasp", "place", "consecutive_grasp", "on_target"}
+    assert set(task_terms(p.spec, perceived_state(p))) == {"reach", "grasp", "place", "consecutive_grasp", "on_target"}
     with pytest.raises(ValueError, match="proprio state of every plan step"):
-        perceived_terms(p, tracked=True)
+        perceived_state(p, tracked=True)
     with pytest.raises(ValueError, match=r"Rollouts.states must be finite with shape \(2, 11, 7\)"):
         perceive(_rollouts(obs, np.repeat(obs["state"][None], 2, 0), states=np.zeros((2, 10, 7))), locator)
 

@@ -19,19 +19,22 @@ def test_agreement_metrics_count_decisive_decisions_apart_from_near_ties():
     assert m["clear_near_best"] == 1.0  # the near-tie pick is within 0.05 of the best
 
 
-def test_a_residual_ranker_starts_as_the_feature_it_corrects():
+@pytest.mark.parametrize("removed", [{"feature_set": "tracked"}, {"residual": "pooled_reward"}])
+def test_a_ranker_trained_with_a_removed_option_is_refused(tmp_path, removed):
+    """The shipped ranker names feature_set 'base' and loads; one trained on a feature set or residual
+    that never shipped names the option it needs."""
     import torch
 
-    from sitcom_gym.planning.reward_ranker import RankerConfig, RewardRanker
+    from sitcom_gym.checkpoint_io import load_checkpoint
+    from sitcom_gym.planning.reward_ranker import DEFAULT_RANKER, load_reward_ranker
 
-    features = ("ee_x", "perceived_reward", "pooled_reward")
-    config = RankerConfig(features=features, instructions=("put carrot on plate",), residual="pooled_reward")
-    model = RewardRanker(config)
-    model.reward_mean.fill_(1.5)
-    x = torch.randn(4, 5, 3)
-    torch.testing.assert_close(model(x), x[..., 2])  # untrained: the perceived reward itself
-    with pytest.raises(ValueError, match="residual 'reward' is not one of the features"):
-        RewardRanker(RankerConfig(features=features, instructions=("put carrot on plate",), residual="reward"))
+    state = load_checkpoint(DEFAULT_RANKER)
+    assert state["config"]["feature_set"] == "base"
+    load_reward_ranker(DEFAULT_RANKER)
+    state["config"] = {**state["config"], **removed}
+    torch.save(state, tmp_path / "old.pt")
+    with pytest.raises(ValueError, match=f"trained with .*{next(iter(removed))}.*retrain the ranker"):
+        load_reward_ranker(tmp_path / "old.pt")
 
 
 def test_scores_and_grasp_logits_are_one_pass_of_forward_and_the_grasp_head():

@@ -163,7 +163,7 @@ def test_ranker_rejects_bad_inputs(candidates, tmp_path):
         make_config(RankerTrainConfig, {"max_seed": 95_000})
     with pytest.raises(ValueError, match="frames"):
         make_config(RankerTrainConfig, {"frames": ["depth"]})
-    with pytest.raises(ValueError, match="residual 'pooled_reward' is not a feature of the feature set 'base'"):
+    with pytest.raises(ValueError, match="Unknown config key.*residual"):  # an option that never shipped
         make_config(RankerTrainConfig, {"residual": "pooled_reward"})
 
     with pytest.raises(ValueError, match="has no grasp head"):
@@ -242,21 +242,14 @@ def test_a_run_folder_recorded_with_the_old_field_names_resumes(candidates, tmp_
     assert "resumed from" in capsys.readouterr().err and load_checkpoint(path)["step"] == 3
 
 
-def test_ranker_on_tracked_features_reads_the_state_trajectories(candidates, tmp_path):
-    from sitcom_gym.planning.perceived import feature_names
-    from sitcom_gym.planning.reward_ranker import RankerReward
-    from sitcom_gym.trainers.reward_ranker import decision_rollouts
+def test_candidate_files_with_state_trajectories(candidates, tmp_path):
+    """The reward-agreement experiment reads every plan step's proprio state from the candidate files."""
+    from sitcom_gym.trainers.reward_ranker import decision_rollouts, load_candidate_files
 
-    _train(candidates, tmp_path / "run", 2, ["--feature-set", "tracked", "--residual", "pooled_reward",
-                                             "--export-path", str(tmp_path / "t.pt")])
-    reward = RankerReward(tmp_path / "t.pt", scoring="mlp")
-    assert reward.model.config.features == feature_names("tracked")
-    assert reward.model.config.residual == "pooled_reward"  # the residual ranker, as trained and loaded
     data = dict(np.load(candidates))
     rollouts = decision_rollouts(data, 0, "imagined")
     np.testing.assert_array_equal(rollouts.states, data["wm_state_trajectories"][0])
-    assert np.all(np.isfinite(reward.score(rollouts)))
     old = {k: v for k, v in data.items() if "trajectories" not in k}  # a file of the earlier collector
     np.savez(tmp_path / "old.npz", **old)
     with pytest.raises(ValueError, match=r"lacks \['state_trajectories', 'wm_state_trajectories'\]"):
-        _train(tmp_path / "old.npz", tmp_path / "old_run", 2, ["--feature-set", "tracked"])
+        load_candidate_files([tmp_path / "old.npz"], 10**9, ("rendered", "imagined"), trajectories=True)
