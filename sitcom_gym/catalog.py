@@ -143,12 +143,13 @@ IMAGE_SIZE = 64  # camera frames of the shipped models (policies, world models, 
 PREVIOUS_STEP_DIM = ACTION_DIM + STATE_DIM
 TARGET_OFFSET_DIM = 3
 HISTORY_DIM = PREVIOUS_STEP_DIM + TARGET_OFFSET_DIM
-# Keys a planning observation may carry with the real env's previous step (the SITCOM wrapper adds
-# them; a world model that reads history starts its rollouts from them, every other part ignores them).
+# Keys of the real env's previous step in the observation a WorldModelEnv starts from (the world-model
+# backend adds them from the env's robot_feedback(), planning.imagined.robot_start; a world model that
+# reads history starts its rollouts from them). Observations the env returns never carry them.
 PREVIOUS_ACTION_KEY = "previous_action"
 PREVIOUS_STATE_KEY = "previous_state"
-# Where the real env's controller is told to hold the end effector now, (3,) (the wrapper adds it when the
-# env has ``controller_target()``); a world model that reads it carries it along the plan.
+# Where the real env's controller holds the end effector now, (3,), under the same rule (robot_feedback()'s
+# target_position); a world model that reads it carries it along the plan.
 CONTROLLER_TARGET_KEY = "controller_target"
 
 # ---------------------------------------------------------------------- shipped checkpoints

@@ -91,8 +91,8 @@ class WorldModelEnv(EnvBase):
         """Resets ``n`` entries to one real observation (dict with ``image``, ``state``, ``instruction``).
 
         An observation that also carries the real env's previous step, ``previous_action`` and
-        ``previous_state`` (``catalog.PREVIOUS_ACTION_KEY``/``PREVIOUS_STATE_KEY``, as the SITCOM
-        wrapper passes it), starts the entries' ``history`` from it; without them it is zeros, as
+        ``previous_state`` (``catalog.PREVIOUS_ACTION_KEY``/``PREVIOUS_STATE_KEY``, as the world-model
+        planning backend adds them from the robot's report, ``planning.imagined.robot_start``), starts the entries' ``history`` from it; without them it is zeros, as
         at an episode's first step. So does its ``controller_target`` for the target's offset.
 
         Returns:

@@ -57,7 +57,7 @@ def previous_step(previous_action, previous_state, state, previous_history=None)
 
 def observation_history(obs: dict) -> torch.Tensor:
     """The history input ``(17,)`` of a planning observation: from its ``previous_action`` and
-    ``previous_state`` (``planning.base.with_previous_step``), zeros when it carries neither; the
+    ``previous_state`` (``planning.imagined.robot_start``), zeros when it carries neither; the
     target offset from its ``controller_target``, zeros without one.
 
     Raises:
