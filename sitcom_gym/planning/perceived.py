@@ -118,11 +118,10 @@ class ObjectLocator:
 
     @classmethod
     def from_state_dict(cls, state: dict) -> "ObjectLocator":
-        from sitcom_gym.config import make_config
         from sitcom_gym.policies.tokenizer import WordTokenizer
-        from sitcom_gym.policies.vla import CompactVLA, VLAConfig
+        from sitcom_gym.policies.vla import CompactVLA, config_from_dict
 
-        model = CompactVLA(make_config(VLAConfig, state["config"]))
+        model = CompactVLA(config_from_dict(state["config"]))
         missing = set(state["weights"]) - set(dict(model.named_parameters()))
         if missing:
             raise ValueError(f"Locator weights {sorted(missing)} do not fit the VLA config {state['config']}.")

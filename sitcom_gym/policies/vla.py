@@ -29,6 +29,8 @@ from .tokenizer import ActionTokenizer, WordTokenizer
 
 CHECKPOINT_KIND = "sitcom_vla"
 FORMAT_VERSION = 1
+# Options removed from VLAConfig -> the stored value that behaves as the code without them.
+REMOVED_OPTIONS = {"keypoint_upsample": 1}
 OBJECT_DIM = 6  # source xyz, target xyz
 
 
@@ -47,9 +49,6 @@ class VLAConfig:
     max_words: int = 16
     use_state: bool = True
     keypoints: int = 0  # > 0: add a token of this many spatial-softmax keypoints from the conv stem (x, y each)
-    # The keypoint logits come from the quarter-resolution features; > 1 upsamples them bilinearly by
-    # this factor before the softmax, so a peaked softmax can land between the 4-pixel cells.
-    keypoint_upsample: int = 1
     pool_text: bool = True  # one instruction token (position-aware mean of word embeddings) instead of one per word
     num_bins: int = 256
     dropout: float = 0.0
@@ -68,8 +67,6 @@ class VLAConfig:
             raise ValueError(f"The conv stem needs a power-of-two patch_size >= 2, got {self.patch_size}.")
         if self.keypoints and (self.stem != "conv" or self.patch_size < 4):
             raise ValueError("VLAConfig.keypoints needs the conv stem with patch_size >= 4.")
-        if self.keypoint_upsample < 1:
-            raise ValueError(f"VLAConfig.keypoint_upsample must be >= 1, got {self.keypoint_upsample}.")
         if self.object_text and not self.object_head:
             raise ValueError("VLAConfig.object_text feeds the object head: set object_head too.")
         if self.object_head and not self.keypoints:
@@ -82,6 +79,24 @@ class VLAConfig:
                      "max_words", "num_bins"):
             if getattr(self, name) < 1:
                 raise ValueError(f"VLAConfig.{name} must be >= 1, got {getattr(self, name)}.")
+
+
+def config_from_dict(values: dict) -> "VLAConfig":
+    """The :class:`VLAConfig` a checkpoint stored; a removed option (:data:`REMOVED_OPTIONS`) is accepted
+    at the value that behaves as without it.
+
+    Raises:
+        ValueError: unknown keys or bad values, or a removed option set to anything else.
+    """
+    from sitcom_gym.config import make_config
+
+    values = dict(values)
+    for key, neutral in REMOVED_OPTIONS.items():
+        stored = values.pop(key, neutral)
+        if stored != neutral:
+            raise ValueError(f"VLAConfig.{key}={stored!r} is an option this code no longer has (only {key}={neutral}); "
+                             f"retrain the policy.")
+    return make_config(VLAConfig, values)
 
 
 class CompactVLA(nn.Module):
@@ -99,7 +114,7 @@ class CompactVLA(nn.Module):
             # K learned features, the classic sample-efficient image encoder for visuomotor BC.
             mid = self.patch_embed[2].out_channels
             self.keypoint_conv = nn.Conv2d(mid, config.keypoints, 1)
-            side = config.image_size // 4 * config.keypoint_upsample
+            side = config.image_size // 4
             grid = torch.linspace(-1.0, 1.0, side)
             self.register_buffer("keypoint_grid", torch.stack(torch.meshgrid(grid, grid, indexing="ij"), -1).reshape(-1, 2),
                                  persistent=False)
@@ -146,9 +161,6 @@ class CompactVLA(nn.Module):
         """Centred images -> (quarter-resolution features, (B, 2K) keypoint coordinates)."""
         quarter = self.patch_embed[:4](x)  # two stride-2 convolutions (+ GELU): H / 4
         logits = self.keypoint_conv(quarter)
-        if self.config.keypoint_upsample > 1:
-            logits = nn.functional.interpolate(logits, scale_factor=self.config.keypoint_upsample, mode="bilinear",
-                                               align_corners=False)
         attention = torch.softmax(logits.flatten(2), -1)  # (B, K, side * side)
         return quarter, (attention @ self.keypoint_grid).flatten(1)
 
@@ -375,8 +387,6 @@ class VLAPolicy:
             ValueError: wrong kind or format version, unknown config keys, or weights that do
                 not fit the architecture the config describes.
         """
-        from sitcom_gym.config import make_config
-
         if state.get("kind") != CHECKPOINT_KIND:
             raise ValueError(f"{source} is a {state.get('kind')!r} checkpoint, expected {CHECKPOINT_KIND!r}.")
         if state.get("format_version") != FORMAT_VERSION:
@@ -386,7 +396,7 @@ class VLAPolicy:
         if missing:
             raise ValueError(f"{source} lacks the entries {missing}.")
         try:
-            config = make_config(VLAConfig, state["config"])
+            config = config_from_dict(state["config"])
         except (ValueError, TypeError) as err:
             raise ValueError(f"{source} has a config that does not match this code's VLAConfig: {err}") from err
         model = CompactVLA(config)

@@ -182,31 +182,17 @@ def test_object_head_can_read_the_instruction():
         VLAConfig(keypoints=4, object_text=True).validate()
 
 
-def test_upsampled_keypoints_resolve_positions_inside_a_coarse_cell():
-    """A sharp bump in the coarse logit map, moved by a fraction of a cell: the upsampled keypoint
-    follows it, the coarse one stays snapped to the nearest cell."""
-    from sitcom_gym.policies.vla import CompactVLA, VLAConfig
+def test_a_checkpoint_with_the_removed_keypoint_upsampling_loads_only_at_its_neutral_value():
+    """The shipped SFT VLA stored keypoint_upsample=1 (no upsampling) and loads; any other value names it."""
+    from sitcom_gym.catalog import SHIPPED_POLICIES, shipped_checkpoint
+    from sitcom_gym.checkpoint_io import load_checkpoint
 
-    class Bump(torch.nn.Module):  # stands in for keypoint_conv: logits peaked at column `centre`
-        centre = 0.0
-
-        def forward(self, features):
-            cols = torch.arange(features.shape[-1], dtype=torch.float32)
-            return (-20.0 * (cols - self.centre) ** 2).expand(features.shape[0], 1, features.shape[-2], -1)
-
-    def keypoint_x(upsample, centre):
-        model = CompactVLA(VLAConfig(d_model=32, depth=1, heads=2, keypoints=1, keypoint_upsample=upsample)).eval()
-        model.keypoint_conv = Bump()
-        model.keypoint_conv.centre = centre
-        with torch.no_grad():
-            return model._keypoints(torch.zeros(1, 3, 64, 64))[1][0, 1].item()  # grid is (row, col): x second
-
-    coarse = keypoint_x(1, 7.6) - keypoint_x(1, 7.9)
-    fine = keypoint_x(4, 7.6) - keypoint_x(4, 7.9)
-    assert abs(coarse) < 0.01  # both bumps snap to cell 8
-    assert fine < -0.02  # 0.3 of a cell is ~0.04 of the [-1, 1] range
-    with pytest.raises(ValueError, match="keypoint_upsample"):
-        VLAConfig(keypoints=4, keypoint_upsample=0).validate()
+    state = load_checkpoint(shipped_checkpoint(SHIPPED_POLICIES["sft"]))
+    assert state["config"]["keypoint_upsample"] == 1
+    VLAPolicy.from_state_dict(state)
+    state["config"] = dict(state["config"], keypoint_upsample=4)
+    with pytest.raises(ValueError, match="keypoint_upsample=4 is an option this code no longer has"):
+        VLAPolicy.from_state_dict(state)
 
 
 @pytest.mark.parametrize("object_text", [False, True])
