@@ -4,13 +4,16 @@ For each env, trains a Stable-Baselines3 policy briefly (or loads the one traine
 then runs evaluation episodes with the policy alone (greedy) and wrapped in
 ``SITCOM(env, model, planner="envsim", reward="env")`` (candidates from the policy's own
 action distribution, rolled out in simulator snapshots, scored by the env's own summed
-reward). Prints mean episode return +- standard error and planning seconds per decision.
+reward), once as it is and once with ``greedy_candidate=True`` (the policy's deterministic
+action is one of the n candidates). Prints mean episode return +- standard error, each
+SITCOM arm's paired difference to the policy alone, and planning seconds per decision.
 
     python -m benchmarks.any_env                                  # Reacher-v5 and DMC reacher-easy
     python -m benchmarks.any_env --envs Reacher-v5 --train-steps 2000 --episodes 3
 
-Episodes use evaluation seeds 100000 + i; the SITCOM settings are fixed in advance (no
-choice is made on these seeds). Policies and per-env results go to ``--out`` (written
+Episodes use evaluation seeds 100000 + i by default (``--seed 90000`` for validation
+seeds); the SITCOM settings are fixed in advance (no choice is made on evaluation seeds).
+torch's generator is seeded per episode (SB3 samples with it), so an episode is reproducible. Policies and per-env results go to ``--out`` (written
 atomically; a rerun reuses trained policies and finished results with the same settings).
 """
 
@@ -26,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from sitcom_gym.catalog import EVALUATION_SEED_START as EVAL_SEED_START  # evaluation seeds: nothing is chosen on them
+from sitcom_gym.catalog import seed_split
 TRAIN_SEED = 0
 
 
@@ -42,6 +46,7 @@ class Settings:
     execute: int
     temperature: float
     discount: float
+    first_seed: int = EVAL_SEED_START
 
 
 def train_policy(env_id: str, algo: str, steps: int, path: Path):
@@ -70,9 +75,10 @@ def train_policy(env_id: str, algo: str, steps: int, path: Path):
     return model, seconds
 
 
-def run_episode(env_id: str, model, seed: int, settings: Settings | None) -> dict:
+def run_episode(env_id: str, model, seed: int, settings: Settings | None, greedy_candidate: bool = False) -> dict:
     """One episode: the model alone (``settings`` None) or wrapped in SITCOM; its return and planning time."""
     import gymnasium as gym
+    import torch
 
     import sitcom_gym
     from sitcom_gym.planning.rewards import EnvReward
@@ -81,7 +87,9 @@ def run_episode(env_id: str, model, seed: int, settings: Settings | None) -> dic
     if settings is not None:
         env = sitcom_gym.SITCOM(env, model, planner="envsim", reward=EnvReward(settings.discount),
                                 num_candidates=settings.num_candidates, horizon=settings.horizon,
-                                execute=settings.execute, temperature=settings.temperature, record_timings=True)
+                                execute=settings.execute, temperature=settings.temperature, record_timings=True,
+                                greedy_candidate=greedy_candidate)
+    torch.manual_seed(seed)
     obs, _ = env.reset(seed=seed)
     total, steps, planning, done = 0.0, 0, [], False
     while not done:
@@ -118,35 +126,42 @@ def evaluate_env(settings: Settings, out: Path) -> dict:
             return stored
     model, train_s = train_policy(settings.env_id, settings.algo, settings.train_steps,
                                   out / f"{slug}_{settings.algo}_{settings.train_steps}.zip")
-    seeds = [EVAL_SEED_START + i for i in range(settings.episodes)]
+    seeds = [settings.first_seed + i for i in range(settings.episodes)]
     t0 = time.perf_counter()
     alone = [run_episode(settings.env_id, model, s, None) for s in seeds]
     t1 = time.perf_counter()
     planned = [run_episode(settings.env_id, model, s, settings) for s in seeds]
+    t2 = time.perf_counter()
+    greedy = [run_episode(settings.env_id, model, s, settings, greedy_candidate=True) for s in seeds]
     result = {"settings": dataclasses.asdict(settings), "train_seconds": train_s,
-              "policy": alone, "sitcom": planned,
-              "eval_seconds": {"policy": t1 - t0, "sitcom": time.perf_counter() - t1}}
+              "policy": alone, "sitcom": planned, "sitcom_greedy_candidate": greedy,
+              "eval_seconds": {"policy": t1 - t0, "sitcom": t2 - t1, "sitcom_greedy_candidate": time.perf_counter() - t2}}
     with atomic_path(result_file) as tmp:
         tmp.write_text(json.dumps(result, indent=1))
     return result
 
 
 def print_table(results: list[dict]) -> None:
-    print("\n| env | SB3 policy | policy alone: return | + SITCOM (envsim, env reward): return | "
-          "planning s / decision | decisions / episode |")
-    print("|---|---|---|---|---|---|")
+    print("\n| env | SB3 policy | policy alone: return | + SITCOM (envsim, env reward): return, paired gap | "
+          "+ SITCOM, greedy candidate: return, paired gap | planning s / decision | decisions / episode |")
+    print("|---|---|---|---|---|---|---|")
     for r in results:
         s = r["settings"]
-        (m0, e0), (m1, e1) = summarise([e["return"] for e in r["policy"]]), \
-            summarise([e["return"] for e in r["sitcom"]])
+        alone = np.array([e["return"] for e in r["policy"]])
+        cells = []
+        for arm in ("sitcom", "sitcom_greedy_candidate"):
+            returns = np.array([e["return"] for e in r[arm]])
+            (m, e), (dm, de) = summarise(returns), summarise(returns - alone)
+            cells.append(f"{m:.2f} +- {e:.2f}, {dm:+.2f} +- {de:.2f}")
+        m0, e0 = summarise(alone)
         plan_s = np.mean([e["planning_s"] for e in r["sitcom"]])
         decisions = np.mean([e["decisions"] for e in r["sitcom"]])
         print(f"| {s['env_id']} | {s['algo'].upper()} {s['train_steps']} steps | {m0:.2f} +- {e0:.2f} | "
-              f"{m1:.2f} +- {e1:.2f} | {plan_s:.3f} | {decisions:.0f} |")
+              f"{cells[0]} | {cells[1]} | {plan_s:.3f} | {decisions:.0f} |")
     first = results[0]["settings"] if results else {}
     print(f"\nn={first.get('num_candidates')}, horizon {first.get('horizon')}, execute {first.get('execute')}, "
           f"temperature {first.get('temperature')} (SB3: the policy's own sampling), discount "
-          f"{first.get('discount')}; {first.get('episodes')} episodes each, seeds {EVAL_SEED_START}+; "
+          f"{first.get('discount')}; {first.get('episodes')} episodes each, seeds {first.get('first_seed')}+; "
           f"mean +- standard error.")
 
 
@@ -162,8 +177,14 @@ def main(argv=None):
     parser.add_argument("--temperature", type=float, default=1.0)
     parser.add_argument("--discount", type=float, default=1.0)
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--seed", type=int, default=EVAL_SEED_START,
+                        help="first episode's seed (100000+: evaluation seeds, 90000-99999: validation seeds)")
     parser.add_argument("--out", default="outputs/any_env")
     args = parser.parse_args(argv)
+    splits = {seed_split(args.seed), seed_split(args.seed + max(args.episodes, 1) - 1)}
+    if splits - {"validation", "evaluation"} or len(splits) > 1:
+        parser.error(f"--seed {args.seed} with --episodes {args.episodes} spans the {' and '.join(sorted(splits))} "
+                     f"seeds; use validation (90000-99999) or evaluation (100000+) seeds, not both.")
 
     import torch
 
@@ -173,7 +194,7 @@ def main(argv=None):
     results = []
     for env_id in filter(None, args.envs.split(",")):
         settings = Settings(env_id, args.algo, args.train_steps, args.episodes, args.num_candidates, args.horizon,
-                            args.execute, args.temperature, args.discount)
+                            args.execute, args.temperature, args.discount, args.seed)
         result = evaluate_env(settings, out)
         print(f"{env_id}: trained in {result['train_seconds']:.0f} s (0: loaded), evaluated in "
               f"{result['eval_seconds']['policy']:.0f} s alone + {result['eval_seconds']['sitcom']:.0f} s with SITCOM",

@@ -17,8 +17,20 @@ def test_the_worked_example_runs_end_to_end(tmp_path, capsys):
     # each decision's planning time is part of the SITCOM arm's measured time
     planning = sum(e["planning_s"] * e["decisions"] for e in result["sitcom"])
     assert 0 < planning <= result["eval_seconds"]["sitcom"]
+    greedy = result["sitcom_greedy_candidate"]
+    assert [e["seed"] for e in greedy] == [100_000, 100_001] and all(e["decisions"] == 50 for e in greedy)
     assert "| Reacher-v5 | PPO 64 steps |" in capsys.readouterr().out
     assert (tmp_path / "Reacher-v5.json").is_file() and (tmp_path / "Reacher-v5_ppo_64.zip").is_file()
     (again,) = example.main(argv)  # a rerun reuses the stored result
     assert again == json.loads((tmp_path / "Reacher-v5.json").read_text())
     assert again["policy"] == result["policy"]
+
+
+def test_training_seeds_and_mixed_splits_are_refused(tmp_path, capsys):
+    import pytest
+
+    for seed, episodes in ((0, 2), (99_999, 2)):
+        with pytest.raises(SystemExit):
+            example.main(["--envs", "Reacher-v5", "--seed", str(seed), "--episodes", str(episodes),
+                          "--out", str(tmp_path)])
+        assert f"--seed {seed}" in capsys.readouterr().err
