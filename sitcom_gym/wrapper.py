@@ -94,6 +94,14 @@ class SITCOM(gym.Wrapper):
             other ``n - 1`` are sampled at ``temperature``), so a wide proposal temperature
             still leaves the planner the policy's own plan. A ``step(action)`` given an action
             puts that action in its place. Not for CEM/MPPI, which do not read the policy.
+        device: where the world model, a policy given by name or checkpoint path and a named
+            learned reward run: ``"cpu"`` (default), ``"cuda"``, ``"cuda:N"``, ``"mps"`` or
+            ``"auto"`` (:mod:`sitcom_gym.devices`). Objects passed in (a policy, a reward, a
+            planner) stay where they are. The ``n`` candidates still step as one batch.
+
+    Raises:
+        ValueError: a bad argument, or a ``device`` this machine does not have (the message
+            names it and the available devices; nothing falls back to another device).
 
     Planners work on ``env.unwrapped``: EnvSim rollouts see the base env's observations,
     so observation wrappers between SITCOM and the base env are not applied inside rollouts.
@@ -118,8 +126,11 @@ class SITCOM(gym.Wrapper):
     def __init__(self, env: gym.Env, policy, planner="envsim", num_candidates: int = 5, horizon: int = 10,
                  temperature: float = 1.0, reward=None, execute="plan", return_rollouts: bool = False,
                  world_model=None, workers: int = 0, algorithm: str = "sitcom", record_timings: bool = False,
-                 rollout_temperature: float = 0.0, greedy_candidate: bool = False):
+                 rollout_temperature: float = 0.0, greedy_candidate: bool = False, device: str = "cpu"):
         super().__init__(env)
+        from sitcom_gym.devices import resolve_device
+
+        self.device = resolve_device(device)  # first: a missing device fails before any model loads
         self.num_candidates = _positive_int("num_candidates", num_candidates)
         self.horizon = _positive_int("horizon", horizon)
         self.temperature = check_temperature(temperature)
@@ -141,11 +152,11 @@ class SITCOM(gym.Wrapper):
         from sitcom_gym.policies.factory import make_policy
 
         imagined = planner == "world_model" if isinstance(planner, str) else bool(getattr(planner, "imagined", False))
-        self.policy = make_policy(policy, env, imagined=imagined)
+        self.policy = make_policy(policy, env, imagined=imagined, device=device)
         self._action_dim = int(np.prod(env.action_space.shape))
         _check_policy_actions(self.policy, env, self._action_dim)
         self.planner = make_planner(planner, env, reward=reward, world_model=world_model, workers=workers,
-                                    algorithm=algorithm, rollout_temperature=rollout_temperature)
+                                    algorithm=algorithm, rollout_temperature=rollout_temperature, device=device)
         self._obs = None
 
     # ------------------------------------------------------------------ gym API
@@ -277,7 +288,7 @@ def _check_policy_actions(policy, env, action_dim: int) -> None:
 
 
 def make_planner(planner, env, reward=None, world_model=None, workers: int = 0, algorithm: str = "sitcom",
-                 rollout_temperature: float = 0.0):
+                 rollout_temperature: float = 0.0, device: str = "cpu"):
     """The planner the wrapper uses: ``algorithm`` over the ``planner`` backend (see :class:`SITCOM`).
 
     Args:
@@ -290,11 +301,12 @@ def make_planner(planner, env, reward=None, world_model=None, workers: int = 0, 
         algorithm: ``"sitcom"``, ``"cem"`` or ``"mppi"``.
         rollout_temperature: the policy's sampling temperature after each rollout's first
             action (``"sitcom"`` only; 0 is greedy).
+        device: the device name the world model and a named learned reward run on.
 
     Raises:
         ValueError: an unknown planner, algorithm or reward name (0.1.0's ``"cem"``/``"mppi"``
-            planner shorthands included), a bad ``rollout_temperature``, or a non-zero one for a
-            planner that does not roll the policy out.
+            planner shorthands included), a bad ``rollout_temperature``, a non-zero one for a
+            planner that does not roll the policy out, or a device this machine does not have.
         TypeError: ``"envsim"`` on an env that cannot be snapshotted (the message names what is missing).
     """
     from sitcom_gym.planning.base import Planner
@@ -307,6 +319,8 @@ def make_planner(planner, env, reward=None, world_model=None, workers: int = 0, 
                              f"rollout_temperature=...)).")
         return planner
     check_planner_name(planner)
+    from sitcom_gym.planning.rewards import make_reward
+
     if algorithm not in ALGORITHMS:
         raise ValueError(f"algorithm must be one of {ALGORITHMS}, got {algorithm!r}.")
     if rollout_temperature and algorithm != "sitcom":
@@ -317,14 +331,13 @@ def make_planner(planner, env, reward=None, world_model=None, workers: int = 0, 
 
         backend = SimBackend(workers)
         backend.check(env)
-        reward = reward or ("task" if is_widowx(env) else "env")
+        reward = make_reward(reward or ("task" if is_widowx(env) else "env"), device=device)
     elif planner == "world_model":
         from sitcom_gym.planning.imagined import WorldModelBackend, check_reward_frames, make_world_model_env
-        from sitcom_gym.planning.rewards import make_reward
 
-        reward = make_reward(reward or "oracle")
+        reward = make_reward(reward or "oracle", device=device)
         check_reward_frames(reward, env)
-        backend = WorldModelBackend(make_world_model_env(env, world_model))
+        backend = WorldModelBackend(make_world_model_env(env, world_model, device=device))
     else:
         raise ValueError(f"planner must be one of {PLANNERS} or an object with plan(...), got {planner!r}.")
     if algorithm == "sitcom":

@@ -74,6 +74,11 @@ class EvalConfig:
     address: str = dataclasses.field(default="", metadata={
         "help": "Ray cluster address to join (empty: start a local Ray instance)"})
     num_cpus: int = dataclasses.field(default=0, metadata={"help": "CPUs of the local Ray instance (0: all)"})
+    device: str = dataclasses.field(default="cpu", metadata={
+        "help": "where the policy, world model and learned reward run: cpu, cuda, cuda:N, mps or auto (auto "
+                "resolves here to this machine's device). A device other than cpu is part of each episode's cell"})
+    num_gpus: float = dataclasses.field(default=0.0, metadata={
+        "help": "GPUs each Ray task asks for (--backend ray; a fraction shares a GPU; needed for a GPU --device)"})
     torch_threads: int = dataclasses.field(default=1, metadata={
         "help": "torch threads per episode (fixed so results do not depend on the backend)"})
     limit: int = dataclasses.field(default=0, metadata={
@@ -113,8 +118,30 @@ class EvalConfig:
             raise ValueError(f"domain must be one of {DOMAINS}, got {self.domain!r}.")
         if self.backend not in ("serial", "ray"):
             raise ValueError(f"backend must be 'serial' or 'ray', got {self.backend!r}.")
-        if self.videos < 0 or self.limit < 0 or self.num_cpus < 0:
-            raise ValueError("videos, limit and num_cpus must be >= 0.")
+        if self.videos < 0 or self.limit < 0 or self.num_cpus < 0 or self.num_gpus < 0:
+            raise ValueError("videos, limit, num_cpus and num_gpus must be >= 0.")
+        self._check_device()
+
+    def _check_device(self) -> None:
+        """Resolves ``device`` where the episodes run and checks ``num_gpus`` against it."""
+        from sitcom_gym.devices import check_device_name, resolve_device
+
+        check_device_name(self.device)
+        if self.num_gpus and self.backend != "ray":
+            raise ValueError(f"num_gpus {self.num_gpus:g} sets the GPUs of Ray tasks; backend {self.backend!r} "
+                             f"runs none (its episodes run here, on --device).")
+        if self.backend == "ray" and self.address:
+            # The cluster's workers, not this machine, must have the device; they report it if not.
+            if self.device == "auto":
+                raise ValueError("device 'auto' would resolve on this machine, not on the cluster's workers; "
+                                 "name the device (cpu, cuda, cuda:N, mps).")
+        else:
+            device = resolve_device(self.device)  # raises naming the device and the available ones
+            if self.device == "auto":  # one name for every episode, stored in its spec
+                self.device = str(device) if device.type != "cuda" else "cuda"
+        if self.backend == "ray" and self.device.startswith("cuda") and not self.num_gpus:
+            raise ValueError(f"device {self.device!r} on Ray needs --num-gpus > 0 (a task asking for no GPU "
+                             f"sees none).")
 
 
 def episode_specs(cfg: EvalConfig) -> list[EpisodeSpec]:
@@ -133,7 +160,7 @@ def episode_specs(cfg: EvalConfig) -> list[EpisodeSpec]:
             grid = [{}]
         for params, i in itertools.product(grid, range(cfg.episodes)):
             specs.append(EpisodeSpec(task=task, method=method, seed=cfg.seed + i, domain=cfg.domain,
-                                     image_size=cfg.image_size, torch_threads=cfg.torch_threads,
+                                     image_size=cfg.image_size, torch_threads=cfg.torch_threads, device=cfg.device,
                                      video=i < cfg.videos, video_decisions=tuple(cfg.video_decisions), **params))
     return specs
 
@@ -153,7 +180,7 @@ def run(cfg: EvalConfig) -> dict:
     specs = episode_specs(cfg)
     t0 = time.perf_counter()
     results = run_specs(specs, store, backend=cfg.backend, address=cfg.address or None,
-                        num_cpus=cfg.num_cpus or None, limit=cfg.limit or None)
+                        num_cpus=cfg.num_cpus or None, limit=cfg.limit or None, num_gpus=cfg.num_gpus)
     rows = report.aggregate(results, tasks=cfg.tasks)
     paths = report.write_reports(out, rows, results, cfg.tasks, config=config_dict(cfg), plots=cfg.plots)
     table = paths["table"].read_text()

@@ -45,6 +45,10 @@ class EpisodeSpec:
     Planning fields (``policy``, ``num_candidates``, ``horizon``, ``temperature``,
     ``execute``, ``world_model``, ``rollout_temperature``, ``greedy_candidate``) are ``None``
     for methods that do not plan (the last two also for the policy-free ones).
+
+    ``device`` is where the models run (``sitcom_gym.devices`` names). Another device can give
+    other floating-point results, so a non-CPU device is part of the cell and of the stored spec;
+    the CPU, the default, is left out of both (results stored before the option still match).
     """
 
     task: str  # Gymnasium id suffix, e.g. "PutCarrotOnPlate"
@@ -63,6 +67,7 @@ class EpisodeSpec:
     torch_threads: int = 1
     video: bool = False
     video_decisions: tuple = (0,)  # decisions whose candidate rollouts go in the video
+    device: str = "cpu"
 
     def __post_init__(self):
         if self.rollout_temperature == 0:  # greedy has one spelling, so one spec and one result file
@@ -76,9 +81,10 @@ class EpisodeSpec:
 
     def cell(self) -> dict:
         """The fields that define a table cell (everything but the seed and video options)."""
-        return {k: getattr(self, k) for k in ("task", "method", "domain", "image_size", "policy", "num_candidates",
+        cell = {k: getattr(self, k) for k in ("task", "method", "domain", "image_size", "policy", "num_candidates",
                                               "horizon", "temperature", "execute", "world_model",
                                               "rollout_temperature", "greedy_candidate")}
+        return cell if self.device == "cpu" else {**cell, "device": self.device}
 
     def cell_slug(self) -> str:
         """A file-system-safe name of the cell without the task (unique per cell)."""
@@ -96,6 +102,8 @@ class EpisodeSpec:
             parts.append(self.domain)
         if self.image_size != 64:
             parts.append(f"px{self.image_size}")
+        if self.device != "cpu":
+            parts.append(f"dev-{self.device.replace(':', '')}")  # cuda:1 -> dev-cuda1
         slug = re.sub(r"[^A-Za-z0-9._-]+", "_", "__".join(parts))
         if len(slug) > 100 or slug != "__".join(parts):
             digest = hashlib.sha1("__".join(parts).encode()).hexdigest()[:8]
@@ -105,6 +113,8 @@ class EpisodeSpec:
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
         d["video_decisions"] = list(self.video_decisions)
+        if self.device == "cpu":
+            del d["device"]
         return d
 
     @classmethod
@@ -145,7 +155,7 @@ class Method:
 # ---------------------------------------------------------------------- methods
 def _greedy(policy_name: str):
     def build(spec: EpisodeSpec, env) -> Agent:
-        policy = make_policy(policy_name, env, seed=spec.seed, reuse_loaded=True)
+        policy = make_policy(policy_name, env, seed=spec.seed, reuse_loaded=True, device=spec.device)
         return Agent(env=env, act=policy.act, reset=policy.reset)
 
     return build
@@ -163,12 +173,12 @@ def _sitcom(spec: EpisodeSpec, env) -> Agent:
 
     wrapper = METHODS[spec.method].wrapper
     policy = make_policy(spec.policy, env, seed=spec.seed, imagined=wrapper["planner"] == "world_model",
-                         reuse_loaded=True)
+                         reuse_loaded=True, device=spec.device)
     execute = "plan" if spec.execute == "plan" else int(spec.execute)
     wrapped = SITCOM(env, policy, num_candidates=spec.num_candidates, horizon=spec.horizon,
                      temperature=spec.temperature, execute=execute, world_model=spec.world_model or None,
                      rollout_temperature=spec.rollout_temperature or 0.0, greedy_candidate=bool(spec.greedy_candidate),
-                     **wrapper)  # reset(seed=spec.seed) reseeds the policy and the sampler
+                     device=spec.device, **wrapper)  # reset(seed=spec.seed) reseeds the policy and the sampler
     return Agent(env=wrapped, act=None)
 
 

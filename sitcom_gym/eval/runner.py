@@ -384,7 +384,7 @@ def _without_video(spec_dict: dict) -> dict:
 
 # ---------------------------------------------------------------------- running many
 def run_specs(specs: list[EpisodeSpec], out: str | os.PathLike, backend: str = "serial", address: str | None = None,
-              num_cpus: int | None = None, limit: int | None = None) -> list[dict]:
+              num_cpus: int | None = None, limit: int | None = None, num_gpus: float = 0) -> list[dict]:
     """Runs every spec not already stored in ``out``; returns all their results (in spec order).
 
     Args:
@@ -394,15 +394,19 @@ def run_specs(specs: list[EpisodeSpec], out: str | os.PathLike, backend: str = "
         address: Ray cluster address (``None``: start a local Ray instance).
         num_cpus: CPUs of the local Ray instance (``None``: all).
         limit: run at most this many new episodes (the rest stay pending; rerun to continue).
+        num_gpus: GPUs each Ray task asks for (:func:`ray_task_options`; ``"ray"`` only).
 
     Raises:
-        ValueError: unknown backend.
+        ValueError: unknown backend, or ``num_gpus`` that is negative or given for ``"serial"``.
         ImportError: ``backend="ray"`` without Ray installed.
     """
     from sitcom_gym.trainers.common import progress
 
     if backend not in ("serial", "ray"):
         raise ValueError(f"backend must be 'serial' or 'ray', got {backend!r}.")
+    ray_task_options(num_gpus)  # checks the value before any episode runs
+    if num_gpus and backend != "ray":
+        raise ValueError(f"num_gpus={num_gpus!r} sets the GPUs of Ray tasks; backend {backend!r} runs none.")
     done = {spec: load_result(out, spec) for spec in specs}
     pending = [s for s in specs if done[s] is None]
     if limit is not None:
@@ -424,7 +428,7 @@ def run_specs(specs: list[EpisodeSpec], out: str | os.PathLike, backend: str = "
             for spec in pending:
                 finished(spec, *run_episode(spec))
         else:
-            _run_ray(pending, finished, address, num_cpus)
+            _run_ray(pending, finished, address, num_cpus, num_gpus)
     finally:
         bar.close()
     return [done[s] for s in specs if done[s] is not None]
@@ -435,7 +439,22 @@ def _episode_task(spec_dict: dict):
     return run_episode(EpisodeSpec.from_dict(spec_dict))
 
 
-def _run_ray(pending, finished, address, num_cpus) -> None:
+def ray_task_options(num_gpus: float = 0) -> dict:
+    """The ``ray.remote`` options of one episode's task: one CPU, one retry, and ``num_gpus`` GPUs
+    (a fraction shares a GPU between tasks; 0 asks for none, and Ray then hides every GPU from the task).
+
+    Raises:
+        ValueError: ``num_gpus`` is negative or not a number.
+    """
+    if isinstance(num_gpus, bool) or not isinstance(num_gpus, (int, float)) or not num_gpus >= 0:
+        raise ValueError(f"num_gpus must be a number >= 0, got {num_gpus!r}.")
+    options = {"num_cpus": 1, "max_retries": 1}
+    if num_gpus:
+        options["num_gpus"] = num_gpus
+    return options
+
+
+def _run_ray(pending, finished, address, num_cpus, num_gpus=0) -> None:
     try:
         import ray
     except ImportError as err:
@@ -449,7 +468,7 @@ def _run_ray(pending, finished, address, num_cpus) -> None:
                  runtime_env={"env_vars": env_vars} if env_vars else None)
         started = True
     try:
-        remote = ray.remote(num_cpus=1, max_retries=1)(_episode_task)
+        remote = ray.remote(**ray_task_options(num_gpus))(_episode_task)
         refs = {remote.remote(spec.to_dict()): spec for spec in pending}
         try:
             while refs:

@@ -35,11 +35,18 @@ def load_world_model(world_model=None):
     return DynamicsModel.from_checkpoint(world_model)
 
 
-def make_world_model_env(env, world_model=None, reward_fn=None):
+def make_world_model_env(env, world_model=None, reward_fn=None, device=None):
     """A ``WorldModelEnv`` for a real env; ``world_model`` may already be a ``WorldModelEnv``.
 
+    Args:
+        env: the real env (its action bounds and frame size).
+        world_model: see :func:`load_world_model`, or a ``WorldModelEnv``.
+        reward_fn: the per-step reward of a new ``WorldModelEnv``.
+        device: a device name to move the dynamics model to (``None``: leave it where it is).
+
     Raises:
-        ValueError: the model's frame size differs from the env's images.
+        ValueError: the model's frame size differs from the env's images, or the device is not
+            on this machine.
     """
     from sitcom_gym.world_model.env import WorldModelEnv
 
@@ -48,8 +55,12 @@ def make_world_model_env(env, world_model=None, reward_fn=None):
         expected = (world_model.model.image_size, world_model.model.image_size, 3)
         if size != expected:
             raise ValueError(f"The env renders {size} frames but the world model takes {expected}.")
+        if device is not None:
+            from sitcom_gym.devices import resolve_device
+
+            world_model.model.to(resolve_device(device))
         return world_model
-    return WorldModelEnv.from_gym_env(load_world_model(world_model), env, reward_fn=reward_fn)
+    return WorldModelEnv.from_gym_env(load_world_model(world_model), env, reward_fn=reward_fn, device=device)
 
 
 def check_reward_frames(reward, env) -> None:

@@ -131,6 +131,11 @@ class ObjectLocator:
         mean[:3], std[:3] = state["state_mean"], state["state_std"]
         return cls(model, mean, std, words)
 
+    def to(self, device) -> "ObjectLocator":
+        """Moves the VLA it reads to ``device`` (a ``torch.device``); :meth:`locate` still returns numpy."""
+        self.model.to(device)
+        return self
+
     def check_frames(self, images) -> np.ndarray:
         images = np.asarray(images)
         s = self.image_size
@@ -143,16 +148,17 @@ class ObjectLocator:
     def locate(self, images, instructions=None) -> np.ndarray:
         """(B, H, W, 3) uint8 frames -> (B, 6) float64 [source xyz, target xyz] in metres."""
         images = self.check_frames(images)
-        frames = torch.from_numpy(np.ascontiguousarray(images)).permute(0, 3, 1, 2).float().div_(255.0)
+        device = next(self.model.parameters()).device
+        frames = torch.from_numpy(np.ascontiguousarray(images)).to(device).permute(0, 3, 1, 2).float().div_(255.0)
         pooled = None
         if self.model.config.object_text:
             if instructions is None or self.word_tokenizer is None:
                 raise ValueError("This locator's object head reads the instruction: pass one per frame.")
-            words = torch.from_numpy(self.word_tokenizer.encode(list(instructions)))
+            words = torch.from_numpy(self.word_tokenizer.encode(list(instructions))).to(device)
             pooled = self.model._instruction(words)[2]
         keypoints = self.model._keypoints(frames - 0.5)[1]
         objects = self.model._objects(keypoints, pooled)
-        return objects.double().numpy() * self.std + self.mean
+        return objects.double().cpu().numpy() * self.std + self.mean
 
 
 @dataclasses.dataclass

@@ -93,9 +93,10 @@ class RewardModel(nn.Module):
         ids, offsets = hash_words(instructions, self.config.text_buckets)
         was_training = self.training
         self.eval()
-        out = self(frames, ids, offsets) * self.reward_std + self.reward_mean
+        device = self.reward_std.device  # the model's; a no-op on the CPU
+        out = self(frames.to(device), ids.to(device), offsets.to(device)) * self.reward_std + self.reward_mean
         self.train(was_training)
-        return out.double().numpy()
+        return out.double().cpu().numpy()
 
     def checkpoint_state(self, **extra) -> dict:
         return {"kind": CHECKPOINT_KIND, "config": dataclasses.asdict(self.config), "model": self.state_dict(),

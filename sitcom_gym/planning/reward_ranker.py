@@ -191,6 +191,16 @@ class RankerReward:
         self.scoring = scoring
         self.image_size = self.model.config.image_size
 
+    def to(self, device) -> "RankerReward":
+        """Moves the ranker and its object locator to ``device`` (a ``torch.device``)."""
+        self.model.to(device)
+        self.locator.to(device)
+        return self
+
+    def _rows(self, features: np.ndarray) -> torch.Tensor:
+        """(1, n, F) feature rows on the ranker's device."""
+        return torch.from_numpy(features)[None].to(next(self.model.parameters()).device)
+
     def perceive(self, rollouts: Rollouts):
         """The decision's :class:`~.perceived.Perception` and its (n, F) feature rows."""
         from .perceived import perceive, perception_features
@@ -223,13 +233,13 @@ class RankerReward:
         """
         if not self.model.config.grasp_head:
             raise ValueError(f"The ranker {self.checkpoint} has no grasp head (RankerConfig.grasp_head).")
-        return self.model.scores_and_grasp_logits(torch.from_numpy(features)[None])[1][0].numpy()
+        return self.model.scores_and_grasp_logits(self._rows(features))[1][0].cpu().numpy()
 
     @torch.no_grad()
     def score(self, rollouts: Rollouts) -> np.ndarray:
         p, features = self.perceive(rollouts)
         if self.scoring == "mlp":
-            return self.model(torch.from_numpy(features)[None])[0].double().numpy()
+            return self.model(self._rows(features))[0].double().cpu().numpy()
         return formula_scores(p, self.grasp_logits(features))
 
 

@@ -108,7 +108,7 @@ class LearnedReward:
 
     Args:
         checkpoint: path of a ``reward_model`` checkpoint (default: the shipped one).
-        device: torch device.
+        device: a device name (``sitcom_gym.devices``) or ``torch.device`` the model runs on.
     """
 
     def __init__(self, checkpoint: str | Path | None = None, device: str = "cpu"):
@@ -117,6 +117,11 @@ class LearnedReward:
         self.checkpoint = Path(checkpoint) if checkpoint is not None else DEFAULT_REWARD_MODEL
         self.model = load_reward_model(self.checkpoint, device=device)
         self.image_size = self.model.image_size
+
+    def to(self, device) -> "LearnedReward":
+        """Moves the model to ``device`` (a ``torch.device``)."""
+        self.model.to(device)
+        return self
 
     def score(self, rollouts: Rollouts) -> np.ndarray:
         if rollouts.final_obs is None or "image" not in rollouts.final_obs:
@@ -179,18 +184,28 @@ REWARDS = {"task": TaskReward, "oracle": OracleReward, "learned": _ranker_reward
            "env": EnvReward}
 
 
-def make_reward(reward) -> Reward:
+def make_reward(reward, device=None) -> Reward:
     """A reward object from a name (see :data:`REWARDS`) or an object with ``score``.
 
+    Args:
+        reward: a name of :data:`REWARDS` or an object with ``score(rollouts)`` (returned as it is).
+        device: a device name (``sitcom_gym.devices``) a named learned reward's models run on
+            (``None``: the CPU); a reward object stays where it is.
+
     Raises:
-        ValueError: unknown name.
+        ValueError: unknown name, or a device this machine does not have.
         TypeError: an object without a ``score(rollouts)`` method.
     """
     if isinstance(reward, str):
         if reward not in REWARDS:
             raise ValueError(f"Unknown reward {reward!r}; choose one of {sorted(REWARDS)} or pass an object "
                              f"with score(rollouts).")
-        return REWARDS[reward]()
+        if device is not None:
+            from sitcom_gym.devices import resolve_device
+
+            device = resolve_device(device)  # before loading: a missing device fails fast
+        made = REWARDS[reward]()
+        return made.to(device) if device is not None and callable(getattr(made, "to", None)) else made
     if not callable(getattr(reward, "score", None)):
         raise TypeError(f"reward must be a name or an object with score(rollouts), got {type(reward).__name__}.")
     return reward

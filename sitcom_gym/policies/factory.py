@@ -91,7 +91,8 @@ class EnvSpaces:
             f"sitcom-envsim).")
 
 
-def make_policy(policy, env, *, seed: int | None = None, imagined: bool = False, reuse_loaded: bool = False):
+def make_policy(policy, env, *, seed: int | None = None, imagined: bool = False, reuse_loaded: bool = False,
+                device: str | None = None):
     """The :class:`~sitcom_gym.policies.protocol.Policy` that ``policy`` names or is (see the module table).
 
     Args:
@@ -106,17 +107,20 @@ def make_policy(policy, env, *, seed: int | None = None, imagined: bool = False,
         reuse_loaded: keep one loaded VLA per checkpoint file version in this process and hand
             out that same object (reseeded and reset). For callers that run one episode at a
             time in a process (``sitcom-eval``); otherwise each call loads its own.
+        device: a device name (``sitcom_gym.devices``) the VLA a name or checkpoint path loads runs
+            on; ``None`` leaves it on the CPU. A policy object stays where it is.
 
     Raises:
         ValueError: an unknown name, a bad ``import:`` reference, a policy that reads the
-            simulator with ``imagined``, or a checkpoint that does not match the code.
+            simulator with ``imagined``, a checkpoint that does not match the code, or a
+            ``device`` this machine does not have (the message names the available ones).
         FileNotFoundError: a checkpoint path (or shipped checkpoint) that does not exist.
         TypeError: ``policy`` is none of the accepted kinds.
     """
     if isinstance(policy, os.PathLike):
         policy = os.fspath(policy)
     if isinstance(policy, str):
-        made = _from_name(policy, env, seed, imagined, reuse_loaded)
+        made = _from_name(policy, env, seed, imagined, reuse_loaded, device)
     else:
         made = _from_object(policy, env, seed, name=None)
     if imagined:
@@ -166,12 +170,12 @@ def import_object(ref: str):
     return obj
 
 
-def _from_name(name: str, env, seed, imagined: bool, reuse_loaded: bool):
+def _from_name(name: str, env, seed, imagined: bool, reuse_loaded: bool, device: str | None):
     if name == RANDOM:
         space = env.action_space
         return RandomPolicy(space.low, space.high, seed=seed)
     if name in SHIPPED_POLICIES:
-        return _load_vla(name, seed, reuse_loaded)
+        return _load_vla(name, seed, reuse_loaded, device)
     if name.startswith(IMPORT_PREFIX):
         factory = import_object(name)
         if imagined:
@@ -185,7 +189,7 @@ def _from_name(name: str, env, seed, imagined: bool, reuse_loaded: bool):
     if is_checkpoint_path(name):
         if not Path(name).is_file():
             raise FileNotFoundError(f"No policy checkpoint at {name}.")
-        return _load_vla(str(Path(name).resolve()), seed, reuse_loaded)
+        return _load_vla(str(Path(name).resolve()), seed, reuse_loaded, device)
     raise ValueError(f"Unknown policy {name!r}; use one of {list(POLICY_NAMES)}, 'import:package.module:factory' "
                      f"or a checkpoint path.")
 
@@ -230,12 +234,18 @@ def _state_of(obs_batch):
 _LOADED: dict[tuple, object] = {}  # reuse_loaded: one network per checkpoint file version and process
 
 
-def _load_vla(name_or_path: str, seed, reuse_loaded: bool):
-    """A shipped/checkpoint VLA seeded with ``seed``; with ``reuse_loaded``, loaded once per file version."""
+def _load_vla(name_or_path: str, seed, reuse_loaded: bool, device: str | None = None):
+    """A shipped/checkpoint VLA seeded with ``seed`` on ``device`` (``None``: as loaded, the CPU); with
+    ``reuse_loaded``, loaded once per file version."""
     from .adapters import load_policy
 
+    if device is not None:
+        from sitcom_gym.devices import resolve_device
+
+        device = resolve_device(device)  # before loading: a missing device fails fast
     if not reuse_loaded:
-        return load_policy(name_or_path, seed=seed)
+        policy = load_policy(name_or_path, seed=seed)
+        return policy if device is None else policy.to(device)
     path = policy_file(name_or_path) or Path(name_or_path)
     try:
         stat = path.stat()
@@ -249,4 +259,4 @@ def _load_vla(name_or_path: str, seed, reuse_loaded: bool):
     policy = _LOADED[key]
     policy.seed(seed)
     policy.reset()
-    return policy
+    return policy if device is None else policy.to(device)

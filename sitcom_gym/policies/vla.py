@@ -293,6 +293,12 @@ class VLAPolicy:
     def reset(self) -> None:
         """The VLA is stateless between steps."""
 
+    def to(self, device) -> "VLAPolicy":
+        """Moves the model to ``device`` (a ``torch.device``); observations cross to it, actions come
+        back as numpy. Sampling stays on the CPU generator, so a seed gives the same draws anywhere."""
+        self.model.to(device)
+        return self
+
     def seed(self, seed: int | None) -> None:
         """Reseeds the sampling generator."""
         if seed is None:
@@ -350,8 +356,10 @@ class VLAPolicy:
 
     def _actions(self, obs_batch: dict, temperature: float) -> np.ndarray:
         images, words, state = self.encode_observations(obs_batch)
+        device = next(self.model.parameters()).device
         with torch.inference_mode():
-            logits = self.model(images, words, state)
+            logits = self.model(images.to(device), words.to(device), None if state is None else state.to(device))
+            logits = logits.cpu()  # a no-op on the CPU
             if temperature == 0:
                 tokens = logits.argmax(-1)
             else:
