@@ -20,6 +20,16 @@ arithmetic floor of the world-model planner: the counted FLOPs of one candidate 
 policy calls, the first being the sampling, and horizon dynamics steps) times n, over the
 machine's measured matmul throughput. A compute-bound decision cannot run faster than that.
 
+The floor for each n is a row of the table, with the World Model + learned reward decision's
+ratio to it. The matmul throughput is measured before and after the timings, and the faster of
+the two makes the floor. ``--device`` puts the world model, and a VLA policy, on a device
+(``sitcom_gym.devices`` names; one the machine lacks is an error): their arithmetic counts
+against that device's matmul rate (a policy without ``to`` stays on the CPU and counts against
+the CPU's). ``--precision bf16`` steps the world model under bfloat16 autocast (opt-in, not
+bitwise float32): the run then replans a fixed set of decisions (``--agreement-decisions``
+seeded draws of first actions per start state and n) in both precisions and prints how many
+choose the same candidate.
+
 Then EnvSim's copy method against the one the SITCOM authors' code uses (``--replay-steps``,
 ``--only-replay`` for just this): at steps 10 and 50 of one greedy episode, the same decision
 (n=5, same first actions, identical plans checked) planned with simulator snapshots and with
@@ -36,8 +46,10 @@ import time
 import numpy as np
 
 from benchmarks.flops import count_flops, matmul_gflops
-from benchmarks.timing import check_repeats, median_min
+from benchmarks.timing import check_repeats, median_min, repeat_times
 from sitcom_gym.catalog import ACTION_DIM, STATE_DIM, VALIDATION_SEED_START
+
+AGREEMENT_SEED = 7  # first draw of the decisions on which a precision's plans are compared
 
 
 def build_policy(name: str, env):
@@ -173,6 +185,49 @@ def print_snapshot_vs_replay(out: dict, n: int, horizon: int, repeats: int) -> N
         print(f"| {step} | {row['snapshot']:.3f} | {row['replay']:.3f} | {row['replay'] / row['snapshot']:.1f} |")
 
 
+def plan_agreement(reference, candidate, env, starts, policy, n: int, horizon: int, temperature: float,
+                   decisions: int) -> tuple[int, int]:
+    """How many of a fixed set of decisions choose the same candidate with ``candidate`` as with ``reference``.
+
+    The set: from each start state, ``decisions`` draws of n first actions, the policy reseeded
+    with :data:`AGREEMENT_SEED` + the draw's index before each (so every run draws the same
+    ones); both planners plan each draw. Returns ``(same chosen index, decisions compared)``.
+    """
+    from sitcom_gym.planning.base import replicate_observation
+
+    same = total = 0
+    for state, obs in starts:
+        for k in range(decisions):
+            policy.seed(AGREEMENT_SEED + k)
+            first = policy.sample(replicate_observation(obs, n), temperature=temperature)
+            chosen = []
+            for planner in (reference, candidate):
+                env.set_sim_state(state)
+                chosen.append(int(np.argmax(planner.plan_first_actions(env, obs, first, policy, horizon).scores)))
+            same += chosen[0] == chosen[1]
+            total += 1
+    return same, total
+
+
+def dynamics_seconds(model, n: int, device, precision: str, calls: int = 5) -> float:
+    """Median wall seconds of one batched dynamics step of ``n`` frames (at the mean state, after a warm-up)."""
+    import torch
+
+    from benchmarks.flops import synchronize
+    from sitcom_gym.devices import autocast
+
+    s = model.image_size
+    frames = torch.rand(n, 3, s, s, generator=torch.Generator().manual_seed(0)).to(device)
+    state, action = model.state_mean.expand(n, STATE_DIM).clone(), torch.zeros(n, ACTION_DIM, device=device)
+
+    def call(_):
+        with torch.inference_mode(), autocast(device, precision):
+            model.step(frames, state, action)
+        synchronize(device)
+
+    return median_min(repeat_times(call, calls))[0]
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--candidates", default="1,5,10,15,20,25")
@@ -186,6 +241,15 @@ def main(argv=None):
     parser.add_argument("--reward-checkpoint", default=None,
                         help="learned reward (reward_ranker) checkpoint (default: the shipped reward_ranker.pt)")
     parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--device", default="cpu",
+                        help="where the world model and a VLA policy run: auto, cpu, cuda, cuda:N or mps "
+                             "(sitcom_gym.devices); the learned reward and the simulator stay on the CPU")
+    parser.add_argument("--precision", default="fp32",
+                        help="the world model's precision: fp32 (default) or bf16 (autocast; opt-in, not bitwise "
+                             "fp32: the run counts the decisions whose chosen candidate moves)")
+    parser.add_argument("--agreement-decisions", type=int, default=3,
+                        help="with --precision bf16: draws of first actions per start state and n on which the "
+                             "chosen candidate is compared with fp32's")
     parser.add_argument("--skip", default="", help="comma-separated planners to skip: envsim,wm_learned,wm_oracle")
     parser.add_argument("--replay-steps", default="10,50",
                         help="episode steps at which EnvSim's snapshot copies are timed against rebuild-and-replay "
@@ -200,11 +264,14 @@ def main(argv=None):
     import torch
 
     import sitcom_gym  # noqa: F401
+    from sitcom_gym.devices import check_precision, resolve_device
     from sitcom_gym.envs import WidowXEnv
     from sitcom_gym.planning.factory import EnvSimPlanner, WorldModelPlanner
-    from sitcom_gym.planning.imagined import make_world_model_env
     from sitcom_gym.planning.reward_ranker import RankerReward
+    from sitcom_gym.world_model.env import WorldModelEnv
 
+    device = resolve_device(args.device)  # an unknown or absent device fails here, before any work
+    check_precision(args.precision, device)
     torch.set_num_threads(args.threads)
     env = WidowXEnv("put_carrot_on_plate", image_size=64)
     starts = []
@@ -219,16 +286,30 @@ def main(argv=None):
         print_snapshot_vs_replay(comparison, 5, args.horizon, args.repeats)
         return comparison
     model, model_name = build_world_model(args.world_model)
-    wm_env = make_world_model_env(env, model)
+    cpu = torch.device("cpu")
+    model = model.to(device)
+    policy_device = device if callable(getattr(policy, "to", None)) else cpu  # a callable policy has no model
+    if policy_device != cpu:
+        policy.to(device)
+    wm_env = WorldModelEnv.from_gym_env(model, env, precision=args.precision)
+    learned = RankerReward(args.reward_checkpoint)
     planners = {
         "envsim": EnvSimPlanner(reward="task"),
-        "wm_learned": WorldModelPlanner(wm_env, reward=RankerReward(args.reward_checkpoint)),
+        "wm_learned": WorldModelPlanner(wm_env, reward=learned),
         "wm_oracle": WorldModelPlanner(wm_env, reward="oracle"),
     }
     for skip in filter(None, args.skip.split(",")):
         planners.pop(skip)
     counts = [int(c) for c in args.candidates.split(",")]
 
+    # The floor's throughput, measured before and after the timings; the better of the two is used
+    # (a shared machine slows some measurements down: the faster rate gives the lower floor).
+    peaks = {"before": {}, "after": {}}
+
+    def measure_peaks(when):
+        peaks[when] = {"cpu": matmul_gflops(), "device": matmul_gflops(device=device) if device != cpu else None}
+
+    measure_peaks("before")
     load_before = os.getloadavg()
     table = {name: {} for name in planners}  # name -> n -> (median, min) seconds per decision
     sampling = {}  # n -> median seconds of the first-action sampling (pooled over planners)
@@ -242,35 +323,38 @@ def main(argv=None):
             print(f"  n={n:3d} {name:10s} {table[name][n][0]:.3f} s (min {table[name][n][1]:.3f})", flush=True)
         sampling[n] = median_min(samples)[0]
     load_after = os.getloadavg()
+    measure_peaks("after")
+    cpu_peak = max(p["cpu"] for p in peaks.values()) * 1e9
+    device_peak = cpu_peak if device == cpu else max(p["device"] for p in peaks.values()) * 1e9
 
-    # Why the world model's time grows with n: its forward pass is compute-bound on a CPU.
-    forward_cpu = {}
-    for n in (counts[0], counts[-1]):
-        frames, state, action = torch.rand(n, 3, 64, 64), torch.zeros(n, STATE_DIM), torch.zeros(n, ACTION_DIM)
-        with torch.inference_mode():
-            model.step(frames, state, action)
-            c0 = time.process_time()
-            for _ in range(5):
-                model.step(frames, state, action)
-        forward_cpu[n] = (time.process_time() - c0) / 5
+    # Why the world model's time grows with n: its forward pass is compute-bound.
+    step_seconds = {n: dynamics_seconds(model, n, device, args.precision) for n in (counts[0], counts[-1])}
 
     # The floor: arithmetic per candidate step (policy on the imagined frame + one dynamics step).
     from sitcom_gym.planning.base import replicate_observation
 
     policy_flops = 0.0
     if hasattr(policy, "encode_observations"):  # the VLA; a callable policy has no arithmetic to count
-        inputs = policy.encode_observations(replicate_observation(starts[0][1], 1))
+        inputs = [None if x is None else x.to(policy_device)
+                  for x in policy.encode_observations(replicate_observation(starts[0][1], 1))]
         policy_flops = count_flops(policy.model, lambda: policy.model(*inputs))
     s = model.image_size
-    dynamics_flops = count_flops(model, lambda: model.step(torch.rand(1, 3, s, s), torch.zeros(1, STATE_DIM),
-                                                           torch.zeros(1, ACTION_DIM)))
-    peak = matmul_gflops() * 1e9
+    dynamics_flops = count_flops(model, lambda: model.step(torch.rand(1, 3, s, s, device=device),
+                                                           torch.zeros(1, STATE_DIM, device=device),
+                                                           torch.zeros(1, ACTION_DIM, device=device)))
+    # A decision calls the policy `horizon` times (the first-action sampling, then horizon - 1 greedy
+    # steps) and steps the dynamics `horizon` times; the learned reward's one batched call is left
+    # out of the floor.
+    policy_peak = device_peak if policy_device != cpu else cpu_peak
+    floor_per_candidate = args.horizon * (policy_flops / policy_peak + dynamics_flops / device_peak)
+    floors = {n: n * floor_per_candidate for n in counts}
 
     labels = {"envsim": "EnvSim (task reward)", "wm_learned": "World Model + learned reward",
               "wm_oracle": "World Model + oracle replay"}
+    where = f"world model on {device}, {args.precision}"
     print(f"\nSeconds per planning decision (first-action sampling + plan), horizon {args.horizon}, median (min) of "
           f"{args.repeats} x {len(seeds)} start states (seeds {', '.join(map(str, seeds))}) "
-          f"(policy: {policy_name}; world model: {model_name}; {args.threads} torch threads; "
+          f"(policy: {policy_name}; world model: {model_name}, {where}; {args.threads} torch threads; "
           f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs; "
           f"load average {load_before[0]:.1f} -> {load_after[0]:.1f})\n")
     print("| planner | " + " | ".join(f"n={n}" for n in counts) + " | n=max / n=min (medians) |")
@@ -281,24 +365,34 @@ def main(argv=None):
               + f" | {ratio:.2f} |")
     print("| of which first-action sampling (median) | " + " | ".join(f"{sampling[n]:.3f}" for n in counts)
           + " | |")
-    print(f"\nDynamics-model forward pass, CPU seconds per call: " + ", ".join(
-        f"batch {n}: {t * 1000:.1f} ms" for n, t in forward_cpu.items())
-          + f" (x{forward_cpu[counts[-1]] / forward_cpu[counts[0]]:.1f})")
-    # A decision calls the policy `horizon` times (the first-action sampling, then horizon - 1 greedy
-    # steps) and steps the dynamics `horizon` times; the learned reward's one batched call is left
-    # out of the floor.
+    print("| FLOP floor (below) | " + " | ".join(f"{floors[n]:.3g}" for n in counts) + " | |")
+    if "wm_learned" in table:
+        print("| World Model + learned reward / floor (medians) | "
+              + " | ".join(f"{table['wm_learned'][n][0] / floors[n]:.2f}" for n in counts) + " | |")
+    print(f"\nDynamics-model step, wall seconds per call ({where}, median of 5): " + ", ".join(
+        f"batch {n}: {t * 1000:.1f} ms ({n * dynamics_flops / t / 1e9:.0f} GFLOP/s)" for n, t in step_seconds.items())
+          + f" (x{step_seconds[counts[-1]] / step_seconds[counts[0]]:.1f})")
+    rates = ", ".join(f"{when} {p['cpu']:.0f}" + (f" (device {p['device']:.0f})" if p["device"] else "")
+                      for when, p in peaks.items())
     n_max = counts[-1]
-    step_flops = args.horizon * policy_flops + args.horizon * dynamics_flops
-    floor = n_max * step_flops / peak
     print(f"Arithmetic per candidate: policy {policy_flops / 1e6:.1f} MFLOP x {args.horizon} + dynamics "
-          f"{dynamics_flops / 1e6:.1f} MFLOP x {args.horizon} = {step_flops / 1e9:.2f} GFLOP; matmul throughput "
-          f"{peak / 1e9:.0f} GFLOP/s ({args.threads} threads, 1024x1024), so a world-model decision at n={n_max} "
-          f"takes at least {floor:.3f} s")
+          f"{dynamics_flops / 1e6:.1f} MFLOP x {args.horizon} = "
+          f"{args.horizon * (policy_flops + dynamics_flops) / 1e9:.2f} GFLOP; matmul throughput {rates} GFLOP/s "
+          f"before and after the timings ({args.threads} threads, 1024x1024; the faster is used), so a world-model "
+          f"decision at n={n_max} takes at least {floors[n_max]:.3f} s")
     if "wm_learned" in table:
         base = table["wm_learned"][counts[0]][0]
         print(f"time(n={n_max}) / time(n={counts[0]}) < 3 with the learned reward needs n={n_max} under "
-              f"{3 * base:.3f} s (3 x the median): the floor is {'below' if floor < 3 * base else 'above'} that, "
-              f"{floor / base:.2f} x time(n={counts[0]}) even at 100% of matmul peak")
+              f"{3 * base:.3f} s (3 x the median): the floor is {'below' if floors[n_max] < 3 * base else 'above'} "
+              f"that, {floors[n_max] / base:.2f} x time(n={counts[0]}) even at 100% of matmul peak")
+    if args.precision != "fp32" and "wm_learned" in table:
+        reference = WorldModelPlanner(WorldModelEnv.from_gym_env(model, env), reward=learned)
+        print(f"\nChosen candidate, {args.precision} against fp32 (World Model + learned reward, the same first "
+              f"actions; {args.agreement_decisions} draws x {len(seeds)} start states per n):")
+        for n in (n for n in counts if n > 1):  # one candidate leaves nothing to choose
+            same, total = plan_agreement(reference, planners["wm_learned"], env, starts, policy, n, args.horizon,
+                                         args.temperature, args.agreement_decisions)
+            print(f"  n={n}: the same in {same} of {total} decisions")
     env.close()
     if replay_steps:
         comparison = snapshot_vs_replay(policy, "put_carrot_on_plate", seeds[0], replay_steps, 5, args.horizon,

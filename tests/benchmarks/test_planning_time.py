@@ -53,3 +53,42 @@ def test_a_tiny_run_prints_the_table_of_every_planner(tiny_world_model, capsys):
 def test_too_few_start_states_are_refused():
     with pytest.raises(SystemExit, match="needs >= 3 start states"):
         bench.main(["--start-seeds", "90000,90001"])
+
+
+def test_each_n_gets_its_floor_and_the_decisions_ratio_to_it(tiny_world_model, capsys):
+    import re
+
+    table = bench.main(["--candidates", "1,2", "--horizon", "2", "--repeats", "5", "--policy", "noise",
+                        "--world-model", str(tiny_world_model(64)), "--threads", "1", "--replay-steps", "",
+                        "--skip", "envsim,wm_oracle"])
+    printed = capsys.readouterr().out
+    number = r"([\d.e+-]+)"
+    floors = [float(x) for x in re.search(rf"\| FLOP floor \(below\) \| {number} \| {number} \|", printed).groups()]
+    ratios = [float(x) for x in re.search(
+        r"\| World Model \+ learned reward / floor \(medians\) \| ([\d.]+) \| ([\d.]+) \|", printed).groups()]
+    assert 0 < floors[0] < floors[1]  # twice the candidates, twice the arithmetic
+    assert abs(floors[1] / floors[0] - 2) < 0.01
+    for n, floor, ratio in zip((1, 2), floors, ratios):  # floors to 3 digits, ratios to 2 decimals
+        assert abs(ratio - table["wm_learned"][n][0] / floor) <= 0.004 * ratio + 0.006
+    assert re.search(r"matmul throughput before \d+, after \d+ GFLOP/s", printed)
+
+
+def test_bf16_counts_the_decisions_whose_chosen_candidate_moves(tiny_world_model, capsys):
+    bench.main(["--candidates", "2", "--horizon", "2", "--repeats", "5", "--policy", "noise",
+                "--world-model", str(tiny_world_model(64)), "--threads", "1", "--replay-steps", "",
+                "--skip", "envsim,wm_oracle", "--precision", "bf16", "--agreement-decisions", "2"])
+    printed = capsys.readouterr().out
+    assert "world model on cpu, bf16" in printed
+    assert "Chosen candidate, bf16 against fp32" in printed
+    line = next(line for line in printed.splitlines() if line.startswith("  n=2: the same in "))
+    same, total = (int(x) for x in line.split("the same in ")[1].split(" decisions")[0].split(" of "))
+    assert total == 2 * 3 and 0 <= same <= total  # 2 draws from each of the 3 start states
+
+
+def test_an_unknown_or_absent_device_is_refused_before_any_work():
+    with pytest.raises(ValueError, match=r"Device 'cuda:99' is not available on this machine; available: cpu"):
+        bench.main(["--device", "cuda:99"])
+    with pytest.raises(ValueError, match=r"Unknown device 'tpu'"):
+        bench.main(["--device", "tpu"])
+    with pytest.raises(ValueError, match=r"Unknown precision 'fp16'"):
+        bench.main(["--precision", "fp16"])

@@ -108,3 +108,18 @@ def test_history_starts_from_the_observations_previous_step_and_follows_the_roll
         env._step(td.clone().set("history", torch.zeros(2, 7)).set("action", action))
     with pytest.raises(ValueError, match="with NaN or inf"):
         env._step(td.clone().set("history", torch.full((2, HISTORY_DIM), float("nan"))).set("action", action))
+
+
+def test_bf16_precision_is_opt_in_and_steps_near_fp32(conv_model, frames):
+    with pytest.raises(ValueError, match="Unknown precision 'fp16'"):
+        WorldModelEnv(conv_model, precision="fp16")
+    outputs = {}
+    for precision in ("fp32", "bf16"):
+        env = WorldModelEnv(conv_model, precision=precision)
+        td = env.reset_from_observation(_obs(frames), 3).set("action", torch.full((3, 7), 0.02))
+        outputs[precision] = env.step(td)["next"]
+    fp32, bf16 = outputs["fp32"], outputs["bf16"]
+    assert bf16["pixels"].dtype == torch.uint8 and bf16["state"].dtype == bf16["history"].dtype == torch.float32
+    assert not torch.equal(bf16["pixels"], fp32["pixels"])  # autocast ran: bfloat16 rounds differently
+    assert (bf16["pixels"].int() - fp32["pixels"].int()).abs().float().mean() < 2  # but stays near float32
+    torch.testing.assert_close(bf16["state"], fp32["state"], atol=0.02, rtol=0.05)
