@@ -14,7 +14,9 @@ A thin :class:`torchrl.envs.EnvBase` around a :class:`DynamicsModel`:
   ``batch_size`` is non-empty, so the batch lives in the data, not the env;
 * :meth:`reset_from_observation` starts ``n`` entries from one real observation
   (SITCOM's n candidates), with the real previous step when the observation carries it;
-* every step of every entry runs as **one** batched forward pass of the model;
+* every step of every entry runs as **one** batched forward pass of the model, on the device
+  the model is on (tensordicts stay on the CPU); ``precision="bf16"`` runs it under bfloat16
+  autocast (opt-in: faster on hardware with bfloat16 units, not bitwise the float32 step);
 * reward: zeros, or ``reward_fn(pixels, state, action) -> (N,)`` / ``(N, 1)`` — a task
   or learned reward (the SITCOM planner may instead score final states itself).
   The world model never ends an episode (done/terminated are always False).
@@ -31,7 +33,7 @@ from torchrl.data import Bounded, Composite, NonTensor, Unbounded
 from torchrl.envs import EnvBase
 
 from sitcom_gym.catalog import ACTION_DIM, HISTORY_DIM, STATE_DIM
-from sitcom_gym.devices import resolve_device
+from sitcom_gym.devices import autocast, check_precision_name, resolve_device
 from sitcom_gym.world_model.dynamics import DynamicsModel
 from sitcom_gym.world_model.history import observation_history, previous_step
 
@@ -47,12 +49,14 @@ class WorldModelEnv(EnvBase):
             ``action_space.low/high``; defaults to ``sitcom_gym.envs.base`` bounds.
         reward_fn: optional reward on the *next* state; ``None`` gives zero reward.
         instruction: default language instruction carried in the tensordict.
+        precision: ``"fp32"`` (default) or ``"bf16"``: the model steps under bfloat16 autocast
+            (``sitcom_gym.devices.autocast``); its outputs are float32 again.
         device: a device name (``"cpu"``, ``"cuda"``, ``"cuda:N"``, ``"mps"``, ``"auto"``) to move
             the model to; ``None`` (default) leaves it where it is. Tensordicts stay on the CPU.
 
     Raises:
-        ValueError: action bounds of the wrong shape, or a device this machine does not have
-            (the message names it and the available ones).
+        ValueError: action bounds of the wrong shape, an unknown precision, or a device this
+            machine does not have (the message names it and the available ones).
     """
 
     def __new__(cls, *args, **kwargs):
@@ -60,9 +64,12 @@ class WorldModelEnv(EnvBase):
         return super().__new__(cls, *args, _inplace_update=False, _batch_locked=False, **kwargs)
 
     def __init__(self, model: DynamicsModel, action_low=None, action_high=None,
-                 reward_fn: RewardFn | None = None, instruction: str = "", device: str | None = None):
+                 reward_fn: RewardFn | None = None, instruction: str = "", precision: str = "fp32",
+                 device: str | None = None):
+        check_precision_name(precision)
         super().__init__(device="cpu", batch_size=torch.Size([]))
         self.model = model.eval() if device is None else model.eval().to(resolve_device(device))
+        self.precision = precision
         self.reward_fn = reward_fn
         self.instruction = instruction
         if action_low is None or action_high is None:
@@ -85,14 +92,15 @@ class WorldModelEnv(EnvBase):
 
     @classmethod
     def from_gym_env(cls, model: DynamicsModel, env, reward_fn: RewardFn | None = None,
-                     device: str | None = None) -> "WorldModelEnv":
-        """Copies the action bounds of a real (gymnasium) task env and checks its frame size."""
+                     device: str | None = None, precision: str = "fp32") -> "WorldModelEnv":
+        """Copies the action bounds of a real (gymnasium) task env and checks its frame size
+        (``reward_fn``, ``device`` and ``precision`` as in the constructor)."""
         space = env.action_space
         img_shape = env.observation_space["image"].shape
         if tuple(img_shape) != (model.image_size, model.image_size, 3):
             raise ValueError(f"The env renders {img_shape} frames but the model takes "
                              f"({model.image_size}, {model.image_size}, 3).")
-        return cls(model, space.low, space.high, reward_fn, device=device)
+        return cls(model, space.low, space.high, reward_fn, precision=precision, device=device)
 
     # ------------------------------------------------------------------ public helpers
     def reset_from_observation(self, obs: dict, n: int) -> TensorDictBase:
@@ -159,16 +167,17 @@ class WorldModelEnv(EnvBase):
                              f"{tuple(lead)} (expected {(*lead, ACTION_DIM)}).")
         if not torch.isfinite(action).all():  # the real env rejects these too; the model would spread NaN
             raise ValueError(f"Actions contain NaN or inf: {action.reshape(-1, ACTION_DIM).tolist()}.")
-        flat_pixels = pixels.reshape(-1, *pixels.shape[-3:])
-        device = self.model.state_mean.device  # the model's; tensordicts stay on the CPU
-        frames = self._check_frames(flat_pixels.to(device))
+        device = self.model.state_mean.device  # the model's; frames cross to it as uint8
+        frames = self._check_frames(pixels.reshape(-1, *pixels.shape[-3:]).to(device))
         flat_state, flat_action = state.reshape(-1, STATE_DIM).float(), action.reshape(-1, ACTION_DIM).float()
         history = self._checked_history(tensordict, lead)
+        model_history = None if history is None else history.to(device)
         with torch.no_grad():  # one batched forward pass for all entries
-            next_frames, next_state = self.model.step(frames, flat_state.to(device), flat_action.to(device),
-                                                      None if history is None else history.to(device))
-            next_pixels = next_frames.mul(255).round().to(torch.uint8).permute(0, 2, 3, 1).cpu()
-            next_state = next_state.cpu()
+            with autocast(device, self.precision):  # fp32: no autocast at all
+                next_frames, next_state = self.model.step(frames, flat_state.to(device), flat_action.to(device),
+                                                          model_history)
+            next_pixels = next_frames.float().mul(255).round().to(torch.uint8).permute(0, 2, 3, 1).cpu()
+            next_state = next_state.float().cpu()
             if self.reward_fn is None:
                 reward = torch.zeros(next_pixels.shape[0], 1)
             else:
