@@ -72,8 +72,13 @@ def build_world_model(name: str):
     return load_world_model(name), (f"shipped {name!r}" if name in SHIPPED_WORLD_MODELS else name)
 
 
+PARTS = ("policy", "steps", "score")  # where a decision's time goes: see time_decisions
+
+
 def time_decisions(planner, env, starts, policy, n: int, horizon: int, repeats: int, temperature: float):
-    """(decision seconds, sampling seconds) of ``repeats`` decisions from each start ``(sim state, obs)``."""
+    """``repeats`` decisions from each start ``(sim state, obs)``: their seconds, the first-action
+    sampling's seconds, and each decision's :data:`PARTS`: all its policy calls (the sampling
+    included), the rollout steps without them (world-model steps or simulator steps) and the scoring."""
     from sitcom_gym.planning.base import replicate_observation
 
     def decision(state, obs):
@@ -81,12 +86,14 @@ def time_decisions(planner, env, starts, policy, n: int, horizon: int, repeats: 
         t0 = time.perf_counter()
         first = policy.sample(replicate_observation(obs, n), temperature=temperature)
         t1 = time.perf_counter()
-        planner.plan_first_actions(env, obs, first, policy, horizon)
-        return time.perf_counter() - t0, t1 - t0
+        timings = planner.plan_first_actions(env, obs, first, policy, horizon).timings
+        parts = {"policy": t1 - t0 + timings["policy"], "steps": timings["rollout"] - timings["policy"],
+                 "score": timings["score"]}
+        return time.perf_counter() - t0, t1 - t0, parts
 
     decision(*starts[0])  # warms caches up; not counted
     timed = [decision(state, obs) for state, obs in starts for _ in range(repeats)]
-    return [t for t, _ in timed], [s for _, s in timed]
+    return [t for t, _, _ in timed], [s for _, s, _ in timed], [p for _, _, p in timed]
 
 
 # ---------------------------------------------------------------------- snapshot vs replay copies
@@ -312,12 +319,15 @@ def main(argv=None):
     measure_peaks("before")
     load_before = os.getloadavg()
     table = {name: {} for name in planners}  # name -> n -> (median, min) seconds per decision
+    parts = {}  # n -> part -> median seconds of World Model + learned reward decisions
     sampling = {}  # n -> median seconds of the first-action sampling (pooled over planners)
     for n in counts:
         samples = []
         for name, planner in planners.items():
-            times, sample_times = time_decisions(planner, env, starts, policy, n, args.horizon, args.repeats,
-                                                 args.temperature)
+            times, sample_times, decision_parts = time_decisions(planner, env, starts, policy, n, args.horizon,
+                                                                 args.repeats, args.temperature)
+            if name == "wm_learned":
+                parts[n] = {part: median_min([p[part] for p in decision_parts])[0] for part in PARTS}
             table[name][n] = median_min(times)
             samples += sample_times
             print(f"  n={n:3d} {name:10s} {table[name][n][0]:.3f} s (min {table[name][n][1]:.3f})", flush=True)
@@ -369,6 +379,17 @@ def main(argv=None):
     if "wm_learned" in table:
         print("| World Model + learned reward / floor (medians) | "
               + " | ".join(f"{table['wm_learned'][n][0] / floors[n]:.2f}" for n in counts) + " | |")
+    if parts:
+        print(f"\nWhere a World Model + learned reward decision's time goes, seconds (medians), against each part's "
+              f"floor:\n")
+        print("| n | policy calls (sampling + rollout) | their floor | world-model steps (dynamics, arm painter, env) "
+              "| their floor | learned reward |")
+        print("|---|---|---|---|---|---|")
+        for n, row in parts.items():
+            policy_floor = n * args.horizon * policy_flops / policy_peak
+            steps_floor = n * args.horizon * dynamics_flops / device_peak
+            print(f"| {n} | {row['policy']:.3f} | {policy_floor:.3g} | {row['steps']:.3f} | {steps_floor:.3g} | "
+                  f"{row['score']:.3f} |")
     print(f"\nDynamics-model step, wall seconds per call ({where}, median of 5): " + ", ".join(
         f"batch {n}: {t * 1000:.1f} ms ({n * dynamics_flops / t / 1e9:.0f} GFLOP/s)" for n, t in step_seconds.items())
           + f" (x{step_seconds[counts[-1]] / step_seconds[counts[0]]:.1f})")

@@ -71,6 +71,14 @@ def test_each_n_gets_its_floor_and_the_decisions_ratio_to_it(tiny_world_model, c
     for n, floor, ratio in zip((1, 2), floors, ratios):  # floors to 3 digits, ratios to 2 decimals
         assert abs(ratio - table["wm_learned"][n][0] / floor) <= 0.004 * ratio + 0.006
     assert re.search(r"matmul throughput before \d+, after \d+ GFLOP/s", printed)
+    rows = {int(line.split("|")[1]): [float(x) for x in line.split("|")[2:7]]
+            for line in printed.splitlines() if re.match(r"\| \d+ \| [\d.]+ \| ", line)}
+    assert sorted(rows) == [1, 2]
+    for n, (policy, policy_floor, steps, steps_floor, score) in rows.items():
+        assert policy_floor == 0  # the zero-action policy has no arithmetic
+        assert steps_floor > 0 and min(policy, steps, score) >= 0
+        # parts of each decision: their medians add up to about the decisions' median, never to much more
+        assert policy + steps + score <= 2 * table["wm_learned"][n][0] + 0.01
 
 
 def test_bf16_counts_the_decisions_whose_chosen_candidate_moves(tiny_world_model, capsys):
