@@ -13,6 +13,9 @@ import numpy as np
 import torch
 
 FIXTURE = Path(__file__).resolve().parent / "fixtures" / "shipped_outputs.npz"
+# The conv kernels split their sums by thread, so the last float bits depend on the thread count:
+# the fixture is made and checked at this count, whatever the caller had set.
+FIXTURE_THREADS = 2
 HORIZON = 3
 
 
@@ -36,9 +39,14 @@ def shipped_outputs(model) -> dict:
     frames, states, actions, history = fixture_inputs(model.image_size)
     x = model.frames_to_tensor(frames)
     state, history = torch.from_numpy(states), torch.from_numpy(history)
-    with torch.no_grad():
-        step_frames, step_state = model.step(x, state, torch.from_numpy(actions[:, 0]), history)
-        unroll_frames, unroll_states = unroll(model, x, state, torch.from_numpy(actions), history=history)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(FIXTURE_THREADS)
+    try:
+        with torch.no_grad():
+            step_frames, step_state = model.step(x, state, torch.from_numpy(actions[:, 0]), history)
+            unroll_frames, unroll_states = unroll(model, x, state, torch.from_numpy(actions), history=history)
+    finally:
+        torch.set_num_threads(threads)
     return {"step_state": step_state.numpy(), "step_row_sums": step_frames.sum(-1).numpy(),
             "step_column_sums": step_frames.sum(-2).numpy(), "step_pixels": model.tensor_to_frames(step_frames),
             "unroll_states": unroll_states.numpy(), "unroll_row_sums": unroll_frames.sum(-1).numpy(),
