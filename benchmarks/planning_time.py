@@ -361,7 +361,7 @@ def main(argv=None):
 
     labels = {"envsim": "EnvSim (task reward)", "wm_learned": "World Model + learned reward",
               "wm_oracle": "World Model + oracle replay"}
-    where = f"world model on {device}, {args.precision}"
+    where = f"on {device}, {args.precision}"
     print(f"\nSeconds per planning decision (first-action sampling + plan), horizon {args.horizon}, median (min) of "
           f"{args.repeats} x {len(seeds)} start states (seeds {', '.join(map(str, seeds))}) "
           f"(policy: {policy_name}; world model: {model_name}, {where}; {args.threads} torch threads; "
@@ -375,7 +375,7 @@ def main(argv=None):
               + f" | {ratio:.2f} |")
     print("| of which first-action sampling (median) | " + " | ".join(f"{sampling[n]:.3f}" for n in counts)
           + " | |")
-    print("| FLOP floor (below) | " + " | ".join(f"{floors[n]:.3g}" for n in counts) + " | |")
+    print("| FLOP floor | " + " | ".join(f"{floors[n]:.3g}" for n in counts) + " | |")
     if "wm_learned" in table:
         print("| World Model + learned reward / floor (medians) | "
               + " | ".join(f"{table['wm_learned'][n][0] / floors[n]:.2f}" for n in counts) + " | |")
@@ -393,13 +393,13 @@ def main(argv=None):
     print(f"\nDynamics-model step, wall seconds per call ({where}, median of 5): " + ", ".join(
         f"batch {n}: {t * 1000:.1f} ms ({n * dynamics_flops / t / 1e9:.0f} GFLOP/s)" for n, t in step_seconds.items())
           + f" (x{step_seconds[counts[-1]] / step_seconds[counts[0]]:.1f})")
-    rates = ", ".join(f"{when} {p['cpu']:.0f}" + (f" (device {p['device']:.0f})" if p["device"] else "")
-                      for when, p in peaks.items())
+    rates = " and ".join(f"{p['cpu']:.0f}" + (f" (device {p['device']:.0f})" if p["device"] else "") + f" {when}"
+                         for when, p in peaks.items())
     n_max = counts[-1]
     print(f"Arithmetic per candidate: policy {policy_flops / 1e6:.1f} MFLOP x {args.horizon} + dynamics "
           f"{dynamics_flops / 1e6:.1f} MFLOP x {args.horizon} = "
-          f"{args.horizon * (policy_flops + dynamics_flops) / 1e9:.2f} GFLOP; matmul throughput {rates} GFLOP/s "
-          f"before and after the timings ({args.threads} threads, 1024x1024; the faster is used), so a world-model "
+          f"{args.horizon * (policy_flops + dynamics_flops) / 1e9:.2f} GFLOP; matmul throughput {rates} the timings, "
+          f"GFLOP/s ({args.threads} threads, 1024x1024; the faster is used), so a world-model "
           f"decision at n={n_max} takes at least {floors[n_max]:.3f} s")
     if "wm_learned" in table:
         base = table["wm_learned"][counts[0]][0]

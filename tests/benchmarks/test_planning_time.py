@@ -63,14 +63,14 @@ def test_each_n_gets_its_floor_and_the_decisions_ratio_to_it(tiny_world_model, c
                         "--skip", "envsim,wm_oracle"])
     printed = capsys.readouterr().out
     number = r"([\d.e+-]+)"
-    floors = [float(x) for x in re.search(rf"\| FLOP floor \(below\) \| {number} \| {number} \|", printed).groups()]
+    floors = [float(x) for x in re.search(rf"\| FLOP floor \| {number} \| {number} \|", printed).groups()]
     ratios = [float(x) for x in re.search(
         r"\| World Model \+ learned reward / floor \(medians\) \| ([\d.]+) \| ([\d.]+) \|", printed).groups()]
     assert 0 < floors[0] < floors[1]  # twice the candidates, twice the arithmetic
     assert abs(floors[1] / floors[0] - 2) < 0.01
     for n, floor, ratio in zip((1, 2), floors, ratios):  # floors to 3 digits, ratios to 2 decimals
         assert abs(ratio - table["wm_learned"][n][0] / floor) <= 0.004 * ratio + 0.006
-    assert re.search(r"matmul throughput before \d+, after \d+ GFLOP/s", printed)
+    assert re.search(r"matmul throughput \d+ before and \d+ after the timings, GFLOP/s", printed)
     rows = {int(line.split("|")[1]): [float(x) for x in line.split("|")[2:7]]
             for line in printed.splitlines() if re.match(r"\| \d+ \| [\d.]+ \| ", line)}
     assert sorted(rows) == [1, 2]
@@ -86,7 +86,7 @@ def test_bf16_counts_the_decisions_whose_chosen_candidate_moves(tiny_world_model
                 "--world-model", str(tiny_world_model(64)), "--threads", "1", "--replay-steps", "",
                 "--skip", "envsim,wm_oracle", "--precision", "bf16", "--agreement-decisions", "2"])
     printed = capsys.readouterr().out
-    assert "world model on cpu, bf16" in printed
+    assert "world model: " in printed and ", on cpu, bf16;" in printed
     assert "Chosen candidate, bf16 against fp32" in printed
     line = next(line for line in printed.splitlines() if line.startswith("  n=2: the same in "))
     same, total = (int(x) for x in line.split("the same in ")[1].split(" decisions")[0].split(" of "))
