@@ -7,9 +7,6 @@ Slow: each torchrun launch starts three Python processes that import torch (10-4
 
 import dataclasses
 import json
-import os
-import subprocess
-import sys
 from typing import Callable
 
 import numpy as np
@@ -21,6 +18,7 @@ from test_vla_sft import _write_dataset
 
 from sitcom_gym.data.episodes import write_episode
 from sitcom_gym.trainers.common import make_config
+from sitcom_gym.trainers.distributed import launch
 
 pytestmark = pytest.mark.slow
 STEPS, BATCH = 24, 16
@@ -107,10 +105,8 @@ TRAINERS = {
 
 
 def _torchrun(target, args, nproc=2):
-    """Runs ``python -m torch.distributed.run --nproc_per_node nproc --standalone target args``."""
-    env = {**os.environ, "SITCOM_NO_PROGRESS": "1", "OMP_NUM_THREADS": "1"}
-    return subprocess.run([sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", str(nproc),
-                           "--standalone", *target, *args], capture_output=True, text=True, env=env, timeout=300)
+    """``target args`` as ``nproc`` torchrun processes of one thread each."""
+    return launch(target, args, processes=nproc, threads_per_process=1, timeout=300)
 
 
 def _losses(run_dir):
