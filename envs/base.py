@@ -53,6 +53,7 @@ PRIVILEGED_ACCESSORS = {
     "model": "reads the physics model", "data": "reads the physics data",
     "observation": "renders the simulator's current state", "reset": "resets the simulator",
     "step": "steps the simulator", "advance": "steps the simulator",
+    "measurements": "reads the scene's geometry (positions, contacts, grasp)",
 }
 
 
@@ -441,6 +442,12 @@ class WidowXEnv(gym.Env):
         d = self._data
         return {key: (d.xpos[i].copy(), d.xmat[i].reshape(3, 3).copy())
                 for key, i in (("source", self._source_id), ("target", self._target_id))}
+
+    @_privileged
+    def measurements(self) -> tuple[Measurements, int]:
+        """Privileged geometric facts of the current state and the number of consecutive steps the source has
+        been grasped (what a state-feedback expert reads to know its phase)."""
+        return self._measure(), int(self._episode.get("grasp_streak", 0))
 
     @_privileged
     def controller_target(self) -> tuple[np.ndarray, np.ndarray, float]:

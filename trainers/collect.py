@@ -39,12 +39,16 @@ class CollectConfig:
     out: str = "outputs/data/sim_expert"
     tasks: tuple[str, ...] = ALL_TASKS
     domain: str = "sim"
-    policy: str = "expert"  # "expert", or a name/path accepted by sitcom_gym.policies.load_policy
+    policy: str = "expert"  # "expert", or what sitcom_gym.policies.factory.make_policy takes (name, path, import:)
     noise: float = 0.0  # expert action noise (fraction of the action bound)
     expert_max_step: float = 0.02  # expert's largest move per step (m); datasets before this field used 0.05
     temperature: float = 0.0  # a learned policy's sampling temperature (0 = greedy); with a planner, its first actions
     # "": the policy acts alone; "envsim" | "world_model": SITCOM plans each decision (the world model: oracle scoring)
     planner: str = ""
+    # DAgger: "expert" labels every visited state with the state-feedback expert (stored as expert_actions;
+    # actions stay the executed ones); label_executed: the chance that a step executes the label (beta)
+    labeller: str = ""
+    label_executed: float = 0.0
     num_candidates: int = 5  # the planner's n
     horizon: int = 10  # the planner's l (the whole chosen plan is executed)
     world_model: str = ""  # checkpoint of planner "world_model" ("": the shipped one)
@@ -69,6 +73,14 @@ class CollectConfig:
             raise ValueError(f"planner must be '' or one of {PLANNING_BACKENDS}, got {self.planner!r}.")
         if self.planner and self.policy == "expert":
             raise ValueError(f"planner {self.planner!r} needs a learned policy to propose, not policy 'expert'.")
+        if self.labeller not in ("", "expert"):
+            raise ValueError(f"labeller must be '' or 'expert', got {self.labeller!r}.")
+        if self.labeller and (self.policy == "expert" or self.planner):
+            raise ValueError(f"labeller {self.labeller!r} relabels a learned policy's own rollouts: it needs a policy "
+                             f"other than 'expert' (got {self.policy!r}) and no planner (got {self.planner!r}).")
+        if not 0.0 <= self.label_executed <= 1.0 or (self.label_executed > 0 and not self.labeller):
+            raise ValueError(f"label_executed must be in [0, 1] and needs a labeller, got {self.label_executed!r} "
+                             f"with labeller {self.labeller!r}.")
         if self.world_model and self.planner != "world_model":
             raise ValueError(f"world_model {self.world_model!r} is read by planner 'world_model' only, "
                              f"not planner {self.planner!r}.")
@@ -103,9 +115,9 @@ def make_actor(cfg: CollectConfig, env, seed: int):
 
         expert = ScriptedExpert(env, noise=cfg.noise, seed=seed, max_step=cfg.expert_max_step)
         return expert.act, expert.reset
-    from sitcom_gym.policies import load_policy
+    from sitcom_gym.policies.factory import make_policy
 
-    policy = load_policy(cfg.policy)
+    policy = make_policy(cfg.policy, env)
     if cfg.temperature > 0:
         from sitcom_gym.policies.protocol import stack_observations
 
@@ -149,12 +161,21 @@ def collect(cfg: CollectConfig) -> dict:
             if (task, seed) in attempts:
                 continue
             meta = {"task": task, "domain": cfg.domain, "policy": cfg.policy, "noise": cfg.noise,
-                    "expert_max_step": cfg.expert_max_step if cfg.policy == "expert" else None,
+                    "expert_max_step": cfg.expert_max_step if cfg.policy == "expert" or cfg.labeller else None,
                     "image_size": cfg.image_size, "env_id": ids[task]}
             if planning_env is not None:
                 meta["planner"] = {"backend": cfg.planner, "num_candidates": cfg.num_candidates,
                                    "horizon": cfg.horizon, "temperature": cfg.temperature}
                 episode = record.record_planned_episode(planning_env, seed, meta=meta)
+            elif cfg.labeller:
+                from sitcom_gym.envs.expert import StateFeedbackExpert
+
+                meta.update(labeller="state-feedback expert", label_executed=cfg.label_executed,
+                            temperature=cfg.temperature)
+                act, reset = make_actor(cfg, env, seed)
+                episode = record.record_episode(env, act, seed, meta=meta, reset=reset,
+                                                label=StateFeedbackExpert(env, max_step=cfg.expert_max_step).act,
+                                                label_executed=cfg.label_executed, rng=np.random.default_rng(seed))
             else:
                 act, reset = make_actor(cfg, env, seed)
                 episode = record.record_episode(env, act, seed, meta=meta, reset=reset)

@@ -37,6 +37,9 @@ class Episode:
     flags: dict[str, np.ndarray]
     instruction: str
     meta: dict  # task, domain, seed, policy, ... (JSON-serialisable)
+    # (T, 7) float32: what a labeller (the state-feedback expert) would have done in each visited state, for
+    # DAgger; ``actions`` stay the executed ones, so replays and world models read true transitions
+    expert_actions: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.actions)
@@ -49,6 +52,8 @@ class Episode:
     def validate(self) -> None:
         t = len(self.actions)
         checks = {"images": (self.images, t + 1), "states": (self.states, t + 1), "rewards": (self.rewards, t)}
+        if self.expert_actions is not None:
+            checks["expert_actions"] = (self.expert_actions, t)
         checks.update({f"reward_terms/{k}": (v, t) for k, v in self.reward_terms.items()})
         checks.update({f"flags/{k}": (v, t) for k, v in self.flags.items()})
         for name, (arr, n) in checks.items():
@@ -88,6 +93,8 @@ def _write_demo(data: h5py.Group, name: str, ep: Episode) -> None:
         g.create_dataset(f"{key}/image", data=ep.images[sl], **img)
         g.create_dataset(f"{key}/state", data=ep.states[sl].astype(np.float32), **checked)
     g.create_dataset("actions", data=ep.actions.astype(np.float32), **checked)
+    if ep.expert_actions is not None:
+        g.create_dataset("expert_actions", data=ep.expert_actions.astype(np.float32), **checked)
     g.create_dataset("rewards", data=ep.rewards.astype(np.float32), **checked)
     dones = np.zeros(len(ep), dtype=np.uint8)
     if len(ep):
@@ -121,6 +128,7 @@ def read_episode(path: str | os.PathLike, demo: str = "demo_0") -> Episode:
                 reward_terms={k: v[:] for k, v in g["reward_terms"].items()},
                 flags={k: v[:] for k, v in g["flags"].items()},
                 instruction=str(g.attrs["instruction"]), meta=json.loads(g.attrs["meta"]),
+                expert_actions=g["expert_actions"][:] if "expert_actions" in g else None,
             )
             if "text_crc32" in g.attrs and int(g.attrs["text_crc32"]) != _text_crc(g.attrs["instruction"],
                                                                                  g.attrs["meta"]):

@@ -64,7 +64,8 @@ class EpisodeRecorder(gym.Wrapper):
         return episode
 
 
-def record_episode(env, act, seed: int, meta: dict | None = None, reset=None) -> Episode:
+def record_episode(env, act, seed: int, meta: dict | None = None, reset=None, label=None,
+                   label_executed: float = 0.0, rng: np.random.Generator | None = None) -> Episode:
     """Runs ``act(obs) -> action`` in ``env`` from ``reset(seed=seed)`` until the episode ends.
 
     Args:
@@ -73,16 +74,33 @@ def record_episode(env, act, seed: int, meta: dict | None = None, reset=None) ->
         seed: reset seed.
         meta: extra metadata stored with the episode.
         reset: called after ``env.reset`` (e.g. a stateful policy's ``reset``).
+        label: DAgger's labeller, ``obs -> action`` for the state before each step (e.g. a
+            :class:`~sitcom_gym.envs.expert.StateFeedbackExpert`); its actions go to ``expert_actions``.
+        label_executed: with ``label``, the probability that a step executes the label instead of
+            ``act``'s action (DAgger's beta), drawn from ``rng``.
+        rng: the draws of ``label_executed``.
     """
+    if not 0.0 <= label_executed <= 1.0:
+        raise ValueError(f"label_executed must be a probability in [0, 1], got {label_executed!r}.")
+    if label_executed > 0 and (label is None or rng is None):
+        raise ValueError("label_executed > 0 executes labels: pass label and rng.")
     recorder = EpisodeRecorder(env)
     obs, _ = recorder.reset(seed=seed)
     if reset is not None:
         reset()
-    done = False
+    labels, done = [], False
     while not done:
-        obs, _, terminated, truncated, _ = recorder.step(act(obs))
+        action = act(obs)
+        if label is not None:
+            labels.append(np.asarray(label(obs), np.float32))
+            if label_executed > 0 and rng.random() < label_executed:
+                action = labels[-1]
+        obs, _, terminated, truncated, _ = recorder.step(action)
         done = terminated or truncated
-    return recorder.episode(dict(meta or {}, seed=int(seed)))
+    episode = recorder.episode(dict(meta or {}, seed=int(seed)))
+    if label is not None:
+        episode.expert_actions = np.stack(labels)
+    return episode
 
 
 def record_planned_episode(planning_env: gym.Wrapper, seed: int, meta: dict | None = None) -> Episode:

@@ -32,6 +32,18 @@ def test_round_trip(tmp_path):
         np.testing.assert_array_equal(f["data/demo_0/next_obs/image"][0], ep.images[1])
         assert list(f["data/demo_0/dones"][:]) == [0, 0, 0, 1]
     assert list(tmp_path.iterdir()) == [path]  # no temporary file left behind
+    assert back.expert_actions is None
+
+
+def test_expert_labels_round_trip_and_must_match_the_actions(tmp_path):
+    ep = make_episode()
+    ep.expert_actions = ep.actions[::-1] + 0.5
+    back = read_episode(write_episode(tmp_path / "episode_a.hdf5", ep))
+    np.testing.assert_array_equal(back.expert_actions, ep.expert_actions)
+    np.testing.assert_array_equal(back.actions, ep.actions)
+    ep.expert_actions = ep.actions[:-1]
+    with pytest.raises(ValueError, match="expert_actions has 3 entries, expected 4"):
+        write_episode(tmp_path / "episode_b.hdf5", ep)
 
 
 def test_merge_and_listing_skip_temporary_files(tmp_path):

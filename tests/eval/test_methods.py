@@ -19,7 +19,7 @@ def env():
 
 
 def test_world_model_methods_refuse_a_proposer_that_reads_the_simulator(env):
-    for policy in (EXPERT, "import:proposers:declared_privileged"):
+    for policy in (EXPERT, "import:tests.policies.import_targets:declared_privileged"):
         spec = EpisodeSpec("PutCarrotOnPlate", "sitcom-wm", 100000, policy=policy, num_candidates=2, horizon=2,
                            temperature=1.0, execute="plan")
         with pytest.raises(ValueError, match="imagine.* from the true state"):

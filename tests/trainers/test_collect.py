@@ -136,3 +136,43 @@ def test_bad_planner_config_is_rejected():
         make_config(collect.CollectConfig, {"planner": "envsim", "policy": "sft", "world_model": "w.pt"})
     with pytest.raises(ValueError, match=r"CollectConfig.horizon must be >= 1, got 0"):
         make_config(collect.CollectConfig, {"planner": "envsim", "policy": "sft", "horizon": 0})
+
+
+def test_dagger_episodes_store_the_executed_actions_and_the_expert_labels(tmp_path):
+    import gymnasium as gym
+
+    import sitcom_gym
+    from sitcom_gym.envs.expert import StateFeedbackExpert
+
+    collect.collect(config(tmp_path / "d", episodes_per_task=1, max_attempts_per_task=1,
+                           policy="import:test_collect:seeded_reach", temperature=1.0, labeller="expert",
+                           label_executed=0.5))
+    (path,) = list_episodes(tmp_path / "d")
+    episode = read_episode(path)
+    assert episode.meta["labeller"] == "state-feedback expert" and episode.meta["label_executed"] == 0.5
+    # replaying the executed actions gives the frames, and the labeller, asked in each replayed state,
+    # gives the stored labels
+    env = gym.make(sitcom_gym.widowx_id("StackGreenOnYellow"), image_size=32)
+    env.reset(seed=episode.meta["seed"])
+    labeller = StateFeedbackExpert(env)
+    executed_label = 0
+    for t, action in enumerate(episode.actions):
+        np.testing.assert_array_equal(labeller.act(), episode.expert_actions[t])
+        executed_label += np.array_equal(action, episode.expert_actions[t])
+        obs, *_ = env.step(action)
+        np.testing.assert_array_equal(obs["image"], episode.images[t + 1])
+    # about half the steps executed the label (beta = 0.5), the others the policy's action
+    assert 0.2 < executed_label / len(episode) < 0.8
+
+
+def test_bad_labeller_config_is_rejected():
+    with pytest.raises(ValueError, match="labeller must be '' or 'expert', got 'human'"):
+        make_config(collect.CollectConfig, {"labeller": "human", "policy": "sft"})
+    with pytest.raises(ValueError, match="needs a policy other than 'expert'"):
+        make_config(collect.CollectConfig, {"labeller": "expert"})
+    with pytest.raises(ValueError, match="and no planner"):
+        make_config(collect.CollectConfig, {"labeller": "expert", "policy": "sft", "planner": "envsim"})
+    with pytest.raises(ValueError, match="label_executed must be in .* got 1.5"):
+        make_config(collect.CollectConfig, {"labeller": "expert", "policy": "sft", "label_executed": 1.5})
+    with pytest.raises(ValueError, match="needs a labeller"):
+        make_config(collect.CollectConfig, {"policy": "sft", "label_executed": 0.5})

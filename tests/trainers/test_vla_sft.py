@@ -235,6 +235,39 @@ def test_gripper_lookahead_relabels_only_the_gripper():
     assert np.array_equal(vla_sft.gripper_lookahead_actions(actions, 0), actions)
 
 
+def test_load_frames_imitates_the_expert_labels_of_dagger_episodes(tmp_path):
+    steps = 6
+    executed = np.zeros((steps, 7), np.float32)  # the policy stood still ...
+    labels = np.zeros((steps, 7), np.float32)
+    labels[:, 0] = 0.03  # ... where the expert would have moved, then closed the gripper
+    labels[:, 6] = [1, 1, 1, -1, -1, -1]
+    ep = Episode(np.zeros((steps + 1, 64, 64, 3), np.uint8), np.zeros((steps + 1, 7), np.float32), executed,
+                 np.zeros(steps, np.float32), {"r": np.zeros(steps, np.float32)},
+                 {"is_success": np.zeros(steps, bool)}, "put carrot on plate",
+                 {"task": "put_carrot_on_plate", "seed": 1}, expert_actions=labels)
+    write_episode(episode_path(tmp_path, 0), ep)
+    frames = vla_sft.load_frames([tmp_path], drop_noops=True, gripper_lookahead=2)
+    # every frame kept (the labels move; the executed no-ops would all have been dropped), labelled ahead
+    assert len(frames.actions) == steps
+    np.testing.assert_array_equal(frames.actions[:, 0], labels[:, 0])
+    assert frames.actions[:, 6].tolist() == [1, -1, -1, -1, -1, -1]
+
+
+def test_photometric_augment_perturbs_colours_but_keeps_the_frame():
+    rng = np.random.default_rng(0)
+    ramp = np.linspace(0.1, 0.9, 16, dtype=np.float32)
+    images = torch.from_numpy(np.broadcast_to(ramp[None, None, None] * rng.random((8, 3, 1, 1)) + 0.05,
+                                              (8, 3, 16, 16)).astype(np.float32).copy())
+    assert vla_sft.photometric(images, 0.0, rng) is images
+    out = vla_sft.photometric(images.clone(), 1.0, np.random.default_rng(1))
+    assert out.shape == images.shape and float(out.min()) >= 0 and float(out.max()) <= 1
+    assert float((out - images).abs().mean()) > 0.01  # changed ...
+    kept = [np.corrcoef(out[i].flatten(), images[i].flatten())[0, 1] for i in range(len(out))]
+    assert min(kept) > 0.9  # ... but each frame is still the same picture
+    with pytest.raises(ValueError, match="photometric_augment must be in \\[0, 1\\], got 2.0"):
+        make_config(vla_sft.VLASFTConfig, {"photometric_augment": 2.0})
+
+
 @pytest.fixture(scope="module")
 def recorded_dataset(tmp_path_factory):
     """Short real expert episodes (they can be replayed for the object labels)."""

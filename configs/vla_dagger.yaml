@@ -1,0 +1,33 @@
+# The SFT VLA improved by DAgger: fine-tuned on 500 sim demonstrations (125 per task; the first 25 are
+# SFT's 100) and on the SFT VLA's own greedy rollouts, every visited state relabelled by the
+# state-feedback expert (envs/expert.py StateFeedbackExpert: its phase read from the simulator state,
+# so it labels states the demonstrations never show, such as a dropped object). The labels follow
+# the demonstrations' conventions: the same no-op and idle-tail filtering and gripper lookahead.
+#   python -m sitcom_gym.trainers.collect --out outputs/data/sim_demos500 --domain sim --noise 0.05 \
+#       --episodes-per-task 125 --max-attempts-per-task 200 --seed 20000
+#   python -m sitcom_gym.trainers.collect --out outputs/data/dagger_1 --policy <SFT checkpoint> \
+#       --labeller expert --keep-failures true --episodes-per-task 75 --max-attempts-per-task 75 --seed 40000
+#   python -m sitcom_gym.trainers.vla_sft --config configs/vla_dagger.yaml
+data_dirs: [outputs/data/sim_demos500, outputs/data/dagger_1]
+init_from: outputs/vla_sft_8c730a2.pt
+refit_action_stats: false  # keep the SFT's action bins: its token head starts where it was
+trim_idle_tail: true
+drop_noops: true
+noop_translation: 0.006
+noop_rotation: 0.06
+gripper_lookahead: 2
+object_loss_weight: 5.0
+object_loss: l1
+object_pretrain_steps: 0
+out_dir: outputs/runs/vla_dagger_1
+export_path: ""
+steps: 4000
+batch_size: 32
+lr: 3.0e-4
+label_sigma_bins: 2.0
+warmup_steps: 100
+shift_augment: 0
+eval_every: 0
+checkpoint_every: 250
+seed: 0
+num_threads: 2
