@@ -4,12 +4,17 @@
     python -m sitcom_gym.trainers.pipeline --config configs/pipeline.yaml --dry-run  # what would run, and how long
     python -m sitcom_gym.trainers.pipeline --config configs/pipeline.yaml --install  # then into sitcom_gym/checkpoints
     python -m sitcom_gym.trainers.pipeline --config configs/pipeline.yaml --only reward_regression  # one stage
+    python -m sitcom_gym.trainers.pipeline --config configs/pipeline.yaml --with gpu_world_model  # + an optional group
 
 The pipeline file lists stages, run in order. A stage is ``{name, module, config, args, inputs,
 outputs}``: ``python -m <module> --config <state_dir>/<name>/config.yaml``, where that file is the
 stage's ``config`` YAML updated with its ``args``. ``inputs`` are the files and folders it reads
 (outputs of earlier stages, or data that must already exist), ``outputs`` what it makes;
 ``workdirs`` are further folders it owns (a trainer's run folder with its resumable checkpoint).
+
+Optional stages. A stage with ``optional: GROUP`` runs only when ``--with GROUP`` names its group
+(or ``--only`` names the stage); a plain run and ``--dry-run`` list it as optional and leave it
+out of the time estimate. Only stages of optional groups may read an optional stage's outputs.
 
 Resuming. Before a stage runs, its record (``<state_dir>/<name>/record.json``) stores a key: the
 digest of its module name, its effective config and the digests of its inputs. A stage is skipped
@@ -82,10 +87,14 @@ class Stage:
     workdirs: tuple[str, ...] = ()  # further folders the stage owns (removed with --rerun)
     expected_minutes: float = 1.0  # for the progress estimate
     description: str = ""
+    optional: str = ""  # the optional group it belongs to: it runs only with --with GROUP ("": always)
 
     def validate(self) -> None:
         if not re.fullmatch(r"[A-Za-z0-9_.-]+", self.name or ""):
             raise ValueError(f"stage name must be letters, digits, '_', '-' or '.', got {self.name!r}.")
+        if self.optional and not re.fullmatch(r"[A-Za-z0-9_.-]+", self.optional):
+            raise ValueError(f"optional (a group name) must be letters, digits, '_', '-' or '.', got "
+                             f"{self.optional!r}.")
         if not self.module:
             raise ValueError("stage needs a module (python -m target).")
         if not isinstance(self.args, dict):
@@ -210,6 +219,14 @@ def load_pipeline(path: str | os.PathLike, work_dir: str | os.PathLike | None = 
         stages.append(stage)
     if not stages:
         raise PipelineError(f"Pipeline file {path} has no stages.")
+    optional_outputs = {_norm(work, out): stage for stage in stages if stage.optional for out in stage.outputs}
+    for stage in stages:
+        for inp in stage.inputs:
+            maker = _producer(optional_outputs, _norm(work, inp))
+            if maker is not None and not stage.optional:
+                raise PipelineError(f"Stage {stage.name!r} reads {inp}, an output of stage {maker.name!r} of optional "
+                                    f"group {maker.optional!r}; a stage that always runs cannot read it (make "
+                                    f"{stage.name!r} optional too).")
     install = data.get("install") or {}
     if not isinstance(install, dict):
         raise PipelineError(f"Pipeline file {path}: 'install' must be a mapping with 'dir' and 'checkpoints'.")
@@ -595,6 +612,7 @@ class Options:
     install: bool = False
     quiet: bool = False
     only: tuple[str, ...] = ()  # run just these stages (their inputs must exist); the others are left as they are
+    with_groups: tuple[str, ...] = ()  # optional groups to run beside the stages that always run
 
 
 def _assess(pipe: Pipeline, stage: Stage, config: dict, digests: Digests, rebuilt: set, options: Options,
@@ -666,8 +684,11 @@ def _lock(pipe: Pipeline):
 
 
 def _selected(pipe: Pipeline, options: Options) -> list[tuple[int, Stage]]:
-    """(1-based position, stage) of the stages this run considers: all of them, or those of ``--only``."""
-    return [(i, s) for i, s in enumerate(pipe.stages, 1) if not options.only or s.name in options.only]
+    """(1-based position, stage) of the stages this run considers: those of ``--only``, else every
+    stage outside the optional groups and those of the groups ``--with`` names."""
+    if options.only:
+        return [(i, s) for i, s in enumerate(pipe.stages, 1) if s.name in options.only]
+    return [(i, s) for i, s in enumerate(pipe.stages, 1) if not s.optional or s.optional in options.with_groups]
 
 
 def plan(pipe: Pipeline, configs: dict, digests: Digests, options: Options, progress: Progress) -> dict:
@@ -677,7 +698,14 @@ def plan(pipe: Pipeline, configs: dict, digests: Digests, options: Options, prog
     planned: set[str] = set()  # outputs of the stages that will run
     actions = {}
     width = max(len(s.name) for s in pipe.stages)
-    for index, stage in _selected(pipe, options):
+    selected = {s.name for _, s in _selected(pipe, options)}
+    for index, stage in enumerate(pipe.stages, 1):
+        if stage.name not in selected:
+            if stage.optional and not options.only:
+                progress.say(f"  {index:2d} {stage.name:{width}s} optional ~"
+                             f"{fmt_duration(60.0 * stage.expected_minutes):>13s}  (optional group {stage.optional}: "
+                             f"--with {stage.optional} runs it)")
+            continue
         action, reason, _ = _assess(pipe, stage, configs[stage.name], digests, set(), options, planned)
         actions[stage.name] = action
         if action == "skip":
@@ -703,17 +731,42 @@ def run_pipeline(pipe: Pipeline, options: Options) -> dict:
         unknown = [v for v in values if v not in names]
         if unknown:
             raise PipelineError(f"{flag} names unknown stage(s) {unknown}; stages: {names}.")
-    if options.install and options.until and options.until != names[-1]:
+    groups = sorted({s.optional for s in pipe.stages if s.optional})
+    unknown = [g for g in options.with_groups if g not in groups]
+    if unknown:
+        raise PipelineError(f"--with names unknown optional group(s) {unknown}; groups: {groups}.")
+    if options.only and options.with_groups:
+        raise PipelineError("--only runs the stages it names, optional ones included; drop --with.")
+    selected = [s for _, s in _selected(pipe, options)]
+    chosen = [s.name for s in selected]
+    if options.install and options.until and options.until != chosen[-1]:
         raise PipelineError("--install installs only after a full run; drop --until.")
     if options.only and (options.install or options.until):
         raise PipelineError("--only runs the stages it names and nothing else; drop --install and --until.")
-    if set(options.rerun) - set(options.only or names):
+    if options.only and set(options.rerun) - set(options.only):
         raise PipelineError(f"--rerun names stage(s) {sorted(set(options.rerun) - set(options.only))} that --only "
                             f"leaves out.")
+    if not options.only:
+        by_name = {s.name: s for s in pipe.stages}
+        for name in (*options.rerun, *options.adopt, options.until):
+            if name and name not in chosen:
+                raise PipelineError(f"Stage {name!r} is in optional group {by_name[name].optional!r}, which this run "
+                                    f"leaves out: add --with {by_name[name].optional}.")
+        # an optional stage reading another group's outputs needs that group too
+        made = {_norm(pipe.work_dir, out): s for s in pipe.stages for out in s.outputs}
+        for stage in selected:
+            for inp in stage.inputs:
+                maker = _producer(made, _norm(pipe.work_dir, inp))
+                if maker is not None and maker.name not in chosen:
+                    raise PipelineError(f"Stage {stage.name!r} reads {inp}, an output of stage {maker.name!r} of "
+                                        f"optional group {maker.optional!r}: add --with {maker.optional}.")
     configs = check(pipe)
     last = names.index(options.until) + 1 if options.until else len(names)
     progress = Progress([s for i, s in _selected(pipe, options) if i <= last], options.quiet)
-    progress.say(f"{pipe.path.name}: {len(names)} stages, work folder {pipe.work_dir}, records {pipe.state_dir}")
+    optional = sum(1 for s in pipe.stages if s.optional)
+    progress.say(f"{pipe.path.name}: {len(names)} stages" + (f" ({optional} in optional groups {groups})" if optional
+                                                             else "")
+                 + f", work folder {pipe.work_dir}, records {pipe.state_dir}")
     lock = None if options.dry_run else _lock(pipe)
     digests = Digests(pipe.state_dir / "digest_cache.json", pipe.digest_ignore)
     try:
@@ -983,6 +1036,9 @@ def run(argv=None) -> dict:
     parser.add_argument("--only", action="append", default=[],
                         help="run just this stage (repeat or comma-separate); its inputs must exist, and no other "
                              "stage is run or checked")
+    parser.add_argument("--with", dest="with_groups", action="append", default=[], metavar="GROUP",
+                        help="also run the stages of this optional group (repeat or comma-separate); a plain run "
+                             "lists them as optional")
     parser.add_argument("--rerun", action="append", default=[],
                         help="rebuild this stage from scratch, removing its outputs and workdirs first (repeat or "
                              "comma-separate); to resume an interrupted rebuild, run again without --rerun")
@@ -1003,7 +1059,7 @@ def run(argv=None) -> dict:
         return diffs
     split = lambda values: tuple(v for value in values for v in value.split(",") if v)  # noqa: E731
     options = Options(args.dry_run, args.until, split(args.rerun), split(args.adopt), args.install, args.quiet,
-                      split(args.only))
+                      split(args.only), split(args.with_groups))
     return run_pipeline(pipe, options)
 
 

@@ -55,7 +55,8 @@ def test_tiny_pipeline_builds_every_checkpoint_and_installs_only_when_asked(tmp_
     second = run_cli("--config", TINY, "--work-dir", work, "--install", "--install-dir", installed)
     assert second.returncode == 0, second.stderr[-3000:]
     plan_lines = [line for line in second.stderr.splitlines() if line.startswith("pipeline:   ")]
-    assert len(plan_lines) == 30 and all(" skip " in line for line in plan_lines), second.stderr
+    assert len(plan_lines) == 35 and all(" skip " in line for line in plan_lines[:30]), second.stderr
+    assert all(" optional " in line for line in plan_lines[30:])  # the optional group did not run
     assert "done in" not in second.stderr  # every stage was skipped: nothing ran again
     assert {json.loads(p.read_text())["finished"] for p in (work / "outputs/pipeline").glob("*/record.json")} == {
         r["finished"] for r in records.values()}
@@ -147,7 +148,13 @@ def test_dry_run_of_the_real_pipeline_lists_every_stage_with_its_expected_time(t
     assert len(actions) == 30 and set(actions.values()) == {"run", "wait"}
     err = capsys.readouterr().err
     assert "vla_sft_round0" in err and re.search(r"expected time for the stages to run: ~\d+ h \d+ min", err)
+    assert len(re.findall(r" optional ~.*\(optional group gpu_world_model: --with gpu_world_model runs it\)", err)) == 5
     assert not (tmp_path / "outputs").exists()
+    # the optional group: its four collections and the GPU world model, after every other stage
+    with_gpu = pipeline.run(["--config", REPO / "configs/pipeline.yaml", "--work-dir", tmp_path, "--dry-run",
+                             "--with", "gpu_world_model"])
+    assert list(with_gpu)[:30] == list(actions) and list(with_gpu)[30:] == [
+        "wm_gpu_envsim_t1", "wm_gpu_envsim_t2", "wm_gpu_wmplan_t1", "wm_gpu_sft_t1", "dynamics_gpu"]
 
 
 
@@ -260,6 +267,46 @@ def test_only_runs_the_named_stage_and_needs_its_inputs_to_exist(toy):
         toy.run("--only", "make_b", "--rerun", "make_a")
     with pytest.raises(PipelineError, match=r"--only runs the stages it names and nothing else"):
         toy.run("--only", "make_b", "--install")
+
+
+def test_an_optional_stage_runs_only_with_its_group_or_when_named(toy, capsys):
+    toy.write(optional="extra")  # make_b, which reads make_a's output
+    assert toy.run() == {"make_a": "run"} and not (toy.root / "b.txt").exists()
+    pipeline.run(["--config", toy.path, "--work-dir", toy.root, "--dry-run"])
+    err = capsys.readouterr().err
+    assert "2 stages (1 in optional groups ['extra'])" in err
+    assert re.search(r"  2 make_b optional ~ +1 s  \(optional group extra: --with extra runs it\)", err), err
+    assert "expected time for the stages to run: ~0 s" in err  # make_a is done; make_b is not counted
+    with pytest.raises(PipelineError, match=r"--with names unknown optional group\(s\) \['other'\]; groups: \['extra'\]"):
+        toy.run("--with", "other")
+    with pytest.raises(PipelineError, match=r"Stage 'make_b' is in optional group 'extra', which this run leaves out: "
+                                            r"add --with extra"):
+        toy.run("--rerun", "make_b")
+    with pytest.raises(PipelineError, match=r"--only runs the stages it names, optional ones included; drop --with"):
+        toy.run("--only", "make_b", "--with", "extra")
+    assert toy.run("--with", "extra") == {"make_a": "skip", "make_b": "run"}
+    assert (toy.root / "b.txt").read_text() == "3 steps\n3 steps\nraw data\n"
+    assert toy.run() == {"make_a": "skip"} and toy.run("--only", "make_b") == {"make_b": "skip"}
+    assert len(toy.starts()) == 2
+
+
+def test_only_optional_stages_may_read_an_optional_stage_and_a_group_needs_the_groups_it_reads(toy):
+    stages = yaml.safe_load(toy.write().path.read_text())
+    stages["stages"][0]["optional"] = "extra"  # make_a optional, make_b (which reads it) always run
+    toy.path.write_text(yaml.safe_dump(stages))
+    with pytest.raises(PipelineError, match=r"Stage 'make_b' reads a.txt, an output of stage 'make_a' of optional group "
+                                            r"'extra'; a stage that always runs cannot read it"):
+        toy.run("--dry-run")
+    stages["stages"][1]["optional"] = "more"
+    toy.path.write_text(yaml.safe_dump(stages))
+    with pytest.raises(PipelineError, match=r"Stage 'make_b' reads a.txt, an output of stage 'make_a' of optional group "
+                                            r"'extra': add --with extra"):
+        toy.run("--with", "more")
+    assert toy.run("--with", "extra,more") == {"make_a": "run", "make_b": "run"}
+    stages["stages"][1]["optional"] = "no spaces"
+    toy.path.write_text(yaml.safe_dump(stages))
+    with pytest.raises(PipelineError, match=r"Stage 'make_b'.*optional \(a group name\) must be letters"):
+        toy.run()
 
 
 def test_missing_data_folder_and_undeclared_inputs_are_errors_before_anything_runs(toy):
