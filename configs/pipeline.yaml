@@ -4,6 +4,10 @@
 #   python -m sitcom_gym.trainers.pipeline --config configs/pipeline.yaml             # run / resume
 #   python -m sitcom_gym.trainers.pipeline --config configs/pipeline.yaml --install   # + copy into sitcom_gym/checkpoints
 # or `make checkpoints` (run) and `make install-checkpoints` (run, then install).
+# Stages marked `optional: GROUP` run only with `--with GROUP` (or when `--only` names them); every
+# other run, `make checkpoints` included, lists them as optional and leaves them out. The one group,
+# gpu_world_model (at the end), is a wider world model for one GPU and its planner-distribution data:
+#   python -m sitcom_gym.trainers.pipeline --config configs/pipeline.yaml --with gpu_world_model
 #
 # A stage runs `python -m <module> --config <config updated with args>` in the work folder (default:
 # the current one). `config` paths are relative to this file's folder; every other path to the work
@@ -384,6 +388,67 @@ stages:
     outputs: [outputs/runs/reward_model_rank/reward_model.pt]
     workdirs: [outputs/runs/reward_model_rank]
     expected_minutes: 2.7  # measured 2026-12-16: 162 s (--only, the machine otherwise idle)
+
+  # ---------------------------------------------------------------- optional: a world model for one GPU
+  # configs/dynamics_gpu.yaml (its header: the recipe, its size and time) and the planner-distribution
+  # data it adds to the shipped line's; not run unless `--with gpu_world_model`, nothing installed from it.
+  - name: wm_gpu_envsim_t1
+    description: SITCOM-EnvSim's executed plans at temperature 1 (the shipped SFT VLA proposing, failures kept), for the GPU world model
+    module: sitcom_gym.trainers.collect
+    config_class: sitcom_gym.trainers.collect:CollectConfig
+    args: {out: outputs/data/wm_gpu_envsim_t1, domain: sim, policy: outputs/runs/vla_imagination/policy.pt, planner: envsim,
+           temperature: 1.0, episodes_per_task: 100, max_attempts_per_task: 100, keep_failures: true, seed: 3000}
+    inputs: [outputs/runs/vla_imagination/policy.pt]
+    outputs: [outputs/data/wm_gpu_envsim_t1]
+    optional: gpu_world_model
+    expected_minutes: 14  # estimate: 160 such episodes (temperature 2) took 5.4 min (docs/history/world-model.md)
+
+  - name: wm_gpu_envsim_t2
+    description: SITCOM-EnvSim's executed plans at temperature 2 (the shipped SFT VLA proposing, failures kept), for the GPU world model
+    module: sitcom_gym.trainers.collect
+    config_class: sitcom_gym.trainers.collect:CollectConfig
+    args: {out: outputs/data/wm_gpu_envsim_t2, domain: sim, policy: outputs/runs/vla_imagination/policy.pt, planner: envsim,
+           temperature: 2.0, episodes_per_task: 100, max_attempts_per_task: 100, keep_failures: true, seed: 4000}
+    inputs: [outputs/runs/vla_imagination/policy.pt]
+    outputs: [outputs/data/wm_gpu_envsim_t2]
+    optional: gpu_world_model
+    expected_minutes: 14  # estimate, as wm_gpu_envsim_t1
+
+  - name: wm_gpu_wmplan_t1
+    description: SITCOM-World-Model's executed plans at temperature 1 (the shipped world model imagining, oracle scoring; failures kept), for the GPU world model
+    module: sitcom_gym.trainers.collect
+    config_class: sitcom_gym.trainers.collect:CollectConfig
+    args: {out: outputs/data/wm_gpu_wmplan_t1, domain: sim, policy: outputs/runs/vla_imagination/policy.pt,
+           planner: world_model, world_model: outputs/runs/dynamics_proprio_joint/model.pt, temperature: 1.0,
+           episodes_per_task: 100, max_attempts_per_task: 100, keep_failures: true, seed: 6000}
+    inputs: [outputs/runs/vla_imagination/policy.pt, outputs/runs/dynamics_proprio_joint/model.pt]
+    outputs: [outputs/data/wm_gpu_wmplan_t1]
+    optional: gpu_world_model
+    expected_minutes: 15  # estimate: 160 such episodes took 6.0 min (docs/history/world-model.md)
+
+  - name: wm_gpu_sft_t1
+    description: rollouts of the shipped SFT VLA at temperature 1 (failures kept), for the GPU world model
+    module: sitcom_gym.trainers.collect
+    config_class: sitcom_gym.trainers.collect:CollectConfig
+    args: {out: outputs/data/wm_gpu_sft_t1, domain: sim, policy: outputs/runs/vla_imagination/policy.pt, temperature: 1.0,
+           episodes_per_task: 100, max_attempts_per_task: 100, keep_failures: true, seed: 6500}
+    inputs: [outputs/runs/vla_imagination/policy.pt]
+    outputs: [outputs/data/wm_gpu_sft_t1]
+    optional: gpu_world_model
+    expected_minutes: 7  # estimate: wm_sft_t1's 160 episodes took 150 s on an idle machine
+
+  - name: dynamics_gpu
+    description: a conv world model twice as wide (5.2 M parameters) with the shipped model's inputs, trained from scratch on one GPU over a 40 000-step unroll curriculum on the shipped line's data and the four folders above
+    module: sitcom_gym.trainers.dynamics
+    config: dynamics_gpu.yaml
+    config_class: sitcom_gym.trainers.dynamics:DynamicsTrainConfig
+    inputs: [outputs/data/wm_expert_noisy, outputs/data/wm_sft_t1, outputs/data/wm_sft_greedy, outputs/data/wm_gpu_envsim_t1,
+             outputs/data/wm_gpu_envsim_t2, outputs/data/wm_gpu_wmplan_t1, outputs/data/wm_gpu_sft_t1,
+             outputs/runs/vla_imagination/policy.pt]
+    outputs: [outputs/runs/dynamics_gpu/model.pt]
+    workdirs: [outputs/runs/dynamics_gpu]
+    optional: gpu_world_model
+    expected_minutes: 210  # an estimate for one GPU, never run (configs/dynamics_gpu.yaml's header)
 
 install:
   # dir: default sitcom_gym/checkpoints (the installed package's checkpoint folder)

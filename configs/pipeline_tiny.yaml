@@ -40,3 +40,9 @@ overrides:
   frame_reward_candidates: {args: {tasks: [put_carrot_on_plate], episodes_per_task: 1, num_candidates: 2}, expected_minutes: 0.05}
   reward_regression: {args: {steps: 3, batch_size: 8, eval_every: 3, checkpoint_every: 3, log_every: 1, val_every_nth_episode: 2, num_threads: 1}, expected_minutes: 0.02}
   reward_rank: {args: {steps: 2, batch_size: 8, rank_sets: 2, eval_every: 2, checkpoint_every: 2, log_every: 1, val_every_nth_episode: 2}, expected_minutes: 0.02}
+  # the optional group gpu_world_model (run with --with gpu_world_model): on the CPU, in fp32
+  wm_gpu_envsim_t1: {args: {tasks: [put_carrot_on_plate], episodes_per_task: 1, max_attempts_per_task: 1, num_candidates: 2, horizon: 2}, expected_minutes: 0.05}
+  wm_gpu_envsim_t2: {args: {tasks: [put_carrot_on_plate], episodes_per_task: 1, max_attempts_per_task: 1, num_candidates: 2, horizon: 2}, expected_minutes: 0.05}
+  wm_gpu_wmplan_t1: {args: {tasks: [put_carrot_on_plate], episodes_per_task: 1, max_attempts_per_task: 1, num_candidates: 2, horizon: 2}, expected_minutes: 0.05}
+  wm_gpu_sft_t1: {args: {tasks: [put_carrot_on_plate], episodes_per_task: 1, max_attempts_per_task: 1}, expected_minutes: 0.02}
+  dynamics_gpu: {args: {device: cpu, precision: fp32, curriculum: ["2:2:2"], warmup_steps: 1, checkpoint_every: 1, log_every: 1, proprio_steps: 2, proprio_batch: 4, policy_loss_frames: 2, perceptual_batch: 2}, expected_minutes: 0.05}

@@ -330,3 +330,31 @@ def test_fine_tune_fits_the_proprio_mlp_first(square_data, tmp_path):
                                        torch.from_numpy(data.history(pairs))).numpy()
     moved = np.abs(states[:, 1, :2] - states[:, 0, :2]).mean()
     assert np.abs(predicted[:, :2] - states[:, 1, :2]).mean() < 0.5 * moved
+
+
+def test_the_gpu_recipe_parses_and_trains_two_steps_on_the_cpu(tmp_path):
+    """configs/dynamics_gpu.yaml (the optional pipeline group gpu_world_model) on 64 px squares: the
+    recipe as written, with only its data, policy, budget and device replaced."""
+    from pathlib import Path
+
+    from tiny_vla import tiny_vla
+
+    from sitcom_gym.config import load_yaml
+    from sitcom_gym.world_model.dynamics import DynamicsModel
+
+    recipe = load_yaml(Path(__file__).resolve().parents[2] / "configs" / "dynamics_gpu.yaml")
+    cfg = make_config(DynamicsTrainConfig, recipe)
+    assert (cfg.device, cfg.precision, cfg.init_checkpoint, cfg.total_steps) == ("cuda", "bf16", "", 40_000)
+    assert (cfg.conv_film.channels, cfg.conv_film.arm_input, cfg.conv_film.background, cfg.conv_film.history,
+            cfg.conv_film.proprio_hidden) == (96, "sim", True, True, 512)
+    for i in range(6):
+        write_episode(tmp_path / "squares" / f"episode_{i:06d}.hdf5", _square_episode(i, size=64))
+    vla = tiny_vla(64).save(tmp_path / "vla.pt")
+    summary = train(make_config(DynamicsTrainConfig, {
+        **recipe, "data_dirs": [str(tmp_path / "squares")], "out_dir": str(tmp_path / "run"), "device": "cpu",
+        "num_threads": 2, "curriculum": ["2:2:2"], "warmup_steps": 1, "proprio_steps": 2, "proprio_batch": 8,
+        "policy_loss_policy": str(vla), "policy_loss_frames": 2, "perceptual_batch": 2, "perceptual_every": 1}))
+    assert summary["steps"] == 2 and np.isfinite(summary["final_loss"]) and summary["perceptual_loss"] != "none"
+    model = DynamicsModel.from_checkpoint(tmp_path / "run" / "model.pt")
+    assert model.config == cfg.conv_film and model.has_background
+    assert torch.load(tmp_path / "run" / "model.pt", weights_only=False)["precision"] == "bf16"
