@@ -2,7 +2,6 @@
 #   python -m sitcom_gym.eval --config configs/eval_depth.yaml --backend ray --num-cpus 2
 tasks: [PutSpoonOnTowel, PutCarrotOnPlate, StackGreenOnYellow, PutEggplantInBasket]
 methods: [sft, sitcom-envsim, sitcom-wm]
-policy: sft
 episodes: 24
 num_candidates: [5]
 horizon: [1, 3, 5, 10, 15, 20]

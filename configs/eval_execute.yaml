@@ -5,7 +5,6 @@
 #       --out outputs/eval/execute_$k --backend ray --num-cpus 2; done
 tasks: [PutSpoonOnTowel, PutCarrotOnPlate, StackGreenOnYellow, PutEggplantInBasket]
 methods: [sft, sitcom-envsim, sitcom-wm]
-policy: sft
 episodes: 4
 seed: 91000  # validation seeds: the k for Table 1's extra row is chosen here, never on evaluation seeds
 num_candidates: [5]

@@ -8,7 +8,6 @@
 # 40 took 201-247 s on the 2026-12-25 hosts, 24 took 120 s.
 tasks: [StackGreenOnYellow]
 methods: [sft, sitcom-envsim, sitcom-wm]
-policy: sft
 episodes: 24
 num_candidates: [5]
 horizon: [10]

@@ -4,7 +4,6 @@
 #   python -m sitcom_gym.eval --config configs/eval_table1.yaml --backend ray --num-cpus 2
 tasks: [PutSpoonOnTowel, PutCarrotOnPlate, StackGreenOnYellow, PutEggplantInBasket]
 methods: [base, sft, sitcom-envsim, sitcom-wm, sitcom-wm-learned, sitcom-envsim-learned]
-policy: sft
 episodes: 24
 num_candidates: [5]
 horizon: [10]

@@ -149,6 +149,37 @@ stages:
     # 6000 steps at ~2.5 steps a second (2 threads, nothing beside it)
     expected_minutes: 67
 
+  # ---------------------------------------------------------------- VLA: DAgger on vla_sft's own states
+  - name: sim_demos500
+    description: 500 sim demonstrations (125 per task; the first 25 per task are sim_demos), for the DAgger VLA
+    module: sitcom_gym.trainers.collect
+    config_class: sitcom_gym.trainers.collect:CollectConfig
+    args: {out: outputs/data/sim_demos500, domain: sim, noise: 0.05, episodes_per_task: 125, max_attempts_per_task: 200,
+           seed: 20000, expert_max_step: 0.02}
+    outputs: [outputs/data/sim_demos500]
+    expected_minutes: 3  # measured 2026-12-25: 175 s (505 attempts)
+
+  - name: dagger_rollouts
+    description: greedy rollouts of vla_sft on training seeds 40000+, every visited state labelled by the state-feedback expert (failures kept)
+    module: sitcom_gym.trainers.collect
+    config_class: sitcom_gym.trainers.collect:CollectConfig
+    args: {out: outputs/data/dagger_1, domain: sim, policy: outputs/runs/vla_sft/policy.pt, labeller: expert,
+           keep_failures: true, episodes_per_task: 75, max_attempts_per_task: 75, seed: 40000}
+    inputs: [outputs/runs/vla_sft/policy.pt]
+    outputs: [outputs/data/dagger_1]
+    expected_minutes: 10  # measured 2026-12-25: ~10 min for the 300 episodes, beside an evaluation
+
+  - name: vla_dagger
+    description: vla_sft fine-tuned on the 500 demonstrations and its own relabelled rollouts (shipped as vla_sft.pt, the EnvSim proposal policy)
+    module: sitcom_gym.trainers.vla_sft
+    config: vla_dagger.yaml
+    config_class: sitcom_gym.trainers.vla_sft:VLASFTConfig
+    args: {init_from: outputs/runs/vla_sft/policy.pt, out_dir: outputs/runs/vla_dagger}
+    inputs: [outputs/runs/vla_sft/policy.pt, outputs/data/sim_demos500, outputs/data/dagger_1]
+    outputs: [outputs/runs/vla_dagger/policy.pt]
+    workdirs: [outputs/runs/vla_dagger]
+    expected_minutes: 40  # measured 2026-12-25: ~5 min of replays + 4000 steps in ~32 min, beside an evaluation
+
   # ---------------------------------------------------------------- world models
   - name: bridge_expert
     description: bridge-domain 5 cm-step expert episodes for the patch-transformer base world model
@@ -305,7 +336,7 @@ stages:
     expected_minutes: 8  # 2026-12-24: 1500 steps in 7.8 min, 2 threads, the machine otherwise idle (the shipped model's run)
 
   - name: vla_imagination
-    description: the SFT VLA fine-tuned to act on dynamics_conv_policy_long's imagined frames as on rendered ones (self-distillation; shipped as vla_sft.pt)
+    description: the SFT VLA fine-tuned to act on dynamics_conv_policy_long's imagined frames as on rendered ones (self-distillation; shipped as vla_sft_imagination.pt)
     module: sitcom_gym.trainers.vla_imagination
     config: vla_imagination.yaml
     config_class: sitcom_gym.trainers.vla_imagination:VLAImaginationConfig
@@ -459,10 +490,15 @@ install:
       metrics_log: outputs/runs/vla_base/metrics.jsonl
       description: Base compact VLA (1.7 M parameters), trained on bridge-domain expert demonstrations only.
     - name: vla_sft.pt
+      source: outputs/runs/vla_dagger/policy.pt
+      loader: sitcom_gym.policies.vla:VLAPolicy.load
+      metrics_log: outputs/runs/vla_dagger/metrics.jsonl
+      description: SFT compact VLA improved by DAgger (policy "sft", EnvSim's proposal policy), the base fine-tuned on 100 sim demonstrations, then on 500 and on its own greedy rollouts relabelled by the state-feedback expert.
+    - name: vla_sft_imagination.pt
       source: outputs/runs/vla_imagination/policy.pt
       loader: sitcom_gym.policies.vla:VLAPolicy.load
       metrics_log: outputs/runs/vla_imagination/metrics.jsonl
-      description: SFT compact VLA, the base fine-tuned on 100 sim demonstrations, then distilled onto the world model's imagined frames.
+      description: SFT compact VLA distilled onto the world model's imagined frames (policy "sft-imagination", the world model's proposal policy), the base fine-tuned on 100 sim demonstrations, then on imagined twins of rendered frames.
     - name: dynamics_base.pt
       source: outputs/runs/dynamics_pretrain/model.pt
       loader: sitcom_gym.world_model.dynamics:DynamicsModel.from_checkpoint

@@ -154,7 +154,12 @@ CONTROLLER_TARGET_KEY = "controller_target"
 
 # ---------------------------------------------------------------------- shipped checkpoints
 CHECKPOINT_DIR = Path(__file__).resolve().parent / "checkpoints"
-SHIPPED_POLICIES = {"base": "vla_base.pt", "sft": "vla_sft.pt"}  # name -> file in CHECKPOINT_DIR
+# name -> file in CHECKPOINT_DIR: the base VLA; the SFT VLA improved by DAgger ("sft"); the SFT VLA before
+# DAgger, distilled on the world model's imagined frames ("sft-imagination")
+SHIPPED_POLICIES = {"base": "vla_base.pt", "sft": "vla_sft.pt", "sft-imagination": "vla_sft_imagination.pt"}
+# The shipped proposal policy each rollout backend plans with by default: the best for it on validation seeds
+# (docs/RESULTS.md, "The proposal policy").
+DEFAULT_PROPOSAL_POLICY = {"envsim": "sft", "world_model": "sft-imagination"}
 SHIPPED_WORLD_MODELS = {"base": "dynamics_base.pt", "finetuned": "dynamics_finetuned.pt"}
 SHIPPED_REWARD_MODEL = "reward_model.pt"  # reward="learned-frame"
 SHIPPED_REWARD_RANKER = "reward_ranker.pt"  # reward="learned"

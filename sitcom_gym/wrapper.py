@@ -33,7 +33,7 @@ import time
 import gymnasium as gym
 import numpy as np
 
-from sitcom_gym.catalog import PLANNING_BACKENDS
+from sitcom_gym.catalog import DEFAULT_PROPOSAL_POLICY, PLANNING_BACKENDS
 from sitcom_gym.envs import is_widowx
 from sitcom_gym.planning.base import planning_seal
 from sitcom_gym.planning.policy_guided import propose_first_actions
@@ -55,13 +55,16 @@ class SITCOM(gym.Wrapper):
             (:class:`~sitcom_gym.envs.dmc.DMControlEnv`).
         policy: anything :func:`~sitcom_gym.policies.factory.make_policy` takes (the factory
             ``sitcom-eval`` uses too): a :class:`~sitcom_gym.policies.protocol.Policy`; a name
-            (``"sft"``, ``"base"``, ``"random"``); ``"import:package.module:factory"``; a
+            (``"sft"``, ``"sft-imagination"``, ``"base"``, ``"random"``); ``"import:package.module:factory"``; a
             compact-VLA checkpoint path; a Stable-Baselines3 model (fed ``obs["state"]`` when
             its observation space is the state's); an object with ``act``; or a function
             ``obs -> action`` (candidates drawn with Gaussian noise of 10% of the action bounds
             times ``temperature``, none on a WidowX gripper command). A policy that reads the
             simulator (``privileged = True``, as the scripted expert) is refused for imagined
             rollouts (``planner="world_model"``): it would imagine from the true state.
+            Default (``None``): the shipped VLA best for the backend
+            (:data:`~sitcom_gym.catalog.DEFAULT_PROPOSAL_POLICY`): ``"sft"`` (DAgger) for EnvSim,
+            ``"sft-imagination"`` for the world model.
         planner: the rollout backend, ``"envsim"`` (simulator snapshots) or ``"world_model"``
             (batched ``WorldModelEnv`` rollouts), or an object with ``plan(...)``
             (:class:`~sitcom_gym.planning.base.Planner`). The algorithm is ``algorithm``'s:
@@ -123,7 +126,7 @@ class SITCOM(gym.Wrapper):
     ``timings`` (seconds: ``planning``, ``execution``, ``planner`` parts) when recorded.
     """
 
-    def __init__(self, env: gym.Env, policy, planner="envsim", num_candidates: int = 5, horizon: int = 10,
+    def __init__(self, env: gym.Env, policy=None, planner="envsim", num_candidates: int = 5, horizon: int = 10,
                  temperature: float = 1.0, reward=None, execute="plan", return_rollouts: bool = False,
                  world_model=None, workers: int = 0, algorithm: str = "sitcom", record_timings: bool = False,
                  rollout_temperature: float = 0.0, greedy_candidate: bool = False, device: str = "cpu"):
@@ -152,6 +155,8 @@ class SITCOM(gym.Wrapper):
         from sitcom_gym.policies.factory import make_policy
 
         imagined = planner == "world_model" if isinstance(planner, str) else bool(getattr(planner, "imagined", False))
+        if policy is None:
+            policy = DEFAULT_PROPOSAL_POLICY["world_model" if imagined else "envsim"]
         self.policy = make_policy(policy, env, imagined=imagined, device=device)
         self._action_dim = int(np.prod(env.action_space.shape))
         _check_policy_actions(self.policy, env, self._action_dim)
@@ -349,7 +354,7 @@ def make_planner(planner, env, reward=None, world_model=None, workers: int = 0, 
     return SamplingPlanner(backend, reward, method=algorithm)
 
 
-def make_sitcom_env(task: str, policy="sft", planner="envsim", num_candidates: int = 5, horizon: int = 10,
+def make_sitcom_env(task: str, policy=None, planner="envsim", num_candidates: int = 5, horizon: int = 10,
                     image_size=64, domain: str = "sim", task_max_steps: int | None = None,
                     terminate_on_success: bool = False, render_mode: str | None = "rgb_array",
                     **sitcom_kwargs) -> SITCOM:
@@ -364,7 +369,7 @@ def make_sitcom_env(task: str, policy="sft", planner="envsim", num_candidates: i
 
     Args:
         task: WidowX id suffix (``"PutCarrotOnPlate"``, ...; see ``sitcom_gym.WIDOWX_TASKS``).
-        policy: the proposing policy (default: the shipped SFT VLA).
+        policy: the proposing policy (default: the shipped VLA best for ``planner``, see :class:`SITCOM`).
         image_size, domain, terminate_on_success, render_mode: passed to the task env.
         task_max_steps: real control steps per episode (default: the task's). ``gym.make``'s
             own ``max_episode_steps`` would instead count SITCOM steps (planning decisions).

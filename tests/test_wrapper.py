@@ -450,3 +450,17 @@ def test_policy_names_mean_what_they_mean_in_sitcom_eval(env):
     assert wrapped.policy.name == "import:sitcom_gym.envs.expert:ScriptedExpert"
     with pytest.raises(ValueError, match="read env.unwrapped: a policy that proposes for imagined"):
         sitcom_gym.SITCOM(env, "import:sitcom_gym.envs.expert:ScriptedExpert", planner="world_model")
+
+
+def test_each_backend_proposes_with_its_own_shipped_policy_by_default(env):
+    from sitcom_gym.catalog import DEFAULT_PROPOSAL_POLICY
+    from sitcom_gym.policies import load_policy
+
+    obs, _ = env.reset(seed=3)
+    acts = {}
+    for backend, name in DEFAULT_PROPOSAL_POLICY.items():
+        wrapped = sitcom_gym.SITCOM(env, planner=backend, num_candidates=2, horizon=2)
+        acts[backend] = wrapped.policy.act(obs)
+        np.testing.assert_array_equal(acts[backend], load_policy(name).act(obs))
+    assert DEFAULT_PROPOSAL_POLICY == {"envsim": "sft", "world_model": "sft-imagination"}
+    assert not np.array_equal(acts["envsim"], acts["world_model"])  # two different checkpoints

@@ -19,8 +19,8 @@ from sitcom_gym.catalog import EVALUATION_SEED_START, VALIDATION_SEED_START, see
 from sitcom_gym.policies.protocol import check_temperature
 from sitcom_gym.registration import WIDOWX_TASKS
 
-from .methods import DOMAINS, METHODS, TRAJOPT_METHODS, EpisodeSpec, check_method, method_plans, rolls_out_policy, \
-    task_suffix
+from .methods import (DOMAINS, METHODS, TRAJOPT_METHODS, EpisodeSpec, check_method, default_proposal_policy,
+                      method_plans, rolls_out_policy, task_suffix)
 
 _METHOD_HELP = "; ".join(f"{name}: {m.help}" for name, m in METHODS.items())
 
@@ -40,8 +40,9 @@ class EvalConfig:
         "help": f"first seed; episode i uses seed + i. Evaluation seeds (>= {EVALUATION_SEED_START}) for reported "
                 f"tables, validation seeds ({VALIDATION_SEED_START}-{EVALUATION_SEED_START - 1}) for choosing "
                 f"settings; training seeds (< {VALIDATION_SEED_START}) are refused"})
-    policy: str = dataclasses.field(default="sft", metadata={
-        "help": "proposal policy of the SITCOM methods: base, sft, random, import:module:factory or a checkpoint"})
+    policy: str = dataclasses.field(default="", metadata={
+        "help": "proposal policy of the SITCOM methods: base, sft, sft-imagination, random, import:module:factory or "
+                "a checkpoint (empty: each backend's default, sft for EnvSim and sft-imagination for the world model)"})
     num_candidates: list[int] = dataclasses.field(default_factory=lambda: [5], metadata={
         "help": "n, candidates per decision (comma-separated values sweep)"})
     population: list[int] = dataclasses.field(default_factory=list, metadata={
@@ -151,7 +152,8 @@ def episode_specs(cfg: EvalConfig) -> list[EpisodeSpec]:
         if method_plans(method):
             sizes = cfg.population if method in TRAJOPT_METHODS and cfg.population else cfg.num_candidates
             guided = rolls_out_policy(method)  # the policy-guided options apply to these only
-            grid = [dict(policy=cfg.policy, num_candidates=n, horizon=h, temperature=cfg.temperature,
+            grid = [dict(policy=cfg.policy or default_proposal_policy(method), num_candidates=n, horizon=h,
+                         temperature=cfg.temperature,
                          execute=cfg.execute, world_model=(cfg.world_model or None) if "wm" in method else None,
                          rollout_temperature=cfg.rollout_temperature if guided else None,
                          greedy_candidate=cfg.greedy_candidate if guided else None)

@@ -190,7 +190,7 @@ METHODS: dict[str, Method] = {
     "expert": Method(_expert, False, "scripted expert from privileged state (upper reference)"),
     "random": Method(_greedy("random"), False, "uniform random actions (lower reference)"),
     "base": Method(_greedy("base"), False, "base compact VLA, greedy"),
-    "sft": Method(_greedy("sft"), False, "SFT compact VLA, greedy"),
+    "sft": Method(_greedy("sft"), False, "SFT compact VLA (DAgger), greedy"),
     "sitcom-envsim": _planning("SITCOM, rollouts in simulator copies, task reward",
                                planner="envsim", reward="task", algorithm="sitcom"),
     "sitcom-wm": _planning("SITCOM, rollouts in the world model, oracle reward (replayed in the simulator)",
@@ -214,6 +214,13 @@ TRAJOPT_METHODS = tuple(name for name, m in METHODS.items() if m.wrapper and m.w
 
 def method_plans(method: str) -> bool:
     return method in METHODS and METHODS[method].plans
+
+
+def default_proposal_policy(method: str) -> str:
+    """The shipped policy a planning method proposes with when ``--policy`` is not given: its backend's default."""
+    from sitcom_gym.catalog import DEFAULT_PROPOSAL_POLICY
+
+    return DEFAULT_PROPOSAL_POLICY[METHODS[method].wrapper["planner"]]
 
 
 def rolls_out_policy(method: str) -> bool:

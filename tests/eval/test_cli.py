@@ -242,3 +242,13 @@ def test_greedy_candidate_reaches_the_policy_guided_cells_only(capsys):
         cli.parse_args([*TINY, "--methods", "sft,sitcom-cem", "--greedy-candidate", "true"])
     assert "greedy_candidate True applies to the policy-guided SITCOM methods, and none of ['sft', 'sitcom-cem']" \
         in capsys.readouterr().err
+
+
+def test_planning_cells_default_to_their_backends_proposal_policy():
+    base = ["--tasks", "PutCarrotOnPlate", "--episodes", "1", "--plots", "false",
+            "--methods", "sft,sitcom-envsim,sitcom-wm,sitcom-wm-learned,sitcom-envsim-learned"]
+    policies = {s.method: s.policy for s in cli.episode_specs(cli.parse_args(base))}
+    assert policies == {"sft": None, "sitcom-envsim": "sft", "sitcom-envsim-learned": "sft",
+                        "sitcom-wm": "sft-imagination", "sitcom-wm-learned": "sft-imagination"}
+    pinned = {s.method: s.policy for s in cli.episode_specs(cli.parse_args([*base, "--policy", "base"]))}
+    assert pinned == {"sft": None, **{m: "base" for m in policies if m != "sft"}}
