@@ -11,13 +11,13 @@
 #       --episodes-per-task 60 --first-seed 60000 --explore 0.25 --policy outputs/vla_sft_8c730a2.pt \
 #       --world-model outputs/dynamics_finetuned_6233cbc.pt
 #   python -m sitcom_gym.trainers.reward_candidates --out outputs/data/rank_train_imagination.npz \
-#       --episodes-per-task 60 --first-seed 61000 --explore 0.25 --policy sitcom_gym/checkpoints/vla_sft.pt \
+#       --episodes-per-task 60 --first-seed 61000 --explore 0.25 --policy sitcom_gym/checkpoints/vla_sft_imagination.pt \
 #       --world-model outputs/dynamics_finetuned_6233cbc.pt --num-threads 2
-# The object locator is the shipped (imagination-tolerant) SFT VLA's object head.
+# The object locator is the imagination-tolerant SFT VLA's object head (shipped as vla_sft_imagination.pt).
 data_files: [outputs/data/rank_train.npz, outputs/data/rank_train_imagination.npz]
 out_dir: outputs/runs/reward_ranker
 export_path: sitcom_gym/checkpoints/reward_ranker.pt
-locator: sft
+locator: sft-imagination
 frames: [rendered, imagined]
 max_seed: 89999
 val_every_nth_seed: 5

@@ -53,7 +53,8 @@ class RankerTrainConfig(RunConfig):
         "help": "candidate-set files of trainers/reward_candidates.py (comma-separated)"})
     out_dir: str = run_field("out_dir", "outputs/runs/reward_ranker")
     export_path: str = dataclasses.field(default="", metadata={"help": "copy the final ranker checkpoint here"})
-    locator: str = dataclasses.field(default="sft", metadata={"help": "VLA whose object head locates the objects"})
+    locator: str = dataclasses.field(default="sft-imagination", metadata={
+        "help": "VLA whose object head locates the objects"})
     frames: tuple[str, ...] = dataclasses.field(default=FRAME_SOURCES, metadata={
         "help": "which final frames to train on: rendered, imagined (comma-separated)"})
     max_seed: int = dataclasses.field(default=VALIDATION_SEED_START - 1, metadata={

@@ -89,9 +89,6 @@ class VLASFTConfig(RunConfig):
     warmup_steps: int = 100
     grad_clip: float = 1.0
     shift_augment: int = dataclasses.field(default=4, metadata={"help": "random-shift augmentation in pixels"})
-    photometric_augment: float = dataclasses.field(default=0.0, metadata={
-        "help": "strength in [0, 1] of the colour jitter, pixel noise and blur of each imitated frame (0: none; "
-                "1: brightness/contrast +-20%, noise std up to 8/255, a 3x3 blur on half the frames)"})
     # -- the auxiliary object head
     object_loss_weight: float = dataclasses.field(default=0.0, metadata={
         "help": "weight of the auxiliary loss on the object head (source/target positions from a simulator "
@@ -127,8 +124,6 @@ class VLASFTConfig(RunConfig):
         if not self.data_dirs and not self.evaluate_checkpoint:
             raise ValueError("VLASFTConfig.data_dirs needs at least one episode folder.")
         check_ranges(self, at_least_one=("steps", "batch_size"), positive=("lr",))
-        if not 0.0 <= self.photometric_augment <= 1.0:
-            raise ValueError(f"VLASFTConfig.photometric_augment must be in [0, 1], got {self.photometric_augment!r}.")
         unknown = sorted(set(self.eval_tasks) - set(ALL_TASKS))
         if unknown:
             raise ValueError(f"Unknown eval task(s) {unknown}; choose from {list(ALL_TASKS)}.")
@@ -270,27 +265,6 @@ def load_frames(folders, episodes_per_task: int = 0, max_seed: int = VALIDATION_
     return Frames(np.concatenate(images), np.concatenate(states).astype(np.float32),
                   np.concatenate(actions).astype(np.float32), instructions, sum(per_task.values()),
                   np.concatenate(objects) if object_positions else None)
-
-
-def photometric(images, strength: float, rng: np.random.Generator):
-    """Colour jitter, pixel noise and blur of a (B, 3, H, W) batch in [0, 1], scaled by ``strength``.
-
-    The frames a planner's policy reads may be imagined (softer, noisier than rendered ones); these
-    perturbations keep the scene's geometry, so the action and object labels stay right."""
-    import torch
-
-    if strength <= 0:
-        return images
-    b = images.shape[0]
-    draw = lambda low, high: torch.from_numpy(rng.uniform(low, high, size=(b, 1, 1, 1)).astype(np.float32))
-    brightness, contrast = draw(-0.2 * strength, 0.2 * strength), draw(1 - 0.2 * strength, 1 + 0.2 * strength)
-    mean = images.mean(dim=(1, 2, 3), keepdim=True)
-    images = (images - mean) * contrast + mean + brightness
-    blurred = torch.nn.functional.avg_pool2d(torch.nn.functional.pad(images, (1, 1, 1, 1), mode="replicate"), 3, 1)
-    blur = torch.from_numpy(rng.random(b) < 0.5 * strength).view(b, 1, 1, 1)
-    images = torch.where(blur, blurred, images)
-    noise = torch.from_numpy(rng.standard_normal(images.shape).astype(np.float32)) * draw(0, 8 / 255 * strength)
-    return (images + noise).clamp_(0.0, 1.0)
 
 
 def random_shift(images, pad: int, rng: np.random.Generator):
@@ -503,7 +477,6 @@ def sft_step(cfg: VLASFTConfig, model, inputs: Inputs, optimizer, step: int, obj
     torch.manual_seed((cfg.seed * 1_000_003 + step) * context.world_size + context.rank)  # dropout: its own per shard
     idx = torch.from_numpy(rng.integers(0, len(inputs.targets), size=cfg.batch_size))
     images = random_shift(inputs.images[idx].permute(0, 3, 1, 2).float().div_(255.0), cfg.shift_augment, rng)
-    images = photometric(images, cfg.photometric_augment, rng)
     idx = context.shard(idx)
     images, words, targets = context.to_device(context.shard(images), inputs.words[idx], inputs.targets[idx])
     state = context.to_device(inputs.states[idx]) if model.config.use_state else None

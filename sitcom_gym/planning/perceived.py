@@ -97,7 +97,7 @@ class ObjectLocator:
         self.image_size = int(model.config.image_size)
 
     @classmethod
-    def from_policy(cls, policy="sft") -> "ObjectLocator":
+    def from_policy(cls, policy="sft-imagination") -> "ObjectLocator":
         """From a :class:`~sitcom_gym.policies.vla.VLAPolicy` or its name / checkpoint path."""
         if isinstance(policy, str):
             from sitcom_gym.policies.adapters import load_policy
@@ -458,12 +458,12 @@ class PerceivedReward:
 
     Args:
         locator: an :class:`ObjectLocator`, or the name / checkpoint path of a VLA with an
-            object head (default: the shipped SFT VLA).
+            object head (default: the imagination-tolerant SFT VLA, the locator of the shipped learned reward).
         pooled: read a resting source from every frame of the decision, not the start frame
             alone (:func:`pooled_resting_source`).
     """
 
-    def __init__(self, locator="sft", pooled: bool = False):
+    def __init__(self, locator="sft-imagination", pooled: bool = False):
         self.locator = locator if isinstance(locator, ObjectLocator) else ObjectLocator.from_policy(locator)
         self.image_size = self.locator.image_size
         self.pooled = bool(pooled)

@@ -59,7 +59,7 @@ def record_episode(task: str, driver: str, seed: int) -> dict:
         expert = ScriptedExpert(env, noise=EXPERT_NOISE, seed=seed)
         act = expert.act
     else:
-        policy = make_policy("sft", env, seed=seed)
+        policy = make_policy("sft-imagination", env, seed=seed)  # the SFT VLA these fixtures were made with
         policy.reset()
         temperature = {"sft_t1": 1.0, "sft_greedy": 0.0}[driver]
         act = (lambda o: policy.sample(stack_observations([o]), temperature=temperature)[0])

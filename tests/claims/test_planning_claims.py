@@ -38,6 +38,8 @@ evaluation episodes), with a uniform random policy in place of the SFT VLA as it
 import pytest
 from claim_support import PLAN, PLANNING_SEEDS, EpisodePool, broken_world_model, paired_gap, save_world_model
 
+from sitcom_gym.eval.methods import default_proposal_policy
+
 TASK = "StackGreenOnYellow"
 MARGIN = 0.10  # the paired success gap to SFT, at least (a share: 0.10 is +10 points)
 
@@ -82,7 +84,8 @@ def test_sft_claim_negative_control_random_policy(episodes):
 @pytest.mark.slow
 @pytest.mark.parametrize("method", ["sitcom-envsim", "sitcom-wm"])
 def test_planning_around_sft_beats_sft_alone(episodes, sft, method):
-    gap, gaps = success_gap(episodes.results(method, method=method, policy="sft", **PLAN), sft)
+    policy = default_proposal_policy(method)  # each planner's shipped proposal policy, as in Table 1
+    gap, gaps = success_gap(episodes.results(method, method=method, policy=policy, **PLAN), sft)
     assert gap >= MARGIN, gaps
 
 
@@ -98,6 +101,7 @@ def test_envsim_claim_negative_control_random_proposals(episodes, sft):
 def test_world_model_claim_negative_control_broken_model(episodes, sft, tmp_path_factory):
     """The World Model planner on the shipped model with shuffled weights does not clear the margin."""
     path = save_world_model(broken_world_model("permuted"), tmp_path_factory.mktemp("broken") / "permuted.pt")
-    arm = episodes.results("sitcom-wm permuted", method="sitcom-wm", policy="sft", world_model=str(path), **PLAN)
+    arm = episodes.results("sitcom-wm permuted", method="sitcom-wm", policy=default_proposal_policy("sitcom-wm"),
+                           world_model=str(path), **PLAN)
     gap, gaps = success_gap(arm, sft)
     assert gap < MARGIN, gaps

@@ -253,21 +253,6 @@ def test_load_frames_imitates_the_expert_labels_of_dagger_episodes(tmp_path):
     assert frames.actions[:, 6].tolist() == [1, -1, -1, -1, -1, -1]
 
 
-def test_photometric_augment_perturbs_colours_but_keeps_the_frame():
-    rng = np.random.default_rng(0)
-    ramp = np.linspace(0.1, 0.9, 16, dtype=np.float32)
-    images = torch.from_numpy(np.broadcast_to(ramp[None, None, None] * rng.random((8, 3, 1, 1)) + 0.05,
-                                              (8, 3, 16, 16)).astype(np.float32).copy())
-    assert vla_sft.photometric(images, 0.0, rng) is images
-    out = vla_sft.photometric(images.clone(), 1.0, np.random.default_rng(1))
-    assert out.shape == images.shape and float(out.min()) >= 0 and float(out.max()) <= 1
-    assert float((out - images).abs().mean()) > 0.01  # changed ...
-    kept = [np.corrcoef(out[i].flatten(), images[i].flatten())[0, 1] for i in range(len(out))]
-    assert min(kept) > 0.9  # ... but each frame is still the same picture
-    with pytest.raises(ValueError, match="photometric_augment must be in \\[0, 1\\], got 2.0"):
-        make_config(vla_sft.VLASFTConfig, {"photometric_augment": 2.0})
-
-
 @pytest.fixture(scope="module")
 def recorded_dataset(tmp_path_factory):
     """Short real expert episodes (they can be replayed for the object labels)."""
