@@ -25,7 +25,7 @@
 # (2026-12-16, docs/RESULTS.md); otherwise the recorded durations of the individual runs that made
 # the shipped checkpoints (their train_seconds, RESULTS.md, file times of the data folders);
 # "estimate" marks stages with no recorded duration. See docs/history/issue-16-pipeline.md.
-# Summed, ~12.4 hours on the 2-core machine (the VLA stages 1-10 ~3.8 h, dynamics_conv ~2 h,
+# Summed, ~13.3 hours on the 2-core machine (the VLA stages 1-10 ~3.8 h, the DAgger stages 11-13 ~0.9 h, dynamics_conv ~2 h,
 # dynamics_conv_policy and dynamics_conv_policy_long ~1.6 h, the three painted-arm stages ~1.7 h, the two
 # proprio stages ~0.25 h, the two reward_candidates stages ~1.8 h);
 # `--dry-run` prints the sum.

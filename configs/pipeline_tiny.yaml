@@ -19,6 +19,9 @@ overrides:
   sim_vla_rollouts: {args: {tasks: [put_carrot_on_plate], episodes_per_task: 1, max_attempts_per_task: 1}, expected_minutes: 0.02}
   sim_vla_rollouts_t1: {args: {tasks: [put_carrot_on_plate], episodes_per_task: 1, max_attempts_per_task: 1}, expected_minutes: 0.02}
   vla_sft: {args: {steps: 3, batch_size: 4, object_batch_size: 4, object_pretrain_steps: 2, warmup_steps: 1, eval_every: 0, checkpoint_every: 2, log_every: 1, num_threads: 1}, expected_minutes: 0.05}
+  sim_demos500: {args: {tasks: [put_carrot_on_plate], episodes_per_task: 1, max_attempts_per_task: 1, keep_failures: true}, expected_minutes: 0.02}
+  dagger_rollouts: {args: {tasks: [put_carrot_on_plate], episodes_per_task: 1, max_attempts_per_task: 1}, expected_minutes: 0.02}
+  vla_dagger: {args: {steps: 3, batch_size: 4, warmup_steps: 1, eval_every: 0, checkpoint_every: 2, log_every: 1, num_threads: 1}, expected_minutes: 0.05}
   bridge_expert: {args: {tasks: [put_carrot_on_plate], episodes_per_task: 1, max_attempts_per_task: 1, keep_failures: true}, expected_minutes: 0.02}
   dynamics_pretrain: {args: {steps: 2, batch_size: 2, warmup_steps: 1, checkpoint_every: 1, log_every: 1}, expected_minutes: 0.05}
   wm_expert_noisy: {args: {tasks: [put_carrot_on_plate], episodes_per_task: 1, max_attempts_per_task: 1}, expected_minutes: 0.02}

@@ -1,5 +1,5 @@
-# The SFT VLA improved by DAgger (shipped as vla_sft.pt, the policy "sft": EnvSim's proposal policy), fine-tuned on 500 sim demonstrations (125 per task; the first 25 are
-# SFT's 100) and on the SFT VLA's own greedy rollouts, every visited state relabelled by the
+# The SFT VLA improved by DAgger (shipped as vla_sft.pt, the policy "sft": EnvSim's proposal policy),
+# fine-tuned on 500 sim demonstrations (125 per task; the first 25 are SFT's 100) and on the SFT VLA's own greedy rollouts, every visited state relabelled by the
 # state-feedback expert (envs/expert.py StateFeedbackExpert: its phase read from the simulator state,
 # so it labels states the demonstrations never show, such as a dropped object). The labels follow
 # the demonstrations' conventions: the same no-op and idle-tail filtering and gripper lookahead.

@@ -49,27 +49,28 @@ def test_tiny_pipeline_builds_every_checkpoint_and_installs_only_when_asked(tmp_
     first = run_cli("--config", TINY, "--work-dir", work, "--quiet")
     assert first.returncode == 0, first.stderr[-3000:]
     records = {p.parent.name: json.loads(p.read_text()) for p in (work / "outputs/pipeline").glob("*/record.json")}
-    assert len(records) == 30 and all(r["status"] == "done" for r in records.values())
+    assert len(records) == 33 and all(r["status"] == "done" for r in records.values())
     assert not installed.exists()  # nothing is installed unless asked
 
     second = run_cli("--config", TINY, "--work-dir", work, "--install", "--install-dir", installed)
     assert second.returncode == 0, second.stderr[-3000:]
     plan_lines = [line for line in second.stderr.splitlines() if line.startswith("pipeline:   ")]
-    assert len(plan_lines) == 35 and all(" skip " in line for line in plan_lines[:30]), second.stderr
-    assert all(" optional " in line for line in plan_lines[30:])  # the optional group did not run
+    assert len(plan_lines) == 38 and all(" skip " in line for line in plan_lines[:33]), second.stderr
+    assert all(" optional " in line for line in plan_lines[33:])  # the optional group did not run
     assert "done in" not in second.stderr  # every stage was skipped: nothing ran again
     assert {json.loads(p.read_text())["finished"] for p in (work / "outputs/pipeline").glob("*/record.json")} == {
         r["finished"] for r in records.values()}
 
     manifest = json.loads((installed / "MANIFEST.json").read_text())
-    assert set(manifest) == {"vla_base.pt", "vla_sft.pt", "dynamics_base.pt", "dynamics_finetuned.pt",
-                             "reward_ranker.pt", "reward_model.pt"}
+    assert set(manifest) == {"vla_base.pt", "vla_sft.pt", "vla_sft_imagination.pt", "dynamics_base.pt",
+                             "dynamics_finetuned.pt", "reward_ranker.pt", "reward_model.pt"}
     for name, entry in manifest.items():
         assert entry["sha256"] == sha256(installed / name)
         assert entry["sha256"] == sha256(work / entry["source"])
         card = (installed / entry["card"]).read_text()
         assert entry["sha256"] in card and f"stage `{entry['stage']}`" in card
     assert VLAPolicy.load(installed / "vla_sft.pt").model.config.object_head
+    assert VLAPolicy.load(installed / "vla_sft_imagination.pt").model.config.object_head
     VLAPolicy.load(installed / "vla_base.pt")
     world_model = DynamicsModel.from_checkpoint(installed / "dynamics_finetuned.pt").config
     assert (world_model.arch, world_model.arm_input, world_model.background, world_model.history,
@@ -145,7 +146,7 @@ def test_config_field_of_the_wrong_type_names_the_stage_and_value(tmp_path):
 
 def test_dry_run_of_the_real_pipeline_lists_every_stage_with_its_expected_time(tmp_path, capsys):
     actions = pipeline.run(["--config", REPO / "configs/pipeline.yaml", "--work-dir", tmp_path, "--dry-run"])
-    assert len(actions) == 30 and set(actions.values()) == {"run", "wait"}
+    assert len(actions) == 33 and set(actions.values()) == {"run", "wait"}
     err = capsys.readouterr().err
     assert "vla_sft_round0" in err and re.search(r"expected time for the stages to run: ~\d+ h \d+ min", err)
     assert len(re.findall(r" optional ~.*\(optional group gpu_world_model: --with gpu_world_model runs it\)", err)) == 5
@@ -153,7 +154,7 @@ def test_dry_run_of_the_real_pipeline_lists_every_stage_with_its_expected_time(t
     # the optional group: its four collections and the GPU world model, after every other stage
     with_gpu = pipeline.run(["--config", REPO / "configs/pipeline.yaml", "--work-dir", tmp_path, "--dry-run",
                              "--with", "gpu_world_model"])
-    assert list(with_gpu)[:30] == list(actions) and list(with_gpu)[30:] == [
+    assert list(with_gpu)[:33] == list(actions) and list(with_gpu)[33:] == [
         "wm_gpu_envsim_t1", "wm_gpu_envsim_t2", "wm_gpu_wmplan_t1", "wm_gpu_sft_t1", "dynamics_gpu"]
 
 
