@@ -11,7 +11,7 @@ Other runs::
     python -m benchmarks.training_throughput --device cuda --precision bf16 --threads 8   # nccl between GPUs
     python -m benchmarks.training_throughput --trainers dynamics --processes 1 --device cuda --precision bf16 \\
         --dynamics-config configs/dynamics_gpu.yaml --data outputs/data/wm_expert_noisy --unroll 10 \\
-        --batch-size 32 --set dynamics.policy_loss_policy=sitcom_gym/checkpoints/vla_sft.pt  # another recipe's step
+        --batch-size 32 --set dynamics.policy_loss_policy=sitcom_gym/checkpoints/vla_sft_imagination.pt  # another recipe's step
 
 Each trainer runs once per process count, launched by torchrun
 (:func:`sitcom_gym.trainers.distributed.launch`; gloo between CPU processes, nccl between GPUs),

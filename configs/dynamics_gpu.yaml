@@ -14,7 +14,7 @@
 # or, with the data and the VLA it reads already made,
 #   python -m sitcom_gym.trainers.dynamics --config configs/dynamics_gpu.yaml
 # Data beyond the shipped line's three folders (configs/dynamics_conv.yaml), each 100 episodes a
-# task, failures kept, the shipped SFT VLA (outputs/runs/vla_imagination/policy.pt) proposing:
+# task, failures kept, the World Model's proposal VLA (outputs/runs/vla_imagination/policy.pt, shipped as vla_sft_imagination.pt) proposing:
 #   wm_gpu_envsim_t1, wm_gpu_envsim_t2: SITCOM-EnvSim's executed plans, temperature 1 and 2 (seeds 3000, 4000)
 #   wm_gpu_wmplan_t1: SITCOM-World-Model's (the shipped world model, oracle scoring), temperature 1 (seed 6000)
 #   wm_gpu_sft_t1: the VLA's own rollouts at temperature 1 (seed 6500)
@@ -33,7 +33,7 @@
 #   policy loss:
 #     python -m benchmarks.training_throughput --trainers dynamics --processes 1 \
 #         --dynamics-config configs/dynamics_gpu.yaml --data outputs/data/sim_demos500 --episodes 12 \
-#         --unroll 10 --batch-size 8 --warmup 1 --steps 5 --set dynamics.policy_loss_policy=sitcom_gym/checkpoints/vla_sft.pt
+#         --unroll 10 --batch-size 8 --warmup 1 --steps 5 --set dynamics.policy_loss_policy=sitcom_gym/checkpoints/vla_sft_imagination.pt
 #   10-step windows, batch 8 (80 frames): 5.32 s a step median, 5.11 s min (0.19-0.20 steps/s);
 #   batch 16 (160 frames): 16.8 s median, 9.32 s min (0.06-0.11 steps/s). From the least disturbed
 #   steps, ~0.9 s + 53 ms a frame: 4.3, 6.0, 11.0 and 17.7 s a step in the four phases (the last

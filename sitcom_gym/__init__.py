@@ -9,7 +9,7 @@ when an env, model or planner is built.
 from .envs import gl as _gl  # noqa: F401
 from .registration import WIDOWX_TASKS, register_envs, widowx_id
 
-__version__ = "1.0.0"
+__version__ = "1.1.0"
 
 register_envs()
 

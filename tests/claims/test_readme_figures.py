@@ -57,8 +57,14 @@ def test_table1_config_is_the_readmes_setting():
     for cell in {(s.task, s.method) for s in specs}:
         seeds = sorted(s.seed for s in specs if (s.task, s.method) == cell)
         assert len(seeds) == 24 and {seed_split(s) for s in seeds} == {"evaluation"}
+    from sitcom_gym.eval.methods import default_proposal_policy
+
     planning = [s for s in specs if s.plans]
-    assert planning and all((s.num_candidates, s.horizon, s.policy) == (5, 10, "sft") for s in planning)
+    assert planning and all((s.num_candidates, s.horizon) == (5, 10) for s in planning)
+    # README: EnvSim proposes with the DAgger VLA, the world model with the imagination-tolerant one
+    assert all(s.policy == default_proposal_policy(s.method) for s in planning)
+    assert {s.policy for s in planning if s.method == "sitcom-envsim"} == {"sft"}
+    assert {s.policy for s in planning if s.method == "sitcom-wm"} == {"sft-imagination"}
 
 
 def test_sim_state_snapshot_and_restore_take_microseconds():
