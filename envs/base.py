@@ -53,7 +53,7 @@ PRIVILEGED_ACCESSORS = {
     "model": "reads the physics model", "data": "reads the physics data",
     "observation": "renders the simulator's current state", "reset": "resets the simulator",
     "step": "steps the simulator", "advance": "steps the simulator",
-    "measurements": "reads the scene's geometry (positions, contacts, grasp)",
+    "measurements": "reads the scene's geometry and grasp",
 }
 
 

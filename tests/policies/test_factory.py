@@ -20,12 +20,12 @@ def env():
 
 
 def test_names(env):
-    assert POLICY_NAMES == ("base", "sft", "random")
+    assert POLICY_NAMES == ("base", "sft", "sft-imagination", "random")
     random = make_policy("random", env, seed=3)
     assert isinstance(random, RandomPolicy)
     np.testing.assert_array_equal(random.act(None), make_policy("random", env, seed=3).act(None))
     assert isinstance(make_policy("sft", env), VLAPolicy)
-    with pytest.raises(ValueError, match=r"Unknown policy 'sfft'; use one of \['base', 'sft', 'random'\]"):
+    with pytest.raises(ValueError, match=r"Unknown policy 'sfft'; use one of \['base', 'sft', 'sft-imagination', 'random'\]"):
         make_policy("sfft", env)
     with pytest.raises(FileNotFoundError, match="No policy checkpoint at missing.pt"):
         make_policy("missing.pt", env)

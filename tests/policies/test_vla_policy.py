@@ -98,10 +98,11 @@ def test_load_policy_names_and_paths(tmp_path):
 
 # The shipped checkpoints' greedy action bins on make_obs(): pinned so a checkpoint that loads other
 # weights, or a policy that ignores them, fails.
-SHIPPED_GREEDY_BINS = {"base": [2, 226, 110, 253, 255, 138, 2], "sft": [34, 255, 87, 253, 169, 143, 248]}
+SHIPPED_GREEDY_BINS = {"base": [2, 226, 110, 253, 255, 138, 2], "sft": [0, 116, 43, 254, 125, 128, 0],
+                       "sft-imagination": [34, 255, 87, 253, 169, 143, 248]}
 
 
-@pytest.mark.parametrize("name", ["base", "sft"])
+@pytest.mark.parametrize("name", ["base", "sft", "sft-imagination"])
 def test_shipped_checkpoints_load_by_name(name):
     from sitcom_gym.policies.adapters import CHECKPOINT_DIR, SHIPPED
 
@@ -183,11 +184,11 @@ def test_object_head_can_read_the_instruction():
 
 
 def test_a_checkpoint_with_the_removed_keypoint_upsampling_loads_only_at_its_neutral_value():
-    """The shipped SFT VLA stored keypoint_upsample=1 (no upsampling) and loads; any other value names it."""
+    """The imagination-tolerant SFT VLA (saved before the option was removed) stored keypoint_upsample=1 (no upsampling) and loads; any other value names it."""
     from sitcom_gym.catalog import SHIPPED_POLICIES, shipped_checkpoint
     from sitcom_gym.checkpoint_io import load_checkpoint
 
-    state = load_checkpoint(shipped_checkpoint(SHIPPED_POLICIES["sft"]))
+    state = load_checkpoint(shipped_checkpoint(SHIPPED_POLICIES["sft-imagination"]))
     assert state["config"]["keypoint_upsample"] == 1
     VLAPolicy.from_state_dict(state)
     state["config"] = dict(state["config"], keypoint_upsample=4)

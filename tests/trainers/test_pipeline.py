@@ -84,7 +84,9 @@ def test_tiny_pipeline_builds_every_checkpoint_and_installs_only_when_asked(tmp_
     assert ranker["data"]["frames"] == ["rendered", "imagined"]  # the candidates were imagined too
     assert "- steps: 2" in (installed / "reward_ranker.md").read_text()
     assert "val_pair_order_accuracy" in (installed / "reward_model.md").read_text()
-    card = (installed / "vla_sft.md").read_text()  # the SFT VLA after its imagination fine-tune (2 steps)
+    card = (installed / "vla_sft.md").read_text()  # the SFT VLA after its DAgger fine-tune (3 steps)
+    assert "- step: 3" in card and "stage `vla_dagger`" in card
+    card = (installed / "vla_sft_imagination.md").read_text()  # the SFT VLA after its imagination fine-tune (2 steps)
     assert "- step: 2" in card and "stage `vla_imagination`" in card
     assert {p.name: sha256(p) for p in SHIPPED.glob("*.pt")} == shipped_before
     assert not (SHIPPED / "MANIFEST.json").exists()

@@ -25,6 +25,7 @@ REFUSED = r"episode\(s\) come from validation/evaluation seeds \(e\.g\. seed {se
 NOT_TRAINING = {
     "common": "helpers the trainers share (config, seeding, checkpoints); reads no data",
     "pipeline": "runs the collectors and trainers below as stages; each stage's own check refuses",
+    "distributed": "starts a trainer under torchrun; the trainer's own check refuses",
 }
 
 
