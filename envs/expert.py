@@ -137,7 +137,6 @@ class StateFeedbackExpert(ScriptedExpert):
         target_pos, target_mat, gripper_command = env.controller_target()
         measured, grasp_steps = env.measurements()
         name = self.phase_of(poses, target_pos, gripper_command, measured, grasp_steps, env.proprio_state()[6])
-        self.phase = PHASES.index(name)
         goal, _ = self._goal(name, poses, target_pos)
         yaw = None if measured.is_grasped or name in ("release", "retreat") else self._grasp_yaw(poses["source"][1])
         return self._action(name, goal, target_pos, target_mat, yaw)
