@@ -31,6 +31,16 @@ def tiny_world_model(tmp_path_factory):
     return make
 
 
+@pytest.fixture(scope="module")
+def carrot_env():
+    """The plain WidowX carrot task at 64 px, shared by a module's tests (the size the shipped VLAs read)."""
+    import gymnasium as gym
+
+    env = gym.make("WidowX-PutCarrotOnPlate-v0", image_size=64)
+    yield env
+    env.close()
+
+
 @pytest.fixture(autouse=True)
 def _restore_torch_threads():
     """Scripts and trainers set torch's thread count (``--threads``); the next test gets the count back."""

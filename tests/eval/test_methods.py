@@ -11,14 +11,8 @@ from sitcom_gym.eval.methods import METHODS, TRAJOPT_METHODS, EpisodeSpec, build
 EXPERT = "import:sitcom_gym.envs.expert:ScriptedExpert"
 
 
-@pytest.fixture(scope="module")
-def env():
-    e = gym.make("WidowX-PutCarrotOnPlate-v0", image_size=64)
-    yield e
-    e.close()
-
-
-def test_world_model_methods_refuse_a_proposer_that_reads_the_simulator(env):
+def test_world_model_methods_refuse_a_proposer_that_reads_the_simulator(carrot_env):
+    env = carrot_env
     for policy in (EXPERT, "import:tests.policies.import_targets:declared_privileged"):
         spec = EpisodeSpec("PutCarrotOnPlate", "sitcom-wm", 100000, policy=policy, num_candidates=2, horizon=2,
                            temperature=1.0, execute="plan")

@@ -12,14 +12,8 @@ from sitcom_gym.policies.vla import VLAPolicy
 from policy_helpers import repeat_obs
 
 
-@pytest.fixture(scope="module")
-def env():
-    e = gym.make("WidowX-PutCarrotOnPlate-v0", image_size=64)
-    yield e
-    e.close()
-
-
-def test_names(env):
+def test_names(carrot_env):
+    env = carrot_env
     assert POLICY_NAMES == ("base", "sft", "sft-imagination", "random")
     random = make_policy("random", env, seed=3)
     assert isinstance(random, RandomPolicy)
@@ -33,7 +27,8 @@ def test_names(env):
         make_policy(42, env)
 
 
-def test_reuse_loaded_hands_out_one_network_reseeded(env):
+def test_reuse_loaded_hands_out_one_network_reseeded(carrot_env):
+    env = carrot_env
     first = make_policy("sft", env, seed=1, reuse_loaded=True)
     obs, _ = env.reset(seed=90000)
     batch = repeat_obs(obs, 4)
@@ -44,7 +39,8 @@ def test_reuse_loaded_hands_out_one_network_reseeded(env):
     assert make_policy("sft", env, seed=1) is not first
 
 
-def test_a_function_proposes_with_seeded_noise_and_none_on_the_widowx_gripper(env):
+def test_a_function_proposes_with_seeded_noise_and_none_on_the_widowx_gripper(carrot_env):
+    env = carrot_env
     fn = lambda obs: np.array([0.01, 0, 0, 0, 0, 0, 1], np.float32)  # noqa: E731
     obs, _ = env.reset(seed=90000)
     draws = [make_policy(fn, env, seed=5).sample(repeat_obs(obs, 6), temperature=1.0) for _ in range(2)]
@@ -62,7 +58,8 @@ def test_a_function_proposes_with_seeded_noise_and_none_on_the_widowx_gripper(en
     pendulum.close()
 
 
-def test_objects_with_act_and_sb3_models(env):
+def test_objects_with_act_and_sb3_models(carrot_env):
+    env = carrot_env
     stateful = make_policy("import:import_targets:stateful", env)
     stateful.reset()
     assert isinstance(stateful, CallablePolicy) and stateful.fn.__self__.resets == 1
@@ -80,7 +77,8 @@ def test_objects_with_act_and_sb3_models(env):
     assert policy.act(obs).shape == (7,)
 
 
-def test_imagined_rollouts_refuse_a_policy_that_reads_the_simulator(env):
+def test_imagined_rollouts_refuse_a_policy_that_reads_the_simulator(carrot_env):
+    env = carrot_env
     with pytest.raises(ValueError, match=r"read env\.unwrapped: a policy that proposes for imagined"):
         make_policy("import:import_targets:reads_the_simulator", env, imagined=True)
     with pytest.raises(ValueError, match="reads the simulator's state .* imagine from the true state"):

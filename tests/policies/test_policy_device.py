@@ -1,6 +1,5 @@
 """Policies on a named device: the CPU acts exactly as before; a missing device fails before loading."""
 
-import gymnasium as gym
 import numpy as np
 import pytest
 import torch
@@ -10,13 +9,6 @@ from sitcom_gym.devices import available_devices
 from sitcom_gym.policies.factory import make_policy
 
 from policy_helpers import repeat_obs
-
-
-@pytest.fixture(scope="module")
-def env():
-    e = gym.make("WidowX-PutCarrotOnPlate-v0", image_size=64)
-    yield e
-    e.close()
 
 
 def test_a_vla_moved_to_the_cpu_samples_as_before(tiny_vla):
@@ -30,13 +22,15 @@ def test_a_vla_moved_to_the_cpu_samples_as_before(tiny_vla):
     np.testing.assert_array_equal(tiny_vla.sample(batch, temperature=1.0), before)
 
 
-def test_a_named_policy_loads_on_the_named_device(env):
+def test_a_named_policy_loads_on_the_named_device(carrot_env):
+    env = carrot_env
     policy = make_policy("sft", env, device="cpu")
     assert next(policy.model.parameters()).device == torch.device("cpu")
 
 
 @pytest.mark.skipif(torch.cuda.is_available(), reason="checks a machine without CUDA")
-def test_a_missing_device_fails_before_loading_and_names_the_available_ones(env, monkeypatch):
+def test_a_missing_device_fails_before_loading_and_names_the_available_ones(carrot_env, monkeypatch):
+    env = carrot_env
     monkeypatch.setattr("sitcom_gym.policies.adapters.load_policy",
                         lambda *a, **k: pytest.fail("loaded before the device was checked"))
     with pytest.raises(ValueError) as err:
